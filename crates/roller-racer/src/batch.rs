@@ -1,0 +1,1069 @@
+//! The batched environment core: n independent Roller Racers stepped together.
+//!
+//! State is stored as structure of arrays. [`Batch::step`] reads one action per env and
+//! writes observations, rewards, terminated, truncated and info rows into caller-owned
+//! slices (so bindings can hand it numpy buffers), allocating nothing. Above
+//! [`Batch::par_chunk`] envs the work is split across rayon threads; each env has its own
+//! random stream seeded from its own seed, so results never depend on the batch size or the
+//! thread count.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::actuator::{command_rate, drive_rate, ActionMode};
+use crate::dynamics::Model;
+use crate::error::{check, Error, Result};
+use crate::integrator::{rk4_substep, KinState};
+use crate::params::{Dynamics, Limits, Params, PARAM_NAMES};
+
+/// The axis along which progress is rewarded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RewardAxis {
+    /// The paper's shifted axis: an exponential moving average of the heading.
+    #[default]
+    MeanHeading,
+    /// World x.
+    Fixed,
+}
+
+impl std::str::FromStr for RewardAxis {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "mean_heading" => Ok(Self::MeanHeading),
+            "fixed" => Ok(Self::Fixed),
+            _ => Err(Error::InvalidOption {
+                field: "reward_axis",
+                message: format!("expected \"mean_heading\" or \"fixed\", got {s:?}"),
+            }),
+        }
+    }
+}
+
+/// What happens to an env whose episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AutoReset {
+    /// Nothing: the caller resets it (a single Gymnasium env).
+    Disabled,
+    /// Gymnasium's default: the step after the end resets the env and returns the reset
+    /// observation with reward 0 and both flags false.
+    #[default]
+    NextStep,
+    /// The ending step resets at once; the last observation goes to `final_obs`
+    /// (SB3's convention).
+    SameStep,
+}
+
+impl std::str::FromStr for AutoReset {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "disabled" => Ok(Self::Disabled),
+            "next_step" => Ok(Self::NextStep),
+            "same_step" => Ok(Self::SameStep),
+            _ => Err(Error::InvalidOption {
+                field: "autoreset_mode",
+                message: format!(
+                    "expected \"next_step\", \"same_step\" or \"disabled\", got {s:?}"
+                ),
+            }),
+        }
+    }
+}
+
+/// Everything that defines an env, shared by all envs of a batch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvConfig {
+    /// Physical parameters (the base values when domain randomization is on).
+    pub params: Params,
+    /// Drive limits.
+    pub limits: Limits,
+    /// Which reduced equation.
+    pub dynamics: Dynamics,
+    /// Env step (s).
+    pub dt: f64,
+    /// RK4 substeps per env step.
+    pub substeps: u32,
+    /// How actions become rates.
+    pub action_mode: ActionMode,
+    /// The reward's axis.
+    pub reward_axis: RewardAxis,
+    /// Time constant of the mean-heading axis (s).
+    pub heading_tau: f64,
+    /// Weight of the control cost a^2.
+    pub ctrl_cost_weight: f64,
+    /// Half-width of the uniform reset noise on phi, v1 and psi.
+    pub reset_noise_scale: f64,
+    /// Period T of the phase clock observation, if any (s).
+    pub phase_clock: Option<f64>,
+    /// Truncation after this many steps, if any.
+    pub max_episode_steps: Option<u64>,
+    /// Relative spread of each parameter, drawn uniformly at every reset, if any.
+    pub domain_randomization: Option<Params>,
+    /// Autoreset behaviour.
+    pub autoreset: AutoReset,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            params: Params::default(),
+            limits: Limits::default(),
+            dynamics: Dynamics::Derived,
+            dt: 0.02,
+            substeps: 4,
+            action_mode: ActionMode::Velocity,
+            reward_axis: RewardAxis::MeanHeading,
+            heading_tau: 1.0,
+            ctrl_cost_weight: 1e-4,
+            reset_noise_scale: 0.1,
+            phase_clock: None,
+            max_episode_steps: Some(1000),
+            domain_randomization: None,
+            autoreset: AutoReset::NextStep,
+        }
+    }
+}
+
+/// Observation layout: [phi, phid, v1, omega, sin(psi - axis), cos(psi - axis)] and, with
+/// a phase clock of period T, [sin(2 pi t / T), cos(2 pi t / T)].
+pub const OBS_BASE: usize = 6;
+
+/// Info row layout, one row per env.
+pub mod info {
+    /// Hinge x (m).
+    pub const X: usize = 0;
+    /// Hinge y (m).
+    pub const Y: usize = 1;
+    /// Speed along the reward axis over the step (m/s): the forward reward term.
+    pub const FORWARD: usize = 2;
+    /// Control cost ctrl_cost_weight * a^2 (subtracted from the reward).
+    pub const CTRL_COST: usize = 3;
+    /// 1.0 where the step produced a non-finite state (the step was undone).
+    pub const FAILURE: usize = 4;
+    /// Number of info fields.
+    pub const DIM: usize = 5;
+}
+
+impl EnvConfig {
+    /// Validates every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        self.params.validate()?;
+        self.limits.validate(&self.params)?;
+        check(
+            self.dt.is_finite() && self.dt > 0.0,
+            "dt",
+            self.dt,
+            "must be finite and > 0",
+        )?;
+        check(
+            self.substeps >= 1,
+            "substeps",
+            self.substeps as f64,
+            "must be >= 1",
+        )?;
+        check(
+            self.heading_tau.is_finite() && self.heading_tau > 0.0,
+            "heading_tau",
+            self.heading_tau,
+            "must be finite and > 0",
+        )?;
+        check(
+            self.ctrl_cost_weight.is_finite() && self.ctrl_cost_weight >= 0.0,
+            "ctrl_cost_weight",
+            self.ctrl_cost_weight,
+            "must be finite and >= 0",
+        )?;
+        check(
+            self.reset_noise_scale.is_finite() && self.reset_noise_scale >= 0.0,
+            "reset_noise_scale",
+            self.reset_noise_scale,
+            "must be finite and >= 0",
+        )?;
+        if let Some(t) = self.phase_clock {
+            check(
+                t.is_finite() && t > 0.0,
+                "phase_clock",
+                t,
+                "must be finite and > 0",
+            )?;
+        }
+        if let Some(m) = self.max_episode_steps {
+            check(m >= 1, "max_episode_steps", m as f64, "must be >= 1")?;
+        }
+        if let Some(spread) = &self.domain_randomization {
+            for (name, v) in PARAM_NAMES.iter().zip(spread.to_array()) {
+                check(
+                    v.is_finite() && (0.0..1.0).contains(&v),
+                    "domain_randomization",
+                    v,
+                    &format!("the relative spread of {name} must be in [0, 1)"),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Length of one observation row.
+    pub fn obs_dim(&self) -> usize {
+        OBS_BASE + if self.phase_clock.is_some() { 2 } else { 0 }
+    }
+
+    /// A hash of everything that shapes a state's meaning (all fields but the autoreset
+    /// mode), to refuse states taken from a differently configured batch.
+    pub fn fingerprint(&self) -> u64 {
+        let mut h = Fnv::new();
+        for v in self.params.to_array() {
+            h.f64(v);
+        }
+        h.f64(self.limits.phi_max);
+        h.f64(self.limits.phid_max);
+        h.f64(self.limits.phidd_max);
+        h.u64(self.dynamics as u64);
+        h.f64(self.dt);
+        h.u64(self.substeps as u64);
+        h.u64(self.action_mode as u64);
+        h.u64(self.reward_axis as u64);
+        h.f64(self.heading_tau);
+        h.f64(self.ctrl_cost_weight);
+        h.f64(self.reset_noise_scale);
+        h.f64(self.phase_clock.unwrap_or(-1.0));
+        h.u64(self.max_episode_steps.unwrap_or(0));
+        match &self.domain_randomization {
+            Some(s) => s.to_array().iter().for_each(|&v| h.f64(v)),
+            None => h.u64(u64::MAX),
+        }
+        h.finish()
+    }
+}
+
+/// The full state of one env, as read by [`Batch::env_state`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvState {
+    /// Momentum p = v1 - beta(phi) phid.
+    pub p: f64,
+    /// Joint angle (rad).
+    pub phi: f64,
+    /// Current joint rate held by the drive (rad/s).
+    pub u: f64,
+    /// Heading of platform 1 (rad).
+    pub psi: f64,
+    /// Hinge x (m).
+    pub x: f64,
+    /// Hinge y (m).
+    pub y: f64,
+    /// Reward axis, unit vector x component.
+    pub axis_x: f64,
+    /// Reward axis, unit vector y component.
+    pub axis_y: f64,
+    /// Steps since the last reset.
+    pub steps: u64,
+    /// Whether the next step resets this env (NextStep autoreset).
+    pub needs_reset: bool,
+}
+
+/// Scalars accepted as actions.
+pub trait ActionScalar: Copy + Send + Sync {
+    /// The value as f64.
+    fn to_f64(self) -> f64;
+}
+impl ActionScalar for f32 {
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+}
+impl ActionScalar for f64 {
+    #[inline]
+    fn to_f64(self) -> f64 {
+        self
+    }
+}
+
+/// Caller-owned output buffers of one batch step (row-major, one row per env).
+pub struct StepOutput<'a> {
+    /// n * obs_dim observations.
+    pub obs: &'a mut [f32],
+    /// n rewards.
+    pub reward: &'a mut [f64],
+    /// n terminated flags.
+    pub terminated: &'a mut [bool],
+    /// n truncated flags.
+    pub truncated: &'a mut [bool],
+    /// n * info::DIM info rows.
+    pub info: &'a mut [f64],
+    /// With SameStep autoreset: n * obs_dim, the last observation of envs that ended
+    /// (rows of other envs are left as they were).
+    pub final_obs: Option<&'a mut [f32]>,
+}
+
+/// Per-batch constants derived from the config.
+#[derive(Debug, Clone, Copy)]
+struct Ctx {
+    cfg: EnvConfig,
+    obs_dim: usize,
+    h: f64,
+    dv: f64,
+    ema_w: f64,
+}
+
+/// n Roller Racers stepped together.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    ctx: Ctx,
+    n: usize,
+    /// Envs per rayon task; batches no larger than this run on the calling thread.
+    pub par_chunk: usize,
+    models: Vec<Model>,
+    p: Vec<f64>,
+    phi: Vec<f64>,
+    u: Vec<f64>,
+    psi: Vec<f64>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    ax: Vec<f64>,
+    ay: Vec<f64>,
+    steps: Vec<u64>,
+    needs_reset: Vec<bool>,
+    rngs: Vec<ChaCha8Rng>,
+}
+
+/// Mutable views of the state columns of a range of envs.
+struct Lanes<'a> {
+    models: &'a mut [Model],
+    p: &'a mut [f64],
+    phi: &'a mut [f64],
+    u: &'a mut [f64],
+    psi: &'a mut [f64],
+    x: &'a mut [f64],
+    y: &'a mut [f64],
+    ax: &'a mut [f64],
+    ay: &'a mut [f64],
+    steps: &'a mut [u64],
+    needs_reset: &'a mut [bool],
+    rngs: &'a mut [ChaCha8Rng],
+}
+
+macro_rules! split_fields {
+    ($s:expr, $mid:expr, $T:ident { $($f:ident),* }) => {{
+        $( let $f = $s.$f.split_at_mut($mid); )*
+        ($T { $($f: $f.0),* }, $T { $($f: $f.1),* })
+    }};
+}
+
+impl<'a> Lanes<'a> {
+    fn len(&self) -> usize {
+        self.p.len()
+    }
+    fn split_at(self, mid: usize) -> (Lanes<'a>, Lanes<'a>) {
+        split_fields!(
+            self,
+            mid,
+            Lanes {
+                models,
+                p,
+                phi,
+                u,
+                psi,
+                x,
+                y,
+                ax,
+                ay,
+                steps,
+                needs_reset,
+                rngs
+            }
+        )
+    }
+}
+
+/// Output views of a range of envs.
+struct Outs<'a> {
+    obs: &'a mut [f32],
+    reward: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    info: &'a mut [f64],
+    final_obs: Option<&'a mut [f32]>,
+}
+
+impl<'a> Outs<'a> {
+    fn split_at(self, mid: usize, od: usize) -> (Outs<'a>, Outs<'a>) {
+        let (o1, o2) = self.obs.split_at_mut(mid * od);
+        let (r1, r2) = self.reward.split_at_mut(mid);
+        let (te1, te2) = self.terminated.split_at_mut(mid);
+        let (tr1, tr2) = self.truncated.split_at_mut(mid);
+        let (i1, i2) = self.info.split_at_mut(mid * info::DIM);
+        let (f1, f2) = match self.final_obs {
+            Some(f) => {
+                let (a, b) = f.split_at_mut(mid * od);
+                (Some(a), Some(b))
+            }
+            None => (None, None),
+        };
+        (
+            Outs {
+                obs: o1,
+                reward: r1,
+                terminated: te1,
+                truncated: tr1,
+                info: i1,
+                final_obs: f1,
+            },
+            Outs {
+                obs: o2,
+                reward: r2,
+                terminated: te2,
+                truncated: tr2,
+                info: i2,
+                final_obs: f2,
+            },
+        )
+    }
+}
+
+/// Default envs per rayon task.
+pub const DEFAULT_PAR_CHUNK: usize = 256;
+
+impl Batch {
+    /// `num_envs` envs at rest at the origin (call [`Batch::reset`] before stepping);
+    /// env i is seeded with `seed + i`.
+    pub fn new(cfg: EnvConfig, num_envs: usize, seed: u64) -> Result<Self> {
+        cfg.validate()?;
+        check(num_envs >= 1, "num_envs", num_envs as f64, "must be >= 1")?;
+        let model = Model::new(&cfg.params, cfg.dynamics)?;
+        let h = cfg.dt / cfg.substeps as f64;
+        let ctx = Ctx {
+            cfg,
+            obs_dim: cfg.obs_dim(),
+            h,
+            dv: cfg.limits.phidd_max * h,
+            ema_w: 1.0 - (-cfg.dt / cfg.heading_tau).exp(),
+        };
+        let n = num_envs;
+        let mut b = Self {
+            ctx,
+            n,
+            par_chunk: DEFAULT_PAR_CHUNK,
+            models: vec![model; n],
+            p: vec![0.0; n],
+            phi: vec![0.0; n],
+            u: vec![0.0; n],
+            psi: vec![0.0; n],
+            x: vec![0.0; n],
+            y: vec![0.0; n],
+            ax: vec![1.0; n],
+            ay: vec![0.0; n],
+            steps: vec![0; n],
+            needs_reset: vec![false; n],
+            rngs: (0..n).map(|_| ChaCha8Rng::seed_from_u64(0)).collect(),
+        };
+        b.seed(seed);
+        Ok(b)
+    }
+
+    /// Number of envs.
+    pub fn num_envs(&self) -> usize {
+        self.n
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.ctx.cfg
+    }
+
+    /// Length of one observation row.
+    pub fn obs_dim(&self) -> usize {
+        self.ctx.obs_dim
+    }
+
+    /// The model (parameters) env i runs with now.
+    pub fn model(&self, i: usize) -> Result<&Model> {
+        self.index(i)?;
+        Ok(&self.models[i])
+    }
+
+    /// Seeds env i with `seed + i` (wrapping), as Gymnasium's vector envs do.
+    pub fn seed(&mut self, seed: u64) {
+        for (i, r) in self.rngs.iter_mut().enumerate() {
+            *r = ChaCha8Rng::seed_from_u64(seed.wrapping_add(i as u64));
+        }
+    }
+
+    /// Seeds env i alone.
+    pub fn seed_env(&mut self, i: usize, seed: u64) -> Result<()> {
+        self.index(i)?;
+        self.rngs[i] = ChaCha8Rng::seed_from_u64(seed);
+        Ok(())
+    }
+
+    fn index(&self, i: usize) -> Result<()> {
+        if i < self.n {
+            Ok(())
+        } else {
+            Err(Error::IndexOutOfRange {
+                index: i,
+                num_envs: self.n,
+            })
+        }
+    }
+
+    fn lanes(&mut self) -> Lanes<'_> {
+        Lanes {
+            models: &mut self.models,
+            p: &mut self.p,
+            phi: &mut self.phi,
+            u: &mut self.u,
+            psi: &mut self.psi,
+            x: &mut self.x,
+            y: &mut self.y,
+            ax: &mut self.ax,
+            ay: &mut self.ay,
+            steps: &mut self.steps,
+            needs_reset: &mut self.needs_reset,
+            rngs: &mut self.rngs,
+        }
+    }
+
+    /// Resets the envs where `mask` is true (all when `None`) and writes their
+    /// observation and info rows; rows of other envs are left as they were.
+    pub fn reset(
+        &mut self,
+        mask: Option<&[bool]>,
+        obs: &mut [f32],
+        info: &mut [f64],
+    ) -> Result<()> {
+        let (n, od) = (self.n, self.ctx.obs_dim);
+        expect_len("mask", mask.map_or(n, |m| m.len()), n)?;
+        expect_len("obs", obs.len(), n * od)?;
+        expect_len("info", info.len(), n * info::DIM)?;
+        let ctx = self.ctx;
+        let mut lanes = self.lanes();
+        for i in 0..n {
+            if mask.is_none_or(|m| m[i]) {
+                reset_env(&ctx, &mut lanes, i);
+                write_obs(&ctx, &lanes, i, &mut obs[i * od..(i + 1) * od]);
+                write_info(
+                    &lanes,
+                    i,
+                    0.0,
+                    0.0,
+                    false,
+                    &mut info[i * info::DIM..(i + 1) * info::DIM],
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the current observation of every env.
+    pub fn observe(&self, obs: &mut [f32]) -> Result<()> {
+        let od = self.ctx.obs_dim;
+        expect_len("obs", obs.len(), self.n * od)?;
+        for (i, row) in obs.chunks_exact_mut(od).enumerate() {
+            let st = [
+                self.p[i],
+                self.phi[i],
+                self.u[i],
+                self.psi[i],
+                self.ax[i],
+                self.ay[i],
+            ];
+            obs_row(&self.ctx, &self.models[i], st, self.steps[i], row);
+        }
+        Ok(())
+    }
+
+    /// Advances every env by one env step. Actions are checked first: a wrong length or a
+    /// non-finite action returns an error and changes nothing.
+    pub fn step<A: ActionScalar>(&mut self, actions: &[A], out: StepOutput<'_>) -> Result<()> {
+        let (n, od) = (self.n, self.ctx.obs_dim);
+        expect_len("actions", actions.len(), n)?;
+        expect_len("obs", out.obs.len(), n * od)?;
+        expect_len("reward", out.reward.len(), n)?;
+        expect_len("terminated", out.terminated.len(), n)?;
+        expect_len("truncated", out.truncated.len(), n)?;
+        expect_len("info", out.info.len(), n * info::DIM)?;
+        if let Some(f) = &out.final_obs {
+            expect_len("final_obs", f.len(), n * od)?;
+        }
+        if let Some((index, a)) = actions
+            .iter()
+            .enumerate()
+            .find(|(_, a)| !a.to_f64().is_finite())
+        {
+            return Err(Error::NonFiniteAction {
+                index,
+                value: a.to_f64(),
+            });
+        }
+        let ctx = self.ctx;
+        let chunk = self.par_chunk.max(1);
+        let outs = Outs {
+            obs: out.obs,
+            reward: out.reward,
+            terminated: out.terminated,
+            truncated: out.truncated,
+            info: out.info,
+            final_obs: out.final_obs,
+        };
+        let lanes = self.lanes();
+        run(&ctx, lanes, outs, actions, chunk);
+        Ok(())
+    }
+
+    /// The state of env i.
+    pub fn env_state(&self, i: usize) -> Result<EnvState> {
+        self.index(i)?;
+        Ok(EnvState {
+            p: self.p[i],
+            phi: self.phi[i],
+            u: self.u[i],
+            psi: self.psi[i],
+            x: self.x[i],
+            y: self.y[i],
+            axis_x: self.ax[i],
+            axis_y: self.ay[i],
+            steps: self.steps[i],
+            needs_reset: self.needs_reset[i],
+        })
+    }
+
+    /// Overwrites the state of env i after checking it (finite, within the drive limits,
+    /// a unit axis).
+    pub fn set_env_state(&mut self, i: usize, s: &EnvState) -> Result<()> {
+        self.index(i)?;
+        validate_env_state(&self.ctx.cfg, s).map_err(Error::InvalidState)?;
+        self.p[i] = s.p;
+        self.phi[i] = s.phi;
+        self.u[i] = s.u;
+        self.psi[i] = s.psi;
+        self.x[i] = s.x;
+        self.y[i] = s.y;
+        self.ax[i] = s.axis_x;
+        self.ay[i] = s.axis_y;
+        self.steps[i] = s.steps;
+        self.needs_reset[i] = s.needs_reset;
+        Ok(())
+    }
+
+    /// The exact state of the whole batch (dynamic state, random streams, per-env
+    /// parameters) as bytes, for [`Batch::set_state`] and pickling.
+    pub fn get_state(&self) -> Vec<u8> {
+        let mut w = Vec::with_capacity(64 + self.n * RECORD_BYTES);
+        w.extend_from_slice(MAGIC);
+        w.extend_from_slice(&STATE_VERSION.to_le_bytes());
+        w.extend_from_slice(&self.ctx.cfg.fingerprint().to_le_bytes());
+        w.extend_from_slice(&(self.n as u64).to_le_bytes());
+        for i in 0..self.n {
+            for v in [
+                self.p[i],
+                self.phi[i],
+                self.u[i],
+                self.psi[i],
+                self.x[i],
+                self.y[i],
+                self.ax[i],
+                self.ay[i],
+            ] {
+                w.extend_from_slice(&v.to_le_bytes());
+            }
+            w.extend_from_slice(&self.steps[i].to_le_bytes());
+            w.push(self.needs_reset[i] as u8);
+            let r = &self.rngs[i];
+            w.extend_from_slice(&r.get_seed());
+            w.extend_from_slice(&r.get_stream().to_le_bytes());
+            w.extend_from_slice(&r.get_word_pos().to_le_bytes());
+            for v in self.models[i].params.to_array() {
+                w.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let mut h = Fnv::new();
+        h.bytes(&w);
+        w.extend_from_slice(&h.finish().to_le_bytes());
+        w
+    }
+
+    /// Restores a state from [`Batch::get_state`]. The bytes are checked in full (format,
+    /// checksum, configuration, batch size, every value) before anything changes.
+    pub fn set_state(&mut self, bytes: &[u8]) -> Result<()> {
+        let bad = |m: String| Error::InvalidState(m);
+        let expected = HEADER_BYTES + self.n * RECORD_BYTES + 8;
+        if bytes.len() < HEADER_BYTES + 8 || &bytes[..4] != MAGIC {
+            return Err(bad(
+                "not a roller-racer state (bad magic or too short)".into()
+            ));
+        }
+        let mut r = Reader { b: bytes, at: 4 };
+        let version = r.u32();
+        if version != STATE_VERSION {
+            return Err(bad(format!(
+                "state format version {version}, expected {STATE_VERSION}"
+            )));
+        }
+        let body = &bytes[..bytes.len() - 8];
+        let mut h = Fnv::new();
+        h.bytes(body);
+        let stored = u64::from_le_bytes(bytes[bytes.len() - 8..].try_into().expect("8 bytes"));
+        if h.finish() != stored {
+            return Err(bad("checksum mismatch: the state is corrupted".into()));
+        }
+        if r.u64() != self.ctx.cfg.fingerprint() {
+            return Err(bad(
+                "the state comes from an env with a different configuration".into(),
+            ));
+        }
+        let n = r.u64();
+        if n != self.n as u64 {
+            return Err(bad(format!(
+                "the state holds {n} envs, this batch has {}",
+                self.n
+            )));
+        }
+        if bytes.len() != expected {
+            return Err(bad(format!(
+                "state has {} bytes, expected {expected}",
+                bytes.len()
+            )));
+        }
+        let mut next = self.clone();
+        for i in 0..self.n {
+            let mut f = [0.0; 8];
+            for v in f.iter_mut() {
+                *v = r.f64();
+            }
+            let steps = r.u64();
+            let flag = r.byte();
+            if flag > 1 {
+                return Err(bad(format!("env {i}: bad reset flag {flag}")));
+            }
+            let s = EnvState {
+                p: f[0],
+                phi: f[1],
+                u: f[2],
+                psi: f[3],
+                x: f[4],
+                y: f[5],
+                axis_x: f[6],
+                axis_y: f[7],
+                steps,
+                needs_reset: flag == 1,
+            };
+            validate_env_state(&self.ctx.cfg, &s).map_err(|m| bad(format!("env {i}: {m}")))?;
+            let seed: [u8; 32] = r.take(32).try_into().expect("32 bytes");
+            let stream = r.u64();
+            let word_pos = u128::from_le_bytes(r.take(16).try_into().expect("16 bytes"));
+            let mut pa = [0.0; 12];
+            for v in pa.iter_mut() {
+                *v = r.f64();
+            }
+            let params = Params::from_array(pa);
+            if self.ctx.cfg.domain_randomization.is_none() && params != self.ctx.cfg.params {
+                return Err(bad(format!(
+                    "env {i}: parameters differ from the configuration"
+                )));
+            }
+            params
+                .validate()
+                .and_then(|_| self.ctx.cfg.limits.validate(&params))
+                .map_err(|e| bad(format!("env {i}: {e}")))?;
+            next.set_env_state(i, &s)?;
+            let mut rng = ChaCha8Rng::from_seed(seed);
+            rng.set_stream(stream);
+            rng.set_word_pos(word_pos);
+            next.rngs[i] = rng;
+            next.models[i] = Model::new_unchecked(&params, self.ctx.cfg.dynamics);
+        }
+        *self = next;
+        Ok(())
+    }
+}
+
+fn expect_len(what: &'static str, got: usize, expected: usize) -> Result<()> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(Error::ShapeMismatch {
+            what,
+            got,
+            expected,
+        })
+    }
+}
+
+fn validate_env_state(cfg: &EnvConfig, s: &EnvState) -> std::result::Result<(), String> {
+    let vals = [s.p, s.phi, s.u, s.psi, s.x, s.y, s.axis_x, s.axis_y];
+    if vals.iter().any(|v| !v.is_finite()) {
+        return Err("non-finite value".into());
+    }
+    if s.phi.abs() > cfg.limits.phi_max {
+        return Err(format!(
+            "|phi| = {} exceeds phi_max = {}",
+            s.phi.abs(),
+            cfg.limits.phi_max
+        ));
+    }
+    if s.u.abs() > cfg.limits.phid_max {
+        return Err(format!(
+            "|phid| = {} exceeds phid_max = {}",
+            s.u.abs(),
+            cfg.limits.phid_max
+        ));
+    }
+    let norm = s.axis_x.hypot(s.axis_y);
+    if (norm - 1.0).abs() > 1e-9 {
+        return Err(format!("the reward axis has norm {norm}, expected 1"));
+    }
+    Ok(())
+}
+
+fn run<A: ActionScalar>(ctx: &Ctx, lanes: Lanes<'_>, outs: Outs<'_>, actions: &[A], chunk: usize) {
+    let n = lanes.len();
+    if n <= chunk {
+        let mut lanes = lanes;
+        let mut outs = outs;
+        for (i, a) in actions.iter().enumerate() {
+            step_env(ctx, &mut lanes, &mut outs, i, a.to_f64());
+        }
+    } else {
+        let mid = n.div_ceil(2).div_ceil(chunk) * chunk;
+        let (l1, l2) = lanes.split_at(mid);
+        let (o1, o2) = outs.split_at(mid, ctx.obs_dim);
+        let (a1, a2) = actions.split_at(mid);
+        rayon::join(
+            || run(ctx, l1, o1, a1, chunk),
+            || run(ctx, l2, o2, a2, chunk),
+        );
+    }
+}
+
+#[inline]
+fn uniform(rng: &mut ChaCha8Rng, half_width: f64) -> f64 {
+    half_width * (2.0 * rng.random::<f64>() - 1.0)
+}
+
+fn reset_env(ctx: &Ctx, l: &mut Lanes<'_>, i: usize) {
+    let cfg = &ctx.cfg;
+    let rng = &mut l.rngs[i];
+    if let Some(spread) = &cfg.domain_randomization {
+        // Redraw until the geometry is admissible (the drive's limits need S1 > 0); with
+        // moderate spreads the first draw always is.
+        let base = cfg.params.to_array();
+        let sp = spread.to_array();
+        let mut params = cfg.params;
+        for _ in 0..64 {
+            let mut v = base;
+            for (x, s) in v.iter_mut().zip(sp) {
+                *x *= 1.0 + uniform(rng, s);
+            }
+            let cand = Params::from_array(v);
+            if cand.validate().is_ok() && cfg.limits.validate(&cand).is_ok() {
+                params = cand;
+                break;
+            }
+        }
+        l.models[i] = Model::new_unchecked(&params, cfg.dynamics);
+    }
+    let s = cfg.reset_noise_scale;
+    let phi = uniform(rng, s).clamp(-cfg.limits.phi_max, cfg.limits.phi_max);
+    let v1 = uniform(rng, s);
+    let psi = uniform(rng, s);
+    l.p[i] = v1; // at rest the rate is 0, so p = v1
+    l.phi[i] = phi;
+    l.u[i] = 0.0;
+    l.psi[i] = psi;
+    l.x[i] = 0.0;
+    l.y[i] = 0.0;
+    let (ax, ay) = match cfg.reward_axis {
+        RewardAxis::MeanHeading => (psi.cos(), psi.sin()),
+        RewardAxis::Fixed => (1.0, 0.0),
+    };
+    l.ax[i] = ax;
+    l.ay[i] = ay;
+    l.steps[i] = 0;
+    l.needs_reset[i] = false;
+}
+
+fn write_obs(ctx: &Ctx, l: &Lanes<'_>, i: usize, row: &mut [f32]) {
+    let st = [l.p[i], l.phi[i], l.u[i], l.psi[i], l.ax[i], l.ay[i]];
+    obs_row(ctx, &l.models[i], st, l.steps[i], row);
+}
+
+/// One observation row from (p, phi, u, psi, axis_x, axis_y) and the step count.
+fn obs_row(ctx: &Ctx, model: &Model, st: [f64; 6], steps: u64, row: &mut [f32]) {
+    let [p, phi, u, psi, ax, ay] = st;
+    let t = model.terms(phi);
+    let v1 = p + t.beta * u;
+    let omega = t.omega(u, v1);
+    let (sp, cp) = psi.sin_cos();
+    row[0] = phi as f32;
+    row[1] = u as f32;
+    row[2] = v1 as f32;
+    row[3] = omega as f32;
+    row[4] = (sp * ax - cp * ay) as f32; // sin(psi - axis angle)
+    row[5] = (cp * ax + sp * ay) as f32; // cos(psi - axis angle)
+    if let Some(period) = ctx.cfg.phase_clock {
+        let t = steps as f64 * ctx.cfg.dt;
+        let (s, c) = (std::f64::consts::TAU * t / period).sin_cos();
+        row[6] = s as f32;
+        row[7] = c as f32;
+    }
+}
+
+fn write_info(l: &Lanes<'_>, i: usize, forward: f64, ctrl: f64, failure: bool, row: &mut [f64]) {
+    row[info::X] = l.x[i];
+    row[info::Y] = l.y[i];
+    row[info::FORWARD] = forward;
+    row[info::CTRL_COST] = ctrl;
+    row[info::FAILURE] = failure as u8 as f64;
+}
+
+fn step_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, action: f64) {
+    let cfg = &ctx.cfg;
+    let od = ctx.obs_dim;
+    let obs = &mut o.obs[i * od..(i + 1) * od];
+    let info_row = &mut o.info[i * info::DIM..(i + 1) * info::DIM];
+    if l.needs_reset[i] {
+        reset_env(ctx, l, i);
+        write_obs(ctx, l, i, obs);
+        write_info(l, i, 0.0, 0.0, false, info_row);
+        o.reward[i] = 0.0;
+        o.terminated[i] = false;
+        o.truncated[i] = false;
+        return;
+    }
+    let model = &l.models[i];
+    let start = KinState {
+        p: l.p[i],
+        phi: l.phi[i],
+        psi: l.psi[i],
+        x: l.x[i],
+        y: l.y[i],
+    };
+    let mut s = start;
+    let u0 = l.u[i];
+    let mut u = u0;
+    let u_cmd = command_rate(cfg.action_mode, action, s.phi, &cfg.limits, cfg.dt);
+    for _ in 0..cfg.substeps {
+        u = drive_rate(u, u_cmd, s.phi, &cfg.limits, ctx.h, ctx.dv);
+        rk4_substep(model, &mut s, u, ctx.h);
+        // The braking clip keeps phi inside the range exactly; this only removes rounding.
+        s.phi = s.phi.clamp(-cfg.limits.phi_max, cfg.limits.phi_max);
+    }
+    let (ax0, ay0) = (l.ax[i], l.ay[i]);
+    let forward = ((s.x - start.x) * ax0 + (s.y - start.y) * ay0) / cfg.dt;
+    let (ax, ay) = match cfg.reward_axis {
+        RewardAxis::MeanHeading => {
+            let (sp, cp) = s.psi.sin_cos();
+            let (nx, ny) = (ax0 + ctx.ema_w * (cp - ax0), ay0 + ctx.ema_w * (sp - ay0));
+            let norm = nx.hypot(ny);
+            // Heading reversed against the axis within one step: keep the old axis.
+            if norm > 1e-12 {
+                (nx / norm, ny / norm)
+            } else {
+                (ax0, ay0)
+            }
+        }
+        RewardAxis::Fixed => (ax0, ay0),
+    };
+    let finite = [s.p, s.phi, s.psi, s.x, s.y, forward, ax, ay]
+        .iter()
+        .all(|v| v.is_finite());
+    let a = action.clamp(-1.0, 1.0);
+    let ctrl = cfg.ctrl_cost_weight * a * a;
+    l.steps[i] += 1;
+    let (reward, terminated, failure) = if finite {
+        l.p[i] = s.p;
+        l.phi[i] = s.phi;
+        l.u[i] = u;
+        l.psi[i] = s.psi;
+        l.x[i] = s.x;
+        l.y[i] = s.y;
+        l.ax[i] = ax;
+        l.ay[i] = ay;
+        (forward - ctrl, false, false)
+    } else {
+        // Never continue from a non-finite state: keep the last finite one, end the episode.
+        (0.0, true, true)
+    };
+    let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
+    write_obs(ctx, l, i, obs);
+    write_info(
+        l,
+        i,
+        if failure { 0.0 } else { forward },
+        ctrl,
+        failure,
+        info_row,
+    );
+    o.reward[i] = reward;
+    o.terminated[i] = terminated;
+    o.truncated[i] = truncated;
+    if terminated || truncated {
+        match cfg.autoreset {
+            AutoReset::Disabled => {}
+            AutoReset::NextStep => l.needs_reset[i] = true,
+            AutoReset::SameStep => {
+                if let Some(f) = o.final_obs.as_deref_mut() {
+                    f[i * od..(i + 1) * od].copy_from_slice(obs);
+                }
+                reset_env(ctx, l, i);
+                write_obs(ctx, l, i, obs);
+            }
+        }
+    }
+}
+
+const MAGIC: &[u8; 4] = b"RRST";
+const STATE_VERSION: u32 = 1;
+const HEADER_BYTES: usize = 4 + 4 + 8 + 8;
+const RECORD_BYTES: usize = 8 * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8;
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, k: usize) -> &'a [u8] {
+        let s = &self.b[self.at..self.at + k];
+        self.at += k;
+        s
+    }
+    fn byte(&mut self) -> u8 {
+        self.take(1)[0]
+    }
+    fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.take(4).try_into().expect("4 bytes"))
+    }
+    fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.take(8).try_into().expect("8 bytes"))
+    }
+    fn f64(&mut self) -> f64 {
+        f64::from_le_bytes(self.take(8).try_into().expect("8 bytes"))
+    }
+}
+
+/// FNV-1a, 64 bit: a checksum, not a cryptographic hash.
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    fn u64(&mut self, v: u64) {
+        self.bytes(&v.to_le_bytes());
+    }
+    fn f64(&mut self, v: f64) {
+        self.u64(v.to_bits());
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}

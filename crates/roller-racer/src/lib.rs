@@ -1,0 +1,35 @@
+//! # roller-racer
+//!
+//! The Roller Racer, a two-platform nonholonomic vehicle propelled by swinging the hinge
+//! between its platforms, as a batched reinforcement-learning environment core in plain
+//! Rust (no Python). The physics follows `spec/dynamics.md` of the project: the reduced
+//! equation of Bizyaev, Borisov and Mamaev (2018), eq. (2.6), integrated in momentum form
+//! with RK4 while a rate-limited, braking drive moves the joint.
+//!
+//! ```
+//! use roller_racer::{Batch, EnvConfig, StepOutput, info};
+//! let mut b = Batch::new(EnvConfig::default(), 4, 0).unwrap();
+//! let od = b.obs_dim();
+//! let (mut obs, mut inf) = (vec![0f32; 4 * od], vec![0.0; 4 * info::DIM]);
+//! b.reset(None, &mut obs, &mut inf).unwrap();
+//! let (mut r, mut te, mut tr) = (vec![0.0; 4], vec![false; 4], vec![false; 4]);
+//! let out = StepOutput { obs: &mut obs, reward: &mut r, terminated: &mut te,
+//!                        truncated: &mut tr, info: &mut inf, final_obs: None };
+//! b.step(&[1.0f32, -1.0, 0.5, 0.0], out).unwrap();
+//! ```
+
+pub mod actuator;
+pub mod batch;
+pub mod dynamics;
+pub mod error;
+pub mod integrator;
+pub mod params;
+
+pub use actuator::{braking_rate, command_rate, drive_rate, ActionMode};
+pub use batch::{
+    info, ActionScalar, AutoReset, Batch, EnvConfig, EnvState, RewardAxis, StepOutput, OBS_BASE,
+};
+pub use dynamics::{Model, PhiTerms};
+pub use error::{Error, Result};
+pub use integrator::{rk4_substep, KinState};
+pub use params::{Dynamics, Limits, Params, PARAM_NAMES, S1_MARGIN};

@@ -1,0 +1,601 @@
+//! The batch core: determinism, autoreset, rewards, state round trips and validation.
+
+use roller_racer::{
+    info, AutoReset, Batch, EnvConfig, EnvState, Error, Limits, Params, RewardAxis, StepOutput,
+    PARAM_NAMES,
+};
+
+struct Bufs {
+    obs: Vec<f32>,
+    r: Vec<f64>,
+    te: Vec<bool>,
+    tr: Vec<bool>,
+    inf: Vec<f64>,
+    fin: Vec<f32>,
+}
+
+impl Bufs {
+    fn new(b: &Batch) -> Self {
+        let n = b.num_envs();
+        Self {
+            obs: vec![0.0; n * b.obs_dim()],
+            r: vec![0.0; n],
+            te: vec![false; n],
+            tr: vec![false; n],
+            inf: vec![0.0; n * info::DIM],
+            fin: vec![f32::NAN; n * b.obs_dim()],
+        }
+    }
+    fn step<A: roller_racer::ActionScalar>(&mut self, b: &mut Batch, a: &[A]) -> Result<(), Error> {
+        let same = b.config().autoreset == AutoReset::SameStep;
+        let out = StepOutput {
+            obs: &mut self.obs,
+            reward: &mut self.r,
+            terminated: &mut self.te,
+            truncated: &mut self.tr,
+            info: &mut self.inf,
+            final_obs: if same { Some(&mut self.fin) } else { None },
+        };
+        b.step(a, out)
+    }
+    fn reset(&mut self, b: &mut Batch) {
+        b.reset(None, &mut self.obs, &mut self.inf).unwrap();
+    }
+}
+
+/// A deterministic, env- and time-dependent action pattern.
+fn action(env: usize, k: usize) -> f32 {
+    (((k as f32) * 0.13 + env as f32 * 0.7).sin() * 1.3).clamp(-1.0, 1.0)
+}
+
+/// Runs envs `first..first + n` (by global index) for `steps` steps and returns the
+/// observation rows and rewards of every step, per env.
+fn trajectory(
+    cfg: EnvConfig,
+    first: usize,
+    n: usize,
+    seed: u64,
+    steps: usize,
+    chunk: usize,
+) -> Vec<(Vec<f32>, Vec<f64>)> {
+    let mut b = Batch::new(cfg, n, seed + first as u64).unwrap();
+    b.par_chunk = chunk;
+    let mut bufs = Bufs::new(&b);
+    bufs.reset(&mut b);
+    let od = b.obs_dim();
+    let mut out: Vec<(Vec<f32>, Vec<f64>)> = (0..n)
+        .map(|i| (bufs.obs[i * od..(i + 1) * od].to_vec(), vec![]))
+        .collect();
+    for k in 0..steps {
+        let a: Vec<f32> = (0..n).map(|i| action(first + i, k)).collect();
+        bufs.step(&mut b, &a).unwrap();
+        for (i, row) in out.iter_mut().enumerate() {
+            row.0.extend_from_slice(&bufs.obs[i * od..(i + 1) * od]);
+            row.1.push(bufs.r[i]);
+        }
+    }
+    out
+}
+
+fn randomized_cfg() -> EnvConfig {
+    let mut spread = Params::from_array([0.0; 12]);
+    spread.m1 = 0.1;
+    spread.c1 = 0.05;
+    spread.k2 = 0.3;
+    EnvConfig {
+        max_episode_steps: Some(97),
+        phase_clock: Some(1.0),
+        domain_randomization: Some(spread),
+        ..EnvConfig::default()
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_batch_size_or_thread_count() {
+    let cfg = randomized_cfg();
+    let steps = 300;
+    let reference = trajectory(cfg, 0, 64, 42, steps, 1 << 20);
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            // batch of 64 split into rayon tasks of 4 envs
+            assert_eq!(
+                trajectory(cfg, 0, 64, 42, steps, 4),
+                reference,
+                "64 envs, {threads} threads"
+            );
+            // batches of 7 covering the same envs
+            for first in (0..64).step_by(7) {
+                let n = 7.min(64 - first);
+                let part = trajectory(cfg, first, n, 42, steps, 2);
+                assert_eq!(
+                    part[..],
+                    reference[first..first + n],
+                    "batch of 7 from {first}"
+                );
+            }
+            // batches of one
+            for i in [0, 13, 63] {
+                let one = trajectory(cfg, i, 1, 42, steps, 1);
+                assert_eq!(one[0], reference[i], "env {i} alone");
+            }
+        });
+    }
+    // different seeds differ
+    assert_ne!(trajectory(cfg, 0, 2, 43, 10, 8)[0], reference[0]);
+}
+
+#[test]
+fn next_step_autoreset_follows_gymnasium() {
+    let cfg = EnvConfig {
+        max_episode_steps: Some(5),
+        ..EnvConfig::default()
+    };
+    let mut b = Batch::new(cfg, 2, 9).unwrap();
+    // the same envs without autoreset, reset by hand: the oracle for the reset draws
+    let mut manual = Batch::new(
+        EnvConfig {
+            autoreset: AutoReset::Disabled,
+            ..cfg
+        },
+        2,
+        9,
+    )
+    .unwrap();
+    let (mut bufs, mut mb) = (Bufs::new(&b), Bufs::new(&manual));
+    bufs.reset(&mut b);
+    mb.reset(&mut manual);
+    for k in 0..5 {
+        bufs.step(&mut b, &[0.5f32, -0.5]).unwrap();
+        mb.step(&mut manual, &[0.5f32, -0.5]).unwrap();
+        assert_eq!(bufs.obs, mb.obs);
+        assert_eq!(bufs.tr, vec![k == 4; 2], "step {k}");
+        assert_eq!(bufs.te, vec![false; 2]);
+    }
+    // the step after the end resets: reward 0, flags false, the reset observation
+    bufs.step(&mut b, &[1.0f32, 1.0]).unwrap();
+    mb.reset(&mut manual);
+    assert_eq!(bufs.obs, mb.obs);
+    assert_eq!(bufs.r, vec![0.0; 2]);
+    assert_eq!(bufs.tr, vec![false; 2]);
+    assert_eq!(b.env_state(0).unwrap().steps, 0);
+}
+
+#[test]
+fn same_step_autoreset_returns_the_reset_obs_and_keeps_the_last_one() {
+    let cfg = EnvConfig {
+        max_episode_steps: Some(3),
+        autoreset: AutoReset::SameStep,
+        ..EnvConfig::default()
+    };
+    let mut b = Batch::new(cfg, 3, 1).unwrap();
+    let mut manual = Batch::new(
+        EnvConfig {
+            autoreset: AutoReset::Disabled,
+            ..cfg
+        },
+        3,
+        1,
+    )
+    .unwrap();
+    let (mut bufs, mut mb) = (Bufs::new(&b), Bufs::new(&manual));
+    bufs.reset(&mut b);
+    mb.reset(&mut manual);
+    for _ in 0..3 {
+        bufs.step(&mut b, &[0.2f32, 0.4, 0.6]).unwrap();
+        mb.step(&mut manual, &[0.2f32, 0.4, 0.6]).unwrap();
+    }
+    assert_eq!(bufs.tr, vec![true; 3]);
+    assert_eq!(bufs.fin, mb.obs, "final_obs is the true last observation");
+    assert_eq!(bufs.r, mb.r, "the ending step's reward is kept");
+    mb.reset(&mut manual);
+    assert_eq!(bufs.obs, mb.obs, "obs is the reset observation");
+}
+
+#[test]
+fn reward_is_progress_along_the_axis_minus_control_cost() {
+    for axis in [RewardAxis::Fixed, RewardAxis::MeanHeading] {
+        let cfg = EnvConfig {
+            reward_axis: axis,
+            ctrl_cost_weight: 0.01,
+            ..EnvConfig::default()
+        };
+        let mut b = Batch::new(cfg, 1, 5).unwrap();
+        let mut bufs = Bufs::new(&b);
+        bufs.reset(&mut b);
+        for k in 0..200 {
+            let before = b.env_state(0).unwrap();
+            let a = action(0, k);
+            bufs.step(&mut b, &[a]).unwrap();
+            let after = b.env_state(0).unwrap();
+            let progress = ((after.x - before.x) * before.axis_x
+                + (after.y - before.y) * before.axis_y)
+                / cfg.dt;
+            let ctrl = 0.01 * (a as f64) * (a as f64);
+            assert!((bufs.r[0] - (progress - ctrl)).abs() < 1e-12);
+            assert!((bufs.inf[info::FORWARD] - progress).abs() < 1e-12);
+            assert!((bufs.inf[info::CTRL_COST] - ctrl).abs() < 1e-15);
+            assert_eq!(bufs.inf[info::X], after.x);
+            if axis == RewardAxis::MeanHeading {
+                // the axis is the renormalised exponential average of the heading
+                let w = 1.0 - (-cfg.dt / cfg.heading_tau).exp();
+                let nx = before.axis_x + w * (after.psi.cos() - before.axis_x);
+                let ny = before.axis_y + w * (after.psi.sin() - before.axis_y);
+                let norm = nx.hypot(ny);
+                assert!(
+                    (after.axis_x - nx / norm).abs() < 1e-14
+                        && (after.axis_y - ny / norm).abs() < 1e-14
+                );
+            } else {
+                assert_eq!((after.axis_x, after.axis_y), (1.0, 0.0));
+            }
+        }
+    }
+}
+
+#[test]
+fn observation_layout() {
+    let cfg = EnvConfig {
+        phase_clock: Some(0.8),
+        ..EnvConfig::default()
+    };
+    let mut b = Batch::new(cfg, 1, 3).unwrap();
+    let mut bufs = Bufs::new(&b);
+    bufs.reset(&mut b);
+    for k in 0..30 {
+        bufs.step(&mut b, &[action(0, k)]).unwrap();
+    }
+    let s = b.env_state(0).unwrap();
+    let m = *b.model(0).unwrap();
+    let v1 = s.p + m.beta(s.phi) * s.u;
+    let omega = -(v1 * s.phi.sin() + m.params.c2 * s.u) / (m.params.c1 * s.phi.cos() + m.params.c2);
+    let rel = s.psi - s.axis_y.atan2(s.axis_x);
+    let t = 30.0 * cfg.dt;
+    let expect = [
+        s.phi,
+        s.u,
+        v1,
+        omega,
+        rel.sin(),
+        rel.cos(),
+        (std::f64::consts::TAU * t / 0.8).sin(),
+        (std::f64::consts::TAU * t / 0.8).cos(),
+    ];
+    for (o, e) in bufs.obs.iter().zip(expect) {
+        assert!(
+            (*o as f64 - e).abs() < 1e-6 * (1.0 + e.abs()),
+            "{:?} vs {expect:?}",
+            bufs.obs
+        );
+    }
+}
+
+#[test]
+fn reset_is_at_rest_with_bounded_noise() {
+    let cfg = EnvConfig {
+        reset_noise_scale: 0.1,
+        ..EnvConfig::default()
+    };
+    let mut b = Batch::new(cfg, 256, 0).unwrap();
+    let mut bufs = Bufs::new(&b);
+    bufs.reset(&mut b);
+    let mut spread = 0.0f64;
+    for i in 0..256 {
+        let s = b.env_state(i).unwrap();
+        assert_eq!((s.u, s.x, s.y, s.steps), (0.0, 0.0, 0.0, 0));
+        for v in [s.phi, s.p, s.psi] {
+            assert!(v.abs() <= 0.1);
+            spread = spread.max(v.abs());
+        }
+    }
+    assert!(spread > 0.09, "noise does not fill its range");
+}
+
+#[test]
+fn bad_actions_are_refused_and_change_nothing() {
+    let mut b = Batch::new(EnvConfig::default(), 3, 0).unwrap();
+    let mut bufs = Bufs::new(&b);
+    bufs.reset(&mut b);
+    bufs.step(&mut b, &[0.3f32, 0.1, -0.2]).unwrap();
+    let before = b.get_state();
+    let obs_before = bufs.obs.clone();
+    assert!(matches!(
+        bufs.step(&mut b, &[0.3f32, f32::NAN, 0.0]),
+        Err(Error::NonFiniteAction { index: 1, .. })
+    ));
+    assert!(matches!(
+        bufs.step(&mut b, &[0.0f64, 0.0, f64::INFINITY]),
+        Err(Error::NonFiniteAction { index: 2, .. })
+    ));
+    assert!(matches!(
+        bufs.step(&mut b, &[0.0f32, 0.0]),
+        Err(Error::ShapeMismatch {
+            what: "actions",
+            got: 2,
+            expected: 3
+        })
+    ));
+    assert_eq!(b.get_state(), before);
+    assert_eq!(bufs.obs, obs_before);
+}
+
+#[test]
+fn a_non_finite_state_ends_the_episode_and_keeps_the_last_finite_state() {
+    let cfg = EnvConfig {
+        autoreset: AutoReset::Disabled,
+        ..EnvConfig::default()
+    };
+    let mut b = Batch::new(cfg, 2, 0).unwrap();
+    let mut bufs = Bufs::new(&b);
+    bufs.reset(&mut b);
+    let huge = EnvState {
+        p: 1e308,
+        phi: 0.1,
+        u: 0.0,
+        psi: 0.0,
+        x: 0.0,
+        y: 0.0,
+        axis_x: 1.0,
+        axis_y: 0.0,
+        steps: 0,
+        needs_reset: false,
+    };
+    b.set_env_state(0, &huge).unwrap();
+    bufs.step(&mut b, &[0.0f32, 0.0]).unwrap();
+    assert_eq!(bufs.te, vec![true, false]);
+    assert_eq!(bufs.inf[info::FAILURE], 1.0);
+    assert_eq!(bufs.inf[info::DIM + info::FAILURE], 0.0);
+    assert_eq!(bufs.r[0], 0.0);
+    let s = b.env_state(0).unwrap();
+    assert_eq!((s.p, s.phi, s.x), (huge.p, huge.phi, huge.x));
+}
+
+#[test]
+fn state_round_trips_exactly_and_continues_identically() {
+    let cfg = randomized_cfg();
+    let mut a = Batch::new(cfg, 5, 77).unwrap();
+    let mut bufs = Bufs::new(&a);
+    bufs.reset(&mut a);
+    for k in 0..150 {
+        let acts: Vec<f32> = (0..5).map(|i| action(i, k)).collect();
+        bufs.step(&mut a, &acts).unwrap();
+    }
+    let saved = a.get_state();
+    let mut b = Batch::new(cfg, 5, 0).unwrap();
+    b.set_state(&saved).unwrap();
+    assert_eq!(b.get_state(), saved);
+    let mut bb = Bufs::new(&b);
+    for k in 150..400 {
+        let acts: Vec<f32> = (0..5).map(|i| action(i, k)).collect();
+        bufs.step(&mut a, &acts).unwrap();
+        bb.step(&mut b, &acts).unwrap();
+        assert_eq!(bufs.obs, bb.obs, "step {k}");
+        assert_eq!(bufs.r, bb.r);
+    }
+}
+
+#[test]
+fn foreign_or_corrupted_states_are_refused_and_change_nothing() {
+    let cfg = EnvConfig::default();
+    let mut a = Batch::new(cfg, 2, 1).unwrap();
+    let mut bufs = Bufs::new(&a);
+    bufs.reset(&mut a);
+    let good = a.get_state();
+    let mut b = Batch::new(cfg, 2, 2).unwrap();
+    let mut bb = Bufs::new(&b);
+    bb.reset(&mut b);
+    let before = b.get_state();
+    let mut flipped = good.clone();
+    flipped[40] ^= 0x10;
+    let other_cfg = Batch::new(EnvConfig { dt: 0.01, ..cfg }, 2, 1)
+        .unwrap()
+        .get_state();
+    let other_n = Batch::new(cfg, 3, 1).unwrap().get_state();
+    let cases: Vec<(Vec<u8>, &str)> = vec![
+        (vec![], "bad magic"),
+        (
+            b"nonsense bytes that are long enough to pass the first check".to_vec(),
+            "bad magic",
+        ),
+        (good[..good.len() - 3].to_vec(), "checksum"),
+        (flipped, "checksum"),
+        (other_cfg, "different configuration"),
+        (other_n, "holds 3 envs"),
+    ];
+    for (bytes, why) in cases {
+        match b.set_state(&bytes) {
+            Err(Error::InvalidState(m)) => assert!(m.contains(why), "{m:?} should mention {why:?}"),
+            other => panic!("expected InvalidState({why}), got {other:?}"),
+        }
+        assert_eq!(b.get_state(), before);
+    }
+    // out-of-range values are refused even with a valid checksum
+    let bad = EnvState {
+        phi: 0.9,
+        ..a.env_state(0).unwrap()
+    };
+    assert!(
+        matches!(b.set_env_state(0, &bad), Err(Error::InvalidState(m)) if m.contains("phi_max"))
+    );
+    let bad = EnvState {
+        u: 11.0,
+        ..a.env_state(0).unwrap()
+    };
+    assert!(
+        matches!(b.set_env_state(0, &bad), Err(Error::InvalidState(m)) if m.contains("phid_max"))
+    );
+    let bad = EnvState {
+        x: f64::NAN,
+        ..a.env_state(0).unwrap()
+    };
+    assert!(b.set_env_state(0, &bad).is_err());
+    assert_eq!(b.get_state(), before);
+}
+
+fn field_of(e: Error) -> &'static str {
+    match e {
+        Error::InvalidParameter { field, .. } | Error::InvalidOption { field, .. } => field,
+        other => panic!("not a parameter error: {other:?}"),
+    }
+}
+
+#[test]
+fn every_parameter_is_validated_and_named() {
+    for (k, name) in PARAM_NAMES.iter().enumerate() {
+        let mut v = Params::default().to_array();
+        // NaN is refused everywhere
+        v[k] = f64::NAN;
+        let cfg = EnvConfig {
+            params: Params::from_array(v),
+            ..EnvConfig::default()
+        };
+        assert_eq!(field_of(Batch::new(cfg, 1, 0).unwrap_err()), *name);
+        v[k] = f64::INFINITY;
+        let cfg = EnvConfig {
+            params: Params::from_array(v),
+            ..EnvConfig::default()
+        };
+        assert_eq!(field_of(Batch::new(cfg, 1, 0).unwrap_err()), *name);
+        // a negative value is refused for every size and friction; a1, a2 are signed offsets
+        v[k] = -0.01;
+        let cfg = EnvConfig {
+            params: Params::from_array(v),
+            ..EnvConfig::default()
+        };
+        match *name {
+            "a1" | "a2" => assert!(Batch::new(cfg, 1, 0).is_ok()),
+            _ => assert_eq!(field_of(Batch::new(cfg, 1, 0).unwrap_err()), *name),
+        }
+        // zero is refused for sizes, allowed for friction and offsets
+        v[k] = 0.0;
+        let cfg = EnvConfig {
+            params: Params::from_array(v),
+            ..EnvConfig::default()
+        };
+        match *name {
+            "a1" | "a2" | "k1" | "k2" => assert!(Batch::new(cfg, 1, 0).is_ok(), "{name} = 0"),
+            _ => assert_eq!(field_of(Batch::new(cfg, 1, 0).unwrap_err()), *name),
+        }
+    }
+}
+
+#[test]
+fn limits_and_options_are_validated_and_named() {
+    let d = EnvConfig::default();
+    let lim = |phi_max, phid_max, phidd_max| EnvConfig {
+        limits: Limits {
+            phi_max,
+            phid_max,
+            phidd_max,
+        },
+        ..d
+    };
+    let cases: Vec<(EnvConfig, &str)> = vec![
+        (lim(0.0, 10.0, 120.0), "phi_max"),
+        (lim(-0.5, 10.0, 120.0), "phi_max"),
+        (lim(f64::NAN, 10.0, 120.0), "phi_max"),
+        // S1 = 0.19 cos(1.8) + 0.05 = 0.0069 < 5% of c1 + c2: too close to the singularity
+        (lim(1.8, 10.0, 120.0), "phi_max"),
+        (lim(2.0, 10.0, 120.0), "phi_max"),
+        (lim(0.8, 0.0, 120.0), "phid_max"),
+        (lim(0.8, f64::INFINITY, 120.0), "phid_max"),
+        (lim(0.8, 10.0, -1.0), "phidd_max"),
+        (EnvConfig { dt: 0.0, ..d }, "dt"),
+        (EnvConfig { dt: -0.02, ..d }, "dt"),
+        (EnvConfig { dt: f64::NAN, ..d }, "dt"),
+        (EnvConfig { substeps: 0, ..d }, "substeps"),
+        (
+            EnvConfig {
+                heading_tau: 0.0,
+                ..d
+            },
+            "heading_tau",
+        ),
+        (
+            EnvConfig {
+                ctrl_cost_weight: -1.0,
+                ..d
+            },
+            "ctrl_cost_weight",
+        ),
+        (
+            EnvConfig {
+                reset_noise_scale: f64::NAN,
+                ..d
+            },
+            "reset_noise_scale",
+        ),
+        (
+            EnvConfig {
+                phase_clock: Some(0.0),
+                ..d
+            },
+            "phase_clock",
+        ),
+        (
+            EnvConfig {
+                max_episode_steps: Some(0),
+                ..d
+            },
+            "max_episode_steps",
+        ),
+        (
+            EnvConfig {
+                domain_randomization: Some(Params::from_array([1.0; 12])),
+                ..d
+            },
+            "domain_randomization",
+        ),
+    ];
+    for (cfg, name) in cases {
+        let e = Batch::new(cfg, 1, 0).unwrap_err();
+        assert!(e.to_string().contains(name), "{e}");
+        assert_eq!(field_of(e), name);
+    }
+    // phi_max = 1.7: S1 = 0.0262 > 0.012 is still admissible
+    assert!(Batch::new(lim(1.7, 10.0, 120.0), 1, 0).is_ok());
+    assert_eq!(field_of(Batch::new(d, 0, 0).unwrap_err()), "num_envs");
+    assert_eq!(
+        field_of("fast".parse::<roller_racer::Dynamics>().unwrap_err()),
+        "dynamics"
+    );
+    assert_eq!(
+        field_of("torque".parse::<roller_racer::ActionMode>().unwrap_err()),
+        "action_mode"
+    );
+    assert_eq!(
+        field_of("north".parse::<RewardAxis>().unwrap_err()),
+        "reward_axis"
+    );
+    assert_eq!(
+        field_of("sometimes".parse::<AutoReset>().unwrap_err()),
+        "autoreset_mode"
+    );
+}
+
+#[test]
+fn index_and_buffer_errors() {
+    let mut b = Batch::new(EnvConfig::default(), 2, 0).unwrap();
+    assert!(matches!(
+        b.env_state(2),
+        Err(Error::IndexOutOfRange {
+            index: 2,
+            num_envs: 2
+        })
+    ));
+    assert!(b.seed_env(5, 1).is_err());
+    let mut obs = vec![0f32; 3];
+    let mut inf = vec![0.0; 2 * info::DIM];
+    assert!(matches!(
+        b.reset(None, &mut obs, &mut inf),
+        Err(Error::ShapeMismatch { what: "obs", .. })
+    ));
+    let mut obs = vec![0f32; 12];
+    assert!(matches!(
+        b.reset(Some(&[true]), &mut obs, &mut inf),
+        Err(Error::ShapeMismatch { what: "mask", .. })
+    ));
+}
