@@ -24,6 +24,7 @@ pub mod dynamics;
 pub mod error;
 pub mod integrator;
 pub mod params;
+pub mod render;
 
 pub use actuator::{braking_rate, command_rate, drive_rate, ActionMode};
 pub use batch::{
@@ -33,3 +34,4 @@ pub use dynamics::{Model, PhiTerms};
 pub use error::{Error, Result};
 pub use integrator::{rk4_substep, KinState};
 pub use params::{Dynamics, Limits, Params, PARAM_NAMES, S1_MARGIN};
+pub use render::{render_frame, View};

@@ -1,0 +1,404 @@
+//! Thin pyo3 bindings of the roller-racer kernel: conversion, GIL release, error mapping.
+//! No physics here; every number that moves is computed by the `roller-racer` crate.
+
+use std::collections::HashMap;
+
+use numpy::{PyArrayMethods, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyIndexError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+use roller_racer as rr;
+
+/// The kernel's error as a Python exception: IndexError for an env index out of range,
+/// ValueError for every other kind (they are all bad arguments).
+struct KernelError(rr::Error);
+
+impl From<KernelError> for PyErr {
+    fn from(e: KernelError) -> PyErr {
+        match e.0 {
+            rr::Error::IndexOutOfRange { .. } => PyIndexError::new_err(e.0.to_string()),
+            other => PyValueError::new_err(other.to_string()),
+        }
+    }
+}
+
+fn kerr(e: rr::Error) -> PyErr {
+    KernelError(e).into()
+}
+
+fn params_from_dict(d: Option<HashMap<String, f64>>, base: rr::Params) -> PyResult<rr::Params> {
+    let mut v = base.to_array();
+    if let Some(d) = d {
+        for (k, x) in d {
+            let Some(i) = rr::PARAM_NAMES.iter().position(|n| *n == k) else {
+                return Err(PyValueError::new_err(format!(
+                    "unknown parameter {k:?}; expected one of {:?}",
+                    rr::PARAM_NAMES
+                )));
+            };
+            v[i] = x;
+        }
+    }
+    Ok(rr::Params::from_array(v))
+}
+
+fn params_to_dict<'py>(py: Python<'py>, p: &rr::Params) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in rr::PARAM_NAMES.iter().zip(p.to_array()) {
+        d.set_item(*k, v)?;
+    }
+    Ok(d)
+}
+
+fn limits_from_dict(d: Option<HashMap<String, f64>>) -> PyResult<rr::Limits> {
+    let mut l = rr::Limits::default();
+    if let Some(d) = d {
+        for (k, x) in d {
+            match k.as_str() {
+                "phi_max" => l.phi_max = x,
+                "phid_max" => l.phid_max = x,
+                "phidd_max" => l.phidd_max = x,
+                _ => {
+                    return Err(PyValueError::new_err(format!(
+                        "unknown limit {k:?}; expected phi_max, phid_max or phidd_max"
+                    )))
+                }
+            }
+        }
+    }
+    Ok(l)
+}
+
+fn parse<T: std::str::FromStr<Err = rr::Error>>(s: &str) -> PyResult<T> {
+    s.parse::<T>().map_err(kerr)
+}
+
+/// Table II parameters with the calibrated friction, as a dict.
+#[pyfunction]
+fn default_params(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    params_to_dict(py, &rr::Params::default())
+}
+
+/// The default drive limits, as a dict.
+#[pyfunction]
+fn default_limits(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let l = rr::Limits::default();
+    let d = PyDict::new(py);
+    d.set_item("phi_max", l.phi_max)?;
+    d.set_item("phid_max", l.phid_max)?;
+    d.set_item("phidd_max", l.phidd_max)?;
+    Ok(d)
+}
+
+/// Validates parameters (and, when given, limits against them); raises ValueError.
+#[pyfunction]
+#[pyo3(signature = (params, limits=None))]
+fn validate(params: HashMap<String, f64>, limits: Option<HashMap<String, f64>>) -> PyResult<()> {
+    let p = params_from_dict(Some(params), rr::Params::default())?;
+    p.validate().map_err(kerr)?;
+    if limits.is_some() {
+        limits_from_dict(limits)?.validate(&p).map_err(kerr)?;
+    }
+    Ok(())
+}
+
+/// dv1/dt of the reduced equation at (phi, phid, phidd, v1).
+#[pyfunction]
+#[pyo3(signature = (phi, phid, phidd, v1, params=None, dynamics="derived"))]
+fn v1_dot(phi: f64, phid: f64, phidd: f64, v1: f64, params: Option<HashMap<String, f64>>, dynamics: &str) -> PyResult<f64> {
+    let p = params_from_dict(params, rr::Params::default())?;
+    let model = rr::Model::new(&p, parse(dynamics)?).map_err(kerr)?;
+    Ok(model.v1_dot(phi, phid, phidd, v1))
+}
+
+/// beta(phi), the coefficient of phidd in dv1/dt.
+#[pyfunction]
+#[pyo3(signature = (phi, params=None, dynamics="derived"))]
+fn beta(phi: f64, params: Option<HashMap<String, f64>>, dynamics: &str) -> PyResult<f64> {
+    let p = params_from_dict(params, rr::Params::default())?;
+    let model = rr::Model::new(&p, parse(dynamics)?).map_err(kerr)?;
+    Ok(model.beta(phi))
+}
+
+/// n Roller Racers stepped together; the engine under every Python env class.
+#[pyclass(module = "roller_racer._core")]
+struct BatchCore {
+    inner: rr::Batch,
+}
+
+fn slice_mut<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
+    a: &'a mut numpy::PyReadwriteArray<'_, T, D>,
+    what: &str,
+) -> PyResult<&'a mut [T]> {
+    a.as_slice_mut()
+        .map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))
+}
+
+#[pymethods]
+impl BatchCore {
+    #[new]
+    #[pyo3(signature = (num_envs, seed, *, params=None, limits=None, dynamics="derived", dt=0.02,
+        substeps=4, action_mode="velocity", reward_axis="mean_heading", heading_tau=1.0,
+        ctrl_cost_weight=1e-4, reset_noise_scale=0.1, phase_clock=None, max_episode_steps=Some(1000),
+        domain_randomization=None, autoreset_mode="next_step"))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        num_envs: usize,
+        seed: u64,
+        params: Option<HashMap<String, f64>>,
+        limits: Option<HashMap<String, f64>>,
+        dynamics: &str,
+        dt: f64,
+        substeps: u32,
+        action_mode: &str,
+        reward_axis: &str,
+        heading_tau: f64,
+        ctrl_cost_weight: f64,
+        reset_noise_scale: f64,
+        phase_clock: Option<f64>,
+        max_episode_steps: Option<u64>,
+        domain_randomization: Option<HashMap<String, f64>>,
+        autoreset_mode: &str,
+    ) -> PyResult<Self> {
+        let spread = match domain_randomization {
+            Some(d) => Some(params_from_dict(Some(d), rr::Params::from_array([0.0; 12]))?),
+            None => None,
+        };
+        let cfg = rr::EnvConfig {
+            params: params_from_dict(params, rr::Params::default())?,
+            limits: limits_from_dict(limits)?,
+            dynamics: parse(dynamics)?,
+            dt,
+            substeps,
+            action_mode: parse(action_mode)?,
+            reward_axis: parse(reward_axis)?,
+            heading_tau,
+            ctrl_cost_weight,
+            reset_noise_scale,
+            phase_clock,
+            max_episode_steps,
+            domain_randomization: spread,
+            autoreset: parse(autoreset_mode)?,
+        };
+        Ok(Self { inner: rr::Batch::new(cfg, num_envs, seed).map_err(kerr)? })
+    }
+
+    /// Number of envs.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.inner.num_envs()
+    }
+
+    /// Length of one observation row.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.inner.obs_dim()
+    }
+
+    /// Length of one info row.
+    #[getter]
+    fn info_dim(&self) -> usize {
+        rr::info::DIM
+    }
+
+    /// Time of one env step (s).
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.config().dt
+    }
+
+    /// Seeds env i with seed + i.
+    fn seed(&mut self, seed: u64) {
+        self.inner.seed(seed);
+    }
+
+    /// Seeds one env.
+    fn seed_env(&mut self, index: usize, seed: u64) -> PyResult<()> {
+        self.inner.seed_env(index, seed).map_err(kerr)
+    }
+
+    /// Resets the envs where `mask` is true (all when None), writing their rows of
+    /// `obs` (n, obs_dim) float32 and `info` (n, info_dim) float64.
+    #[pyo3(signature = (obs, info, mask=None))]
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        mut info: PyReadwriteArray2<'_, f64>,
+        mask: Option<PyReadonlyArray1<'_, bool>>,
+    ) -> PyResult<()> {
+        let obs = slice_mut(&mut obs, "obs")?;
+        let info = slice_mut(&mut info, "info")?;
+        let mask = match &mask {
+            Some(m) => Some(m.as_slice().map_err(|_| PyValueError::new_err("mask must be C-contiguous"))?),
+            None => None,
+        };
+        let inner = &mut self.inner;
+        py.detach(|| inner.reset(mask, obs, info)).map_err(kerr)
+    }
+
+    /// Writes the current observation of every env into `obs`.
+    fn observe(&self, mut obs: PyReadwriteArray2<'_, f32>) -> PyResult<()> {
+        self.inner.observe(slice_mut(&mut obs, "obs")?).map_err(kerr)
+    }
+
+    /// One env step of every env. `actions` is a float32 or float64 array of n values
+    /// (shape (n,) or (n, 1)); outputs are written into the given arrays. A bad action
+    /// raises ValueError and changes nothing. The GIL is released while the kernel runs.
+    #[pyo3(signature = (actions, obs, reward, terminated, truncated, info, final_obs=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        actions: &Bound<'_, PyAny>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        mut reward: PyReadwriteArray1<'_, f64>,
+        mut terminated: PyReadwriteArray1<'_, bool>,
+        mut truncated: PyReadwriteArray1<'_, bool>,
+        mut info: PyReadwriteArray2<'_, f64>,
+        final_obs: Option<PyReadwriteArray2<'_, f32>>,
+    ) -> PyResult<()> {
+        let mut final_obs = final_obs;
+        let fin = match final_obs.as_mut() {
+            Some(f) => Some(slice_mut(f, "final_obs")?),
+            None => None,
+        };
+        let out = rr::StepOutput {
+            obs: slice_mut(&mut obs, "obs")?,
+            reward: slice_mut(&mut reward, "reward")?,
+            terminated: slice_mut(&mut terminated, "terminated")?,
+            truncated: slice_mut(&mut truncated, "truncated")?,
+            info: slice_mut(&mut info, "info")?,
+            final_obs: fin,
+        };
+        let n = self.inner.num_envs();
+        let inner = &mut self.inner;
+        if let Ok(a) = actions.extract::<PyReadonlyArray2<'_, f32>>() {
+            check_action_shape(a.shape(), n)?;
+            let s = a.as_slice().map_err(|_| not_contiguous())?;
+            py.detach(|| inner.step(s, out)).map_err(kerr)
+        } else if let Ok(a) = actions.extract::<PyReadonlyArray1<'_, f32>>() {
+            check_action_shape(a.shape(), n)?;
+            let s = a.as_slice().map_err(|_| not_contiguous())?;
+            py.detach(|| inner.step(s, out)).map_err(kerr)
+        } else if let Ok(a) = actions.extract::<PyReadonlyArray2<'_, f64>>() {
+            check_action_shape(a.shape(), n)?;
+            let s = a.as_slice().map_err(|_| not_contiguous())?;
+            py.detach(|| inner.step(s, out)).map_err(kerr)
+        } else if let Ok(a) = actions.extract::<PyReadonlyArray1<'_, f64>>() {
+            check_action_shape(a.shape(), n)?;
+            let s = a.as_slice().map_err(|_| not_contiguous())?;
+            py.detach(|| inner.step(s, out)).map_err(kerr)
+        } else {
+            let desc = match actions.getattr("dtype") {
+                Ok(d) => format!("an array of dtype {d} and shape {}", actions.getattr("shape")?),
+                Err(_) => format!("a {}", actions.get_type().name()?),
+            };
+            Err(PyValueError::new_err(format!(
+                "actions must be a float32 or float64 numpy array of shape ({n},) or ({n}, 1), got {desc}"
+            )))
+        }
+    }
+
+    /// The exact state of the batch (dynamic state, random streams, parameters) as bytes.
+    fn get_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.inner.get_state())
+    }
+
+    /// Restores a state from get_state(); a foreign or corrupted state raises ValueError
+    /// and changes nothing.
+    fn set_state(&mut self, state: &[u8]) -> PyResult<()> {
+        self.inner.set_state(state).map_err(kerr)
+    }
+
+    /// The state of env i as a dict.
+    fn env_state<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.inner.env_state(index).map_err(kerr)?;
+        let d = PyDict::new(py);
+        d.set_item("p", s.p)?;
+        d.set_item("phi", s.phi)?;
+        d.set_item("phid", s.u)?;
+        d.set_item("psi", s.psi)?;
+        d.set_item("x", s.x)?;
+        d.set_item("y", s.y)?;
+        d.set_item("axis_x", s.axis_x)?;
+        d.set_item("axis_y", s.axis_y)?;
+        d.set_item("steps", s.steps)?;
+        d.set_item("needs_reset", s.needs_reset)?;
+        Ok(d)
+    }
+
+    /// The parameters env i runs with now (they differ per env under domain randomization).
+    fn env_params<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyDict>> {
+        params_to_dict(py, &self.inner.model(index).map_err(kerr)?.params)
+    }
+
+    /// A top-down RGB frame of env i, (height, width, 3) uint8. `trace` is an (k, 2)
+    /// float64 array of past hinge positions; the view is centred at (center_x, center_y)
+    /// and shows `view_width` metres across.
+    #[pyo3(signature = (index, trace, center_x, center_y, view_width=1.0, width=480, height=480))]
+    #[allow(clippy::too_many_arguments)]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        index: usize,
+        trace: PyReadonlyArray2<'py, f64>,
+        center_x: f64,
+        center_y: f64,
+        view_width: f64,
+        width: usize,
+        height: usize,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let s = self.inner.env_state(index).map_err(kerr)?;
+        let p = self.inner.model(index).map_err(kerr)?.params;
+        if trace.ndim() != 2 || trace.shape()[1] != 2 {
+            return Err(PyValueError::new_err("trace must have shape (k, 2)"));
+        }
+        let flat = trace.as_slice().map_err(|_| not_contiguous())?;
+        let pts: Vec<[f64; 2]> = flat.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        let view = rr::View { center_x, center_y, width_m: view_width };
+        if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
+            return Err(PyValueError::new_err(format!(
+                "frame size {width} x {height} must be within 1..=4096 on each side"
+            )));
+        }
+        let mut buf = vec![0u8; width * height * 3];
+        py.detach(|| rr::render_frame(&p, &s, &pts, view, width, height, &mut buf)).map_err(kerr)?;
+        let arr = numpy::PyArray1::from_vec(py, buf);
+        Ok(arr.reshape([height, width, 3])?)
+    }
+}
+
+fn not_contiguous() -> PyErr {
+    PyValueError::new_err("actions must be a C-contiguous array")
+}
+
+fn check_action_shape(shape: &[usize], n: usize) -> PyResult<()> {
+    let ok = match shape {
+        [m] => *m == n,
+        [m, 1] => *m == n,
+        _ => false,
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "actions must have shape ({n},) or ({n}, 1), got {shape:?}"
+        )))
+    }
+}
+
+/// The native module `roller_racer._core`.
+#[pymodule]
+mod _core {
+    #[pymodule_export]
+    use super::{beta, default_limits, default_params, v1_dot, validate, BatchCore};
+
+    #[pymodule_init]
+    fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {
+        use pyo3::types::PyModuleMethods;
+        m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+        m.add("INFO_FIELDS", ("x", "y", "reward_forward", "reward_ctrl", "numerical_failure"))?;
+        Ok(())
+    }
+}

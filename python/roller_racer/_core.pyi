@@ -1,0 +1,83 @@
+"""Type stubs of the native module roller_racer._core (the Rust kernel's bindings)."""
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+INFO_FIELDS: tuple[str, str, str, str, str]
+
+def default_params() -> dict[str, float]: ...
+def default_limits() -> dict[str, float]: ...
+def validate(params: dict[str, float], limits: dict[str, float] | None = None) -> None: ...
+def v1_dot(
+    phi: float,
+    phid: float,
+    phidd: float,
+    v1: float,
+    params: dict[str, float] | None = None,
+    dynamics: str = "derived",
+) -> float: ...
+def beta(phi: float, params: dict[str, float] | None = None, dynamics: str = "derived") -> float: ...
+
+class BatchCore:
+    def __init__(
+        self,
+        num_envs: int,
+        seed: int,
+        *,
+        params: dict[str, float] | None = None,
+        limits: dict[str, float] | None = None,
+        dynamics: str = "derived",
+        dt: float = 0.02,
+        substeps: int = 4,
+        action_mode: str = "velocity",
+        reward_axis: str = "mean_heading",
+        heading_tau: float = 1.0,
+        ctrl_cost_weight: float = 1e-4,
+        reset_noise_scale: float = 0.1,
+        phase_clock: float | None = None,
+        max_episode_steps: int | None = 1000,
+        domain_randomization: dict[str, float] | None = None,
+        autoreset_mode: str = "next_step",
+    ) -> None: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def obs_dim(self) -> int: ...
+    @property
+    def info_dim(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    def seed(self, seed: int) -> None: ...
+    def seed_env(self, index: int, seed: int) -> None: ...
+    def reset(
+        self,
+        obs: npt.NDArray[np.float32],
+        info: npt.NDArray[np.float64],
+        mask: npt.NDArray[np.bool_] | None = None,
+    ) -> None: ...
+    def observe(self, obs: npt.NDArray[np.float32]) -> None: ...
+    def step(
+        self,
+        actions: npt.NDArray[np.float32] | npt.NDArray[np.float64],
+        obs: npt.NDArray[np.float32],
+        reward: npt.NDArray[np.float64],
+        terminated: npt.NDArray[np.bool_],
+        truncated: npt.NDArray[np.bool_],
+        info: npt.NDArray[np.float64],
+        final_obs: npt.NDArray[np.float32] | None = None,
+    ) -> None: ...
+    def get_state(self) -> bytes: ...
+    def set_state(self, state: bytes) -> None: ...
+    def env_state(self, index: int) -> dict[str, float]: ...
+    def env_params(self, index: int) -> dict[str, float]: ...
+    def render(
+        self,
+        index: int,
+        trace: npt.NDArray[np.float64],
+        center_x: float,
+        center_y: float,
+        view_width: float = 1.0,
+        width: int = 480,
+        height: int = 480,
+    ) -> npt.NDArray[np.uint8]: ...

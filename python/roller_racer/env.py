@@ -1,0 +1,517 @@
+"""The Roller Racer as a Gymnasium env and as a native Gymnasium vector env.
+
+Both classes drive the same Rust kernel (``roller_racer._core.BatchCore``); the single env is
+a batch of one. Everything that moves is computed in Rust; this file holds the Gymnasium
+contract: spaces, seeding, autoreset, info dicts, rendering and pickling.
+"""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from roller_racer import _core
+from roller_racer.params import Limits, RacerParams, coerce_limits, coerce_params
+from roller_racer.render import TraceRenderer
+
+#: Names of the info fields the kernel writes, in its row order.
+INFO_FIELDS: tuple[str, ...] = tuple(_core.INFO_FIELDS)
+_X, _Y, _FWD, _CTRL, _FAIL = range(5)
+
+
+_AUTORESET: dict[Any, AutoresetMode] = {
+    AutoresetMode.NEXT_STEP: AutoresetMode.NEXT_STEP,
+    AutoresetMode.SAME_STEP: AutoresetMode.SAME_STEP,
+    "next_step": AutoresetMode.NEXT_STEP,
+    "same_step": AutoresetMode.SAME_STEP,
+}
+
+
+def _fresh_seed() -> int:
+    """A random 63-bit seed for envs created without one."""
+    return int(np.random.SeedSequence().generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+def _check_seed(seed: Any, what: str = "seed") -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"{what} must be a non-negative int or None, got {seed!r}")
+    if seed < 0 or seed >= 2**64:
+        raise ValueError(f"{what} must be in [0, 2**64), got {seed}")
+    return int(seed)
+
+
+def _core_kwargs(
+    params: RacerParams | dict[str, float] | None,
+    limits: Limits | dict[str, float] | None,
+    dynamics: str,
+    dt: float,
+    substeps: int,
+    action_mode: str,
+    reward_axis: str,
+    heading_tau: float,
+    ctrl_cost_weight: float,
+    reset_noise_scale: float,
+    phase_clock: float | None,
+    domain_randomization: float | dict[str, float] | None,
+) -> dict[str, Any]:
+    """Checks the Python-side types of the constructor keywords and builds the kernel's."""
+    for name, value in (("dynamics", dynamics), ("action_mode", action_mode),
+                        ("reward_axis", reward_axis)):
+        if not isinstance(value, str):
+            raise ValueError(f"{name} must be a string, got {value!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
+    p = coerce_params(params)
+    if domain_randomization is None or isinstance(domain_randomization, dict):
+        spread = domain_randomization
+    else:
+        spread = {k: float(domain_randomization) for k in p.as_dict()}
+    if spread is not None:
+        unknown = set(spread) - set(p.as_dict())
+        if unknown:
+            raise ValueError(f"domain_randomization names unknown parameter(s) {sorted(unknown)}")
+    return dict(
+        params=p.as_dict(),
+        limits=coerce_limits(limits).as_dict(),
+        dynamics=dynamics,
+        dt=float(dt),
+        substeps=int(substeps),
+        action_mode=action_mode,
+        reward_axis=reward_axis,
+        heading_tau=float(heading_tau),
+        ctrl_cost_weight=float(ctrl_cost_weight),
+        reset_noise_scale=float(reset_noise_scale),
+        phase_clock=None if phase_clock is None else float(phase_clock),
+        domain_randomization=spread,
+    )
+
+
+def _spaces(limits: Limits, phase_clock: float | None) -> tuple[spaces.Box, spaces.Box]:
+    inf = np.inf
+    high = [limits.phi_max, limits.phid_max, inf, inf, 1.0, 1.0]
+    if phase_clock is not None:
+        high += [1.0, 1.0]
+    high_arr = np.array(high, dtype=np.float32)
+    obs = spaces.Box(-high_arr, high_arr, dtype=np.float32)
+    act = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+    return obs, act
+
+
+def _as_actions(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """The action as a contiguous float array of ``shape``, or ValueError naming the problem."""
+    a = np.asarray(action)
+    if a.dtype not in (np.float32, np.float64):
+        raise ValueError(
+            f"action must be a float32 or float64 array of shape {shape}, got dtype {a.dtype}"
+        )
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+    return np.ascontiguousarray(a)
+
+
+_ENV_ARGS_DOC = """
+    | Argument | Default | Meaning |
+    |---|---|---|
+    | `params` | Table II | `RacerParams` or dict: masses, inertias, lengths, friction (SI) |
+    | `limits` | `Limits()` | `Limits` or dict: phi_max 0.8 rad, phid_max 10 rad/s, phidd_max 120 rad/s^2 |
+    | `dynamics` | `"derived"` | `"derived"` (2018 eq. (2.6), the mechanics) or `"printed"` (eq. (3) as printed) |
+    | `dt` | `0.02` | env step (s) |
+    | `substeps` | `4` | RK4 substeps per env step |
+    | `action_mode` | `"velocity"` | `"velocity"`: rate command a*phid_max; `"position"`: target angle a*phi_max |
+    | `reward_axis` | `"mean_heading"` | `"mean_heading"` (moving average of the heading) or `"fixed"` (world x) |
+    | `heading_tau` | `1.0` | time constant of the mean-heading axis (s) |
+    | `ctrl_cost_weight` | `1e-4` | weight of the control cost a^2 |
+    | `reset_noise_scale` | `0.1` | half-width of the uniform reset noise on phi, v1, psi |
+    | `phase_clock` | `None` | period T (s): adds [sin 2 pi t/T, cos 2 pi t/T] to the observation |
+    | `domain_randomization` | `None` | relative spread (float for all, or dict per parameter) drawn at each reset |
+    | `render_mode` | `None` | `"rgb_array"`: a top-down frame drawn by the kernel |
+"""
+
+
+class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
+    __doc__ = """
+    ## Description
+
+    The Roller Racer is a two-platform vehicle on two wheel pairs whose platforms are joined
+    by a hinge P. Swinging the hinge angle phi propels it: the wheels cannot slip sideways
+    (nonholonomic constraints), so an oscillation of phi turns into forward motion. The
+    dynamics are the reduced equation of Bizyaev, Borisov and Mamaev (2018, eq. (2.6)) with
+    viscous wheel friction, integrated by a Rust kernel with RK4. The drive is rate- and
+    acceleration-limited and brakes before the joint limit, so |phi| <= phi_max always.
+
+    ## Action Space
+
+    `Box(-1, 1, (1,), float32)`. In `"velocity"` mode the commanded rate is a * phid_max; in
+    `"position"` mode the target angle is a * phi_max (commanded rate (phi* - phi) / dt).
+    Actions outside [-1, 1] are clipped; NaN, inf, a wrong shape or a non-float dtype raise
+    ValueError and leave the state as it was.
+
+    ## Observation Space
+
+    `Box(float32)` of 6 values (8 with a phase clock):
+
+    | Num | Observation | Min | Max | Unit |
+    |---|---|---|---|---|
+    | 0 | phi, the hinge angle | -phi_max | phi_max | rad |
+    | 1 | phid, the hinge rate | -phid_max | phid_max | rad/s |
+    | 2 | v1, speed of P along platform 1 | -inf | inf | m/s |
+    | 3 | omega, turning rate of platform 1 | -inf | inf | rad/s |
+    | 4 | sin(psi - axis) | -1 | 1 | |
+    | 5 | cos(psi - axis) | -1 | 1 | |
+    | 6 | sin(2 pi t / T) (with `phase_clock=T`) | -1 | 1 | |
+    | 7 | cos(2 pi t / T) (with `phase_clock=T`) | -1 | 1 | |
+
+    ## Rewards
+
+    - *forward*: ((P(t+dt) - P(t)) . e_axis) / dt, the speed of P along the reward axis (m/s).
+      With `reward_axis="mean_heading"` e_axis is an exponential moving average of the
+      heading (time constant `heading_tau`), taken at the start of the step; with `"fixed"`
+      it is world x.
+    - *ctrl*: -`ctrl_cost_weight` * a^2.
+
+    `info` carries `x`, `y` (position of P), `speed` (= `reward_forward`), `reward_forward`,
+    `reward_ctrl` and `numerical_failure`.
+
+    ## Starting State
+
+    At rest at the origin, with uniform noise in [-`reset_noise_scale`, `reset_noise_scale`]
+    on phi, v1 and psi.
+
+    ## Episode End
+
+    No termination by the task. Truncation after 1000 steps (20 s) through the registered
+    `max_episode_steps`. A non-finite state (only reachable with extreme parameters) ends the
+    episode with `terminated=True` and `info["numerical_failure"]=True`; the env keeps its
+    last finite state.
+
+    ## Arguments
+    """ + _ENV_ARGS_DOC + """
+    ```python
+    import gymnasium as gym
+    import roller_racer
+    env = gym.make("RollerRacer-v0", action_mode="position", phase_clock=1.0)
+    ```
+
+    ## Version History
+
+    * v0: initial version (derived dynamics, braking drive, mean-heading reward).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        params: RacerParams | dict[str, float] | None = None,
+        limits: Limits | dict[str, float] | None = None,
+        dynamics: str = "derived",
+        dt: float = 0.02,
+        substeps: int = 4,
+        action_mode: str = "velocity",
+        reward_axis: str = "mean_heading",
+        heading_tau: float = 1.0,
+        ctrl_cost_weight: float = 1e-4,
+        reset_noise_scale: float = 0.1,
+        phase_clock: float | None = None,
+        domain_randomization: float | dict[str, float] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        self._init_kwargs = dict(
+            params=params, limits=limits, dynamics=dynamics, dt=dt, substeps=substeps,
+            action_mode=action_mode, reward_axis=reward_axis, heading_tau=heading_tau,
+            ctrl_cost_weight=ctrl_cost_weight, reset_noise_scale=reset_noise_scale,
+            phase_clock=phase_clock, domain_randomization=domain_randomization,
+            render_mode=render_mode,
+        )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        kw = _core_kwargs(params, limits, dynamics, dt, substeps, action_mode, reward_axis,
+                          heading_tau, ctrl_cost_weight, reset_noise_scale, phase_clock,
+                          domain_randomization)
+        self.params = coerce_params(params)
+        self.limits = coerce_limits(limits)
+        self.dt = float(dt)
+        self.action_mode = action_mode
+        self.phase_clock = phase_clock
+        self.render_mode = render_mode
+        self._core = _core.BatchCore(1, _fresh_seed(), max_episode_steps=None,
+                                     autoreset_mode="disabled", **kw)
+        self.observation_space, self.action_space = _spaces(self.limits, phase_clock)
+        od = self._core.obs_dim
+        self._obs = np.zeros((1, od), dtype=np.float32)
+        self._rew = np.zeros(1)
+        self._term = np.zeros(1, dtype=bool)
+        self._trunc = np.zeros(1, dtype=bool)
+        self._info = np.zeros((1, self._core.info_dim))
+        self._renderer = TraceRenderer(1)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self._core.seed(_check_seed(seed))
+        self._core.reset(self._obs, self._info)
+        self._renderer.reset(self._info[:, [_X, _Y]])
+        return self._obs[0].copy(), self._info_dict()
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        a = _as_actions(action, (1,))
+        self._core.step(a, self._obs, self._rew, self._term, self._trunc, self._info)
+        if self.render_mode is not None:
+            self._renderer.record(self._info[:, [_X, _Y]])
+        return (self._obs[0].copy(), float(self._rew[0]), bool(self._term[0]),
+                bool(self._trunc[0]), self._info_dict())
+
+    def _info_dict(self) -> dict[str, Any]:
+        row = self._info[0]
+        return {
+            "x": float(row[_X]),
+            "y": float(row[_Y]),
+            "speed": float(row[_FWD]),
+            "reward_forward": float(row[_FWD]),
+            "reward_ctrl": -float(row[_CTRL]),
+            "numerical_failure": bool(row[_FAIL]),
+        }
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'.")
+            return None
+        return self._renderer.frame(self._core, 0)
+
+    def get_state(self) -> bytes:
+        """The exact kernel state (dynamics, random stream, parameters) as bytes."""
+        return self._core.get_state()
+
+    def set_state(self, state: bytes) -> None:
+        """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
+        self._core.set_state(state)
+        self._core.observe(self._obs)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"kwargs": self._init_kwargs, "core": self._core.get_state(),
+                "renderer": self._renderer, "np_random": self._np_random}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state["kwargs"])  # type: ignore[misc]
+        self._core.set_state(state["core"])
+        self._core.observe(self._obs)
+        self._renderer = state["renderer"]
+        self._np_random = state["np_random"]
+
+
+class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
+    __doc__ = """
+    ## Description
+
+    `num_envs` Roller Racers stepped together by the Rust kernel in one call (the GIL is
+    released while it runs; rayon splits batches above 256 envs across cores). Each env is
+    exactly `RollerRacerEnv`: env i seeded with `seed + i` follows the same trajectory as a
+    single env seeded with `seed + i`, whatever the batch size or thread count.
+
+    ## Spaces, Rewards, Starting State
+
+    As `RollerRacerEnv`, batched: observations (num_envs, 6 or 8) float32, actions
+    (num_envs, 1) float32 (float64 accepted), rewards float64, info a dict of arrays with
+    Gymnasium's `_key` masks.
+
+    ## Episode End
+
+    Truncation after `max_episode_steps` (default 1000). `autoreset_mode` is
+    `AutoresetMode.NEXT_STEP` (Gymnasium's default: the step after an episode's end returns
+    the reset observation with reward 0) or `AutoresetMode.SAME_STEP` (the ending step
+    returns the reset observation and puts the last one in `info["final_obs"]` and its info
+    in `info["final_info"]`).
+
+    ## Arguments
+
+    `num_envs`, `autoreset_mode`, `max_episode_steps`, and every keyword of `RollerRacerEnv`:
+    """ + _ENV_ARGS_DOC + """
+    ```python
+    envs = gym.make_vec("RollerRacer-v0", num_envs=1024, vectorization_mode="vector_entry_point")
+    ```
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        params: RacerParams | dict[str, float] | None = None,
+        limits: Limits | dict[str, float] | None = None,
+        dynamics: str = "derived",
+        dt: float = 0.02,
+        substeps: int = 4,
+        action_mode: str = "velocity",
+        reward_axis: str = "mean_heading",
+        heading_tau: float = 1.0,
+        ctrl_cost_weight: float = 1e-4,
+        reset_noise_scale: float = 0.1,
+        phase_clock: float | None = None,
+        domain_randomization: float | dict[str, float] | None = None,
+        render_mode: str | None = None,
+        max_episode_steps: int | None = 1000,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+    ) -> None:
+        self._init_kwargs = dict(
+            num_envs=num_envs, params=params, limits=limits, dynamics=dynamics, dt=dt,
+            substeps=substeps, action_mode=action_mode, reward_axis=reward_axis,
+            heading_tau=heading_tau, ctrl_cost_weight=ctrl_cost_weight,
+            reset_noise_scale=reset_noise_scale, phase_clock=phase_clock,
+            domain_randomization=domain_randomization, render_mode=render_mode,
+            max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode,
+        )
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        mode = _AUTORESET.get(autoreset_mode)  # type: ignore[call-overload]
+        if mode is None:
+            raise ValueError(
+                "autoreset_mode must be AutoresetMode.NEXT_STEP or AutoresetMode.SAME_STEP "
+                f"(or 'next_step', 'same_step'), got {autoreset_mode!r}"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
+        ):
+            raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}")
+        kw = _core_kwargs(params, limits, dynamics, dt, substeps, action_mode, reward_axis,
+                          heading_tau, ctrl_cost_weight, reset_noise_scale, phase_clock,
+                          domain_randomization)
+        self.num_envs = int(num_envs)
+        self.params = coerce_params(params)
+        self.limits = coerce_limits(limits)
+        self.dt = float(dt)
+        self.action_mode = action_mode
+        self.phase_clock = phase_clock
+        self.render_mode = render_mode
+        self.autoreset_mode = mode
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self._core = _core.BatchCore(
+            self.num_envs, _fresh_seed(),
+            max_episode_steps=None if max_episode_steps is None else int(max_episode_steps),
+            autoreset_mode="next_step" if mode == AutoresetMode.NEXT_STEP else "same_step", **kw,
+        )
+        self.single_observation_space, self.single_action_space = _spaces(self.limits, phase_clock)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._od = self._core.obs_dim
+        self._renderer = TraceRenderer(self.num_envs)
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != n:
+                raise ValueError(f"a list of seeds must have num_envs = {n} entries, got {len(seed)}")
+            checked = [None if s is None else _check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
+            for i, s in enumerate(checked):
+                if s is not None:
+                    self._core.seed_env(i, s)
+            super().reset(seed=None)
+        elif seed is not None:
+            s = _check_seed(seed)
+            super().reset(seed=s)
+            self._core.seed(s)
+        mask = None
+        if options and "reset_mask" in options:
+            mask = np.ascontiguousarray(options["reset_mask"])
+            if mask.dtype != np.bool_ or mask.shape != (n,):
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
+        obs = np.empty((n, self._od), dtype=np.float32)
+        info = np.zeros((n, self._core.info_dim))
+        if mask is not None:
+            self._core.observe(obs)
+        self._core.reset(obs, info, mask)
+        self._renderer.reset(info[:, [_X, _Y]], mask)
+        return obs, self._info_dict(info)
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        a = _as_actions(actions, (n, 1))
+        obs = np.empty((n, self._od), dtype=np.float32)
+        rew = np.empty(n)
+        term = np.empty(n, dtype=bool)
+        trunc = np.empty(n, dtype=bool)
+        info = np.empty((n, self._core.info_dim))
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        final = np.empty_like(obs) if same_step else None
+        self._core.step(a, obs, rew, term, trunc, info, final)
+        done = term | trunc
+        if self.render_mode is not None:
+            self._renderer.record(info[:, [_X, _Y]])
+            if same_step and done.any():
+                self._renderer.reset(np.zeros((n, 2)), done)
+        if not (same_step and done.any()):
+            return obs, rew, term, trunc, self._info_dict(info)
+        # SAME_STEP: the ending envs' info is that of their reset; the last step's goes
+        # to final_info, the last observation to final_obs, as Gymnasium's SyncVectorEnv.
+        final_info = self._info_dict(info, mask=done)
+        info[done] = 0.0
+        infos = self._info_dict(info)
+        final_obs = np.full(n, None, dtype=object)
+        for i in np.flatnonzero(done):
+            final_obs[i] = final[i].copy()  # type: ignore[index]
+        infos.update(final_obs=final_obs, _final_obs=done.copy(),
+                     final_info=final_info, _final_info=done.copy())
+        return obs, rew, term, trunc, infos
+
+    @staticmethod
+    def _info_dict(info: np.ndarray, mask: np.ndarray | None = None) -> dict[str, Any]:
+        m = np.ones(info.shape[0], dtype=bool) if mask is None else mask.copy()
+        d: dict[str, Any] = {
+            "x": info[:, _X].copy(),
+            "y": info[:, _Y].copy(),
+            "speed": info[:, _FWD].copy(),
+            "reward_forward": info[:, _FWD].copy(),
+            "reward_ctrl": -info[:, _CTRL],
+            "numerical_failure": info[:, _FAIL] != 0.0,
+        }
+        for k in list(d):
+            d["_" + k] = m.copy()
+        return d
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'.")
+            return None
+        return tuple(self._renderer.frame(self._core, i) for i in range(self.num_envs))
+
+    def get_state(self) -> bytes:
+        """The exact kernel state of all envs as bytes."""
+        return self._core.get_state()
+
+    def set_state(self, state: bytes) -> None:
+        """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
+        self._core.set_state(state)
+
+    def env_params(self, index: int) -> dict[str, float]:
+        """The parameters env ``index`` runs with now (per env under domain randomization)."""
+        return self._core.env_params(index)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"kwargs": self._init_kwargs, "core": self._core.get_state(),
+                "renderer": self._renderer, "np_random": self._np_random}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state["kwargs"])  # type: ignore[misc]
+        self._core.set_state(state["core"])
+        self._renderer = state["renderer"]
+        self._np_random = state["np_random"]

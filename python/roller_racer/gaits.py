@@ -1,0 +1,92 @@
+"""Analytic gaits as policies: the paper's control family (5) and the sinusoid (6).
+
+A gait acts through the env's own step, like a learned policy, so learned and analytic
+gaits are measured on identical terms. It closes the loop on the observed phi: the
+commanded rate is (phi_gait(t + dt) - phi_observed) / dt (in position mode the target angle
+is phi_gait(t + dt)). An open-loop rate command would let phi drift under the drive's slew,
+adding a phi0 that turns the straight gait into circles.
+"""
+
+from __future__ import annotations
+
+from math import comb, prod
+from typing import Any
+
+import numpy as np
+
+from roller_racer.params import Limits, coerce_limits
+
+
+class NSharpGait:
+    """phi(t) = alpha C_N sum_j (-1)^j binom(N, j) sin^(2j+1)(w t) / (2j+1) + phi0.
+
+    C_N = prod_{n=1..N} (2n+1)/(2n), so that max |phi - phi0| = alpha; w = 2 pi / T.
+    ``predict`` has SB3's signature; the returned state is the time of each env (s).
+    """
+
+    def __init__(
+        self,
+        alpha: float,
+        N: int,
+        T: float = 1.0,
+        phi0: float = 0.0,
+        dt: float = 0.02,
+        limits: Limits | dict[str, float] | None = None,
+        action_mode: str = "velocity",
+    ) -> None:
+        if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 0:
+            raise ValueError(f"N must be an int >= 0, got {N!r}")
+        if not (np.isfinite(T) and T > 0):
+            raise ValueError(f"T must be finite and > 0, got {T!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        if action_mode not in ("velocity", "position"):
+            raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
+        self.alpha, self.N, self.T, self.phi0 = float(alpha), int(N), float(T), float(phi0)
+        self.dt = float(dt)
+        self.limits = coerce_limits(limits)
+        self.action_mode = action_mode
+        self._c = prod((2 * n + 1) / (2 * n) for n in range(1, self.N + 1))
+        self._coef = np.array([(-1) ** j * comb(self.N, j) / (2 * j + 1) for j in range(self.N + 1)])
+
+    def phi(self, t: np.ndarray | float) -> np.ndarray:
+        """The gait's angle at time(s) t."""
+        s = np.sin(2 * np.pi * np.asarray(t, dtype=float) / self.T)
+        powers = np.stack([s ** (2 * j + 1) for j in range(self.N + 1)])
+        return self.alpha * self._c * np.tensordot(self._coef, powers, axes=1) + self.phi0
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        obs = np.asarray(observation, dtype=np.float64)
+        batched = obs.ndim == 2
+        obs2 = obs if batched else obs[None]
+        n = obs2.shape[0]
+        t = np.zeros(n) if state is None else np.array(state, dtype=float).reshape(n)
+        if episode_start is not None:
+            t = np.where(np.asarray(episode_start, dtype=bool).reshape(n), 0.0, t)
+        target = self.phi(t + self.dt)
+        if self.action_mode == "velocity":
+            a = (target - obs2[:, 0]) / self.dt / self.limits.phid_max
+        else:
+            a = target / self.limits.phi_max
+        actions = np.clip(a, -1.0, 1.0).astype(np.float32)[:, None]
+        new_state = t + self.dt
+        return (actions if batched else actions[0]), new_state
+
+    def __repr__(self) -> str:
+        return f"NSharpGait(alpha={self.alpha}, N={self.N}, T={self.T}, phi0={self.phi0})"
+
+
+class SinusoidGait(NSharpGait):
+    """phi(t) = alpha sin(2 pi t / T): the family (5) with N = 0 (the paper's eq. (6))."""
+
+    def __init__(self, alpha: float, T: float = 1.0, **kwargs: Any) -> None:
+        super().__init__(alpha, 0, T, **kwargs)
+
+    def __repr__(self) -> str:
+        return f"SinusoidGait(alpha={self.alpha}, T={self.T})"

@@ -1,0 +1,127 @@
+"""Physical parameters and drive limits, validated by the kernel.
+
+The defaults are read from the Rust kernel (the paper's Table II with the calibrated
+friction k1 = k2 = 0.012 kg/s), so there is one source for every number.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from roller_racer import _core
+
+_P = _core.default_params()
+_L = _core.default_limits()
+
+
+@dataclass(frozen=True)
+class RacerParams:
+    """Mass and geometry of the Roller Racer, SI units (defaults: the paper's Table II).
+
+    ``a1``, ``a2`` are signed offsets of the centres of mass from the wheel-pair centres
+    along each platform's axis; every other length, mass and inertia must be > 0, and the
+    friction coefficients ``k1``, ``k2`` (kg/s, on each wheel's rolling speed) >= 0.
+    Invalid values raise ValueError naming the field.
+    """
+
+    m1: float = _P["m1"]
+    """Mass of platform 1 (kg)."""
+    m2: float = _P["m2"]
+    """Mass of platform 2 (kg)."""
+    I1: float = _P["I1"]
+    """Moment of inertia of platform 1 about its centre of mass (kg m^2)."""
+    I2: float = _P["I2"]
+    """Moment of inertia of platform 2 about its centre of mass (kg m^2)."""
+    a1: float = _P["a1"]
+    """Offset of platform 1's centre of mass beyond C1 (m)."""
+    a2: float = _P["a2"]
+    """Offset of platform 2's centre of mass from C2 along its axis (m)."""
+    c1: float = _P["c1"]
+    """Distance from the hinge P to the wheel pair C1 (m)."""
+    c2: float = _P["c2"]
+    """Distance from the hinge P to the wheel pair C2 (m)."""
+    b1: float = _P["b1"]
+    """Half track of wheel pair 1 (m)."""
+    b2: float = _P["b2"]
+    """Half track of wheel pair 2 (m)."""
+    k1: float = _P["k1"]
+    """Viscous friction of each wheel of pair 1 (kg/s)."""
+    k2: float = _P["k2"]
+    """Viscous friction of each wheel of pair 2 (kg/s)."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, _as_float(getattr(self, f.name), f.name))
+        _core.validate(self.as_dict())
+
+    def as_dict(self) -> dict[str, float]:
+        """The fields as a plain dict (the kernel's names)."""
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes: float) -> RacerParams:
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The drive's limits: |phi| <= phi_max, |phid| <= phid_max, |phidd| <= phidd_max."""
+
+    phi_max: float = _L["phi_max"]
+    """Joint limit (rad); S1 = c1 cos(phi_max) + c2 must stay clear of 0."""
+    phid_max: float = _L["phid_max"]
+    """Rate limit (rad/s)."""
+    phidd_max: float = _L["phidd_max"]
+    """Acceleration limit (rad/s^2)."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, _as_float(getattr(self, f.name), f.name))
+        _core.validate(RacerParams().as_dict(), self.as_dict())
+
+    def as_dict(self) -> dict[str, float]:
+        """The fields as a plain dict."""
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes: float) -> Limits:
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _as_float(value: Any, name: str) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+
+
+def coerce_params(params: RacerParams | dict[str, float] | None) -> RacerParams:
+    """RacerParams from None (the defaults), a RacerParams or a dict of fields."""
+    if params is None:
+        return RacerParams()
+    if isinstance(params, RacerParams):
+        return params
+    if isinstance(params, dict):
+        unknown = set(params) - {f.name for f in dataclasses.fields(RacerParams)}
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {sorted(unknown)}")
+        return RacerParams(**params)
+    raise ValueError(f"params must be a RacerParams, a dict or None, got {type(params).__name__}")
+
+
+def coerce_limits(limits: Limits | dict[str, float] | None) -> Limits:
+    """Limits from None (the defaults), a Limits or a dict of fields."""
+    if limits is None:
+        return Limits()
+    if isinstance(limits, Limits):
+        return limits
+    if isinstance(limits, dict):
+        unknown = set(limits) - {f.name for f in dataclasses.fields(Limits)}
+        if unknown:
+            raise ValueError(f"unknown limit(s) {sorted(unknown)}")
+        return Limits(**limits)
+    raise ValueError(f"limits must be a Limits, a dict or None, got {type(limits).__name__}")

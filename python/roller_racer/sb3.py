@@ -1,0 +1,174 @@
+"""The kernel as a Stable-Baselines3 VecEnv (SB3 is imported only here).
+
+SB3 resets an env in the step that ends its episode and hands the last observation over
+in ``infos[i]["terminal_observation"]``; the kernel does exactly that (same-step autoreset),
+so nothing is stepped twice and the terminal observation is the true last one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
+
+from roller_racer import _core
+from roller_racer.env import (
+    INFO_FIELDS,
+    _as_actions,
+    _check_seed,
+    _core_kwargs,
+    _fresh_seed,
+    _spaces,
+)
+from roller_racer.params import coerce_limits, coerce_params
+from roller_racer.render import TraceRenderer
+
+_X, _Y, _FWD, _CTRL, _FAIL = range(len(INFO_FIELDS))
+
+
+class RollerRacerVecEnv(VecEnv):
+    """``num_envs`` Roller Racers as one SB3 VecEnv, stepped by the Rust kernel.
+
+    Takes the keywords of ``RollerRacerEnv`` plus ``max_episode_steps`` (default 1000)
+    and ``seed`` (the first reset's seed; env i gets seed + i). Works under VecNormalize and
+    VecMonitor. ``get_attr`` and ``env_method`` act on this adapter (all envs share one
+    configuration), answering once per requested index.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        seed: int | None = None,
+        max_episode_steps: int | None = 1000,
+        render_mode: str | None = None,
+        **env_kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        defaults: dict[str, Any] = dict(
+            params=None, limits=None, dynamics="derived", dt=0.02, substeps=4,
+            action_mode="velocity", reward_axis="mean_heading", heading_tau=1.0,
+            ctrl_cost_weight=1e-4, reset_noise_scale=0.1, phase_clock=None,
+            domain_randomization=None,
+        )
+        unknown = set(env_kwargs) - set(defaults)
+        if unknown:
+            raise ValueError(f"unknown env keyword(s) {sorted(unknown)}")
+        cfg = {**defaults, **env_kwargs}
+        kw = _core_kwargs(**cfg)
+        self.env_kwargs = cfg
+        self.params = coerce_params(cfg["params"])
+        self.limits = coerce_limits(cfg["limits"])
+        self.dt = float(cfg["dt"])
+        self.action_mode = cfg["action_mode"]
+        self.phase_clock = cfg["phase_clock"]
+        self.max_episode_steps = max_episode_steps
+        self.render_mode = render_mode
+        first_seed = _fresh_seed() if seed is None else _check_seed(seed)
+        self._core = _core.BatchCore(int(num_envs), first_seed, max_episode_steps=max_episode_steps,
+                                     autoreset_mode="same_step", **kw)
+        obs_space, act_space = _spaces(self.limits, self.phase_clock)
+        super().__init__(int(num_envs), obs_space, act_space)
+        n, od = self.num_envs, self._core.obs_dim
+        self._obs = np.zeros((n, od), dtype=np.float32)
+        self._final = np.zeros((n, od), dtype=np.float32)
+        self._rew = np.zeros(n)
+        self._term = np.zeros(n, dtype=bool)
+        self._trunc = np.zeros(n, dtype=bool)
+        self._info = np.zeros((n, self._core.info_dim))
+        self._actions: np.ndarray | None = None
+        self._renderer = TraceRenderer(n)
+
+    def reset(self) -> VecEnvObs:
+        for i, s in enumerate(self._seeds):
+            if s is not None:
+                self._core.seed_env(i, _check_seed(s, f"seed[{i}]"))
+        self._reset_seeds()
+        self._reset_options()
+        self._core.reset(self._obs, self._info)
+        self._renderer.reset(self._info[:, [_X, _Y]])
+        return self._obs.copy()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions)
+        if a.shape == (self.num_envs,):
+            a = a.reshape(self.num_envs, 1)
+        self._actions = _as_actions(a, (self.num_envs, 1))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async()")
+        self._core.step(self._actions, self._obs, self._rew, self._term, self._trunc,
+                        self._info, self._final)
+        self._actions = None
+        dones = self._term | self._trunc
+        if self.render_mode is not None:
+            self._renderer.record(self._info[:, [_X, _Y]])
+            if dones.any():
+                self._renderer.reset(np.zeros((self.num_envs, 2)), dones)
+        info = self._info
+        infos: list[dict[str, Any]] = [
+            {
+                "x": float(info[i, _X]),
+                "y": float(info[i, _Y]),
+                "speed": float(info[i, _FWD]),
+                "reward_forward": float(info[i, _FWD]),
+                "reward_ctrl": -float(info[i, _CTRL]),
+                "numerical_failure": bool(info[i, _FAIL]),
+            }
+            for i in range(self.num_envs)
+        ]
+        for i in np.flatnonzero(dones):
+            infos[i]["terminal_observation"] = self._final[i].copy()
+            infos[i]["TimeLimit.truncated"] = bool(self._trunc[i] and not self._term[i])
+        return self._obs.copy(), self._rew.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return [None] * self.num_envs
+        return [self._renderer.frame(self._core, i) for i in range(self.num_envs)]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        if list(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise ValueError("the envs share one configuration: set_attr applies to all envs only")
+        setattr(self, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
+        method = getattr(self, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        return super()._get_indices(indices)
+
+    def get_state(self) -> bytes:
+        """The exact kernel state of all envs as bytes."""
+        return self._core.get_state()
+
+    def set_state(self, state: bytes) -> None:
+        """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
+        self._core.set_state(state)
+        self._core.observe(self._obs)
