@@ -1,16 +1,52 @@
-# The README's two commands: `make demo` (the main job) and `make test` (every test).
-# Both set up what they need on a fresh machine.
+# The README's two commands do all set-up on a fresh machine:
+#   make demo   the main job
+#   make test   every test (cargo test and pytest), after the linters
+# The virtual environment lives in .venv (ignored by git) and is reused by later runs.
 
-.PHONY: test demo rust-test lint bench
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+DEPS := $(VENV)/.deps-installed
+export PYO3_PYTHON := $(abspath $(PY))
+export VIRTUAL_ENV := $(abspath $(VENV))
 
-test: rust-test
+.PHONY: test demo build rust-test py-test lint bench clean-venv
 
-rust-test:
+test: lint rust-test py-test
+
+demo: build
+	$(VENV)/bin/roller-racer demo
+
+$(PY):
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+
+# First install: the package in editable mode with its train and dev extras (pip resolves
+# them from pyproject.toml); this pulls PyTorch with SB3 (a few minutes, about 6 GB).
+$(DEPS): pyproject.toml | $(PY)
+	$(PY) -m pip install --quiet "maturin>=1.9.4,<2"
+	$(VENV)/bin/maturin develop --release --extras train,dev
+	touch $(DEPS)
+
+# Rebuild the extension in place, in release mode (cargo rebuilds only what changed).
+build: $(DEPS)
+	$(VENV)/bin/maturin develop --release --skip-install
+
+rust-test: $(DEPS)
 	cargo test --workspace --release
 
-lint:
-	cargo fmt --all -- --check
-	cargo clippy --all-targets -- -D warnings
+py-test: build
+	$(PY) -m mypy.stubtest roller_racer._core
+	$(PY) -m pytest -q tests
 
-bench:
-	cargo bench --bench batch_step
+lint: $(DEPS)
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets --release -- -D warnings
+	$(VENV)/bin/ruff check python tests
+	$(VENV)/bin/ruff format --check python tests
+
+bench: build
+	cargo bench -p roller-racer --bench batch_step
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,7 +1,20 @@
 """Type stubs of the native module roller_racer._core (the Rust kernel's bindings)."""
 
+from typing import final
+
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "INFO_FIELDS",
+    "BatchCore",
+    "__version__",
+    "beta",
+    "default_limits",
+    "default_params",
+    "v1_dot",
+    "validate",
+]
 
 __version__: str
 INFO_FIELDS: tuple[str, str, str, str, str]
@@ -17,11 +30,14 @@ def v1_dot(
     params: dict[str, float] | None = None,
     dynamics: str = "derived",
 ) -> float: ...
-def beta(phi: float, params: dict[str, float] | None = None, dynamics: str = "derived") -> float: ...
+def beta(
+    phi: float, params: dict[str, float] | None = None, dynamics: str = "derived"
+) -> float: ...
 
+@final
 class BatchCore:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         num_envs: int,
         seed: int,
         *,
@@ -36,10 +52,10 @@ class BatchCore:
         ctrl_cost_weight: float = 1e-4,
         reset_noise_scale: float = 0.1,
         phase_clock: float | None = None,
-        max_episode_steps: int | None = 1000,
+        max_episode_steps: int | None = None,
         domain_randomization: dict[str, float] | None = None,
         autoreset_mode: str = "next_step",
-    ) -> None: ...
+    ) -> BatchCore: ...
     @property
     def num_envs(self) -> int: ...
     @property

@@ -20,8 +20,10 @@ def _demo(args: argparse.Namespace) -> int:
     state = None
     steps = int(round(args.seconds / env.dt))
     report_every = max(1, int(round(10.0 / env.dt)))
-    print(f"Driving RollerRacer-v0 for {args.seconds:g} s with the family (5) gait "
-          f"N = {args.N}, alpha = {args.alpha}, T = {args.T} s")
+    print(
+        f"Driving RollerRacer-v0 for {args.seconds:g} s with the family (5) gait "
+        f"N = {args.N}, alpha = {args.alpha}, T = {args.T} s"
+    )
     for k in range(1, steps + 1):
         action, state = gait.predict(obs, state)
         obs, _, terminated, _, info = env.step(action)
@@ -32,8 +34,10 @@ def _demo(args: argparse.Namespace) -> int:
             print(f"  t = {k * env.dt:5.1f} s   P = ({info['x']:+.3f}, {info['y']:+.3f}) m")
     end = np.array([info["x"], info["y"]])
     dist = float(np.linalg.norm(end - start))
-    print(f"Distance covered in {args.seconds:g} s: {dist:.3f} m "
-          f"(mean speed {dist / args.seconds:.3f} m/s)")
+    print(
+        f"Distance covered in {args.seconds:g} s: {dist:.3f} m "
+        f"(mean speed {dist / args.seconds:.3f} m/s)"
+    )
     return 0
 
 

@@ -60,8 +60,11 @@ def _core_kwargs(
     domain_randomization: float | dict[str, float] | None,
 ) -> dict[str, Any]:
     """Checks the Python-side types of the constructor keywords and builds the kernel's."""
-    for name, value in (("dynamics", dynamics), ("action_mode", action_mode),
-                        ("reward_axis", reward_axis)):
+    for name, value in (
+        ("dynamics", dynamics),
+        ("action_mode", action_mode),
+        ("reward_axis", reward_axis),
+    ):
         if not isinstance(value, str):
             raise ValueError(f"{name} must be a string, got {value!r}")
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
@@ -118,23 +121,24 @@ _ENV_ARGS_DOC = """
     | Argument | Default | Meaning |
     |---|---|---|
     | `params` | Table II | `RacerParams` or dict: masses, inertias, lengths, friction (SI) |
-    | `limits` | `Limits()` | `Limits` or dict: phi_max 0.8 rad, phid_max 10 rad/s, phidd_max 120 rad/s^2 |
-    | `dynamics` | `"derived"` | `"derived"` (2018 eq. (2.6), the mechanics) or `"printed"` (eq. (3) as printed) |
+    | `limits` | `Limits()` | `Limits` or dict: phi_max 0.8, phid_max 10, phidd_max 120 |
+    | `dynamics` | `"derived"` | `"derived"` (2018 eq. (2.6)) or `"printed"` (eq. (3) as printed) |
     | `dt` | `0.02` | env step (s) |
     | `substeps` | `4` | RK4 substeps per env step |
-    | `action_mode` | `"velocity"` | `"velocity"`: rate command a*phid_max; `"position"`: target angle a*phi_max |
-    | `reward_axis` | `"mean_heading"` | `"mean_heading"` (moving average of the heading) or `"fixed"` (world x) |
+    | `action_mode` | `"velocity"` | rate a*phid_max, or `"position"`: target angle a*phi_max |
+    | `reward_axis` | `"mean_heading"` | average heading (`"mean_heading"`) or world x (`"fixed"`) |
     | `heading_tau` | `1.0` | time constant of the mean-heading axis (s) |
     | `ctrl_cost_weight` | `1e-4` | weight of the control cost a^2 |
     | `reset_noise_scale` | `0.1` | half-width of the uniform reset noise on phi, v1, psi |
     | `phase_clock` | `None` | period T (s): adds [sin 2 pi t/T, cos 2 pi t/T] to the observation |
-    | `domain_randomization` | `None` | relative spread (float for all, or dict per parameter) drawn at each reset |
+    | `domain_randomization` | `None` | relative spread drawn at each reset (float, or dict) |
     | `render_mode` | `None` | `"rgb_array"`: a top-down frame drawn by the kernel |
 """
 
 
 class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
-    __doc__ = """
+    __doc__ = (
+        """
     ## Description
 
     The Roller Racer is a two-platform vehicle on two wheel pairs whose platforms are joined
@@ -190,7 +194,9 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     last finite state.
 
     ## Arguments
-    """ + _ENV_ARGS_DOC + """
+    """
+        + _ENV_ARGS_DOC
+        + """
     ```python
     import gymnasium as gym
     import roller_racer
@@ -201,6 +207,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
 
     * v0: initial version (derived dynamics, braking drive, mean-heading reward).
     """
+    )
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
@@ -221,25 +228,45 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None = None,
     ) -> None:
         self._init_kwargs = dict(
-            params=params, limits=limits, dynamics=dynamics, dt=dt, substeps=substeps,
-            action_mode=action_mode, reward_axis=reward_axis, heading_tau=heading_tau,
-            ctrl_cost_weight=ctrl_cost_weight, reset_noise_scale=reset_noise_scale,
-            phase_clock=phase_clock, domain_randomization=domain_randomization,
+            params=params,
+            limits=limits,
+            dynamics=dynamics,
+            dt=dt,
+            substeps=substeps,
+            action_mode=action_mode,
+            reward_axis=reward_axis,
+            heading_tau=heading_tau,
+            ctrl_cost_weight=ctrl_cost_weight,
+            reset_noise_scale=reset_noise_scale,
+            phase_clock=phase_clock,
+            domain_randomization=domain_randomization,
             render_mode=render_mode,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        kw = _core_kwargs(params, limits, dynamics, dt, substeps, action_mode, reward_axis,
-                          heading_tau, ctrl_cost_weight, reset_noise_scale, phase_clock,
-                          domain_randomization)
+        kw = _core_kwargs(
+            params,
+            limits,
+            dynamics,
+            dt,
+            substeps,
+            action_mode,
+            reward_axis,
+            heading_tau,
+            ctrl_cost_weight,
+            reset_noise_scale,
+            phase_clock,
+            domain_randomization,
+        )
         self.params = coerce_params(params)
         self.limits = coerce_limits(limits)
         self.dt = float(dt)
         self.action_mode = action_mode
         self.phase_clock = phase_clock
         self.render_mode = render_mode
-        self._core = _core.BatchCore(1, _fresh_seed(), max_episode_steps=None,
-                                     autoreset_mode="disabled", **kw)
+        self._core = _core.BatchCore(
+            1, _fresh_seed(), max_episode_steps=None, autoreset_mode="disabled", **kw
+        )
         self.observation_space, self.action_space = _spaces(self.limits, phase_clock)
         od = self._core.obs_dim
         self._obs = np.zeros((1, od), dtype=np.float32)
@@ -266,8 +293,13 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._core.step(a, self._obs, self._rew, self._term, self._trunc, self._info)
         if self.render_mode is not None:
             self._renderer.record(self._info[:, [_X, _Y]])
-        return (self._obs[0].copy(), float(self._rew[0]), bool(self._term[0]),
-                bool(self._trunc[0]), self._info_dict())
+        return (
+            self._obs[0].copy(),
+            float(self._rew[0]),
+            bool(self._term[0]),
+            bool(self._trunc[0]),
+            self._info_dict(),
+        )
 
     def _info_dict(self) -> dict[str, Any]:
         row = self._info[0]
@@ -286,6 +318,11 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         return self._renderer.frame(self._core, 0)
 
+    def state_dict(self) -> dict[str, float]:
+        """The continuous state in float64: p (momentum), phi, phid, psi, x, y, the reward
+        axis (axis_x, axis_y), the step count and whether a reset is pending."""
+        return self._core.env_state(0)
+
     def get_state(self) -> bytes:
         """The exact kernel state (dynamics, random stream, parameters) as bytes."""
         return self._core.get_state()
@@ -296,8 +333,12 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._core.observe(self._obs)
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"kwargs": self._init_kwargs, "core": self._core.get_state(),
-                "renderer": self._renderer, "np_random": self._np_random}
+        return {
+            "kwargs": self._init_kwargs,
+            "core": self._core.get_state(),
+            "renderer": self._renderer,
+            "np_random": self._np_random,
+        }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(**state["kwargs"])  # type: ignore[misc]
@@ -308,7 +349,8 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
 
 
 class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
-    __doc__ = """
+    __doc__ = (
+        """
     ## Description
 
     `num_envs` Roller Racers stepped together by the Rust kernel in one call (the GIL is
@@ -333,7 +375,9 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     ## Arguments
 
     `num_envs`, `autoreset_mode`, `max_episode_steps`, and every keyword of `RollerRacerEnv`:
-    """ + _ENV_ARGS_DOC + """
+    """
+        + _ENV_ARGS_DOC
+        + """
     ```python
     envs = gym.make_vec("RollerRacer-v0", num_envs=1024, vectorization_mode="vector_entry_point")
     ```
@@ -342,9 +386,13 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     * v0: initial version.
     """
+    )
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50,
-                "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 50,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
 
     def __init__(
         self,
@@ -366,14 +414,28 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
     ) -> None:
         self._init_kwargs = dict(
-            num_envs=num_envs, params=params, limits=limits, dynamics=dynamics, dt=dt,
-            substeps=substeps, action_mode=action_mode, reward_axis=reward_axis,
-            heading_tau=heading_tau, ctrl_cost_weight=ctrl_cost_weight,
-            reset_noise_scale=reset_noise_scale, phase_clock=phase_clock,
-            domain_randomization=domain_randomization, render_mode=render_mode,
-            max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode,
+            num_envs=num_envs,
+            params=params,
+            limits=limits,
+            dynamics=dynamics,
+            dt=dt,
+            substeps=substeps,
+            action_mode=action_mode,
+            reward_axis=reward_axis,
+            heading_tau=heading_tau,
+            ctrl_cost_weight=ctrl_cost_weight,
+            reset_noise_scale=reset_noise_scale,
+            phase_clock=phase_clock,
+            domain_randomization=domain_randomization,
+            render_mode=render_mode,
+            max_episode_steps=max_episode_steps,
+            autoreset_mode=autoreset_mode,
         )
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         mode = _AUTORESET.get(autoreset_mode)  # type: ignore[call-overload]
         if mode is None:
@@ -388,10 +450,23 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             or not isinstance(max_episode_steps, (int, np.integer))
             or max_episode_steps < 1
         ):
-            raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}")
-        kw = _core_kwargs(params, limits, dynamics, dt, substeps, action_mode, reward_axis,
-                          heading_tau, ctrl_cost_weight, reset_noise_scale, phase_clock,
-                          domain_randomization)
+            raise ValueError(
+                f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}"
+            )
+        kw = _core_kwargs(
+            params,
+            limits,
+            dynamics,
+            dt,
+            substeps,
+            action_mode,
+            reward_axis,
+            heading_tau,
+            ctrl_cost_weight,
+            reset_noise_scale,
+            phase_clock,
+            domain_randomization,
+        )
         self.num_envs = int(num_envs)
         self.params = coerce_params(params)
         self.limits = coerce_limits(limits)
@@ -402,9 +477,11 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self._core = _core.BatchCore(
-            self.num_envs, _fresh_seed(),
+            self.num_envs,
+            _fresh_seed(),
             max_episode_steps=None if max_episode_steps is None else int(max_episode_steps),
-            autoreset_mode="next_step" if mode == AutoresetMode.NEXT_STEP else "same_step", **kw,
+            autoreset_mode="next_step" if mode == AutoresetMode.NEXT_STEP else "same_step",
+            **kw,
         )
         self.single_observation_space, self.single_action_space = _spaces(self.limits, phase_clock)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -418,8 +495,12 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         n = self.num_envs
         if isinstance(seed, (list, tuple)):
             if len(seed) != n:
-                raise ValueError(f"a list of seeds must have num_envs = {n} entries, got {len(seed)}")
-            checked = [None if s is None else _check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
+                raise ValueError(
+                    f"a list of seeds must have num_envs = {n} entries, got {len(seed)}"
+                )
+            checked = [
+                None if s is None else _check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)
+            ]
             for i, s in enumerate(checked):
                 if s is not None:
                     self._core.seed_env(i, s)
@@ -469,8 +550,12 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         final_obs = np.full(n, None, dtype=object)
         for i in np.flatnonzero(done):
             final_obs[i] = final[i].copy()  # type: ignore[index]
-        infos.update(final_obs=final_obs, _final_obs=done.copy(),
-                     final_info=final_info, _final_info=done.copy())
+        infos.update(
+            final_obs=final_obs,
+            _final_obs=done.copy(),
+            final_info=final_info,
+            _final_info=done.copy(),
+        )
         return obs, rew, term, trunc, infos
 
     @staticmethod
@@ -494,6 +579,10 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             return None
         return tuple(self._renderer.frame(self._core, i) for i in range(self.num_envs))
 
+    def state_dict(self, index: int) -> dict[str, float]:
+        """The float64 state of env ``index`` (see ``RollerRacerEnv.state_dict``)."""
+        return self._core.env_state(index)
+
     def get_state(self) -> bytes:
         """The exact kernel state of all envs as bytes."""
         return self._core.get_state()
@@ -507,8 +596,12 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return self._core.env_params(index)
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"kwargs": self._init_kwargs, "core": self._core.get_state(),
-                "renderer": self._renderer, "np_random": self._np_random}
+        return {
+            "kwargs": self._init_kwargs,
+            "core": self._core.get_state(),
+            "renderer": self._renderer,
+            "np_random": self._np_random,
+        }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(**state["kwargs"])  # type: ignore[misc]

@@ -47,7 +47,9 @@ class NSharpGait:
         self.limits = coerce_limits(limits)
         self.action_mode = action_mode
         self._c = prod((2 * n + 1) / (2 * n) for n in range(1, self.N + 1))
-        self._coef = np.array([(-1) ** j * comb(self.N, j) / (2 * j + 1) for j in range(self.N + 1)])
+        self._coef = np.array(
+            [(-1) ** j * comb(self.N, j) / (2 * j + 1) for j in range(self.N + 1)]
+        )
 
     def phi(self, t: np.ndarray | float) -> np.ndarray:
         """The gait's angle at time(s) t."""

@@ -51,14 +51,26 @@ class RollerRacerVecEnv(VecEnv):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         defaults: dict[str, Any] = dict(
-            params=None, limits=None, dynamics="derived", dt=0.02, substeps=4,
-            action_mode="velocity", reward_axis="mean_heading", heading_tau=1.0,
-            ctrl_cost_weight=1e-4, reset_noise_scale=0.1, phase_clock=None,
+            params=None,
+            limits=None,
+            dynamics="derived",
+            dt=0.02,
+            substeps=4,
+            action_mode="velocity",
+            reward_axis="mean_heading",
+            heading_tau=1.0,
+            ctrl_cost_weight=1e-4,
+            reset_noise_scale=0.1,
+            phase_clock=None,
             domain_randomization=None,
         )
         unknown = set(env_kwargs) - set(defaults)
@@ -75,8 +87,13 @@ class RollerRacerVecEnv(VecEnv):
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
         first_seed = _fresh_seed() if seed is None else _check_seed(seed)
-        self._core = _core.BatchCore(int(num_envs), first_seed, max_episode_steps=max_episode_steps,
-                                     autoreset_mode="same_step", **kw)
+        self._core = _core.BatchCore(
+            int(num_envs),
+            first_seed,
+            max_episode_steps=max_episode_steps,
+            autoreset_mode="same_step",
+            **kw,
+        )
         obs_space, act_space = _spaces(self.limits, self.phase_clock)
         super().__init__(int(num_envs), obs_space, act_space)
         n, od = self.num_envs, self._core.obs_dim
@@ -108,8 +125,9 @@ class RollerRacerVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
-        self._core.step(self._actions, self._obs, self._rew, self._term, self._trunc,
-                        self._info, self._final)
+        self._core.step(
+            self._actions, self._obs, self._rew, self._term, self._trunc, self._info, self._final
+        )
         self._actions = None
         dones = self._term | self._trunc
         if self.render_mode is not None:
@@ -151,7 +169,11 @@ class RollerRacerVecEnv(VecEnv):
         setattr(self, attr_name, value)
 
     def env_method(
-        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
     ) -> list[Any]:
         method = getattr(self, method_name)
         return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]

@@ -3,7 +3,10 @@
 
 use std::collections::HashMap;
 
-use numpy::{PyArrayMethods, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2, PyUntypedArrayMethods};
+use numpy::{
+    PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
+    PyReadwriteArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyIndexError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -105,7 +108,14 @@ fn validate(params: HashMap<String, f64>, limits: Option<HashMap<String, f64>>) 
 /// dv1/dt of the reduced equation at (phi, phid, phidd, v1).
 #[pyfunction]
 #[pyo3(signature = (phi, phid, phidd, v1, params=None, dynamics="derived"))]
-fn v1_dot(phi: f64, phid: f64, phidd: f64, v1: f64, params: Option<HashMap<String, f64>>, dynamics: &str) -> PyResult<f64> {
+fn v1_dot(
+    phi: f64,
+    phid: f64,
+    phidd: f64,
+    v1: f64,
+    params: Option<HashMap<String, f64>>,
+    dynamics: &str,
+) -> PyResult<f64> {
     let p = params_from_dict(params, rr::Params::default())?;
     let model = rr::Model::new(&p, parse(dynamics)?).map_err(kerr)?;
     Ok(model.v1_dot(phi, phid, phidd, v1))
@@ -139,7 +149,7 @@ impl BatchCore {
     #[new]
     #[pyo3(signature = (num_envs, seed, *, params=None, limits=None, dynamics="derived", dt=0.02,
         substeps=4, action_mode="velocity", reward_axis="mean_heading", heading_tau=1.0,
-        ctrl_cost_weight=1e-4, reset_noise_scale=0.1, phase_clock=None, max_episode_steps=Some(1000),
+        ctrl_cost_weight=1e-4, reset_noise_scale=0.1, phase_clock=None, max_episode_steps=None,
         domain_randomization=None, autoreset_mode="next_step"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -161,7 +171,10 @@ impl BatchCore {
         autoreset_mode: &str,
     ) -> PyResult<Self> {
         let spread = match domain_randomization {
-            Some(d) => Some(params_from_dict(Some(d), rr::Params::from_array([0.0; 12]))?),
+            Some(d) => Some(params_from_dict(
+                Some(d),
+                rr::Params::from_array([0.0; 12]),
+            )?),
             None => None,
         };
         let cfg = rr::EnvConfig {
@@ -180,7 +193,9 @@ impl BatchCore {
             domain_randomization: spread,
             autoreset: parse(autoreset_mode)?,
         };
-        Ok(Self { inner: rr::Batch::new(cfg, num_envs, seed).map_err(kerr)? })
+        Ok(Self {
+            inner: rr::Batch::new(cfg, num_envs, seed).map_err(kerr)?,
+        })
     }
 
     /// Number of envs.
@@ -230,7 +245,10 @@ impl BatchCore {
         let obs = slice_mut(&mut obs, "obs")?;
         let info = slice_mut(&mut info, "info")?;
         let mask = match &mask {
-            Some(m) => Some(m.as_slice().map_err(|_| PyValueError::new_err("mask must be C-contiguous"))?),
+            Some(m) => Some(
+                m.as_slice()
+                    .map_err(|_| PyValueError::new_err("mask must be C-contiguous"))?,
+            ),
             None => None,
         };
         let inner = &mut self.inner;
@@ -239,7 +257,9 @@ impl BatchCore {
 
     /// Writes the current observation of every env into `obs`.
     fn observe(&self, mut obs: PyReadwriteArray2<'_, f32>) -> PyResult<()> {
-        self.inner.observe(slice_mut(&mut obs, "obs")?).map_err(kerr)
+        self.inner
+            .observe(slice_mut(&mut obs, "obs")?)
+            .map_err(kerr)
     }
 
     /// One env step of every env. `actions` is a float32 or float64 array of n values
@@ -291,7 +311,10 @@ impl BatchCore {
             py.detach(|| inner.step(s, out)).map_err(kerr)
         } else {
             let desc = match actions.getattr("dtype") {
-                Ok(d) => format!("an array of dtype {d} and shape {}", actions.getattr("shape")?),
+                Ok(d) => format!(
+                    "an array of dtype {d} and shape {}",
+                    actions.getattr("shape")?
+                ),
                 Err(_) => format!("a {}", actions.get_type().name()?),
             };
             Err(PyValueError::new_err(format!(
@@ -356,16 +379,21 @@ impl BatchCore {
         }
         let flat = trace.as_slice().map_err(|_| not_contiguous())?;
         let pts: Vec<[f64; 2]> = flat.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-        let view = rr::View { center_x, center_y, width_m: view_width };
+        let view = rr::View {
+            center_x,
+            center_y,
+            width_m: view_width,
+        };
         if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
             return Err(PyValueError::new_err(format!(
                 "frame size {width} x {height} must be within 1..=4096 on each side"
             )));
         }
         let mut buf = vec![0u8; width * height * 3];
-        py.detach(|| rr::render_frame(&p, &s, &pts, view, width, height, &mut buf)).map_err(kerr)?;
+        py.detach(|| rr::render_frame(&p, &s, &pts, view, width, height, &mut buf))
+            .map_err(kerr)?;
         let arr = numpy::PyArray1::from_vec(py, buf);
-        Ok(arr.reshape([height, width, 3])?)
+        arr.reshape([height, width, 3])
     }
 }
 
@@ -398,7 +426,16 @@ mod _core {
     fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {
         use pyo3::types::PyModuleMethods;
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-        m.add("INFO_FIELDS", ("x", "y", "reward_forward", "reward_ctrl", "numerical_failure"))?;
+        m.add(
+            "INFO_FIELDS",
+            (
+                "x",
+                "y",
+                "reward_forward",
+                "reward_ctrl",
+                "numerical_failure",
+            ),
+        )?;
         Ok(())
     }
 }

@@ -69,7 +69,10 @@ impl Canvas<'_> {
             y1 = y1.max(y);
         }
         let (x0, y0) = ((x0 - pad).floor().max(0.0), (y0 - pad).floor().max(0.0));
-        let (x1, y1) = ((x1 + pad).ceil().min(self.w as f64 - 1.0), (y1 + pad).ceil().min(self.h as f64 - 1.0));
+        let (x1, y1) = (
+            (x1 + pad).ceil().min(self.w as f64 - 1.0),
+            (y1 + pad).ceil().min(self.h as f64 - 1.0),
+        );
         if !(x0 <= x1 && y0 <= y1) {
             return None;
         }
@@ -84,12 +87,16 @@ impl Canvas<'_> {
             pts[k] = self.px(x, y);
         }
         let pts = &pts[..n];
-        let Some((i0, j0, i1, j1)) = self.bbox(pts, 0.0) else { return };
+        let Some((i0, j0, i1, j1)) = self.bbox(pts, 0.0) else {
+            return;
+        };
         // orientation-independent inside test
-        let area: f64 = (0..n).map(|k| {
-            let (a, b) = (pts[k], pts[(k + 1) % n]);
-            a.0 * b.1 - b.0 * a.1
-        }).sum();
+        let area: f64 = (0..n)
+            .map(|k| {
+                let (a, b) = (pts[k], pts[(k + 1) % n]);
+                a.0 * b.1 - b.0 * a.1
+            })
+            .sum();
         let sgn = if area >= 0.0 { 1.0 } else { -1.0 };
         for j in j0..=j1 {
             for i in i0..=i1 {
@@ -113,14 +120,24 @@ impl Canvas<'_> {
             return;
         }
         let (nx, ny) = (-dy / len * width * 0.5, dx / len * width * 0.5);
-        self.polygon(&[(a.0 + nx, a.1 + ny), (b.0 + nx, b.1 + ny), (b.0 - nx, b.1 - ny), (a.0 - nx, a.1 - ny)], c);
+        self.polygon(
+            &[
+                (a.0 + nx, a.1 + ny),
+                (b.0 + nx, b.1 + ny),
+                (b.0 - nx, b.1 - ny),
+                (a.0 - nx, a.1 - ny),
+            ],
+            c,
+        );
     }
 
     /// A disc of world radius r.
     fn disc(&mut self, center: Pt, r: f64, c: [u8; 3]) {
         let (cx, cy) = self.px(center.0, center.1);
         let rp = (r * self.scale).max(1.0);
-        let Some((i0, j0, i1, j1)) = self.bbox(&[(cx, cy)], rp) else { return };
+        let Some((i0, j0, i1, j1)) = self.bbox(&[(cx, cy)], rp) else {
+            return;
+        };
         for j in j0..=j1 {
             for i in i0..=i1 {
                 let (x, y) = (i as f64 + 0.5 - cx, j as f64 + 0.5 - cy);
@@ -143,14 +160,44 @@ pub fn render_frame(
     height: usize,
     out: &mut [u8],
 ) -> Result<()> {
-    check((1..=4096).contains(&width), "width", width as f64, "must be in 1..=4096")?;
-    check((1..=4096).contains(&height), "height", height as f64, "must be in 1..=4096")?;
-    check(view.width_m.is_finite() && view.width_m > 0.0, "view width", view.width_m, "must be finite and > 0")?;
-    check(view.center_x.is_finite() && view.center_y.is_finite(), "view centre", view.center_x + view.center_y, "must be finite")?;
+    check(
+        (1..=4096).contains(&width),
+        "width",
+        width as f64,
+        "must be in 1..=4096",
+    )?;
+    check(
+        (1..=4096).contains(&height),
+        "height",
+        height as f64,
+        "must be in 1..=4096",
+    )?;
+    check(
+        view.width_m.is_finite() && view.width_m > 0.0,
+        "view width",
+        view.width_m,
+        "must be finite and > 0",
+    )?;
+    check(
+        view.center_x.is_finite() && view.center_y.is_finite(),
+        "view centre",
+        view.center_x + view.center_y,
+        "must be finite",
+    )?;
     if out.len() != width * height * 3 {
-        return Err(Error::ShapeMismatch { what: "frame", got: out.len(), expected: width * height * 3 });
+        return Err(Error::ShapeMismatch {
+            what: "frame",
+            got: out.len(),
+            expected: width * height * 3,
+        });
     }
-    let mut cv = Canvas { w: width, h: height, buf: out, view, scale: width as f64 / view.width_m };
+    let mut cv = Canvas {
+        w: width,
+        h: height,
+        buf: out,
+        view,
+        scale: width as f64 / view.width_m,
+    };
     for px in cv.buf.chunks_exact_mut(3) {
         px.copy_from_slice(&colors::BACKGROUND);
     }
@@ -160,12 +207,22 @@ pub fn render_frame(
     let line = 1.0 / cv.scale;
     let mut gx = ((view.center_x - half_w) / 0.1).floor() * 0.1;
     while gx <= view.center_x + half_w {
-        cv.segment((gx, view.center_y - half_h), (gx, view.center_y + half_h), line, colors::GRID);
+        cv.segment(
+            (gx, view.center_y - half_h),
+            (gx, view.center_y + half_h),
+            line,
+            colors::GRID,
+        );
         gx += 0.1;
     }
     let mut gy = ((view.center_y - half_h) / 0.1).floor() * 0.1;
     while gy <= view.center_y + half_h {
-        cv.segment((view.center_x - half_w, gy), (view.center_x + half_w, gy), line, colors::GRID);
+        cv.segment(
+            (view.center_x - half_w, gy),
+            (view.center_x + half_w, gy),
+            line,
+            colors::GRID,
+        );
         gy += 0.1;
     }
     // reward axis through P
@@ -178,7 +235,12 @@ pub fn render_frame(
     );
     // trace of P
     for w in trace.windows(2) {
-        cv.segment((w[0][0], w[0][1]), (w[1][0], w[1][1]), 2.0 * line, colors::TRACE);
+        cv.segment(
+            (w[0][0], w[0][1]),
+            (w[1][0], w[1][1]),
+            2.0 * line,
+            colors::TRACE,
+        );
     }
     // platforms: bars from the hinge to just past each wheel pair
     let (e1x, e1y) = (s.psi.cos(), s.psi.sin());
@@ -196,11 +258,21 @@ pub fn render_frame(
     let wheel_w = 0.3 * bar;
     for (c, (tx, ty), b) in [(c1, (e1x, e1y), p.b1), (c2, (f1x, f1y), p.b2)] {
         let (nx, ny) = (-ty, tx);
-        cv.segment((c.0 - b * nx, c.1 - b * ny), (c.0 + b * nx, c.1 + b * ny), 0.5 * wheel_w, colors::WHEEL);
+        cv.segment(
+            (c.0 - b * nx, c.1 - b * ny),
+            (c.0 + b * nx, c.1 + b * ny),
+            0.5 * wheel_w,
+            colors::WHEEL,
+        );
         for side in [-1.0, 1.0] {
             let w = (c.0 + side * b * nx, c.1 + side * b * ny);
             let h = 0.5 * wheel_len;
-            cv.segment((w.0 - h * tx, w.1 - h * ty), (w.0 + h * tx, w.1 + h * ty), wheel_w * 1.5, colors::WHEEL);
+            cv.segment(
+                (w.0 - h * tx, w.1 - h * ty),
+                (w.0 + h * tx, w.1 + h * ty),
+                wheel_w * 1.5,
+                colors::WHEEL,
+            );
         }
     }
     cv.disc(pt, 0.6 * bar, colors::HINGE);

@@ -1,0 +1,97 @@
+"""The SB3 adapter: same-step reset, terminal observations, wrappers, PPO."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+from roller_racer import RollerRacerEnv
+from roller_racer.sb3 import RollerRacerVecEnv
+
+
+def actions(k: int, n: int) -> np.ndarray:
+    return np.full((n, 1), 1.0 if (k // 25) % 2 == 0 else -1.0, dtype=np.float32)
+
+
+def test_single_env_passes_sb3_env_checker():
+    sb3_check_env(RollerRacerEnv(), warn=True)
+    sb3_check_env(RollerRacerEnv(phase_clock=1.0, action_mode="position"), warn=True)
+
+
+def test_terminal_observation_is_the_true_last_observation():
+    n, T = 3, 30
+    venv = RollerRacerVecEnv(num_envs=n, max_episode_steps=T)
+    venv.seed(21)
+    obs = venv.reset()
+    singles = [RollerRacerEnv() for _ in range(n)]
+    first = [e.reset(seed=21 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(obs, np.array(first))
+    for k in range(T):
+        obs, rew, dones, infos = venv.step(actions(k, n))
+        ref = [e.step(actions(k, n)[i]) for i, e in enumerate(singles)]
+        assert rew.dtype == np.float32
+        np.testing.assert_allclose(rew, [r[1] for r in ref], rtol=1e-6)
+        if k < T - 1:
+            assert not dones.any()
+            np.testing.assert_array_equal(obs, np.array([r[0] for r in ref]))
+    assert dones.all()
+    for i in range(n):
+        np.testing.assert_array_equal(infos[i]["terminal_observation"], ref[i][0])
+        assert infos[i]["TimeLimit.truncated"] is True
+    # the returned observation is already the next episode's first one
+    np.testing.assert_array_equal(obs, np.array([e.reset()[0] for e in singles]))
+
+
+def test_attr_and_method_plumbing():
+    venv = RollerRacerVecEnv(num_envs=4, dt=0.01)
+    assert venv.get_attr("dt") == [0.01] * 4
+    assert venv.get_attr("dt", indices=[1, 2]) == [0.01, 0.01]
+    assert venv.env_is_wrapped(VecNormalize) == [False] * 4
+    venv.set_attr("some_flag", 3)
+    assert venv.get_attr("some_flag") == [3] * 4
+    with pytest.raises(ValueError, match="all envs"):
+        venv.set_attr("some_flag", 1, indices=[0])
+    states = venv.env_method("get_state", indices=[0])
+    assert len(states) == 1 and isinstance(states[0], bytes)
+    assert venv.seed(5) == [5, 6, 7, 8]
+    a = venv.reset()
+    b = RollerRacerVecEnv(num_envs=4, dt=0.01, seed=5).reset()
+    np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="unknown env keyword"):
+        RollerRacerVecEnv(num_envs=2, friction=1.0)
+    with pytest.raises(ValueError, match="not finite"):
+        venv.step(np.full((4, 1), np.nan, dtype=np.float32))
+
+
+def test_works_under_vecnormalize_and_vecmonitor():
+    venv = VecNormalize(VecMonitor(RollerRacerVecEnv(num_envs=2, max_episode_steps=40, seed=0)))
+    venv.reset()
+    episodes = 0
+    for k in range(100):
+        obs, rew, dones, infos = venv.step(actions(k, 2))
+        assert np.all(np.isfinite(obs))
+        episodes += sum("episode" in info for info in infos)
+    assert episodes == 4  # two envs, two 40-step episodes each within 100 steps
+    assert venv.obs_rms.count > 100
+
+
+def test_a_few_thousand_ppo_steps_run():
+    venv = VecNormalize(RollerRacerVecEnv(num_envs=4, seed=0))
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=256,
+        batch_size=256,
+        n_epochs=2,
+        seed=0,
+        policy_kwargs=dict(net_arch=[32, 32]),
+        device="cpu",
+    )
+    model.learn(total_timesteps=3072)
+    assert model.num_timesteps >= 3072
+    obs = venv.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (4, 1)
