@@ -42,8 +42,8 @@ py-test: build
 lint: $(DEPS)
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets --release -- -D warnings
-	$(VENV)/bin/ruff check python tests
-	$(VENV)/bin/ruff format --check python tests
+	$(VENV)/bin/ruff check python tests training
+	$(VENV)/bin/ruff format --check python tests training
 
 bench: build
 	cargo bench -p roller-racer --bench batch_step

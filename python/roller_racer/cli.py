@@ -1,9 +1,11 @@
-"""The ``roller-racer`` command."""
+"""The ``roller-racer`` command: demo, optimum, reproduce (and the training scripts)."""
 
 from __future__ import annotations
 
 import argparse
+import runpy
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -41,7 +43,44 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _optimum(args: argparse.Namespace) -> int:
+    """Prints the best family (5) gait under the default limits."""
+    from roller_racer import analysis
+
+    opt = analysis.optimize_family(T=args.T, N_max=args.N_max, dynamics=args.dynamics)
+    period = "free" if args.T is None else f"T = {args.T:g} s"
+    print(
+        f"Best family (5) gait ({period}, N <= {args.N_max}): N = {opt['N']}, "
+        f"alpha = {opt['alpha']:.4f} rad, T = {opt['T']:.4f} s, k_x = {opt['speed']:.4f} m/s; "
+        f"binding limits: {', '.join(opt['binding']) or 'none'}"
+    )
+    return 0
+
+
+def _training_script(name: str) -> Path:
+    """A script of the repository's training/ folder (the package is installed editable)."""
+    path = Path(__file__).resolve().parents[2] / "training" / f"{name}.py"
+    if not path.is_file():
+        raise SystemExit(
+            f"roller-racer {name}: training/{name}.py not found; run it from a checkout of "
+            "the repository (make demo installs the package in editable mode)"
+        )
+    return path
+
+
+def _run_script(name: str, argv: list[str]) -> int:
+    path = _training_script(name)
+    old = sys.argv
+    sys.argv = [str(path), *argv]
+    try:
+        runpy.run_path(str(path), run_name="__main__")
+    finally:
+        sys.argv = old
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(prog="roller-racer", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="drive the env with an analytic gait")
@@ -51,6 +90,15 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--T", type=float, default=1.0)
     demo.add_argument("--seed", type=int, default=0)
     demo.set_defaults(func=_demo)
+    opt = sub.add_parser("optimum", help="the best family (5) gait under the drive's limits")
+    opt.add_argument("--T", type=float, default=None, help="fixed period (default: free)")
+    opt.add_argument("--N-max", dest="N_max", type=int, default=8)
+    opt.add_argument("--dynamics", default="derived", choices=["derived", "printed"])
+    opt.set_defaults(func=_optimum)
+    for name, text in [("reproduce", "the paper's Fig. 3 and experiment table")]:
+        sub.add_parser(name, help=text, add_help=False)
+    if argv and argv[0] in ("reproduce",):
+        return _run_script(argv[0], argv[1:])
     args = parser.parse_args(argv)
     return int(args.func(args))
 

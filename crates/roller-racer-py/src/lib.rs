@@ -130,6 +130,150 @@ fn beta(phi: f64, params: Option<HashMap<String, f64>>, dynamics: &str) -> PyRes
     Ok(model.beta(phi))
 }
 
+fn model_of(params: Option<HashMap<String, f64>>, dynamics: &str) -> PyResult<rr::Model> {
+    let p = params_from_dict(params, rr::Params::default())?;
+    rr::Model::new(&p, parse(dynamics)?).map_err(kerr)
+}
+
+fn regime_dict<'py>(
+    py: Python<'py>,
+    r: &rr::analysis::PeriodicRegime,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("kx", r.kx)?;
+    d.set_item("psi_star", r.psi_star)?;
+    d.set_item("p0", r.p0)?;
+    d.set_item("v1_0", r.v1_0)?;
+    d.set_item("lambda", r.lambda)?;
+    d.set_item("dx", r.dx)?;
+    d.set_item("dy", r.dy)?;
+    d.set_item("heading_turn", r.heading_turn)?;
+    d.set_item("radius", r.radius)?;
+    d.set_item("steps", r.steps)?;
+    Ok(d)
+}
+
+/// The periodic regime of the family (5) gait (alpha, N, T, phi0): k_x, psi*, p(0), v1(0),
+/// the monodromy factor, the displacement per period, heading turned and circle radius.
+#[pyfunction]
+#[pyo3(signature = (alpha, n, period=1.0, phi0=0.0, params=None, dynamics="derived", rtol=1e-10, atol=1e-12))]
+#[allow(clippy::too_many_arguments)]
+fn periodic_regime<'py>(
+    py: Python<'py>,
+    alpha: f64,
+    n: u32,
+    period: f64,
+    phi0: f64,
+    params: Option<HashMap<String, f64>>,
+    dynamics: &str,
+    rtol: f64,
+    atol: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = model_of(params, dynamics)?;
+    let tol = tolerance(rtol, atol)?;
+    let gait = rr::analysis::FamilyGait::new(alpha, n, period, phi0).map_err(kerr)?;
+    let r = py
+        .detach(|| rr::analysis::periodic_regime(&model, &gait, tol))
+        .map_err(kerr)?;
+    regime_dict(py, &r)
+}
+
+fn tolerance(rtol: f64, atol: f64) -> PyResult<rr::analysis::Tolerance> {
+    if !(rtol.is_finite() && rtol > 0.0 && atol.is_finite() && atol > 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "rtol and atol must be finite and > 0, got {rtol}, {atol}"
+        )));
+    }
+    Ok(rr::analysis::Tolerance { rtol, atol })
+}
+
+/// The periodic regime of a gait given by samples of phi and phid at times t in [0, T)
+/// (cubic Hermite interpolation, wrapped around the period).
+#[pyfunction]
+#[pyo3(signature = (t, phi, phid, period, params=None, dynamics="derived"))]
+fn periodic_regime_samples<'py>(
+    py: Python<'py>,
+    t: Vec<f64>,
+    phi: Vec<f64>,
+    phid: Vec<f64>,
+    period: f64,
+    params: Option<HashMap<String, f64>>,
+    dynamics: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = model_of(params, dynamics)?;
+    let gait = rr::analysis::SampledGait::new(period, t, phi, phid).map_err(kerr)?;
+    let r = py
+        .detach(|| rr::analysis::periodic_regime(&model, &gait, rr::analysis::Tolerance::default()))
+        .map_err(kerr)?;
+    regime_dict(py, &r)
+}
+
+/// k_x of the family (5) gait at each amplitude (phi0 = 0), computed in parallel.
+#[pyfunction]
+#[pyo3(signature = (alphas, n, period=1.0, params=None, dynamics="derived"))]
+fn kx_curve<'py>(
+    py: Python<'py>,
+    alphas: PyReadonlyArray1<'py, f64>,
+    n: u32,
+    period: f64,
+    params: Option<HashMap<String, f64>>,
+    dynamics: &str,
+) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+    let model = model_of(params, dynamics)?;
+    let a = alphas
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("alphas must be C-contiguous"))?;
+    let v = py
+        .detach(|| rr::analysis::family_kx_curve(&model, a, n, period))
+        .map_err(kerr)?;
+    Ok(numpy::PyArray1::from_vec(py, v))
+}
+
+/// The largest amplitude of the family (5) gait (N, T) within the limits, and the limit
+/// that sets it.
+#[pyfunction]
+#[pyo3(signature = (n, period, limits=None))]
+fn alpha_max(
+    n: u32,
+    period: f64,
+    limits: Option<HashMap<String, f64>>,
+) -> PyResult<(f64, &'static str)> {
+    if !(period.is_finite() && period > 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "T must be finite and > 0, got {period}"
+        )));
+    }
+    let l = limits_from_dict(limits)?;
+    l.validate(&rr::Params::default()).map_err(kerr)?;
+    let (a, b) = rr::analysis::alpha_max(&l, n, period);
+    Ok((a, b.name()))
+}
+
+/// The best family (5) gait under the limits: dict(speed, N, alpha, T, binding).
+#[pyfunction]
+#[pyo3(signature = (params=None, limits=None, period=None, n_max=8, dynamics="derived"))]
+fn optimize_family<'py>(
+    py: Python<'py>,
+    params: Option<HashMap<String, f64>>,
+    limits: Option<HashMap<String, f64>>,
+    period: Option<f64>,
+    n_max: u32,
+    dynamics: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = model_of(params, dynamics)?;
+    let l = limits_from_dict(limits)?;
+    let o = py
+        .detach(|| rr::analysis::optimize_family(&model, &l, period, n_max))
+        .map_err(kerr)?;
+    let d = PyDict::new(py);
+    d.set_item("speed", o.speed)?;
+    d.set_item("N", o.n)?;
+    d.set_item("alpha", o.alpha)?;
+    d.set_item("T", o.period)?;
+    d.set_item("binding", o.binding)?;
+    Ok(d)
+}
+
 /// n Roller Racers stepped together; the engine under every Python env class.
 #[pyclass(module = "roller_racer._core")]
 struct BatchCore {
@@ -420,7 +564,10 @@ fn check_action_shape(shape: &[usize], n: usize) -> PyResult<()> {
 #[pymodule]
 mod _core {
     #[pymodule_export]
-    use super::{beta, default_limits, default_params, v1_dot, validate, BatchCore};
+    use super::{
+        alpha_max, beta, default_limits, default_params, kx_curve, optimize_family,
+        periodic_regime, periodic_regime_samples, v1_dot, validate, BatchCore,
+    };
 
     #[pymodule_init]
     fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {

@@ -19,6 +19,7 @@
 //! ```
 
 pub mod actuator;
+pub mod analysis;
 pub mod batch;
 pub mod dynamics;
 pub mod error;

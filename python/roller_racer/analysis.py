@@ -1,0 +1,188 @@
+"""The periodic regime of periodic gaits, k_x (the paper's eq. (22)), the best gait of the
+control family (5) under the drive's limits, and the steady speed of any policy in the env.
+
+The mathematics runs in the kernel (``roller_racer._core``); see spec/dynamics.md §10.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+from roller_racer import _core
+from roller_racer.params import Limits, RacerParams, coerce_limits, coerce_params
+
+ParamsLike = RacerParams | dict[str, float] | None
+
+
+def periodic_regime(
+    alpha: float,
+    N: int,
+    T: float = 1.0,
+    phi0: float = 0.0,
+    params: ParamsLike = None,
+    dynamics: str = "derived",
+) -> dict[str, float]:
+    """The periodic regime of the family (5) gait (alpha, N, T, phi0).
+
+    Returns ``kx`` (m/s), ``psi_star`` (mean heading with psi(0) = 0), ``p0`` and ``v1_0``
+    (momentum and speed at t = 0 on the periodic solution, the paper's Q(0)), ``lambda``
+    (decay of a perturbation per period), ``dx``, ``dy`` (displacement of P per period),
+    ``heading_turn`` (heading turned per period; 0 for phi0 = 0) and ``radius`` (of the
+    circle P drifts on; inf when the heading does not turn).
+    """
+    return _core.periodic_regime(
+        float(alpha), _n(N), float(T), float(phi0), coerce_params(params).as_dict(), dynamics
+    )
+
+
+def periodic_speed(
+    alpha: float,
+    N: int,
+    T: float = 1.0,
+    phi0: float = 0.0,
+    params: ParamsLike = None,
+    dynamics: str = "derived",
+) -> float:
+    """k_x of the family (5) gait: the drift speed of P in the periodic regime (m/s)."""
+    return float(periodic_regime(alpha, N, T, phi0, params, dynamics)["kx"])
+
+
+def kx_curve(
+    alphas: Any, N: int, T: float = 1.0, params: ParamsLike = None, dynamics: str = "derived"
+) -> np.ndarray:
+    """k_x at each amplitude in ``alphas`` (phi0 = 0), computed in parallel by the kernel."""
+    a = np.ascontiguousarray(alphas, dtype=np.float64)
+    if a.ndim != 1:
+        raise ValueError(f"alphas must be one-dimensional, got shape {a.shape}")
+    return _core.kx_curve(a, _n(N), float(T), coerce_params(params).as_dict(), dynamics)
+
+
+def gait_regime(
+    t: Any,
+    phi: Any,
+    phid: Any,
+    T: float,
+    params: ParamsLike = None,
+    dynamics: str = "derived",
+) -> dict[str, float]:
+    """The periodic regime of any periodic gait given by samples of phi and phid at times
+    0 <= t_0 < ... < T (cubic Hermite interpolation, wrapped around the period)."""
+    return _core.periodic_regime_samples(
+        [float(x) for x in np.ravel(t)],
+        [float(x) for x in np.ravel(phi)],
+        [float(x) for x in np.ravel(phid)],
+        float(T),
+        coerce_params(params).as_dict(),
+        dynamics,
+    )
+
+
+def alpha_max(
+    N: int, T: float, limits: Limits | dict[str, float] | None = None
+) -> tuple[float, str]:
+    """The largest amplitude of the family (5) gait (N, T) within the drive's limits, and
+    the name of the limit that sets it (phi_max, phid_max or phidd_max)."""
+    return _core.alpha_max(_n(N), float(T), coerce_limits(limits).as_dict())
+
+
+def optimize_family(
+    params: ParamsLike = None,
+    limits: Limits | dict[str, float] | None = None,
+    T: float | None = None,
+    N_max: int = 8,
+    dynamics: str = "derived",
+) -> dict[str, Any]:
+    """The largest k_x of the family (5) with phi0 = 0 over N = 0..N_max, the amplitude and
+    (when ``T`` is None) the period, subject to |phi| <= phi_max, peak rate <= phid_max and
+    peak acceleration <= phidd_max. Returns dict(speed, N, alpha, T, binding)."""
+    return _core.optimize_family(
+        coerce_params(params).as_dict(),
+        coerce_limits(limits).as_dict(),
+        None if T is None else float(T),
+        _n(N_max),
+        dynamics,
+    )
+
+
+class Policy(Protocol):
+    """Anything with SB3's ``predict`` signature."""
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]: ...
+
+
+def rollout(
+    policy: Policy,
+    seconds: float = 300.0,
+    env_kwargs: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> dict[str, np.ndarray]:
+    """Runs ``policy`` in one ``RollerRacerEnv`` for ``seconds`` (no time limit) and returns
+    arrays over the steps: t, x, y, phi, phid, v1, psi, action, reward."""
+    from roller_racer.env import RollerRacerEnv
+
+    env = RollerRacerEnv(**(env_kwargs or {}))
+    dt = env.dt
+    gait_dt = getattr(policy, "dt", None)
+    if gait_dt is not None and abs(gait_dt - dt) > 1e-12:
+        raise ValueError(f"the policy acts every {gait_dt} s but the env steps every {dt} s")
+    steps = int(round(seconds / dt))
+    if steps < 1:
+        raise ValueError(f"seconds must cover at least one step of {dt} s, got {seconds}")
+    obs, info = env.reset(seed=seed)
+    out = {k: np.empty(steps + 1) for k in ("t", "x", "y", "phi", "phid", "v1", "psi")}
+    out["action"] = np.zeros(steps + 1)
+    out["reward"] = np.zeros(steps + 1)
+
+    def record(k: int, obs: np.ndarray, info: dict[str, Any]) -> None:
+        s = env.state_dict()
+        out["t"][k] = k * dt
+        out["x"][k], out["y"][k] = info["x"], info["y"]
+        out["phi"][k], out["phid"][k], out["psi"][k] = s["phi"], s["phid"], s["psi"]
+        out["v1"][k] = obs[2]
+
+    record(0, obs, info)
+    state = None
+    start = np.array([True])
+    for k in range(1, steps + 1):
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.array([False])
+        obs, reward, terminated, _, info = env.step(np.asarray(action, dtype=np.float32).reshape(1))
+        if terminated:
+            raise RuntimeError(f"numerical failure at t = {k * dt:.2f} s")
+        record(k, obs, info)
+        out["action"][k] = float(np.asarray(action).ravel()[0])
+        out["reward"][k] = reward
+    return out
+
+
+def steady_speed(
+    policy: Policy,
+    seconds: float = 300.0,
+    tail: float = 100.0,
+    env_kwargs: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> float:
+    """The speed of ``policy`` in its periodic regime: the net displacement of P over the
+    last ``tail`` seconds of a ``seconds``-long run, divided by ``tail`` (m/s). The friction
+    time constant is about 20 s, so the default run is far past the transient."""
+    if not 0 < tail <= seconds:
+        raise ValueError(f"tail must be in (0, seconds], got tail={tail}, seconds={seconds}")
+    run = rollout(policy, seconds, env_kwargs, seed)
+    k = int(round(tail / (run["t"][1] - run["t"][0])))
+    dx = run["x"][-1] - run["x"][-1 - k]
+    dy = run["y"][-1] - run["y"][-1 - k]
+    return float(np.hypot(dx, dy) / (run["t"][-1] - run["t"][-1 - k]))
+
+
+def _n(N: Any) -> int:
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 0:
+        raise ValueError(f"N must be an int >= 0, got {N!r}")
+    return int(N)

@@ -1,0 +1,31 @@
+"""The roller-racer command."""
+
+from __future__ import annotations
+
+import re
+
+from roller_racer import analysis
+from roller_racer.cli import main
+
+
+def test_demo_prints_the_distance(capsys):
+    assert main(["demo", "--seconds", "5"]) == 0
+    out = capsys.readouterr().out
+    m = re.search(r"Distance covered in 5 s: ([0-9.]+) m", out)
+    assert m and float(m.group(1)) > 0.1
+
+
+def test_optimum_prints_the_optimiser_result(capsys):
+    assert main(["optimum", "--T", "1", "--N-max", "2"]) == 0
+    out = capsys.readouterr().out
+    opt = analysis.optimize_family(T=1.0, N_max=2)
+    assert f"N = {opt['N']}" in out and f"k_x = {opt['speed']:.4f}" in out
+
+
+def test_reproduce_writes_the_figure_and_the_table(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "--points", "20"]) == 0
+    assert (tmp_path / "fig3.png").stat().st_size > 10_000
+    table = (tmp_path / "experiments.md").read_text().splitlines()
+    assert len(table) == 5
+    # the derived model's k_x for N = 5, alpha = 0.3 is in the table
+    assert f"{analysis.periodic_speed(0.3, 5):.3f}" in table[2]
