@@ -14,8 +14,11 @@ export VIRTUAL_ENV := $(abspath $(VENV))
 
 test: lint rust-test py-test
 
+# Trains PPO on the default config and writes runs/demo/report.md (about 5 minutes here).
 demo: build
-	$(VENV)/bin/roller-racer demo
+	rm -rf runs/demo
+	$(VENV)/bin/roller-racer train --algo ppo --run-name demo
+	$(VENV)/bin/roller-racer compare runs/demo
 
 $(PY):
 	python3 -m venv $(VENV)

@@ -6,9 +6,8 @@ model's k_x beside the prototype's measured speeds (the paper's Section IV).
 
 from __future__ import annotations
 
-import argparse
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from roller_racer import analysis  # noqa: E402
+from roller_racer.cli import parse_dataclass  # noqa: E402
 
 #: The paper's Section IV: (N, alpha, measured speed in m/s), T = 1.
 EXPERIMENTS = [(5, 0.3, 0.13), (5, 0.5, 0.35), (1, 0.27, 0.077)]
@@ -35,15 +35,8 @@ class Args:
     """period T of the gaits (s)"""
 
 
-def parse_args(argv: list[str] | None = None) -> Args:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    for f in fields(Args):
-        p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
-    return Args(**vars(p.parse_args(argv)))
-
-
 def main(argv: list[str] | None = None) -> dict:
-    args = parse_args(argv)
+    args = parse_dataclass(Args, argv, __doc__)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     alphas = np.linspace(args.alpha_max / args.points, args.alpha_max, args.points)

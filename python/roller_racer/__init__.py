@@ -16,10 +16,11 @@ from gymnasium.envs.registration import register, registry
 from roller_racer import dynamics
 from roller_racer._core import __version__
 from roller_racer.env import RollerRacerEnv, RollerRacerVectorEnv
-from roller_racer.gaits import NSharpGait, SinusoidGait
+from roller_racer.gaits import BangBangFeedback, NSharpGait, SinusoidGait
 from roller_racer.params import Limits, RacerParams
 
 __all__ = [
+    "BangBangFeedback",
     "Limits",
     "NSharpGait",
     "RacerParams",

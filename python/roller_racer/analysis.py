@@ -175,8 +175,15 @@ def steady_speed(
     time constant is about 20 s, so the default run is far past the transient."""
     if not 0 < tail <= seconds:
         raise ValueError(f"tail must be in (0, seconds], got tail={tail}, seconds={seconds}")
-    run = rollout(policy, seconds, env_kwargs, seed)
-    k = int(round(tail / (run["t"][1] - run["t"][0])))
+    return tail_speed(rollout(policy, seconds, env_kwargs, seed), tail)
+
+
+def tail_speed(run: dict[str, np.ndarray], tail: float) -> float:
+    """Net displacement of P over the last ``tail`` seconds of a rollout, over ``tail``."""
+    dt = run["t"][1] - run["t"][0]
+    k = int(round(tail / dt))
+    if not 0 < k < len(run["t"]):
+        raise ValueError(f"tail must be in (0, {run['t'][-1]}] s, got {tail}")
     dx = run["x"][-1] - run["x"][-1 - k]
     dy = run["y"][-1] - run["y"][-1 - k]
     return float(np.hypot(dx, dy) / (run["t"][-1] - run["t"][-1 - k]))

@@ -3,11 +3,64 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import runpy
 import sys
+import types
+import typing
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
+
+T = TypeVar("T")
+
+
+def parse_dataclass(cls: type[T], argv: list[str] | None = None, doc: str | None = None) -> T:
+    """Parses command-line flags into the dataclass ``cls`` (CleanRL-style Args): one
+    ``--flag`` per field, its type from the annotation (``X | None`` accepts ``none``), its
+    help from the docstring under the field."""
+    import ast
+    import inspect
+
+    helps: dict[str, str] = {}
+    try:
+        body = ast.parse(inspect.getsource(cls)).body[0].body  # type: ignore[attr-defined]
+        for a, b in zip(body, body[1:], strict=False):
+            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr):
+                if isinstance(b.value, ast.Constant) and isinstance(a.target, ast.Name):
+                    helps[a.target.id] = str(b.value.value)
+    except (OSError, TypeError, IndexError):
+        pass
+    hints = typing.get_type_hints(cls)
+    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawTextHelpFormatter)
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        hint = hints[f.name]
+        args = typing.get_args(hint)
+        optional = (typing.get_origin(hint) in (typing.Union, types.UnionType)) and type(
+            None
+        ) in args
+        base = next((a for a in args if a is not type(None)), hint) if optional else hint
+        positional = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        flag = f.name if positional else "--" + f.name.replace("_", "-")
+        default = None if positional else f.default
+        text = f"{helps.get(f.name, '')} (default: {default})"
+        if base is bool:
+            parser.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=default, help=text
+            )
+            continue
+
+        def convert(v: str, base: Any = base, optional: bool = optional) -> Any:
+            if optional and v.lower() == "none":
+                return None
+            return base(v)
+
+        if positional:
+            parser.add_argument(flag, type=convert, help=helps.get(f.name, ""))
+        else:
+            parser.add_argument(flag, type=convert, default=default, help=text, dest=f.name)
+    return cls(**vars(parser.parse_args(argv)))
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -95,9 +148,14 @@ def main(argv: list[str] | None = None) -> int:
     opt.add_argument("--N-max", dest="N_max", type=int, default=8)
     opt.add_argument("--dynamics", default="derived", choices=["derived", "printed"])
     opt.set_defaults(func=_optimum)
-    for name, text in [("reproduce", "the paper's Fig. 3 and experiment table")]:
+    scripts = {
+        "train": "train a policy with stable-baselines3 (training/train.py)",
+        "compare": "report a trained run against the family (5) optimum (training/compare.py)",
+        "reproduce": "the paper's Fig. 3 and experiment table (training/reproduce.py)",
+    }
+    for name, text in scripts.items():
         sub.add_parser(name, help=text, add_help=False)
-    if argv and argv[0] in ("reproduce",):
+    if argv and argv[0] in scripts:
         return _run_script(argv[0], argv[1:])
     args = parser.parse_args(argv)
     return int(args.func(args))

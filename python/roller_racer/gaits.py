@@ -92,3 +92,45 @@ class SinusoidGait(NSharpGait):
 
     def __repr__(self) -> str:
         return f"SinusoidGait(alpha={self.alpha}, T={self.T})"
+
+
+class BangBangFeedback:
+    """A feedback baseline: full rate toward the far joint limit, reversing when |phi|
+    passes ``threshold`` (rad). The state is the current direction (+1 or -1) per env.
+
+    In "velocity" mode the action is +-1 (rate +-phid_max); in "position" mode it is the
+    target angle +-phi_max. The braking drive turns this into a trapezoid-like gait.
+    """
+
+    def __init__(self, threshold: float, action_mode: str = "velocity") -> None:
+        if not (np.isfinite(threshold) and threshold > 0):
+            raise ValueError(f"threshold must be finite and > 0, got {threshold!r}")
+        if action_mode not in ("velocity", "position"):
+            raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
+        self.threshold = float(threshold)
+        self.action_mode = action_mode
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        obs = np.asarray(observation, dtype=np.float64)
+        batched = obs.ndim == 2
+        obs2 = obs if batched else obs[None]
+        n = obs2.shape[0]
+        d = np.ones(n) if state is None else np.array(state, dtype=float).reshape(n)
+        if episode_start is not None:
+            d = np.where(np.asarray(episode_start, dtype=bool).reshape(n), 1.0, d)
+        phi = obs2[:, 0]
+        # the drive brakes to rest exactly at the limit, so reverse on reaching it too
+        eps = 1e-6
+        d = np.where((d > 0) & (phi >= self.threshold - eps), -1.0, d)
+        d = np.where((d < 0) & (phi <= -self.threshold + eps), 1.0, d)
+        actions = d.astype(np.float32)[:, None]
+        return (actions if batched else actions[0]), d
+
+    def __repr__(self) -> str:
+        return f"BangBangFeedback(threshold={self.threshold})"

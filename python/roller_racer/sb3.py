@@ -194,3 +194,53 @@ class RollerRacerVecEnv(VecEnv):
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
         self._core.set_state(state)
         self._core.observe(self._obs)
+
+
+class NormalizedPolicy:
+    """A trained SB3 model with its VecNormalize observation statistics, as a policy with
+    SB3's ``predict`` signature for unnormalised observations (for ``steady_speed`` and the
+    analysis tools). The statistics are frozen: predicting never updates them."""
+
+    def __init__(self, model: Any, vecnormalize: Any | None) -> None:
+        self.model = model
+        self.vecnormalize = vecnormalize
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float32)
+        if self.vecnormalize is not None:
+            obs = self.vecnormalize.normalize_obs(obs).astype(np.float32)
+        return self.model.predict(
+            obs, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+
+
+ALGOS = ("ppo", "sac", "td3")
+
+
+def load_policy(
+    model_path: str,
+    vecnormalize_path: str | None,
+    algo: str,
+    env_kwargs: dict[str, Any] | None = None,
+) -> NormalizedPolicy:
+    """Loads a saved SB3 model (and its VecNormalize statistics, for an env built with
+    ``env_kwargs``) as a NormalizedPolicy."""
+    import stable_baselines3 as sb3
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+    cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
+    model = cls.load(model_path, device="cpu")
+    vn = None
+    if vecnormalize_path is not None:
+        vn = VecNormalize.load(vecnormalize_path, RollerRacerVecEnv(1, **(env_kwargs or {})))
+        vn.training = False
+        vn.norm_reward = False
+    return NormalizedPolicy(model, vn)

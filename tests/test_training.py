@@ -1,0 +1,87 @@
+"""The training scripts: a short run writes a run that loads; compare reproduces a committed
+agent's recorded steady speed."""
+
+from __future__ import annotations
+
+import json
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from roller_racer import analysis
+from roller_racer.sb3 import load_policy
+
+ROOT = Path(__file__).resolve().parents[1]
+AGENTS = ROOT / "training" / "agents"
+
+
+def run_script(name: str, argv: list[str]):
+    old = sys.argv
+    sys.argv = [name, *argv]
+    try:
+        return runpy.run_path(str(ROOT / "training" / f"{name}.py"), run_name="not_main")["main"](
+            argv
+        )
+    finally:
+        sys.argv = old
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_short_training_run_writes_a_run_that_loads(tmp_path, algo):
+    run = run_script(
+        "train",
+        [
+            "--algo",
+            algo,
+            "--total-timesteps",
+            "2048",
+            "--num-envs",
+            "2",
+            "--runs-dir",
+            str(tmp_path),
+            "--run-name",
+            "short",
+            "--no-progress-bar",
+        ],
+    )
+    assert run == tmp_path / "short"
+    for f in (
+        "config.yaml",
+        "model.zip",
+        "vecnormalize.pkl",
+        "metrics.json",
+        "best_model.zip",
+        "best_vecnormalize.pkl",
+    ):
+        assert (run / f).exists(), f
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["total_timesteps"] >= 2048 and metrics["algo"] == algo
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    policy = load_policy(str(run / "model.zip"), str(run / "vecnormalize.pkl"), algo)
+    speed = analysis.steady_speed(
+        policy,
+        seconds=20,
+        tail=10,
+        env_kwargs=cfg["env"] and {k: v for k, v in cfg["env"].items() if v is not None},
+    )
+    assert speed >= 0.0
+    assert list((run / "tb").iterdir()), "no TensorBoard logs"
+
+
+def committed_agents() -> list[Path]:
+    return sorted(p for p in AGENTS.glob("*-RollerRacer-v0") if (p / "result.json").exists())
+
+
+@pytest.mark.parametrize("agent", committed_agents(), ids=lambda p: p.name)
+def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
+    recorded = json.loads((agent / "result.json").read_text())
+    res = run_script("compare", [str(agent), "--out", str(tmp_path), "--gif-seconds", "1"])
+    assert res["learned"]["steady_speed"] == pytest.approx(recorded["steady_speed"], rel=0.01)
+    assert (tmp_path / "report.md").exists() and (tmp_path / "learned.gif").exists()
+
+
+def test_there_is_a_committed_agent():
+    assert committed_agents(), "no agent committed under training/agents/"
