@@ -228,11 +228,11 @@ def _last_periods(r: dict[str, np.ndarray], seconds: float) -> tuple[np.ndarray,
 
 def plot_gaits(path: Path, runs, baselines, dt, period, args) -> None:
     span = 2.0 * (period if np.isfinite(period) else 1.0)
-    fig, ax = plt.subplots(figsize=(7.5, 3.8), dpi=110)
+    fig, ax = plt.subplots(figsize=(7.5, 4.4), dpi=110)
     t, phi = _last_periods(runs["learned"], span)
     ax.plot(t, phi, lw=2.2, label=f"learned (period {period:.3f} s)")
     opt = baselines["family_optimum"]
-    t2, phi2 = _last_periods(runs["family_optimum"], span)
+    t2, phi2 = _last_periods(runs["family_optimum"], 2 * span)
 
     # align the optimum's phase with the learned gait's first upward zero crossing
     def first_up(p):
@@ -253,12 +253,12 @@ def plot_gaits(path: Path, runs, baselines, dt, period, args) -> None:
     tt = np.linspace(0, span, 600)
     t_up = first_up(phi) * dt
     ax.plot(tt, closed.phi(tt - t_up), "k:", lw=1, label="family (5) optimum, closed form")
-    t3, phi3 = _last_periods(runs["bang_bang"], span)
+    t3, phi3 = _last_periods(runs["bang_bang"], 2 * span)
     ax.plot(
         t3 + (first_up(phi) - first_up(phi3)) * dt,
         phi3,
-        lw=1,
-        alpha=0.7,
+        "--",
+        lw=1.2,
         label=f"bang-bang (threshold {baselines['bang_bang']['threshold']:.2f} rad)",
     )
     ax.set_xlim(0, span)
@@ -266,7 +266,7 @@ def plot_gaits(path: Path, runs, baselines, dt, period, args) -> None:
     ax.set_ylabel("phi (rad)")
     ax.set_title("Gaits in their periodic regime")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2, frameon=False)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -303,7 +303,8 @@ def plot_speed(path: Path, runs) -> None:
     fig, ax = plt.subplots(figsize=(7.5, 3.8), dpi=110)
     for name in ("learned", "family_optimum", "family_optimum_T1", "bang_bang"):
         t, v = moving_speed(runs[name], 2.0)
-        ax.plot(t, v, lw=2.0 if name == "learned" else 1.2, label=LABELS[name])
+        ls = "--" if name == "bang_bang" else "-"
+        ax.plot(t, v, ls=ls, lw=2.4 if name == "learned" else 1.2, label=LABELS[name])
     ax.set_xlabel("t (s)")
     ax.set_ylabel("speed of P (m/s), 2 s windows")
     ax.set_title("Speed over time (the friction time constant is about 20 s)")

@@ -1,6 +1,6 @@
 """Type stubs of the native module roller_racer._core (the Rust kernel's bindings)."""
 
-from typing import final
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
@@ -9,9 +9,14 @@ __all__ = [
     "INFO_FIELDS",
     "BatchCore",
     "__version__",
+    "alpha_max",
     "beta",
     "default_limits",
     "default_params",
+    "kx_curve",
+    "optimize_family",
+    "periodic_regime",
+    "periodic_regime_samples",
     "v1_dot",
     "validate",
 ]
@@ -33,6 +38,41 @@ def v1_dot(
 def beta(
     phi: float, params: dict[str, float] | None = None, dynamics: str = "derived"
 ) -> float: ...
+def periodic_regime(
+    alpha: float,
+    n: int,
+    period: float = 1.0,
+    phi0: float = 0.0,
+    params: dict[str, float] | None = None,
+    dynamics: str = "derived",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+) -> dict[str, float]: ...
+def periodic_regime_samples(
+    t: list[float],
+    phi: list[float],
+    phid: list[float],
+    period: float,
+    params: dict[str, float] | None = None,
+    dynamics: str = "derived",
+) -> dict[str, float]: ...
+def kx_curve(
+    alphas: npt.NDArray[np.float64],
+    n: int,
+    period: float = 1.0,
+    params: dict[str, float] | None = None,
+    dynamics: str = "derived",
+) -> npt.NDArray[np.float64]: ...
+def alpha_max(
+    n: int, period: float, limits: dict[str, float] | None = None
+) -> tuple[float, str]: ...
+def optimize_family(
+    params: dict[str, float] | None = None,
+    limits: dict[str, float] | None = None,
+    period: float | None = None,
+    n_max: int = 8,
+    dynamics: str = "derived",
+) -> dict[str, Any]: ...
 
 @final
 class BatchCore:

@@ -1,9 +1,13 @@
 # PPO on RollerRacer-v0 (the default env: derived dynamics, default limits, velocity actions).
-# The friction time constant is about 20 s (1000 steps); gamma 0.99 looks 2 s ahead, which
-# rewards a gait's immediate thrust and learned faster than 0.999 in the prototype.
+# The friction time constant is about 20 s (1000 steps): the speed a gait reaches takes a
+# minute to build up. With the registered 20 s episodes every episode starts from rest and
+# PPO learns a gait for the acceleration phase (1.4 m/s steady); with 100 s training
+# episodes and gamma 0.999 (a 20 s horizon) it learns the full-stroke gait (2.48 m/s).
+# Evaluation always uses the default env and the steady-speed measurement.
 algo: ppo
 total_timesteps: 600000
 num_envs: 16
+max_episode_steps: 5000
 env:
   action_mode: velocity
   phase_clock: null
@@ -16,7 +20,7 @@ hyperparams:
   n_steps: 512
   batch_size: 256
   n_epochs: 10
-  gamma: 0.99
+  gamma: 0.999
   gae_lambda: 0.98
   learning_rate: 3.0e-4
   clip_range: 0.2
