@@ -110,6 +110,57 @@ def _optimum(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    """Prints the throughput table (kernel, Python API, NumPy) and optionally its JSON."""
+    from roller_racer import bench
+
+    bench.main(args.json, args.seconds)
+    return 0
+
+
+def _rss_mib() -> float:
+    import os
+
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def _soak(args: argparse.Namespace) -> int:
+    """Steps a vector env for a fixed number of env steps, printing resident memory and
+    checking the invariants (|phi| <= phi_max, finite observations) as it goes."""
+    import time
+
+    from roller_racer.env import RollerRacerVectorEnv
+
+    n = args.num_envs
+    env = RollerRacerVectorEnv(num_envs=n)
+    obs, _ = env.reset(seed=args.seed)
+    calls = max(1, int(args.steps) // n)
+    rng = np.random.default_rng(args.seed)
+    actions = rng.uniform(-1, 1, size=(64, n, 1)).astype(np.float32)
+    phi_max = np.float32(env.limits.phi_max)
+    t0 = time.perf_counter()
+    rss0 = None
+    report = max(1, calls // 10)
+    print(f"soak: {calls * n:.3g} env steps, {n} envs, {calls} step calls")
+    for k in range(calls):
+        obs, r, *_ = env.step(actions[(k // 25) % 64])
+        if not (np.all(np.abs(obs[:, 0]) <= phi_max) and np.all(np.isfinite(obs))):
+            print(f"invariant broken at call {k}", file=sys.stderr)
+            return 1
+        if k == 100:
+            rss0 = _rss_mib()
+        if (k + 1) % report == 0:
+            el = time.perf_counter() - t0
+            print(
+                f"  {(k + 1) * n:>12.4g} steps  {el:6.1f} s  "
+                f"{(k + 1) * n / el / 1e6:5.2f} M steps/s  RSS {_rss_mib():7.1f} MiB"
+            )
+    growth = _rss_mib() - (rss0 if rss0 is not None else _rss_mib())
+    print(f"resident memory growth after warm-up: {growth:+.2f} MiB")
+    return 0
+
+
 def _training_script(name: str) -> Path:
     """A script of the repository's training/ folder (the package is installed editable)."""
     path = Path(__file__).resolve().parents[2] / "training" / f"{name}.py"
@@ -148,6 +199,15 @@ def main(argv: list[str] | None = None) -> int:
     opt.add_argument("--N-max", dest="N_max", type=int, default=8)
     opt.add_argument("--dynamics", default="derived", choices=["derived", "printed"])
     opt.set_defaults(func=_optimum)
+    bench = sub.add_parser("bench", help="env-steps/s: kernel, Python API and NumPy")
+    bench.add_argument("--json", default=None, help="also write the figures to this file")
+    bench.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    bench.set_defaults(func=_bench)
+    soak = sub.add_parser("soak", help="a long bounded run measuring resident memory")
+    soak.add_argument("--steps", type=float, default=1e8)
+    soak.add_argument("--num-envs", type=int, default=4096)
+    soak.add_argument("--seed", type=int, default=0)
+    soak.set_defaults(func=_soak)
     scripts = {
         "train": "train a policy with stable-baselines3 (training/train.py)",
         "compare": "report a trained run against the family (5) optimum (training/compare.py)",

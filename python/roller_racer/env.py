@@ -279,9 +279,10 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        if seed is not None:
-            self._core.seed(_check_seed(seed))
+        s = None if seed is None else _check_seed(seed)
+        super().reset(seed=s)
+        if s is not None:
+            self._core.seed(s)
         self._core.reset(self._obs, self._info)
         self._renderer.reset(self._info[:, [_X, _Y]])
         return self._obs[0].copy(), self._info_dict()

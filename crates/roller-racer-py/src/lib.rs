@@ -284,6 +284,12 @@ fn slice_mut<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
     a: &'a mut numpy::PyReadwriteArray<'_, T, D>,
     what: &str,
 ) -> PyResult<&'a mut [T]> {
+    // as_slice_mut also accepts Fortran order, whose flat layout is not row-major
+    if !a.is_c_contiguous() {
+        return Err(PyValueError::new_err(format!(
+            "{what} must be a C-contiguous array"
+        )));
+    }
     a.as_slice_mut()
         .map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))
 }
@@ -439,19 +445,19 @@ impl BatchCore {
         let inner = &mut self.inner;
         if let Ok(a) = actions.extract::<PyReadonlyArray2<'_, f32>>() {
             check_action_shape(a.shape(), n)?;
-            let s = a.as_slice().map_err(|_| not_contiguous())?;
+            let s = c_slice(&a)?;
             py.detach(|| inner.step(s, out)).map_err(kerr)
         } else if let Ok(a) = actions.extract::<PyReadonlyArray1<'_, f32>>() {
             check_action_shape(a.shape(), n)?;
-            let s = a.as_slice().map_err(|_| not_contiguous())?;
+            let s = c_slice(&a)?;
             py.detach(|| inner.step(s, out)).map_err(kerr)
         } else if let Ok(a) = actions.extract::<PyReadonlyArray2<'_, f64>>() {
             check_action_shape(a.shape(), n)?;
-            let s = a.as_slice().map_err(|_| not_contiguous())?;
+            let s = c_slice(&a)?;
             py.detach(|| inner.step(s, out)).map_err(kerr)
         } else if let Ok(a) = actions.extract::<PyReadonlyArray1<'_, f64>>() {
             check_action_shape(a.shape(), n)?;
-            let s = a.as_slice().map_err(|_| not_contiguous())?;
+            let s = c_slice(&a)?;
             py.detach(|| inner.step(s, out)).map_err(kerr)
         } else {
             let desc = match actions.getattr("dtype") {
@@ -465,6 +471,14 @@ impl BatchCore {
                 "actions must be a float32 or float64 numpy array of shape ({n},) or ({n}, 1), got {desc}"
             )))
         }
+    }
+
+    /// Seconds for `steps` batch steps run inside the kernel (no Python per step) on a copy
+    /// of this batch, with `threads` rayon threads (0: all cores). For benchmarks.
+    #[pyo3(signature = (steps, threads=0))]
+    fn bench(&self, py: Python<'_>, steps: usize, threads: usize) -> PyResult<f64> {
+        let inner = &self.inner;
+        py.detach(|| inner.bench(steps, threads)).map_err(kerr)
     }
 
     /// The exact state of the batch (dynamic state, random streams, parameters) as bytes.
@@ -521,7 +535,7 @@ impl BatchCore {
         if trace.ndim() != 2 || trace.shape()[1] != 2 {
             return Err(PyValueError::new_err("trace must have shape (k, 2)"));
         }
-        let flat = trace.as_slice().map_err(|_| not_contiguous())?;
+        let flat = c_slice(&trace)?;
         let pts: Vec<[f64; 2]> = flat.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
         let view = rr::View {
             center_x,
@@ -539,6 +553,15 @@ impl BatchCore {
         let arr = numpy::PyArray1::from_vec(py, buf);
         arr.reshape([height, width, 3])
     }
+}
+
+fn c_slice<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
+    a: &'a numpy::PyReadonlyArray<'_, T, D>,
+) -> PyResult<&'a [T]> {
+    if !a.is_c_contiguous() {
+        return Err(not_contiguous());
+    }
+    a.as_slice().map_err(|_| not_contiguous())
 }
 
 fn not_contiguous() -> PyErr {

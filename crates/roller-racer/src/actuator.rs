@@ -70,7 +70,14 @@ pub fn drive_rate(u: f64, u_cmd: f64, phi: f64, limits: &Limits, h: f64, dv: f64
     let up = braking_rate(limits.phi_max - phi, h, dv);
     let down = braking_rate(limits.phi_max + phi, h, dv);
     let target = u_cmd.clamp(-down, up);
-    u + (target - u).clamp(-dv, dv)
+    // Reach the target exactly when it is within one slew step (u + (target - u) can miss
+    // it by an ulp, which could put the rate a hair beyond phid_max).
+    let step = target - u;
+    if step.abs() <= dv {
+        target
+    } else {
+        u + dv.copysign(step)
+    }
 }
 
 #[cfg(test)]

@@ -612,6 +612,45 @@ impl Batch {
         Ok(())
     }
 
+    /// Times `steps` batch steps of a bang-bang action pattern (reversing every 25 steps)
+    /// on a copy of this batch, on a rayon pool of `threads` threads (0: rayon's default);
+    /// returns the seconds spent stepping. For benchmarks: no Python, no allocation in the
+    /// timed loop.
+    pub fn bench(&self, steps: usize, threads: usize) -> Result<f64> {
+        let mut b = self.clone();
+        let n = self.n;
+        let od = self.ctx.obs_dim;
+        let (mut obs, mut inf) = (vec![0f32; n * od], vec![0.0; n * info::DIM]);
+        let (mut r, mut te, mut tr) = (vec![0.0; n], vec![false; n], vec![false; n]);
+        let mut fin = vec![0f32; n * od];
+        let fwd: Vec<f32> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { 0.7 }).collect();
+        let back: Vec<f32> = fwd.iter().map(|a| -a).collect();
+        let same = self.ctx.cfg.autoreset == AutoReset::SameStep;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::InvalidOption {
+                field: "threads",
+                message: e.to_string(),
+            })?;
+        pool.install(|| {
+            let t0 = std::time::Instant::now();
+            for k in 0..steps {
+                let acts = if (k / 25) % 2 == 0 { &fwd } else { &back };
+                let out = StepOutput {
+                    obs: &mut obs,
+                    reward: &mut r,
+                    terminated: &mut te,
+                    truncated: &mut tr,
+                    info: &mut inf,
+                    final_obs: if same { Some(&mut fin) } else { None },
+                };
+                b.step(acts, out)?;
+            }
+            Ok(t0.elapsed().as_secs_f64())
+        })
+    }
+
     /// The state of env i.
     pub fn env_state(&self, i: usize) -> Result<EnvState> {
         self.index(i)?;

@@ -1,0 +1,44 @@
+"""The benchmark's NumPy step does the kernel's work (so the comparison is fair), and
+`roller-racer bench` prints its table."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from roller_racer import RollerRacerVectorEnv
+from roller_racer.bench import NumpyRacer
+from roller_racer.cli import main
+
+
+def test_numpy_benchmark_step_matches_the_kernel():
+    n = 64
+    venv = RollerRacerVectorEnv(num_envs=n, max_episode_steps=None)
+    venv.reset(seed=4)
+    ref = NumpyRacer(n)
+    ref.load([venv.state_dict(i) for i in range(n)])
+    rng = np.random.default_rng(0)
+    for k in range(200):
+        a = (
+            rng.uniform(-1.2, 1.2, (n, 1)).astype(np.float32)
+            if k % 2
+            else np.sign(rng.normal(size=(n, 1))).astype(np.float32)
+        )
+        obs, r, *_ = venv.step(a)
+        nobs, nr = ref.step(a)
+        np.testing.assert_allclose(nr, r, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(nobs, obs, rtol=1e-5, atol=1e-6)
+    for i in (0, n - 1):
+        s = venv.state_dict(i)
+        assert abs(ref.x[i] - s["x"]) < 1e-10 and abs(ref.phi[i] - s["phi"]) < 1e-12
+
+
+def test_bench_command_prints_the_table(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--seconds", "0.02", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| 4096 |" in text
+    rows = json.loads(out.read_text())
+    assert [r["batch"] for r in rows] == [1, 64, 1024, 4096]
+    assert all(r["kernel_1_thread"] > 0 and r["numpy"] > 0 for r in rows)
