@@ -63,21 +63,65 @@ pub fn braking_rate(room: f64, h: f64, dv: f64) -> f64 {
     (room / h + dv * n * (n + 1.0) * 0.5) / (n + 1.0)
 }
 
+/// The drive's constants for one substep length: the braking clip is skipped where the
+/// joint is so far from a limit that even the full rate can stop in time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drive {
+    phi_max: f64,
+    phid_max: f64,
+    h: f64,
+    dv: f64,
+    /// The exact discrete stopping distance from phid_max (with a hair of margin).
+    free_room: f64,
+}
+
+impl Drive {
+    /// The drive for `limits` and substeps of length `h`.
+    pub fn new(limits: &Limits, h: f64) -> Self {
+        let dv = limits.phidd_max * h;
+        let n = (limits.phid_max / dv).floor();
+        let stop = h * ((n + 1.0) * limits.phid_max - dv * n * (n + 1.0) * 0.5);
+        Self {
+            phi_max: limits.phi_max,
+            phid_max: limits.phid_max,
+            h,
+            dv,
+            free_room: stop * (1.0 + 1e-12),
+        }
+    }
+
+    #[inline(always)]
+    fn limit(&self, room: f64) -> f64 {
+        if room >= self.free_room {
+            self.phid_max
+        } else {
+            braking_rate(room, self.h, self.dv)
+        }
+    }
+
+    /// The rate the drive holds over the next substep, from its current rate `u` and the
+    /// commanded rate `u_cmd` (already within +-phid_max), at joint angle `phi`.
+    #[inline]
+    pub fn rate(&self, u: f64, u_cmd: f64, phi: f64) -> f64 {
+        let up = self.limit(self.phi_max - phi);
+        let down = self.limit(self.phi_max + phi);
+        let target = u_cmd.clamp(-down, up);
+        // Reach the target exactly when it is within one slew step (u + (target - u) can
+        // miss it by an ulp, which could put the rate a hair beyond phid_max).
+        let step = target - u;
+        if step.abs() <= self.dv {
+            target
+        } else {
+            u + self.dv.copysign(step)
+        }
+    }
+}
+
 /// The rate the drive holds over the next substep, from its current rate `u` and the
 /// commanded rate `u_cmd`, at joint angle `phi`; `dv = phidd_max * h`.
-#[inline]
 pub fn drive_rate(u: f64, u_cmd: f64, phi: f64, limits: &Limits, h: f64, dv: f64) -> f64 {
-    let up = braking_rate(limits.phi_max - phi, h, dv);
-    let down = braking_rate(limits.phi_max + phi, h, dv);
-    let target = u_cmd.clamp(-down, up);
-    // Reach the target exactly when it is within one slew step (u + (target - u) can miss
-    // it by an ulp, which could put the rate a hair beyond phid_max).
-    let step = target - u;
-    if step.abs() <= dv {
-        target
-    } else {
-        u + dv.copysign(step)
-    }
+    debug_assert!((dv - limits.phidd_max * h).abs() <= 1e-12 * dv);
+    Drive::new(limits, h).rate(u, u_cmd, phi)
 }
 
 #[cfg(test)]

@@ -10,10 +10,10 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::actuator::{command_rate, drive_rate, ActionMode};
-use crate::dynamics::Model;
+use crate::actuator::{command_rate, ActionMode, Drive};
+use crate::dynamics::{Model, PhiTerms};
 use crate::error::{check, Error, Result};
-use crate::integrator::{rk4_substep, KinState};
+use crate::integrator::{rk4_substep_trig, KinState, Trig};
 use crate::params::{Dynamics, Limits, Params, PARAM_NAMES};
 
 /// The axis along which progress is rewarded.
@@ -303,7 +303,7 @@ struct Ctx {
     cfg: EnvConfig,
     obs_dim: usize,
     h: f64,
-    dv: f64,
+    drive: Drive,
     ema_w: f64,
 }
 
@@ -437,7 +437,7 @@ impl Batch {
             cfg,
             obs_dim: cfg.obs_dim(),
             h,
-            dv: cfg.limits.phidd_max * h,
+            drive: Drive::new(&cfg.limits, h),
             ema_w: 1.0 - (-cfg.dt / cfg.heading_tau).exp(),
         };
         let n = num_envs;
@@ -569,7 +569,15 @@ impl Batch {
                 self.ax[i],
                 self.ay[i],
             ];
-            obs_row(&self.ctx, &self.models[i], st, self.steps[i], row);
+            let (sphi, cphi) = self.phi[i].sin_cos();
+            let (spsi, cpsi) = self.psi[i].sin_cos();
+            let tr = Trig {
+                sphi,
+                cphi,
+                spsi,
+                cpsi,
+            };
+            obs_row(&self.ctx, &self.models[i], st, &tr, self.steps[i], row);
         }
         Ok(())
     }
@@ -925,16 +933,29 @@ fn reset_env(ctx: &Ctx, l: &mut Lanes<'_>, i: usize) {
 
 fn write_obs(ctx: &Ctx, l: &Lanes<'_>, i: usize, row: &mut [f32]) {
     let st = [l.p[i], l.phi[i], l.u[i], l.psi[i], l.ax[i], l.ay[i]];
-    obs_row(ctx, &l.models[i], st, l.steps[i], row);
+    let (sphi, cphi) = l.phi[i].sin_cos();
+    let (spsi, cpsi) = l.psi[i].sin_cos();
+    let tr = Trig {
+        sphi,
+        cphi,
+        spsi,
+        cpsi,
+    };
+    obs_row(ctx, &l.models[i], st, &tr, l.steps[i], row);
 }
 
-/// One observation row from (p, phi, u, psi, axis_x, axis_y) and the step count.
-fn obs_row(ctx: &Ctx, model: &Model, st: [f64; 6], steps: u64, row: &mut [f32]) {
-    let [p, phi, u, psi, ax, ay] = st;
-    let t = model.terms(phi);
+/// One observation row from (p, phi, u, psi, axis_x, axis_y), the sines and cosines of phi
+/// and psi, and the step count.
+fn obs_row(ctx: &Ctx, model: &Model, st: [f64; 6], tr: &Trig, steps: u64, row: &mut [f32]) {
+    obs_row_terms(ctx, &model.terms_sc(tr.sphi, tr.cphi), st, tr, steps, row);
+}
+
+/// As [`obs_row`], with the angle terms at phi already evaluated.
+fn obs_row_terms(ctx: &Ctx, t: &PhiTerms, st: [f64; 6], tr: &Trig, steps: u64, row: &mut [f32]) {
+    let [p, phi, u, _psi, ax, ay] = st;
     let v1 = p + t.beta * u;
     let omega = t.omega(u, v1);
-    let (sp, cp) = psi.sin_cos();
+    let (sp, cp) = (tr.spsi, tr.cpsi);
     row[0] = phi as f32;
     row[1] = u as f32;
     row[2] = v1 as f32;
@@ -983,9 +1004,12 @@ fn step_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, action: f6
     let u0 = l.u[i];
     let mut u = u0;
     let u_cmd = command_rate(cfg.action_mode, action, s.phi, &cfg.limits, cfg.dt);
+    // the library's sine and cosine once per env step; the substeps carry them
+    let mut tr = Trig::of(&s);
+    let mut terms = model.terms_sc(tr.sphi, tr.cphi);
     for _ in 0..cfg.substeps {
-        u = drive_rate(u, u_cmd, s.phi, &cfg.limits, ctx.h, ctx.dv);
-        rk4_substep(model, &mut s, u, ctx.h);
+        u = ctx.drive.rate(u, u_cmd, s.phi);
+        rk4_substep_trig(model, &mut s, &mut tr, &mut terms, u, ctx.h);
         // The braking clip keeps phi inside the range exactly; this only removes rounding.
         s.phi = s.phi.clamp(-cfg.limits.phi_max, cfg.limits.phi_max);
     }
@@ -993,10 +1017,10 @@ fn step_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, action: f6
     let forward = ((s.x - start.x) * ax0 + (s.y - start.y) * ay0) / cfg.dt;
     let (ax, ay) = match cfg.reward_axis {
         RewardAxis::MeanHeading => {
-            let (sp, cp) = s.psi.sin_cos();
+            let (sp, cp) = (tr.spsi, tr.cpsi);
             let (nx, ny) = (ax0 + ctx.ema_w * (cp - ax0), ay0 + ctx.ema_w * (sp - ay0));
-            let norm = nx.hypot(ny);
-            // Heading reversed against the axis within one step: keep the old axis.
+            let norm = (nx * nx + ny * ny).sqrt(); // both components are at most 1
+                                                   // Heading reversed against the axis within one step: keep the old axis.
             if norm > 1e-12 {
                 (nx / norm, ny / norm)
             } else {
@@ -1026,7 +1050,12 @@ fn step_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, action: f6
         (0.0, true, true)
     };
     let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
-    write_obs(ctx, l, i, obs);
+    if finite {
+        let st = [s.p, s.phi, u, s.psi, ax, ay];
+        obs_row_terms(ctx, &terms, st, &tr, l.steps[i], obs);
+    } else {
+        write_obs(ctx, l, i, obs);
+    }
     write_info(
         l,
         i,

@@ -60,6 +60,7 @@ pub struct PhiTerms {
     /// d beta / d phi.
     pub beta_prime: f64,
     c2: f64,
+    inv_s1: f64,
 }
 
 impl Model {
@@ -132,8 +133,10 @@ impl Model {
         let s2 = c1 + c2 * cos;
         let sin2 = sin * sin;
         let den = j1 * sin2 + m * s1 * s1;
-        let inv_den = 1.0 / den;
-        let inv_s1_den = inv_den / s1;
+        // one division for the three reciprocals
+        let inv_s1_den = 1.0 / (s1 * den);
+        let inv_den = s1 * inv_s1_den;
+        let inv_s1 = den * inv_s1_den;
         // A = -phid sin(phi) (J1 S2 + delta S1) / (S1 den)
         let a_hat = -sin * (j1 * s2 + self.delta * s1) * inv_s1_den;
         // C = 2 [(b1^2 k1 + b2^2 k2) sin^2 + k1 S1^2 + k2 S2^2] / den
@@ -162,6 +165,7 @@ impl Model {
             beta: sg * b1,
             beta_prime: sg * b1_prime,
             c2,
+            inv_s1,
         }
     }
 
@@ -211,7 +215,7 @@ impl PhiTerms {
     /// omega = psid = -(v1 sin phi + c2 phid) / S1.
     #[inline]
     pub fn omega(&self, phid: f64, v1: f64) -> f64 {
-        -(v1 * self.sin + self.c2 * phid) / self.s1
+        -(v1 * self.sin + self.c2 * phid) * self.inv_s1
     }
 }
 
