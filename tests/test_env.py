@@ -451,3 +451,38 @@ def test_set_state_rejects_foreign_states():
     with pytest.raises(ValueError, match="corrupted"):
         b.set_state(before[:-1] + bytes([before[-1] ^ 1]))
     assert b.get_state() == before
+
+
+def test_trajectory_matches_an_adaptive_solver_over_20_s():
+    """spec §8: the integrated trajectory against solve_ivp (rtol 1e-11) for the same
+    piecewise-constant rate: position error after 20 s below 1e-6 m. One substep per env
+    step (h = 5 ms, the default substep), so the rate held over each substep is observed."""
+    from scipy.integrate import solve_ivp
+
+    env = RollerRacerEnv(dt=0.005, substeps=1, reset_noise_scale=0.2)
+    env.reset(seed=1)
+    oracle = Oracle(TABLE_II)
+    s0 = env.state_dict()
+    rates = []
+    rng = np.random.default_rng(2)
+    a = 0.0
+    for k in range(4000):
+        if k % 40 == 0:
+            a = float(rng.uniform(-1, 1))
+        env.step(np.array([a], dtype=np.float32))
+        rates.append(env.state_dict()["phid"])
+    end = env.state_dict()
+    y = np.array([s0["p"], s0["phi"], s0["psi"], s0["x"], s0["y"]])
+    for u in rates:
+        sol = solve_ivp(
+            lambda t, z, u=u: oracle.rhs(z[0], z[1], u, z[2]),
+            (0.0, 0.005),
+            y,
+            method="DOP853",
+            rtol=1e-11,
+            atol=1e-13,
+        )
+        y = sol.y[:, -1]
+    err = np.hypot(end["x"] - y[3], end["y"] - y[4])
+    assert np.hypot(end["x"], end["y"]) > 1.0  # it went somewhere
+    assert err < 1e-6, err
