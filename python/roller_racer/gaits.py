@@ -17,6 +17,21 @@ import numpy as np
 from roller_racer.params import Limits, coerce_limits
 
 
+def _batched(
+    observation: np.ndarray, state: Any, episode_start: Any, initial: float
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Observations as (n, dim), the per-env policy state (``initial`` where none is given
+    or an episode starts), and whether the input was batched."""
+    obs = np.asarray(observation, dtype=np.float64)
+    batched = obs.ndim == 2
+    obs2 = obs if batched else obs[None]
+    n = obs2.shape[0]
+    st = np.full(n, initial) if state is None else np.array(state, dtype=float).reshape(n)
+    if episode_start is not None:
+        st = np.where(np.asarray(episode_start, dtype=bool).reshape(n), initial, st)
+    return obs2, st, batched
+
+
 class NSharpGait:
     """phi(t) = alpha C_N sum_j (-1)^j binom(N, j) sin^(2j+1)(w t) / (2j+1) + phi0.
 
@@ -64,13 +79,7 @@ class NSharpGait:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
-        obs = np.asarray(observation, dtype=np.float64)
-        batched = obs.ndim == 2
-        obs2 = obs if batched else obs[None]
-        n = obs2.shape[0]
-        t = np.zeros(n) if state is None else np.array(state, dtype=float).reshape(n)
-        if episode_start is not None:
-            t = np.where(np.asarray(episode_start, dtype=bool).reshape(n), 0.0, t)
+        obs2, t, batched = _batched(observation, state, episode_start, 0.0)
         target = self.phi(t + self.dt)
         if self.action_mode == "velocity":
             a = (target - obs2[:, 0]) / self.dt / self.limits.phid_max
@@ -117,13 +126,7 @@ class BangBangFeedback:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
-        obs = np.asarray(observation, dtype=np.float64)
-        batched = obs.ndim == 2
-        obs2 = obs if batched else obs[None]
-        n = obs2.shape[0]
-        d = np.ones(n) if state is None else np.array(state, dtype=float).reshape(n)
-        if episode_start is not None:
-            d = np.where(np.asarray(episode_start, dtype=bool).reshape(n), 1.0, d)
+        obs2, d, batched = _batched(observation, state, episode_start, 1.0)
         phi = obs2[:, 0]
         # the drive brakes to rest exactly at the limit, so reverse on reaching it too
         eps = 1e-6

@@ -99,29 +99,26 @@ def _as_float(value: Any, name: str) -> float:
         raise ValueError(f"{name} must be a real number, got {value!r}") from None
 
 
+def _coerce(value: Any, cls: type[Any], what: str, keyword: str) -> Any:
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, dict):
+        unknown = set(value) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown {what}(s) {sorted(unknown)}")
+        return cls(**value)
+    raise ValueError(
+        f"{keyword} must be a {cls.__name__}, a dict or None, got {type(value).__name__}"
+    )
+
+
 def coerce_params(params: RacerParams | dict[str, float] | None) -> RacerParams:
     """RacerParams from None (the defaults), a RacerParams or a dict of fields."""
-    if params is None:
-        return RacerParams()
-    if isinstance(params, RacerParams):
-        return params
-    if isinstance(params, dict):
-        unknown = set(params) - {f.name for f in dataclasses.fields(RacerParams)}
-        if unknown:
-            raise ValueError(f"unknown parameter(s) {sorted(unknown)}")
-        return RacerParams(**params)
-    raise ValueError(f"params must be a RacerParams, a dict or None, got {type(params).__name__}")
+    return _coerce(params, RacerParams, "parameter", "params")
 
 
 def coerce_limits(limits: Limits | dict[str, float] | None) -> Limits:
     """Limits from None (the defaults), a Limits or a dict of fields."""
-    if limits is None:
-        return Limits()
-    if isinstance(limits, Limits):
-        return limits
-    if isinstance(limits, dict):
-        unknown = set(limits) - {f.name for f in dataclasses.fields(Limits)}
-        if unknown:
-            raise ValueError(f"unknown limit(s) {sorted(unknown)}")
-        return Limits(**limits)
-    raise ValueError(f"limits must be a Limits, a dict or None, got {type(limits).__name__}")
+    return _coerce(limits, Limits, "limit", "limits")
