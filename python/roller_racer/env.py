@@ -362,7 +362,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     ## Spaces, Rewards, Starting State
 
     As `RollerRacerEnv`, batched: observations (num_envs, 6 or 8) float32, actions
-    (num_envs, 1) float32 (float64 accepted), rewards float64, info a dict of arrays with
+    (num_envs, 1) float32 (float64 accepted), rewards float64, info a dict of read-only arrays with
     Gymnasium's `_key` masks.
 
     ## Episode End
@@ -489,6 +489,8 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._od = self._core.obs_dim
         self._renderer = TraceRenderer(self.num_envs)
+        self._all_true = np.ones(self.num_envs, dtype=bool)
+        self._all_true.flags.writeable = False
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -559,19 +561,29 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         )
         return obs, rew, term, trunc, infos
 
-    @staticmethod
-    def _info_dict(info: np.ndarray, mask: np.ndarray | None = None) -> dict[str, Any]:
-        m = np.ones(info.shape[0], dtype=bool) if mask is None else mask.copy()
+    def _info_dict(self, info: np.ndarray, mask: np.ndarray | None = None) -> dict[str, Any]:
+        """The info dict of one step: read-only arrays (rows of one copy of the kernel's info
+        rows), with Gymnasium's ``_key`` masks (one shared read-only mask)."""
+        cols = info.T.copy()
+        cols[_CTRL] *= -1.0
+        cols.flags.writeable = False
+        if mask is None:
+            m = self._all_true
+        else:
+            m = mask.copy()
+            m.flags.writeable = False
+        failure = cols[_FAIL] != 0.0
+        failure.flags.writeable = False
         d: dict[str, Any] = {
-            "x": info[:, _X].copy(),
-            "y": info[:, _Y].copy(),
-            "speed": info[:, _FWD].copy(),
-            "reward_forward": info[:, _FWD].copy(),
-            "reward_ctrl": -info[:, _CTRL],
-            "numerical_failure": info[:, _FAIL] != 0.0,
+            "x": cols[_X],
+            "y": cols[_Y],
+            "speed": cols[_FWD],
+            "reward_forward": cols[_FWD],
+            "reward_ctrl": cols[_CTRL],
+            "numerical_failure": failure,
         }
         for k in list(d):
-            d["_" + k] = m.copy()
+            d["_" + k] = m
         return d
 
     def render(self) -> tuple[np.ndarray, ...] | None:
