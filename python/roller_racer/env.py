@@ -94,6 +94,28 @@ def _core_kwargs(
     )
 
 
+def _configure(env: Any, cfg: dict[str, Any]) -> dict[str, Any]:
+    """Validates an env's keywords ``cfg`` (those of RollerRacerEnv, render_mode included),
+    sets the attributes every env class exposes, and returns the kernel's keywords."""
+    render_mode = cfg.get("render_mode")
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+    kw = _core_kwargs(**{k: v for k, v in cfg.items() if k != "render_mode"})
+    env.params = coerce_params(cfg["params"])
+    env.limits = coerce_limits(cfg["limits"])
+    env.dt = float(cfg["dt"])
+    env.action_mode = cfg["action_mode"]
+    env.phase_clock = cfg["phase_clock"]
+    env.render_mode = render_mode
+    return kw
+
+
+def _check_num_envs(num_envs: Any) -> int:
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+    return int(num_envs)
+
+
 def _spaces(limits: Limits, phase_clock: float | None) -> tuple[spaces.Box, spaces.Box]:
     inf = np.inf
     high = [limits.phi_max, limits.phid_max, inf, inf, 1.0, 1.0]
@@ -242,28 +264,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
             domain_randomization=domain_randomization,
             render_mode=render_mode,
         )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        kw = _core_kwargs(
-            params,
-            limits,
-            dynamics,
-            dt,
-            substeps,
-            action_mode,
-            reward_axis,
-            heading_tau,
-            ctrl_cost_weight,
-            reset_noise_scale,
-            phase_clock,
-            domain_randomization,
-        )
-        self.params = coerce_params(params)
-        self.limits = coerce_limits(limits)
-        self.dt = float(dt)
-        self.action_mode = action_mode
-        self.phase_clock = phase_clock
-        self.render_mode = render_mode
+        kw = _configure(self, self._init_kwargs)
         self._core = _core.BatchCore(
             1, _fresh_seed(), max_episode_steps=None, autoreset_mode="disabled", **kw
         )
@@ -432,20 +433,13 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             max_episode_steps=max_episode_steps,
             autoreset_mode=autoreset_mode,
         )
-        if (
-            isinstance(num_envs, bool)
-            or not isinstance(num_envs, (int, np.integer))
-            or num_envs < 1
-        ):
-            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        self.num_envs = _check_num_envs(num_envs)
         mode = _AUTORESET.get(autoreset_mode)  # type: ignore[call-overload]
         if mode is None:
             raise ValueError(
                 "autoreset_mode must be AutoresetMode.NEXT_STEP or AutoresetMode.SAME_STEP "
                 f"(or 'next_step', 'same_step'), got {autoreset_mode!r}"
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if max_episode_steps is not None and (
             isinstance(max_episode_steps, bool)
             or not isinstance(max_episode_steps, (int, np.integer))
@@ -454,27 +448,12 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             raise ValueError(
                 f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}"
             )
-        kw = _core_kwargs(
-            params,
-            limits,
-            dynamics,
-            dt,
-            substeps,
-            action_mode,
-            reward_axis,
-            heading_tau,
-            ctrl_cost_weight,
-            reset_noise_scale,
-            phase_clock,
-            domain_randomization,
-        )
-        self.num_envs = int(num_envs)
-        self.params = coerce_params(params)
-        self.limits = coerce_limits(limits)
-        self.dt = float(dt)
-        self.action_mode = action_mode
-        self.phase_clock = phase_clock
-        self.render_mode = render_mode
+        env_cfg = {
+            k: v
+            for k, v in self._init_kwargs.items()
+            if k not in ("num_envs", "max_episode_steps", "autoreset_mode")
+        }
+        kw = _configure(self, env_cfg)
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self._core = _core.BatchCore(

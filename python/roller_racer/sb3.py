@@ -23,12 +23,12 @@ from roller_racer import _core
 from roller_racer.env import (
     INFO_FIELDS,
     _as_actions,
+    _check_num_envs,
     _check_seed,
-    _core_kwargs,
+    _configure,
     _fresh_seed,
     _spaces,
 )
-from roller_racer.params import coerce_limits, coerce_params
 from roller_racer.render import TraceRenderer
 
 _X, _Y, _FWD, _CTRL, _FAIL = range(len(INFO_FIELDS))
@@ -51,14 +51,7 @@ class RollerRacerVecEnv(VecEnv):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
-        if (
-            isinstance(num_envs, bool)
-            or not isinstance(num_envs, (int, np.integer))
-            or num_envs < 1
-        ):
-            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        n = _check_num_envs(num_envs)
         defaults: dict[str, Any] = dict(
             params=None,
             limits=None,
@@ -77,26 +70,20 @@ class RollerRacerVecEnv(VecEnv):
         if unknown:
             raise ValueError(f"unknown env keyword(s) {sorted(unknown)}")
         cfg = {**defaults, **env_kwargs}
-        kw = _core_kwargs(**cfg)
+        kw = _configure(self, {**cfg, "render_mode": render_mode})
         self.env_kwargs = cfg
-        self.params = coerce_params(cfg["params"])
-        self.limits = coerce_limits(cfg["limits"])
-        self.dt = float(cfg["dt"])
-        self.action_mode = cfg["action_mode"]
-        self.phase_clock = cfg["phase_clock"]
         self.max_episode_steps = max_episode_steps
-        self.render_mode = render_mode
         first_seed = _fresh_seed() if seed is None else _check_seed(seed)
         self._core = _core.BatchCore(
-            int(num_envs),
+            n,
             first_seed,
             max_episode_steps=max_episode_steps,
             autoreset_mode="same_step",
             **kw,
         )
         obs_space, act_space = _spaces(self.limits, self.phase_clock)
-        super().__init__(int(num_envs), obs_space, act_space)
-        n, od = self.num_envs, self._core.obs_dim
+        super().__init__(n, obs_space, act_space)
+        od = self._core.obs_dim
         self._obs = np.zeros((n, od), dtype=np.float32)
         self._final = np.zeros((n, od), dtype=np.float32)
         self._rew = np.zeros(n)

@@ -64,12 +64,7 @@ impl FamilyGait {
             n as f64,
             &format!("must be <= {MAX_SHARPNESS}"),
         )?;
-        check(
-            period.is_finite() && period > 0.0,
-            "T",
-            period,
-            "must be finite and > 0",
-        )?;
+        check_period(period)?;
         check(phi0.is_finite(), "phi0", phi0, "must be finite")?;
         let c_n = sharpness_constant(n);
         let mut coefs = Vec::with_capacity(n as usize + 1);
@@ -111,6 +106,15 @@ impl FamilyGait {
         let (s, c) = (w * t).sin_cos();
         -self.alpha * self.c_n * w * w * (2 * self.n + 1) as f64 * c.powi(2 * self.n as i32) * s
     }
+}
+
+fn check_period(period: f64) -> Result<()> {
+    check(
+        period.is_finite() && period > 0.0,
+        "T",
+        period,
+        "must be finite and > 0",
+    )
 }
 
 /// C_N = prod_{n=1..N} (2n+1)/(2n).
@@ -166,12 +170,7 @@ impl<F: Fn(f64) -> (f64, f64) + Sync> FnGait<F> {
     /// `f(t)` returns (phi, phid); `breaks` are the times in (0, T) where it is not smooth.
     /// max |phi| is estimated from 4096 samples.
     pub fn new(period: f64, f: F, mut breaks: Vec<f64>) -> Result<Self> {
-        check(
-            period.is_finite() && period > 0.0,
-            "T",
-            period,
-            "must be finite and > 0",
-        )?;
+        check_period(period)?;
         breaks.retain(|&b| b > 0.0 && b < period);
         breaks.sort_by(f64::total_cmp);
         let max_abs_phi = (0..4096)
@@ -217,12 +216,7 @@ pub struct SampledGait {
 impl SampledGait {
     /// Validates the samples (same lengths, at least 2, finite, strictly increasing in [0, T)).
     pub fn new(period: f64, t: Vec<f64>, phi: Vec<f64>, phid: Vec<f64>) -> Result<Self> {
-        check(
-            period.is_finite() && period > 0.0,
-            "T",
-            period,
-            "must be finite and > 0",
-        )?;
+        check_period(period)?;
         if t.len() != phi.len() || t.len() != phid.len() {
             return Err(Error::ShapeMismatch {
                 what: "gait samples",
@@ -745,7 +739,7 @@ pub fn optimize_family(
         &format!("must be <= {MAX_SHARPNESS}"),
     )?;
     if let Some(t) = period {
-        check(t.is_finite() && t > 0.0, "T", t, "must be finite and > 0")?;
+        check_period(t)?;
     }
     let best_alpha = |n: u32, t: f64| -> Result<(f64, f64)> {
         let (amax, _) = alpha_max(limits, n, t);
