@@ -6,6 +6,7 @@
 //! joint limit and the limit is never struck.
 
 use crate::params::Limits;
+use crate::simd::Real;
 
 /// How an action in [-1, 1] becomes a commanded rate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -34,12 +35,24 @@ impl std::str::FromStr for ActionMode {
 /// The commanded rate for one env step; `action` is clipped to [-1, 1] first.
 #[inline]
 pub fn command_rate(mode: ActionMode, action: f64, phi: f64, limits: &Limits, dt: f64) -> f64 {
-    let a = action.clamp(-1.0, 1.0);
+    command_rate_lanes(mode, action, phi, limits, dt)
+}
+
+/// [`command_rate`] per lane.
+#[inline(always)]
+pub fn command_rate_lanes<T: Real>(
+    mode: ActionMode,
+    action: T,
+    phi: T,
+    limits: &Limits,
+    dt: f64,
+) -> T {
+    let a = action.clamp_to(T::splat(-1.0), T::splat(1.0));
     let u = match mode {
         ActionMode::Velocity => a * limits.phid_max,
         ActionMode::Position => (a * limits.phi_max - phi) / dt,
     };
-    u.clamp(-limits.phid_max, limits.phid_max)
+    u.clamp_to(T::splat(-limits.phid_max), T::splat(limits.phid_max))
 }
 
 /// s(room): the largest rate u >= 0 whose exact discrete stopping distance
@@ -50,17 +63,23 @@ pub fn command_rate(mode: ActionMode, action: f64, phi: f64, limits: &Limits, dt
 /// u = (room / h + dv n (n+1) / 2) / (n + 1).
 #[inline]
 pub fn braking_rate(room: f64, h: f64, dv: f64) -> f64 {
-    let room = room.max(0.0);
+    braking_rate_lanes(room, h, dv)
+}
+
+/// [`braking_rate`] per lane, without branches.
+#[inline(always)]
+pub fn braking_rate_lanes<T: Real>(room: T, h: f64, dv: f64) -> T {
+    let zero = T::splat(0.0);
+    let room = T::gt_select(room, zero, room, zero);
     let q = room / (h * dv); // stopping distance in units of h dv
-    let mut n = ((1.0 + 8.0 * q).sqrt() - 1.0) * 0.5;
-    n = n.floor();
-    // Repair the rounding of sqrt at exact triangular numbers.
-    if (n + 1.0) * (n + 2.0) * 0.5 <= q {
-        n += 1.0;
-    } else if n > 0.0 && n * (n + 1.0) * 0.5 > q {
-        n -= 1.0;
-    }
-    (room / h + dv * n * (n + 1.0) * 0.5) / (n + 1.0)
+    let n = (((q * 8.0 + 1.0).sqrt() - 1.0) * 0.5).floor();
+    // Repair the rounding of sqrt at exact triangular numbers: n + 1 where
+    // T(n + 1) <= q, n - 1 where n > 0 and T(n) > q.
+    let one = T::splat(1.0);
+    let down = T::gt_select(n, zero, -one, zero);
+    let down = T::gt_select(n * (n + 1.0) * 0.5, q, down, zero);
+    let n = n + T::le_select((n + 1.0) * (n + 2.0) * 0.5, q, one, down);
+    (room / h + n * dv * (n + 1.0) * 0.5) / (n + 1.0)
 }
 
 /// The drive's constants for one substep length: the braking clip is skipped where the
@@ -91,11 +110,13 @@ impl Drive {
     }
 
     #[inline(always)]
-    fn limit(&self, room: f64) -> f64 {
-        if room >= self.free_room {
-            self.phid_max
+    fn limit<T: Real>(&self, room: T) -> T {
+        let full = T::splat(self.phid_max);
+        if room.all_ge(self.free_room) {
+            full
         } else {
-            braking_rate(room, self.h, self.dv)
+            let braking = braking_rate_lanes(room, self.h, self.dv);
+            T::le_select(T::splat(self.free_room), room, full, braking)
         }
     }
 
@@ -103,17 +124,23 @@ impl Drive {
     /// commanded rate `u_cmd` (already within +-phid_max), at joint angle `phi`.
     #[inline]
     pub fn rate(&self, u: f64, u_cmd: f64, phi: f64) -> f64 {
-        let up = self.limit(self.phi_max - phi);
-        let down = self.limit(self.phi_max + phi);
-        let target = u_cmd.clamp(-down, up);
+        self.rate_lanes(u, u_cmd, phi)
+    }
+
+    /// [`Drive::rate`] per lane.
+    #[inline(always)]
+    pub fn rate_lanes<T: Real>(&self, u: T, u_cmd: T, phi: T) -> T {
+        // The target is u_cmd clipped to [-limit(phi_max + phi), limit(phi_max - phi)];
+        // both limits are >= 0, so only the one on u_cmd's side can bind: the room ahead
+        // is phi_max - phi for u_cmd >= +0 and phi_max + phi for u_cmd <= -0.
+        let room = T::splat(self.phi_max) - T::splat(1.0).copysign(u_cmd) * phi;
+        let lim = self.limit(room);
+        let target = T::gt_select(u_cmd.abs(), lim, lim.copysign(u_cmd), u_cmd);
         // Reach the target exactly when it is within one slew step (u + (target - u) can
         // miss it by an ulp, which could put the rate a hair beyond phid_max).
         let step = target - u;
-        if step.abs() <= self.dv {
-            target
-        } else {
-            u + self.dv.copysign(step)
-        }
+        let dv = T::splat(self.dv);
+        T::le_select(step.abs(), dv, target, u + dv.copysign(step))
     }
 }
 

@@ -10,11 +10,12 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::actuator::{command_rate, ActionMode, Drive};
-use crate::dynamics::{Model, PhiTerms};
+use crate::actuator::{command_rate_lanes, ActionMode, Drive};
+use crate::dynamics::{Consts, Model, PhiTerms};
 use crate::error::{check, Error, Result};
 use crate::integrator::{rk4_substep_trig, KinState, Trig};
 use crate::params::{Dynamics, Limits, Params, PARAM_NAMES};
+use crate::simd::{Real, V};
 
 /// The axis along which progress is rewarded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -68,6 +69,60 @@ impl std::str::FromStr for AutoReset {
                 ),
             }),
         }
+    }
+}
+
+/// Which code steps the envs. Every kernel gives the same bits (see [`crate::simd`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kernel {
+    /// The widest the CPU runs: AVX2 lanes where it has AVX2, portable lanes otherwise.
+    #[default]
+    Auto,
+    /// One env at a time: the reference the lanes are tested against.
+    Scalar,
+    /// Lanes of [`WIDTH`] envs compiled for the baseline instruction set (SSE2 on x86-64).
+    Portable,
+    /// Lanes of [`WIDTH`] envs compiled for AVX2 (portable lanes on CPUs without it).
+    Avx2,
+}
+
+impl Kernel {
+    /// The kernel `Auto` and `Avx2` stand for on this CPU.
+    pub fn resolve(self) -> Kernel {
+        match self {
+            Kernel::Auto | Kernel::Avx2 if has_avx2() => Kernel::Avx2,
+            Kernel::Auto | Kernel::Avx2 => Kernel::Portable,
+            k => k,
+        }
+    }
+}
+
+impl std::str::FromStr for Kernel {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "scalar" => Ok(Self::Scalar),
+            "portable" => Ok(Self::Portable),
+            "avx2" => Ok(Self::Avx2),
+            _ => Err(Error::InvalidOption {
+                field: "kernel",
+                message: format!(
+                    "expected \"auto\", \"scalar\", \"portable\" or \"avx2\", got {s:?}"
+                ),
+            }),
+        }
+    }
+}
+
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -305,6 +360,9 @@ struct Ctx {
     h: f64,
     drive: Drive,
     ema_w: f64,
+    /// The model of the configured parameters, which every env runs with when the
+    /// parameters are not randomized.
+    model: Model,
 }
 
 /// n Roller Racers stepped together.
@@ -314,6 +372,8 @@ pub struct Batch {
     n: usize,
     /// Envs per rayon task; batches no larger than this run on the calling thread.
     pub par_chunk: usize,
+    /// Which code steps the envs.
+    pub kernel: Kernel,
     models: Vec<Model>,
     p: Vec<f64>,
     phi: Vec<f64>,
@@ -321,6 +381,12 @@ pub struct Batch {
     psi: Vec<f64>,
     x: Vec<f64>,
     y: Vec<f64>,
+    // sin and cos of phi and psi, carried from step to step (set from the library at
+    // every reset or state change)
+    sphi: Vec<f64>,
+    cphi: Vec<f64>,
+    spsi: Vec<f64>,
+    cpsi: Vec<f64>,
     ax: Vec<f64>,
     ay: Vec<f64>,
     steps: Vec<u64>,
@@ -337,6 +403,10 @@ struct Lanes<'a> {
     psi: &'a mut [f64],
     x: &'a mut [f64],
     y: &'a mut [f64],
+    sphi: &'a mut [f64],
+    cphi: &'a mut [f64],
+    spsi: &'a mut [f64],
+    cpsi: &'a mut [f64],
     ax: &'a mut [f64],
     ay: &'a mut [f64],
     steps: &'a mut [u64],
@@ -367,6 +437,10 @@ impl<'a> Lanes<'a> {
                 psi,
                 x,
                 y,
+                sphi,
+                cphi,
+                spsi,
+                cpsi,
                 ax,
                 ay,
                 steps,
@@ -439,12 +513,14 @@ impl Batch {
             h,
             drive: Drive::new(&cfg.limits, h),
             ema_w: 1.0 - (-cfg.dt / cfg.heading_tau).exp(),
+            model,
         };
         let n = num_envs;
         let mut b = Self {
             ctx,
             n,
             par_chunk: DEFAULT_PAR_CHUNK,
+            kernel: Kernel::Auto,
             models: vec![model; n],
             p: vec![0.0; n],
             phi: vec![0.0; n],
@@ -452,6 +528,10 @@ impl Batch {
             psi: vec![0.0; n],
             x: vec![0.0; n],
             y: vec![0.0; n],
+            sphi: vec![0.0; n],
+            cphi: vec![1.0; n],
+            spsi: vec![0.0; n],
+            cpsi: vec![1.0; n],
             ax: vec![1.0; n],
             ay: vec![0.0; n],
             steps: vec![0; n],
@@ -517,6 +597,10 @@ impl Batch {
             psi: &mut self.psi,
             x: &mut self.x,
             y: &mut self.y,
+            sphi: &mut self.sphi,
+            cphi: &mut self.cphi,
+            spsi: &mut self.spsi,
+            cpsi: &mut self.cpsi,
             ax: &mut self.ax,
             ay: &mut self.ay,
             steps: &mut self.steps,
@@ -561,22 +645,13 @@ impl Batch {
         let od = self.ctx.obs_dim;
         expect_len("obs", obs.len(), self.n * od)?;
         for (i, row) in obs.chunks_exact_mut(od).enumerate() {
-            let st = [
-                self.p[i],
-                self.phi[i],
-                self.u[i],
-                self.psi[i],
-                self.ax[i],
-                self.ay[i],
-            ];
-            let (sphi, cphi) = self.phi[i].sin_cos();
-            let (spsi, cpsi) = self.psi[i].sin_cos();
             let tr = Trig {
-                sphi,
-                cphi,
-                spsi,
-                cpsi,
+                sphi: self.sphi[i],
+                cphi: self.cphi[i],
+                spsi: self.spsi[i],
+                cpsi: self.cpsi[i],
             };
+            let st = [self.p[i], self.phi[i], self.u[i], self.ax[i], self.ay[i]];
             obs_row(&self.ctx, &self.models[i], st, &tr, self.steps[i], row);
         }
         Ok(())
@@ -615,8 +690,9 @@ impl Batch {
             info: out.info,
             final_obs: out.final_obs,
         };
+        let kernel = self.kernel.resolve();
         let lanes = self.lanes();
-        run(&ctx, lanes, outs, actions, chunk);
+        run(&ctx, lanes, outs, actions, chunk, kernel);
         Ok(())
     }
 
@@ -659,6 +735,18 @@ impl Batch {
         })
     }
 
+    /// The sines and cosines of phi and psi env i carries from step to step (the library's
+    /// values at every reset and state change, advanced by angle addition in between).
+    pub fn carried_trig(&self, i: usize) -> Result<Trig> {
+        self.index(i)?;
+        Ok(Trig {
+            sphi: self.sphi[i],
+            cphi: self.cphi[i],
+            spsi: self.spsi[i],
+            cpsi: self.cpsi[i],
+        })
+    }
+
     /// The state of env i.
     pub fn env_state(&self, i: usize) -> Result<EnvState> {
         self.index(i)?;
@@ -687,6 +775,8 @@ impl Batch {
         self.psi[i] = s.psi;
         self.x[i] = s.x;
         self.y[i] = s.y;
+        (self.sphi[i], self.cphi[i]) = s.phi.sin_cos();
+        (self.spsi[i], self.cpsi[i]) = s.psi.sin_cos();
         self.ax[i] = s.axis_x;
         self.ay[i] = s.axis_y;
         self.steps[i] = s.steps;
@@ -712,6 +802,10 @@ impl Batch {
                 self.y[i],
                 self.ax[i],
                 self.ay[i],
+                self.sphi[i],
+                self.cphi[i],
+                self.spsi[i],
+                self.cpsi[i],
             ] {
                 w.extend_from_slice(&v.to_le_bytes());
             }
@@ -775,7 +869,7 @@ impl Batch {
         }
         let mut next = self.clone();
         for i in 0..self.n {
-            let mut f = [0.0; 8];
+            let mut f = [0.0; 12];
             for v in f.iter_mut() {
                 *v = r.f64();
             }
@@ -815,6 +909,9 @@ impl Batch {
                 .and_then(|_| self.ctx.cfg.limits.validate(&params))
                 .map_err(|e| bad(format!("env {i}: {e}")))?;
             next.set_env_state(i, &s)?;
+            let trig = [f[8], f[9], f[10], f[11]];
+            check_trig(trig).map_err(|m| bad(format!("env {i}: {m}")))?;
+            [next.sphi[i], next.cphi[i], next.spsi[i], next.cpsi[i]] = trig;
             let mut rng = ChaCha8Rng::from_seed(seed);
             rng.set_stream(stream);
             rng.set_word_pos(word_pos);
@@ -864,13 +961,45 @@ fn validate_env_state(cfg: &EnvConfig, s: &EnvState) -> std::result::Result<(), 
     Ok(())
 }
 
-fn run<A: ActionScalar>(ctx: &Ctx, lanes: Lanes<'_>, outs: Outs<'_>, actions: &[A], chunk: usize) {
+/// The carried sines and cosines must be finite pairs of unit length. They are not checked
+/// against phi and psi: over a long episode psi accumulates the rounding of its sum (half an
+/// ulp of |psi| per substep), and the carried values, which drive the dynamics, are the
+/// better heading.
+fn check_trig(t: [f64; 4]) -> std::result::Result<(), String> {
+    let [sphi, cphi, spsi, cpsi] = t;
+    for (name, s, c) in [("phi", sphi, cphi), ("psi", spsi, cpsi)] {
+        if !(s.is_finite() && c.is_finite()) || (s.hypot(c) - 1.0).abs() > 1e-9 {
+            return Err(format!(
+                "the carried (sin, cos) of {name} = ({s}, {c}) is not a unit vector"
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn run<A: ActionScalar>(
+    ctx: &Ctx,
+    lanes: Lanes<'_>,
+    outs: Outs<'_>,
+    actions: &[A],
+    chunk: usize,
+    kernel: Kernel,
+) {
     let n = lanes.len();
     if n <= chunk {
-        let mut lanes = lanes;
-        let mut outs = outs;
-        for (i, a) in actions.iter().enumerate() {
-            step_env(ctx, &mut lanes, &mut outs, i, a.to_f64());
+        let (mut l, mut o) = (lanes, outs);
+        match kernel {
+            Kernel::Scalar => {
+                for i in 0..n {
+                    step_at::<f64, A>(ctx, &mut l, &mut o, actions, i);
+                }
+            }
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => {
+                // SAFETY: `Kernel::resolve` returns Avx2 only where the CPU has AVX2.
+                unsafe { step_range_avx2(ctx, &mut l, &mut o, actions) }
+            }
+            _ => step_range::<V, A>(ctx, &mut l, &mut o, actions),
         }
     } else {
         let mid = n.div_ceil(2).div_ceil(chunk) * chunk;
@@ -878,10 +1007,47 @@ fn run<A: ActionScalar>(ctx: &Ctx, lanes: Lanes<'_>, outs: Outs<'_>, actions: &[
         let (o1, o2) = outs.split_at(mid, ctx.obs_dim);
         let (a1, a2) = actions.split_at(mid);
         rayon::join(
-            || run(ctx, l1, o1, a1, chunk),
-            || run(ctx, l2, o2, a2, chunk),
+            || run(ctx, l1, o1, a1, chunk, kernel),
+            || run(ctx, l2, o2, a2, chunk, kernel),
         );
     }
+}
+
+/// Steps a range of envs in lanes of `T::LANES`, the remainder one at a time.
+#[inline(always)]
+fn step_range<T: Real, A: ActionScalar>(
+    ctx: &Ctx,
+    l: &mut Lanes<'_>,
+    o: &mut Outs<'_>,
+    actions: &[A],
+) {
+    let n = l.len();
+    let full = n - n % T::LANES;
+    for i0 in (0..full).step_by(T::LANES) {
+        step_at::<T, A>(ctx, l, o, actions, i0);
+    }
+    for i in full..n {
+        step_at::<f64, A>(ctx, l, o, actions, i);
+    }
+}
+
+/// AVX registers per lane group (4 envs each).
+#[cfg(target_arch = "x86_64")]
+const AVX_REGS: usize = 1;
+
+/// [`step_range`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn step_range_avx2<A: ActionScalar>(
+    ctx: &Ctx,
+    l: &mut Lanes<'_>,
+    o: &mut Outs<'_>,
+    actions: &[A],
+) {
+    step_range::<crate::simd::avx::Avx<AVX_REGS>, A>(ctx, l, o, actions)
 }
 
 #[inline]
@@ -921,6 +1087,8 @@ fn reset_env(ctx: &Ctx, l: &mut Lanes<'_>, i: usize) {
     l.psi[i] = psi;
     l.x[i] = 0.0;
     l.y[i] = 0.0;
+    (l.sphi[i], l.cphi[i]) = phi.sin_cos();
+    (l.spsi[i], l.cpsi[i]) = psi.sin_cos();
     let (ax, ay) = match cfg.reward_axis {
         RewardAxis::MeanHeading => (psi.cos(), psi.sin()),
         RewardAxis::Fixed => (1.0, 0.0),
@@ -932,36 +1100,47 @@ fn reset_env(ctx: &Ctx, l: &mut Lanes<'_>, i: usize) {
 }
 
 fn write_obs(ctx: &Ctx, l: &Lanes<'_>, i: usize, row: &mut [f32]) {
-    let st = [l.p[i], l.phi[i], l.u[i], l.psi[i], l.ax[i], l.ay[i]];
-    let (sphi, cphi) = l.phi[i].sin_cos();
-    let (spsi, cpsi) = l.psi[i].sin_cos();
+    let st = [l.p[i], l.phi[i], l.u[i], l.ax[i], l.ay[i]];
     let tr = Trig {
-        sphi,
-        cphi,
-        spsi,
-        cpsi,
+        sphi: l.sphi[i],
+        cphi: l.cphi[i],
+        spsi: l.spsi[i],
+        cpsi: l.cpsi[i],
     };
     obs_row(ctx, &l.models[i], st, &tr, l.steps[i], row);
 }
 
-/// One observation row from (p, phi, u, psi, axis_x, axis_y), the sines and cosines of phi
-/// and psi, and the step count.
-fn obs_row(ctx: &Ctx, model: &Model, st: [f64; 6], tr: &Trig, steps: u64, row: &mut [f32]) {
-    obs_row_terms(ctx, &model.terms_sc(tr.sphi, tr.cphi), st, tr, steps, row);
+/// One observation row from (p, phi, u, axis_x, axis_y), the sines and cosines of phi and
+/// psi, and the step count.
+fn obs_row(ctx: &Ctx, model: &Model, st: [f64; 5], tr: &Trig, steps: u64, row: &mut [f32]) {
+    let [p, phi, u, ax, ay] = st;
+    let t = model.terms_sc(tr.sphi, tr.cphi);
+    let vals = obs_values(&t, p, phi, u, tr, ax, ay);
+    write_obs_row(ctx, vals, steps, row);
 }
 
-/// As [`obs_row`], with the angle terms at phi already evaluated.
-fn obs_row_terms(ctx: &Ctx, t: &PhiTerms, st: [f64; 6], tr: &Trig, steps: u64, row: &mut [f32]) {
-    let [p, phi, u, _psi, ax, ay] = st;
+/// The observation's values but the phase clock: [phi, phid, v1, omega, sin, cos of the
+/// heading relative to the axis], from the angle terms at phi.
+#[inline(always)]
+fn obs_values<T: Real>(t: &PhiTerms<T>, p: T, phi: T, u: T, tr: &Trig<T>, ax: T, ay: T) -> [T; 6] {
     let v1 = p + t.beta * u;
     let omega = t.omega(u, v1);
     let (sp, cp) = (tr.spsi, tr.cpsi);
-    row[0] = phi as f32;
-    row[1] = u as f32;
-    row[2] = v1 as f32;
-    row[3] = omega as f32;
-    row[4] = (sp * ax - cp * ay) as f32; // sin(psi - axis angle)
-    row[5] = (cp * ax + sp * ay) as f32; // cos(psi - axis angle)
+    [
+        phi,
+        u,
+        v1,
+        omega,
+        sp * ax - cp * ay, // sin(psi - axis angle)
+        cp * ax + sp * ay, // cos(psi - axis angle)
+    ]
+}
+
+#[inline(always)]
+fn write_obs_row(ctx: &Ctx, vals: [f64; 6], steps: u64, row: &mut [f32]) {
+    for (o, v) in row.iter_mut().zip(vals) {
+        *o = v as f32;
+    }
     if let Some(period) = ctx.cfg.phase_clock {
         let t = steps as f64 * ctx.cfg.dt;
         let (s, c) = (std::f64::consts::TAU * t / period).sin_cos();
@@ -978,12 +1157,183 @@ fn write_info(l: &Lanes<'_>, i: usize, forward: f64, ctrl: f64, failure: bool, r
     row[info::FAILURE] = failure as u8 as f64;
 }
 
-fn step_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, action: f64) {
+/// One env step of the envs `i0..i0 + T::LANES`: the numerics in lanes, then each env's
+/// bookkeeping (commit or undo, outputs, episode end, autoreset) one by one.
+#[inline(always)]
+fn step_at<T: Real, A: ActionScalar>(
+    ctx: &Ctx,
+    l: &mut Lanes<'_>,
+    o: &mut Outs<'_>,
+    actions: &[A],
+    i0: usize,
+) {
+    let cfg = &ctx.cfg;
+    let lim = &cfg.limits;
+    let k: Consts<T> = if cfg.domain_randomization.is_none() {
+        Consts::splat(ctx.model.consts())
+    } else {
+        Consts::gather(|j| l.models[i0 + j].consts())
+    };
+    let start = KinState {
+        p: T::load(l.p, i0),
+        phi: T::load(l.phi, i0),
+        psi: T::load(l.psi, i0),
+        x: T::load(l.x, i0),
+        y: T::load(l.y, i0),
+    };
+    // carried from the last step; renormalized here, so the terms and the observation
+    // that end this step see the same values the next step starts from
+    let mut tr = Trig {
+        sphi: T::load(l.sphi, i0),
+        cphi: T::load(l.cphi, i0),
+        spsi: T::load(l.spsi, i0),
+        cpsi: T::load(l.cpsi, i0),
+    }
+    .renormalized();
+    let action = T::from_fn(|j| actions[i0 + j].to_f64());
+    let mut s = start;
+    let mut u = T::load(l.u, i0);
+    let u_cmd = command_rate_lanes(cfg.action_mode, action, s.phi, lim, cfg.dt);
+    let mut terms = k.terms_sc(tr.sphi, tr.cphi);
+    let (lo, hi) = (T::splat(-lim.phi_max), T::splat(lim.phi_max));
+    for _ in 0..cfg.substeps {
+        u = ctx.drive.rate_lanes(u, u_cmd, s.phi);
+        rk4_substep_trig(&k, &mut s, &mut tr, &mut terms, u, ctx.h);
+        // The braking clip keeps phi inside the range exactly; this only removes rounding.
+        s.phi = s.phi.clamp_to(lo, hi);
+    }
+    let (ax0, ay0) = (T::load(l.ax, i0), T::load(l.ay, i0));
+    let forward = ((s.x - start.x) * ax0 + (s.y - start.y) * ay0) / cfg.dt;
+    let (ax, ay) = match cfg.reward_axis {
+        RewardAxis::MeanHeading => {
+            let (sp, cp) = (tr.spsi, tr.cpsi);
+            let (nx, ny) = (ax0 + (cp - ax0) * ctx.ema_w, ay0 + (sp - ay0) * ctx.ema_w);
+            let norm = (nx * nx + ny * ny).sqrt(); // both components are at most 1
+                                                   // Heading reversed against the axis within one step: keep the old axis.
+            let tiny = T::splat(1e-12);
+            (
+                T::gt_select(norm, tiny, nx / norm, ax0),
+                T::gt_select(norm, tiny, ny / norm, ay0),
+            )
+        }
+        RewardAxis::Fixed => (ax0, ay0),
+    };
+    let a = action.clamp_to(T::splat(-1.0), T::splat(1.0));
+    let ctrl = a * cfg.ctrl_cost_weight * a;
+    let vals = obs_values(&terms, s.p, s.phi, u, &tr, ax, ay);
+    let n = T::LANES;
+    let ended = [
+        s.p, s.phi, s.psi, s.x, s.y, forward, ax, ay, tr.sphi, tr.cphi, tr.spsi, tr.cpsi,
+    ];
+    // x * 0 is 0 where x is finite and NaN otherwise: one test for every value and lane
+    let zero = ended.iter().fold(T::splat(0.0), |acc, &v| acc + v * 0.0);
+    let all_finite = (-zero.abs()).all_ge(0.0);
+    // the lanes' values as arrays, for the per-env writes
+    let col = [s.x, s.y, forward, ctrl].map(T::to_array);
+    let obs = vals.map(T::to_array);
+    if all_finite && !l.needs_reset[i0..i0 + n].contains(&true) {
+        // the common case: commit every lane at once
+        let [p, phi, psi, x, y, _, ax, ay, sphi, cphi, spsi, cpsi] = ended;
+        p.store(l.p, i0);
+        phi.store(l.phi, i0);
+        u.store(l.u, i0);
+        psi.store(l.psi, i0);
+        x.store(l.x, i0);
+        y.store(l.y, i0);
+        sphi.store(l.sphi, i0);
+        cphi.store(l.cphi, i0);
+        spsi.store(l.spsi, i0);
+        cpsi.store(l.cpsi, i0);
+        ax.store(l.ax, i0);
+        ay.store(l.ay, i0);
+        (forward - ctrl).store(o.reward, i0);
+        for j in 0..n {
+            let i = i0 + j;
+            l.steps[i] += 1;
+            let od = ctx.obs_dim;
+            write_obs_row(
+                ctx,
+                obs.map(|c| c[j]),
+                l.steps[i],
+                &mut o.obs[i * od..(i + 1) * od],
+            );
+            let row = &mut o.info[i * info::DIM..(i + 1) * info::DIM];
+            row[info::X] = col[0][j];
+            row[info::Y] = col[1][j];
+            row[info::FORWARD] = col[2][j];
+            row[info::CTRL_COST] = col[3][j];
+            row[info::FAILURE] = 0.0;
+            o.terminated[i] = false;
+            let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
+            o.truncated[i] = truncated;
+            if truncated {
+                end_episode(ctx, l, o, i);
+            }
+        }
+        return;
+    }
+    let rest = [
+        s.p, s.phi, s.psi, u, ax, ay, tr.sphi, tr.cphi, tr.spsi, tr.cpsi,
+    ]
+    .map(T::to_array);
+    for j in 0..n {
+        let end = EnvEnd {
+            kin: KinState {
+                p: rest[0][j],
+                phi: rest[1][j],
+                psi: rest[2][j],
+                x: col[0][j],
+                y: col[1][j],
+            },
+            trig: [rest[6][j], rest[7][j], rest[8][j], rest[9][j]],
+            u: rest[3][j],
+            forward: col[2][j],
+            axis: (rest[4][j], rest[5][j]),
+            ctrl: col[3][j],
+            obs: obs.map(|c| c[j]),
+        };
+        finish_env(ctx, l, o, i0 + j, &end);
+    }
+}
+
+/// What ends an episode: per the autoreset mode, mark the env for a reset at the next step
+/// or reset it now (keeping the last observation in `final_obs`).
+#[inline(always)]
+fn end_episode(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize) {
+    let od = ctx.obs_dim;
+    match ctx.cfg.autoreset {
+        AutoReset::Disabled => {}
+        AutoReset::NextStep => l.needs_reset[i] = true,
+        AutoReset::SameStep => {
+            let obs = &mut o.obs[i * od..(i + 1) * od];
+            if let Some(f) = o.final_obs.as_deref_mut() {
+                f[i * od..(i + 1) * od].copy_from_slice(obs);
+            }
+            reset_env(ctx, l, i);
+            write_obs(ctx, l, i, obs);
+        }
+    }
+}
+
+/// One env's state at the end of a step, before it is committed.
+struct EnvEnd {
+    kin: KinState,
+    trig: [f64; 4],
+    u: f64,
+    forward: f64,
+    axis: (f64, f64),
+    ctrl: f64,
+    obs: [f64; 6],
+}
+
+#[inline(always)]
+fn finish_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, e: &EnvEnd) {
     let cfg = &ctx.cfg;
     let od = ctx.obs_dim;
     let obs = &mut o.obs[i * od..(i + 1) * od];
     let info_row = &mut o.info[i * info::DIM..(i + 1) * info::DIM];
     if l.needs_reset[i] {
+        // this env's numbers are discarded: the step after an episode's end resets it
         reset_env(ctx, l, i);
         write_obs(ctx, l, i, obs);
         write_info(l, i, 0.0, 0.0, false, info_row);
@@ -992,75 +1342,41 @@ fn step_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, action: f6
         o.truncated[i] = false;
         return;
     }
-    let model = &l.models[i];
-    let start = KinState {
-        p: l.p[i],
-        phi: l.phi[i],
-        psi: l.psi[i],
-        x: l.x[i],
-        y: l.y[i],
-    };
-    let mut s = start;
-    let u0 = l.u[i];
-    let mut u = u0;
-    let u_cmd = command_rate(cfg.action_mode, action, s.phi, &cfg.limits, cfg.dt);
-    // the library's sine and cosine once per env step; the substeps carry them
-    let mut tr = Trig::of(&s);
-    let mut terms = model.terms_sc(tr.sphi, tr.cphi);
-    for _ in 0..cfg.substeps {
-        u = ctx.drive.rate(u, u_cmd, s.phi);
-        rk4_substep_trig(model, &mut s, &mut tr, &mut terms, u, ctx.h);
-        // The braking clip keeps phi inside the range exactly; this only removes rounding.
-        s.phi = s.phi.clamp(-cfg.limits.phi_max, cfg.limits.phi_max);
-    }
-    let (ax0, ay0) = (l.ax[i], l.ay[i]);
-    let forward = ((s.x - start.x) * ax0 + (s.y - start.y) * ay0) / cfg.dt;
-    let (ax, ay) = match cfg.reward_axis {
-        RewardAxis::MeanHeading => {
-            let (sp, cp) = (tr.spsi, tr.cpsi);
-            let (nx, ny) = (ax0 + ctx.ema_w * (cp - ax0), ay0 + ctx.ema_w * (sp - ay0));
-            let norm = (nx * nx + ny * ny).sqrt(); // both components are at most 1
-                                                   // Heading reversed against the axis within one step: keep the old axis.
-            if norm > 1e-12 {
-                (nx / norm, ny / norm)
-            } else {
-                (ax0, ay0)
-            }
-        }
-        RewardAxis::Fixed => (ax0, ay0),
-    };
-    let finite = [s.p, s.phi, s.psi, s.x, s.y, forward, ax, ay]
-        .iter()
-        .all(|v| v.is_finite());
-    let a = action.clamp(-1.0, 1.0);
-    let ctrl = cfg.ctrl_cost_weight * a * a;
+    let s = &e.kin;
+    let (ax, ay) = e.axis;
+    let [sphi, cphi, spsi, cpsi] = e.trig;
+    let finite = [
+        s.p, s.phi, s.psi, s.x, s.y, e.forward, ax, ay, sphi, cphi, spsi, cpsi,
+    ]
+    .iter()
+    .all(|v| v.is_finite());
     l.steps[i] += 1;
     let (reward, terminated, failure) = if finite {
         l.p[i] = s.p;
         l.phi[i] = s.phi;
-        l.u[i] = u;
+        l.u[i] = e.u;
         l.psi[i] = s.psi;
         l.x[i] = s.x;
         l.y[i] = s.y;
+        l.sphi[i] = sphi;
+        l.cphi[i] = cphi;
+        l.spsi[i] = spsi;
+        l.cpsi[i] = cpsi;
         l.ax[i] = ax;
         l.ay[i] = ay;
-        (forward - ctrl, false, false)
+        write_obs_row(ctx, e.obs, l.steps[i], obs);
+        (e.forward - e.ctrl, false, false)
     } else {
         // Never continue from a non-finite state: keep the last finite one, end the episode.
+        write_obs(ctx, l, i, obs);
         (0.0, true, true)
     };
     let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
-    if finite {
-        let st = [s.p, s.phi, u, s.psi, ax, ay];
-        obs_row_terms(ctx, &terms, st, &tr, l.steps[i], obs);
-    } else {
-        write_obs(ctx, l, i, obs);
-    }
     write_info(
         l,
         i,
-        if failure { 0.0 } else { forward },
-        ctrl,
+        if failure { 0.0 } else { e.forward },
+        e.ctrl,
         failure,
         info_row,
     );
@@ -1068,24 +1384,14 @@ fn step_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, action: f6
     o.terminated[i] = terminated;
     o.truncated[i] = truncated;
     if terminated || truncated {
-        match cfg.autoreset {
-            AutoReset::Disabled => {}
-            AutoReset::NextStep => l.needs_reset[i] = true,
-            AutoReset::SameStep => {
-                if let Some(f) = o.final_obs.as_deref_mut() {
-                    f[i * od..(i + 1) * od].copy_from_slice(obs);
-                }
-                reset_env(ctx, l, i);
-                write_obs(ctx, l, i, obs);
-            }
-        }
+        end_episode(ctx, l, o, i);
     }
 }
 
 const MAGIC: &[u8; 4] = b"RRST";
-const STATE_VERSION: u32 = 1;
+const STATE_VERSION: u32 = 2;
 const HEADER_BYTES: usize = 4 + 4 + 8 + 8;
-const RECORD_BYTES: usize = 8 * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8;
+const RECORD_BYTES: usize = 12 * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8;
 
 struct Reader<'a> {
     b: &'a [u8],

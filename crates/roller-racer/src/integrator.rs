@@ -4,38 +4,42 @@
 //! cosine at the midpoint and the end follow from the start by angle addition; the heading's
 //! sine and cosine at each stage follow the same way from its value at the substep's start.
 //! The increments are small, so their sines and cosines come from short Taylor series
-//! (exact to rounding). The caller carries [`Trig`] across substeps and refreshes it from
-//! the library functions once per env step, so no rounding drift accumulates.
+//! (exact to rounding). The caller carries [`Trig`] across substeps and env steps (the
+//! heading as a unit vector), renormalizing it once per env step with [`Trig::renormalized`].
+//!
+//! Everything is generic over [`Real`]: `f64` for one env, [`crate::simd::Lanes`] for
+//! several side by side, with the same bits in every lane.
 
-use crate::dynamics::{Model, PhiTerms};
+use crate::dynamics::{Consts, Model, PhiTerms};
+use crate::simd::Real;
 
 /// The continuous state advanced by the integrator. phi is linear in time within a
 /// substep (its rate is held), so only p, psi, x and y need stages.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct KinState {
+pub struct KinState<T = f64> {
     /// Momentum p = v1 - beta(phi) phid (continuous across jumps of the rate).
-    pub p: f64,
+    pub p: T,
     /// Joint angle (rad).
-    pub phi: f64,
+    pub phi: T,
     /// Heading of platform 1 (rad).
-    pub psi: f64,
+    pub psi: T,
     /// Hinge position x (m).
-    pub x: f64,
+    pub x: T,
     /// Hinge position y (m).
-    pub y: f64,
+    pub y: T,
 }
 
 /// Sines and cosines of phi and psi, carried along with a [`KinState`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Trig {
+pub struct Trig<T = f64> {
     /// sin(phi).
-    pub sphi: f64,
+    pub sphi: T,
     /// cos(phi).
-    pub cphi: f64,
+    pub cphi: T,
     /// sin(psi).
-    pub spsi: f64,
+    pub spsi: T,
     /// cos(psi).
-    pub cpsi: f64,
+    pub cpsi: T,
 }
 
 impl Trig {
@@ -53,6 +57,45 @@ impl Trig {
     }
 }
 
+impl<T: Real> Trig<T> {
+    /// Both (sin, cos) pairs scaled back to unit length (one Newton step for 1/|v|, exact to
+    /// rounding for the drift of a few thousand rotations), so the carried values cannot
+    /// drift off the unit circle however long an episode runs.
+    #[inline(always)]
+    pub fn renormalized(self) -> Self {
+        let unit = |s: T, c: T| {
+            let f = T::splat(1.5) - (s * s + c * c) * 0.5;
+            (s * f, c * f)
+        };
+        let (sphi, cphi) = unit(self.sphi, self.cphi);
+        let (spsi, cpsi) = unit(self.spsi, self.cpsi);
+        Self {
+            sphi,
+            cphi,
+            spsi,
+            cpsi,
+        }
+    }
+}
+
+/// sin and cos of x for |x| <= 0.06, Horner in x^2: the first omitted terms, x^11/11! and
+/// x^10/10!, are below 1e-20 and 2e-19 there.
+#[inline(always)]
+fn sin_cos_short<T: Real>(x: T) -> (T, T) {
+    const S3: f64 = -1.0 / 6.0;
+    const S5: f64 = 1.0 / 120.0;
+    const S7: f64 = -1.0 / 5040.0;
+    const S9: f64 = 1.0 / 362880.0;
+    const C2: f64 = -0.5;
+    const C4: f64 = 1.0 / 24.0;
+    const C6: f64 = -1.0 / 720.0;
+    const C8: f64 = 1.0 / 40320.0;
+    let x2 = x * x;
+    let s = x + x * x2 * (((x2 * S9 + S7) * x2 + S5) * x2 + S3);
+    let c = x2 * (((x2 * C8 + C6) * x2 + C4) * x2 + C2) + 1.0;
+    (s, c)
+}
+
 /// sin and cos of x: Taylor series for |x| <= 0.5 (truncation below 1e-16 relative; odd and
 /// even exactly, so mirrored inputs give mirrored outputs), the library otherwise.
 #[inline(always)]
@@ -62,22 +105,7 @@ pub fn sin_cos_small(x: f64) -> (f64, f64) {
         return x.sin_cos();
     }
     if ax <= 0.06 {
-        // truncation below x^11/11! and x^10/10! (< 1e-18 here)
-        let x2 = x * x;
-        let s = x
-            * (1.0
-                - x2 * (1.0 / 6.0)
-                    * (1.0
-                        - x2 * (1.0 / 20.0)
-                            * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0)))));
-        let c = 1.0
-            - x2 * 0.5
-                * (1.0
-                    - x2 * (1.0 / 12.0)
-                        * (1.0
-                            - x2 * (1.0 / 30.0)
-                                * (1.0 - x2 * (1.0 / 56.0) * (1.0 - x2 * (1.0 / 90.0)))));
-        return (s, c);
+        return sin_cos_short(x);
     }
     // Horner in x^2 with the ratios of successive Taylor coefficients, as multiplications
     // (a division by a constant stays a division: it is not exact as a multiplication)
@@ -111,63 +139,100 @@ pub fn sin_cos_small(x: f64) -> (f64, f64) {
     (s, c)
 }
 
+/// [`sin_cos_small`] per lane: the short series in every lane, and the scalar function in
+/// the rare groups where some lane is beyond its range.
+#[inline(always)]
+pub fn sin_cos_lanes<T: Real>(x: T) -> (T, T) {
+    if x.abs().any_gt(0.06) {
+        (x.map(|v| sin_cos_small(v).0), x.map(|v| sin_cos_small(v).1))
+    } else {
+        sin_cos_short(x)
+    }
+}
+
 /// (sin, cos) of a + b from those of a and b.
 #[inline(always)]
-fn rotate(sa: f64, ca: f64, sb: f64, cb: f64) -> (f64, f64) {
+fn rotate<T: Real>(sa: T, ca: T, sb: T, cb: T) -> (T, T) {
     (sa * cb + ca * sb, ca * cb - sa * sb)
 }
 
 #[inline(always)]
-fn deriv(t: &PhiTerms, c1: f64, u: f64, p: f64, sp: f64, cp: f64) -> [f64; 4] {
+fn deriv<T: Real>(t: &PhiTerms<T>, c1: T, u: T, p: T, sp: T, cp: T) -> [T; 4] {
     let v1 = p + t.beta * u;
     let omega = t.omega(u, v1);
     let v2 = -c1 * omega;
     [t.p_dot(u, p), omega, v1 * cp - v2 * sp, v1 * sp + v2 * cp]
 }
 
+/// The joint's path over a substep of length `h` at the rate `u`, from (sin, cos) of phi at
+/// its start: (sin, cos) at the midpoint and at the end, by angle addition.
+#[inline(always)]
+pub fn phi_path<T: Real>(sphi: T, cphi: T, u: T, h: f64) -> ((T, T), (T, T)) {
+    let (sd, cd) = sin_cos_lanes(u * (0.5 * h));
+    let mid = rotate(sphi, cphi, sd, cd);
+    let end = rotate(mid.0, mid.1, sd, cd);
+    (mid, end)
+}
+
+/// The RK4 stages of one substep of length `h` for (p, psi, x, y), with the rate `u` held
+/// and the angle terms at the substep's start, midpoint and end already evaluated (phi's
+/// path does not depend on them, see [`phi_path`]); `heading` is (sin, cos) of psi,
+/// carried. phi itself is left to the caller.
+#[inline(always)]
+pub fn rk4_stages<T: Real>(
+    c1: T,
+    s: &mut KinState<T>,
+    heading: &mut (T, T),
+    [t0, tm, t1]: [&PhiTerms<T>; 3],
+    u: T,
+    h: f64,
+) {
+    let (sp, cp) = *heading;
+    let at = |d: T| {
+        let (sd, cd) = sin_cos_lanes(d);
+        rotate(sp, cp, sd, cd)
+    };
+    let hh = 0.5 * h;
+    let k1 = deriv(t0, c1, u, s.p, sp, cp);
+    let (s2, c2) = at(k1[1] * hh);
+    let k2 = deriv(tm, c1, u, s.p + k1[0] * hh, s2, c2);
+    let (s3, c3) = at(k2[1] * hh);
+    let k3 = deriv(tm, c1, u, s.p + k2[0] * hh, s3, c3);
+    let (s4, c4) = at(k3[1] * h);
+    let k4 = deriv(t1, c1, u, s.p + k3[0] * h, s4, c4);
+    let w = h / 6.0;
+    let sum = |i: usize| (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * w;
+    let dpsi = sum(1);
+    s.p = s.p + sum(0);
+    s.psi = s.psi + dpsi;
+    s.x = s.x + sum(2);
+    s.y = s.y + sum(3);
+    *heading = at(dpsi);
+}
+
 /// One RK4 step of length `h` with the rate `u` held, carrying the sines and cosines and
 /// the angle terms: `t0` holds the terms at the start and is replaced by those at the end
 /// (the next substep's start), so each substep evaluates the terms twice, not three times.
-#[inline]
-pub fn rk4_substep_trig(
-    model: &Model,
-    s: &mut KinState,
-    tr: &mut Trig,
-    t0: &mut PhiTerms,
-    u: f64,
+#[inline(always)]
+pub fn rk4_substep_trig<T: Real>(
+    k: &Consts<T>,
+    s: &mut KinState<T>,
+    tr: &mut Trig<T>,
+    t0: &mut PhiTerms<T>,
+    u: T,
     h: f64,
 ) {
-    let c1 = model.c1();
-    let (sd, cd) = sin_cos_small(0.5 * h * u);
-    let (sm, cm) = rotate(tr.sphi, tr.cphi, sd, cd);
-    let (se, ce) = rotate(sm, cm, sd, cd);
-    let tm = model.terms_sc(sm, cm);
-    let t1 = model.terms_sc(se, ce);
-    let (sp, cp) = (tr.spsi, tr.cpsi);
-    let at = |d: f64| {
-        let (sd, cd) = sin_cos_small(d);
-        rotate(sp, cp, sd, cd)
-    };
-    let k1 = deriv(t0, c1, u, s.p, sp, cp);
-    let (s2, c2) = at(0.5 * h * k1[1]);
-    let k2 = deriv(&tm, c1, u, s.p + 0.5 * h * k1[0], s2, c2);
-    let (s3, c3) = at(0.5 * h * k2[1]);
-    let k3 = deriv(&tm, c1, u, s.p + 0.5 * h * k2[0], s3, c3);
-    let (s4, c4) = at(h * k3[1]);
-    let k4 = deriv(&t1, c1, u, s.p + h * k3[0], s4, c4);
-    let w = h / 6.0;
-    let dpsi = w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]);
-    s.p += w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]);
-    s.psi += dpsi;
-    s.x += w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]);
-    s.y += w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]);
-    s.phi += h * u;
-    let (spsi, cpsi) = at(dpsi);
+    let ((sm, cm), (se, ce)) = phi_path(tr.sphi, tr.cphi, u, h);
+    let tm = k.terms_sc(sm, cm);
+    let t1 = k.terms_sc(se, ce);
+    let mut heading = (tr.spsi, tr.cpsi);
+    rk4_stages(k.c1(), s, &mut heading, [t0, &tm, &t1], u, h);
+    s.phi = s.phi + u * h;
     *tr = Trig {
         sphi: se,
         cphi: ce,
-        spsi,
-        cpsi,
+        spsi: heading.0,
+        cpsi: heading.1,
     };
     *t0 = t1;
 }
@@ -177,7 +242,7 @@ pub fn rk4_substep_trig(
 pub fn rk4_substep(model: &Model, s: &mut KinState, u: f64, h: f64) {
     let mut tr = Trig::of(s);
     let mut t0 = model.terms_sc(tr.sphi, tr.cphi);
-    rk4_substep_trig(model, s, &mut tr, &mut t0, u, h);
+    rk4_substep_trig(model.consts(), s, &mut tr, &mut t0, u, h);
 }
 
 /// v1 = p + beta(phi) phid.

@@ -26,13 +26,15 @@ pub mod error;
 pub mod integrator;
 pub mod params;
 pub mod render;
+pub mod simd;
 
 pub use actuator::{braking_rate, command_rate, drive_rate, ActionMode};
 pub use batch::{
-    info, ActionScalar, AutoReset, Batch, EnvConfig, EnvState, RewardAxis, StepOutput, OBS_BASE,
+    info, ActionScalar, AutoReset, Batch, EnvConfig, EnvState, Kernel, RewardAxis, StepOutput,
+    OBS_BASE,
 };
 pub use dynamics::{Model, PhiTerms};
 pub use error::{Error, Result};
-pub use integrator::{rk4_substep, KinState};
+pub use integrator::{rk4_substep, KinState, Trig};
 pub use params::{Dynamics, Limits, Params, PARAM_NAMES, S1_MARGIN};
 pub use render::{render_frame, View};

@@ -599,3 +599,114 @@ fn index_and_buffer_errors() {
         Err(Error::ShapeMismatch { what: "mask", .. })
     ));
 }
+
+/// Steps `b` with `actions(k)` for `steps` steps and returns every output of every step,
+/// as bits, and the state bytes every 50 steps.
+fn record(b: &mut Batch, steps: usize, actions: impl Fn(usize, usize) -> f64) -> Vec<Vec<u64>> {
+    let n = b.num_envs();
+    let mut bufs = Bufs::new(b);
+    bufs.reset(b);
+    let mut out = vec![];
+    for k in 0..steps {
+        let a: Vec<f64> = (0..n).map(|i| actions(i, k)).collect();
+        bufs.step(b, &a).unwrap();
+        let mut row: Vec<u64> = bufs.obs.iter().map(|v| v.to_bits() as u64).collect();
+        row.extend(bufs.r.iter().map(|v| v.to_bits()));
+        row.extend(bufs.inf.iter().map(|v| v.to_bits()));
+        row.extend(bufs.te.iter().chain(&bufs.tr).map(|&f| f as u64));
+        row.extend(bufs.fin.iter().map(|v| v.to_bits() as u64));
+        if k % 50 == 49 {
+            row.extend(b.get_state().iter().map(|&x| x as u64));
+        }
+        out.push(row);
+    }
+    out
+}
+
+#[test]
+fn every_kernel_gives_the_same_bits() {
+    use roller_racer::{ActionMode, Dynamics, Kernel};
+    let position = EnvConfig {
+        action_mode: ActionMode::Position,
+        dynamics: Dynamics::Printed,
+        reward_axis: RewardAxis::Fixed,
+        max_episode_steps: Some(150),
+        reset_noise_scale: 0.5,
+        ..EnvConfig::default()
+    };
+    let same_step = EnvConfig {
+        autoreset: AutoReset::SameStep,
+        ..randomized_cfg()
+    };
+    // a bang-bang pattern that holds the joint at its limits (the braking branch), and a
+    // smooth one; 13 envs: three groups of lanes and a remainder of one
+    let bang = |i: usize, k: usize| if (k / 20 + i) % 2 == 0 { 1.4 } else { -0.9 };
+    let smooth = |i: usize, k: usize| action(i, k) as f64;
+    for (name, cfg) in [
+        ("default", EnvConfig::default()),
+        ("position/printed", position),
+        ("randomized/same_step", same_step),
+    ] {
+        for (pattern, f) in [
+            ("bang", &bang as &dyn Fn(usize, usize) -> f64),
+            ("smooth", &smooth),
+        ] {
+            let run = |kernel: Kernel| {
+                let mut b = Batch::new(cfg, 13, 5).unwrap();
+                b.kernel = kernel;
+                b.par_chunk = 1 << 20;
+                record(&mut b, 400, f)
+            };
+            let reference = run(Kernel::Scalar);
+            for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Auto] {
+                let got = run(kernel);
+                for (k, (g, r)) in got.iter().zip(&reference).enumerate() {
+                    assert!(g == r, "{name}, {pattern}: {kernel:?} differs at step {k}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn carried_sines_and_cosines_stay_those_of_the_angles() {
+    // 50 000 steps (200 000 substeps) of one episode, the joint swinging from limit to limit
+    let cfg = EnvConfig {
+        max_episode_steps: None,
+        ..EnvConfig::default()
+    };
+    let mut b = Batch::new(cfg, 4, 1).unwrap();
+    let mut bufs = Bufs::new(&b);
+    bufs.reset(&mut b);
+    let (mut worst, mut max_psi) = (0.0f64, 0.0f64);
+    for k in 0..50_000 {
+        let a: Vec<f32> = (0..4)
+            .map(|i| {
+                if (k / (20 + 7 * i)) % 2 == 0 {
+                    1.0
+                } else {
+                    -0.8
+                }
+            })
+            .collect();
+        bufs.step(&mut b, &a).unwrap();
+        if k % 1000 == 999 {
+            for i in 0..4 {
+                let s = b.env_state(i).unwrap();
+                let t = b.carried_trig(i).unwrap();
+                let (sphi, cphi) = s.phi.sin_cos();
+                let (spsi, cpsi) = s.psi.sin_cos();
+                max_psi = max_psi.max(s.psi.abs());
+                for e in [t.sphi - sphi, t.cphi - cphi, t.spsi - spsi, t.cpsi - cpsi] {
+                    worst = worst.max(e.abs());
+                }
+            }
+        }
+    }
+    eprintln!("largest deviation from the library over 200 000 substeps: {worst:e}");
+    // Each substep rounds psi's sum by half an ulp of |psi| and the rotations by a few ulps
+    // of 1: at most this much in 200 000 substeps (the racer circles, |psi| grows).
+    let bound = 200_000.0 * (0.5 * max_psi + 4.0) * f64::EPSILON;
+    eprintln!("max |psi| {max_psi}, bound {bound:e}");
+    assert!(worst < bound, "{worst} >= {bound}");
+}
