@@ -91,7 +91,7 @@ def test_random_vector_actions_keep_the_invariants(actions):
 
 def test_the_core_refuses_non_contiguous_buffers_and_the_envs_accept_views():
     core = _core.BatchCore(4, 0, max_episode_steps=None)
-    obs, info = np.zeros((4, 6), np.float32), np.zeros((4, 5))
+    obs, info = np.zeros((4, 6), np.float32), np.zeros((5, 4))  # info: one row per field
     core.reset(obs, info)
     out = (obs, np.zeros(4), np.zeros(4, bool), np.zeros(4, bool), info)
     wide = np.zeros((4, 2), np.float32)
@@ -102,6 +102,11 @@ def test_the_core_refuses_non_contiguous_buffers_and_the_envs_accept_views():
         core.step(np.zeros((4, 1), np.float32), np.zeros((6, 4), np.float32).T, *out[1:])
     with pytest.raises(ValueError, match="obs has length 18, expected 24"):
         core.step(np.zeros(4, np.float32), np.zeros((3, 6), np.float32), *out[1:])
+    # an env-major info buffer has the right length but the wrong layout
+    with pytest.raises(ValueError, match=r"info must have shape \(5, 4\)"):
+        core.step(np.zeros(4, np.float32), *out[:4], np.zeros((4, 5)))
+    with pytest.raises(ValueError, match=r"info must have shape \(5, 4\)"):
+        core.reset(obs, np.zeros((4, 5)))
     assert core.get_state() == before
     # the Gymnasium env copies a strided view of valid actions and steps as usual
     a, b = RollerRacerVectorEnv(num_envs=4), RollerRacerVectorEnv(num_envs=4)

@@ -274,7 +274,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._rew = np.zeros(1)
         self._term = np.zeros(1, dtype=bool)
         self._trunc = np.zeros(1, dtype=bool)
-        self._info = np.zeros((1, self._core.info_dim))
+        self._info = np.zeros((self._core.info_dim, 1))  # one row per field
         self._renderer = TraceRenderer(1)
 
     def reset(
@@ -285,7 +285,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         if s is not None:
             self._core.seed(s)
         self._core.reset(self._obs, self._info)
-        self._renderer.reset(self._info[:, [_X, _Y]])
+        self._renderer.reset(self._info[[_X, _Y]].T)
         return self._obs[0].copy(), self._info_dict()
 
     def step(
@@ -294,7 +294,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         a = _as_actions(action, (1,))
         self._core.step(a, self._obs, self._rew, self._term, self._trunc, self._info)
         if self.render_mode is not None:
-            self._renderer.record(self._info[:, [_X, _Y]])
+            self._renderer.record(self._info[[_X, _Y]].T)
         return (
             self._obs[0].copy(),
             float(self._rew[0]),
@@ -304,14 +304,14 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         )
 
     def _info_dict(self) -> dict[str, Any]:
-        row = self._info[0]
+        col = self._info[:, 0]
         return {
-            "x": float(row[_X]),
-            "y": float(row[_Y]),
-            "speed": float(row[_FWD]),
-            "reward_forward": float(row[_FWD]),
-            "reward_ctrl": -float(row[_CTRL]),
-            "numerical_failure": bool(row[_FAIL]),
+            "x": float(col[_X]),
+            "y": float(col[_Y]),
+            "speed": float(col[_FWD]),
+            "reward_forward": float(col[_FWD]),
+            "reward_ctrl": float(col[_CTRL]),
+            "numerical_failure": bool(col[_FAIL]),
         }
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
@@ -497,12 +497,12 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             if mask.dtype != np.bool_ or mask.shape != (n,):
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
         obs = np.empty((n, self._od), dtype=np.float32)
-        info = np.zeros((n, self._core.info_dim))
+        info = np.zeros((self._core.info_dim, n))  # one row per field
         if mask is not None:
             self._core.observe(obs)
         self._core.reset(obs, info, mask)
-        self._renderer.reset(info[:, [_X, _Y]], mask)
-        return obs, self._info_dict(info)
+        self._renderer.reset(info[[_X, _Y]].T, mask)
+        return obs, self._info_dict(info, np.zeros(n, dtype=bool))
 
     def step(
         self, actions: np.ndarray
@@ -513,22 +513,23 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         rew = np.empty(n)
         term = np.empty(n, dtype=bool)
         trunc = np.empty(n, dtype=bool)
-        info = np.empty((n, self._core.info_dim))
+        info = np.empty((self._core.info_dim, n))  # one row per field
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         final = np.empty_like(obs) if same_step else None
         self._core.step(a, obs, rew, term, trunc, info, final)
         done = term | trunc
+        any_done = np.count_nonzero(done) > 0  # (faster than done.any() on small arrays)
         if self.render_mode is not None:
-            self._renderer.record(info[:, [_X, _Y]])
-            if same_step and done.any():
+            self._renderer.record(info[[_X, _Y]].T)
+            if same_step and any_done:
                 self._renderer.reset(np.zeros((n, 2)), done)
-        if not (same_step and done.any()):
-            return obs, rew, term, trunc, self._info_dict(info)
+        if not (same_step and any_done):
+            return obs, rew, term, trunc, self._info_dict(info, term)
         # SAME_STEP: the ending envs' info is that of their reset; the last step's goes
         # to final_info, the last observation to final_obs, as Gymnasium's SyncVectorEnv.
-        final_info = self._info_dict(info, mask=done)
-        info[done] = 0.0
-        infos = self._info_dict(info)
+        final_info = self._info_dict(info, term, mask=done, copy=True)
+        info[:, done] = 0.0
+        infos = self._info_dict(info, np.zeros(n, dtype=bool))
         final_obs = np.full(n, None, dtype=object)
         for i in np.flatnonzero(done):
             final_obs[i] = final[i].copy()  # type: ignore[index]
@@ -540,30 +541,40 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         )
         return obs, rew, term, trunc, infos
 
-    def _info_dict(self, info: np.ndarray, mask: np.ndarray | None = None) -> dict[str, Any]:
-        """The info dict of one step: read-only arrays (rows of one copy of the kernel's info
-        rows), with Gymnasium's ``_key`` masks (one shared read-only mask)."""
-        cols = info.T.copy()
-        cols[_CTRL] *= -1.0
-        cols.flags.writeable = False
+    def _info_dict(
+        self,
+        info: np.ndarray,
+        terminated: np.ndarray,
+        mask: np.ndarray | None = None,
+        copy: bool = False,
+    ) -> dict[str, Any]:
+        """The info dict of one step: read-only arrays (the rows of the kernel's info buffer,
+        fresh every step, or copies), with Gymnasium's ``_key`` masks (one shared read-only
+        mask). An episode terminates only on a numerical failure, so ``numerical_failure``
+        is a copy of ``terminated``."""
+        rows = info.copy() if copy else info
+        x, y, speed, ctrl, failure = rows[_X], rows[_Y], rows[_FWD], rows[_CTRL], terminated.copy()
+        for a in (x, y, speed, ctrl, failure):
+            a.flags.writeable = False
         if mask is None:
             m = self._all_true
         else:
             m = mask.copy()
             m.flags.writeable = False
-        failure = cols[_FAIL] != 0.0
-        failure.flags.writeable = False
-        d: dict[str, Any] = {
-            "x": cols[_X],
-            "y": cols[_Y],
-            "speed": cols[_FWD],
-            "reward_forward": cols[_FWD],
-            "reward_ctrl": cols[_CTRL],
+        return {
+            "x": x,
+            "y": y,
+            "speed": speed,
+            "reward_forward": speed,
+            "reward_ctrl": ctrl,
             "numerical_failure": failure,
+            "_x": m,
+            "_y": m,
+            "_speed": m,
+            "_reward_forward": m,
+            "_reward_ctrl": m,
+            "_numerical_failure": m,
         }
-        for k in list(d):
-            d["_" + k] = m
-        return d
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:

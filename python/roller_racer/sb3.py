@@ -89,7 +89,7 @@ class RollerRacerVecEnv(VecEnv):
         self._rew = np.zeros(n)
         self._term = np.zeros(n, dtype=bool)
         self._trunc = np.zeros(n, dtype=bool)
-        self._info = np.zeros((n, self._core.info_dim))
+        self._info = np.zeros((self._core.info_dim, n))  # one row per field
         self._actions: np.ndarray | None = None
         self._renderer = TraceRenderer(n)
 
@@ -100,7 +100,7 @@ class RollerRacerVecEnv(VecEnv):
         self._reset_seeds()
         self._reset_options()
         self._core.reset(self._obs, self._info)
-        self._renderer.reset(self._info[:, [_X, _Y]])
+        self._renderer.reset(self._info[[_X, _Y]].T)
         return self._obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -118,20 +118,20 @@ class RollerRacerVecEnv(VecEnv):
         self._actions = None
         dones = self._term | self._trunc
         if self.render_mode is not None:
-            self._renderer.record(self._info[:, [_X, _Y]])
+            self._renderer.record(self._info[[_X, _Y]].T)
             if dones.any():
                 self._renderer.reset(np.zeros((self.num_envs, 2)), dones)
-        info = self._info
+        # one list of Python floats per env from one call, then the dicts SB3 expects
         infos: list[dict[str, Any]] = [
             {
-                "x": float(info[i, _X]),
-                "y": float(info[i, _Y]),
-                "speed": float(info[i, _FWD]),
-                "reward_forward": float(info[i, _FWD]),
-                "reward_ctrl": -float(info[i, _CTRL]),
-                "numerical_failure": bool(info[i, _FAIL]),
+                "x": x,
+                "y": y,
+                "speed": fwd,
+                "reward_forward": fwd,
+                "reward_ctrl": ctrl,
+                "numerical_failure": fail != 0.0,
             }
-            for i in range(self.num_envs)
+            for x, y, fwd, ctrl, fail in self._info.T.tolist()
         ]
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = self._final[i].copy()

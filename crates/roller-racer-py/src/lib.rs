@@ -294,6 +294,20 @@ fn slice_mut<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
         .map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))
 }
 
+/// The info buffer must be (info_dim, n): field-major, one row per field.
+fn check_info_shape(shape: &[usize], n: usize) -> PyResult<()> {
+    if shape == [rr::info::DIM, n] {
+        Ok(())
+    } else {
+        let got: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+        Err(PyValueError::new_err(format!(
+            "info must have shape ({}, {n}) (one row per field), got ({})",
+            rr::info::DIM,
+            got.join(", ")
+        )))
+    }
+}
+
 #[pymethods]
 impl BatchCore {
     #[new]
@@ -360,10 +374,38 @@ impl BatchCore {
         self.inner.obs_dim()
     }
 
-    /// Length of one info row.
+    /// Number of info fields (rows of the info buffer).
     #[getter]
     fn info_dim(&self) -> usize {
         rr::info::DIM
+    }
+
+    /// The code that steps the envs: "auto" (AVX2 lanes where the CPU has AVX2, portable
+    /// lanes otherwise), "scalar", "portable" or "avx2". Every kernel gives the same bits.
+    #[getter]
+    fn kernel(&self) -> &'static str {
+        match self.inner.kernel {
+            rr::Kernel::Auto => "auto",
+            rr::Kernel::Scalar => "scalar",
+            rr::Kernel::Portable => "portable",
+            rr::Kernel::Avx2 => "avx2",
+        }
+    }
+
+    #[setter]
+    fn set_kernel(&mut self, kernel: &str) -> PyResult<()> {
+        self.inner.kernel = parse(kernel)?;
+        Ok(())
+    }
+
+    /// The kernel "auto" and "avx2" stand for on this CPU.
+    #[getter]
+    fn resolved_kernel(&self) -> &'static str {
+        match self.inner.kernel.resolve() {
+            rr::Kernel::Avx2 => "avx2",
+            rr::Kernel::Scalar => "scalar",
+            _ => "portable",
+        }
     }
 
     /// Time of one env step (s).
@@ -383,7 +425,7 @@ impl BatchCore {
     }
 
     /// Resets the envs where `mask` is true (all when None), writing their rows of
-    /// `obs` (n, obs_dim) float32 and `info` (n, info_dim) float64.
+    /// `obs` (n, obs_dim) float32 and their columns of `info` (info_dim, n) float64.
     #[pyo3(signature = (obs, info, mask=None))]
     fn reset(
         &mut self,
@@ -392,6 +434,7 @@ impl BatchCore {
         mut info: PyReadwriteArray2<'_, f64>,
         mask: Option<PyReadonlyArray1<'_, bool>>,
     ) -> PyResult<()> {
+        check_info_shape(info.shape(), self.inner.num_envs())?;
         let obs = slice_mut(&mut obs, "obs")?;
         let info = slice_mut(&mut info, "info")?;
         let mask = match &mask {
@@ -413,8 +456,9 @@ impl BatchCore {
     }
 
     /// One env step of every env. `actions` is a float32 or float64 array of n values
-    /// (shape (n,) or (n, 1)); outputs are written into the given arrays. A bad action
-    /// raises ValueError and changes nothing. The GIL is released while the kernel runs.
+    /// (shape (n,) or (n, 1)); outputs are written into the given arrays (`info` is
+    /// (info_dim, n), one row per field of INFO_FIELDS). A bad action raises ValueError and
+    /// changes nothing. The GIL is released while the kernel runs.
     #[pyo3(signature = (actions, obs, reward, terminated, truncated, info, final_obs=None))]
     #[allow(clippy::too_many_arguments)]
     fn step(
@@ -428,6 +472,7 @@ impl BatchCore {
         mut info: PyReadwriteArray2<'_, f64>,
         final_obs: Option<PyReadwriteArray2<'_, f32>>,
     ) -> PyResult<()> {
+        check_info_shape(info.shape(), self.inner.num_envs())?;
         let mut final_obs = final_obs;
         let fin = match final_obs.as_mut() {
             Some(f) => Some(slice_mut(f, "final_obs")?),

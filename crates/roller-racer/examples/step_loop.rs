@@ -21,7 +21,9 @@ fn main() {
     };
     let mut b = Batch::new(cfg, n, 0).expect("batch");
     b.kernel = kernel.parse().expect("kernel");
-    b.par_chunk = usize::MAX; // one thread
+    if std::env::var("THREADS").is_err() {
+        b.par_chunk = usize::MAX; // one thread
+    }
     let od = b.obs_dim();
     let (mut obs, mut inf) = (vec![0f32; n * od], vec![0.0; n * info::DIM]);
     let (mut r, mut te, mut tr) = (vec![0.0; n], vec![false; n], vec![false; n]);

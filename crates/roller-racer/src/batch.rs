@@ -7,6 +7,8 @@
 //! random stream seeded from its own seed, so results never depend on the batch size or the
 //! thread count.
 
+use std::sync::Mutex;
+
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -184,7 +186,8 @@ impl Default for EnvConfig {
 /// a phase clock of period T, [sin(2 pi t / T), cos(2 pi t / T)].
 pub const OBS_BASE: usize = 6;
 
-/// Info row layout, one row per env.
+/// Info layout: field-major, one row of n values (one per env) per field, so that each
+/// field is a contiguous array over the batch (`info[field * n + env]`).
 pub mod info {
     /// Hinge x (m).
     pub const X: usize = 0;
@@ -192,8 +195,8 @@ pub mod info {
     pub const Y: usize = 1;
     /// Speed along the reward axis over the step (m/s): the forward reward term.
     pub const FORWARD: usize = 2;
-    /// Control cost ctrl_cost_weight * a^2 (subtracted from the reward).
-    pub const CTRL_COST: usize = 3;
+    /// The control term of the reward, -ctrl_cost_weight * a^2 (reward = forward + this).
+    pub const REWARD_CTRL: usize = 3;
     /// 1.0 where the step produced a non-finite state (the step was undone).
     pub const FAILURE: usize = 4;
     /// Number of info fields.
@@ -335,7 +338,8 @@ impl ActionScalar for f64 {
     }
 }
 
-/// Caller-owned output buffers of one batch step (row-major, one row per env).
+/// Caller-owned output buffers of one batch step: row-major observations (one row per env),
+/// field-major info (one row per field, see [`info`]).
 pub struct StepOutput<'a> {
     /// n * obs_dim observations.
     pub obs: &'a mut [f32],
@@ -345,7 +349,7 @@ pub struct StepOutput<'a> {
     pub terminated: &'a mut [bool],
     /// n truncated flags.
     pub truncated: &'a mut [bool],
-    /// n * info::DIM info rows.
+    /// info::DIM * n info values, field-major.
     pub info: &'a mut [f64],
     /// With SameStep autoreset: n * obs_dim, the last observation of envs that ended
     /// (rows of other envs are left as they were).
@@ -457,8 +461,25 @@ struct Outs<'a> {
     reward: &'a mut [f64],
     terminated: &'a mut [bool],
     truncated: &'a mut [bool],
-    info: &'a mut [f64],
+    info: InfoRows<'a>,
     final_obs: Option<&'a mut [f32]>,
+}
+
+/// The info buffer's rows, one per field.
+type InfoRows<'a> = [&'a mut [f64]; info::DIM];
+
+/// A field-major info buffer of `info::DIM * n` values as its rows (n >= 1).
+fn info_rows(info: &mut [f64], n: usize) -> InfoRows<'_> {
+    let mut rows = info.chunks_exact_mut(n);
+    std::array::from_fn(|_| rows.next().unwrap_or_default())
+}
+
+/// Writes env i's values of every info field.
+#[inline(always)]
+fn write_info(rows: &mut InfoRows<'_>, i: usize, values: [f64; info::DIM]) {
+    for (row, v) in rows.iter_mut().zip(values) {
+        row[i] = v;
+    }
 }
 
 impl<'a> Outs<'a> {
@@ -467,7 +488,8 @@ impl<'a> Outs<'a> {
         let (r1, r2) = self.reward.split_at_mut(mid);
         let (te1, te2) = self.terminated.split_at_mut(mid);
         let (tr1, tr2) = self.truncated.split_at_mut(mid);
-        let (i1, i2) = self.info.split_at_mut(mid * info::DIM);
+        let [a, b, c, d, e] = self.info.map(|r| r.split_at_mut(mid));
+        let (i1, i2) = ([a.0, b.0, c.0, d.0, e.0], [a.1, b.1, c.1, d.1, e.1]);
         let (f1, f2) = match self.final_obs {
             Some(f) => {
                 let (a, b) = f.split_at_mut(mid * od);
@@ -623,18 +645,12 @@ impl Batch {
         expect_len("info", info.len(), n * info::DIM)?;
         let ctx = self.ctx;
         let mut lanes = self.lanes();
+        let mut rows = info_rows(info, n);
         for i in 0..n {
             if mask.is_none_or(|m| m[i]) {
                 reset_env(&ctx, &mut lanes, i);
                 write_obs(&ctx, &lanes, i, &mut obs[i * od..(i + 1) * od]);
-                write_info(
-                    &lanes,
-                    i,
-                    0.0,
-                    0.0,
-                    false,
-                    &mut info[i * info::DIM..(i + 1) * info::DIM],
-                );
+                write_info(&mut rows, i, reset_info(&lanes, i));
             }
         }
         Ok(())
@@ -687,7 +703,7 @@ impl Batch {
             reward: out.reward,
             terminated: out.terminated,
             truncated: out.truncated,
-            info: out.info,
+            info: info_rows(out.info, n),
             final_obs: out.final_obs,
         };
         let kernel = self.kernel.resolve();
@@ -977,6 +993,17 @@ fn check_trig(t: [f64; 4]) -> std::result::Result<(), String> {
     Ok(())
 }
 
+/// The most pieces a batch step is cut into for the threads to share.
+const MAX_PIECES: usize = 64;
+
+/// The smallest piece (envs): a few microseconds of work.
+const PIECE: usize = 128;
+
+/// Steps every env. Batches of at most `chunk` envs, and every batch when there is no
+/// other thread, run on the calling thread alone. Larger ones are cut into pieces of about
+/// `chunk` envs (a multiple of the lane width) that the calling thread and the other
+/// threads of the rayon pool take one by one: the caller starts at once and never waits
+/// for a sleeping thread to wake up before working; whoever is free takes the next piece.
 fn run<A: ActionScalar>(
     ctx: &Ctx,
     lanes: Lanes<'_>,
@@ -986,30 +1013,125 @@ fn run<A: ActionScalar>(
     kernel: Kernel,
 ) {
     let n = lanes.len();
-    if n <= chunk {
-        let (mut l, mut o) = (lanes, outs);
-        match kernel {
-            Kernel::Scalar => {
-                for i in 0..n {
-                    step_at::<f64, A>(ctx, &mut l, &mut o, actions, i);
-                }
-            }
-            #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => {
-                // SAFETY: `Kernel::resolve` returns Avx2 only where the CPU has AVX2.
-                unsafe { step_range_avx2(ctx, &mut l, &mut o, actions) }
-            }
-            _ => step_range::<V, A>(ctx, &mut l, &mut o, actions),
-        }
+    // Inside a rayon pool the other threads of that pool help; outside one (a call from
+    // Python, say), the threads of a pool kept for this, one fewer than rayon's default, so
+    // the caller and its helpers together use the default number of threads.
+    let pool = if rayon::current_thread_index().is_some() {
+        None
     } else {
-        let mid = n.div_ceil(2).div_ceil(chunk) * chunk;
-        let (l1, l2) = lanes.split_at(mid);
-        let (o1, o2) = outs.split_at(mid, ctx.obs_dim);
-        let (a1, a2) = actions.split_at(mid);
-        rayon::join(
-            || run(ctx, l1, o1, a1, chunk, kernel),
-            || run(ctx, l2, o2, a2, chunk, kernel),
-        );
+        helper_pool()
+    };
+    let helpers = match pool {
+        Some(p) => p.current_num_threads(),
+        None if rayon::current_thread_index().is_some() => rayon::current_num_threads() - 1,
+        None => 0,
+    };
+    if n <= chunk || helpers == 0 {
+        run_piece(ctx, lanes, outs, actions, kernel);
+        return;
+    }
+    let size = PIECE
+        .max(n.div_ceil(MAX_PIECES))
+        .next_multiple_of(LANE_ALIGN);
+    let pieces: [Mutex<Option<Piece<'_, A>>>; MAX_PIECES] =
+        std::array::from_fn(|_| Mutex::new(None));
+    let mut rest = (lanes, outs, actions);
+    let mut count = 0;
+    while rest.0.len() > 0 {
+        let k = size.min(rest.0.len());
+        let (l1, l2) = rest.0.split_at(k);
+        let (o1, o2) = rest.1.split_at(k, ctx.obs_dim);
+        let (a1, a2) = rest.2.split_at(k);
+        *lock(&pieces[count]) = Some((l1, o1, a1));
+        count += 1;
+        rest = (l2, o2, a2);
+    }
+    // The caller takes pieces from the front, the helpers from the back, so the envs one
+    // thread steps stay contiguous (no cache line is written by two threads but where the
+    // two ends meet).
+    let ends = Mutex::new((0, count));
+    let take = |front: bool| {
+        let mut e = lock(&ends);
+        if e.0 == e.1 {
+            None
+        } else if front {
+            e.0 += 1;
+            Some(e.0 - 1)
+        } else {
+            e.1 -= 1;
+            Some(e.1)
+        }
+    };
+    let work = |front: bool| {
+        while let Some(k) = take(front) {
+            if let Some((l, o, a)) = lock(&pieces[k]).take() {
+                run_piece(ctx, l, o, a, kernel);
+            }
+        }
+    };
+    let spawned = helpers.min(count - 1);
+    match pool {
+        Some(p) => p.in_place_scope(|s| {
+            (0..spawned).for_each(|_| s.spawn(|_| work(false)));
+            work(true);
+        }),
+        None => rayon::in_place_scope(|s| {
+            (0..spawned).for_each(|_| s.spawn(|_| work(false)));
+            work(true);
+        }),
+    }
+}
+
+/// The threads that help callers from outside any rayon pool: rayon's default number of
+/// threads (RAYON_NUM_THREADS or the cores) less one for the caller; none on one core.
+fn helper_pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        let threads = rayon::current_num_threads().saturating_sub(1);
+        (threads > 0)
+            .then(|| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .thread_name(|i| format!("roller-racer-{i}"))
+                    .build()
+                    .ok()
+            })
+            .flatten()
+    })
+    .as_ref()
+}
+
+/// Envs, outputs and actions of one piece of a batch step.
+type Piece<'a, A> = (Lanes<'a>, Outs<'a>, &'a [A]);
+
+/// Pieces are multiples of this many envs, so lanes of up to this width stay full.
+const LANE_ALIGN: usize = 8;
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // nothing panics while a piece is held; a poisoned lock still holds its piece
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+fn run_piece<A: ActionScalar>(
+    ctx: &Ctx,
+    lanes: Lanes<'_>,
+    outs: Outs<'_>,
+    actions: &[A],
+    kernel: Kernel,
+) {
+    let (mut l, mut o) = (lanes, outs);
+    match kernel {
+        Kernel::Scalar => {
+            for i in 0..l.len() {
+                step_at::<f64, A>(ctx, &mut l, &mut o, actions, i);
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => {
+            // SAFETY: `Kernel::resolve` returns Avx2 only where the CPU has AVX2.
+            unsafe { step_range_avx2(ctx, &mut l, &mut o, actions) }
+        }
+        _ => step_range::<V, A>(ctx, &mut l, &mut o, actions),
     }
 }
 
@@ -1149,12 +1271,9 @@ fn write_obs_row(ctx: &Ctx, vals: [f64; 6], steps: u64, row: &mut [f32]) {
     }
 }
 
-fn write_info(l: &Lanes<'_>, i: usize, forward: f64, ctrl: f64, failure: bool, row: &mut [f64]) {
-    row[info::X] = l.x[i];
-    row[info::Y] = l.y[i];
-    row[info::FORWARD] = forward;
-    row[info::CTRL_COST] = ctrl;
-    row[info::FAILURE] = failure as u8 as f64;
+/// The info values of env i just after its reset.
+fn reset_info(l: &Lanes<'_>, i: usize) -> [f64; info::DIM] {
+    [l.x[i], l.y[i], 0.0, 0.0, 0.0]
 }
 
 /// One env step of the envs `i0..i0 + T::LANES`: the numerics in lanes, then each env's
@@ -1226,11 +1345,23 @@ fn step_at<T: Real, A: ActionScalar>(
         s.p, s.phi, s.psi, s.x, s.y, forward, ax, ay, tr.sphi, tr.cphi, tr.spsi, tr.cpsi,
     ];
     // x * 0 is 0 where x is finite and NaN otherwise: one test for every value and lane
-    let zero = ended.iter().fold(T::splat(0.0), |acc, &v| acc + v * 0.0);
+    // (plain indexing here and below: no std adaptor that might stay a call outside the
+    // AVX2 copy of this function)
+    let mut zero = T::splat(0.0);
+    #[allow(clippy::needless_range_loop)]
+    for k in 0..ended.len() {
+        zero = zero + ended[k] * 0.0;
+    }
     let all_finite = (-zero.abs()).all_ge(0.0);
     // the lanes' values as arrays, for the per-env writes
-    let col = [s.x, s.y, forward, ctrl].map(T::to_array);
-    let obs = vals.map(T::to_array);
+    let obs = [
+        vals[0].to_array(),
+        vals[1].to_array(),
+        vals[2].to_array(),
+        vals[3].to_array(),
+        vals[4].to_array(),
+        vals[5].to_array(),
+    ];
     if all_finite && !l.needs_reset[i0..i0 + n].contains(&true) {
         // the common case: commit every lane at once
         let [p, phi, psi, x, y, _, ax, ay, sphi, cphi, spsi, cpsi] = ended;
@@ -1247,22 +1378,20 @@ fn step_at<T: Real, A: ActionScalar>(
         ax.store(l.ax, i0);
         ay.store(l.ay, i0);
         (forward - ctrl).store(o.reward, i0);
+        x.store(o.info[info::X], i0);
+        y.store(o.info[info::Y], i0);
+        forward.store(o.info[info::FORWARD], i0);
+        (T::splat(0.0) - ctrl).store(o.info[info::REWARD_CTRL], i0);
+        T::splat(0.0).store(o.info[info::FAILURE], i0);
+        #[allow(clippy::needless_range_loop)]
         for j in 0..n {
             let i = i0 + j;
             l.steps[i] += 1;
             let od = ctx.obs_dim;
-            write_obs_row(
-                ctx,
-                obs.map(|c| c[j]),
-                l.steps[i],
-                &mut o.obs[i * od..(i + 1) * od],
-            );
-            let row = &mut o.info[i * info::DIM..(i + 1) * info::DIM];
-            row[info::X] = col[0][j];
-            row[info::Y] = col[1][j];
-            row[info::FORWARD] = col[2][j];
-            row[info::CTRL_COST] = col[3][j];
-            row[info::FAILURE] = 0.0;
+            let row = [
+                obs[0][j], obs[1][j], obs[2][j], obs[3][j], obs[4][j], obs[5][j],
+            ];
+            write_obs_row(ctx, row, l.steps[i], &mut o.obs[i * od..(i + 1) * od]);
             o.terminated[i] = false;
             let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
             o.truncated[i] = truncated;
@@ -1272,8 +1401,9 @@ fn step_at<T: Real, A: ActionScalar>(
         }
         return;
     }
+    // the rare case (an env to reset or a non-finite value): one env at a time
     let rest = [
-        s.p, s.phi, s.psi, u, ax, ay, tr.sphi, tr.cphi, tr.spsi, tr.cpsi,
+        s.p, s.phi, s.psi, u, ax, ay, tr.sphi, tr.cphi, tr.spsi, tr.cpsi, s.x, s.y, forward, ctrl,
     ]
     .map(T::to_array);
     for j in 0..n {
@@ -1282,14 +1412,14 @@ fn step_at<T: Real, A: ActionScalar>(
                 p: rest[0][j],
                 phi: rest[1][j],
                 psi: rest[2][j],
-                x: col[0][j],
-                y: col[1][j],
+                x: rest[10][j],
+                y: rest[11][j],
             },
             trig: [rest[6][j], rest[7][j], rest[8][j], rest[9][j]],
             u: rest[3][j],
-            forward: col[2][j],
+            forward: rest[12][j],
             axis: (rest[4][j], rest[5][j]),
-            ctrl: col[3][j],
+            ctrl: rest[13][j],
             obs: obs.map(|c| c[j]),
         };
         finish_env(ctx, l, o, i0 + j, &end);
@@ -1331,12 +1461,11 @@ fn finish_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, e: &EnvE
     let cfg = &ctx.cfg;
     let od = ctx.obs_dim;
     let obs = &mut o.obs[i * od..(i + 1) * od];
-    let info_row = &mut o.info[i * info::DIM..(i + 1) * info::DIM];
     if l.needs_reset[i] {
         // this env's numbers are discarded: the step after an episode's end resets it
         reset_env(ctx, l, i);
         write_obs(ctx, l, i, obs);
-        write_info(l, i, 0.0, 0.0, false, info_row);
+        write_info(&mut o.info, i, reset_info(l, i));
         o.reward[i] = 0.0;
         o.terminated[i] = false;
         o.truncated[i] = false;
@@ -1372,13 +1501,12 @@ fn finish_env(ctx: &Ctx, l: &mut Lanes<'_>, o: &mut Outs<'_>, i: usize, e: &EnvE
         (0.0, true, true)
     };
     let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
+    let forward = if failure { 0.0 } else { e.forward };
+    let failure = if failure { 1.0 } else { 0.0 };
     write_info(
-        l,
+        &mut o.info,
         i,
-        if failure { 0.0 } else { e.forward },
-        e.ctrl,
-        failure,
-        info_row,
+        [l.x[i], l.y[i], forward, 0.0 - e.ctrl, failure],
     );
     o.reward[i] = reward;
     o.terminated[i] = terminated;

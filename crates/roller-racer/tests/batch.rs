@@ -95,6 +95,20 @@ fn results_do_not_depend_on_batch_size_or_thread_count() {
     let cfg = randomized_cfg();
     let steps = 300;
     let reference = trajectory(cfg, 0, 64, 42, steps, 1 << 20);
+    // called from outside any rayon pool: the caller and the helper threads share pieces
+    assert_eq!(
+        trajectory(cfg, 0, 64, 42, steps, 4),
+        reference,
+        "outside a pool"
+    );
+    assert_eq!(
+        trajectory(cfg, 0, 1000, 42, 30, 16)[..64],
+        reference[..64]
+            .iter()
+            .map(|(o, r)| (o[..31 * 8].to_vec(), r[..30].to_vec()))
+            .collect::<Vec<_>>()[..],
+        "1000 envs"
+    );
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -217,7 +231,8 @@ fn reward_is_progress_along_the_axis_minus_control_cost() {
             let ctrl = 0.01 * (a as f64) * (a as f64);
             assert!((bufs.r[0] - (progress - ctrl)).abs() < 1e-12);
             assert!((bufs.inf[info::FORWARD] - progress).abs() < 1e-12);
-            assert!((bufs.inf[info::CTRL_COST] - ctrl).abs() < 1e-15);
+            // a batch of one: field f of env 0 is at f
+            assert!((bufs.inf[info::REWARD_CTRL] + ctrl).abs() < 1e-15);
             assert_eq!(bufs.inf[info::X], after.x);
             if axis == RewardAxis::MeanHeading {
                 // the axis is the renormalised exponential average of the heading
@@ -346,8 +361,10 @@ fn a_non_finite_state_ends_the_episode_and_keeps_the_last_finite_state() {
     b.set_env_state(0, &huge).unwrap();
     bufs.step(&mut b, &[0.0f32, 0.0]).unwrap();
     assert_eq!(bufs.te, vec![true, false]);
-    assert_eq!(bufs.inf[info::FAILURE], 1.0);
-    assert_eq!(bufs.inf[info::DIM + info::FAILURE], 0.0);
+    // field-major: field f of env i at f * n + i
+    assert_eq!(bufs.inf[info::FAILURE * 2], 1.0);
+    assert_eq!(bufs.inf[info::FAILURE * 2 + 1], 0.0);
+    assert_eq!(bufs.inf[info::FORWARD * 2], 0.0);
     assert_eq!(bufs.r[0], 0.0);
     let s = b.env_state(0).unwrap();
     assert_eq!((s.p, s.phi, s.x), (huge.p, huge.phi, huge.x));
