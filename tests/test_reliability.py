@@ -117,6 +117,37 @@ def test_the_core_refuses_non_contiguous_buffers_and_the_envs_accept_views():
     np.testing.assert_array_equal(a.step(view)[0], b.step(np.ascontiguousarray(view))[0])
 
 
+# --- kernels -------------------------------------------------------------------------------
+
+
+def _run_kernel(kernel: str) -> bytes:
+    """Every output of 150 steps of 13 envs (lanes and a remainder) with the given kernel."""
+    n = 13
+    core = _core.BatchCore(n, 7, max_episode_steps=60, action_mode="position")
+    core.kernel = kernel
+    obs, info = np.zeros((n, 6), np.float32), np.zeros((5, n))
+    rew, te, tr = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
+    core.reset(obs, info)
+    rng = np.random.default_rng(3)
+    h = hashlib.sha256()
+    for _ in range(150):
+        core.step(rng.uniform(-1.5, 1.5, n), obs, rew, te, tr, info)
+        for a in (obs, rew, te, tr, info):
+            h.update(a.tobytes())
+    h.update(core.get_state())
+    return h.digest()
+
+
+def test_every_kernel_steps_to_the_same_bits_and_a_bad_kernel_is_refused():
+    digests = {k: _run_kernel(k) for k in ("scalar", "portable", "avx2", "auto")}
+    assert len(set(digests.values())) == 1, digests
+    core = _core.BatchCore(2, 0)
+    assert core.resolved_kernel in ("avx2", "portable")
+    with pytest.raises(ValueError, match="kernel"):
+        core.kernel = "gpu"
+    assert core.kernel == "auto"
+
+
 # --- reproducibility across thread counts -------------------------------------------------
 
 _RUN = """

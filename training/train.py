@@ -6,7 +6,7 @@
 Hyper-parameters come from training/configs/<algo>.yaml; flags override a few of them.
 Everything of a run goes to runs/<run_name>/: the config, TensorBoard logs, checkpoints,
 the final and the best model (by steady speed) with their VecNormalize statistics, and
-metrics.json (the evaluation history and the wall time).
+metrics.json (the evaluation history, the wall time and the env's share of it).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from roller_racer.analysis import steady_speed
 from roller_racer.cli import parse_dataclass
-from roller_racer.sb3 import ALGOS, NormalizedPolicy, RollerRacerVecEnv
+from roller_racer.sb3 import ALGOS, NormalizedPolicy, RollerRacerVecEnv, TimedVecEnv
 
 CONFIGS = Path(__file__).resolve().parent / "configs"
 
@@ -107,6 +107,7 @@ class SteadySpeedEval(BaseCallback):
         self.best = -np.inf
         self._next = every
         self._t0 = time.perf_counter()
+        self.eval_seconds = 0.0
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
@@ -115,9 +116,11 @@ class SteadySpeedEval(BaseCallback):
         return True
 
     def evaluate(self) -> float:
+        t_eval = time.perf_counter()
         vn = self.model.get_vec_normalize_env()
         policy = NormalizedPolicy(self.model, vn)
         speed = steady_speed(policy, self.seconds, self.tail, self.env_kwargs, self.seed)
+        self.eval_seconds += time.perf_counter() - t_eval
         wall = time.perf_counter() - self._t0
         self.history.append(
             {"timesteps": int(self.num_timesteps), "steady_speed": speed, "wall_seconds": wall}
@@ -169,15 +172,17 @@ def main(argv: list[str] | None = None) -> Path:
     env_kwargs = {k: v for k, v in cfg.get("env", {}).items() if v is not None}
 
     gamma = cfg.get("hyperparams", {}).get("gamma", 0.99)
+    # the env's own time (kernel and SB3 interface), for its share of the wall time
+    timed = TimedVecEnv(
+        RollerRacerVecEnv(
+            cfg["num_envs"],
+            seed=args.seed,
+            max_episode_steps=cfg.get("max_episode_steps", 1000),
+            **env_kwargs,
+        )
+    )
     venv = VecNormalize(
-        VecMonitor(
-            RollerRacerVecEnv(
-                cfg["num_envs"],
-                seed=args.seed,
-                max_episode_steps=cfg.get("max_episode_steps", 1000),
-                **env_kwargs,
-            )
-        ),
+        VecMonitor(timed),
         gamma=gamma,
         **cfg.get("normalize", {}),
     )
@@ -208,6 +213,14 @@ def main(argv: list[str] | None = None) -> Path:
         tb_log_name=args.algo,
     )
     train_seconds = time.perf_counter() - t0
+    learn_seconds = train_seconds - evaluator.eval_seconds
+    timing = {
+        "env_seconds": timed.seconds,
+        "env_steps": timed.steps,
+        "eval_seconds": evaluator.eval_seconds,
+        "env_share_of_training": timed.seconds / learn_seconds,
+        "env_steps_per_second_in_training": timed.steps / timed.seconds,
+    }
     model.save(run_dir / "model.zip")
     venv.save(str(run_dir / "vecnormalize.pkl"))
     final = evaluator.evaluate()
@@ -216,12 +229,20 @@ def main(argv: list[str] | None = None) -> Path:
         "seed": args.seed,
         "total_timesteps": int(model.num_timesteps),
         "train_seconds": train_seconds,
+        "timing": timing,
         "env_kwargs": env_kwargs,
         "final_steady_speed": final,
         "best_steady_speed": evaluator.best,
         "evaluations": evaluator.history,
     }
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    print(
+        f"The env took {timing['env_seconds']:.1f} s = "
+        f"{100 * timing['env_share_of_training']:.1f}% of the {learn_seconds:.0f} s of "
+        f"training outside evaluations ({timing['env_steps_per_second_in_training']:.0f} "
+        "env-steps/s inside it)",
+        flush=True,
+    )
     print(
         f"Done in {train_seconds:.0f} s: final steady speed {final:.3f} m/s, "
         f"best {evaluator.best:.3f} m/s; run in {run_dir}",

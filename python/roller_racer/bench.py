@@ -179,11 +179,15 @@ def run(batches=(1, 64, 1024, 4096), min_seconds: float = 1.0) -> list[dict[str,
 
         py = _rate(py_step, n, min_seconds)
         core = env._core
-        steps = max(10, int(min_seconds * 2e6 / n))
+        steps = max(10, int(min_seconds * 4e6 / n))
         kernel = {}
         for threads in (1, 2):
             core.bench(10, threads)
             kernel[threads] = steps * n / core.bench(steps, threads)
+        core.kernel = "scalar"  # the same step one env at a time, for the lanes' speed-up
+        core.bench(10, 1)
+        scalar = steps * n / core.bench(steps, 1)
+        core.kernel = "auto"
         npr = NumpyRacer(n)
         j = [0]
 
@@ -195,6 +199,8 @@ def run(batches=(1, 64, 1024, 4096), min_seconds: float = 1.0) -> list[dict[str,
         rows.append(
             {
                 "batch": n,
+                "simd": core.resolved_kernel,
+                "scalar_1_thread": scalar,
                 "kernel_1_thread": kernel[1],
                 "kernel_2_threads": kernel[2],
                 "second_core_speedup": kernel[2] / kernel[1],
@@ -211,6 +217,7 @@ def main(json_out: str | None = None, min_seconds: float = 1.0) -> list[dict[str
     rows = run(min_seconds=min_seconds)
     head = (
         "batch",
+        "scalar 1 thr",
         "kernel 1 thr",
         "kernel 2 thr",
         "2nd core",
@@ -219,14 +226,19 @@ def main(json_out: str | None = None, min_seconds: float = 1.0) -> list[dict[str
         "API / NumPy",
         "overhead/call",
     )
-    print("env-steps per second (M/s); overhead = Python API time per call minus kernel time")
+    print(
+        "env-steps per second (M/s); kernel = lanes of 4 envs"
+        f" ({rows[0]['simd']}), scalar = one env at a time;"
+        " overhead = Python API time per call minus kernel time"
+    )
     print("| " + " | ".join(head) + " |")
     print("|" + "---:|" * len(head))
     for r in rows:
         print(
-            f"| {r['batch']} | {r['kernel_1_thread'] / 1e6:.2f} | {r['kernel_2_threads'] / 1e6:.2f}"
+            f"| {r['batch']} | {r['scalar_1_thread'] / 1e6:.2f} | {r['kernel_1_thread'] / 1e6:.2f}"
+            f" | {r['kernel_2_threads'] / 1e6:.2f}"
             f" | {r['second_core_speedup']:.2f}x | {r['python_api'] / 1e6:.2f} | "
-            f"{r['numpy'] / 1e6:.3f} | {r['python_over_numpy']:.1f}x | "
+            f"{r['numpy'] / 1e6:.3g} | {r['python_over_numpy']:.1f}x | "
             f"{r['python_overhead_us']:.1f} us |"
         )
     if json_out:

@@ -7,6 +7,7 @@ so nothing is stepped twice and the terminal observation is the true last one.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -17,6 +18,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvIndices,
     VecEnvObs,
     VecEnvStepReturn,
+    VecEnvWrapper,
 )
 
 from roller_racer import _core
@@ -181,6 +183,35 @@ class RollerRacerVecEnv(VecEnv):
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
         self._core.set_state(state)
         self._core.observe(self._obs)
+
+
+class TimedVecEnv(VecEnvWrapper):
+    """Adds up the wall time spent in the wrapped VecEnv's ``reset``, ``step_async`` and
+    ``step_wait`` (``seconds``), and counts the env steps (``steps``): the env's share of a
+    training run's wall time."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+        self.steps = 0
+
+    def reset(self) -> VecEnvObs:
+        t0 = time.perf_counter()
+        obs = self.venv.reset()
+        self.seconds += time.perf_counter() - t0
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        self.venv.step_async(actions)
+        self.seconds += time.perf_counter() - t0
+
+    def step_wait(self) -> VecEnvStepReturn:
+        t0 = time.perf_counter()
+        out = self.venv.step_wait()
+        self.seconds += time.perf_counter() - t0
+        self.steps += self.num_envs
+        return out
 
 
 class NormalizedPolicy:

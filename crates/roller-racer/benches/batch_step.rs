@@ -1,17 +1,44 @@
-//! Env-steps per second of the batch step at n = 1, 64, 1024, 4096.
+//! Env-steps per second of the batch step at n = 1, 64, 1024, 4096 (all threads), and of
+//! each kernel on one thread at n = 4096 (`batch_step_1_thread`).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use roller_racer::{info, Batch, EnvConfig, StepOutput};
+use roller_racer::{info, Batch, EnvConfig, Kernel, StepOutput};
 use std::hint::black_box;
 
 fn bench_step(c: &mut Criterion) {
     let mut g = c.benchmark_group("batch_step");
     for n in [1usize, 64, 1024, 4096] {
+        run(&mut g, n, Kernel::Auto, false, &n.to_string());
+    }
+    g.finish();
+    let mut g = c.benchmark_group("batch_step_1_thread");
+    for (kernel, name) in [
+        (Kernel::Scalar, "scalar"),
+        (Kernel::Portable, "portable"),
+        (Kernel::Auto, "auto"),
+    ] {
+        run(&mut g, 4096, kernel, true, &format!("{name}/4096"));
+    }
+    g.finish();
+}
+
+fn run(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    n: usize,
+    kernel: Kernel,
+    one_thread: bool,
+    id: &str,
+) {
+    {
         let cfg = EnvConfig {
             max_episode_steps: None,
             ..EnvConfig::default()
         };
         let mut b = Batch::new(cfg, n, 0).unwrap();
+        b.kernel = kernel;
+        if one_thread {
+            b.par_chunk = usize::MAX;
+        }
         let od = b.obs_dim();
         let mut obs = vec![0f32; n * od];
         let mut inf = vec![0.0; n * info::DIM];
@@ -22,7 +49,7 @@ fn bench_step(c: &mut Criterion) {
         let back: Vec<f32> = fwd.iter().map(|a| -a).collect();
         let mut k = 0u64;
         g.throughput(Throughput::Elements(n as u64));
-        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |bch, _| {
+        g.bench_with_input(BenchmarkId::from_parameter(id), &n, |bch, _| {
             bch.iter(|| {
                 k += 1;
                 let acts: &[f32] = if (k / 25) % 2 == 0 { &fwd } else { &back };
@@ -38,7 +65,6 @@ fn bench_step(c: &mut Criterion) {
             })
         });
     }
-    g.finish();
 }
 
 criterion_group!(benches, bench_step);
