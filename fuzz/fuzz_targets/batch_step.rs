@@ -5,7 +5,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use roller_racer::{info, ActionMode, AutoReset, Batch, EnvConfig, Limits, StepOutput};
+use roller_racer::{info, ActionMode, AutoReset, Batch, EnvConfig, Kernel, Limits, StepOutput};
 
 fn f64_in(b: &[u8], lo: f64, hi: f64) -> f64 {
     let mut x = [0u8; 8];
@@ -35,8 +35,10 @@ fuzz_target!(|data: &[u8]| {
         },
         ..EnvConfig::default()
     };
-    let n = 1 + (head[36] % 4) as usize;
+    // up to 11 envs: lane groups of 4 and remainders
+    let n = 1 + (head[36] % 11) as usize;
     let Ok(mut b) = Batch::new(cfg, n, head[37] as u64) else { return };
+    b.kernel = [Kernel::Auto, Kernel::Scalar, Kernel::Portable, Kernel::Avx2][(head[38] % 4) as usize];
     let od = b.obs_dim();
     let (mut obs, mut inf, mut fin) = (vec![0f32; n * od], vec![0.0; n * info::DIM], vec![0f32; n * od]);
     let (mut r, mut te, mut tr) = (vec![0.0; n], vec![false; n], vec![false; n]);
