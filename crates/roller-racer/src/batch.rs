@@ -1,11 +1,12 @@
 //! The batched environment core: n independent Roller Racers stepped together.
 //!
-//! State is stored as structure of arrays. [`Batch::step`] reads one action per env and
-//! writes observations, rewards, terminated, truncated and info rows into caller-owned
-//! slices (so bindings can hand it numpy buffers), allocating nothing. Above
-//! [`Batch::par_chunk`] envs the work is split across rayon threads; each env has its own
-//! random stream seeded from its own seed, so results never depend on the batch size or the
-//! thread count.
+//! State is stored as structure of arrays and stepped in SIMD lanes (see [`crate::simd`]).
+//! [`Batch::step`] reads one action per env and writes observations, rewards, terminated,
+//! truncated and info into caller-owned slices (so bindings can hand it numpy buffers).
+//! Above [`Batch::par_chunk`] envs the calling thread and rayon helper threads share the
+//! work; the only allocation of a step is then rayon's one boxed job per helper thread and
+//! call (none per env). Each env has its own random stream seeded from its own seed, so
+//! results never depend on the batch size, the thread count or the kernel.
 
 use std::sync::Mutex;
 
@@ -374,7 +375,8 @@ struct Ctx {
 pub struct Batch {
     ctx: Ctx,
     n: usize,
-    /// Envs per rayon task; batches no larger than this run on the calling thread.
+    /// Batches no larger than this run on the calling thread alone; larger ones are shared
+    /// with the helper threads in pieces of at least 128 envs.
     pub par_chunk: usize,
     /// Which code steps the envs.
     pub kernel: Kernel,
@@ -518,7 +520,7 @@ impl<'a> Outs<'a> {
     }
 }
 
-/// Default envs per rayon task.
+/// Default [`Batch::par_chunk`].
 pub const DEFAULT_PAR_CHUNK: usize = 256;
 
 impl Batch {
