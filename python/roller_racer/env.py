@@ -517,14 +517,15 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         final = np.empty_like(obs) if same_step else None
         self._core.step(a, obs, rew, term, trunc, info, final)
-        done = term | trunc
-        any_done = np.count_nonzero(done) > 0  # (faster than done.any() on small arrays)
         if self.render_mode is not None:
             self._renderer.record(info[[_X, _Y]].T)
-            if same_step and any_done:
-                self._renderer.reset(np.zeros((n, 2)), done)
-        if not (same_step and any_done):
+        if not same_step:
             return obs, rew, term, trunc, self._info_dict(info, term)
+        done = term | trunc
+        if np.count_nonzero(done) == 0:  # (faster than done.any() on small arrays)
+            return obs, rew, term, trunc, self._info_dict(info, term)
+        if self.render_mode is not None:
+            self._renderer.reset(np.zeros((n, 2)), done)
         # SAME_STEP: the ending envs' info is that of their reset; the last step's goes
         # to final_info, the last observation to final_obs, as Gymnasium's SyncVectorEnv.
         final_info = self._info_dict(info, term, mask=done, copy=True)
