@@ -1351,8 +1351,8 @@ fn step_at<T: Real, A: ActionScalar>(
     // AVX2 copy of this function)
     let mut zero = T::splat(0.0);
     #[allow(clippy::needless_range_loop)]
-    for k in 0..ended.len() {
-        zero = zero + ended[k] * 0.0;
+    for e in 0..ended.len() {
+        zero = zero + ended[e] * 0.0;
     }
     let all_finite = (-zero.abs()).all_ge(0.0);
     // the lanes' values as arrays, for the per-env writes
