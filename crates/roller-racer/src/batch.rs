@@ -663,12 +663,7 @@ impl Batch {
         let od = self.ctx.obs_dim;
         expect_len("obs", obs.len(), self.n * od)?;
         for (i, row) in obs.chunks_exact_mut(od).enumerate() {
-            let tr = Trig {
-                sphi: self.sphi[i],
-                cphi: self.cphi[i],
-                spsi: self.spsi[i],
-                cpsi: self.cpsi[i],
-            };
+            let tr = trig_at([&self.sphi, &self.cphi, &self.spsi, &self.cpsi], i);
             let st = [self.p[i], self.phi[i], self.u[i], self.ax[i], self.ay[i]];
             obs_row(&self.ctx, &self.models[i], st, &tr, self.steps[i], row);
         }
@@ -757,12 +752,7 @@ impl Batch {
     /// values at every reset and state change, advanced by angle addition in between).
     pub fn carried_trig(&self, i: usize) -> Result<Trig> {
         self.index(i)?;
-        Ok(Trig {
-            sphi: self.sphi[i],
-            cphi: self.cphi[i],
-            spsi: self.spsi[i],
-            cpsi: self.cpsi[i],
-        })
+        Ok(trig_at([&self.sphi, &self.cphi, &self.spsi, &self.cpsi], i))
     }
 
     /// The state of env i.
@@ -1223,14 +1213,22 @@ fn reset_env(ctx: &Ctx, l: &mut Lanes<'_>, i: usize) {
     l.needs_reset[i] = false;
 }
 
+/// The carried sines and cosines of the envs `at..at + T::LANES` from the columns
+/// [sin phi, cos phi, sin psi, cos psi].
+#[inline(always)]
+fn trig_at<T: Real>(cols: [&[f64]; 4], at: usize) -> Trig<T> {
+    let [sphi, cphi, spsi, cpsi] = cols;
+    Trig {
+        sphi: T::load(sphi, at),
+        cphi: T::load(cphi, at),
+        spsi: T::load(spsi, at),
+        cpsi: T::load(cpsi, at),
+    }
+}
+
 fn write_obs(ctx: &Ctx, l: &Lanes<'_>, i: usize, row: &mut [f32]) {
     let st = [l.p[i], l.phi[i], l.u[i], l.ax[i], l.ay[i]];
-    let tr = Trig {
-        sphi: l.sphi[i],
-        cphi: l.cphi[i],
-        spsi: l.spsi[i],
-        cpsi: l.cpsi[i],
-    };
+    let tr = trig_at([l.sphi, l.cphi, l.spsi, l.cpsi], i);
     obs_row(ctx, &l.models[i], st, &tr, l.steps[i], row);
 }
 
@@ -1304,13 +1302,7 @@ fn step_at<T: Real, A: ActionScalar>(
     };
     // carried from the last step; renormalized here, so the terms and the observation
     // that end this step see the same values the next step starts from
-    let mut tr = Trig {
-        sphi: T::load(l.sphi, i0),
-        cphi: T::load(l.cphi, i0),
-        spsi: T::load(l.spsi, i0),
-        cpsi: T::load(l.cpsi, i0),
-    }
-    .renormalized();
+    let mut tr = trig_at::<T>([l.sphi, l.cphi, l.spsi, l.cpsi], i0).renormalized();
     let action = T::from_fn(|j| actions[i0 + j].to_f64());
     let mut s = start;
     let mut u = T::load(l.u, i0);
