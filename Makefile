@@ -24,11 +24,11 @@ $(PY):
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 
-# First install: the package in editable mode with its train and dev extras (pip resolves
+# First install: the package in editable mode with its train, optimal and dev extras (pip resolves
 # them from pyproject.toml); this pulls PyTorch with SB3 (a few minutes, about 6 GB).
 $(DEPS): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet "maturin>=1.9.4,<2"
-	$(VENV)/bin/maturin develop --release --extras train,dev
+	$(VENV)/bin/maturin develop --release --extras train,optimal,dev
 	touch $(DEPS)
 
 # Rebuild the extension in place, in release mode (cargo rebuilds only what changed).

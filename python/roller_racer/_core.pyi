@@ -14,9 +14,11 @@ __all__ = [
     "default_limits",
     "default_params",
     "kx_curve",
+    "optimal_stroke",
     "optimize_family",
     "periodic_regime",
     "periodic_regime_samples",
+    "stroke_gait",
     "v1_dot",
     "validate",
 ]
@@ -73,6 +75,15 @@ def optimize_family(
     n_max: int = 8,
     dynamics: str = "derived",
 ) -> dict[str, Any]: ...
+def optimal_stroke(
+    params: dict[str, float] | None = None,
+    limits: dict[str, float] | None = None,
+    ctrl_cost_weight: float = 0.0,
+    dynamics: str = "derived",
+) -> dict[str, Any]: ...
+def stroke_gait(
+    amplitude: float, rate: float, accel: float, intervals: int
+) -> tuple[list[float], list[float], list[float], list[float]]: ...
 
 @final
 class BatchCore:

@@ -9,6 +9,7 @@ adding a phi0 that turns the straight gait into circles.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from math import comb, prod
 from typing import Any
 
@@ -32,7 +33,35 @@ def _batched(
     return obs2, st, batched
 
 
-class NSharpGait:
+class _Tracking:
+    """A gait phi(t) tracked through the env: the commanded rate is
+    (phi(t + dt) - phi_observed) / dt (in position mode the target angle is phi(t + dt))."""
+
+    dt: float
+    limits: Limits
+    action_mode: str
+
+    def phi(self, t: np.ndarray | float) -> np.ndarray:
+        raise NotImplementedError
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        obs2, t, batched = _batched(observation, state, episode_start, 0.0)
+        target = self.phi(t + self.dt)
+        if self.action_mode == "velocity":
+            a = (target - obs2[:, 0]) / self.dt / self.limits.phid_max
+        else:
+            a = target / self.limits.phi_max
+        actions = np.clip(a, -1.0, 1.0).astype(np.float32)[:, None]
+        return (actions if batched else actions[0]), t + self.dt
+
+
+class NSharpGait(_Tracking):
     """phi(t) = alpha C_N sum_j (-1)^j binom(N, j) sin^(2j+1)(w t) / (2j+1) + phi0.
 
     C_N = prod_{n=1..N} (2n+1)/(2n), so that max |phi - phi0| = alpha; w = 2 pi / T.
@@ -72,23 +101,6 @@ class NSharpGait:
         powers = np.stack([s ** (2 * j + 1) for j in range(self.N + 1)])
         return self.alpha * self._c * np.tensordot(self._coef, powers, axes=1) + self.phi0
 
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: np.ndarray | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        obs2, t, batched = _batched(observation, state, episode_start, 0.0)
-        target = self.phi(t + self.dt)
-        if self.action_mode == "velocity":
-            a = (target - obs2[:, 0]) / self.dt / self.limits.phid_max
-        else:
-            a = target / self.limits.phi_max
-        actions = np.clip(a, -1.0, 1.0).astype(np.float32)[:, None]
-        new_state = t + self.dt
-        return (actions if batched else actions[0]), new_state
-
     def __repr__(self) -> str:
         return f"NSharpGait(alpha={self.alpha}, N={self.N}, T={self.T}, phi0={self.phi0})"
 
@@ -101,6 +113,45 @@ class SinusoidGait(NSharpGait):
 
     def __repr__(self) -> str:
         return f"SinusoidGait(alpha={self.alpha}, T={self.T})"
+
+
+class TabulatedGait(_Tracking):
+    """Any periodic gait phi(t), given as a function of time and its period, as a policy that
+    tracks it like ``NSharpGait`` (commanded rate (phi(t + dt) - phi_observed) / dt).
+
+    The clock starts at the gait's first upward zero crossing (where the env's reset puts the
+    joint), so that tracking begins without a jump. ``predict`` has SB3's signature; the
+    returned state is the time of each env (s). ``OptimalGait.policy()`` builds one.
+    """
+
+    def __init__(
+        self,
+        phi: Callable[[np.ndarray], np.ndarray],
+        period: float,
+        dt: float = 0.02,
+        limits: Limits | dict[str, float] | None = None,
+        action_mode: str = "velocity",
+    ) -> None:
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"period must be finite and > 0, got {period!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        if action_mode not in ("velocity", "position"):
+            raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
+        self._phi, self.T, self.dt = phi, float(period), float(dt)
+        self.limits = coerce_limits(limits)
+        self.action_mode = action_mode
+        grid = np.linspace(0.0, self.T, 2001)
+        v = np.asarray(phi(grid))
+        up = np.flatnonzero((v[:-1] < 0) & (v[1:] >= 0))
+        self.offset = float(grid[up[0]]) if len(up) else 0.0
+
+    def phi(self, t: np.ndarray | float) -> np.ndarray:
+        """The gait's angle at time(s) t after the clock starts."""
+        return np.asarray(self._phi(np.asarray(t, dtype=float) + self.offset))
+
+    def __repr__(self) -> str:
+        return f"TabulatedGait(period={self.T})"
 
 
 class BangBangFeedback:

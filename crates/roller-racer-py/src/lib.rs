@@ -274,6 +274,57 @@ fn optimize_family<'py>(
     Ok(d)
 }
 
+/// The best stroke gait (the closed form of the optimal-control bound): dict(speed,
+/// reward_rate, ctrl_cost, amplitude, rate, accel, T, binding, regime).
+#[pyfunction]
+#[pyo3(signature = (params=None, limits=None, ctrl_cost_weight=0.0, dynamics="derived"))]
+fn optimal_stroke<'py>(
+    py: Python<'py>,
+    params: Option<HashMap<String, f64>>,
+    limits: Option<HashMap<String, f64>>,
+    ctrl_cost_weight: f64,
+    dynamics: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = model_of(params, dynamics)?;
+    let l = limits_from_dict(limits)?;
+    let o = py
+        .detach(|| rr::stroke::optimal_stroke(&model, &l, ctrl_cost_weight))
+        .map_err(kerr)?;
+    let d = PyDict::new(py);
+    d.set_item("speed", o.speed)?;
+    d.set_item("reward_rate", o.reward_rate)?;
+    d.set_item("ctrl_cost", o.ctrl_cost)?;
+    d.set_item("amplitude", o.amplitude)?;
+    d.set_item("rate", o.rate)?;
+    d.set_item("accel", o.accel)?;
+    d.set_item("T", o.period)?;
+    d.set_item("binding", o.binding)?;
+    d.set_item("regime", regime_dict(py, &o.regime)?)?;
+    Ok(d)
+}
+
+/// One period of the stroke gait (amplitude, rate, accel) on a uniform mesh of `intervals`
+/// intervals: (t, phi, phid, phidd) at the intervals + 1 nodes (t[0] = 0, t[-1] = T).
+#[pyfunction]
+fn stroke_gait(amplitude: f64, rate: f64, accel: f64, intervals: usize) -> PyResult<StrokeSamples> {
+    use rr::analysis::Gait;
+    let g = rr::stroke::StrokeGait::new(amplitude, rate, accel).map_err(kerr)?;
+    if intervals == 0 || intervals > 10_000_000 {
+        return Err(PyValueError::new_err(format!(
+            "intervals must be in 1..=10000000, got {intervals}"
+        )));
+    }
+    let period = g.period();
+    let t: Vec<f64> = (0..=intervals)
+        .map(|i| period * i as f64 / intervals as f64)
+        .collect();
+    let (phi, phid): (Vec<f64>, Vec<f64>) = t.iter().map(|&x| g.phi_phid(x)).unzip();
+    let phidd = t.iter().map(|&x| g.phidd(x)).collect();
+    Ok((t, phi, phid, phidd))
+}
+
+type StrokeSamples = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// n Roller Racers stepped together; the engine under every Python env class.
 #[pyclass(module = "roller_racer._core")]
 struct BatchCore {
@@ -633,8 +684,8 @@ fn check_action_shape(shape: &[usize], n: usize) -> PyResult<()> {
 mod _core {
     #[pymodule_export]
     use super::{
-        alpha_max, beta, default_limits, default_params, kx_curve, optimize_family,
-        periodic_regime, periodic_regime_samples, v1_dot, validate, BatchCore,
+        alpha_max, beta, default_limits, default_params, kx_curve, optimal_stroke, optimize_family,
+        periodic_regime, periodic_regime_samples, stroke_gait, v1_dot, validate, BatchCore,
     };
 
     #[pymodule_init]

@@ -674,7 +674,7 @@ const GOLDEN: f64 = 0.618_033_988_749_894_8;
 
 /// Maximises a unimodal-looking function on [lo, hi]: a scan of `scan` points, then golden
 /// section on the bracket around the best one. Returns (argmax, max).
-fn maximise<F: Fn(f64) -> Result<f64>>(
+pub(crate) fn maximise<F: Fn(f64) -> Result<f64>>(
     f: F,
     lo: f64,
     hi: f64,

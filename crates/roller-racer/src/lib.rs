@@ -27,6 +27,7 @@ pub mod integrator;
 pub mod params;
 pub mod render;
 pub mod simd;
+pub mod stroke;
 
 pub use actuator::{braking_rate, command_rate, drive_rate, ActionMode};
 pub use batch::{

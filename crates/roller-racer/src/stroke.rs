@@ -1,0 +1,286 @@
+//! The stroke gait: the joint swings from -A to +A and back as fast as the drive allows,
+//! and the best such gait under the limits — the closed form of the optimal-control bound.
+//!
+//! Each half-period is one stroke over 2A from rest to rest: the rate rises at the full
+//! acceleration `accel` up to its cruise value `rate` (or to the peak sqrt(2A accel) when the
+//! stroke is too short to reach it), holds, and falls at `accel` to rest at the far end.
+//! phidd is bang-off-bang, phid a trapezoid (or triangle), phi piecewise quadratic.
+//!
+//! Direct collocation of the periodic optimal-control problem (the Python package's
+//! `roller_racer.optimal`, CasADi and IPOPT) finds exactly this shape at the default limits:
+//! the full stroke A = phi_max at the rate and acceleration limits. [`optimal_stroke`]
+//! searches A and the cruise rate, so it is the bound at a fraction of a second per vehicle
+//! wherever the collocation optimum has this shape; the tests of the Python package check
+//! the two against each other, and the collocation is the reference where they differ.
+
+use crate::analysis::{maximise, periodic_regime, Gait, PeriodicRegime, Tolerance};
+use crate::dynamics::Model;
+use crate::error::{check, Result};
+use crate::params::Limits;
+
+/// A symmetric rest-to-rest stroke gait (see the module docs). t = 0 is at phi = -A, at rest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StrokeGait {
+    amplitude: f64,
+    accel: f64,
+    peak: f64,
+    t_acc: f64,
+    t_cruise: f64,
+    t_stroke: f64,
+    breaks: Vec<f64>,
+}
+
+impl StrokeGait {
+    /// The stroke over [-amplitude, amplitude] with cruise rate `rate` and acceleration
+    /// `accel` (all > 0 and finite). The rate reached is min(rate, sqrt(2 amplitude accel)).
+    pub fn new(amplitude: f64, rate: f64, accel: f64) -> Result<Self> {
+        for (name, v) in [("amplitude", amplitude), ("rate", rate), ("accel", accel)] {
+            check(v.is_finite() && v > 0.0, name, v, "must be finite and > 0")?;
+        }
+        let dist = 2.0 * amplitude;
+        let peak = rate.min((dist * accel).sqrt());
+        let t_acc = peak / accel;
+        let t_cruise = ((dist - peak * t_acc) / peak).max(0.0);
+        let t_stroke = 2.0 * t_acc + t_cruise;
+        let mut breaks: Vec<f64> = [t_acc, t_acc + t_cruise, t_stroke]
+            .iter()
+            .flat_map(|&b| [b, b + t_stroke])
+            .filter(|&b| b > 0.0 && b < 2.0 * t_stroke)
+            .collect();
+        breaks.sort_by(f64::total_cmp);
+        breaks.dedup_by(|a, b| (*a - *b).abs() <= 1e-15 * t_stroke);
+        Ok(Self {
+            amplitude,
+            accel,
+            peak,
+            t_acc,
+            t_cruise,
+            t_stroke,
+            breaks,
+        })
+    }
+
+    /// The peak rate reached (rad/s).
+    pub fn peak_rate(&self) -> f64 {
+        self.peak
+    }
+
+    /// The stroke's amplitude A (rad).
+    pub fn amplitude(&self) -> f64 {
+        self.amplitude
+    }
+
+    /// Time at the cruise rate per stroke (s); 0 for a triangular rate profile.
+    pub fn cruise_time(&self) -> f64 {
+        self.t_cruise
+    }
+
+    /// Distance from rest and rate, `tau` seconds into a stroke.
+    fn stroke(&self, tau: f64) -> (f64, f64) {
+        let (a, t1, t2) = (self.accel, self.t_acc, self.t_acc + self.t_cruise);
+        if tau < t1 {
+            (0.5 * a * tau * tau, a * tau)
+        } else if tau < t2 {
+            (0.5 * self.peak * t1 + self.peak * (tau - t1), self.peak)
+        } else {
+            let r = (self.t_stroke - tau).max(0.0);
+            (2.0 * self.amplitude - 0.5 * a * r * r, a * r)
+        }
+    }
+
+    /// phidd at time t: +-accel or 0 (the value on the right of a switch).
+    pub fn phidd(&self, t: f64) -> f64 {
+        let tt = t.rem_euclid(self.period());
+        let (sign, tau) = if tt < self.t_stroke {
+            (1.0, tt)
+        } else {
+            (-1.0, tt - self.t_stroke)
+        };
+        if tau < self.t_acc {
+            sign * self.accel
+        } else if tau < self.t_acc + self.t_cruise {
+            0.0
+        } else {
+            -sign * self.accel
+        }
+    }
+
+    /// The mean of phid^2 over the period ((rad/s)^2), in closed form.
+    pub fn mean_rate_squared(&self) -> f64 {
+        let ramps = 2.0 * self.accel * self.accel * self.t_acc.powi(3) / 3.0;
+        (ramps + self.peak * self.peak * self.t_cruise) / self.t_stroke
+    }
+}
+
+impl Gait for StrokeGait {
+    fn period(&self) -> f64 {
+        2.0 * self.t_stroke
+    }
+
+    fn phi_phid(&self, t: f64) -> (f64, f64) {
+        let tt = t.rem_euclid(self.period());
+        if tt < self.t_stroke {
+            let (s, u) = self.stroke(tt);
+            (-self.amplitude + s, u)
+        } else {
+            let (s, u) = self.stroke(tt - self.t_stroke);
+            (self.amplitude - s, -u)
+        }
+    }
+
+    fn breakpoints(&self) -> &[f64] {
+        &self.breaks
+    }
+
+    fn max_abs_phi(&self) -> f64 {
+        self.amplitude
+    }
+}
+
+/// The best stroke gait under the limits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StrokeOptimum {
+    /// Its drift speed k_x (m/s).
+    pub speed: f64,
+    /// speed - ctrl_cost_weight * mean((phid / phid_max)^2): the env's mean reward per step
+    /// on this gait (m/s), the objective searched.
+    pub reward_rate: f64,
+    /// mean((phid / phid_max)^2), the env's control cost per unit weight.
+    pub ctrl_cost: f64,
+    /// The stroke's amplitude A (rad).
+    pub amplitude: f64,
+    /// The peak (cruise) rate (rad/s).
+    pub rate: f64,
+    /// The acceleration (rad/s^2): phidd_max.
+    pub accel: f64,
+    /// The period, two strokes (s).
+    pub period: f64,
+    /// The periodic regime of the gait.
+    pub regime: PeriodicRegime,
+    /// The limits that bind (phidd_max always: the stroke accelerates at the limit).
+    pub binding: Vec<&'static str>,
+}
+
+/// The smallest amplitude and cruise rate searched, as fractions of their limits: slower or
+/// smaller strokes move the vehicle by orders of magnitude less.
+const LOW: f64 = 0.02;
+
+/// The stroke gait (amplitude in [LOW phi_max, phi_max], cruise rate in [LOW top, top], top = min(phid_max, sqrt(2 A phidd_max)), acceleration
+/// phidd_max) with the largest `k_x - ctrl_cost_weight * mean((phid / phid_max)^2)`.
+pub fn optimal_stroke(
+    model: &Model,
+    limits: &Limits,
+    ctrl_cost_weight: f64,
+) -> Result<StrokeOptimum> {
+    limits.validate(&model.params)?;
+    check(
+        ctrl_cost_weight.is_finite() && ctrl_cost_weight >= 0.0,
+        "ctrl_cost_weight",
+        ctrl_cost_weight,
+        "must be finite and >= 0",
+    )?;
+    let (amax, umax, acc) = (limits.phi_max, limits.phid_max, limits.phidd_max);
+    let objective = |g: &StrokeGait| -> Result<f64> {
+        let kx = periodic_regime(model, g, Tolerance::default())?.kx;
+        Ok(kx - ctrl_cost_weight * g.mean_rate_squared() / (umax * umax))
+    };
+    // the cruise rate only matters below the peak the amplitude allows
+    let best_rate = |a: f64| -> Result<(f64, f64)> {
+        let top = umax.min((2.0 * a * acc).sqrt());
+        maximise(
+            |u| objective(&StrokeGait::new(a, u, acc)?),
+            LOW * top,
+            top,
+            12,
+            1e-7 * top,
+        )
+    };
+    let (a, _) = maximise(|a| best_rate(a).map(|r| r.1), LOW * amax, amax, 16, 1e-7)?;
+    let (u, _) = best_rate(a)?;
+    let g = StrokeGait::new(a, u, acc)?;
+    let regime = periodic_regime(model, &g, Tolerance::default())?;
+    let ctrl_cost = g.mean_rate_squared() / (umax * umax);
+    let rel = 1e-5;
+    let mut binding = vec![];
+    if a >= amax * (1.0 - rel) {
+        binding.push("phi_max");
+    }
+    if g.peak_rate() >= umax * (1.0 - rel) {
+        binding.push("phid_max");
+    }
+    binding.push("phidd_max");
+    Ok(StrokeOptimum {
+        speed: regime.kx,
+        reward_rate: regime.kx - ctrl_cost_weight * ctrl_cost,
+        ctrl_cost,
+        amplitude: a,
+        rate: g.peak_rate(),
+        accel: acc,
+        period: g.period(),
+        regime,
+        binding,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::{Dynamics, Params};
+
+    #[test]
+    fn stroke_is_continuous_and_within_its_limits() {
+        for (a, u, acc) in [(0.8, 10.0, 120.0), (0.3, 10.0, 120.0), (0.8, 3.0, 50.0)] {
+            let g = StrokeGait::new(a, u, acc).unwrap();
+            let (t, k) = (g.period(), 100_000);
+            let mut prev = g.phi_phid(0.0);
+            assert!((prev.0 + a).abs() < 1e-15 && prev.1 == 0.0);
+            for i in 1..=k {
+                let x = t * i as f64 / k as f64;
+                let (p, r) = g.phi_phid(x);
+                assert!(p.abs() <= a * (1.0 + 1e-14) && r.abs() <= u * (1.0 + 1e-14));
+                // the rate changes by at most accel * dt, the angle by the mean rate * dt
+                let dt = t / k as f64;
+                assert!((r - prev.1).abs() <= acc * dt * (1.0 + 1e-9) + 1e-12);
+                assert!((p - prev.0 - 0.5 * (r + prev.1) * dt).abs() <= acc * dt * dt);
+                prev = (p, r);
+            }
+            let (p_end, r_end) = g.phi_phid(t * (1.0 - 1e-12));
+            assert!((p_end + a).abs() < 1e-9 && r_end.abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn mean_rate_squared_is_the_integral() {
+        let g = StrokeGait::new(0.8, 10.0, 120.0).unwrap();
+        let k = 400_000;
+        let t = g.period();
+        // midpoint rule on a piecewise quadratic integrand
+        let s: f64 = (0..k)
+            .map(|i| g.phi_phid(t * (i as f64 + 0.5) / k as f64).1.powi(2))
+            .sum::<f64>()
+            / k as f64;
+        assert!((s - g.mean_rate_squared()).abs() < 1e-8 * s, "{s}");
+    }
+
+    #[test]
+    fn period_is_the_rest_to_rest_time() {
+        // full stroke at the default limits: 2 ramps of 1/12 s and 0.7667 rad at 10 rad/s
+        let g = StrokeGait::new(0.8, 10.0, 120.0).unwrap();
+        let t_stroke = 2.0 / 12.0 + (1.6 - 100.0 / 120.0) / 10.0;
+        assert!((g.period() - 2.0 * t_stroke).abs() < 1e-15);
+        // a stroke too short for the cruise rate is a triangle with peak sqrt(2 A accel)
+        let h = StrokeGait::new(0.1, 10.0, 120.0).unwrap();
+        assert!((h.peak_rate() - 24f64.sqrt()).abs() < 1e-12 && h.cruise_time() < 1e-15);
+    }
+
+    #[test]
+    fn the_full_stroke_is_optimal_at_the_default_limits() {
+        let m = Model::new(&Params::default(), Dynamics::Derived).unwrap();
+        let o = optimal_stroke(&m, &Limits::default(), 0.0).unwrap();
+        assert!((o.amplitude - 0.8).abs() < 1e-6 && (o.rate - 10.0).abs() < 1e-5);
+        assert_eq!(o.binding, vec!["phi_max", "phid_max", "phidd_max"]);
+        // not below the best family (5) gait under the same limits
+        let f = crate::analysis::optimize_family(&m, &Limits::default(), None, 8).unwrap();
+        assert!(o.speed > f.speed, "{} vs {}", o.speed, f.speed);
+    }
+}
