@@ -29,6 +29,7 @@ from PIL import Image  # noqa: E402
 
 from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, analysis  # noqa: E402
 from roller_racer.cli import parse_dataclass  # noqa: E402
+from roller_racer.gaits import TabulatedGait  # noqa: E402
 from roller_racer.sb3 import load_policy  # noqa: E402
 
 
@@ -171,8 +172,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "scan": {f"{k:.3f}": v for k, v in scan.items()},
     }
     print(f"  bang-bang feedback: threshold {best_thr:.3f} rad: {bb_speed:.3f} m/s", flush=True)
+    bound = optimal_bound(params, limits, env_kwargs.get("dynamics", "derived"))
+    oc_speed, runs["optimal_control"] = measure(bound["policy"](dt, mode))
+    baselines["optimal_control"] = {k: v for k, v in bound.items() if k != "policy"} | {
+        "steady_speed": oc_speed
+    }
+    print(
+        f"  optimal-control bound ({bound['method']}): k_x {bound['kx_analytic']:.4f} m/s, "
+        f"T = {bound['T']:.4f} s; its gait tracked in the env {oc_speed:.4f} m/s",
+        flush=True,
+    )
     results["baselines"] = baselines
     ref = baselines["family_optimum"]["steady_speed"]
+    results["bound"] = bound["kx_analytic"]
+    results["ratio_to_bound"] = learned_speed / bound["kx_analytic"]
     results["ratio_to_family_optimum"] = learned_speed / ref
     results["ratio_to_bang_bang"] = learned_speed / bb_speed
     results["measure_seconds"] = time.perf_counter() - t0
@@ -186,12 +199,47 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.export:
         export(Path(args.export), model_path, vn_path, run_dir, results)
     print(
-        f"Learned steady speed {learned_speed:.3f} m/s = {results['ratio_to_family_optimum']:.3f}"
-        f" x the family (5) optimum ({ref:.3f} m/s in the env); bang-bang {bb_speed:.3f} m/s."
+        f"Learned steady speed {learned_speed:.3f} m/s = {results['ratio_to_bound']:.4f} x the "
+        f"optimal-control bound ({results['bound']:.4f} m/s) = "
+        f"{results['ratio_to_family_optimum']:.3f} x the family (5) optimum ({ref:.3f} m/s in "
+        f"the env); bang-bang {bb_speed:.3f} m/s."
         f"\nReport: {out / 'report.md'}",
         flush=True,
     )
     return results
+
+
+def optimal_bound(params: Any, limits: Any, dynamics: str) -> dict[str, Any]:
+    """The optimal-control bound of the env's configuration: the collocation optimum when
+    CasADi is installed, else the kernel's closed form (the best stroke gait)."""
+    try:
+        g = analysis.optimal_gait(params, limits, dynamics)
+    except ImportError:
+        s = analysis.optimal_stroke(params, limits, 0.0, dynamics)
+        gait = TabulatedGait
+        return {
+            "method": "closed form (best stroke gait; CasADi not installed)",
+            "kx_analytic": s["speed"],
+            "T": s["T"],
+            "binding": s["binding"],
+            "policy": lambda dt, mode: stroke_policy(s, limits, dt, mode, gait),
+        }
+    return {
+        "method": f"collocation, {g.mesh} intervals",
+        "kx_analytic": g.speed,
+        "T": g.period,
+        "binding": list(g.binding),
+        "policy": lambda dt, mode: g.policy(dt, mode),
+    }
+
+
+def stroke_policy(s: dict[str, Any], limits: Any, dt: float, mode: str, gait: Any) -> Any:
+    from roller_racer import _core
+
+    t, phi, _, _ = (
+        np.array(v) for v in _core.stroke_gait(s["amplitude"], s["rate"], s["accel"], 4000)
+    )
+    return gait(lambda x: np.interp(np.mod(x, t[-1]), t, phi), float(t[-1]), dt, limits, mode)
 
 
 def export(dest: Path, model: Path, vn: Path | None, run_dir: Path, res: dict[str, Any]) -> None:
@@ -212,6 +260,8 @@ def export(dest: Path, model: Path, vn: Path | None, run_dir: Path, res: dict[st
         "period": res["learned"]["period"],
         "family_optimum_steady_speed": b["family_optimum"]["steady_speed"],
         "ratio_to_family_optimum": res["ratio_to_family_optimum"],
+        "bound": res["bound"],
+        "ratio_to_bound": res["ratio_to_bound"],
         "bang_bang_steady_speed": b["bang_bang"]["steady_speed"],
         "training": res.get("training"),
         "source_run": str(run_dir),
@@ -279,6 +329,7 @@ LABELS = {
     "sinusoid_optimum": "best sinusoid",
     "sinusoid_T1": "best sinusoid, T = 1 s",
     "bang_bang": "bang-bang feedback",
+    "optimal_control": "optimal-control bound, tracked",
 }
 
 
@@ -371,6 +422,16 @@ def write_report(path: Path, res: dict[str, Any]) -> None:
             b["bang_bang"]["steady_speed"],
         )
     )
+    oc = b["optimal_control"]
+    rows.append(
+        (
+            LABELS["optimal_control"],
+            f"{oc['method']}; T = {oc['T']:.3f} s; analytic k_x {oc['kx_analytic']:.4f} m/s; "
+            f"binds {', '.join(oc['binding']) or 'none'}",
+            oc["steady_speed"],
+        )
+    )
+    bound = res["bound"]
     lines = [
         f"# Report: {res['run']}",
         "",
@@ -379,10 +440,15 @@ def write_report(path: Path, res: dict[str, Any]) -> None:
         f"{res['seconds']:g} s; its steady speed is the net displacement of P over the last "
         f"{res['tail']:g} s divided by {res['tail']:g} s.",
         "",
-        "| policy | gait | steady speed (m/s) | ratio to the family (5) optimum |",
-        "|---|---|---:|---:|",
+        f"The optimal-control bound (the fastest periodic gait any drive within the limits "
+        f"can make, `analysis.optimal_gait`) is k_x = {bound:.4f} m/s; the family (5) "
+        "optimum's ratio is taken to its steady speed in the env.",
+        "",
+        "| policy | gait | steady speed (m/s) | ratio to the bound | ratio to the family (5) "
+        "optimum |",
+        "|---|---|---:|---:|---:|",
     ]
-    lines += [f"| {n} | {d} | {v:.3f} | {v / ref:.3f} |" for n, d, v in rows]
+    lines += [f"| {n} | {d} | {v:.3f} | {v / bound:.4f} | {v / ref:.3f} |" for n, d, v in rows]
     if "training" in res and res["training"].get("total_timesteps"):
         tr = res["training"]
         lines += ["", f"Training: {tr['total_timesteps']} steps in {tr['train_seconds']:.0f} s."]

@@ -24,7 +24,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-from roller_racer.analysis import steady_speed
+from roller_racer.analysis import rollout, tail_speed
 from roller_racer.cli import parse_dataclass
 from roller_racer.sb3 import ALGOS, NormalizedPolicy, RollerRacerVecEnv, TimedVecEnv
 
@@ -89,7 +89,9 @@ def load_config(args: Args) -> dict[str, Any]:
 
 class SteadySpeedEval(BaseCallback):
     """Every ``every`` steps: the deterministic policy's steady speed in a fresh env; keeps
-    the best model (the limit cycle can be lost between checkpoints)."""
+    the best model (the limit cycle can be lost between checkpoints) by steady speed, or with
+    ``select="reward_rate"`` by the mean reward per step over the same tail (for runs with a
+    control cost, where the fastest gait is not the best one)."""
 
     def __init__(
         self,
@@ -99,12 +101,17 @@ class SteadySpeedEval(BaseCallback):
         seconds: float,
         tail: float,
         seed: int,
+        select: str = "steady_speed",
     ) -> None:
         super().__init__()
+        if select not in ("steady_speed", "reward_rate"):
+            raise SystemExit(f"eval.select must be steady_speed or reward_rate, got {select!r}")
+        self.select = select
         self.run_dir, self.env_kwargs = run_dir, env_kwargs
         self.every, self.seconds, self.tail, self.seed = every, seconds, tail, seed
         self.history: list[dict[str, float]] = []
         self.best = -np.inf
+        self.best_speed = float("nan")
         self._next = every
         self._t0 = time.perf_counter()
         self.eval_seconds = 0.0
@@ -119,21 +126,31 @@ class SteadySpeedEval(BaseCallback):
         t_eval = time.perf_counter()
         vn = self.model.get_vec_normalize_env()
         policy = NormalizedPolicy(self.model, vn)
-        speed = steady_speed(policy, self.seconds, self.tail, self.env_kwargs, self.seed)
+        run = rollout(policy, self.seconds, self.env_kwargs, self.seed)
+        speed = tail_speed(run, self.tail)
+        k = int(round(self.tail / (run["t"][1] - run["t"][0])))
+        reward_rate = float(np.mean(run["reward"][-k:]))
         self.eval_seconds += time.perf_counter() - t_eval
         wall = time.perf_counter() - self._t0
         self.history.append(
-            {"timesteps": int(self.num_timesteps), "steady_speed": speed, "wall_seconds": wall}
+            {
+                "timesteps": int(self.num_timesteps),
+                "steady_speed": speed,
+                "reward_rate": reward_rate,
+                "wall_seconds": wall,
+            }
         )
         self.logger.record("eval/steady_speed", speed)
-        if speed > self.best:
-            self.best = speed
+        self.logger.record("eval/reward_rate", reward_rate)
+        score = speed if self.select == "steady_speed" else reward_rate
+        if score > self.best:
+            self.best, self.best_speed = score, speed
             self.model.save(self.run_dir / "best_model.zip")
             if vn is not None:
                 vn.save(str(self.run_dir / "best_vecnormalize.pkl"))
         print(
             f"[eval] {self.num_timesteps:>8d} steps  steady speed {speed:.3f} m/s  "
-            f"(best {self.best:.3f})  {wall:.0f} s",
+            f"reward rate {reward_rate:.3f}  (best {self.select} {self.best:.3f})  {wall:.0f} s",
             flush=True,
         )
         return speed
@@ -195,6 +212,7 @@ def main(argv: list[str] | None = None) -> Path:
         float(ev.get("seconds", 200)),
         float(ev.get("tail", 60)),
         seed=args.seed,
+        select=str(ev.get("select", "steady_speed")),
     )
     every = max(1, int(cfg.get("checkpoint_every", 100_000)) // cfg["num_envs"])
     checkpoints = CheckpointCallback(
@@ -232,7 +250,9 @@ def main(argv: list[str] | None = None) -> Path:
         "timing": timing,
         "env_kwargs": env_kwargs,
         "final_steady_speed": final,
-        "best_steady_speed": evaluator.best,
+        "best_steady_speed": evaluator.best_speed,
+        "select": evaluator.select,
+        "best_score": evaluator.best,
         "evaluations": evaluator.history,
     }
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))

@@ -1,5 +1,6 @@
 """The periodic regime of periodic gaits, k_x (the paper's eq. (22)), the best gait of the
-control family (5) under the drive's limits, and the steady speed of any policy in the env.
+control family (5) under the drive's limits, the optimal-control bound over every gait the
+drive can make, and the steady speed of any policy in the env.
 
 The mathematics runs in the kernel (``roller_racer._core``); see spec/dynamics.md §10.
 """
@@ -104,6 +105,42 @@ def optimize_family(
         _n(N_max),
         dynamics,
     )
+
+
+def optimal_stroke(
+    params: ParamsLike = None,
+    limits: Limits | dict[str, float] | None = None,
+    ctrl_cost_weight: float = 0.0,
+    dynamics: str = "derived",
+) -> dict[str, Any]:
+    """The best stroke gait — phi from -A to +A and back at the acceleration limit, cruising
+    at a rate — in closed form by the kernel (a fraction of a second): the optimal-control
+    bound wherever its optimum has this shape, as at the default limits (``optimal_gait``
+    checks it). Returns dict(speed, reward_rate, ctrl_cost, amplitude, rate, accel, T,
+    binding, regime)."""
+    return _core.optimal_stroke(
+        coerce_params(params).as_dict(),
+        coerce_limits(limits).as_dict(),
+        float(ctrl_cost_weight),
+        dynamics,
+    )
+
+
+def optimal_gait(
+    params: ParamsLike = None,
+    limits: Limits | dict[str, float] | None = None,
+    dynamics: str = "derived",
+    ctrl_cost_weight: float = 0.0,
+    **kwargs: Any,
+) -> Any:
+    """The optimal-control bound: the fastest periodic gait under the drive's limits (with
+    ``ctrl_cost_weight > 0``, the largest mean reward), by direct collocation with CasADi and
+    IPOPT. Returns an ``roller_racer.optimal.OptimalGait`` (``speed``, ``reward_rate``,
+    ``period``, ``t``, ``phi``, ``phid``, ``phidd``, ``binding``, ``policy()``); see that
+    module for the problem and the keyword arguments. Needs the ``optimal`` extra."""
+    from roller_racer.optimal import optimal_gait as solve
+
+    return solve(params, limits, dynamics, ctrl_cost_weight, **kwargs)
 
 
 class Policy(Protocol):

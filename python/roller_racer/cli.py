@@ -97,15 +97,60 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _optimum(args: argparse.Namespace) -> int:
-    """Prints the best family (5) gait under the default limits."""
+    """Prints both bounds under the limits: the best family (5) gait and the optimal-control
+    bound over every gait the drive can make (its closed form and, with CasADi, the
+    collocation), with what binds."""
     from roller_racer import analysis
+    from roller_racer.params import Limits
 
-    opt = analysis.optimize_family(T=args.T, N_max=args.N_max, dynamics=args.dynamics)
+    limits = Limits(
+        **{
+            k: v
+            for k, v in (
+                ("phi_max", args.phi_max),
+                ("phid_max", args.phid_max),
+                ("phidd_max", args.phidd_max),
+            )
+            if v is not None
+        }
+    )
+    w = args.ctrl_cost_weight
+    print(
+        f"Limits: |phi| <= {limits.phi_max:g} rad, |phid| <= {limits.phid_max:g} rad/s, "
+        f"|phidd| <= {limits.phidd_max:g} rad/s^2; dynamics {args.dynamics}"
+    )
+    opt = analysis.optimize_family(
+        limits=limits, T=args.T, N_max=args.N_max, dynamics=args.dynamics
+    )
     period = "free" if args.T is None else f"T = {args.T:g} s"
     print(
         f"Best family (5) gait ({period}, N <= {args.N_max}): N = {opt['N']}, "
         f"alpha = {opt['alpha']:.4f} rad, T = {opt['T']:.4f} s, k_x = {opt['speed']:.4f} m/s; "
         f"binding limits: {', '.join(opt['binding']) or 'none'}"
+    )
+    s = analysis.optimal_stroke(limits=limits, ctrl_cost_weight=w, dynamics=args.dynamics)
+    cost = f", reward rate {s['reward_rate']:.4f}" if w else ""
+    print(
+        f"Best stroke gait (closed form): A = {s['amplitude']:.4f} rad, cruise rate "
+        f"{s['rate']:.3f} rad/s, T = {s['T']:.4f} s, k_x = {s['speed']:.4f} m/s{cost}; "
+        f"binding limits: {', '.join(s['binding'])}"
+    )
+    if args.no_collocation:
+        return 0
+    try:
+        g = analysis.optimal_gait(
+            limits=limits, dynamics=args.dynamics, ctrl_cost_weight=w, mesh=args.mesh
+        )
+    except ImportError as e:
+        print(f"Optimal-control bound (collocation): skipped, {e}")
+        return 0
+    print(
+        f"Optimal-control bound (collocation, {g.mesh} intervals, {g.solve_seconds:.0f} s): "
+        f"{g.summary()}"
+    )
+    print(
+        f"Family (5) optimum / bound = {opt['speed'] / g.speed:.4f}; "
+        f"stroke closed form / bound = {s['speed'] / g.speed:.6f}"
     )
     return 0
 
@@ -194,10 +239,20 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--T", type=float, default=1.0)
     demo.add_argument("--seed", type=int, default=0)
     demo.set_defaults(func=_demo)
-    opt = sub.add_parser("optimum", help="the best family (5) gait under the drive's limits")
+    opt = sub.add_parser(
+        "optimum", help="both bounds: the family (5) optimum and the optimal-control bound"
+    )
     opt.add_argument("--T", type=float, default=None, help="fixed period (default: free)")
     opt.add_argument("--N-max", dest="N_max", type=int, default=8)
     opt.add_argument("--dynamics", default="derived", choices=["derived", "printed"])
+    opt.add_argument("--phi-max", dest="phi_max", type=float, default=None)
+    opt.add_argument("--phid-max", dest="phid_max", type=float, default=None)
+    opt.add_argument("--phidd-max", dest="phidd_max", type=float, default=None)
+    opt.add_argument("--ctrl-cost-weight", dest="ctrl_cost_weight", type=float, default=0.0)
+    opt.add_argument("--mesh", type=int, default=400, help="collocation intervals")
+    opt.add_argument(
+        "--no-collocation", action="store_true", help="only the closed forms (no CasADi)"
+    )
     opt.set_defaults(func=_optimum)
     bench = sub.add_parser("bench", help="env-steps/s: kernel, Python API and NumPy")
     bench.add_argument("--json", default=None, help="also write the figures to this file")

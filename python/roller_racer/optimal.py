@@ -194,18 +194,29 @@ def optimal_gait(
     t_start = time.perf_counter()
     coarse = int(start_mesh)
     problem = _Problem(ca, p, lim, dynamics, w, lo, hi, tol, verbose)
-    best: tuple[float, dict[str, np.ndarray]] | None = None
+    found: list[tuple[float, dict[str, np.ndarray]]] = []
     starts: list[dict[str, Any]] = []
     for label, guess in _starts(p, lim, dynamics, w, warm_start, lo, hi):
-        status, value, sol = problem.solve(coarse, guess(coarse))
+        status, value, sol = problem.solve(coarse, problem.start(guess(coarse)))
         starts.append({"start": label, "status": status, "objective": value})
-        if status == "ok" and (best is None or value > best[0]):
-            best = (value, sol)
-    if best is None:
+        if status == "ok":
+            found.append((value, sol))
+    if not found:
         raise RuntimeError(f"no start of the optimal-control problem converged: {starts}")
-    status, value, sol = problem.solve(int(mesh), _resample(best[1], int(mesh)))
-    if status != "ok":
-        raise RuntimeError(f"the refinement on {mesh} intervals did not converge ({status})")
+    # Refine the best coarse solutions in turn. Their controls, repeated, are feasible on
+    # a mesh that is a multiple of the coarse one, so a refinement that ends lower than
+    # its start has left for another local optimum: then the next one is refined.
+    found.sort(key=lambda r: -r[0])
+    refined: tuple[float, dict[str, Any]] | None = None
+    for value0, sol0 in found[:3]:
+        status, value, sol = problem.solve(int(mesh), problem.resample(sol0, int(mesh)))
+        if status == "ok" and (refined is None or value > refined[0]):
+            refined = (value, sol)
+        if status == "ok" and value >= value0 - 1e-6 * abs(value0):
+            break
+    if refined is None:
+        raise RuntimeError(f"the refinement on {mesh} intervals did not converge")
+    value, sol = refined
     return _result(sol, value, p, lim, dynamics, w, int(mesh), starts, t_start)
 
 
@@ -291,7 +302,17 @@ class _Problem:
         opti.solver(
             "ipopt",
             {"print_time": False, "expand": True},
-            {"print_level": 5 if self.verbose else 0, "max_iter": 3000, "tol": self.tol},
+            {
+                "print_level": 5 if self.verbose else 0,
+                "sb": "yes",
+                # the bound must be feasible: no relaxation of |phi|, |phid|, |phidd| <= max
+                "bound_relax_factor": 0.0,
+                # the starts sit on the limits (bang-bang phidd, full strokes): a small
+                # initial barrier keeps the first steps from throwing them far inside
+                "mu_init": 1e-4,
+                "max_iter": 3000,
+                "tol": self.tol,
+            },
         )
         self._built[K] = (opti, X, U, T, J)
         return self._built[K]
@@ -314,13 +335,20 @@ class _Problem:
         }
         return status, float(sol.value(J)), out
 
-    def simulate(self, K: int, U: np.ndarray, T: float, x0: np.ndarray) -> np.ndarray:
-        """One period of the mesh dynamics from x0 under the controls U (an initial guess)."""
+    def resample(self, sol: dict[str, Any], K: int) -> dict[str, np.ndarray]:
+        """A solution moved to a mesh of K intervals: its controls sampled piecewise and the
+        states integrated from its initial state, so that the guess obeys the dynamics."""
+        return self.start({"x0": sol["X"][:, 0], "U": _resample(sol, K)["U"], "T": sol["T"]})
+
+    def start(self, guess: dict[str, Any]) -> dict[str, np.ndarray]:
+        """States integrated from x0 under the controls U: a guess that obeys the dynamics
+        (periodic up to the mesh's integration error when x0 is the periodic state)."""
+        U, T = np.asarray(guess["U"], dtype=float), float(guess["T"])
+        K = len(U)
         X = np.empty((8, K + 1))
-        X[:, 0] = x0
-        for k in range(K):
-            X[:, k + 1] = np.asarray(self.step(X[:, k], U[k], T / K)).ravel()
-        return X
+        X[:, 0] = guess["x0"]
+        X[:, 1:] = np.asarray(self.step.mapaccum(K)(X[:, 0], U[None, :], T / K))
+        return {"X": X, "U": U, "T": np.array(T)}
 
 
 def _starts(
@@ -371,7 +399,10 @@ def _starts(
 
         out.append((f"sinusoid A={amp:.2f}, {strokes} per period", sinus))
     if warm is not None:
-        out.append(("warm start", lambda K: _resample(_as_solution(warm), K)))
+        sol = _as_solution(warm)
+        out.append(
+            ("warm start", lambda K: {"x0": sol["X"][:, 0], **_resample(sol, K)} | {"T": sol["T"]})
+        )
     return out
 
 
@@ -383,30 +414,15 @@ def _guess(
     t: np.ndarray,
     phi: np.ndarray,
     phid: np.ndarray,
-) -> dict[str, np.ndarray]:
-    """A consistent initial trajectory: phi and phid sampled, v1 from the kernel's periodic
-    regime of the gait, psi, x, y integrated by the trapezoidal rule, mean psi set to 0."""
-    K = len(t) - 1
+) -> dict[str, Any]:
+    """A start from samples of a gait: the controls are the slopes of phid, the initial
+    state is the gait's periodic state from the kernel (v1(0) = Q(0), psi(0) set so that
+    the mean heading is 0); the problem integrates the states from it (``Problem.start``)."""
     reg = _core.periodic_regime_samples(
         list(t[:-1]), list(phi[:-1]), list(phid[:-1]), period, p.as_dict(), dynamics
     )
-    U = np.diff(phid) / np.diff(t)
-    X = np.zeros((8, K + 1))
-    X[0], X[1] = phi, phid
-    X[2] = reg["v1_0"]
-    X[3] = 0.0
-    X[4] = reg["kx"] * t
-    X[7] = np.concatenate(
-        [
-            [0.0],
-            np.cumsum(
-                0.5
-                * ((phid[1:] / lim.phid_max) ** 2 + (phid[:-1] / lim.phid_max) ** 2)
-                * np.diff(t)
-            ),
-        ]
-    )
-    return {"X": X, "U": U, "T": np.array(period)}
+    x0 = np.array([phi[0], phid[0], reg["v1_0"], -reg["psi_star"], 0.0, 0.0, 0.0, 0.0])
+    return {"x0": x0, "U": np.diff(phid) / np.diff(t), "T": np.array(period)}
 
 
 def _as_solution(g: OptimalGait) -> dict[str, np.ndarray]:
