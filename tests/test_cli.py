@@ -16,10 +16,27 @@ def test_demo_prints_the_distance(capsys):
 
 
 def test_optimum_prints_the_optimiser_result(capsys):
-    assert main(["optimum", "--T", "1", "--N-max", "2"]) == 0
+    assert main(["optimum", "--T", "1", "--N-max", "2", "--no-collocation"]) == 0
     out = capsys.readouterr().out
     opt = analysis.optimize_family(T=1.0, N_max=2)
     assert f"N = {opt['N']}" in out and f"k_x = {opt['speed']:.4f}" in out
+    stroke = analysis.optimal_stroke()
+    assert f"Best stroke gait (closed form): A = {stroke['amplitude']:.4f}" in out
+    assert "Optimal-control bound" not in out
+
+
+def test_optimum_prints_both_bounds_for_other_limits(capsys):
+    assert main(["optimum", "--phid-max", "6", "--mesh", "100"]) == 0
+    out = capsys.readouterr().out
+    lim = {"phid_max": 6.0}
+    fam = analysis.optimize_family(limits=lim)
+    stroke = analysis.optimal_stroke(limits=lim)
+    assert f"k_x = {fam['speed']:.4f}" in out and f"k_x = {stroke['speed']:.4f}" in out
+    m = re.search(r"Optimal-control bound \(collocation, 100 intervals.*k_x = ([0-9.]+) m/s", out)
+    assert m, out
+    # the collocation optimum on 100 intervals is within its mesh error of the closed form
+    assert abs(float(m.group(1)) - stroke["speed"]) < 1e-3 * stroke["speed"]
+    assert fam["speed"] < stroke["speed"]
 
 
 def test_reproduce_writes_the_figure_and_the_table(tmp_path, capsys):
