@@ -14,7 +14,7 @@ export VIRTUAL_ENV := $(abspath $(VENV))
 
 test: lint rust-test py-test
 
-# Trains PPO on the default config and writes runs/demo/report.md (about 5 minutes here).
+# Trains PPO on the default config and writes runs/demo/report.md (about 3 minutes here).
 demo: build
 	rm -rf runs/demo
 	$(VENV)/bin/roller-racer train --algo ppo --run-name demo
