@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3 import PPO
@@ -95,3 +96,30 @@ def test_a_few_thousand_ppo_steps_run():
     obs = venv.reset()
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (4, 1)
+
+
+def test_get_attr_spec_answers_like_sb3s_own_vec_envs():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    ours = RollerRacerVecEnv(num_envs=3, seed=0, max_episode_steps=500, dt=0.04)
+    theirs = DummyVecEnv([lambda: gym.make("RollerRacer-v0", max_episode_steps=500)] * 3)
+    a, b = ours.get_attr("spec"), theirs.get_attr("spec")
+    assert len(a) == len(b) == 3
+    assert all(s.id == b[0].id == "RollerRacer-v0" for s in a)
+    assert a[0].max_episode_steps == b[0].max_episode_steps == 500
+    assert a[0].kwargs["dt"] == 0.04
+    assert ours.get_attr("spec", indices=[1])[0] is a[0]
+
+
+def test_render_fps_is_one_frame_per_env_step():
+    from roller_racer import RollerRacerVectorEnv
+
+    for dt in (0.02, 0.05, 0.01):
+        for env in (
+            RollerRacerEnv(dt=dt),
+            RollerRacerVectorEnv(num_envs=2, dt=dt),
+            RollerRacerVecEnv(num_envs=2, dt=dt),
+        ):
+            assert env.metadata["render_fps"] == pytest.approx(1.0 / dt)
+    # the class attribute is not changed by an instance
+    assert RollerRacerEnv.metadata["render_fps"] == 50

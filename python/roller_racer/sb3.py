@@ -7,6 +7,7 @@ so nothing is stepped twice and the terminal observation is the true last one.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -85,6 +86,14 @@ class RollerRacerVecEnv(VecEnv):
         )
         obs_space, act_space = _spaces(self.limits, self.phase_clock)
         super().__init__(n, obs_space, act_space)
+        # SB3's VecEnv sets its own metadata; VecVideoRecorder reads render_fps from it
+        self.metadata["render_fps"] = 1.0 / self.dt
+        # like an env made by gym.make: the registered spec with this adapter's keywords
+        self.spec = dataclasses.replace(
+            gym.spec("RollerRacer-v0"),
+            kwargs={**cfg, "render_mode": render_mode},
+            max_episode_steps=max_episode_steps,
+        )
         od = self._core.obs_dim
         self._obs = np.zeros((n, od), dtype=np.float32)
         self._final = np.zeros((n, od), dtype=np.float32)
