@@ -10,9 +10,15 @@ DEPS := $(VENV)/.deps-installed
 export PYO3_PYTHON := $(abspath $(PY))
 export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: test demo build rust-test py-test lint bench clean-venv
+.PHONY: test demo build rust-test py-test lint bench clean-venv dist wheel-test floor-test
 
-test: lint rust-test py-test
+# The wheel is tested in environments of its own (reused by later runs; the wheel itself is
+# reinstalled every time): the newest versions pip resolves, and the floors of pyproject.toml.
+WHEEL_VENV := .venv-wheel
+FLOOR_VENV := .venv-floor
+FLOORS := "gymnasium==1.1.0" "stable-baselines3==2.6.0" "numpy==1.24.4"
+
+test: lint rust-test py-test wheel-test floor-test
 
 # Trains PPO on the default config and writes runs/demo/report.md (about 3 minutes here).
 demo: build
@@ -48,8 +54,37 @@ lint: $(DEPS)
 	$(VENV)/bin/ruff check python tests training
 	$(VENV)/bin/ruff format --check python tests training
 
+# One abi3 wheel (CPython >= 3.10), linked by zig against glibc 2.17 (manylinux2014, checked by
+# auditwheel), and an sdist that is built into a wheel once to show that it builds.
+dist: $(DEPS)
+	rm -rf dist
+	PATH="$(abspath $(VENV))/bin:$$PATH" $(VENV)/bin/maturin build --release --zig \
+		--compatibility manylinux2014 -i $(PY) --out dist
+	$(VENV)/bin/auditwheel show dist/*.whl
+	$(VENV)/bin/maturin sdist --out dist
+	$(PY) -m pip wheel --quiet --no-deps --no-build-isolation dist/*.tar.gz -w dist/from-sdist
+
+# The test suite against the installed wheel, not the source tree (the check makes sure).
+define wheel_suite
+	test -x $(1)/bin/python || python3 -m venv $(1)
+	$(1)/bin/python -m pip install --quiet --upgrade pip
+	$(1)/bin/python -m pip install --quiet "$$(ls dist/*.whl)[train,optimal,dev]" $(2)
+	$(1)/bin/python -m pip install --quiet --force-reinstall --no-deps dist/*.whl
+	cd tests && ../$(1)/bin/python -c "import roller_racer, gymnasium, numpy, stable_baselines3 as s; \
+		assert 'site-packages' in roller_racer.__file__, roller_racer.__file__; \
+		print('testing', roller_racer.__file__, 'gymnasium', gymnasium.__version__, \
+		'numpy', numpy.__version__, 'stable-baselines3', s.__version__)"
+	$(1)/bin/python -m pytest -q -p no:cacheprovider tests
+endef
+
+wheel-test: dist
+	$(call wheel_suite,$(WHEEL_VENV),)
+
+floor-test: dist
+	$(call wheel_suite,$(FLOOR_VENV),$(FLOORS))
+
 bench: build
 	cargo bench -p roller-racer --bench batch_step
 
 clean-venv:
-	rm -rf $(VENV)
+	rm -rf $(VENV) $(WHEEL_VENV) $(FLOOR_VENV)

@@ -3,9 +3,8 @@ agent's recorded steady speed."""
 
 from __future__ import annotations
 
+import importlib
 import json
-import runpy
-import sys
 from pathlib import Path
 
 import pytest
@@ -19,14 +18,8 @@ AGENTS = ROOT / "training" / "agents"
 
 
 def run_script(name: str, argv: list[str]):
-    old = sys.argv
-    sys.argv = [name, *argv]
-    try:
-        return runpy.run_path(str(ROOT / "training" / f"{name}.py"), run_name="not_main")["main"](
-            argv
-        )
-    finally:
-        sys.argv = old
+    """The CLI command's own main (``roller_racer.<name>``), as `roller-racer <name>` runs it."""
+    return importlib.import_module(f"roller_racer.{name}").main(argv)
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])

@@ -1,14 +1,12 @@
-"""The ``roller-racer`` command: demo, optimum, reproduce (and the training scripts)."""
+"""The ``roller-racer`` command: demo, optimum, bench, soak, and train, compare, reproduce."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import runpy
 import sys
 import types
 import typing
-from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -206,25 +204,19 @@ def _soak(args: argparse.Namespace) -> int:
     return 0
 
 
-def _training_script(name: str) -> Path:
-    """A script of the repository's training/ folder (the package is installed editable)."""
-    path = Path(__file__).resolve().parents[2] / "training" / f"{name}.py"
-    if not path.is_file():
-        raise SystemExit(
-            f"roller-racer {name}: training/{name}.py not found; run it from a checkout of "
-            "the repository (make demo installs the package in editable mode)"
-        )
-    return path
+def _run_module(name: str, argv: list[str]) -> int:
+    """Runs ``roller_racer.<name>.main`` (train, compare, reproduce: the ``train`` extra)."""
+    import importlib
 
-
-def _run_script(name: str, argv: list[str]) -> int:
-    path = _training_script(name)
-    old = sys.argv
-    sys.argv = [str(path), *argv]
     try:
-        runpy.run_path(str(path), run_name="__main__")
-    finally:
-        sys.argv = old
+        module = importlib.import_module(f"roller_racer.{name}")
+    except ImportError as e:
+        print(
+            f'roller-racer {name}: {e}; install the train extra: pip install "roller-racer[train]"',
+            file=sys.stderr,
+        )
+        return 2
+    module.main(argv)
     return 0
 
 
@@ -264,14 +256,14 @@ def main(argv: list[str] | None = None) -> int:
     soak.add_argument("--seed", type=int, default=0)
     soak.set_defaults(func=_soak)
     scripts = {
-        "train": "train a policy with stable-baselines3 (training/train.py)",
-        "compare": "report a trained run against the family (5) optimum (training/compare.py)",
-        "reproduce": "the paper's Fig. 3 and experiment table (training/reproduce.py)",
+        "train": "train a policy with stable-baselines3 (roller_racer.train)",
+        "compare": "report a trained run against the bounds (roller_racer.compare)",
+        "reproduce": "the paper's Fig. 3 and experiment table (roller_racer.reproduce)",
     }
     for name, text in scripts.items():
         sub.add_parser(name, help=text, add_help=False)
     if argv and argv[0] in scripts:
-        return _run_script(argv[0], argv[1:])
+        return _run_module(argv[0], argv[1:])
     args = parser.parse_args(argv)
     return int(args.func(args))
 

@@ -107,8 +107,10 @@ def _configure(env: Any, cfg: dict[str, Any]) -> dict[str, Any]:
     env.action_mode = cfg["action_mode"]
     env.phase_clock = cfg["phase_clock"]
     env.render_mode = render_mode
-    # one frame per env step: recorded videos play in real time
-    env.metadata = {**getattr(env, "metadata", {}), "render_fps": 1.0 / env.dt}
+    # one frame per env step: recorded videos play in real time (a bad dt is refused by the
+    # kernel right after this, with a ValueError naming it)
+    if np.isfinite(env.dt) and env.dt > 0:
+        env.metadata = {**getattr(env, "metadata", {}), "render_fps": 1.0 / env.dt}
     return kw
 
 

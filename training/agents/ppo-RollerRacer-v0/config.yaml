@@ -27,4 +27,4 @@ eval:
 checkpoint_every: 100000
 max_episode_steps: 5000
 seed: 0
-config_file: /work/main/training/configs/ppo.yaml
+config_file: roller_racer/configs/ppo.yaml

@@ -29,4 +29,4 @@ eval:
   select: reward_rate
 checkpoint_every: 100000
 seed: 0
-config_file: /work/main/training/configs/ppo.yaml
+config_file: roller_racer/configs/ppo.yaml

@@ -1,0 +1,277 @@
+"""Train a stable-baselines3 policy on RollerRacer-v0 (the native SB3 VecEnv).
+
+    roller-racer train --algo ppo
+    roller-racer train --algo sac --phase-clock 1.0 --total-timesteps 300000
+    roller-racer train --algo ppo --config my.yaml --set hyperparams.gamma=0.995
+
+Hyper-parameters come from the package's configs/<algo>.yaml (package data, shipped in the
+wheel) or from --config; flags override a few of them. Needs the ``train`` extra.
+Everything of a run goes to runs/<run_name>/: the config, TensorBoard logs, checkpoints,
+the final and the best model (by steady speed) with their VecNormalize statistics, and
+metrics.json (the evaluation history, the wall time and the env's share of it).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import stable_baselines3 as sb3
+import torch
+import yaml
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+from roller_racer.analysis import rollout, tail_speed
+from roller_racer.cli import parse_dataclass
+from roller_racer.sb3 import ALGOS, NormalizedPolicy, RollerRacerVecEnv, TimedVecEnv
+
+CONFIGS = Path(__file__).resolve().parent / "configs"
+
+
+@dataclass
+class Args:
+    algo: str = "ppo"
+    """ppo, sac or td3"""
+    config: str | None = None
+    """YAML config (default: the package's configs/<algo>.yaml)"""
+    seed: int = 0
+    """seed of the envs, the policy and torch"""
+    total_timesteps: int | None = None
+    """override the config's total_timesteps"""
+    num_envs: int | None = None
+    """override the config's num_envs"""
+    phase_clock: float | None = None
+    """add a phase clock of this period (s) to the observation"""
+    set: str | None = None
+    """override config entries, comma-separated: hyperparams.gamma=0.995,env.action_mode=position"""
+    exp_name: str = "train"
+    """a name for the experiment, part of the run name"""
+    run_name: str | None = None
+    """the run's folder under runs_dir (default: RollerRacer-v0__<exp>__<algo>__<seed>__<time>)"""
+    runs_dir: str = "runs"
+    """where runs are written"""
+    progress_bar: bool = True
+    """show SB3's progress bar"""
+    torch_threads: int = 1
+    """torch threads (small MLPs run fastest on one)"""
+
+
+def load_config(args: Args) -> dict[str, Any]:
+    if args.algo not in ALGOS:
+        raise SystemExit(f"--algo must be one of {ALGOS}, got {args.algo!r}")
+    path = Path(args.config) if args.config else CONFIGS / f"{args.algo}.yaml"
+    cfg = yaml.safe_load(path.read_text())
+    if cfg.get("algo", args.algo) != args.algo:
+        raise SystemExit(f"{path} is a config for {cfg['algo']}, not {args.algo}")
+    cfg["algo"] = args.algo
+    if args.total_timesteps is not None:
+        cfg["total_timesteps"] = args.total_timesteps
+    if args.num_envs is not None:
+        cfg["num_envs"] = args.num_envs
+    if args.phase_clock is not None:
+        cfg.setdefault("env", {})["phase_clock"] = args.phase_clock
+    for item in (args.set or "").split(","):
+        if not item.strip():
+            continue
+        key, _, value = item.partition("=")
+        *parents, leaf = key.strip().split(".")
+        node = cfg
+        for k in parents:
+            node = node.setdefault(k, {})
+        node[leaf] = yaml.safe_load(value)
+    cfg["seed"] = args.seed
+    cfg["config_file"] = args.config or f"roller_racer/configs/{args.algo}.yaml"
+    return cfg
+
+
+class SteadySpeedEval(BaseCallback):
+    """Every ``every`` steps: the deterministic policy's steady speed in a fresh env; keeps
+    the best model (the limit cycle can be lost between checkpoints) by steady speed, or with
+    ``select="reward_rate"`` by the mean reward per step over the same tail (for runs with a
+    control cost, where the fastest gait is not the best one)."""
+
+    def __init__(
+        self,
+        run_dir: Path,
+        env_kwargs: dict[str, Any],
+        every: int,
+        seconds: float,
+        tail: float,
+        seed: int,
+        select: str = "steady_speed",
+    ) -> None:
+        super().__init__()
+        if select not in ("steady_speed", "reward_rate"):
+            raise SystemExit(f"eval.select must be steady_speed or reward_rate, got {select!r}")
+        self.select = select
+        self.run_dir, self.env_kwargs = run_dir, env_kwargs
+        self.every, self.seconds, self.tail, self.seed = every, seconds, tail, seed
+        self.history: list[dict[str, float]] = []
+        self.best = -np.inf
+        self.best_speed = float("nan")
+        self._next = every
+        self._t0 = time.perf_counter()
+        self.eval_seconds = 0.0
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.every
+            self.evaluate()
+        return True
+
+    def evaluate(self) -> float:
+        t_eval = time.perf_counter()
+        vn = self.model.get_vec_normalize_env()
+        policy = NormalizedPolicy(self.model, vn)
+        run = rollout(policy, self.seconds, self.env_kwargs, self.seed)
+        speed = tail_speed(run, self.tail)
+        k = int(round(self.tail / (run["t"][1] - run["t"][0])))
+        reward_rate = float(np.mean(run["reward"][-k:]))
+        self.eval_seconds += time.perf_counter() - t_eval
+        wall = time.perf_counter() - self._t0
+        self.history.append(
+            {
+                "timesteps": int(self.num_timesteps),
+                "steady_speed": speed,
+                "reward_rate": reward_rate,
+                "wall_seconds": wall,
+            }
+        )
+        self.logger.record("eval/steady_speed", speed)
+        self.logger.record("eval/reward_rate", reward_rate)
+        score = speed if self.select == "steady_speed" else reward_rate
+        if score > self.best:
+            self.best, self.best_speed = score, speed
+            self.model.save(self.run_dir / "best_model.zip")
+            if vn is not None:
+                vn.save(str(self.run_dir / "best_vecnormalize.pkl"))
+        print(
+            f"[eval] {self.num_timesteps:>8d} steps  steady speed {speed:.3f} m/s  "
+            f"reward rate {reward_rate:.3f}  (best {self.select} {self.best:.3f})  {wall:.0f} s",
+            flush=True,
+        )
+        return speed
+
+
+def make_model(cfg: dict[str, Any], venv: VecNormalize, run_dir: Path, seed: int) -> Any:
+    cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[cfg["algo"]]
+    hyper = dict(cfg.get("hyperparams", {}))
+    if cfg["algo"] == "td3" and "action_noise_sigma" in hyper:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        sigma = hyper.pop("action_noise_sigma")
+        hyper["action_noise"] = NormalActionNoise(np.zeros(1), sigma * np.ones(1))
+    return cls(
+        "MlpPolicy",
+        venv,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+        tensorboard_log=str(run_dir / "tb"),
+        policy_kwargs=cfg.get("policy_kwargs"),
+        **hyper,
+    )
+
+
+def main(argv: list[str] | None = None) -> Path:
+    args = parse_dataclass(Args, argv, __doc__)
+    cfg = load_config(args)
+    torch.set_num_threads(args.torch_threads)
+    run_name = args.run_name or (
+        f"RollerRacer-v0__{args.exp_name}__{args.algo}__{args.seed}__{int(time.time())}"
+    )
+    run_dir = Path(args.runs_dir) / run_name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    env_kwargs = {k: v for k, v in cfg.get("env", {}).items() if v is not None}
+
+    gamma = cfg.get("hyperparams", {}).get("gamma", 0.99)
+    # the env's own time (kernel and SB3 interface), for its share of the wall time
+    timed = TimedVecEnv(
+        RollerRacerVecEnv(
+            cfg["num_envs"],
+            seed=args.seed,
+            max_episode_steps=cfg.get("max_episode_steps", 1000),
+            **env_kwargs,
+        )
+    )
+    venv = VecNormalize(
+        VecMonitor(timed),
+        gamma=gamma,
+        **cfg.get("normalize", {}),
+    )
+    model = make_model(cfg, venv, run_dir, args.seed)
+    ev = cfg.get("eval", {})
+    evaluator = SteadySpeedEval(
+        run_dir,
+        env_kwargs,
+        int(ev.get("every", 50_000)),
+        float(ev.get("seconds", 200)),
+        float(ev.get("tail", 60)),
+        seed=args.seed,
+        select=str(ev.get("select", "steady_speed")),
+    )
+    every = max(1, int(cfg.get("checkpoint_every", 100_000)) // cfg["num_envs"])
+    checkpoints = CheckpointCallback(
+        every, str(run_dir / "checkpoints"), name_prefix=args.algo, save_vecnormalize=True
+    )
+    print(
+        f"Training {args.algo.upper()} on RollerRacer-v0 for {cfg['total_timesteps']} steps "
+        f"({cfg['num_envs']} envs, env {env_kwargs or 'defaults'}) -> {run_dir}",
+        flush=True,
+    )
+    t0 = time.perf_counter()
+    model.learn(
+        cfg["total_timesteps"],
+        callback=CallbackList([evaluator, checkpoints]),
+        progress_bar=args.progress_bar,
+        tb_log_name=args.algo,
+    )
+    train_seconds = time.perf_counter() - t0
+    learn_seconds = train_seconds - evaluator.eval_seconds
+    timing = {
+        "env_seconds": timed.seconds,
+        "env_steps": timed.steps,
+        "eval_seconds": evaluator.eval_seconds,
+        "env_share_of_training": timed.seconds / learn_seconds,
+        "env_steps_per_second_in_training": timed.steps / timed.seconds,
+    }
+    model.save(run_dir / "model.zip")
+    venv.save(str(run_dir / "vecnormalize.pkl"))
+    final = evaluator.evaluate()
+    metrics = {
+        "algo": args.algo,
+        "seed": args.seed,
+        "total_timesteps": int(model.num_timesteps),
+        "train_seconds": train_seconds,
+        "timing": timing,
+        "env_kwargs": env_kwargs,
+        "final_steady_speed": final,
+        "best_steady_speed": evaluator.best_speed,
+        "select": evaluator.select,
+        "best_score": evaluator.best,
+        "evaluations": evaluator.history,
+    }
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    print(
+        f"The env took {timing['env_seconds']:.1f} s = "
+        f"{100 * timing['env_share_of_training']:.1f}% of the {learn_seconds:.0f} s of "
+        f"training outside evaluations ({timing['env_steps_per_second_in_training']:.0f} "
+        "env-steps/s inside it)",
+        flush=True,
+    )
+    print(
+        f"Done in {train_seconds:.0f} s: final steady speed {final:.3f} m/s, "
+        f"best {evaluator.best:.3f} m/s; run in {run_dir}",
+        flush=True,
+    )
+    return run_dir
+
+
+if __name__ == "__main__":
+    main()
