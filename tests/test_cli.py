@@ -46,3 +46,60 @@ def test_reproduce_writes_the_figure_and_the_table(tmp_path, capsys):
     assert len(table) == 5
     # the derived model's k_x for N = 5, alpha = 0.3 is in the table
     assert f"{analysis.periodic_speed(0.3, 5):.3f}" in table[2]
+
+
+def test_train_compare_reproduce_work_in_an_empty_directory(tmp_path):
+    """The console script outside a checkout: the shipped configs, no training/ folder."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).parent / "roller-racer"
+
+    def run(*args: str) -> str:
+        r = subprocess.run(
+            [str(exe), *args], cwd=tmp_path, capture_output=True, text=True, timeout=600
+        )
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+        return r.stdout
+
+    run(
+        "train",
+        "--algo",
+        "ppo",
+        "--total-timesteps",
+        "1024",
+        "--num-envs",
+        "2",
+        "--run-name",
+        "tiny",
+    )
+    run_dir = tmp_path / "runs" / "tiny"
+    cfg = (run_dir / "config.yaml").read_text()
+    assert "config_file: roller_racer/configs/ppo.yaml" in cfg
+    run("compare", "runs/tiny", "--seconds", "40", "--tail", "10", "--gif-seconds", "0.5")
+    res = json.loads((run_dir / "results.json").read_text())
+    assert res["ratio_to_bound"] == res["learned"]["steady_speed"] / res["bound"]
+    assert (run_dir / "report.md").exists()
+    # one's own config
+    (tmp_path / "mine.yaml").write_text(
+        (run_dir / "config.yaml")
+        .read_text()
+        .replace("total_timesteps: 1024", "total_timesteps: 512")
+    )
+    run(
+        "train",
+        "--algo",
+        "ppo",
+        "--config",
+        "mine.yaml",
+        "--total-timesteps",
+        "512",
+        "--run-name",
+        "mine",
+    )
+    assert "config_file: mine.yaml" in (tmp_path / "runs" / "mine" / "config.yaml").read_text()
+    run("reproduce", "--out", "out", "--points", "10")
+    assert (tmp_path / "out" / "fig3.png").stat().st_size > 10_000
+    assert not (tmp_path / "training").exists()
