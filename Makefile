@@ -16,7 +16,7 @@ export VIRTUAL_ENV := $(abspath $(VENV))
 # reinstalled every time): the newest versions pip resolves, and the floors of pyproject.toml.
 WHEEL_VENV := .venv-wheel
 FLOOR_VENV := .venv-floor
-FLOORS := "gymnasium==1.1.0" "stable-baselines3==2.6.0" "numpy==1.24.4"
+FLOORS := "gymnasium==1.1.0" "stable-baselines3==2.6.0" "numpy==2.0.0"
 
 test: lint rust-test py-test wheel-test floor-test
 

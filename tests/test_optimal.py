@@ -133,3 +133,18 @@ def test_bad_arguments_are_refused() -> None:
             optimal_gait(**kwargs)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="ctrl_cost_weight"):
         analysis.optimal_stroke(ctrl_cost_weight=-1.0)
+
+
+def test_compare_falls_back_to_the_closed_form_without_casadi(monkeypatch) -> None:
+    from roller_racer import compare
+    from roller_racer.params import Limits
+
+    def no_casadi(*args, **kwargs):
+        raise ImportError("no casadi")
+
+    monkeypatch.setattr(analysis, "optimal_gait", no_casadi)
+    b = compare.optimal_bound(RacerParams(), Limits(), "derived")
+    assert b["method"].startswith("closed form")
+    assert b["kx_analytic"] == analysis.optimal_stroke()["speed"]
+    speed = analysis.steady_speed(b["policy"](0.02, "velocity"))
+    assert speed == pytest.approx(b["kx_analytic"], rel=2e-3)
