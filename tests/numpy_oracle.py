@@ -1,4 +1,4 @@
-"""An independent NumPy implementation of one env step, written from spec/dynamics.md.
+"""An independent NumPy implementation of one env step, written from docs/dynamics.md.
 
 It shares no code with the kernel: the reduced equation is typed in from §2 (and §4),
 beta' comes from complex-step differentiation instead of the kernel's closed form, and the

@@ -454,7 +454,7 @@ def test_set_state_rejects_foreign_states():
 
 
 def test_trajectory_matches_an_adaptive_solver_over_20_s():
-    """spec §8: the integrated trajectory against solve_ivp (rtol 1e-11) for the same
+    """docs/dynamics.md §8: the integrated trajectory against solve_ivp (rtol 1e-11) for the same
     piecewise-constant rate: position error after 20 s below 1e-6 m. One substep per env
     step (h = 5 ms, the default substep), so the rate held over each substep is observed."""
     from scipy.integrate import solve_ivp

@@ -2,7 +2,7 @@
 control family (5) under the drive's limits, the optimal-control bound over every gait the
 drive can make, and the steady speed of any policy in the env.
 
-The mathematics runs in the kernel (``roller_racer._core``); see spec/dynamics.md §10.
+The mathematics runs in the kernel (``roller_racer._core``); see docs/dynamics.md §10.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The reduced equation of motion, evaluated by the kernel (spec/dynamics.md §2, §4)."""
+"""The reduced equation of motion, evaluated by the kernel (docs/dynamics.md §2, §4)."""
 
 from __future__ import annotations
 

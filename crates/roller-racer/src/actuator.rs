@@ -1,4 +1,4 @@
-//! The drive (spec/dynamics.md §6): a rate-commanded joint with slew and braking limits.
+//! The drive (docs/dynamics.md §6): a rate-commanded joint with slew and braking limits.
 //!
 //! At every substep the drive clips the commanded rate to the largest rate from which it
 //! can still stop inside the remaining joint range, then moves its rate toward that target

@@ -1,5 +1,5 @@
 //! The periodic regime of a periodic gait and its drift speed k_x (the paper's Section III,
-//! spec/dynamics.md §10), the control family (5) and its optimum under the drive's limits.
+//! docs/dynamics.md §10), the control family (5) and its optimum under the drive's limits.
 //!
 //! With phi(t) prescribed, the momentum obeys the linear equation p' = a(t) p + b(t) with
 //! T-periodic coefficients. One period of the homogeneous and of the particular solution
@@ -387,7 +387,7 @@ fn check_gait(model: &Model, gait: &dyn Gait) -> Result<()> {
     Ok(())
 }
 
-/// The periodic regime and k_x of `gait` (spec/dynamics.md §10).
+/// The periodic regime and k_x of `gait` (docs/dynamics.md §10).
 pub fn periodic_regime(model: &Model, gait: &dyn Gait, tol: Tolerance) -> Result<PeriodicRegime> {
     check_gait(model, gait)?;
     let period = gait.period();

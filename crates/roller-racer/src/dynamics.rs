@@ -1,4 +1,4 @@
-//! The reduced equation of the Roller Racer (spec/dynamics.md §2-§5).
+//! The reduced equation of the Roller Racer (docs/dynamics.md §2-§5).
 //!
 //! Everything that depends on the joint angle alone is gathered in [`PhiTerms`]; with it the
 //! reduced equation reads
@@ -94,7 +94,7 @@ impl Model {
     }
 
     /// Builds the model without validation: for limit cases such as a massless platform
-    /// (spec §7). The caller keeps S1 and J1 sin^2 phi + M S1^2 away from zero.
+    /// (docs/dynamics.md §7). The caller keeps S1 and J1 sin^2 phi + M S1^2 away from zero.
     pub fn new_unchecked(p: &Params, dynamics: Dynamics) -> Self {
         let j1 =
             p.i1 + p.i2 + p.m1 * p.a1 * p.a1 + p.m2 * (p.a2 * p.a2 + p.c1 * p.c1 - p.c2 * p.c2);
@@ -190,7 +190,7 @@ impl Model {
         self.terms(phi).beta_prime
     }
 
-    /// Reconstruction (spec §3): (omega, v2) from (phi, phid, v1).
+    /// Reconstruction (docs/dynamics.md §3): (omega, v2) from (phi, phid, v1).
     pub fn omega_v2(&self, phi: f64, phid: f64, v1: f64) -> (f64, f64) {
         let omega = self.terms(phi).omega(phid, v1);
         (omega, -self.k.c1 * omega)

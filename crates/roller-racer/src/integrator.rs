@@ -1,4 +1,4 @@
-//! Classical RK4 on (p, phi, psi, x, y) with the joint rate held over the substep (spec §5).
+//! Classical RK4 on (p, phi, psi, x, y) with the joint rate held over the substep (docs/dynamics.md §5).
 //!
 //! No trigonometry per stage: phi is linear in time within a substep, so its sine and
 //! cosine at the midpoint and the end follow from the start by angle addition; the heading's

@@ -2,7 +2,7 @@
 //!
 //! The Roller Racer, a two-platform nonholonomic vehicle propelled by swinging the hinge
 //! between its platforms, as a batched reinforcement-learning environment core in plain
-//! Rust (no Python). The physics follows `spec/dynamics.md` of the project: the reduced
+//! Rust (no Python). The physics follows `docs/dynamics.md` of the repository: the reduced
 //! equation of Bizyaev, Borisov and Mamaev (2018), eq. (2.6), integrated in momentum form
 //! with RK4 while a rate-limited, braking drive moves the joint.
 //!

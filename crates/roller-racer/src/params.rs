@@ -2,7 +2,7 @@
 
 use crate::error::{check, Result};
 
-/// Mass and geometry of the two platforms, SI units (spec/dynamics.md §1, §9).
+/// Mass and geometry of the two platforms, SI units (docs/dynamics.md §1, §9).
 ///
 /// `a1`, `a2` are signed offsets of the centres of mass from the wheel-pair centres along
 /// each platform's axis (2018 convention); every other field is a positive size, the
@@ -110,13 +110,13 @@ impl Params {
         Ok(())
     }
 
-    /// S1 = c1 cos(phi) + c2, the denominator of the reconstruction (spec §3).
+    /// S1 = c1 cos(phi) + c2, the denominator of the reconstruction (docs/dynamics.md §3).
     pub fn s1(&self, phi: f64) -> f64 {
         self.c1 * phi.cos() + self.c2
     }
 }
 
-/// The drive's limits (spec/dynamics.md §6).
+/// The drive's limits (docs/dynamics.md §6).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limits {
     /// Joint limit |phi| <= phi_max (rad).
@@ -202,7 +202,7 @@ impl Limits {
     }
 }
 
-/// Which form of the reduced equation to integrate (spec/dynamics.md §2, §4, §7).
+/// Which form of the reduced equation to integrate (docs/dynamics.md §2, §4, §7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Dynamics {
     /// The 2018 paper's eq. (2.6): Newtonian mechanics of the device.

@@ -1,4 +1,4 @@
-//! The braking drive (spec/dynamics.md §6, §8): joint limit, slew limit, impulsive jumps.
+//! The braking drive (docs/dynamics.md §6, §8): joint limit, slew limit, impulsive jumps.
 
 use proptest::prelude::*;
 use roller_racer::{

@@ -1,4 +1,4 @@
-//! RK4's order and the mirror symmetry of the equations (spec/dynamics.md §8).
+//! RK4's order and the mirror symmetry of the equations (docs/dynamics.md §8).
 
 use roller_racer::{
     info, rk4_substep, AutoReset, Batch, Dynamics, EnvConfig, EnvState, KinState, Model, Params,

@@ -1,4 +1,4 @@
-//! The reduced equation against an independent Newton-Euler model (spec/dynamics.md §8),
+//! The reduced equation against an independent Newton-Euler model (docs/dynamics.md §8),
 //! and the hand-solvable point-mass case that separates eq. (2.6) from the printed eq. (3).
 
 use nalgebra::{SMatrix, SVector, Vector2};
@@ -203,7 +203,7 @@ fn reconstruction_satisfies_the_wheel_constraints() {
     }
 }
 
-/// Platform 1 massless, platform 2 a point mass at C2, no friction (spec §7): the point
+/// Platform 1 massless, platform 2 a point mass at C2, no friction (docs/dynamics.md §7): the point
 /// mass's speed along its wheels is conserved, so no gait propels the vehicle from rest.
 fn point_mass_speed_drift(dynamics: Dynamics, v1_start: f64) -> f64 {
     let p = Params {
