@@ -53,6 +53,7 @@ lint: $(DEPS)
 	cargo clippy --workspace --all-targets --release -- -D warnings
 	$(VENV)/bin/ruff check python tests training
 	$(VENV)/bin/ruff format --check python tests training
+	$(PY) -m mypy
 
 # One abi3 wheel (CPython >= 3.10), linked by zig against glibc 2.17 (manylinux2014, checked by
 # auditwheel), and an sdist that is built into a wheel once to show that it builds.

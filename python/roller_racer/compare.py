@@ -378,10 +378,12 @@ def write_gif(path: Path, policy, env_kwargs, args, warmup: float = 60.0) -> Non
         start = np.array([False])
         obs, *_ = env.step(np.asarray(action, dtype=np.float32).reshape(1))
         if k >= keep_from and k % 2 == 0:
+            frame = env.render()
+            assert frame is not None  # render_mode="rgb_array"
             frames.append(
-                Image.fromarray(env.render())
-                .resize((320, 320), Image.LANCZOS)
-                .convert("P", palette=Image.ADAPTIVE, colors=32)
+                Image.fromarray(frame)
+                .resize((320, 320), Image.Resampling.LANCZOS)
+                .convert("P", palette=Image.Palette.ADAPTIVE, colors=32)
             )
     frames[0].save(
         path,

@@ -236,6 +236,12 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     )
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    # set by _configure from the constructor's keywords
+    params: RacerParams
+    limits: Limits
+    dt: float
+    action_mode: str
+    phase_clock: float | None
 
     def __init__(
         self,
@@ -399,6 +405,13 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         "render_fps": 50,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
+
+    # set by _configure from the constructor's keywords
+    params: RacerParams
+    limits: Limits
+    dt: float
+    action_mode: str
+    phase_clock: float | None
 
     def __init__(
         self,

@@ -88,8 +88,8 @@ def main(argv: list[str] | None = None) -> dict:
     (out / "experiments.md").write_text(text)
     print(text)
     best = {N: (float(alphas[int(np.argmax(k))]), float(np.max(k))) for N, k in curves.items()}
-    for N, (a, k) in best.items():
-        print(f"N = {N}: largest k_x {k:.3f} m/s at alpha = {a:.3f} rad")
+    for N, (a_best, k_best) in best.items():
+        print(f"N = {N}: largest k_x {k_best:.3f} m/s at alpha = {a_best:.3f} rad")
     print(f"wrote {out / 'fig3.png'} and {out / 'experiments.md'}")
     return {"sweep_seconds": sweep, "rows": rows, "best": best}
 

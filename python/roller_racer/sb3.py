@@ -32,6 +32,7 @@ from roller_racer.env import (
     _fresh_seed,
     _spaces,
 )
+from roller_racer.params import Limits, RacerParams
 from roller_racer.render import TraceRenderer
 
 _X, _Y, _FWD, _CTRL, _FAIL = range(len(INFO_FIELDS))
@@ -45,6 +46,14 @@ class RollerRacerVecEnv(VecEnv):
     VecMonitor. ``get_attr`` and ``env_method`` act on this adapter (all envs share one
     configuration), answering once per requested index.
     """
+
+    metadata: dict[str, Any]
+    # set by _configure from the constructor's keywords
+    params: RacerParams
+    limits: Limits
+    dt: float
+    action_mode: str
+    phase_clock: float | None
 
     def __init__(
         self,
@@ -259,12 +268,13 @@ def load_policy(
     """Loads a saved SB3 model (and its VecNormalize statistics, for an env built with
     ``env_kwargs``) as a NormalizedPolicy."""
     import stable_baselines3 as sb3
+    from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import VecNormalize
 
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
-    cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
-    model = cls.load(model_path, device="cpu")
+    classes: dict[str, type[BaseAlgorithm]] = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
+    model = classes[algo].load(model_path, device="cpu")
     vn = None
     if vecnormalize_path is not None:
         vn = VecNormalize.load(vecnormalize_path, RollerRacerVecEnv(1, **(env_kwargs or {})))
