@@ -21,7 +21,10 @@ from roller_racer.render import TraceRenderer
 
 #: Names of the info fields the kernel writes, in its row order.
 INFO_FIELDS: tuple[str, ...] = tuple(_core.INFO_FIELDS)
-_X, _Y, _FWD, _CTRL, _FAIL = range(5)
+# the kernel's info rows, by name (the kernel owns their order)
+_X, _Y, _FWD, _CTRL, _FAIL = (
+    INFO_FIELDS.index(f) for f in ("x", "y", "reward_forward", "reward_ctrl", "numerical_failure")
+)
 
 
 _AUTORESET: dict[Any, AutoresetMode] = {

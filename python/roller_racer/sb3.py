@@ -14,6 +14,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnv,
     VecEnvIndices,
@@ -24,7 +25,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from roller_racer import _core
 from roller_racer.env import (
-    INFO_FIELDS,
+    _X,
+    _Y,
     _as_actions,
     _check_num_envs,
     _check_seed,
@@ -34,8 +36,6 @@ from roller_racer.env import (
 )
 from roller_racer.params import Limits, RacerParams
 from roller_racer.render import TraceRenderer
-
-_X, _Y, _FWD, _CTRL, _FAIL = range(len(INFO_FIELDS))
 
 
 class RollerRacerVecEnv(VecEnv):
@@ -259,6 +259,16 @@ class NormalizedPolicy:
 ALGOS = ("ppo", "sac", "td3")
 
 
+def algorithm_class(algo: str) -> type[BaseAlgorithm]:
+    """The SB3 class of an algorithm name of ``ALGOS``; ValueError for any other name."""
+    import stable_baselines3 as sb3
+
+    classes: dict[str, type[BaseAlgorithm]] = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
+    if algo not in classes:
+        raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+    return classes[algo]
+
+
 def load_policy(
     model_path: str,
     vecnormalize_path: str | None,
@@ -267,14 +277,9 @@ def load_policy(
 ) -> NormalizedPolicy:
     """Loads a saved SB3 model (and its VecNormalize statistics, for an env built with
     ``env_kwargs``) as a NormalizedPolicy."""
-    import stable_baselines3 as sb3
-    from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import VecNormalize
 
-    if algo not in ALGOS:
-        raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
-    classes: dict[str, type[BaseAlgorithm]] = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
-    model = classes[algo].load(model_path, device="cpu")
+    model = algorithm_class(algo).load(model_path, device="cpu")
     vn = None
     if vecnormalize_path is not None:
         vn = VecNormalize.load(vecnormalize_path, RollerRacerVecEnv(1, **(env_kwargs or {})))

@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import stable_baselines3 as sb3
 import torch
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
@@ -28,7 +27,13 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from roller_racer.analysis import rollout, tail_speed
 from roller_racer.cli import parse_dataclass
-from roller_racer.sb3 import ALGOS, NormalizedPolicy, RollerRacerVecEnv, TimedVecEnv
+from roller_racer.sb3 import (
+    ALGOS,
+    NormalizedPolicy,
+    RollerRacerVecEnv,
+    TimedVecEnv,
+    algorithm_class,
+)
 
 CONFIGS = Path(__file__).resolve().parent / "configs"
 
@@ -159,7 +164,7 @@ class SteadySpeedEval(BaseCallback):
 
 
 def make_model(cfg: dict[str, Any], venv: VecNormalize, run_dir: Path, seed: int) -> Any:
-    cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[cfg["algo"]]
+    cls = algorithm_class(cfg["algo"])
     hyper = dict(cfg.get("hyperparams", {}))
     if cfg["algo"] == "td3" and "action_noise_sigma" in hyper:
         from stable_baselines3.common.noise import NormalActionNoise

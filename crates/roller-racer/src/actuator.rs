@@ -32,13 +32,7 @@ impl std::str::FromStr for ActionMode {
     }
 }
 
-/// The commanded rate for one env step; `action` is clipped to [-1, 1] first.
-#[inline]
-pub fn command_rate(mode: ActionMode, action: f64, phi: f64, limits: &Limits, dt: f64) -> f64 {
-    command_rate_lanes(mode, action, phi, limits, dt)
-}
-
-/// [`command_rate`] per lane.
+/// The commanded rate for one env step, per lane; `action` is clipped to [-1, 1] first.
 #[inline(always)]
 pub fn command_rate_lanes<T: Real>(
     mode: ActionMode,

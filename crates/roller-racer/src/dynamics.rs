@@ -24,7 +24,6 @@ pub struct Model {
     /// Which variant of the equation.
     pub dynamics: Dynamics,
     j1: f64,
-    j2: f64,
     k: Consts<f64>,
 }
 
@@ -96,8 +95,7 @@ impl Model {
     /// Builds the model without validation: for limit cases such as a massless platform
     /// (docs/dynamics.md §7). The caller keeps S1 and J1 sin^2 phi + M S1^2 away from zero.
     pub fn new_unchecked(p: &Params, dynamics: Dynamics) -> Self {
-        let j1 =
-            p.i1 + p.i2 + p.m1 * p.a1 * p.a1 + p.m2 * (p.a2 * p.a2 + p.c1 * p.c1 - p.c2 * p.c2);
+        let j1 = p.j1();
         let j2 = p.i2 + p.m2 * (p.a2 * p.a2 - p.c2 * p.c2);
         let (delta, eps, sigma) = match dynamics {
             Dynamics::Derived => (
@@ -120,7 +118,6 @@ impl Model {
             params: *p,
             dynamics,
             j1,
-            j2,
             k: Consts {
                 c1: p.c1,
                 c2: p.c2,
@@ -148,11 +145,6 @@ impl Model {
     /// J1 = I1 + I2 + m1 a1^2 + m2 (a2^2 + c1^2 - c2^2).
     pub fn j1(&self) -> f64 {
         self.j1
-    }
-
-    /// J2 = I2 + m2 (a2^2 - c2^2).
-    pub fn j2(&self) -> f64 {
-        self.j2
     }
 
     /// The constants of the angle terms.

@@ -245,12 +245,6 @@ pub fn rk4_substep(model: &Model, s: &mut KinState, u: f64, h: f64) {
     rk4_substep_trig(model.consts(), s, &mut tr, &mut t0, u, h);
 }
 
-/// v1 = p + beta(phi) phid.
-#[inline]
-pub fn v1_of(model: &Model, s: &KinState, u: f64) -> f64 {
-    s.p + model.beta(s.phi) * u
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

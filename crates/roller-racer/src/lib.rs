@@ -29,7 +29,7 @@ pub mod render;
 pub mod simd;
 pub mod stroke;
 
-pub use actuator::{braking_rate, command_rate, drive_rate, ActionMode};
+pub use actuator::{braking_rate, command_rate_lanes, drive_rate, ActionMode};
 pub use batch::{
     info, ActionScalar, AutoReset, Batch, EnvConfig, EnvState, Kernel, RewardAxis, StepOutput,
     OBS_BASE,

@@ -110,6 +110,14 @@ impl Params {
         Ok(())
     }
 
+    /// J1 = I1 + I2 + m1 a1^2 + m2 (a2^2 + c1^2 - c2^2) (docs/dynamics.md §2).
+    pub fn j1(&self) -> f64 {
+        self.i1
+            + self.i2
+            + self.m1 * self.a1 * self.a1
+            + self.m2 * (self.a2 * self.a2 + self.c1 * self.c1 - self.c2 * self.c2)
+    }
+
     /// S1 = c1 cos(phi) + c2, the denominator of the reconstruction (docs/dynamics.md §3).
     pub fn s1(&self, phi: f64) -> f64 {
         self.c1 * phi.cos() + self.c2
@@ -185,8 +193,7 @@ impl Limits {
         // den = J1 sin^2 + M S1^2 is positive when J1 >= 0; with J1 < 0 both terms fall
         // with |phi|, so phi_max is again the worst case.
         let p = params;
-        let j1 =
-            p.i1 + p.i2 + p.m1 * p.a1 * p.a1 + p.m2 * (p.a2 * p.a2 + p.c1 * p.c1 - p.c2 * p.c2);
+        let j1 = p.j1();
         let sin = self.phi_max.sin();
         let den = j1 * sin * sin + (p.m1 + p.m2) * s1 * s1;
         if den <= 1e-9 * (p.m1 + p.m2) * (p.c1 + p.c2).powi(2) {
