@@ -486,3 +486,19 @@ def test_trajectory_matches_an_adaptive_solver_over_20_s():
     err = np.hypot(end["x"] - y[3], end["y"] - y[4])
     assert np.hypot(end["x"], end["y"]) > 1.0  # it went somewhere
     assert err < 1e-6, err
+
+
+def test_docstring_arguments_table_matches_the_signature():
+    """The manual's table restates the defaults: it must say what the constructor does."""
+    import ast
+    import inspect
+    import re
+
+    sig = inspect.signature(RollerRacerEnv.__init__).parameters
+    rows = dict(re.findall(r"^\s*\| `(\w+)` \| ([^|]+) \|", RollerRacerEnv.__doc__ or "", re.M))
+    assert set(rows) == set(sig) - {"self"}
+    # params and limits default to None, meaning Table II and Limits()
+    assert rows.pop("params").strip() == "Table II" and sig["params"].default is None
+    assert rows.pop("limits").strip() == "`Limits()`" and sig["limits"].default is None
+    for name, text in rows.items():
+        assert ast.literal_eval(text.strip().strip("`")) == sig[name].default, name

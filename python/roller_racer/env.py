@@ -146,28 +146,8 @@ def _as_actions(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
-_ENV_ARGS_DOC = """
-    | Argument | Default | Meaning |
-    |---|---|---|
-    | `params` | Table II | `RacerParams` or dict: masses, inertias, lengths, friction (SI) |
-    | `limits` | `Limits()` | `Limits` or dict: phi_max 0.8, phid_max 10, phidd_max 120 |
-    | `dynamics` | `"derived"` | `"derived"` (2018 eq. (2.6)) or `"printed"` (eq. (3) as printed) |
-    | `dt` | `0.02` | env step (s) |
-    | `substeps` | `4` | RK4 substeps per env step |
-    | `action_mode` | `"velocity"` | rate a*phid_max, or `"position"`: target angle a*phi_max |
-    | `reward_axis` | `"mean_heading"` | average heading (`"mean_heading"`) or world x (`"fixed"`) |
-    | `heading_tau` | `1.0` | time constant of the mean-heading axis (s) |
-    | `ctrl_cost_weight` | `1e-4` | weight of the control cost a^2 |
-    | `reset_noise_scale` | `0.1` | half-width of the uniform reset noise on phi, v1, psi |
-    | `phase_clock` | `None` | period T (s): adds [sin 2 pi t/T, cos 2 pi t/T] to the observation |
-    | `domain_randomization` | `None` | relative spread drawn at each reset (float, or dict) |
-    | `render_mode` | `None` | `"rgb_array"`: a top-down frame drawn by the kernel |
-"""
-
-
 class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
-    __doc__ = (
-        """
+    """
     ## Description
 
     The Roller Racer is a two-platform vehicle on two wheel pairs whose platforms are joined
@@ -223,9 +203,23 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     last finite state.
 
     ## Arguments
-    """
-        + _ENV_ARGS_DOC
-        + """
+
+    | Argument | Default | Meaning |
+    |---|---|---|
+    | `params` | Table II | `RacerParams` or dict: masses, inertias, lengths, friction (SI) |
+    | `limits` | `Limits()` | `Limits` or dict: phi_max 0.8, phid_max 10, phidd_max 120 |
+    | `dynamics` | `"derived"` | `"derived"` (2018 eq. (2.6)) or `"printed"` (eq. (3) as printed) |
+    | `dt` | `0.02` | env step (s) |
+    | `substeps` | `4` | RK4 substeps per env step |
+    | `action_mode` | `"velocity"` | rate a*phid_max, or `"position"`: target angle a*phi_max |
+    | `reward_axis` | `"mean_heading"` | average heading (`"mean_heading"`) or world x (`"fixed"`) |
+    | `heading_tau` | `1.0` | time constant of the mean-heading axis (s) |
+    | `ctrl_cost_weight` | `1e-4` | weight of the control cost a^2 |
+    | `reset_noise_scale` | `0.1` | half-width of the uniform reset noise on phi, v1, psi |
+    | `phase_clock` | `None` | period T (s): adds [sin 2 pi t/T, cos 2 pi t/T] to the observation |
+    | `domain_randomization` | `None` | relative spread drawn at each reset (float, or dict) |
+    | `render_mode` | `None` | `"rgb_array"`: a top-down frame drawn by the kernel |
+
     ```python
     import gymnasium as gym
     import roller_racer
@@ -236,7 +230,6 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
 
     * v0: initial version (derived dynamics, braking drive, mean-heading reward).
     """
-    )
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
     # set by _configure from the constructor's keywords
@@ -364,8 +357,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
 
 
 class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
-    __doc__ = (
-        """
+    """
     ## Description
 
     `num_envs` Roller Racers stepped together by the Rust kernel in one call (the GIL is
@@ -389,10 +381,9 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     ## Arguments
 
-    `num_envs`, `autoreset_mode`, `max_episode_steps`, and every keyword of `RollerRacerEnv`:
-    """
-        + _ENV_ARGS_DOC
-        + """
+    `num_envs`, `autoreset_mode`, `max_episode_steps`, and every keyword of `RollerRacerEnv`
+    (the table of its docstring, `help(roller_racer.RollerRacerEnv)`).
+
     ```python
     envs = gym.make_vec("RollerRacer-v0", num_envs=1024, vectorization_mode="vector_entry_point")
     ```
@@ -401,7 +392,6 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     * v0: initial version.
     """
-    )
 
     metadata = {
         "render_modes": ["rgb_array"],

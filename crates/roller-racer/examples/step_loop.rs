@@ -2,6 +2,8 @@
 //! `step_loop [num_envs] [steps] [kernel] [substeps] [threads]`, with the bang-bang action
 //! pattern of `Batch::bench` (threads 0: rayon's default).
 
+#![allow(clippy::print_stdout)] // an example reports on stdout
+
 use roller_racer::{Batch, EnvConfig};
 
 fn main() {
