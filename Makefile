@@ -40,6 +40,8 @@ $(DEPS): pyproject.toml | $(PY)
 # Rebuild the extension in place, in release mode (cargo rebuilds only what changed).
 build: $(DEPS)
 	$(VENV)/bin/maturin develop --release --skip-install
+	@# a version-specific extension left by a build before the abi3 one would shadow it
+	rm -f python/roller_racer/_core.cpython-*.so
 
 rust-test: $(DEPS)
 	cargo test --workspace --release

@@ -11,6 +11,7 @@ __all__ = [
     "__version__",
     "alpha_max",
     "beta",
+    "default_env_config",
     "default_limits",
     "default_params",
     "kx_curve",
@@ -27,6 +28,7 @@ __version__: str
 INFO_FIELDS: tuple[str, str, str, str, str]
 
 def default_params() -> dict[str, float]: ...
+def default_env_config() -> dict[str, Any]: ...
 def default_limits() -> dict[str, float]: ...
 def validate(params: dict[str, float], limits: dict[str, float] | None = None) -> None: ...
 def v1_dot(

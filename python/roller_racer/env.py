@@ -21,6 +21,28 @@ from roller_racer.render import TraceRenderer
 
 #: Names of the info fields the kernel writes, in its row order.
 INFO_FIELDS: tuple[str, ...] = tuple(_core.INFO_FIELDS)
+#: The env's defaults, from the kernel (its EnvConfig::default()): one home for each number.
+_DEFAULTS: dict[str, Any] = _core.default_env_config()
+#: The constructor keywords every env class shares, with their defaults.
+ENV_DEFAULTS: dict[str, Any] = {
+    "params": None,
+    "limits": None,
+    **{
+        k: _DEFAULTS[k]
+        for k in (
+            "dynamics",
+            "dt",
+            "substeps",
+            "action_mode",
+            "reward_axis",
+            "heading_tau",
+            "ctrl_cost_weight",
+            "reset_noise_scale",
+            "phase_clock",
+        )
+    },
+    "domain_randomization": None,
+}
 # the kernel's info rows, by name (the kernel owns their order)
 _X, _Y, _FWD, _CTRL, _FAIL = (
     INFO_FIELDS.index(f) for f in ("x", "y", "reward_forward", "reward_ctrl", "numerical_failure")
@@ -243,14 +265,14 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         self,
         params: RacerParams | dict[str, float] | None = None,
         limits: Limits | dict[str, float] | None = None,
-        dynamics: str = "derived",
-        dt: float = 0.02,
-        substeps: int = 4,
-        action_mode: str = "velocity",
-        reward_axis: str = "mean_heading",
-        heading_tau: float = 1.0,
-        ctrl_cost_weight: float = 1e-4,
-        reset_noise_scale: float = 0.1,
+        dynamics: str = _DEFAULTS["dynamics"],
+        dt: float = _DEFAULTS["dt"],
+        substeps: int = _DEFAULTS["substeps"],
+        action_mode: str = _DEFAULTS["action_mode"],
+        reward_axis: str = _DEFAULTS["reward_axis"],
+        heading_tau: float = _DEFAULTS["heading_tau"],
+        ctrl_cost_weight: float = _DEFAULTS["ctrl_cost_weight"],
+        reset_noise_scale: float = _DEFAULTS["reset_noise_scale"],
         phase_clock: float | None = None,
         domain_randomization: float | dict[str, float] | None = None,
         render_mode: str | None = None,
@@ -411,18 +433,18 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         num_envs: int = 1,
         params: RacerParams | dict[str, float] | None = None,
         limits: Limits | dict[str, float] | None = None,
-        dynamics: str = "derived",
-        dt: float = 0.02,
-        substeps: int = 4,
-        action_mode: str = "velocity",
-        reward_axis: str = "mean_heading",
-        heading_tau: float = 1.0,
-        ctrl_cost_weight: float = 1e-4,
-        reset_noise_scale: float = 0.1,
+        dynamics: str = _DEFAULTS["dynamics"],
+        dt: float = _DEFAULTS["dt"],
+        substeps: int = _DEFAULTS["substeps"],
+        action_mode: str = _DEFAULTS["action_mode"],
+        reward_axis: str = _DEFAULTS["reward_axis"],
+        heading_tau: float = _DEFAULTS["heading_tau"],
+        ctrl_cost_weight: float = _DEFAULTS["ctrl_cost_weight"],
+        reset_noise_scale: float = _DEFAULTS["reset_noise_scale"],
         phase_clock: float | None = None,
         domain_randomization: float | dict[str, float] | None = None,
         render_mode: str | None = None,
-        max_episode_steps: int | None = 1000,
+        max_episode_steps: int | None = _DEFAULTS["max_episode_steps"],
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
     ) -> None:
         self._init_kwargs = dict(

@@ -25,8 +25,10 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from roller_racer import _core
 from roller_racer.env import (
+    _DEFAULTS,
     _X,
     _Y,
+    ENV_DEFAULTS,
     _as_actions,
     _check_num_envs,
     _check_seed,
@@ -59,25 +61,12 @@ class RollerRacerVecEnv(VecEnv):
         self,
         num_envs: int = 1,
         seed: int | None = None,
-        max_episode_steps: int | None = 1000,
+        max_episode_steps: int | None = _DEFAULTS["max_episode_steps"],
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
         n = _check_num_envs(num_envs)
-        defaults: dict[str, Any] = dict(
-            params=None,
-            limits=None,
-            dynamics="derived",
-            dt=0.02,
-            substeps=4,
-            action_mode="velocity",
-            reward_axis="mean_heading",
-            heading_tau=1.0,
-            ctrl_cost_weight=1e-4,
-            reset_noise_scale=0.1,
-            phase_clock=None,
-            domain_randomization=None,
-        )
+        defaults = ENV_DEFAULTS
         unknown = set(env_kwargs) - set(defaults)
         if unknown:
             raise ValueError(f"unknown env keyword(s) {sorted(unknown)}")

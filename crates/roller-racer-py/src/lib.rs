@@ -93,6 +93,27 @@ fn default_limits(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(d)
 }
 
+/// The env's defaults (the core's `EnvConfig::default()`), by keyword; params and limits
+/// are `default_params()` and `default_limits()`.
+#[pyfunction]
+fn default_env_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    use rr::Named;
+    let c = rr::EnvConfig::default();
+    let d = PyDict::new(py);
+    d.set_item("dynamics", c.dynamics.name())?;
+    d.set_item("dt", c.dt)?;
+    d.set_item("substeps", c.substeps)?;
+    d.set_item("action_mode", c.action_mode.name())?;
+    d.set_item("reward_axis", c.reward_axis.name())?;
+    d.set_item("heading_tau", c.heading_tau)?;
+    d.set_item("ctrl_cost_weight", c.ctrl_cost_weight)?;
+    d.set_item("reset_noise_scale", c.reset_noise_scale)?;
+    d.set_item("phase_clock", c.phase_clock)?;
+    d.set_item("max_episode_steps", c.max_episode_steps)?;
+    d.set_item("autoreset_mode", c.autoreset.name())?;
+    Ok(d)
+}
+
 /// Validates parameters (and, when given, limits against them); raises ValueError.
 #[pyfunction]
 #[pyo3(signature = (params, limits=None))]
@@ -435,12 +456,8 @@ impl BatchCore {
     /// lanes otherwise), "scalar", "portable" or "avx2". Every kernel gives the same bits.
     #[getter]
     fn kernel(&self) -> &'static str {
-        match self.inner.kernel {
-            rr::Kernel::Auto => "auto",
-            rr::Kernel::Scalar => "scalar",
-            rr::Kernel::Portable => "portable",
-            rr::Kernel::Avx2 => "avx2",
-        }
+        use rr::Named;
+        self.inner.kernel.name()
     }
 
     #[setter]
@@ -684,8 +701,9 @@ fn check_action_shape(shape: &[usize], n: usize) -> PyResult<()> {
 mod _core {
     #[pymodule_export]
     use super::{
-        alpha_max, beta, default_limits, default_params, kx_curve, optimal_stroke, optimize_family,
-        periodic_regime, periodic_regime_samples, stroke_gait, v1_dot, validate, BatchCore,
+        alpha_max, beta, default_env_config, default_limits, default_params, kx_curve,
+        optimal_stroke, optimize_family, periodic_regime, periodic_regime_samples, stroke_gait,
+        v1_dot, validate, BatchCore,
     };
 
     #[pymodule_init]

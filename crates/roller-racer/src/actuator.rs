@@ -18,20 +18,6 @@ pub enum ActionMode {
     Position,
 }
 
-impl std::str::FromStr for ActionMode {
-    type Err = crate::Error;
-    fn from_str(s: &str) -> crate::Result<Self> {
-        match s {
-            "velocity" => Ok(Self::Velocity),
-            "position" => Ok(Self::Position),
-            _ => Err(crate::Error::InvalidOption {
-                field: "action_mode",
-                message: format!("expected \"velocity\" or \"position\", got {s:?}"),
-            }),
-        }
-    }
-}
-
 /// The commanded rate for one env step, per lane; `action` is clipped to [-1, 1] first.
 #[inline(always)]
 pub fn command_rate_lanes<T: Real>(

@@ -30,20 +30,6 @@ pub enum RewardAxis {
     Fixed,
 }
 
-impl std::str::FromStr for RewardAxis {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "mean_heading" => Ok(Self::MeanHeading),
-            "fixed" => Ok(Self::Fixed),
-            _ => Err(Error::InvalidOption {
-                field: "reward_axis",
-                message: format!("expected \"mean_heading\" or \"fixed\", got {s:?}"),
-            }),
-        }
-    }
-}
-
 /// What happens to an env whose episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum AutoReset {
@@ -56,23 +42,6 @@ pub enum AutoReset {
     /// The ending step resets at once; the last observation goes to `final_obs`
     /// (SB3's convention).
     SameStep,
-}
-
-impl std::str::FromStr for AutoReset {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "disabled" => Ok(Self::Disabled),
-            "next_step" => Ok(Self::NextStep),
-            "same_step" => Ok(Self::SameStep),
-            _ => Err(Error::InvalidOption {
-                field: "autoreset_mode",
-                message: format!(
-                    "expected \"next_step\", \"same_step\" or \"disabled\", got {s:?}"
-                ),
-            }),
-        }
-    }
 }
 
 /// Which code steps the envs. Every kernel gives the same bits (see [`crate::simd`]).
@@ -96,24 +65,6 @@ impl Kernel {
             Kernel::Auto | Kernel::Avx2 if has_avx2() => Kernel::Avx2,
             Kernel::Auto | Kernel::Avx2 => Kernel::Portable,
             k => k,
-        }
-    }
-}
-
-impl std::str::FromStr for Kernel {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "auto" => Ok(Self::Auto),
-            "scalar" => Ok(Self::Scalar),
-            "portable" => Ok(Self::Portable),
-            "avx2" => Ok(Self::Avx2),
-            _ => Err(Error::InvalidOption {
-                field: "kernel",
-                message: format!(
-                    "expected \"auto\", \"scalar\", \"portable\" or \"avx2\", got {s:?}"
-                ),
-            }),
         }
     }
 }

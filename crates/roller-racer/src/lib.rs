@@ -24,6 +24,7 @@ pub mod batch;
 pub mod dynamics;
 pub mod error;
 pub mod integrator;
+pub mod named;
 pub mod params;
 pub mod render;
 pub mod simd;
@@ -37,5 +38,6 @@ pub use batch::{
 pub use dynamics::{Model, PhiTerms};
 pub use error::{Error, Result};
 pub use integrator::{rk4_substep, KinState, Trig};
+pub use named::Named;
 pub use params::{Dynamics, Limits, Params, PARAM_NAMES, S1_MARGIN};
 pub use render::{render_frame, View};

@@ -218,17 +218,3 @@ pub enum Dynamics {
     /// The paper's eq. (3) exactly as printed (with its transcription errors).
     Printed,
 }
-
-impl std::str::FromStr for Dynamics {
-    type Err = crate::Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "derived" => Ok(Self::Derived),
-            "printed" => Ok(Self::Printed),
-            _ => Err(crate::Error::InvalidOption {
-                field: "dynamics",
-                message: format!("expected \"derived\" or \"printed\", got {s:?}"),
-            }),
-        }
-    }
-}
