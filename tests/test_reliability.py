@@ -275,3 +275,22 @@ def test_one_env_from_two_threads_serialises_or_raises_and_never_corrupts():
     for i in (0, 2047):
         s = venv.state_dict(i)
         assert abs(s["phi"]) <= PHI_MAX and np.isfinite(s["p"])
+
+
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda: _core.alpha_max(2, float("nan")), "T"),
+        (lambda: _core.alpha_max(2, -1.0), "T"),
+        (lambda: _core.periodic_regime(0.5, 1, 1.0, rtol=-1.0), "rtol"),
+        (lambda: _core.periodic_regime(0.5, 1, 1.0, atol=float("inf")), "atol"),
+        (lambda: _core.BatchCore(1, 0).render(0, np.zeros((0, 2)), 0.0, 0.0, 1.0, 0, 10), "width"),
+        (
+            lambda: _core.BatchCore(1, 0).render(0, np.zeros((0, 2)), 0.0, 0.0, 1.0, 10, 5000),
+            "height",
+        ),
+    ],
+)
+def test_the_core_refuses_bad_arguments_naming_them(call, name):
+    with pytest.raises(ValueError, match=rf"invalid {name} = "):
+        call()

@@ -200,12 +200,7 @@ fn periodic_regime<'py>(
 }
 
 fn tolerance(rtol: f64, atol: f64) -> PyResult<rr::analysis::Tolerance> {
-    if !(rtol.is_finite() && rtol > 0.0 && atol.is_finite() && atol > 0.0) {
-        return Err(PyValueError::new_err(format!(
-            "rtol and atol must be finite and > 0, got {rtol}, {atol}"
-        )));
-    }
-    Ok(rr::analysis::Tolerance { rtol, atol })
+    rr::analysis::Tolerance::new(rtol, atol).map_err(kerr)
 }
 
 /// The periodic regime of a gait given by samples of phi and phid at times t in [0, T)
@@ -259,14 +254,9 @@ fn alpha_max(
     period: f64,
     limits: Option<HashMap<String, f64>>,
 ) -> PyResult<(f64, &'static str)> {
-    if !(period.is_finite() && period > 0.0) {
-        return Err(PyValueError::new_err(format!(
-            "T must be finite and > 0, got {period}"
-        )));
-    }
     let l = limits_from_dict(limits)?;
     l.validate(&rr::Params::default()).map_err(kerr)?;
-    let (a, b) = rr::analysis::alpha_max(&l, n, period);
+    let (a, b) = rr::analysis::alpha_max(&l, n, period).map_err(kerr)?;
     Ok((a, b.name()))
 }
 
@@ -655,12 +645,7 @@ impl BatchCore {
             center_y,
             width_m: view_width,
         };
-        if !(1..=4096).contains(&width) || !(1..=4096).contains(&height) {
-            return Err(PyValueError::new_err(format!(
-                "frame size {width} x {height} must be within 1..=4096 on each side"
-            )));
-        }
-        let mut buf = vec![0u8; width * height * 3];
+        let mut buf = vec![0u8; rr::render::frame_len(width, height).map_err(kerr)?];
         py.detach(|| rr::render_frame(&p, &s, &pts, view, width, height, &mut buf))
             .map_err(kerr)?;
         let arr = numpy::PyArray1::from_vec(py, buf);

@@ -334,6 +334,25 @@ pub struct Tolerance {
     pub atol: f64,
 }
 
+impl Tolerance {
+    /// A tolerance with both parts finite and > 0.
+    pub fn new(rtol: f64, atol: f64) -> Result<Self> {
+        check(
+            rtol.is_finite() && rtol > 0.0,
+            "rtol",
+            rtol,
+            "must be finite and > 0",
+        )?;
+        check(
+            atol.is_finite() && atol > 0.0,
+            "atol",
+            atol,
+            "must be finite and > 0",
+        )?;
+        Ok(Self { rtol, atol })
+    }
+}
+
 impl Default for Tolerance {
     fn default() -> Self {
         Self {
@@ -632,8 +651,9 @@ impl Bound {
 }
 
 /// The largest amplitude of the family (5) gait (N, T, phi0 = 0) within the limits, and the
-/// limit that sets it.
-pub fn alpha_max(limits: &Limits, n: u32, period: f64) -> (f64, Bound) {
+/// limit that sets it; an error for a period that is not finite and > 0.
+pub fn alpha_max(limits: &Limits, n: u32, period: f64) -> Result<(f64, Bound)> {
+    check_period(period)?;
     let w = std::f64::consts::TAU / period;
     let c = sharpness_constant(n);
     let candidates = [
@@ -644,7 +664,7 @@ pub fn alpha_max(limits: &Limits, n: u32, period: f64) -> (f64, Bound) {
             Bound::PhiddMax,
         ),
     ];
-    candidates
+    Ok(candidates
         .into_iter()
         .fold((f64::INFINITY, Bound::PhiMax), |best, c| {
             if c.0 < best.0 {
@@ -652,7 +672,7 @@ pub fn alpha_max(limits: &Limits, n: u32, period: f64) -> (f64, Bound) {
             } else {
                 best
             }
-        })
+        }))
 }
 
 /// The best family (5) gait under the limits.
@@ -742,7 +762,7 @@ pub fn optimize_family(
         check_period(t)?;
     }
     let best_alpha = |n: u32, t: f64| -> Result<(f64, f64)> {
-        let (amax, _) = alpha_max(limits, n, t);
+        let (amax, _) = alpha_max(limits, n, t)?;
         maximise(
             |a| family_kx(model, a, n, t),
             0.0,

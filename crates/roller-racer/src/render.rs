@@ -149,17 +149,8 @@ impl Canvas<'_> {
     }
 }
 
-/// Draws env state `s` with parameters `p` into `out` (height * width * 3 bytes, RGB,
-/// row-major from the top). `trace` holds past positions of P as [x, y] pairs.
-pub fn render_frame(
-    p: &Params,
-    s: &EnvState,
-    trace: &[[f64; 2]],
-    view: View,
-    width: usize,
-    height: usize,
-    out: &mut [u8],
-) -> Result<()> {
+/// Bytes of an RGB frame of `width` x `height` pixels, each side in 1..=4096.
+pub fn frame_len(width: usize, height: usize) -> Result<usize> {
     check(
         (1..=4096).contains(&width),
         "width",
@@ -172,6 +163,21 @@ pub fn render_frame(
         height as f64,
         "must be in 1..=4096",
     )?;
+    Ok(width * height * 3)
+}
+
+/// Draws env state `s` with parameters `p` into `out` (height * width * 3 bytes, RGB,
+/// row-major from the top). `trace` holds past positions of P as [x, y] pairs.
+pub fn render_frame(
+    p: &Params,
+    s: &EnvState,
+    trace: &[[f64; 2]],
+    view: View,
+    width: usize,
+    height: usize,
+    out: &mut [u8],
+) -> Result<()> {
+    frame_len(width, height)?;
     check(
         view.width_m.is_finite() && view.width_m > 0.0,
         "view width",
