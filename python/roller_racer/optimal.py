@@ -123,6 +123,8 @@ class OptimalGait:
     starts: list[dict[str, Any]] = field(default_factory=list)
     """Each start: its label, the solver's status and objective on the coarse mesh."""
     solve_seconds: float = 0.0
+    solution: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    """The solver's mesh solution (states X, controls U, period T), for warm starts."""
 
     def phi_at(self, t: Any) -> np.ndarray:
         """phi at any time(s) t (periodic), exact between the nodes (phidd is constant there)."""
@@ -338,7 +340,7 @@ class _Problem:
     def resample(self, sol: dict[str, Any], K: int) -> dict[str, np.ndarray]:
         """A solution moved to a mesh of K intervals: its controls sampled piecewise and the
         states integrated from its initial state, so that the guess obeys the dynamics."""
-        return self.start({"x0": sol["X"][:, 0], "U": _resample(sol, K)["U"], "T": sol["T"]})
+        return self.start({"x0": sol["X"][:, 0], "U": _controls_on(sol["U"], K), "T": sol["T"]})
 
     def start(self, guess: dict[str, Any]) -> dict[str, np.ndarray]:
         """States integrated from x0 under the controls U: a guess that obeys the dynamics
@@ -399,9 +401,12 @@ def _starts(
 
         out.append((f"sinusoid A={amp:.2f}, {strokes} per period", sinus))
     if warm is not None:
-        sol = _as_solution(warm)
+        sol = warm.solution
         out.append(
-            ("warm start", lambda K: {"x0": sol["X"][:, 0], **_resample(sol, K)} | {"T": sol["T"]})
+            (
+                "warm start",
+                lambda K: {"x0": sol["X"][:, 0], "U": _controls_on(sol["U"], K), "T": sol["T"]},
+            )
         )
     return out
 
@@ -425,20 +430,12 @@ def _guess(
     return {"x0": x0, "U": np.diff(phid) / np.diff(t), "T": np.array(period)}
 
 
-def _as_solution(g: OptimalGait) -> dict[str, np.ndarray]:
-    return g._solution  # type: ignore[attr-defined]
-
-
-def _resample(sol: dict[str, Any], K: int) -> dict[str, np.ndarray]:
-    """A solution on another mesh: states interpolated linearly, controls piecewise."""
-    X, U = sol["X"], sol["U"]
-    k0 = X.shape[1] - 1
-    s0 = np.linspace(0.0, 1.0, k0 + 1)
-    s1 = np.linspace(0.0, 1.0, K + 1)
-    Xn = np.vstack([np.interp(s1, s0, row) for row in X])
-    mid = (s1[:-1] + s1[1:]) / 2
-    Un = U[np.clip((mid * k0).astype(int), 0, k0 - 1)]
-    return {"X": Xn, "U": Un, "T": np.array(sol["T"])}
+def _controls_on(U: np.ndarray, K: int) -> np.ndarray:
+    """Piecewise-constant controls moved to a uniform mesh of K intervals (each new interval
+    takes the control of the old one its midpoint falls in: exact when K is a multiple)."""
+    k0 = len(U)
+    mid = (np.arange(K) + 0.5) / K
+    return U[np.clip((mid * k0).astype(int), 0, k0 - 1)]
 
 
 def _result(
@@ -467,7 +464,7 @@ def _result(
         )
         if v >= m * (1 - BINDING_RTOL)
     )
-    g = OptimalGait(
+    return OptimalGait(
         speed=float(regime["kx"]),
         reward_rate=float(regime["kx"]) - w * ctrl,
         ctrl_cost=ctrl,
@@ -486,6 +483,5 @@ def _result(
         regime=dict(regime),
         starts=starts,
         solve_seconds=time.perf_counter() - t_start,
+        solution=sol,
     )
-    object.__setattr__(g, "_solution", sol)
-    return g
