@@ -216,13 +216,12 @@ def optimal_bound(params: Any, limits: Any, dynamics: str) -> dict[str, Any]:
         g = analysis.optimal_gait(params, limits, dynamics)
     except ImportError:
         s = analysis.optimal_stroke(params, limits, 0.0, dynamics)
-        gait = TabulatedGait
         return {
             "method": "closed form (best stroke gait; CasADi not installed)",
             "kx_analytic": s["speed"],
             "T": s["T"],
             "binding": s["binding"],
-            "policy": lambda dt, mode: stroke_policy(s, limits, dt, mode, gait),
+            "policy": lambda dt, mode: stroke_policy(s, limits, dt, mode),
         }
     return {
         "method": f"collocation, {g.mesh} intervals",
@@ -233,13 +232,15 @@ def optimal_bound(params: Any, limits: Any, dynamics: str) -> dict[str, Any]:
     }
 
 
-def stroke_policy(s: dict[str, Any], limits: Any, dt: float, mode: str, gait: Any) -> Any:
+def stroke_policy(s: dict[str, Any], limits: Any, dt: float, mode: str) -> TabulatedGait:
+    """The best stroke gait (``analysis.optimal_stroke``'s result) as a tracking policy."""
     from roller_racer import _core
 
     t, phi, _, _ = (
         np.array(v) for v in _core.stroke_gait(s["amplitude"], s["rate"], s["accel"], 4000)
     )
-    return gait(lambda x: np.interp(np.mod(x, t[-1]), t, phi), float(t[-1]), dt, limits, mode)
+    period = float(t[-1])
+    return TabulatedGait(lambda x: np.interp(np.mod(x, period), t, phi), period, dt, limits, mode)
 
 
 def export(dest: Path, model: Path, vn: Path | None, run_dir: Path, res: dict[str, Any]) -> None:
