@@ -1,11 +1,15 @@
 # The README's two commands do all set-up on a fresh machine:
 #   make demo   the main job
 #   make test   every test (cargo test and pytest), after the linters
-# The virtual environment lives in .venv (ignored by git) and is reused by later runs.
+# The virtual environments live in the repo (.venv, .venv-wheel, .venv-floor; ignored by git) and
+# are reused by later runs. uv installs into all of them from one cache, hard-linking the files, so
+# PyTorch (about 6 GB unpacked) is on disk once however many environments hold it: with pip's copies
+# three environments did not fit on a CI machine's disk.
 
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
+UV := $(VENV)/bin/uv
 DEPS := $(VENV)/.deps-installed
 export PYO3_PYTHON := $(abspath $(PY))
 export VIRTUAL_ENV := $(abspath $(VENV))
@@ -13,7 +17,7 @@ export VIRTUAL_ENV := $(abspath $(VENV))
 .PHONY: test demo build rust-test py-test lint bench clean-venv dist wheel-test floor-test
 
 # The wheel is tested in environments of its own (reused by later runs; the wheel itself is
-# reinstalled every time): the newest versions pip resolves, and the floors of pyproject.toml.
+# reinstalled every time): the newest versions uv resolves, and the floors of pyproject.toml.
 WHEEL_VENV := .venv-wheel
 FLOOR_VENV := .venv-floor
 FLOORS := "gymnasium==1.1.0" "stable-baselines3==2.6.0" "numpy==2.0.0"
@@ -28,13 +32,13 @@ demo: build
 
 $(PY):
 	python3 -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "uv>=0.9,<1"
 
-# First install: the package in editable mode with its train, optimal and dev extras (pip resolves
-# them from pyproject.toml); this pulls PyTorch with SB3 (a few minutes, about 6 GB).
+# First install: the package in editable mode with its train, optimal and dev extras (uv resolves
+# them from pyproject.toml); this pulls PyTorch with SB3 (a minute or two, about 6 GB).
 $(DEPS): pyproject.toml | $(PY)
-	$(PY) -m pip install --quiet "maturin>=1.9.4,<2"
-	$(VENV)/bin/maturin develop --release --extras train,optimal,dev
+	$(UV) pip install --quiet --python $(PY) "maturin>=1.9.4,<2"
+	$(VENV)/bin/maturin develop --uv --release --extras train,optimal,dev
 	touch $(DEPS)
 
 # Rebuild the extension in place, in release mode (cargo rebuilds only what changed).
@@ -69,10 +73,9 @@ dist: $(DEPS)
 
 # The test suite against the installed wheel, not the source tree (the check makes sure).
 define wheel_suite
-	test -x $(1)/bin/python || python3 -m venv $(1)
-	$(1)/bin/python -m pip install --quiet --upgrade pip
-	$(1)/bin/python -m pip install --quiet "$$(ls dist/*.whl)[train,optimal,dev]" $(2)
-	$(1)/bin/python -m pip install --quiet --force-reinstall --no-deps dist/*.whl
+	test -x $(1)/bin/python || $(UV) venv --quiet --python python3 $(1)
+	$(UV) pip install --quiet --python $(1)/bin/python "$$(ls dist/*.whl)[train,optimal,dev]" $(2)
+	$(UV) pip install --quiet --python $(1)/bin/python --reinstall --no-deps dist/*.whl
 	cd tests && ../$(1)/bin/python -c "import roller_racer, gymnasium, numpy, stable_baselines3 as s; \
 		assert 'site-packages' in roller_racer.__file__, roller_racer.__file__; \
 		print('testing', roller_racer.__file__, 'gymnasium', gymnasium.__version__, \
