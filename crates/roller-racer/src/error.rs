@@ -50,6 +50,15 @@ pub enum Error {
         /// The batch size.
         num_envs: usize,
     },
+    /// A size whose buffers cannot be allocated (their byte count overflows or the memory
+    /// is not there); nothing was allocated.
+    #[error("{what} = {count} is too large: its buffers cannot be allocated")]
+    TooLarge {
+        /// The size's name (`num_envs`, say).
+        what: &'static str,
+        /// The size asked for.
+        count: usize,
+    },
     /// `set_state` was given bytes that are not a state of this batch.
     #[error("invalid state: {0}")]
     InvalidState(String),

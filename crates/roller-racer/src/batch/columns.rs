@@ -1,0 +1,261 @@
+//! The state of a batch and the views the step works on.
+//!
+//! The floating-point state is one field-major buffer: one row of n values (one per env) per
+//! field of [`row`], as the info buffer has. The typed columns (per-env models, step counts,
+//! reset flags, random streams) sit beside it. A new state field is one more row in [`row`].
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::dynamics::Model;
+use crate::error::{Error, Result};
+
+use super::config::info;
+
+/// The rows of the state buffer (also the order of a snapshot's record).
+pub(super) mod row {
+    /// Momentum p = v1 - beta(phi) phid.
+    pub const P: usize = 0;
+    /// Joint angle (rad).
+    pub const PHI: usize = 1;
+    /// Joint rate held by the drive (rad/s).
+    pub const U: usize = 2;
+    /// Heading of platform 1 (rad).
+    pub const PSI: usize = 3;
+    /// Hinge x (m).
+    pub const X: usize = 4;
+    /// Hinge y (m).
+    pub const Y: usize = 5;
+    /// Reward axis, x component.
+    pub const AX: usize = 6;
+    /// Reward axis, y component.
+    pub const AY: usize = 7;
+    /// sin phi, carried from step to step (set from the library at every reset or state
+    /// change, advanced by angle addition in between); the next three rows likewise.
+    pub const SPHI: usize = 8;
+    /// cos phi.
+    pub const CPHI: usize = 9;
+    /// sin psi.
+    pub const SPSI: usize = 10;
+    /// cos psi.
+    pub const CPSI: usize = 11;
+    /// Number of rows.
+    pub const DIM: usize = 12;
+    /// An env at rest at the origin, heading and axis along x.
+    pub const AT_REST: [f64; DIM] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0];
+}
+
+/// The state of n envs.
+#[derive(Debug, Clone)]
+pub(super) struct Columns {
+    n: usize,
+    /// Distance between the starts of two rows (values): n rounded up to whole cache lines,
+    /// an odd number of them, so that the rows start in different L1 cache sets. With rows
+    /// exactly n apart, at n = 4096 every row starts at the same address modulo 4 KiB, the
+    /// twelve streams of a step compete for one set, and the step runs 7% slower.
+    stride: usize,
+    /// `row::DIM * stride` values, field-major (row r is `values[r * stride..][..n]`).
+    values: Vec<f64>,
+    pub models: Vec<Model>,
+    pub steps: Vec<u64>,
+    pub needs_reset: Vec<bool>,
+    pub rngs: Vec<ChaCha8Rng>,
+}
+
+/// A vector of `n` copies of `v`, or an error naming `what` if it cannot be allocated.
+pub(super) fn try_filled<T: Clone>(what: &'static str, n: usize, v: T) -> Result<Vec<T>> {
+    let mut out = Vec::new();
+    out.try_reserve_exact(n)
+        .map_err(|_| Error::TooLarge { what, count: n })?;
+    out.resize(n, v);
+    Ok(out)
+}
+
+impl Columns {
+    /// n envs at rest at the origin, each with `model` and an unseeded stream.
+    pub fn new(n: usize, model: Model) -> Result<Self> {
+        const LINE: usize = 8; // f64 per 64-byte cache line
+        let too_large = Error::TooLarge {
+            what: "num_envs",
+            count: n,
+        };
+        let lines = n.checked_next_multiple_of(LINE).ok_or(too_large.clone())? / LINE;
+        let stride = (lines | 1) * LINE;
+        let total = stride.checked_mul(row::DIM).ok_or(too_large)?;
+        let mut values = try_filled("num_envs", total, 0.0)?;
+        for (r, v) in row::AT_REST.iter().enumerate() {
+            values[r * stride..(r + 1) * stride].fill(*v);
+        }
+        Ok(Self {
+            n,
+            stride,
+            values,
+            models: try_filled("num_envs", n, model)?,
+            steps: try_filled("num_envs", n, 0)?,
+            needs_reset: try_filled("num_envs", n, false)?,
+            rngs: try_filled("num_envs", n, ChaCha8Rng::seed_from_u64(0))?,
+        })
+    }
+
+    /// Every field of env i, in the order of [`row`].
+    pub fn values_at(&self, i: usize) -> [f64; row::DIM] {
+        std::array::from_fn(|r| self.values[r * self.stride + i])
+    }
+
+    /// A mutable view of every env.
+    pub fn view(&mut self) -> EnvRange<'_> {
+        let n = self.n;
+        let mut rows = self.values.chunks_exact_mut(self.stride);
+        EnvRange {
+            rows: std::array::from_fn(|_| rows.next().map_or(&mut [][..], |r| &mut r[..n])),
+            models: &mut self.models,
+            steps: &mut self.steps,
+            needs_reset: &mut self.needs_reset,
+            rngs: &mut self.rngs,
+        }
+    }
+}
+
+/// Mutable views of the state of a range of envs (indices relative to the range).
+pub(super) struct EnvRange<'a> {
+    pub rows: [&'a mut [f64]; row::DIM],
+    pub models: &'a mut [Model],
+    pub steps: &'a mut [u64],
+    pub needs_reset: &'a mut [bool],
+    pub rngs: &'a mut [ChaCha8Rng],
+}
+
+impl<'a> EnvRange<'a> {
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Every field of env i, in the order of [`row`].
+    #[inline(always)]
+    pub fn values_at(&self, i: usize) -> [f64; row::DIM] {
+        std::array::from_fn(|r| self.rows[r][i])
+    }
+
+    /// Overwrites every field of env i, in the order of [`row`].
+    #[inline(always)]
+    pub fn set_values(&mut self, i: usize, values: [f64; row::DIM]) {
+        for (r, v) in values.into_iter().enumerate() {
+            self.rows[r][i] = v;
+        }
+    }
+
+    /// The carried [sin phi, cos phi, sin psi, cos psi] rows.
+    #[inline(always)]
+    pub fn trig_rows(&self) -> [&[f64]; 4] {
+        [
+            &*self.rows[row::SPHI],
+            &*self.rows[row::CPHI],
+            &*self.rows[row::SPSI],
+            &*self.rows[row::CPSI],
+        ]
+    }
+
+    /// The envs before `mid` and those from `mid` on.
+    pub fn split_at(self, mid: usize) -> (EnvRange<'a>, EnvRange<'a>) {
+        let (first, second) = split_rows(self.rows, mid);
+        let (m1, m2) = self.models.split_at_mut(mid);
+        let (s1, s2) = self.steps.split_at_mut(mid);
+        let (n1, n2) = self.needs_reset.split_at_mut(mid);
+        let (g1, g2) = self.rngs.split_at_mut(mid);
+        (
+            EnvRange {
+                rows: first,
+                models: m1,
+                steps: s1,
+                needs_reset: n1,
+                rngs: g1,
+            },
+            EnvRange {
+                rows: second,
+                models: m2,
+                steps: s2,
+                needs_reset: n2,
+                rngs: g2,
+            },
+        )
+    }
+}
+
+/// Output views of a range of envs.
+pub(super) struct Outs<'a> {
+    pub obs: &'a mut [f32],
+    pub reward: &'a mut [f64],
+    pub terminated: &'a mut [bool],
+    pub truncated: &'a mut [bool],
+    pub info: InfoRows<'a>,
+    pub final_obs: Option<&'a mut [f32]>,
+}
+
+/// The info buffer's rows, one per field.
+pub(super) type InfoRows<'a> = [&'a mut [f64]; info::DIM];
+
+/// A field-major info buffer of `info::DIM * n` values as its rows (n >= 1).
+pub(super) fn info_rows(info: &mut [f64], n: usize) -> InfoRows<'_> {
+    let mut rows = info.chunks_exact_mut(n);
+    std::array::from_fn(|_| rows.next().unwrap_or_default())
+}
+
+/// Writes env i's values of every info field.
+#[inline(always)]
+pub(super) fn write_info(rows: &mut InfoRows<'_>, i: usize, values: [f64; info::DIM]) {
+    for (row, v) in rows.iter_mut().zip(values) {
+        row[i] = v;
+    }
+}
+
+/// Splits field-major rows at `mid`: the first halves and the second halves, each in order.
+fn split_rows<'a, const K: usize>(
+    rows: [&'a mut [f64]; K],
+    mid: usize,
+) -> ([&'a mut [f64]; K], [&'a mut [f64]; K]) {
+    let mut second: [&'a mut [f64]; K] = std::array::from_fn(|_| Default::default());
+    let mut k = 0;
+    let first = rows.map(|r| {
+        let (a, b) = r.split_at_mut(mid);
+        second[k] = b;
+        k += 1;
+        a
+    });
+    (first, second)
+}
+
+impl<'a> Outs<'a> {
+    /// The envs before `mid` and those from `mid` on (`od`: observation length).
+    pub fn split_at(self, mid: usize, od: usize) -> (Outs<'a>, Outs<'a>) {
+        let (o1, o2) = self.obs.split_at_mut(mid * od);
+        let (r1, r2) = self.reward.split_at_mut(mid);
+        let (te1, te2) = self.terminated.split_at_mut(mid);
+        let (tr1, tr2) = self.truncated.split_at_mut(mid);
+        let (i1, i2) = split_rows(self.info, mid);
+        let (f1, f2) = match self.final_obs {
+            Some(f) => {
+                let (a, b) = f.split_at_mut(mid * od);
+                (Some(a), Some(b))
+            }
+            None => (None, None),
+        };
+        (
+            Outs {
+                obs: o1,
+                reward: r1,
+                terminated: te1,
+                truncated: tr1,
+                info: i1,
+                final_obs: f1,
+            },
+            Outs {
+                obs: o2,
+                reward: r2,
+                terminated: te2,
+                truncated: tr2,
+                info: i2,
+                final_obs: f2,
+            },
+        )
+    }
+}

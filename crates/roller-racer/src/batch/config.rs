@@ -1,0 +1,235 @@
+//! What defines an env: the configuration shared by every env of a batch, its options, and
+//! the layouts of the observation and info buffers.
+
+use crate::actuator::ActionMode;
+use crate::error::{check, Result};
+use crate::params::{Dynamics, Limits, Params, PARAM_NAMES};
+
+use super::snapshot::Fnv;
+
+/// The axis along which progress is rewarded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RewardAxis {
+    /// The paper's shifted axis: an exponential moving average of the heading.
+    #[default]
+    MeanHeading,
+    /// World x.
+    Fixed,
+}
+
+/// What happens to an env whose episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AutoReset {
+    /// Nothing: the caller resets it (a single Gymnasium env).
+    Disabled,
+    /// Gymnasium's default: the step after the end resets the env and returns the reset
+    /// observation with reward 0 and both flags false.
+    #[default]
+    NextStep,
+    /// The ending step resets at once; the last observation goes to `final_obs`
+    /// (SB3's convention).
+    SameStep,
+}
+
+/// Which code steps the envs. Every kernel gives the same bits (see [`crate::simd`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kernel {
+    /// The widest the CPU runs: AVX2 lanes where it has AVX2, portable lanes otherwise.
+    #[default]
+    Auto,
+    /// One env at a time: the reference the lanes are tested against.
+    Scalar,
+    /// Lanes of [`WIDTH`] envs compiled for the baseline instruction set (SSE2 on x86-64).
+    Portable,
+    /// Lanes of [`WIDTH`] envs compiled for AVX2 (portable lanes on CPUs without it).
+    Avx2,
+}
+
+impl Kernel {
+    /// The kernel `Auto` and `Avx2` stand for on this CPU.
+    pub fn resolve(self) -> Kernel {
+        match self {
+            Kernel::Auto | Kernel::Avx2 if has_avx2() => Kernel::Avx2,
+            Kernel::Auto | Kernel::Avx2 => Kernel::Portable,
+            k => k,
+        }
+    }
+}
+
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Everything that defines an env, shared by all envs of a batch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvConfig {
+    /// Physical parameters (the base values when domain randomization is on).
+    pub params: Params,
+    /// Drive limits.
+    pub limits: Limits,
+    /// Which reduced equation.
+    pub dynamics: Dynamics,
+    /// Env step (s).
+    pub dt: f64,
+    /// RK4 substeps per env step.
+    pub substeps: u32,
+    /// How actions become rates.
+    pub action_mode: ActionMode,
+    /// The reward's axis.
+    pub reward_axis: RewardAxis,
+    /// Time constant of the mean-heading axis (s).
+    pub heading_tau: f64,
+    /// Weight of the control cost a^2.
+    pub ctrl_cost_weight: f64,
+    /// Half-width of the uniform reset noise on phi, v1 and psi.
+    pub reset_noise_scale: f64,
+    /// Period T of the phase clock observation, if any (s).
+    pub phase_clock: Option<f64>,
+    /// Truncation after this many steps, if any.
+    pub max_episode_steps: Option<u64>,
+    /// Relative spread of each parameter, drawn uniformly at every reset, if any.
+    pub domain_randomization: Option<Params>,
+    /// Autoreset behaviour.
+    pub autoreset: AutoReset,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            params: Params::default(),
+            limits: Limits::default(),
+            dynamics: Dynamics::Derived,
+            dt: 0.02,
+            substeps: 4,
+            action_mode: ActionMode::Velocity,
+            reward_axis: RewardAxis::MeanHeading,
+            heading_tau: 1.0,
+            ctrl_cost_weight: 1e-4,
+            reset_noise_scale: 0.1,
+            phase_clock: None,
+            max_episode_steps: Some(1000),
+            domain_randomization: None,
+            autoreset: AutoReset::NextStep,
+        }
+    }
+}
+
+/// Observation layout: [phi, phid, v1, omega, sin(psi - axis), cos(psi - axis)] and, with
+/// a phase clock of period T, [sin(2 pi t / T), cos(2 pi t / T)].
+pub const OBS_BASE: usize = 6;
+
+/// Info layout: field-major, one row of n values (one per env) per field, so that each
+/// field is a contiguous array over the batch (`info[field * n + env]`).
+pub mod info {
+    /// Hinge x (m).
+    pub const X: usize = 0;
+    /// Hinge y (m).
+    pub const Y: usize = 1;
+    /// Speed along the reward axis over the step (m/s): the forward reward term.
+    pub const FORWARD: usize = 2;
+    /// The control term of the reward, -ctrl_cost_weight * a^2 (reward = forward + this).
+    pub const REWARD_CTRL: usize = 3;
+    /// 1.0 where the step produced a non-finite state (the step was undone).
+    pub const FAILURE: usize = 4;
+    /// Number of info fields.
+    pub const DIM: usize = 5;
+}
+
+impl EnvConfig {
+    /// Validates every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        self.params.validate()?;
+        self.limits.validate(&self.params)?;
+        check(
+            self.dt.is_finite() && self.dt > 0.0,
+            "dt",
+            self.dt,
+            "must be finite and > 0",
+        )?;
+        check(
+            self.substeps >= 1,
+            "substeps",
+            self.substeps as f64,
+            "must be >= 1",
+        )?;
+        check(
+            self.heading_tau.is_finite() && self.heading_tau > 0.0,
+            "heading_tau",
+            self.heading_tau,
+            "must be finite and > 0",
+        )?;
+        check(
+            self.ctrl_cost_weight.is_finite() && self.ctrl_cost_weight >= 0.0,
+            "ctrl_cost_weight",
+            self.ctrl_cost_weight,
+            "must be finite and >= 0",
+        )?;
+        check(
+            self.reset_noise_scale.is_finite() && self.reset_noise_scale >= 0.0,
+            "reset_noise_scale",
+            self.reset_noise_scale,
+            "must be finite and >= 0",
+        )?;
+        if let Some(t) = self.phase_clock {
+            check(
+                t.is_finite() && t > 0.0,
+                "phase_clock",
+                t,
+                "must be finite and > 0",
+            )?;
+        }
+        if let Some(m) = self.max_episode_steps {
+            check(m >= 1, "max_episode_steps", m as f64, "must be >= 1")?;
+        }
+        if let Some(spread) = &self.domain_randomization {
+            for (name, v) in PARAM_NAMES.iter().zip(spread.to_array()) {
+                check(
+                    v.is_finite() && (0.0..1.0).contains(&v),
+                    "domain_randomization",
+                    v,
+                    &format!("the relative spread of {name} must be in [0, 1)"),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Length of one observation row.
+    pub fn obs_dim(&self) -> usize {
+        OBS_BASE + if self.phase_clock.is_some() { 2 } else { 0 }
+    }
+
+    /// A hash of everything that shapes a state's meaning (all fields but the autoreset
+    /// mode), to refuse states taken from a differently configured batch.
+    pub fn fingerprint(&self) -> u64 {
+        let mut h = Fnv::new();
+        for v in self.params.to_array() {
+            h.f64(v);
+        }
+        h.f64(self.limits.phi_max);
+        h.f64(self.limits.phid_max);
+        h.f64(self.limits.phidd_max);
+        h.u64(self.dynamics as u64);
+        h.f64(self.dt);
+        h.u64(self.substeps as u64);
+        h.u64(self.action_mode as u64);
+        h.u64(self.reward_axis as u64);
+        h.f64(self.heading_tau);
+        h.f64(self.ctrl_cost_weight);
+        h.f64(self.reset_noise_scale);
+        h.f64(self.phase_clock.unwrap_or(-1.0));
+        h.u64(self.max_episode_steps.unwrap_or(0));
+        match &self.domain_randomization {
+            Some(s) => s.to_array().iter().for_each(|&v| h.f64(v)),
+            None => h.u64(u64::MAX),
+        }
+        h.finish()
+    }
+}

@@ -1,0 +1,226 @@
+//! The exact state of a batch as bytes (for pickling and `set_state`), its format and its
+//! checks.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::dynamics::Model;
+use crate::error::{Error, Result};
+use crate::params::Params;
+
+use super::columns::row;
+use super::{Batch, EnvConfig, EnvState};
+
+impl Batch {
+    /// The exact state of the whole batch (dynamic state, random streams, per-env
+    /// parameters) as bytes, for [`Batch::set_state`] and pickling.
+    pub fn get_state(&self) -> Vec<u8> {
+        let mut w = Vec::with_capacity(64 + self.n * RECORD_BYTES);
+        w.extend_from_slice(MAGIC);
+        w.extend_from_slice(&STATE_VERSION.to_le_bytes());
+        w.extend_from_slice(&self.ctx.cfg.fingerprint().to_le_bytes());
+        w.extend_from_slice(&(self.n as u64).to_le_bytes());
+        let st = &self.state;
+        for i in 0..self.n {
+            for v in st.values_at(i) {
+                w.extend_from_slice(&v.to_le_bytes());
+            }
+            w.extend_from_slice(&st.steps[i].to_le_bytes());
+            w.push(st.needs_reset[i] as u8);
+            let r = &st.rngs[i];
+            w.extend_from_slice(&r.get_seed());
+            w.extend_from_slice(&r.get_stream().to_le_bytes());
+            w.extend_from_slice(&r.get_word_pos().to_le_bytes());
+            for v in st.models[i].params.to_array() {
+                w.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let mut h = Fnv::new();
+        h.bytes(&w);
+        w.extend_from_slice(&h.finish().to_le_bytes());
+        w
+    }
+
+    /// Restores a state from [`Batch::get_state`]. The bytes are checked in full (format,
+    /// checksum, configuration, batch size, every value) before anything changes.
+    pub fn set_state(&mut self, bytes: &[u8]) -> Result<()> {
+        let bad = |m: String| Error::InvalidState(m);
+        let expected = HEADER_BYTES + self.n * RECORD_BYTES + 8;
+        if bytes.len() < HEADER_BYTES + 8 || &bytes[..4] != MAGIC {
+            return Err(bad(
+                "not a roller-racer state (bad magic or too short)".into()
+            ));
+        }
+        let mut r = Reader { b: bytes, at: 4 };
+        let version = r.u32();
+        if version != STATE_VERSION {
+            return Err(bad(format!(
+                "state format version {version}, expected {STATE_VERSION}"
+            )));
+        }
+        let body = &bytes[..bytes.len() - 8];
+        let mut h = Fnv::new();
+        h.bytes(body);
+        let stored = u64::from_le_bytes(bytes[bytes.len() - 8..].try_into().expect("8 bytes"));
+        if h.finish() != stored {
+            return Err(bad("checksum mismatch: the state is corrupted".into()));
+        }
+        if r.u64() != self.ctx.cfg.fingerprint() {
+            return Err(bad(
+                "the state comes from an env with a different configuration".into(),
+            ));
+        }
+        let n = r.u64();
+        if n != self.n as u64 {
+            return Err(bad(format!(
+                "the state holds {n} envs, this batch has {}",
+                self.n
+            )));
+        }
+        if bytes.len() != expected {
+            return Err(bad(format!(
+                "state has {} bytes, expected {expected}",
+                bytes.len()
+            )));
+        }
+        let mut next = self.clone();
+        for i in 0..self.n {
+            let mut f = [0.0; row::DIM];
+            for v in f.iter_mut() {
+                *v = r.f64();
+            }
+            let steps = r.u64();
+            let flag = r.byte();
+            if flag > 1 {
+                return Err(bad(format!("env {i}: bad reset flag {flag}")));
+            }
+            let s = EnvState::from_rows(f, steps, flag == 1);
+            validate_env_state(&self.ctx.cfg, &s).map_err(|m| bad(format!("env {i}: {m}")))?;
+            let seed: [u8; 32] = r.take(32).try_into().expect("32 bytes");
+            let stream = r.u64();
+            let word_pos = u128::from_le_bytes(r.take(16).try_into().expect("16 bytes"));
+            let mut pa = [0.0; 12];
+            for v in pa.iter_mut() {
+                *v = r.f64();
+            }
+            let params = Params::from_array(pa);
+            if self.ctx.cfg.domain_randomization.is_none() && params != self.ctx.cfg.params {
+                return Err(bad(format!(
+                    "env {i}: parameters differ from the configuration"
+                )));
+            }
+            params
+                .validate()
+                .and_then(|_| self.ctx.cfg.limits.validate(&params))
+                .map_err(|e| bad(format!("env {i}: {e}")))?;
+            next.set_env_state(i, &s)?;
+            let trig = [f[row::SPHI], f[row::CPHI], f[row::SPSI], f[row::CPSI]];
+            check_trig(trig).map_err(|m| bad(format!("env {i}: {m}")))?;
+            // the carried values, not the library's that set_env_state put there
+            next.state.view().set_values(i, f);
+            let mut rng = ChaCha8Rng::from_seed(seed);
+            rng.set_stream(stream);
+            rng.set_word_pos(word_pos);
+            next.state.rngs[i] = rng;
+            next.state.models[i] = Model::new_unchecked(&params, self.ctx.cfg.dynamics);
+        }
+        *self = next;
+        Ok(())
+    }
+}
+
+pub(super) fn validate_env_state(cfg: &EnvConfig, s: &EnvState) -> std::result::Result<(), String> {
+    let vals = [s.p, s.phi, s.u, s.psi, s.x, s.y, s.axis_x, s.axis_y];
+    if vals.iter().any(|v| !v.is_finite()) {
+        return Err("non-finite value".into());
+    }
+    if s.phi.abs() > cfg.limits.phi_max {
+        return Err(format!(
+            "|phi| = {} exceeds phi_max = {}",
+            s.phi.abs(),
+            cfg.limits.phi_max
+        ));
+    }
+    if s.u.abs() > cfg.limits.phid_max {
+        return Err(format!(
+            "|phid| = {} exceeds phid_max = {}",
+            s.u.abs(),
+            cfg.limits.phid_max
+        ));
+    }
+    let norm = s.axis_x.hypot(s.axis_y);
+    if (norm - 1.0).abs() > 1e-9 {
+        return Err(format!("the reward axis has norm {norm}, expected 1"));
+    }
+    Ok(())
+}
+
+/// The carried sines and cosines must be finite pairs of unit length. They are not checked
+/// against phi and psi: over a long episode psi accumulates the rounding of its sum (half an
+/// ulp of |psi| per substep), and the carried values, which drive the dynamics, are the
+/// better heading.
+fn check_trig(t: [f64; 4]) -> std::result::Result<(), String> {
+    let [sphi, cphi, spsi, cpsi] = t;
+    for (name, s, c) in [("phi", sphi, cphi), ("psi", spsi, cpsi)] {
+        if !(s.is_finite() && c.is_finite()) || (s.hypot(c) - 1.0).abs() > 1e-9 {
+            return Err(format!(
+                "the carried (sin, cos) of {name} = ({s}, {c}) is not a unit vector"
+            ));
+        }
+    }
+    Ok(())
+}
+
+const MAGIC: &[u8; 4] = b"RRST";
+const STATE_VERSION: u32 = 2;
+const HEADER_BYTES: usize = 4 + 4 + 8 + 8;
+const RECORD_BYTES: usize = row::DIM * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8;
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, k: usize) -> &'a [u8] {
+        let s = &self.b[self.at..self.at + k];
+        self.at += k;
+        s
+    }
+    fn byte(&mut self) -> u8 {
+        self.take(1)[0]
+    }
+    fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.take(4).try_into().expect("4 bytes"))
+    }
+    fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.take(8).try_into().expect("8 bytes"))
+    }
+    fn f64(&mut self) -> f64 {
+        f64::from_le_bytes(self.take(8).try_into().expect("8 bytes"))
+    }
+}
+
+/// FNV-1a, 64 bit: a checksum, not a cryptographic hash.
+pub(super) struct Fnv(u64);
+
+impl Fnv {
+    pub(super) fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+    pub(super) fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    pub(super) fn u64(&mut self, v: u64) {
+        self.bytes(&v.to_le_bytes());
+    }
+    pub(super) fn f64(&mut self, v: f64) {
+        self.u64(v.to_bits());
+    }
+    pub(super) fn finish(&self) -> u64 {
+        self.0
+    }
+}

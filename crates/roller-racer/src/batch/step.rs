@@ -1,0 +1,410 @@
+//! One env step: the numerics in SIMD lanes, then each env's bookkeeping (commit or undo,
+//! outputs, episode end, autoreset); and the reset of one env.
+
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+
+use crate::actuator::command_rate_lanes;
+use crate::dynamics::{Consts, Model, PhiTerms};
+use crate::integrator::{rk4_substep_trig, KinState, Trig};
+use crate::params::Params;
+use crate::simd::{Real, V};
+
+use super::columns::{row, write_info, EnvRange, Outs};
+use super::config::{info, AutoReset, RewardAxis};
+use super::{ActionScalar, Ctx, Kernel};
+
+/// Steps one piece of a batch with the kernel asked for.
+pub(super) fn run_piece<A: ActionScalar>(
+    ctx: &Ctx,
+    envs: EnvRange<'_>,
+    outs: Outs<'_>,
+    actions: &[A],
+    kernel: Kernel,
+) {
+    let (mut l, mut o) = (envs, outs);
+    match kernel {
+        Kernel::Scalar => {
+            for i in 0..l.len() {
+                step_at::<f64, A>(ctx, &mut l, &mut o, actions, i);
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => {
+            // SAFETY: `Kernel::resolve` returns Avx2 only where the CPU has AVX2.
+            unsafe { step_range_avx2(ctx, &mut l, &mut o, actions) }
+        }
+        _ => step_range::<V, A>(ctx, &mut l, &mut o, actions),
+    }
+}
+
+/// Steps a range of envs in lanes of `T::LANES`, the remainder one at a time.
+#[inline(always)]
+fn step_range<T: Real, A: ActionScalar>(
+    ctx: &Ctx,
+    l: &mut EnvRange<'_>,
+    o: &mut Outs<'_>,
+    actions: &[A],
+) {
+    let n = l.len();
+    let full = n - n % T::LANES;
+    for i0 in (0..full).step_by(T::LANES) {
+        step_at::<T, A>(ctx, l, o, actions, i0);
+    }
+    for i in full..n {
+        step_at::<f64, A>(ctx, l, o, actions, i);
+    }
+}
+
+/// AVX registers per lane group (4 envs each).
+#[cfg(target_arch = "x86_64")]
+const AVX_REGS: usize = 1;
+
+/// [`step_range`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn step_range_avx2<A: ActionScalar>(
+    ctx: &Ctx,
+    l: &mut EnvRange<'_>,
+    o: &mut Outs<'_>,
+    actions: &[A],
+) {
+    step_range::<crate::simd::avx::Avx<AVX_REGS>, A>(ctx, l, o, actions)
+}
+
+#[inline]
+fn uniform(rng: &mut ChaCha8Rng, half_width: f64) -> f64 {
+    half_width * (2.0 * rng.random::<f64>() - 1.0)
+}
+
+pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
+    let cfg = &ctx.cfg;
+    let rng = &mut l.rngs[i];
+    if let Some(spread) = &cfg.domain_randomization {
+        // Redraw until the geometry is admissible (the drive's limits need S1 > 0); with
+        // moderate spreads the first draw always is.
+        let base = cfg.params.to_array();
+        let sp = spread.to_array();
+        let mut params = cfg.params;
+        for _ in 0..64 {
+            let mut v = base;
+            for (x, s) in v.iter_mut().zip(sp) {
+                *x *= 1.0 + uniform(rng, s);
+            }
+            let cand = Params::from_array(v);
+            if cand.validate().is_ok() && cfg.limits.validate(&cand).is_ok() {
+                params = cand;
+                break;
+            }
+        }
+        l.models[i] = Model::new_unchecked(&params, cfg.dynamics);
+    }
+    let s = cfg.reset_noise_scale;
+    let phi = uniform(rng, s).clamp(-cfg.limits.phi_max, cfg.limits.phi_max);
+    let v1 = uniform(rng, s);
+    let psi = uniform(rng, s);
+    let mut v = [0.0; row::DIM]; // at the origin, at rest
+    v[row::P] = v1; // at rest the rate is 0, so p = v1
+    v[row::PHI] = phi;
+    v[row::PSI] = psi;
+    (v[row::SPHI], v[row::CPHI]) = phi.sin_cos();
+    (v[row::SPSI], v[row::CPSI]) = psi.sin_cos();
+    (v[row::AX], v[row::AY]) = match cfg.reward_axis {
+        RewardAxis::MeanHeading => (psi.cos(), psi.sin()),
+        RewardAxis::Fixed => (1.0, 0.0),
+    };
+    l.set_values(i, v);
+    l.steps[i] = 0;
+    l.needs_reset[i] = false;
+}
+
+/// The carried sines and cosines of the envs `at..at + T::LANES` from the columns
+/// [sin phi, cos phi, sin psi, cos psi].
+#[inline(always)]
+fn trig_at<T: Real>(cols: [&[f64]; 4], at: usize) -> Trig<T> {
+    let [sphi, cphi, spsi, cpsi] = cols;
+    Trig {
+        sphi: T::load(sphi, at),
+        cphi: T::load(cphi, at),
+        spsi: T::load(spsi, at),
+        cpsi: T::load(cpsi, at),
+    }
+}
+
+pub(super) fn write_obs(ctx: &Ctx, l: &EnvRange<'_>, i: usize, row: &mut [f32]) {
+    obs_row(ctx, &l.models[i], l.values_at(i), l.steps[i], row);
+}
+
+/// One observation row from an env's state rows and its step count.
+pub(super) fn obs_row(ctx: &Ctx, model: &Model, v: [f64; row::DIM], steps: u64, out: &mut [f32]) {
+    let tr = Trig {
+        sphi: v[row::SPHI],
+        cphi: v[row::CPHI],
+        spsi: v[row::SPSI],
+        cpsi: v[row::CPSI],
+    };
+    let t = model.terms_sc(tr.sphi, tr.cphi);
+    let (ax, ay) = (v[row::AX], v[row::AY]);
+    let vals = obs_values(&t, v[row::P], v[row::PHI], v[row::U], &tr, ax, ay);
+    write_obs_row(ctx, vals, steps, out);
+}
+
+/// The observation's values but the phase clock: [phi, phid, v1, omega, sin, cos of the
+/// heading relative to the axis], from the angle terms at phi.
+#[inline(always)]
+fn obs_values<T: Real>(t: &PhiTerms<T>, p: T, phi: T, u: T, tr: &Trig<T>, ax: T, ay: T) -> [T; 6] {
+    let v1 = p + t.beta * u;
+    let omega = t.omega(u, v1);
+    let (sp, cp) = (tr.spsi, tr.cpsi);
+    [
+        phi,
+        u,
+        v1,
+        omega,
+        sp * ax - cp * ay, // sin(psi - axis angle)
+        cp * ax + sp * ay, // cos(psi - axis angle)
+    ]
+}
+
+#[inline(always)]
+fn write_obs_row(ctx: &Ctx, vals: [f64; 6], steps: u64, row: &mut [f32]) {
+    for (o, v) in row.iter_mut().zip(vals) {
+        *o = v as f32;
+    }
+    if let Some(period) = ctx.cfg.phase_clock {
+        let t = steps as f64 * ctx.cfg.dt;
+        let (s, c) = (std::f64::consts::TAU * t / period).sin_cos();
+        row[6] = s as f32;
+        row[7] = c as f32;
+    }
+}
+
+/// The info values of env i just after its reset.
+pub(super) fn reset_info(l: &EnvRange<'_>, i: usize) -> [f64; info::DIM] {
+    [l.rows[row::X][i], l.rows[row::Y][i], 0.0, 0.0, 0.0]
+}
+
+/// One env step of the envs `i0..i0 + T::LANES`: the numerics in lanes, then each env's
+/// bookkeeping (commit or undo, outputs, episode end, autoreset) one by one.
+#[inline(always)]
+fn step_at<T: Real, A: ActionScalar>(
+    ctx: &Ctx,
+    l: &mut EnvRange<'_>,
+    o: &mut Outs<'_>,
+    actions: &[A],
+    i0: usize,
+) {
+    let cfg = &ctx.cfg;
+    let lim = &cfg.limits;
+    let k: Consts<T> = if cfg.domain_randomization.is_none() {
+        Consts::splat(ctx.model.consts())
+    } else {
+        Consts::gather(|j| l.models[i0 + j].consts())
+    };
+    let start = KinState {
+        p: T::load(l.rows[row::P], i0),
+        phi: T::load(l.rows[row::PHI], i0),
+        psi: T::load(l.rows[row::PSI], i0),
+        x: T::load(l.rows[row::X], i0),
+        y: T::load(l.rows[row::Y], i0),
+    };
+    // carried from the last step; renormalized here, so the terms and the observation
+    // that end this step see the same values the next step starts from
+    let mut tr = trig_at::<T>(l.trig_rows(), i0).renormalized();
+    let action = T::from_fn(|j| actions[i0 + j].to_f64());
+    let mut s = start;
+    let mut u = T::load(l.rows[row::U], i0);
+    let u_cmd = command_rate_lanes(cfg.action_mode, action, s.phi, lim, cfg.dt);
+    let mut terms = k.terms_sc(tr.sphi, tr.cphi);
+    let (lo, hi) = (T::splat(-lim.phi_max), T::splat(lim.phi_max));
+    for _ in 0..cfg.substeps {
+        u = ctx.drive.rate_lanes(u, u_cmd, s.phi);
+        rk4_substep_trig(&k, &mut s, &mut tr, &mut terms, u, ctx.h);
+        // The braking clip keeps phi inside the range exactly; this only removes rounding.
+        s.phi = s.phi.clamp_to(lo, hi);
+    }
+    let (ax0, ay0) = (T::load(l.rows[row::AX], i0), T::load(l.rows[row::AY], i0));
+    let forward = ((s.x - start.x) * ax0 + (s.y - start.y) * ay0) / cfg.dt;
+    let (ax, ay) = match cfg.reward_axis {
+        RewardAxis::MeanHeading => {
+            let (sp, cp) = (tr.spsi, tr.cpsi);
+            let (nx, ny) = (ax0 + (cp - ax0) * ctx.ema_w, ay0 + (sp - ay0) * ctx.ema_w);
+            let norm = (nx * nx + ny * ny).sqrt(); // both components are at most 1
+                                                   // Heading reversed against the axis within one step: keep the old axis.
+            let tiny = T::splat(1e-12);
+            (
+                T::gt_select(norm, tiny, nx / norm, ax0),
+                T::gt_select(norm, tiny, ny / norm, ay0),
+            )
+        }
+        RewardAxis::Fixed => (ax0, ay0),
+    };
+    let a = action.clamp_to(T::splat(-1.0), T::splat(1.0));
+    let ctrl = a * cfg.ctrl_cost_weight * a;
+    let vals = obs_values(&terms, s.p, s.phi, u, &tr, ax, ay);
+    let n = T::LANES;
+    // the state this step ends in, row by row (written out, not looped over: a loop over
+    // the array would keep it in memory, ~50 instructions per lane group)
+    let next: [T; row::DIM] = {
+        let mut v = [T::splat(0.0); row::DIM];
+        v[row::P] = s.p;
+        v[row::PHI] = s.phi;
+        v[row::U] = u;
+        v[row::PSI] = s.psi;
+        v[row::X] = s.x;
+        v[row::Y] = s.y;
+        v[row::AX] = ax;
+        v[row::AY] = ay;
+        v[row::SPHI] = tr.sphi;
+        v[row::CPHI] = tr.cphi;
+        v[row::SPSI] = tr.spsi;
+        v[row::CPSI] = tr.cpsi;
+        v
+    };
+    // x * 0 is 0 where x is finite and NaN otherwise: one test for every value and lane
+    // (plain operators here and below: no std adaptor that might stay a call outside the
+    // AVX2 copy of this function). u is finite when its inputs are.
+    let zero = forward * 0.0
+        + s.p * 0.0
+        + s.phi * 0.0
+        + s.psi * 0.0
+        + s.x * 0.0
+        + s.y * 0.0
+        + ax * 0.0
+        + ay * 0.0
+        + tr.sphi * 0.0
+        + tr.cphi * 0.0
+        + tr.spsi * 0.0
+        + tr.cpsi * 0.0;
+    let all_finite = (-zero.abs()).all_ge(0.0);
+    // the lanes' values as arrays, for the per-env writes
+    let obs = [
+        vals[0].to_array(),
+        vals[1].to_array(),
+        vals[2].to_array(),
+        vals[3].to_array(),
+        vals[4].to_array(),
+        vals[5].to_array(),
+    ];
+    if all_finite && !l.needs_reset[i0..i0 + n].contains(&true) {
+        // the common case: commit every lane at once
+        let r = &mut l.rows;
+        s.p.store(r[row::P], i0);
+        s.phi.store(r[row::PHI], i0);
+        u.store(r[row::U], i0);
+        s.psi.store(r[row::PSI], i0);
+        s.x.store(r[row::X], i0);
+        s.y.store(r[row::Y], i0);
+        ax.store(r[row::AX], i0);
+        ay.store(r[row::AY], i0);
+        tr.sphi.store(r[row::SPHI], i0);
+        tr.cphi.store(r[row::CPHI], i0);
+        tr.spsi.store(r[row::SPSI], i0);
+        tr.cpsi.store(r[row::CPSI], i0);
+        (forward - ctrl).store(o.reward, i0);
+        s.x.store(o.info[info::X], i0);
+        s.y.store(o.info[info::Y], i0);
+        forward.store(o.info[info::FORWARD], i0);
+        (T::splat(0.0) - ctrl).store(o.info[info::REWARD_CTRL], i0);
+        T::splat(0.0).store(o.info[info::FAILURE], i0);
+        #[allow(clippy::needless_range_loop)]
+        for j in 0..n {
+            let i = i0 + j;
+            l.steps[i] += 1;
+            let od = ctx.obs_dim;
+            let row = [
+                obs[0][j], obs[1][j], obs[2][j], obs[3][j], obs[4][j], obs[5][j],
+            ];
+            write_obs_row(ctx, row, l.steps[i], &mut o.obs[i * od..(i + 1) * od]);
+            o.terminated[i] = false;
+            let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
+            o.truncated[i] = truncated;
+            if truncated {
+                end_episode(ctx, l, o, i);
+            }
+        }
+        return;
+    }
+    // the rare case (an env to reset or a non-finite value): one env at a time
+    let next = next.map(T::to_array);
+    let (forward, ctrl) = (forward.to_array(), ctrl.to_array());
+    for j in 0..n {
+        let end = EnvEnd {
+            values: next.map(|r| r[j]),
+            forward: forward[j],
+            ctrl: ctrl[j],
+            obs: obs.map(|c| c[j]),
+        };
+        finish_env(ctx, l, o, i0 + j, &end);
+    }
+}
+
+/// What ends an episode: per the autoreset mode, mark the env for a reset at the next step
+/// or reset it now (keeping the last observation in `final_obs`).
+#[inline(always)]
+fn end_episode(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize) {
+    let od = ctx.obs_dim;
+    match ctx.cfg.autoreset {
+        AutoReset::Disabled => {}
+        AutoReset::NextStep => l.needs_reset[i] = true,
+        AutoReset::SameStep => {
+            let obs = &mut o.obs[i * od..(i + 1) * od];
+            if let Some(f) = o.final_obs.as_deref_mut() {
+                f[i * od..(i + 1) * od].copy_from_slice(obs);
+            }
+            reset_env(ctx, l, i);
+            write_obs(ctx, l, i, obs);
+        }
+    }
+}
+
+/// One env's state at the end of a step, before it is committed.
+struct EnvEnd {
+    /// The state rows.
+    values: [f64; row::DIM],
+    forward: f64,
+    ctrl: f64,
+    obs: [f64; 6],
+}
+
+#[inline(always)]
+fn finish_env(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize, e: &EnvEnd) {
+    let cfg = &ctx.cfg;
+    let od = ctx.obs_dim;
+    let obs = &mut o.obs[i * od..(i + 1) * od];
+    if l.needs_reset[i] {
+        // this env's numbers are discarded: the step after an episode's end resets it
+        reset_env(ctx, l, i);
+        write_obs(ctx, l, i, obs);
+        write_info(&mut o.info, i, reset_info(l, i));
+        o.reward[i] = 0.0;
+        o.terminated[i] = false;
+        o.truncated[i] = false;
+        return;
+    }
+    let finite = e.forward.is_finite() && e.values.iter().all(|v| v.is_finite());
+    l.steps[i] += 1;
+    let (reward, terminated, failure) = if finite {
+        l.set_values(i, e.values);
+        write_obs_row(ctx, e.obs, l.steps[i], obs);
+        (e.forward - e.ctrl, false, false)
+    } else {
+        // Never continue from a non-finite state: keep the last finite one, end the episode.
+        write_obs(ctx, l, i, obs);
+        (0.0, true, true)
+    };
+    let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
+    let forward = if failure { 0.0 } else { e.forward };
+    let failure = if failure { 1.0 } else { 0.0 };
+    let (x, y) = (l.rows[row::X][i], l.rows[row::Y][i]);
+    write_info(&mut o.info, i, [x, y, forward, 0.0 - e.ctrl, failure]);
+    o.reward[i] = reward;
+    o.terminated[i] = terminated;
+    o.truncated[i] = truncated;
+    if terminated || truncated {
+        end_episode(ctx, l, o, i);
+    }
+}
