@@ -373,29 +373,33 @@ fn check_info_shape(shape: &[usize], n: usize) -> PyResult<()> {
 #[pymethods]
 impl BatchCore {
     #[new]
-    #[pyo3(signature = (num_envs, seed, *, params=None, limits=None, dynamics="derived", dt=0.02,
-        substeps=4, action_mode="velocity", reward_axis="mean_heading", heading_tau=1.0,
-        ctrl_cost_weight=1e-4, reset_noise_scale=0.1, phase_clock=None, max_episode_steps=None,
-        domain_randomization=None, autoreset_mode="next_step"))]
+    /// Every keyword left out (or None) takes the core's default (`EnvConfig::default()`,
+    /// as `default_env_config()` lists it), but for `phase_clock`, `max_episode_steps` and
+    /// `domain_randomization`, where None means none.
+    #[pyo3(signature = (num_envs, seed, *, params=None, limits=None, dynamics=None, dt=None,
+        substeps=None, action_mode=None, reward_axis=None, heading_tau=None,
+        ctrl_cost_weight=None, reset_noise_scale=None, phase_clock=None, max_episode_steps=None,
+        domain_randomization=None, autoreset_mode=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
         seed: u64,
         params: Option<HashMap<String, f64>>,
         limits: Option<HashMap<String, f64>>,
-        dynamics: &str,
-        dt: f64,
-        substeps: u32,
-        action_mode: &str,
-        reward_axis: &str,
-        heading_tau: f64,
-        ctrl_cost_weight: f64,
-        reset_noise_scale: f64,
+        dynamics: Option<&str>,
+        dt: Option<f64>,
+        substeps: Option<u32>,
+        action_mode: Option<&str>,
+        reward_axis: Option<&str>,
+        heading_tau: Option<f64>,
+        ctrl_cost_weight: Option<f64>,
+        reset_noise_scale: Option<f64>,
         phase_clock: Option<f64>,
         max_episode_steps: Option<u64>,
         domain_randomization: Option<HashMap<String, f64>>,
-        autoreset_mode: &str,
+        autoreset_mode: Option<&str>,
     ) -> PyResult<Self> {
+        let d = rr::EnvConfig::default();
         let spread = match domain_randomization {
             Some(d) => Some(params_from_dict(
                 Some(d),
@@ -404,20 +408,20 @@ impl BatchCore {
             None => None,
         };
         let cfg = rr::EnvConfig {
-            params: params_from_dict(params, rr::Params::default())?,
+            params: params_from_dict(params, d.params)?,
             limits: limits_from_dict(limits)?,
-            dynamics: parse(dynamics)?,
-            dt,
-            substeps,
-            action_mode: parse(action_mode)?,
-            reward_axis: parse(reward_axis)?,
-            heading_tau,
-            ctrl_cost_weight,
-            reset_noise_scale,
+            dynamics: dynamics.map_or(Ok(d.dynamics), parse)?,
+            dt: dt.unwrap_or(d.dt),
+            substeps: substeps.unwrap_or(d.substeps),
+            action_mode: action_mode.map_or(Ok(d.action_mode), parse)?,
+            reward_axis: reward_axis.map_or(Ok(d.reward_axis), parse)?,
+            heading_tau: heading_tau.unwrap_or(d.heading_tau),
+            ctrl_cost_weight: ctrl_cost_weight.unwrap_or(d.ctrl_cost_weight),
+            reset_noise_scale: reset_noise_scale.unwrap_or(d.reset_noise_scale),
             phase_clock,
             max_episode_steps,
             domain_randomization: spread,
-            autoreset: parse(autoreset_mode)?,
+            autoreset: autoreset_mode.map_or(Ok(d.autoreset), parse)?,
         };
         Ok(Self {
             inner: rr::Batch::new(cfg, num_envs, seed).map_err(kerr)?,
