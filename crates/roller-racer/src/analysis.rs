@@ -567,10 +567,13 @@ fn dopri5<const D: usize, F: Fn(f64, &[f64; D]) -> [f64; D]>(
     while t < t1 {
         attempts += 1;
         if attempts > 1_000_000 {
-            return Err(Error::InvalidParameter {
+            return Err(Error::InvalidOption {
                 field: "gait",
-                value: t,
-                requirement: "the integrator did not converge (stiff or singular gait)".into(),
+                message: format!(
+                    "the integrator did not converge within 1e6 steps (at t = {t:e} of \
+                     [{t0:e}, {t1:e}]): the gait is stiff or singular for its period T and \
+                     amplitude"
+                ),
             });
         }
         let last = t + h >= t1 - 1e-14 * span.abs();

@@ -33,7 +33,7 @@ pub mod stroke;
 pub use actuator::{braking_rate, command_rate_lanes, drive_rate, ActionMode};
 pub use batch::{
     info, ActionScalar, AutoReset, Batch, EnvConfig, EnvState, Kernel, RewardAxis, StepOutput,
-    OBS_BASE,
+    MAX_SUBSTEPS, OBS_BASE,
 };
 pub use dynamics::{Model, PhiTerms};
 pub use error::{Error, Result};

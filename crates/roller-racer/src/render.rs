@@ -149,21 +149,32 @@ impl Canvas<'_> {
     }
 }
 
-/// Bytes of an RGB frame of `width` x `height` pixels, each side in 1..=4096.
+/// The largest side of a frame (pixels).
+pub const MAX_DIM: usize = 4096;
+
+/// Bytes of an RGB frame of `width` x `height` pixels, each side in 1..=[`MAX_DIM`].
 pub fn frame_len(width: usize, height: usize) -> Result<usize> {
-    check(
-        (1..=4096).contains(&width),
-        "width",
-        width as f64,
-        "must be in 1..=4096",
-    )?;
-    check(
-        (1..=4096).contains(&height),
-        "height",
-        height as f64,
-        "must be in 1..=4096",
-    )?;
+    for (name, side) in [("width", width), ("height", height)] {
+        check(
+            (1..=MAX_DIM).contains(&side),
+            name,
+            side as f64,
+            "must be in 1..=4096",
+        )?;
+    }
     Ok(width * height * 3)
+}
+
+/// The grid's spacing (m).
+const GRID_M: f64 = 0.1;
+
+/// The grid lines within `half` of `center`: one per multiple of [`GRID_M`], computed from
+/// its index (no accumulated sum), at most one per 2 px of the frame.
+fn grid_lines(center: f64, half: f64) -> impl Iterator<Item = f64> {
+    let first = ((center - half) / GRID_M).floor();
+    let last = ((center + half) / GRID_M).floor();
+    let count = (last - first + 1.0).clamp(0.0, MAX_DIM as f64) as usize;
+    (0..count).map(move |k| (first + k as f64) * GRID_M)
 }
 
 /// Draws env state `s` with parameters `p` into `out` (height * width * 3 bytes, RGB,
@@ -207,29 +218,21 @@ pub fn render_frame(
     for px in cv.buf.chunks_exact_mut(3) {
         px.copy_from_slice(&colors::BACKGROUND);
     }
-    // grid every 10 cm
+    // grid every 10 cm, where the lines are at least 2 px apart (a denser grid would be a
+    // grey fill); each loop runs over a count, so a far-away or huge view cannot make it
+    // spin (adding 0.1 to 1e17 leaves 1e17)
     let half_w = view.width_m * 0.5;
     let half_h = half_w * height as f64 / width as f64;
     let line = 1.0 / cv.scale;
-    let mut gx = ((view.center_x - half_w) / 0.1).floor() * 0.1;
-    while gx <= view.center_x + half_w {
-        cv.segment(
-            (gx, view.center_y - half_h),
-            (gx, view.center_y + half_h),
-            line,
-            colors::GRID,
-        );
-        gx += 0.1;
-    }
-    let mut gy = ((view.center_y - half_h) / 0.1).floor() * 0.1;
-    while gy <= view.center_y + half_h {
-        cv.segment(
-            (view.center_x - half_w, gy),
-            (view.center_x + half_w, gy),
-            line,
-            colors::GRID,
-        );
-        gy += 0.1;
+    if GRID_M * cv.scale >= 2.0 {
+        for gx in grid_lines(view.center_x, half_w) {
+            let ends = ((gx, view.center_y - half_h), (gx, view.center_y + half_h));
+            cv.segment(ends.0, ends.1, line, colors::GRID);
+        }
+        for gy in grid_lines(view.center_y, half_h) {
+            let ends = ((view.center_x - half_w, gy), (view.center_x + half_w, gy));
+            cv.segment(ends.0, ends.1, line, colors::GRID);
+        }
     }
     // reward axis through P
     let reach = 2.0 * view.width_m;

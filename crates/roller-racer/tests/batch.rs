@@ -346,8 +346,26 @@ fn a_non_finite_state_ends_the_episode_and_keeps_the_last_finite_state() {
     let mut b = Batch::new(cfg, 2, 0).unwrap();
     let mut bufs = Bufs::new(&b);
     bufs.reset(&mut b);
-    let huge = EnvState {
+    // the largest momentum a state may hold is float32's largest value; a state beyond it
+    // is refused, and one step from here leaves the range
+    let too_big = EnvState {
         p: 1e308,
+        phi: 0.1,
+        u: 0.0,
+        psi: 0.0,
+        x: 0.0,
+        y: 0.0,
+        axis_x: 1.0,
+        axis_y: 0.0,
+        steps: 0,
+        needs_reset: false,
+    };
+    assert!(matches!(
+        b.set_env_state(0, &too_big),
+        Err(Error::InvalidState(_))
+    ));
+    let huge = EnvState {
+        p: 3e38,
         phi: 0.1,
         u: 0.0,
         psi: 0.0,
@@ -726,4 +744,63 @@ fn carried_sines_and_cosines_stay_those_of_the_angles() {
     let bound = 200_000.0 * (0.5 * max_psi + 4.0) * f64::EPSILON;
     eprintln!("max |psi| {max_psi}, bound {bound:e}");
     assert!(worst < bound, "{worst} >= {bound}");
+}
+
+#[test]
+fn sizes_that_cannot_be_allocated_and_counts_that_would_hang_are_refused() {
+    let d = EnvConfig::default();
+    for n in [1usize << 40, 1 << 50, 1 << 60, usize::MAX / 2, usize::MAX] {
+        match Batch::new(d, n, 0) {
+            Err(Error::TooLarge { what, count }) => assert_eq!((what, count), ("num_envs", n)),
+            other => panic!("{n} envs: {:?}", other.map(|b| b.num_envs())),
+        }
+    }
+    for substeps in [10_001, 1 << 20, u32::MAX] {
+        let cfg = EnvConfig { substeps, ..d };
+        assert_eq!(field_of(Batch::new(cfg, 1, 0).unwrap_err()), "substeps");
+    }
+    let b = Batch::new(d, 8, 0).unwrap();
+    for steps in [0, 1 << 31, usize::MAX] {
+        assert_eq!(field_of(b.bench(steps, 1).unwrap_err()), "steps");
+    }
+}
+
+#[test]
+fn a_step_whose_outputs_leave_float32_is_a_numerical_failure() {
+    // stiff friction: RK4 at the default step diverges within a few steps; every output is
+    // then either finite in float32 or the step is a failure that keeps the last state
+    let params = Params {
+        k2: 1200.0,
+        ..Default::default()
+    };
+    let cfg = EnvConfig {
+        params,
+        autoreset: AutoReset::Disabled,
+        max_episode_steps: None,
+        ..EnvConfig::default()
+    };
+    let mut b = Batch::new(cfg, 4, 0).unwrap();
+    let mut bufs = Bufs::new(&b);
+    bufs.reset(&mut b);
+    let mut failures = 0;
+    for k in 0..40 {
+        let a = if k % 10 < 5 { 1.0f32 } else { -1.0 };
+        bufs.step(&mut b, &[a; 4]).unwrap();
+        for i in 0..4 {
+            let finite = bufs.obs[i * b.obs_dim()..(i + 1) * b.obs_dim()]
+                .iter()
+                .all(|v| v.is_finite())
+                && (bufs.r[i] as f32).is_finite();
+            assert!(
+                finite,
+                "step {k}, env {i}: the observation must stay finite"
+            );
+            failures += bufs.te[i] as usize;
+            assert_eq!(bufs.te[i], bufs.inf[info::FAILURE * 4 + i] == 1.0);
+        }
+    }
+    assert!(
+        failures > 0,
+        "this configuration diverges: the failure must be reported"
+    );
 }

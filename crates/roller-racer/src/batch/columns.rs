@@ -62,12 +62,15 @@ pub(super) struct Columns {
     pub rngs: Vec<ChaCha8Rng>,
 }
 
-/// A vector of `n` copies of `v`, or an error naming `what` if it cannot be allocated.
-pub(super) fn try_filled<T: Clone>(what: &'static str, n: usize, v: T) -> Result<Vec<T>> {
+/// A vector of `len` copies of `v` for a batch of `num_envs` envs, or an error naming the
+/// batch size if it cannot be allocated (nothing is then allocated).
+fn try_filled<T: Clone>(num_envs: usize, len: usize, v: T) -> Result<Vec<T>> {
     let mut out = Vec::new();
-    out.try_reserve_exact(n)
-        .map_err(|_| Error::TooLarge { what, count: n })?;
-    out.resize(n, v);
+    out.try_reserve_exact(len).map_err(|_| Error::TooLarge {
+        what: "num_envs",
+        count: num_envs,
+    })?;
+    out.resize(len, v);
     Ok(out)
 }
 
@@ -82,7 +85,7 @@ impl Columns {
         let lines = n.checked_next_multiple_of(LINE).ok_or(too_large.clone())? / LINE;
         let stride = (lines | 1) * LINE;
         let total = stride.checked_mul(row::DIM).ok_or(too_large)?;
-        let mut values = try_filled("num_envs", total, 0.0)?;
+        let mut values = try_filled(n, total, 0.0)?;
         for (r, v) in row::AT_REST.iter().enumerate() {
             values[r * stride..(r + 1) * stride].fill(*v);
         }
@@ -90,10 +93,10 @@ impl Columns {
             n,
             stride,
             values,
-            models: try_filled("num_envs", n, model)?,
-            steps: try_filled("num_envs", n, 0)?,
-            needs_reset: try_filled("num_envs", n, false)?,
-            rngs: try_filled("num_envs", n, ChaCha8Rng::seed_from_u64(0))?,
+            models: try_filled(n, n, model)?,
+            steps: try_filled(n, n, 0)?,
+            needs_reset: try_filled(n, n, false)?,
+            rngs: try_filled(n, n, ChaCha8Rng::seed_from_u64(0))?,
         })
     }
 
@@ -144,6 +147,26 @@ impl<'a> EnvRange<'a> {
         }
     }
 
+    /// A copy of everything env i holds (no heap: for undoing a change to one env).
+    pub fn save(&self, i: usize) -> SavedEnv {
+        SavedEnv {
+            values: self.values_at(i),
+            model: self.models[i],
+            steps: self.steps[i],
+            needs_reset: self.needs_reset[i],
+            rng: self.rngs[i].clone(),
+        }
+    }
+
+    /// Puts back what [`EnvRange::save`] copied.
+    pub fn restore(&mut self, i: usize, s: SavedEnv) {
+        self.set_values(i, s.values);
+        self.models[i] = s.model;
+        self.steps[i] = s.steps;
+        self.needs_reset[i] = s.needs_reset;
+        self.rngs[i] = s.rng;
+    }
+
     /// The carried [sin phi, cos phi, sin psi, cos psi] rows.
     #[inline(always)]
     pub fn trig_rows(&self) -> [&[f64]; 4] {
@@ -179,6 +202,15 @@ impl<'a> EnvRange<'a> {
             },
         )
     }
+}
+
+/// Everything one env holds, copied.
+pub(super) struct SavedEnv {
+    values: [f64; row::DIM],
+    model: Model,
+    steps: u64,
+    needs_reset: bool,
+    rng: ChaCha8Rng,
 }
 
 /// Output views of a range of envs.

@@ -121,6 +121,10 @@ impl Default for EnvConfig {
     }
 }
 
+/// The most RK4 substeps per env step: a count beyond it is a step that takes seconds (2^31
+/// substeps ran for minutes with the GIL released, uninterruptible).
+pub const MAX_SUBSTEPS: u32 = 10_000;
+
 /// Observation layout: [phi, phid, v1, omega, sin(psi - axis), cos(psi - axis)] and, with
 /// a phase clock of period T, [sin(2 pi t / T), cos(2 pi t / T)].
 pub const OBS_BASE: usize = 6;
@@ -154,10 +158,10 @@ impl EnvConfig {
             "must be finite and > 0",
         )?;
         check(
-            self.substeps >= 1,
+            (1..=MAX_SUBSTEPS).contains(&self.substeps),
             "substeps",
             self.substeps as f64,
-            "must be >= 1",
+            "must be in 1..=10000 (each is an RK4 step of every env)",
         )?;
         check(
             self.heading_tau.is_finite() && self.heading_tau > 0.0,

@@ -28,9 +28,9 @@ use crate::error::{check, Error, Result};
 use crate::integrator::Trig;
 
 use columns::{info_rows, row, write_info, Columns, Outs};
-pub use config::{info, AutoReset, EnvConfig, Kernel, RewardAxis, OBS_BASE};
+pub use config::{info, AutoReset, EnvConfig, Kernel, RewardAxis, MAX_SUBSTEPS, OBS_BASE};
 use snapshot::validate_env_state;
-use step::{obs_row, reset_env, reset_info, write_obs};
+use step::{obs_row, reset_env, reset_info, state_in_f32_range, write_obs};
 use threads::run;
 
 /// The full state of one env, as read by [`Batch::env_state`].
@@ -155,6 +155,9 @@ pub struct Batch {
     state: Columns,
 }
 
+/// The most env steps one [`Batch::bench`] call runs (about 20 minutes on one core).
+pub const MAX_BENCH_ENV_STEPS: f64 = 1e10;
+
 /// Default [`Batch::par_chunk`].
 pub const DEFAULT_PAR_CHUNK: usize = 256;
 
@@ -245,6 +248,24 @@ impl Batch {
         expect_len("info", info.len(), n * info::DIM)?;
         let ctx = self.ctx;
         let mut envs = self.state.view();
+        // every reset is tried first and undone, so that a refused one changes nothing
+        for i in (0..n).filter(|&i| mask.is_none_or(|m| m[i])) {
+            let saved = envs.save(i);
+            reset_env(&ctx, &mut envs, i);
+            let ok = state_in_f32_range(&ctx, &envs, i);
+            envs.restore(i, saved);
+            if !ok {
+                return Err(Error::InvalidParameter {
+                    field: "reset_noise_scale",
+                    value: ctx.cfg.reset_noise_scale,
+                    requirement: format!(
+                        "env {i} would start from a state whose observation is not finite in \
+                         float32 (|v1| or |omega| too large for these parameters); the reset \
+                         was refused and changed nothing"
+                    ),
+                });
+            }
+        }
         let mut rows = info_rows(info, n);
         for i in 0..n {
             if mask.is_none_or(|m| m[i]) {
@@ -310,8 +331,15 @@ impl Batch {
     /// returns the seconds spent stepping. For benchmarks: no Python, no allocation in the
     /// timed loop.
     pub fn bench(&self, steps: usize, threads: usize) -> Result<f64> {
-        let mut b = self.clone();
         let n = self.n;
+        // the GIL is released while this runs, so a run of hours could not be interrupted
+        check(
+            steps >= 1 && steps.saturating_mul(n) as f64 <= MAX_BENCH_ENV_STEPS,
+            "steps",
+            steps as f64,
+            &format!("must be >= 1, with steps * num_envs <= 1e10 (num_envs = {n})"),
+        )?;
+        let mut b = self.clone();
         let od = self.ctx.obs_dim;
         let (mut obs, mut inf) = (vec![0f32; n * od], vec![0.0; n * info::DIM]);
         let (mut r, mut te, mut tr) = (vec![0.0; n], vec![false; n], vec![false; n]);
@@ -373,10 +401,18 @@ impl Batch {
     pub fn set_env_state(&mut self, i: usize, s: &EnvState) -> Result<()> {
         self.index(i)?;
         validate_env_state(&self.ctx.cfg, s).map_err(Error::InvalidState)?;
+        let ctx = self.ctx;
         let mut envs = self.state.view();
+        let saved = envs.save(i);
         envs.set_values(i, s.rows());
         envs.steps[i] = s.steps;
         envs.needs_reset[i] = s.needs_reset;
+        if !state_in_f32_range(&ctx, &envs, i) {
+            envs.restore(i, saved);
+            return Err(Error::InvalidState(format!(
+                "env {i}: the state's observation (v1, omega) is not finite in float32"
+            )));
+        }
         Ok(())
     }
 }

@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::params::Params;
 
 use super::columns::row;
+use super::step::{in_f32_range, state_in_f32_range, F32_MAX};
 use super::{Batch, EnvConfig, EnvState};
 
 impl Batch {
@@ -113,6 +114,11 @@ impl Batch {
                 .validate()
                 .and_then(|_| self.ctx.cfg.limits.validate(&params))
                 .map_err(|e| bad(format!("env {i}: {e}")))?;
+            if let Some(spread) = &self.ctx.cfg.domain_randomization {
+                check_within_spread(&self.ctx.cfg.params, spread, &params)
+                    .map_err(|m| bad(format!("env {i}: {m}")))?;
+            }
+            next.state.models[i] = Model::new_unchecked(&params, self.ctx.cfg.dynamics);
             next.set_env_state(i, &s)?;
             let trig = [f[row::SPHI], f[row::CPHI], f[row::SPSI], f[row::CPSI]];
             check_trig(trig).map_err(|m| bad(format!("env {i}: {m}")))?;
@@ -122,17 +128,47 @@ impl Batch {
             rng.set_stream(stream);
             rng.set_word_pos(word_pos);
             next.state.rngs[i] = rng;
-            next.state.models[i] = Model::new_unchecked(&params, self.ctx.cfg.dynamics);
+            if !state_in_f32_range(&next.ctx, &next.state.view(), i) {
+                return Err(bad(format!(
+                    "env {i}: its observation is not finite in float32"
+                )));
+            }
         }
         *self = next;
         Ok(())
     }
 }
 
+/// Checks a state as a fresh configuration would produce one: every value finite and within
+/// float32's range (as a step's are), the joint within the drive's limits, a unit axis, a
+/// step count the truncation has not passed.
 pub(super) fn validate_env_state(cfg: &EnvConfig, s: &EnvState) -> std::result::Result<(), String> {
-    let vals = [s.p, s.phi, s.u, s.psi, s.x, s.y, s.axis_x, s.axis_y];
-    if vals.iter().any(|v| !v.is_finite()) {
-        return Err("non-finite value".into());
+    let named = [
+        ("p", s.p),
+        ("phi", s.phi),
+        ("phid", s.u),
+        ("psi", s.psi),
+        ("x", s.x),
+        ("y", s.y),
+        ("axis_x", s.axis_x),
+        ("axis_y", s.axis_y),
+    ];
+    if let Some((name, v)) = named.iter().find(|(_, v)| !v.is_finite()) {
+        return Err(format!("{name} = {v} is not finite"));
+    }
+    if !in_f32_range(named.iter().map(|(_, v)| *v)) {
+        return Err(format!(
+            "the state's values must stay within float32's range (|value| <= {F32_MAX:e} \
+             together), got {named:?}"
+        ));
+    }
+    if let Some(m) = cfg.max_episode_steps {
+        if s.steps > m {
+            return Err(format!(
+                "steps = {} exceeds max_episode_steps = {m} (the episode would have ended)",
+                s.steps
+            ));
+        }
     }
     if s.phi.abs() > cfg.limits.phi_max {
         return Err(format!(
@@ -151,6 +187,33 @@ pub(super) fn validate_env_state(cfg: &EnvConfig, s: &EnvState) -> std::result::
     let norm = s.axis_x.hypot(s.axis_y);
     if (norm - 1.0).abs() > 1e-9 {
         return Err(format!("the reward axis has norm {norm}, expected 1"));
+    }
+    Ok(())
+}
+
+/// Under domain randomisation each parameter of an env was drawn within its relative spread
+/// of the base value (with a rounding allowance of a few ulps).
+fn check_within_spread(
+    base: &Params,
+    spread: &Params,
+    p: &Params,
+) -> std::result::Result<(), String> {
+    let names = crate::params::PARAM_NAMES;
+    for ((name, b), (s, v)) in names
+        .iter()
+        .zip(base.to_array())
+        .zip(spread.to_array().into_iter().zip(p.to_array()))
+    {
+        let (lo, hi) = (b * (1.0 - s), b * (1.0 + s));
+        let slack = 4.0 * f64::EPSILON * b.abs();
+        if !(v >= lo.min(hi) - slack && v <= hi.max(lo) + slack) {
+            return Err(format!(
+                "{name} = {v} is outside the domain randomisation's range [{}, {}] \
+                 (base {b}, relative spread {s})",
+                lo.min(hi),
+                hi.max(lo)
+            ));
+        }
     }
     Ok(())
 }

@@ -264,22 +264,27 @@ fn step_at<T: Real, A: ActionScalar>(
         v[row::CPSI] = tr.cpsi;
         v
     };
-    // x * 0 is 0 where x is finite and NaN otherwise: one test for every value and lane
-    // (plain operators here and below: no std adaptor that might stay a call outside the
-    // AVX2 copy of this function). u is finite when its inputs are.
-    let zero = forward * 0.0
-        + s.p * 0.0
-        + s.phi * 0.0
-        + s.psi * 0.0
-        + s.x * 0.0
-        + s.y * 0.0
-        + ax * 0.0
-        + ay * 0.0
-        + tr.sphi * 0.0
-        + tr.cphi * 0.0
-        + tr.spsi * 0.0
-        + tr.cpsi * 0.0;
-    let all_finite = (-zero.abs()).all_ge(0.0);
+    // A step is committed only if every value it keeps or returns is within float32's
+    // range (the observation is float32, and SB3 casts the reward to it): one test of the
+    // sum of their magnitudes, which is also false for a NaN or an infinity anywhere.
+    // (Plain operators here and below: no std adaptor that might stay a call outside the
+    // AVX2 copy of this function; u, sin and cos are bounded when their inputs are finite.)
+    let total = forward.abs()
+        + ctrl.abs()
+        + s.p.abs()
+        + s.phi.abs()
+        + s.psi.abs()
+        + s.x.abs()
+        + s.y.abs()
+        + ax.abs()
+        + ay.abs()
+        + tr.sphi.abs()
+        + tr.cphi.abs()
+        + tr.spsi.abs()
+        + tr.cpsi.abs()
+        + vals[2].abs()
+        + vals[3].abs();
+    let all_finite = (T::splat(F32_MAX) - total).all_ge(0.0);
     // the lanes' values as arrays, for the per-env writes
     let obs = [
         vals[0].to_array(),
@@ -361,6 +366,22 @@ fn end_episode(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize) {
     }
 }
 
+/// The largest magnitude a value of a committed step may have: float32's largest.
+pub(super) const F32_MAX: f64 = f32::MAX as f64;
+
+/// Whether the values' magnitudes add up to at most [`F32_MAX`] (false if one is NaN or
+/// infinite): the test a step's state and outputs pass before they are committed.
+pub(super) fn in_f32_range(values: impl Iterator<Item = f64>) -> bool {
+    values.map(f64::abs).sum::<f64>() <= F32_MAX
+}
+
+/// Whether env i's state and its observation are within float32's range.
+pub(super) fn state_in_f32_range(ctx: &Ctx, l: &EnvRange<'_>, i: usize) -> bool {
+    let mut obs = [0f32; super::OBS_BASE + 2];
+    write_obs(ctx, l, i, &mut obs[..ctx.obs_dim]);
+    in_f32_range(l.values_at(i).into_iter()) && obs.iter().all(|v| v.is_finite())
+}
+
 /// One env's state at the end of a step, before it is committed.
 struct EnvEnd {
     /// The state rows.
@@ -385,7 +406,13 @@ fn finish_env(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize, e: &E
         o.truncated[i] = false;
         return;
     }
-    let finite = e.forward.is_finite() && e.values.iter().all(|v| v.is_finite());
+    let finite = in_f32_range(
+        e.values
+            .iter()
+            .chain(&e.obs)
+            .chain(&[e.forward, e.ctrl])
+            .copied(),
+    );
     l.steps[i] += 1;
     let (reward, terminated, failure) = if finite {
         l.set_values(i, e.values);
