@@ -9,6 +9,7 @@ __all__ = [
     "INFO_FIELDS",
     "BatchCore",
     "__version__",
+    "_panic",
     "alpha_max",
     "beta",
     "default_env_config",
@@ -67,6 +68,7 @@ def kx_curve(
     params: dict[str, float] | None = None,
     dynamics: str = "derived",
 ) -> npt.NDArray[np.float64]: ...
+def _panic(message: str) -> None: ...
 def alpha_max(
     n: int, period: float, limits: dict[str, float] | None = None
 ) -> tuple[float, str]: ...
@@ -74,7 +76,7 @@ def optimize_family(
     params: dict[str, float] | None = None,
     limits: dict[str, float] | None = None,
     period: float | None = None,
-    n_max: int = 8,
+    n_max: int | None = None,
     dynamics: str = "derived",
 ) -> dict[str, Any]: ...
 def optimal_stroke(
@@ -142,7 +144,7 @@ class BatchCore:
         info: npt.NDArray[np.float64],
         final_obs: npt.NDArray[np.float32] | None = None,
     ) -> None: ...
-    def bench(self, steps: int, threads: int = 0) -> float: ...
+    def bench(self, steps: int, threads: int | None = None) -> float: ...
     def get_state(self) -> bytes: ...
     def set_state(self, state: bytes) -> None: ...
     def env_state(self, index: int) -> dict[str, float]: ...
@@ -153,7 +155,7 @@ class BatchCore:
         trace: npt.NDArray[np.float64],
         center_x: float,
         center_y: float,
-        view_width: float = 1.0,
-        width: int = 480,
-        height: int = 480,
+        view_width: float,
+        width: int,
+        height: int,
     ) -> npt.NDArray[np.uint8]: ...

@@ -7,9 +7,10 @@ use numpy::{
     PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
     PyReadwriteArray2, PyUntypedArrayMethods,
 };
-use pyo3::exceptions::{PyIndexError, PyValueError};
+use pyo3::conversion::FromPyObjectOwned;
+use pyo3::exceptions::{PyIndexError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict};
+use pyo3::types::{PyBool, PyBytes, PyDict};
 use roller_racer as rr;
 
 /// The kernel's error as a Python exception: IndexError for an env index out of range,
@@ -29,13 +30,159 @@ fn kerr(e: rr::Error) -> PyErr {
     KernelError(e).into()
 }
 
+/// Runs kernel code and turns a panic into a RuntimeError naming it: a panic is a bug of
+/// roller-racer, and it must not cross into Python as pyo3's PanicException (a
+/// BaseException that `except Exception` does not catch).
+fn guard<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| {
+        let msg = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "(no message)".into());
+        Err(PyRuntimeError::new_err(format!(
+            "internal error in roller-racer (a bug; please report it): the kernel panicked: {msg}"
+        )))
+    })
+}
+
+/// Kernel code run with the GIL released, under [`guard`].
+fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> rr::Result<T> + Send) -> PyResult<T> {
+    guard(|| py.detach(f).map_err(kerr))
+}
+
+/// `repr(v)` for messages.
+fn shown(v: &Bound<'_, PyAny>) -> String {
+    v.repr().map_or_else(|_| "?".into(), |r| r.to_string())
+}
+
+/// An integer argument in [lo, hi] (a Python int or anything with `__index__`, not a
+/// bool): a refusal names the argument, its value and the range.
+fn int_arg<T: TryFrom<i128>>(v: &Bound<'_, PyAny>, name: &str, lo: i128, hi: i128) -> PyResult<T> {
+    let err = || {
+        PyValueError::new_err(format!(
+            "invalid {name} = {}: must be an integer in [{lo}, {hi}]",
+            shown(v)
+        ))
+    };
+    if v.is_instance_of::<PyBool>() {
+        return Err(err());
+    }
+    let x: i128 = v
+        .call_method0("__index__")
+        .and_then(|i| i.extract())
+        .map_err(|_| err())?;
+    if x < lo || x > hi {
+        return Err(err());
+    }
+    T::try_from(x).map_err(|_| err())
+}
+
+fn opt_int_arg<T: TryFrom<i128>>(
+    v: Option<&Bound<'_, PyAny>>,
+    name: &str,
+    lo: i128,
+    hi: i128,
+) -> PyResult<Option<T>> {
+    v.filter(|v| !v.is_none())
+        .map(|v| int_arg(v, name, lo, hi))
+        .transpose()
+}
+
+/// A float argument (a Python float or int, not a bool or a string), or None.
+fn opt_float_arg(v: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<f64>> {
+    let Some(v) = v.filter(|v| !v.is_none()) else {
+        return Ok(None);
+    };
+    let err = || {
+        PyValueError::new_err(format!(
+            "invalid {name} = {}: must be a real number",
+            shown(v)
+        ))
+    };
+    if v.is_instance_of::<PyBool>() || v.is_instance_of::<pyo3::types::PyString>() {
+        return Err(err());
+    }
+    v.extract::<f64>().map(Some).map_err(|_| err())
+}
+
+/// A string argument, or None.
+fn opt_str_arg(v: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<String>> {
+    let Some(v) = v.filter(|v| !v.is_none()) else {
+        return Ok(None);
+    };
+    v.extract::<String>().map(Some).map_err(|_| {
+        PyValueError::new_err(format!("invalid {name} = {}: must be a string", shown(v)))
+    })
+}
+
+/// A named option (dynamics, action mode, ...) or its default.
+fn opt_named<T: std::str::FromStr<Err = rr::Error>>(
+    v: Option<&Bound<'_, PyAny>>,
+    name: &str,
+    default: T,
+) -> PyResult<T> {
+    opt_str_arg(v, name)?.map_or(Ok(default), |s| parse(&s))
+}
+
+/// A numpy array argument: a refusal (a wrong dtype or number of dimensions, a read-only
+/// array) names the argument and what it must be.
+fn array_arg<'py, A: FromPyObjectOwned<'py>>(
+    v: &Bound<'py, PyAny>,
+    name: &str,
+    must_be: &str,
+) -> PyResult<A> {
+    v.extract::<A>().map_err(|e| {
+        let e: PyErr = e.into();
+        let got = match (v.getattr("dtype"), v.getattr("shape")) {
+            (Ok(d), Ok(s)) => format!("an array of dtype {d} and shape {s}"),
+            _ => format!(
+                "a {}",
+                v.get_type().name().map_or("?".into(), |n| n.to_string())
+            ),
+        };
+        PyValueError::new_err(format!("{name} must be {must_be}, got {got} ({e})"))
+    })
+}
+
+const USIZE_MAX: i128 = usize::MAX as i128;
+const U64_MAX: i128 = u64::MAX as i128;
+const U32_MAX: i128 = u32::MAX as i128;
+
+/// A dict of floats by name, or None.
+fn float_dict(v: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<HashMap<String, f64>>> {
+    let Some(v) = v.filter(|v| !v.is_none()) else {
+        return Ok(None);
+    };
+    let d = v.cast::<PyDict>().map_err(|_| {
+        PyValueError::new_err(format!(
+            "invalid {name} = {}: must be a dict of floats by name",
+            shown(v)
+        ))
+    })?;
+    let mut out = HashMap::new();
+    for (k, x) in d.iter() {
+        let key: String = k.extract().map_err(|_| {
+            PyValueError::new_err(format!("invalid {name}: key {} is not a string", shown(&k)))
+        })?;
+        let val: f64 = x.extract().map_err(|_| {
+            PyValueError::new_err(format!(
+                "invalid {name}[{key:?}] = {}: must be a float",
+                shown(&x)
+            ))
+        })?;
+        out.insert(key, val);
+    }
+    Ok(Some(out))
+}
+
 fn params_from_dict(d: Option<HashMap<String, f64>>, base: rr::Params) -> PyResult<rr::Params> {
     let mut v = base.to_array();
     if let Some(d) = d {
         for (k, x) in d {
             let Some(i) = rr::PARAM_NAMES.iter().position(|n| *n == k) else {
                 return Err(PyValueError::new_err(format!(
-                    "unknown parameter {k:?}; expected one of {:?}",
+                    "params (or domain_randomization): unknown parameter {k:?}; expected one of {:?}",
                     rr::PARAM_NAMES
                 )));
             };
@@ -63,7 +210,7 @@ fn limits_from_dict(d: Option<HashMap<String, f64>>) -> PyResult<rr::Limits> {
                 "phidd_max" => l.phidd_max = x,
                 _ => {
                     return Err(PyValueError::new_err(format!(
-                        "unknown limit {k:?}; expected phi_max, phid_max or phidd_max"
+                        "limits: unknown limit {k:?}; expected phi_max, phid_max or phidd_max"
                     )))
                 }
             }
@@ -182,7 +329,7 @@ fn regime_dict<'py>(
 fn periodic_regime<'py>(
     py: Python<'py>,
     alpha: f64,
-    n: u32,
+    n: &Bound<'_, PyAny>,
     period: f64,
     phi0: f64,
     params: Option<HashMap<String, f64>>,
@@ -190,12 +337,11 @@ fn periodic_regime<'py>(
     rtol: f64,
     atol: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let n: u32 = int_arg(n, "N", 0, U32_MAX)?;
     let model = model_of(params, dynamics)?;
     let tol = tolerance(rtol, atol)?;
     let gait = rr::analysis::FamilyGait::new(alpha, n, period, phi0).map_err(kerr)?;
-    let r = py
-        .detach(|| rr::analysis::periodic_regime(&model, &gait, tol))
-        .map_err(kerr)?;
+    let r = detached(py, || rr::analysis::periodic_regime(&model, &gait, tol))?;
     regime_dict(py, &r)
 }
 
@@ -218,9 +364,8 @@ fn periodic_regime_samples<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = model_of(params, dynamics)?;
     let gait = rr::analysis::SampledGait::new(period, t, phi, phid).map_err(kerr)?;
-    let r = py
-        .detach(|| rr::analysis::periodic_regime(&model, &gait, rr::analysis::Tolerance::default()))
-        .map_err(kerr)?;
+    let tol = rr::analysis::Tolerance::default();
+    let r = detached(py, || rr::analysis::periodic_regime(&model, &gait, tol))?;
     regime_dict(py, &r)
 }
 
@@ -230,18 +375,15 @@ fn periodic_regime_samples<'py>(
 fn kx_curve<'py>(
     py: Python<'py>,
     alphas: PyReadonlyArray1<'py, f64>,
-    n: u32,
+    n: &Bound<'_, PyAny>,
     period: f64,
     params: Option<HashMap<String, f64>>,
     dynamics: &str,
 ) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+    let n: u32 = int_arg(n, "N", 0, U32_MAX)?;
     let model = model_of(params, dynamics)?;
-    let a = alphas
-        .as_slice()
-        .map_err(|_| PyValueError::new_err("alphas must be C-contiguous"))?;
-    let v = py
-        .detach(|| rr::analysis::family_kx_curve(&model, a, n, period))
-        .map_err(kerr)?;
+    let a = c_slice(&alphas, "alphas")?;
+    let v = detached(py, || rr::analysis::family_kx_curve(&model, a, n, period))?;
     Ok(numpy::PyArray1::from_vec(py, v))
 }
 
@@ -250,10 +392,11 @@ fn kx_curve<'py>(
 #[pyfunction]
 #[pyo3(signature = (n, period, limits=None))]
 fn alpha_max(
-    n: u32,
+    n: &Bound<'_, PyAny>,
     period: f64,
     limits: Option<HashMap<String, f64>>,
 ) -> PyResult<(f64, &'static str)> {
+    let n: u32 = int_arg(n, "N", 0, U32_MAX)?;
     let l = limits_from_dict(limits)?;
     l.validate(&rr::Params::default()).map_err(kerr)?;
     let (a, b) = rr::analysis::alpha_max(&l, n, period).map_err(kerr)?;
@@ -262,20 +405,21 @@ fn alpha_max(
 
 /// The best family (5) gait under the limits: dict(speed, N, alpha, T, binding).
 #[pyfunction]
-#[pyo3(signature = (params=None, limits=None, period=None, n_max=8, dynamics="derived"))]
+#[pyo3(signature = (params=None, limits=None, period=None, n_max=None, dynamics="derived"))]
 fn optimize_family<'py>(
     py: Python<'py>,
     params: Option<HashMap<String, f64>>,
     limits: Option<HashMap<String, f64>>,
     period: Option<f64>,
-    n_max: u32,
+    n_max: Option<&Bound<'_, PyAny>>,
     dynamics: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let n_max: u32 = opt_int_arg(n_max, "n_max", 0, 64)?.unwrap_or(8);
     let model = model_of(params, dynamics)?;
     let l = limits_from_dict(limits)?;
-    let o = py
-        .detach(|| rr::analysis::optimize_family(&model, &l, period, n_max))
-        .map_err(kerr)?;
+    let o = detached(py, || {
+        rr::analysis::optimize_family(&model, &l, period, n_max)
+    })?;
     let d = PyDict::new(py);
     d.set_item("speed", o.speed)?;
     d.set_item("N", o.n)?;
@@ -298,9 +442,9 @@ fn optimal_stroke<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = model_of(params, dynamics)?;
     let l = limits_from_dict(limits)?;
-    let o = py
-        .detach(|| rr::stroke::optimal_stroke(&model, &l, ctrl_cost_weight))
-        .map_err(kerr)?;
+    let o = detached(py, || {
+        rr::stroke::optimal_stroke(&model, &l, ctrl_cost_weight)
+    })?;
     let d = PyDict::new(py);
     d.set_item("speed", o.speed)?;
     d.set_item("reward_rate", o.reward_rate)?;
@@ -317,14 +461,15 @@ fn optimal_stroke<'py>(
 /// One period of the stroke gait (amplitude, rate, accel) on a uniform mesh of `intervals`
 /// intervals: (t, phi, phid, phidd) at the intervals + 1 nodes (t[0] = 0, t[-1] = T).
 #[pyfunction]
-fn stroke_gait(amplitude: f64, rate: f64, accel: f64, intervals: usize) -> PyResult<StrokeSamples> {
+fn stroke_gait(
+    amplitude: f64,
+    rate: f64,
+    accel: f64,
+    intervals: &Bound<'_, PyAny>,
+) -> PyResult<StrokeSamples> {
     use rr::analysis::Gait;
+    let intervals: usize = int_arg(intervals, "intervals", 1, 10_000_000)?;
     let g = rr::stroke::StrokeGait::new(amplitude, rate, accel).map_err(kerr)?;
-    if intervals == 0 || intervals > 10_000_000 {
-        return Err(PyValueError::new_err(format!(
-            "intervals must be in 1..=10000000, got {intervals}"
-        )));
-    }
     let period = g.period();
     let t: Vec<f64> = (0..=intervals)
         .map(|i| period * i as f64 / intervals as f64)
@@ -332,6 +477,13 @@ fn stroke_gait(amplitude: f64, rate: f64, accel: f64, intervals: usize) -> PyRes
     let (phi, phid): (Vec<f64>, Vec<f64>) = t.iter().map(|&x| g.phi_phid(x)).unzip();
     let phidd = t.iter().map(|&x| g.phidd(x)).collect();
     Ok((t, phi, phid, phidd))
+}
+
+/// Panics inside [`guard`], as kernel code would on a bug: for the test that no panic
+/// crosses into Python (it raises RuntimeError naming the panic).
+#[pyfunction]
+fn _panic(message: &str) -> PyResult<()> {
+    guard(|| panic!("{message}"))
 }
 
 type StrokeSamples = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
@@ -370,6 +522,22 @@ fn check_info_shape(shape: &[usize], n: usize) -> PyResult<()> {
     }
 }
 
+impl BatchCore {
+    /// An env index in [0, num_envs): a refusal is an IndexError naming it.
+    fn index_arg(&self, index: &Bound<'_, PyAny>) -> PyResult<usize> {
+        let n = self.inner.num_envs();
+        int_arg::<usize>(index, "index", 0, USIZE_MAX).and_then(|i| {
+            if i < n {
+                Ok(i)
+            } else {
+                Err(PyIndexError::new_err(format!(
+                    "env index {i} out of range for a batch of {n}"
+                )))
+            }
+        })
+    }
+}
+
 #[pymethods]
 impl BatchCore {
     #[new]
@@ -382,24 +550,32 @@ impl BatchCore {
         domain_randomization=None, autoreset_mode=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        num_envs: usize,
-        seed: u64,
-        params: Option<HashMap<String, f64>>,
-        limits: Option<HashMap<String, f64>>,
-        dynamics: Option<&str>,
-        dt: Option<f64>,
-        substeps: Option<u32>,
-        action_mode: Option<&str>,
-        reward_axis: Option<&str>,
-        heading_tau: Option<f64>,
-        ctrl_cost_weight: Option<f64>,
-        reset_noise_scale: Option<f64>,
-        phase_clock: Option<f64>,
-        max_episode_steps: Option<u64>,
-        domain_randomization: Option<HashMap<String, f64>>,
-        autoreset_mode: Option<&str>,
+        num_envs: &Bound<'_, PyAny>,
+        seed: &Bound<'_, PyAny>,
+        params: Option<&Bound<'_, PyAny>>,
+        limits: Option<&Bound<'_, PyAny>>,
+        dynamics: Option<&Bound<'_, PyAny>>,
+        dt: Option<&Bound<'_, PyAny>>,
+        substeps: Option<&Bound<'_, PyAny>>,
+        action_mode: Option<&Bound<'_, PyAny>>,
+        reward_axis: Option<&Bound<'_, PyAny>>,
+        heading_tau: Option<&Bound<'_, PyAny>>,
+        ctrl_cost_weight: Option<&Bound<'_, PyAny>>,
+        reset_noise_scale: Option<&Bound<'_, PyAny>>,
+        phase_clock: Option<&Bound<'_, PyAny>>,
+        max_episode_steps: Option<&Bound<'_, PyAny>>,
+        domain_randomization: Option<&Bound<'_, PyAny>>,
+        autoreset_mode: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let d = rr::EnvConfig::default();
+        let num_envs: usize = int_arg(num_envs, "num_envs", 1, USIZE_MAX)?;
+        let seed: u64 = int_arg(seed, "seed", 0, U64_MAX)?;
+        let max_sub = rr::MAX_SUBSTEPS as i128;
+        let substeps: Option<u32> = opt_int_arg(substeps, "substeps", 1, max_sub)?;
+        let max_episode_steps = opt_int_arg(max_episode_steps, "max_episode_steps", 1, U64_MAX)?;
+        let params = float_dict(params, "params")?;
+        let limits = float_dict(limits, "limits")?;
+        let domain_randomization = float_dict(domain_randomization, "domain_randomization")?;
         let spread = match domain_randomization {
             Some(d) => Some(params_from_dict(
                 Some(d),
@@ -410,21 +586,23 @@ impl BatchCore {
         let cfg = rr::EnvConfig {
             params: params_from_dict(params, d.params)?,
             limits: limits_from_dict(limits)?,
-            dynamics: dynamics.map_or(Ok(d.dynamics), parse)?,
-            dt: dt.unwrap_or(d.dt),
+            dynamics: opt_named(dynamics, "dynamics", d.dynamics)?,
+            dt: opt_float_arg(dt, "dt")?.unwrap_or(d.dt),
             substeps: substeps.unwrap_or(d.substeps),
-            action_mode: action_mode.map_or(Ok(d.action_mode), parse)?,
-            reward_axis: reward_axis.map_or(Ok(d.reward_axis), parse)?,
-            heading_tau: heading_tau.unwrap_or(d.heading_tau),
-            ctrl_cost_weight: ctrl_cost_weight.unwrap_or(d.ctrl_cost_weight),
-            reset_noise_scale: reset_noise_scale.unwrap_or(d.reset_noise_scale),
-            phase_clock,
+            action_mode: opt_named(action_mode, "action_mode", d.action_mode)?,
+            reward_axis: opt_named(reward_axis, "reward_axis", d.reward_axis)?,
+            heading_tau: opt_float_arg(heading_tau, "heading_tau")?.unwrap_or(d.heading_tau),
+            ctrl_cost_weight: opt_float_arg(ctrl_cost_weight, "ctrl_cost_weight")?
+                .unwrap_or(d.ctrl_cost_weight),
+            reset_noise_scale: opt_float_arg(reset_noise_scale, "reset_noise_scale")?
+                .unwrap_or(d.reset_noise_scale),
+            phase_clock: opt_float_arg(phase_clock, "phase_clock")?,
             max_episode_steps,
             domain_randomization: spread,
-            autoreset: autoreset_mode.map_or(Ok(d.autoreset), parse)?,
+            autoreset: opt_named(autoreset_mode, "autoreset_mode", d.autoreset)?,
         };
         Ok(Self {
-            inner: rr::Batch::new(cfg, num_envs, seed).map_err(kerr)?,
+            inner: guard(|| rr::Batch::new(cfg, num_envs, seed).map_err(kerr))?,
         })
     }
 
@@ -477,13 +655,19 @@ impl BatchCore {
     }
 
     /// Seeds env i with seed + i.
-    fn seed(&mut self, seed: u64) {
-        self.inner.seed(seed);
+    fn seed(&mut self, seed: &Bound<'_, PyAny>) -> PyResult<()> {
+        let seed = int_arg(seed, "seed", 0, U64_MAX)?;
+        guard(|| {
+            self.inner.seed(seed);
+            Ok(())
+        })
     }
 
     /// Seeds one env.
-    fn seed_env(&mut self, index: usize, seed: u64) -> PyResult<()> {
-        self.inner.seed_env(index, seed).map_err(kerr)
+    fn seed_env(&mut self, index: &Bound<'_, PyAny>, seed: &Bound<'_, PyAny>) -> PyResult<()> {
+        let index = self.index_arg(index)?;
+        let seed = int_arg(seed, "seed", 0, U64_MAX)?;
+        guard(|| self.inner.seed_env(index, seed).map_err(kerr))
     }
 
     /// Resets the envs where `mask` is true (all when None), writing their rows of
@@ -492,29 +676,47 @@ impl BatchCore {
     fn reset(
         &mut self,
         py: Python<'_>,
-        mut obs: PyReadwriteArray2<'_, f32>,
-        mut info: PyReadwriteArray2<'_, f64>,
-        mask: Option<PyReadonlyArray1<'_, bool>>,
+        obs: &Bound<'_, PyAny>,
+        info: &Bound<'_, PyAny>,
+        mask: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        check_info_shape(info.shape(), self.inner.num_envs())?;
+        let f32_2d = "a writable float32 array of shape (num_envs, obs_dim)";
+        let mut obs: PyReadwriteArray2<'_, f32> = array_arg(obs, "obs", f32_2d)?;
+        let info_2d = "a writable float64 array of shape (info_dim, num_envs)";
+        let mut info: PyReadwriteArray2<'_, f64> = array_arg(info, "info", info_2d)?;
+        let mask: Option<PyReadonlyArray1<'_, bool>> = match mask {
+            Some(m) if !m.is_none() => {
+                Some(array_arg(m, "mask", "a bool array of shape (num_envs,)")?)
+            }
+            _ => None,
+        };
+        let n = self.inner.num_envs();
+        check_info_shape(info.shape(), n)?;
+        check_shape("obs", obs.shape(), &[n, self.inner.obs_dim()])?;
         let obs = slice_mut(&mut obs, "obs")?;
         let info = slice_mut(&mut info, "info")?;
         let mask = match &mask {
-            Some(m) => Some(
-                m.as_slice()
-                    .map_err(|_| PyValueError::new_err("mask must be C-contiguous"))?,
-            ),
+            Some(m) => {
+                check_shape("mask", m.shape(), &[n])?;
+                Some(c_slice(m, "mask")?)
+            }
             None => None,
         };
         let inner = &mut self.inner;
-        py.detach(|| inner.reset(mask, obs, info)).map_err(kerr)
+        detached(py, || inner.reset(mask, obs, info))
     }
 
     /// Writes the current observation of every env into `obs`.
-    fn observe(&self, mut obs: PyReadwriteArray2<'_, f32>) -> PyResult<()> {
-        self.inner
-            .observe(slice_mut(&mut obs, "obs")?)
-            .map_err(kerr)
+    fn observe(&self, obs: &Bound<'_, PyAny>) -> PyResult<()> {
+        let f32_2d = "a writable float32 array of shape (num_envs, obs_dim)";
+        let mut obs: PyReadwriteArray2<'_, f32> = array_arg(obs, "obs", f32_2d)?;
+        check_shape(
+            "obs",
+            obs.shape(),
+            &[self.inner.num_envs(), self.inner.obs_dim()],
+        )?;
+        let obs = slice_mut(&mut obs, "obs")?;
+        guard(|| self.inner.observe(obs).map_err(kerr))
     }
 
     /// One env step of every env. `actions` is a float32 or float64 array of n values
@@ -527,14 +729,36 @@ impl BatchCore {
         &mut self,
         py: Python<'_>,
         actions: &Bound<'_, PyAny>,
-        mut obs: PyReadwriteArray2<'_, f32>,
-        mut reward: PyReadwriteArray1<'_, f64>,
-        mut terminated: PyReadwriteArray1<'_, bool>,
-        mut truncated: PyReadwriteArray1<'_, bool>,
-        mut info: PyReadwriteArray2<'_, f64>,
-        final_obs: Option<PyReadwriteArray2<'_, f32>>,
+        obs: &Bound<'_, PyAny>,
+        reward: &Bound<'_, PyAny>,
+        terminated: &Bound<'_, PyAny>,
+        truncated: &Bound<'_, PyAny>,
+        info: &Bound<'_, PyAny>,
+        final_obs: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        check_info_shape(info.shape(), self.inner.num_envs())?;
+        let f32_2d = "a writable float32 array of shape (num_envs, obs_dim)";
+        let mut obs: PyReadwriteArray2<'_, f32> = array_arg(obs, "obs", f32_2d)?;
+        let vec_f64 = "a writable float64 array of shape (num_envs,)";
+        let mut reward: PyReadwriteArray1<'_, f64> = array_arg(reward, "reward", vec_f64)?;
+        let flags = "a writable bool array of shape (num_envs,)";
+        let mut terminated: PyReadwriteArray1<'_, bool> =
+            array_arg(terminated, "terminated", flags)?;
+        let mut truncated: PyReadwriteArray1<'_, bool> = array_arg(truncated, "truncated", flags)?;
+        let info_2d = "a writable float64 array of shape (info_dim, num_envs)";
+        let mut info: PyReadwriteArray2<'_, f64> = array_arg(info, "info", info_2d)?;
+        let final_obs: Option<PyReadwriteArray2<'_, f32>> = match final_obs {
+            Some(f) if !f.is_none() => Some(array_arg(f, "final_obs", f32_2d)?),
+            _ => None,
+        };
+        let (n, od) = (self.inner.num_envs(), self.inner.obs_dim());
+        check_info_shape(info.shape(), n)?;
+        check_shape("obs", obs.shape(), &[n, od])?;
+        check_shape("reward", reward.shape(), &[n])?;
+        check_shape("terminated", terminated.shape(), &[n])?;
+        check_shape("truncated", truncated.shape(), &[n])?;
+        if let Some(f) = &final_obs {
+            check_shape("final_obs", f.shape(), &[n, od])?;
+        }
         let mut final_obs = final_obs;
         let fin = match final_obs.as_mut() {
             Some(f) => Some(slice_mut(f, "final_obs")?),
@@ -548,24 +772,23 @@ impl BatchCore {
             info: slice_mut(&mut info, "info")?,
             final_obs: fin,
         };
-        let n = self.inner.num_envs();
         let inner = &mut self.inner;
         if let Ok(a) = actions.extract::<PyReadonlyArray2<'_, f32>>() {
             check_action_shape(a.shape(), n)?;
-            let s = c_slice(&a)?;
-            py.detach(|| inner.step(s, out)).map_err(kerr)
+            let s = c_slice(&a, "actions")?;
+            detached(py, || inner.step(s, out))
         } else if let Ok(a) = actions.extract::<PyReadonlyArray1<'_, f32>>() {
             check_action_shape(a.shape(), n)?;
-            let s = c_slice(&a)?;
-            py.detach(|| inner.step(s, out)).map_err(kerr)
+            let s = c_slice(&a, "actions")?;
+            detached(py, || inner.step(s, out))
         } else if let Ok(a) = actions.extract::<PyReadonlyArray2<'_, f64>>() {
             check_action_shape(a.shape(), n)?;
-            let s = c_slice(&a)?;
-            py.detach(|| inner.step(s, out)).map_err(kerr)
+            let s = c_slice(&a, "actions")?;
+            detached(py, || inner.step(s, out))
         } else if let Ok(a) = actions.extract::<PyReadonlyArray1<'_, f64>>() {
             check_action_shape(a.shape(), n)?;
-            let s = c_slice(&a)?;
-            py.detach(|| inner.step(s, out)).map_err(kerr)
+            let s = c_slice(&a, "actions")?;
+            detached(py, || inner.step(s, out))
         } else {
             let desc = match actions.getattr("dtype") {
                 Ok(d) => format!(
@@ -582,26 +805,48 @@ impl BatchCore {
 
     /// Seconds for `steps` batch steps run inside the kernel (no Python per step) on a copy
     /// of this batch, with `threads` rayon threads (0: all cores). For benchmarks.
-    #[pyo3(signature = (steps, threads=0))]
-    fn bench(&self, py: Python<'_>, steps: usize, threads: usize) -> PyResult<f64> {
+    #[pyo3(signature = (steps, threads=None))]
+    fn bench(
+        &self,
+        py: Python<'_>,
+        steps: &Bound<'_, PyAny>,
+        threads: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<f64> {
+        let steps: usize = int_arg(steps, "steps", 1, USIZE_MAX)?;
+        let threads: usize = opt_int_arg(threads, "threads", 0, 1024)?.unwrap_or(0);
         let inner = &self.inner;
-        py.detach(|| inner.bench(steps, threads)).map_err(kerr)
+        detached(py, || inner.bench(steps, threads))
     }
 
     /// The exact state of the batch (dynamic state, random streams, parameters) as bytes.
-    fn get_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        PyBytes::new(py, &self.inner.get_state())
+    fn get_state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let bytes = guard(|| Ok(self.inner.get_state()))?;
+        Ok(PyBytes::new(py, &bytes))
     }
 
     /// Restores a state from get_state(); a foreign or corrupted state raises ValueError
     /// and changes nothing.
-    fn set_state(&mut self, state: &[u8]) -> PyResult<()> {
-        self.inner.set_state(state).map_err(kerr)
+    fn set_state(&mut self, state: &Bound<'_, PyAny>) -> PyResult<()> {
+        let bytes = state.cast::<PyBytes>().map_err(|_| {
+            PyValueError::new_err(format!(
+                "invalid state: must be the bytes of get_state(), got a {}",
+                state
+                    .get_type()
+                    .name()
+                    .map_or("?".into(), |n| n.to_string())
+            ))
+        })?;
+        guard(|| self.inner.set_state(bytes.as_bytes()).map_err(kerr))
     }
 
     /// The state of env i as a dict.
-    fn env_state<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyDict>> {
-        let s = self.inner.env_state(index).map_err(kerr)?;
+    fn env_state<'py>(
+        &self,
+        py: Python<'py>,
+        index: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let index = self.index_arg(index)?;
+        let s = guard(|| self.inner.env_state(index).map_err(kerr))?;
         let d = PyDict::new(py);
         d.set_item("p", s.p)?;
         d.set_item("phi", s.phi)?;
@@ -617,32 +862,47 @@ impl BatchCore {
     }
 
     /// The parameters env i runs with now (they differ per env under domain randomization).
-    fn env_params<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyDict>> {
-        params_to_dict(py, &self.inner.model(index).map_err(kerr)?.params)
+    fn env_params<'py>(
+        &self,
+        py: Python<'py>,
+        index: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let index = self.index_arg(index)?;
+        let p = guard(|| Ok(self.inner.model(index).map_err(kerr)?.params))?;
+        params_to_dict(py, &p)
     }
 
     /// A top-down RGB frame of env i, (height, width, 3) uint8. `trace` is an (k, 2)
     /// float64 array of past hinge positions; the view is centred at (center_x, center_y)
     /// and shows `view_width` metres across.
-    #[pyo3(signature = (index, trace, center_x, center_y, view_width=1.0, width=480, height=480))]
+    #[pyo3(signature = (index, trace, center_x, center_y, view_width, width, height))]
     #[allow(clippy::too_many_arguments)]
     fn render<'py>(
         &self,
         py: Python<'py>,
-        index: usize,
-        trace: PyReadonlyArray2<'py, f64>,
+        index: &Bound<'_, PyAny>,
+        trace: &Bound<'py, PyAny>,
         center_x: f64,
         center_y: f64,
         view_width: f64,
-        width: usize,
-        height: usize,
+        width: &Bound<'_, PyAny>,
+        height: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        let s = self.inner.env_state(index).map_err(kerr)?;
-        let p = self.inner.model(index).map_err(kerr)?.params;
-        if trace.ndim() != 2 || trace.shape()[1] != 2 {
-            return Err(PyValueError::new_err("trace must have shape (k, 2)"));
+        let index = self.index_arg(index)?;
+        let trace: PyReadonlyArray2<'py, f64> =
+            array_arg(trace, "trace", "a float64 array of shape (k, 2)")?;
+        let max = rr::render::MAX_DIM as i128;
+        let width: usize = int_arg(width, "width", 1, max)?;
+        let height: usize = int_arg(height, "height", 1, max)?;
+        let s = guard(|| self.inner.env_state(index).map_err(kerr))?;
+        let p = guard(|| Ok(self.inner.model(index).map_err(kerr)?.params))?;
+        if trace.shape()[1] != 2 {
+            return Err(PyValueError::new_err(format!(
+                "trace must have shape (k, 2), got {:?}",
+                trace.shape()
+            )));
         }
-        let flat = c_slice(&trace)?;
+        let flat = c_slice(&trace, "trace")?;
         let pts: Vec<[f64; 2]> = flat.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
         let view = rr::View {
             center_x,
@@ -650,8 +910,9 @@ impl BatchCore {
             width_m: view_width,
         };
         let mut buf = vec![0u8; rr::render::frame_len(width, height).map_err(kerr)?];
-        py.detach(|| rr::render_frame(&p, &s, &pts, view, width, height, &mut buf))
-            .map_err(kerr)?;
+        detached(py, || {
+            rr::render_frame(&p, &s, &pts, view, width, height, &mut buf)
+        })?;
         let arr = numpy::PyArray1::from_vec(py, buf);
         arr.reshape([height, width, 3])
     }
@@ -659,15 +920,25 @@ impl BatchCore {
 
 fn c_slice<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
     a: &'a numpy::PyReadonlyArray<'_, T, D>,
+    what: &str,
 ) -> PyResult<&'a [T]> {
+    let err = || PyValueError::new_err(format!("{what} must be a C-contiguous array"));
     if !a.is_c_contiguous() {
-        return Err(not_contiguous());
+        return Err(err());
     }
-    a.as_slice().map_err(|_| not_contiguous())
+    a.as_slice().map_err(|_| err())
 }
 
-fn not_contiguous() -> PyErr {
-    PyValueError::new_err("actions must be a C-contiguous array")
+/// A buffer's shape must be exactly the batch's (its length alone would let a (3, 8) buffer
+/// pass for a (4, 6) batch, with misaligned rows).
+fn check_shape(what: &str, shape: &[usize], expected: &[usize]) -> PyResult<()> {
+    if shape == expected {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{what} must have shape {expected:?}, got {shape:?}"
+        )))
+    }
 }
 
 fn check_action_shape(shape: &[usize], n: usize) -> PyResult<()> {
@@ -690,7 +961,7 @@ fn check_action_shape(shape: &[usize], n: usize) -> PyResult<()> {
 mod _core {
     #[pymodule_export]
     use super::{
-        alpha_max, beta, default_env_config, default_limits, default_params, kx_curve,
+        _panic, alpha_max, beta, default_env_config, default_limits, default_params, kx_curve,
         optimal_stroke, optimize_family, periodic_regime, periodic_regime_samples, stroke_gait,
         v1_dot, validate, BatchCore,
     };
