@@ -100,7 +100,8 @@ def test_the_core_refuses_non_contiguous_buffers_and_the_envs_accept_views():
         core.step(wide[:, :1], *out)
     with pytest.raises(ValueError, match="contiguous"):
         core.step(np.zeros((4, 1), np.float32), np.zeros((6, 4), np.float32).T, *out[1:])
-    with pytest.raises(ValueError, match="obs has length 18, expected 24"):
+    # the shape is checked, not only the length (a (3, 8) buffer would pass for (4, 6))
+    with pytest.raises(ValueError, match=r"obs must have shape \[4, 6\], got \[3, 6\]"):
         core.step(np.zeros(4, np.float32), np.zeros((3, 6), np.float32), *out[1:])
     # an env-major info buffer has the right length but the wrong layout
     with pytest.raises(ValueError, match=r"info must have shape \(5, 4\)"):
@@ -249,29 +250,24 @@ def test_two_threads_on_two_envs_match_sequential_runs():
     assert results == sequential
 
 
-def test_one_env_from_two_threads_serialises_or_raises_and_never_corrupts():
+def test_one_env_from_two_threads_serialises_and_never_corrupts():
     venv = RollerRacerVectorEnv(num_envs=2048, max_episode_steps=None)
     venv.reset(seed=0)
     ok = [0, 0]
-    refused = [0, 0]
 
     def hammer(i: int) -> None:
         a = np.full((2048, 1), 0.3 if i == 0 else -0.3, np.float32)
         for _ in range(200):
-            try:
-                venv.step(a)
-                ok[i] += 1
-            except RuntimeError as e:  # pyo3: the env is busy in the other thread
-                assert "borrow" in str(e).lower()
-                refused[i] += 1
+            venv.step(a)  # the env's lock serialises the two threads: no call is refused
+            ok[i] += 1
 
     threads = [threading.Thread(target=hammer, args=(i,)) for i in range(2)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    # every successful call advanced every env by exactly one step
-    assert venv.state_dict(0)["steps"] == sum(ok) == 400 - sum(refused)
+    # every call advanced every env by exactly one step
+    assert venv.state_dict(0)["steps"] == sum(ok) == 400
     for i in (0, 2047):
         s = venv.state_dict(i)
         assert abs(s["phi"]) <= PHI_MAX and np.isfinite(s["p"])

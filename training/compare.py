@@ -3,7 +3,9 @@
 python training/compare.py --help
 """
 
-from roller_racer.compare import main
+import sys
+
+from roller_racer.cli import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main(["compare", *sys.argv[1:]]))

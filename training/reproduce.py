@@ -3,7 +3,9 @@
 python training/reproduce.py --help
 """
 
-from roller_racer.reproduce import main
+import sys
+
+from roller_racer.cli import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main(["reproduce", *sys.argv[1:]]))

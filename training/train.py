@@ -3,7 +3,9 @@
 python training/train.py --help
 """
 
-from roller_racer.train import main
+import sys
+
+from roller_racer.cli import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main(["train", *sys.argv[1:]]))

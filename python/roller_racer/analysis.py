@@ -12,7 +12,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from roller_racer import _core
-from roller_racer.params import Limits, RacerParams, coerce_limits, coerce_params
+from roller_racer.params import Limits, RacerParams, _as_float, coerce_limits, coerce_params
 
 ParamsLike = RacerParams | dict[str, float] | None
 
@@ -34,7 +34,12 @@ def periodic_regime(
     circle P drifts on; inf when the heading does not turn).
     """
     return _core.periodic_regime(
-        float(alpha), _n(N), float(T), float(phi0), coerce_params(params).as_dict(), dynamics
+        _as_float(alpha, "alpha"),
+        _n(N),
+        _as_float(T, "T"),
+        _as_float(phi0, "phi0"),
+        coerce_params(params).as_dict(),
+        dynamics,
     )
 
 
@@ -57,7 +62,7 @@ def kx_curve(
     a = np.ascontiguousarray(alphas, dtype=np.float64)
     if a.ndim != 1:
         raise ValueError(f"alphas must be one-dimensional, got shape {a.shape}")
-    return _core.kx_curve(a, _n(N), float(T), coerce_params(params).as_dict(), dynamics)
+    return _core.kx_curve(a, _n(N), _as_float(T, "T"), coerce_params(params).as_dict(), dynamics)
 
 
 def gait_regime(
@@ -74,7 +79,7 @@ def gait_regime(
         [float(x) for x in np.ravel(t)],
         [float(x) for x in np.ravel(phi)],
         [float(x) for x in np.ravel(phid)],
-        float(T),
+        _as_float(T, "T"),
         coerce_params(params).as_dict(),
         dynamics,
     )
@@ -85,7 +90,7 @@ def alpha_max(
 ) -> tuple[float, str]:
     """The largest amplitude of the family (5) gait (N, T) within the drive's limits, and
     the name of the limit that sets it (phi_max, phid_max or phidd_max)."""
-    return _core.alpha_max(_n(N), float(T), coerce_limits(limits).as_dict())
+    return _core.alpha_max(_n(N), _as_float(T, "T"), coerce_limits(limits).as_dict())
 
 
 def optimize_family(
@@ -101,7 +106,7 @@ def optimize_family(
     return _core.optimize_family(
         coerce_params(params).as_dict(),
         coerce_limits(limits).as_dict(),
-        None if T is None else float(T),
+        None if T is None else _as_float(T, "T"),
         _n(N_max),
         dynamics,
     )
@@ -121,7 +126,7 @@ def optimal_stroke(
     return _core.optimal_stroke(
         coerce_params(params).as_dict(),
         coerce_limits(limits).as_dict(),
-        float(ctrl_cost_weight),
+        _as_float(ctrl_cost_weight, "ctrl_cost_weight"),
         dynamics,
     )
 

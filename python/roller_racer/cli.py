@@ -14,6 +14,48 @@ import numpy as np
 T = TypeVar("T")
 
 
+class UserError(Exception):
+    """A mistake in what the user asked for (a missing file, a bad value): the command
+    prints it as one line on stderr and exits with status 2, before any work starts."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr (exit status 2), as every other
+    user error of the command is."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _number(kind: type, name: str, low: float | None, strict: bool) -> Any:
+    """An argparse type: a finite number of ``kind`` above ``low`` (strictly if ``strict``)."""
+
+    def convert(text: str) -> Any:
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected {'an integer' if kind is int else 'a number'}, got {text!r}"
+            ) from None
+        if not np.isfinite(v):
+            raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+        if low is not None and (v <= low if strict else v < low):
+            raise argparse.ArgumentTypeError(
+                f"must be {'>' if strict else '>='} {low:g}, got {v:g}"
+            )
+        return v
+
+    convert.__name__ = name
+    return convert
+
+
+finite = _number(float, "finite", None, False)
+positive = _number(float, "positive", 0.0, True)
+nonnegative = _number(float, "nonnegative", 0.0, False)
+count = _number(int, "count", 1, False)
+natural = _number(int, "natural", 0, False)
+
+
 def parse_dataclass(cls: type[T], argv: list[str] | None = None, doc: str | None = None) -> T:
     """Parses command-line flags into the dataclass ``cls`` (CleanRL-style Args): one
     ``--flag`` per field, its type from the annotation (``X | None`` accepts ``none``), its
@@ -31,7 +73,12 @@ def parse_dataclass(cls: type[T], argv: list[str] | None = None, doc: str | None
     except (OSError, TypeError, IndexError):
         pass
     hints = typing.get_type_hints(cls)
-    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawTextHelpFormatter)
+    command = cls.__module__.rpartition(".")[2]  # roller_racer.train -> "train"
+    parser = Parser(
+        prog=f"roller-racer {command}",
+        description=doc,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     for f in dataclasses.fields(cls):  # type: ignore[arg-type]
         hint = hints[f.name]
         args = typing.get_args(hint)
@@ -49,16 +96,42 @@ def parse_dataclass(cls: type[T], argv: list[str] | None = None, doc: str | None
             )
             continue
 
-        def convert(v: str, base: Any = base, optional: bool = optional) -> Any:
+        check = _CHECKS.get((base, f.name), _CHECKS.get((base, "")))
+
+        def convert(v: str, base: Any = base, optional: bool = optional, check: Any = check) -> Any:
             if optional and v.lower() == "none":
                 return None
-            return base(v)
+            if check is not None:
+                return check(v)
+            try:
+                return base(v)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"expected {base.__name__}, got {v!r}") from None
 
         if positional:
             parser.add_argument(flag, type=convert, help=helps.get(f.name, ""))
         else:
             parser.add_argument(flag, type=convert, default=default, help=text, dest=f.name)
     return cls(**vars(parser.parse_args(argv)))
+
+
+# The checks of dataclass flags by (type, field name); ("", type) for every field of a type.
+# Counts (timesteps, envs, threads) are >= 1, seeds >= 0, times > 0, every float finite.
+_CHECKS: dict[tuple[Any, str], Any] = {
+    (float, ""): finite,
+    (int, ""): natural,
+    (int, "total_timesteps"): count,
+    (int, "num_envs"): count,
+    (int, "torch_threads"): count,
+    (int, "vehicles"): count,
+    (float, "phase_clock"): positive,
+    (float, "seconds"): positive,
+    (float, "tail"): positive,
+    (float, "gif_seconds"): nonnegative,
+    (int, "points"): count,
+    (float, "alpha_max"): positive,
+    (float, "period"): positive,
+}
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -216,44 +289,48 @@ def _run_module(name: str, argv: list[str]) -> int:
             file=sys.stderr,
         )
         return 2
-    module.main(argv)
+    try:
+        module.main(argv)
+    except UserError as e:
+        print(f"roller-racer {name}: error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = argparse.ArgumentParser(prog="roller-racer", description=__doc__)
+    parser = Parser(prog="roller-racer", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="drive the env with an analytic gait")
-    demo.add_argument("--seconds", type=float, default=60.0)
-    demo.add_argument("--alpha", type=float, default=0.8)
-    demo.add_argument("--N", type=int, default=2)
-    demo.add_argument("--T", type=float, default=1.0)
-    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--seconds", type=positive, default=60.0)
+    demo.add_argument("--alpha", type=finite, default=0.8)
+    demo.add_argument("--N", type=count, default=2)
+    demo.add_argument("--T", type=positive, default=1.0)
+    demo.add_argument("--seed", type=natural, default=0)
     demo.set_defaults(func=_demo)
     opt = sub.add_parser(
         "optimum", help="both bounds: the family (5) optimum and the optimal-control bound"
     )
-    opt.add_argument("--T", type=float, default=None, help="fixed period (default: free)")
-    opt.add_argument("--N-max", dest="N_max", type=int, default=8)
+    opt.add_argument("--T", type=positive, default=None, help="fixed period (default: free)")
+    opt.add_argument("--N-max", dest="N_max", type=count, default=8)
     opt.add_argument("--dynamics", default="derived", choices=["derived", "printed"])
-    opt.add_argument("--phi-max", dest="phi_max", type=float, default=None)
-    opt.add_argument("--phid-max", dest="phid_max", type=float, default=None)
-    opt.add_argument("--phidd-max", dest="phidd_max", type=float, default=None)
-    opt.add_argument("--ctrl-cost-weight", dest="ctrl_cost_weight", type=float, default=0.0)
-    opt.add_argument("--mesh", type=int, default=400, help="collocation intervals")
+    opt.add_argument("--phi-max", dest="phi_max", type=positive, default=None)
+    opt.add_argument("--phid-max", dest="phid_max", type=positive, default=None)
+    opt.add_argument("--phidd-max", dest="phidd_max", type=positive, default=None)
+    opt.add_argument("--ctrl-cost-weight", dest="ctrl_cost_weight", type=nonnegative, default=0.0)
+    opt.add_argument("--mesh", type=count, default=400, help="collocation intervals")
     opt.add_argument(
         "--no-collocation", action="store_true", help="only the closed forms (no CasADi)"
     )
     opt.set_defaults(func=_optimum)
     bench = sub.add_parser("bench", help="env-steps/s: kernel, Python API and NumPy")
     bench.add_argument("--json", default=None, help="also write the figures to this file")
-    bench.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    bench.add_argument("--seconds", type=positive, default=1.0, help="time per measurement")
     bench.set_defaults(func=_bench)
     soak = sub.add_parser("soak", help="a long bounded run measuring resident memory")
-    soak.add_argument("--steps", type=float, default=1e8)
-    soak.add_argument("--num-envs", type=int, default=4096)
-    soak.add_argument("--seed", type=int, default=0)
+    soak.add_argument("--steps", type=positive, default=1e8)
+    soak.add_argument("--num-envs", type=count, default=4096)
+    soak.add_argument("--seed", type=natural, default=0)
     soak.set_defaults(func=_soak)
     scripts = {
         "train": "train a policy with stable-baselines3 (roller_racer.train)",
@@ -265,7 +342,11 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] in scripts:
         return _run_module(argv[0], argv[1:])
     args = parser.parse_args(argv)
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except UserError as e:
+        print(f"roller-racer {args.command}: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

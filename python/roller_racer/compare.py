@@ -28,7 +28,7 @@ import yaml  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, analysis  # noqa: E402
-from roller_racer.cli import parse_dataclass  # noqa: E402
+from roller_racer.cli import UserError, parse_dataclass  # noqa: E402
 from roller_racer.gaits import TabulatedGait  # noqa: E402
 from roller_racer.sb3 import load_policy  # noqa: E402
 
@@ -60,7 +60,7 @@ def find_model(run: Path, which: str) -> tuple[Path, Path | None]:
     for m, v in names:
         if (run / m).exists():
             return run / m, (run / v if (run / v).exists() else None)
-    raise SystemExit(f"no model.zip or best_model.zip in {run}")
+    raise UserError(f"no model.zip or best_model.zip in {run}")
 
 
 def detect_period(phi: np.ndarray, dt: float) -> float:
@@ -88,14 +88,21 @@ def moving_speed(run: dict[str, np.ndarray], window: float) -> tuple[np.ndarray,
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__)
     run_dir = Path(args.run)
-    out = Path(args.out) if args.out else run_dir
-    out.mkdir(parents=True, exist_ok=True)
+    if args.which not in ("best", "final"):
+        raise UserError(f"--which must be best or final, got {args.which!r}")
+    if not (run_dir / "config.yaml").is_file():
+        raise UserError(f"{run_dir} is not a run folder (it has no config.yaml)")
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     env_kwargs = {k: v for k, v in cfg.get("env", {}).items() if v is not None}
-    env = RollerRacerEnv(**env_kwargs)
+    try:
+        env = RollerRacerEnv(**env_kwargs)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"{run_dir / 'config.yaml'}: env: {e}") from None
+    model_path, vn_path = find_model(run_dir, args.which)
+    out = Path(args.out) if args.out else run_dir
+    out.mkdir(parents=True, exist_ok=True)
     dt, limits, params = env.dt, env.limits, env.params
     mode = env_kwargs.get("action_mode", "velocity")
-    model_path, vn_path = find_model(run_dir, args.which)
     learned = load_policy(
         str(model_path), str(vn_path) if vn_path else None, cfg["algo"], env_kwargs
     )

@@ -7,7 +7,10 @@ contract: spaces, seeding, autoreset, info dicts, rendering and pickling.
 
 from __future__ import annotations
 
-from typing import Any, SupportsFloat
+import functools
+import threading
+from collections.abc import Callable
+from typing import Any, SupportsFloat, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -16,7 +19,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from roller_racer import _core
-from roller_racer.params import Limits, RacerParams, coerce_limits, coerce_params
+from roller_racer.params import Limits, RacerParams, _as_float, coerce_limits, coerce_params
 from roller_racer.render import TraceRenderer
 
 #: Names of the info fields the kernel writes, in its row order.
@@ -62,6 +65,23 @@ def _fresh_seed() -> int:
     return int(np.random.SeedSequence().generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
 
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def serialised(method: _F) -> _F:
+    """Runs the method under the env's lock: the kernel writes its outputs into the env's
+    buffers with the GIL released, so two threads stepping one env would otherwise read
+    each other's outputs (a reward paired with another step's info). An env is stepped by
+    one thread at a time; different envs run in parallel."""
+
+    @functools.wraps(method)
+    def locked(self: Any, *args: Any, **kwargs: Any) -> Any:
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return locked  # type: ignore[return-value]
+
+
 def _check_seed(seed: Any, what: str = "seed") -> int:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ValueError(f"{what} must be a non-negative int or None, got {seed!r}")
@@ -95,26 +115,33 @@ def _core_kwargs(
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
     p = coerce_params(params)
-    if domain_randomization is None or isinstance(domain_randomization, dict):
-        spread = domain_randomization
-    else:
-        spread = {k: float(domain_randomization) for k in p.as_dict()}
-    if spread is not None:
-        unknown = set(spread) - set(p.as_dict())
+    if domain_randomization is None:
+        spread = None
+    elif isinstance(domain_randomization, dict):
+        unknown = set(domain_randomization) - set(p.as_dict())
         if unknown:
-            raise ValueError(f"domain_randomization names unknown parameter(s) {sorted(unknown)}")
+            raise ValueError(
+                f"domain_randomization names unknown parameter(s) {sorted(unknown)}; "
+                f"expected {', '.join(p.as_dict())}"
+            )
+        spread = {
+            k: _as_float(v, f"domain_randomization[{k!r}]") for k, v in domain_randomization.items()
+        }
+    else:
+        s = _as_float(domain_randomization, "domain_randomization (a spread or a dict of them)")
+        spread = {k: s for k in p.as_dict()}
     return dict(
         params=p.as_dict(),
         limits=coerce_limits(limits).as_dict(),
         dynamics=dynamics,
-        dt=float(dt),
+        dt=_as_float(dt, "dt"),
         substeps=int(substeps),
         action_mode=action_mode,
         reward_axis=reward_axis,
-        heading_tau=float(heading_tau),
-        ctrl_cost_weight=float(ctrl_cost_weight),
-        reset_noise_scale=float(reset_noise_scale),
-        phase_clock=None if phase_clock is None else float(phase_clock),
+        heading_tau=_as_float(heading_tau, "heading_tau"),
+        ctrl_cost_weight=_as_float(ctrl_cost_weight, "ctrl_cost_weight"),
+        reset_noise_scale=_as_float(reset_noise_scale, "reset_noise_scale"),
+        phase_clock=None if phase_clock is None else _as_float(phase_clock, "phase_clock"),
         domain_randomization=spread,
     )
 
@@ -156,15 +183,18 @@ def _spaces(limits: Limits, phase_clock: float | None) -> tuple[spaces.Box, spac
     return obs, act
 
 
-def _as_actions(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+def _as_actions(action: Any, shape: tuple[int, ...], what: str = "action") -> np.ndarray:
     """The action as a contiguous float array of ``shape``, or ValueError naming the problem."""
-    a = np.asarray(action)
+    try:
+        a = np.asarray(action)
+    except (TypeError, ValueError) as e:  # a ragged list, say
+        raise ValueError(f"{what} must be a float array of shape {shape}: {e}") from None
     if a.dtype not in (np.float32, np.float64):
         raise ValueError(
-            f"action must be a float32 or float64 array of shape {shape}, got dtype {a.dtype}"
+            f"{what} must be a float32 or float64 array of shape {shape}, got dtype {a.dtype}"
         )
     if a.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+        raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
     return np.ascontiguousarray(a)
 
 
@@ -292,6 +322,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
             domain_randomization=domain_randomization,
             render_mode=render_mode,
         )
+        self._lock = threading.RLock()
         kw = _configure(self, self._init_kwargs)
         self._core = _core.BatchCore(
             1, _fresh_seed(), max_episode_steps=None, autoreset_mode="disabled", **kw
@@ -303,19 +334,28 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._term = np.zeros(1, dtype=bool)
         self._trunc = np.zeros(1, dtype=bool)
         self._info = np.zeros((self._core.info_dim, 1))  # one row per field
-        self._renderer = TraceRenderer(1)
+        self._renderer = TraceRenderer(1, enabled=render_mode is not None)
 
+    @serialised
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         s = None if seed is None else _check_seed(seed)
+        before = None if s is None else (self._core.get_state(), self._np_random)
         super().reset(seed=s)
         if s is not None:
             self._core.seed(s)
-        self._core.reset(self._obs, self._info)
+        try:
+            self._core.reset(self._obs, self._info)
+        except ValueError:
+            if before is not None:  # a refused reset leaves the env as it was, seed included
+                self._core.set_state(before[0])
+                self._np_random = before[1]
+            raise
         self._renderer.reset(self._info[[_X, _Y]].T)
         return self._obs[0].copy(), self._info_dict()
 
+    @serialised
     def step(
         self, action: np.ndarray
     ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -342,6 +382,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
             "numerical_failure": bool(col[_FAIL]),
         }
 
+    @serialised
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'.")
@@ -357,6 +398,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         """The exact kernel state (dynamics, random stream, parameters) as bytes."""
         return self._core.get_state()
 
+    @serialised
     def set_state(self, state: bytes) -> None:
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
         self._core.set_state(state)
@@ -366,6 +408,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         return {
             "kwargs": self._init_kwargs,
             "core": self._core.get_state(),
+            "kernel": self._core.kernel,
             "renderer": self._renderer,
             "np_random": self._np_random,
         }
@@ -373,6 +416,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(**state["kwargs"])  # type: ignore[misc]
         self._core.set_state(state["core"])
+        self._core.kernel = state.get("kernel", "auto")
         self._core.observe(self._obs)
         self._renderer = state["renderer"]
         self._np_random = state["np_random"]
@@ -485,6 +529,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             for k, v in self._init_kwargs.items()
             if k not in ("num_envs", "max_episode_steps", "autoreset_mode")
         }
+        self._lock = threading.RLock()
         kw = _configure(self, env_cfg)
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
@@ -499,14 +544,16 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._od = self._core.obs_dim
-        self._renderer = TraceRenderer(self.num_envs)
+        self._renderer = TraceRenderer(self.num_envs, enabled=self.render_mode is not None)
         self._all_true = np.ones(self.num_envs, dtype=bool)
         self._all_true.flags.writeable = False
 
+    @serialised
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         n = self.num_envs
+        before = None if seed is None else (self._core.get_state(), self._np_random)
         if isinstance(seed, (list, tuple)):
             if len(seed) != n:
                 raise ValueError(
@@ -532,15 +579,22 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         info = np.zeros((self._core.info_dim, n))  # one row per field
         if mask is not None:
             self._core.observe(obs)
-        self._core.reset(obs, info, mask)
+        try:
+            self._core.reset(obs, info, mask)
+        except ValueError:
+            if before is not None:  # a refused reset leaves the env as it was, seed included
+                self._core.set_state(before[0])
+                self._np_random = before[1]
+            raise
         self._renderer.reset(info[[_X, _Y]].T, mask)
         return obs, self._info_dict(info, np.zeros(n, dtype=bool))
 
+    @serialised
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         n = self.num_envs
-        a = _as_actions(actions, (n, 1))
+        a = _as_actions(actions, (n, 1), "actions")
         obs = np.empty((n, self._od), dtype=np.float32)
         rew = np.empty(n)
         term = np.empty(n, dtype=bool)
@@ -609,6 +663,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             "_numerical_failure": m,
         }
 
+    @serialised
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'.")
@@ -623,6 +678,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         """The exact kernel state of all envs as bytes."""
         return self._core.get_state()
 
+    @serialised
     def set_state(self, state: bytes) -> None:
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
         self._core.set_state(state)
@@ -635,6 +691,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return {
             "kwargs": self._init_kwargs,
             "core": self._core.get_state(),
+            "kernel": self._core.kernel,
             "renderer": self._renderer,
             "np_random": self._np_random,
         }
@@ -642,5 +699,6 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(**state["kwargs"])  # type: ignore[misc]
         self._core.set_state(state["core"])
+        self._core.kernel = state.get("kernel", "auto")
         self._renderer = state["renderer"]
         self._np_random = state["np_random"]

@@ -7,6 +7,7 @@ friction k1 = k2 = 0.012 kg/s), so there is one source for every number.
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
@@ -91,12 +92,10 @@ class Limits:
 
 
 def _as_float(value: Any, name: str) -> float:
-    if isinstance(value, bool):
+    """``value`` as a float (a real number: not a bool, a string or an array)."""
+    if isinstance(value, bool | str | bytes) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a real number, got {value!r}")
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    return float(value)
 
 
 def _coerce(value: Any, cls: type[Any], what: str, keyword: str) -> Any:
@@ -107,8 +106,12 @@ def _coerce(value: Any, cls: type[Any], what: str, keyword: str) -> Any:
     if isinstance(value, dict):
         unknown = set(value) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
-            raise ValueError(f"unknown {what}(s) {sorted(unknown)}")
-        return cls(**value)
+            names = ", ".join(f.name for f in dataclasses.fields(cls))
+            raise ValueError(f"{keyword}: unknown {what}(s) {sorted(unknown)}; expected {names}")
+        try:
+            return cls(**value)
+        except ValueError as e:
+            raise ValueError(f"{keyword}: {e}") from None
     raise ValueError(
         f"{keyword} must be a {cls.__name__}, a dict or None, got {type(value).__name__}"
     )

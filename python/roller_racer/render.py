@@ -22,17 +22,23 @@ RECENTER_FRACTION = 0.3
 
 
 class TraceRenderer:
-    """Trace and camera of ``num_envs`` envs, and frames drawn by the kernel."""
+    """Trace and camera of ``num_envs`` envs, and frames drawn by the kernel. A renderer
+    that is not ``enabled`` (an env without a render mode) holds no buffers and records
+    nothing: the trace is 64 KiB per env."""
 
-    def __init__(self, num_envs: int, view_width: float = VIEW_WIDTH) -> None:
+    def __init__(self, num_envs: int, enabled: bool, view_width: float = VIEW_WIDTH) -> None:
         self.num_envs = num_envs
         self.view_width = view_width
-        self._trace = np.zeros((num_envs, MAX_TRACE, 2))
-        self._count = np.zeros(num_envs, dtype=np.int64)
-        self._center = np.zeros((num_envs, 2))
+        self.enabled = enabled
+        n = num_envs if enabled else 0
+        self._trace = np.zeros((n, MAX_TRACE, 2))
+        self._count = np.zeros(n, dtype=np.int64)
+        self._center = np.zeros((n, 2))
 
     def reset(self, xy: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Starts new traces at positions ``xy`` (n, 2) where ``mask`` is true."""
+        if not self.enabled:
+            return
         idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         self._trace[idx, 0] = xy[idx]
         self._count[idx] = 1
@@ -40,6 +46,8 @@ class TraceRenderer:
 
     def record(self, xy: np.ndarray) -> None:
         """Appends one position (n, 2) to every trace (the oldest half drops when full)."""
+        if not self.enabled:
+            return
         full = self._count >= MAX_TRACE
         if full.any():
             half = MAX_TRACE // 2
@@ -52,6 +60,8 @@ class TraceRenderer:
 
     def frame(self, core: _core.BatchCore, index: int) -> np.ndarray:
         """The (height, width, 3) uint8 frame of env ``index``."""
+        if not self.enabled:
+            raise ValueError("this env has no render_mode: pass render_mode='rgb_array'")
         trace = np.ascontiguousarray(self._trace[index, : self._count[index]])
         cx, cy = self._center[index]
         w, h = FRAME_SIZE

@@ -8,6 +8,7 @@ so nothing is stepped twice and the terminal observation is the true last one.
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -35,6 +36,7 @@ from roller_racer.env import (
     _configure,
     _fresh_seed,
     _spaces,
+    serialised,
 )
 from roller_racer.params import Limits, RacerParams
 from roller_racer.render import TraceRenderer
@@ -71,6 +73,7 @@ class RollerRacerVecEnv(VecEnv):
         if unknown:
             raise ValueError(f"unknown env keyword(s) {sorted(unknown)}")
         cfg = {**defaults, **env_kwargs}
+        self._lock = threading.RLock()
         kw = _configure(self, {**cfg, "render_mode": render_mode})
         self.env_kwargs = cfg
         self.max_episode_steps = max_episode_steps
@@ -100,8 +103,9 @@ class RollerRacerVecEnv(VecEnv):
         self._trunc = np.zeros(n, dtype=bool)
         self._info = np.zeros((self._core.info_dim, n))  # one row per field
         self._actions: np.ndarray | None = None
-        self._renderer = TraceRenderer(n)
+        self._renderer = TraceRenderer(n, enabled=render_mode is not None)
 
+    @serialised
     def reset(self) -> VecEnvObs:
         for i, s in enumerate(self._seeds):
             if s is not None:
@@ -112,12 +116,21 @@ class RollerRacerVecEnv(VecEnv):
         self._renderer.reset(self._info[[_X, _Y]].T)
         return self._obs.copy()
 
+    @serialised
+    def step(self, actions: np.ndarray) -> VecEnvStepReturn:
+        # both halves under one hold of the lock: another thread's actions cannot come in
+        # between
+        self.step_async(actions)
+        return self.step_wait()
+
+    @serialised
     def step_async(self, actions: np.ndarray) -> None:
         a = np.asarray(actions)
         if a.shape == (self.num_envs,):
             a = a.reshape(self.num_envs, 1)
-        self._actions = _as_actions(a, (self.num_envs, 1))
+        self._actions = _as_actions(a, (self.num_envs, 1), "actions")
 
+    @serialised
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
@@ -150,6 +163,26 @@ class RollerRacerVecEnv(VecEnv):
     def close(self) -> None:
         pass
 
+    def __getstate__(self) -> dict[str, Any]:
+        # everything but the native core, which travels as its exact state
+        state = {k: v for k, v in self.__dict__.items() if k not in ("_core", "_lock")}
+        state["_core"] = (self._core.get_state(), self._core.kernel)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        core, kernel = state.pop("_core")
+        self.__init__(  # type: ignore[misc]
+            state["num_envs"],
+            seed=0,
+            max_episode_steps=state["max_episode_steps"],
+            render_mode=state["render_mode"],
+            **state["env_kwargs"],
+        )
+        self.__dict__.update(state)
+        self._core.set_state(core)
+        self._core.kernel = kernel
+
+    @serialised
     def get_images(self) -> Sequence[np.ndarray | None]:
         if self.render_mode != "rgb_array":
             return [None] * self.num_envs
@@ -186,6 +219,7 @@ class RollerRacerVecEnv(VecEnv):
         """The exact kernel state of all envs as bytes."""
         return self._core.get_state()
 
+    @serialised
     def set_state(self, state: bytes) -> None:
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
         self._core.set_state(state)

@@ -14,6 +14,7 @@ metrics.json (the evaluation history, the wall time and the env's share of it).
 from __future__ import annotations
 
 import json
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +27,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Check
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from roller_racer.analysis import rollout, tail_speed
-from roller_racer.cli import parse_dataclass
+from roller_racer.cli import UserError, parse_dataclass
 from roller_racer.sb3 import (
     ALGOS,
     NormalizedPolicy,
@@ -66,13 +67,35 @@ class Args:
     """torch threads (small MLPs run fastest on one)"""
 
 
+def _kind(v: Any) -> str:
+    """The kind of a config value a ``--set`` must keep: number, bool, text, list or table."""
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, int | float):
+        return "a number"
+    if isinstance(v, str):
+        return "a string"
+    return "a list" if isinstance(v, list) else "a table"
+
+
 def load_config(args: Args) -> dict[str, Any]:
+    """The run's config: the file, then the flags; every mistake is a UserError found here,
+    before any work starts."""
     if args.algo not in ALGOS:
-        raise SystemExit(f"--algo must be one of {ALGOS}, got {args.algo!r}")
+        raise UserError(f"--algo must be one of {', '.join(ALGOS)}, got {args.algo!r}")
     path = Path(args.config) if args.config else CONFIGS / f"{args.algo}.yaml"
-    cfg = yaml.safe_load(path.read_text())
+    if not path.is_file():
+        if args.config:
+            raise UserError(f"--config {args.config}: no such file")
+        raise UserError(f"no default config for {args.algo} (pass --config FILE)")
+    try:
+        cfg = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise UserError(f"{path} is not valid YAML: {e}".replace("\n", " ")) from None
+    if not isinstance(cfg, dict):
+        raise UserError(f"{path} must hold a YAML mapping, got {type(cfg).__name__}")
     if cfg.get("algo", args.algo) != args.algo:
-        raise SystemExit(f"{path} is a config for {cfg['algo']}, not {args.algo}")
+        raise UserError(f"{path} is a config for {cfg['algo']}, not {args.algo}")
     cfg["algo"] = args.algo
     if args.total_timesteps is not None:
         cfg["total_timesteps"] = args.total_timesteps
@@ -83,12 +106,24 @@ def load_config(args: Args) -> dict[str, Any]:
     for item in (args.set or "").split(","):
         if not item.strip():
             continue
-        key, _, value = item.partition("=")
-        *parents, leaf = key.strip().split(".")
+        key, eq, value = item.partition("=")
+        names = key.strip().split(".")
+        if not eq or not all(n.strip() for n in names):
+            raise UserError(f"--set {item!r}: expected key=value (key: names joined by dots)")
+        *parents, leaf = names
         node = cfg
         for k in parents:
             node = node.setdefault(k, {})
-        node[leaf] = yaml.safe_load(value)
+            if not isinstance(node, dict):
+                raise UserError(f"--set {item!r}: {k} is not a table")
+        try:
+            new = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise UserError(f"--set {item!r}: {value!r} is not a YAML value") from None
+        old = node.get(leaf)
+        if old is not None and new is not None and _kind(old) != _kind(new):
+            raise UserError(f"--set {key}: expected {_kind(old)} like {old!r}, got {value!r}")
+        node[leaf] = new
     cfg["seed"] = args.seed
     cfg["config_file"] = args.config or f"roller_racer/configs/{args.algo}.yaml"
     return cfg
@@ -112,7 +147,7 @@ class SteadySpeedEval(BaseCallback):
     ) -> None:
         super().__init__()
         if select not in ("steady_speed", "reward_rate"):
-            raise SystemExit(f"eval.select must be steady_speed or reward_rate, got {select!r}")
+            raise UserError(f"eval.select must be steady_speed or reward_rate, got {select!r}")
         self.select = select
         self.run_dir, self.env_kwargs = run_dir, env_kwargs
         self.every, self.seconds, self.tail, self.seed = every, seconds, tail, seed
@@ -183,9 +218,38 @@ def make_model(cfg: dict[str, Any], venv: VecNormalize, run_dir: Path, seed: int
     )
 
 
+def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Builds what the run will build (the env, the algorithm on a one-env copy) so that a
+    bad value is a UserError now rather than a traceback mid-run; returns the env kwargs."""
+    env_kwargs = {k: v for k, v in (cfg.get("env") or {}).items() if v is not None}
+    for key in ("total_timesteps", "num_envs"):
+        v = cfg.get(key)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise UserError(f"{key} must be an integer >= 1, got {v!r}")
+    ev = cfg.get("eval") or {}
+    if ev.get("select", "steady_speed") not in ("steady_speed", "reward_rate"):
+        raise UserError(f"eval.select must be steady_speed or reward_rate, got {ev['select']!r}")
+    for key in ("every", "seconds", "tail"):
+        v = ev.get(key, 1)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < float("inf"):
+            raise UserError(f"eval.{key} must be a number > 0, got {v!r}")
+    try:
+        RollerRacerVecEnv(1, max_episode_steps=cfg.get("max_episode_steps", 1000), **env_kwargs)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"env: {e}") from None
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            probe = VecNormalize(VecMonitor(RollerRacerVecEnv(1, **env_kwargs)))
+            make_model(cfg, probe, Path(tmp), 0)
+    except (TypeError, ValueError, AssertionError, KeyError) as e:
+        raise UserError(f"hyperparams: {e}") from None
+    return env_kwargs
+
+
 def main(argv: list[str] | None = None) -> Path:
     args = parse_dataclass(Args, argv, __doc__)
     cfg = load_config(args)
+    env_kwargs = _check_config(cfg)
     torch.set_num_threads(args.torch_threads)
     run_name = args.run_name or (
         f"RollerRacer-v0__{args.exp_name}__{args.algo}__{args.seed}__{int(time.time())}"
@@ -193,7 +257,6 @@ def main(argv: list[str] | None = None) -> Path:
     run_dir = Path(args.runs_dir) / run_name
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-    env_kwargs = {k: v for k, v in cfg.get("env", {}).items() if v is not None}
 
     gamma = cfg.get("hyperparams", {}).get("gamma", 0.99)
     # the env's own time (kernel and SB3 interface), for its share of the wall time
