@@ -92,6 +92,23 @@ impl Model {
         Ok(Self::new_unchecked(params, dynamics))
     }
 
+    /// Finite inputs can still overflow in the model's constants (b1 = 1e200 gives
+    /// b1^2 = inf): each constant the dynamics uses must be finite, for either equation.
+    pub(crate) fn check_finite(params: &Params) -> Result<()> {
+        for dynamics in [Dynamics::Derived, Dynamics::Printed] {
+            let m = Self::new_unchecked(params, dynamics);
+            for (name, v) in m.k.named() {
+                crate::error::check(
+                    v.is_finite(),
+                    name,
+                    v,
+                    "must be finite (a quantity the dynamics derives from the parameters)",
+                )?;
+            }
+        }
+        Ok(())
+    }
+
     /// Builds the model without validation: for limit cases such as a massless platform
     /// (docs/dynamics.md §7). The caller keeps S1 and J1 sin^2 phi + M S1^2 away from zero.
     pub fn new_unchecked(p: &Params, dynamics: Dynamics) -> Self {
@@ -192,6 +209,33 @@ impl Model {
     #[inline]
     pub fn c1(&self) -> f64 {
         self.k.c1
+    }
+}
+
+impl Consts<f64> {
+    /// Every constant with what it is in terms of the parameters (for messages).
+    pub fn named(&self) -> [(&'static str, f64); 19] {
+        [
+            ("c1", self.c1),
+            ("c2", self.c2),
+            ("J1 = I1 + I2 + m1 a1^2 + m2 (a2^2 + c1^2 - c2^2)", self.j1),
+            ("m1 + m2", self.m),
+            ("J1", self.a_j1),
+            ("delta (c1 a2 m2 - c2 a1 m1)", self.a_delta),
+            ("2 (b1^2 k1 + b2^2 k2)", self.c_kb),
+            ("2 k1", self.c_k1),
+            ("2 k2", self.c_k2),
+            ("2 c1 k2 (b2^2 - c2^2)", self.d_cos),
+            ("2 c2 (b1^2 k1 + c1^2 k2)", self.d_const),
+            ("J1 c1 c2", self.e_sin2),
+            ("c1 delta", self.e_cos),
+            ("eps c2 (eps = m1 a1 - c1 m2)", self.e_s1),
+            ("J1 c2", self.b_const),
+            ("J2 = I2 + m2 (a2^2 - c2^2)", self.b_s1),
+            ("J2 c1", self.b_prime),
+            ("2 J1", self.dp_cos),
+            ("2 (m1 + m2) c1", self.dp_s1),
+        ]
     }
 }
 

@@ -107,48 +107,7 @@ impl Params {
         }
         check(self.k1 >= 0.0, "k1", self.k1, "must be >= 0")?;
         check(self.k2 >= 0.0, "k2", self.k2, "must be >= 0")?;
-        // Finite inputs can still overflow in the model's constants (b1 = 1e200 gives
-        // b1^2 = inf): each derived quantity the dynamics uses must be finite too.
-        let p = self;
-        let j1 = p.j1();
-        let j2 = p.i2 + p.m2 * (p.a2 * p.a2 - p.c2 * p.c2);
-        let delta = p.c1 * p.a2 * p.m2 - p.c2 * p.a1 * p.m1;
-        let eps = p.m1 * p.a1 - p.c1 * p.m2;
-        let kb = p.b1 * p.b1 * p.k1 + p.b2 * p.b2 * p.k2;
-        let derived = [
-            ("m1 + m2", p.m1 + p.m2),
-            ("J1 = I1 + I2 + m1 a1^2 + m2 (a2^2 + c1^2 - c2^2)", j1),
-            ("J2 = I2 + m2 (a2^2 - c2^2)", j2),
-            ("c1 a2 m2 - c2 a1 m1", delta),
-            ("m1 a1 - c1 m2", eps),
-            ("b1^2 k1 + b2^2 k2", kb),
-            (
-                "c1 k2 (b2^2 - c2^2)",
-                p.c1 * p.k2 * (p.b2 * p.b2 - p.c2 * p.c2),
-            ),
-            (
-                "c2 (b1^2 k1 + c1^2 k2)",
-                p.c2 * (p.b1 * p.b1 * p.k1 + p.c1 * p.c1 * p.k2),
-            ),
-            ("J1 c1 c2", j1 * p.c1 * p.c2),
-            ("c1 (c1 a2 m2 - c2 a1 m1)", p.c1 * delta),
-            ("(m1 a1 - c1 m2) c2", eps * p.c2),
-            ("J1 c2", j1 * p.c2),
-            ("J2 c1", j2 * p.c1),
-            ("(m1 + m2) c1", (p.m1 + p.m2) * p.c1),
-            (
-                "(m1 + m2) (c1 + c2)^2",
-                (p.m1 + p.m2) * (p.c1 + p.c2).powi(2),
-            ),
-        ];
-        for (name, v) in derived {
-            check(
-                v.is_finite(),
-                name,
-                v,
-                "must be finite (a quantity the dynamics derives from the parameters)",
-            )?;
-        }
+        crate::dynamics::Model::check_finite(self)?;
         Ok(())
     }
 
