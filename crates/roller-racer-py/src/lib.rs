@@ -265,12 +265,14 @@ fn default_env_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 #[pyfunction]
 #[pyo3(signature = (params, limits=None))]
 fn validate(params: HashMap<String, f64>, limits: Option<HashMap<String, f64>>) -> PyResult<()> {
-    let p = params_from_dict(Some(params), rr::Params::default())?;
-    p.validate().map_err(kerr)?;
-    if limits.is_some() {
-        limits_from_dict(limits)?.validate(&p).map_err(kerr)?;
-    }
-    Ok(())
+    guard(|| {
+        let p = params_from_dict(Some(params), rr::Params::default())?;
+        p.validate().map_err(kerr)?;
+        if limits.is_some() {
+            limits_from_dict(limits)?.validate(&p).map_err(kerr)?;
+        }
+        Ok(())
+    })
 }
 
 /// dv1/dt of the reduced equation at (phi, phid, phidd, v1).
@@ -284,23 +286,29 @@ fn v1_dot(
     params: Option<HashMap<String, f64>>,
     dynamics: &str,
 ) -> PyResult<f64> {
-    let p = params_from_dict(params, rr::Params::default())?;
-    let model = rr::Model::new(&p, parse(dynamics)?).map_err(kerr)?;
-    Ok(model.v1_dot(phi, phid, phidd, v1))
+    guard(|| {
+        let p = params_from_dict(params, rr::Params::default())?;
+        let model = rr::Model::new(&p, parse(dynamics)?).map_err(kerr)?;
+        Ok(model.v1_dot(phi, phid, phidd, v1))
+    })
 }
 
 /// beta(phi), the coefficient of phidd in dv1/dt.
 #[pyfunction]
 #[pyo3(signature = (phi, params=None, dynamics="derived"))]
 fn beta(phi: f64, params: Option<HashMap<String, f64>>, dynamics: &str) -> PyResult<f64> {
-    let p = params_from_dict(params, rr::Params::default())?;
-    let model = rr::Model::new(&p, parse(dynamics)?).map_err(kerr)?;
-    Ok(model.beta(phi))
+    guard(|| {
+        let p = params_from_dict(params, rr::Params::default())?;
+        let model = rr::Model::new(&p, parse(dynamics)?).map_err(kerr)?;
+        Ok(model.beta(phi))
+    })
 }
 
 fn model_of(params: Option<HashMap<String, f64>>, dynamics: &str) -> PyResult<rr::Model> {
-    let p = params_from_dict(params, rr::Params::default())?;
-    rr::Model::new(&p, parse(dynamics)?).map_err(kerr)
+    guard(|| {
+        let p = params_from_dict(params, rr::Params::default())?;
+        rr::Model::new(&p, parse(dynamics)?).map_err(kerr)
+    })
 }
 
 fn regime_dict<'py>(
@@ -340,7 +348,7 @@ fn periodic_regime<'py>(
     let n: u32 = int_arg(n, "N", 0, U32_MAX)?;
     let model = model_of(params, dynamics)?;
     let tol = tolerance(rtol, atol)?;
-    let gait = rr::analysis::FamilyGait::new(alpha, n, period, phi0).map_err(kerr)?;
+    let gait = guard(|| rr::analysis::FamilyGait::new(alpha, n, period, phi0).map_err(kerr))?;
     let r = detached(py, || rr::analysis::periodic_regime(&model, &gait, tol))?;
     regime_dict(py, &r)
 }
@@ -363,7 +371,7 @@ fn periodic_regime_samples<'py>(
     dynamics: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = model_of(params, dynamics)?;
-    let gait = rr::analysis::SampledGait::new(period, t, phi, phid).map_err(kerr)?;
+    let gait = guard(|| rr::analysis::SampledGait::new(period, t, phi, phid).map_err(kerr))?;
     let tol = rr::analysis::Tolerance::default();
     let r = detached(py, || rr::analysis::periodic_regime(&model, &gait, tol))?;
     regime_dict(py, &r)
@@ -396,11 +404,13 @@ fn alpha_max(
     period: f64,
     limits: Option<HashMap<String, f64>>,
 ) -> PyResult<(f64, &'static str)> {
-    let n: u32 = int_arg(n, "N", 0, U32_MAX)?;
-    let l = limits_from_dict(limits)?;
-    l.validate(&rr::Params::default()).map_err(kerr)?;
-    let (a, b) = rr::analysis::alpha_max(&l, n, period).map_err(kerr)?;
-    Ok((a, b.name()))
+    guard(|| {
+        let n: u32 = int_arg(n, "N", 0, U32_MAX)?;
+        let l = limits_from_dict(limits)?;
+        l.validate(&rr::Params::default()).map_err(kerr)?;
+        let (a, b) = rr::analysis::alpha_max(&l, n, period).map_err(kerr)?;
+        Ok((a, b.name()))
+    })
 }
 
 /// The best family (5) gait under the limits: dict(speed, N, alpha, T, binding).
@@ -467,16 +477,18 @@ fn stroke_gait(
     accel: f64,
     intervals: &Bound<'_, PyAny>,
 ) -> PyResult<StrokeSamples> {
-    use rr::analysis::Gait;
-    let intervals: usize = int_arg(intervals, "intervals", 1, 10_000_000)?;
-    let g = rr::stroke::StrokeGait::new(amplitude, rate, accel).map_err(kerr)?;
-    let period = g.period();
-    let t: Vec<f64> = (0..=intervals)
-        .map(|i| period * i as f64 / intervals as f64)
-        .collect();
-    let (phi, phid): (Vec<f64>, Vec<f64>) = t.iter().map(|&x| g.phi_phid(x)).unzip();
-    let phidd = t.iter().map(|&x| g.phidd(x)).collect();
-    Ok((t, phi, phid, phidd))
+    guard(|| {
+        use rr::analysis::Gait;
+        let intervals: usize = int_arg(intervals, "intervals", 1, 10_000_000)?;
+        let g = rr::stroke::StrokeGait::new(amplitude, rate, accel).map_err(kerr)?;
+        let period = g.period();
+        let t: Vec<f64> = (0..=intervals)
+            .map(|i| period * i as f64 / intervals as f64)
+            .collect();
+        let (phi, phid): (Vec<f64>, Vec<f64>) = t.iter().map(|&x| g.phi_phid(x)).unzip();
+        let phidd = t.iter().map(|&x| g.phidd(x)).collect();
+        Ok((t, phi, phid, phidd))
+    })
 }
 
 /// Panics inside [`guard`], as kernel code would on a bug: for the test that no panic
@@ -909,7 +921,7 @@ impl BatchCore {
             center_y,
             width_m: view_width,
         };
-        let mut buf = vec![0u8; rr::render::frame_len(width, height).map_err(kerr)?];
+        let mut buf = vec![0u8; guard(|| rr::render::frame_len(width, height).map_err(kerr))?];
         detached(py, || {
             rr::render_frame(&p, &s, &pts, view, width, height, &mut buf)
         })?;

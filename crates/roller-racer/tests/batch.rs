@@ -364,18 +364,7 @@ fn a_non_finite_state_ends_the_episode_and_keeps_the_last_finite_state() {
         b.set_env_state(0, &too_big),
         Err(Error::InvalidState(_))
     ));
-    let huge = EnvState {
-        p: 3e38,
-        phi: 0.1,
-        u: 0.0,
-        psi: 0.0,
-        x: 0.0,
-        y: 0.0,
-        axis_x: 1.0,
-        axis_y: 0.0,
-        steps: 0,
-        needs_reset: false,
-    };
+    let huge = EnvState { p: 3e38, ..too_big };
     b.set_env_state(0, &huge).unwrap();
     bufs.step(&mut b, &[0.0f32, 0.0]).unwrap();
     assert_eq!(bufs.te, vec![true, false]);
