@@ -246,24 +246,6 @@ fn step_at<T: Real, A: ActionScalar>(
     let ctrl = a * cfg.ctrl_cost_weight * a;
     let vals = obs_values(&terms, s.p, s.phi, u, &tr, ax, ay);
     let n = T::LANES;
-    // the state this step ends in, row by row (written out, not looped over: a loop over
-    // the array would keep it in memory, ~50 instructions per lane group)
-    let next: [T; row::DIM] = {
-        let mut v = [T::splat(0.0); row::DIM];
-        v[row::P] = s.p;
-        v[row::PHI] = s.phi;
-        v[row::U] = u;
-        v[row::PSI] = s.psi;
-        v[row::X] = s.x;
-        v[row::Y] = s.y;
-        v[row::AX] = ax;
-        v[row::AY] = ay;
-        v[row::SPHI] = tr.sphi;
-        v[row::CPHI] = tr.cphi;
-        v[row::SPSI] = tr.spsi;
-        v[row::CPSI] = tr.cpsi;
-        v
-    };
     // A step is committed only if every value it keeps or returns is within float32's
     // range (the observation is float32, and SB3 casts the reward to it): one test of the
     // sum of their magnitudes, which is also false for a NaN or an infinity anywhere.
@@ -334,6 +316,23 @@ fn step_at<T: Real, A: ActionScalar>(
         return;
     }
     // the rare case (an env to reset or a non-finite value): one env at a time
+    // the state this step ended in, row by row, for the per-env bookkeeping
+    let next: [T; row::DIM] = {
+        let mut v = [T::splat(0.0); row::DIM];
+        v[row::P] = s.p;
+        v[row::PHI] = s.phi;
+        v[row::U] = u;
+        v[row::PSI] = s.psi;
+        v[row::X] = s.x;
+        v[row::Y] = s.y;
+        v[row::AX] = ax;
+        v[row::AY] = ay;
+        v[row::SPHI] = tr.sphi;
+        v[row::CPHI] = tr.cphi;
+        v[row::SPSI] = tr.spsi;
+        v[row::CPSI] = tr.cpsi;
+        v
+    };
     let next = next.map(T::to_array);
     let (forward, ctrl) = (forward.to_array(), ctrl.to_array());
     for j in 0..n {
