@@ -115,7 +115,7 @@ def parse_dataclass(cls: type[T], argv: list[str] | None = None, doc: str | None
     return cls(**vars(parser.parse_args(argv)))
 
 
-# The checks of dataclass flags by (type, field name); ("", type) for every field of a type.
+# The checks of dataclass flags by (type, field name); (type, "") for every field of a type.
 # Counts (timesteps, envs, threads) are >= 1, seeds >= 0, times > 0, every float finite.
 _CHECKS: dict[tuple[Any, str], Any] = {
     (float, ""): finite,
@@ -123,7 +123,6 @@ _CHECKS: dict[tuple[Any, str], Any] = {
     (int, "total_timesteps"): count,
     (int, "num_envs"): count,
     (int, "torch_threads"): count,
-    (int, "vehicles"): count,
     (float, "phase_clock"): positive,
     (float, "seconds"): positive,
     (float, "tail"): positive,
