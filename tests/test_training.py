@@ -65,10 +65,10 @@ def test_a_short_training_run_writes_a_run_that_loads(tmp_path, algo):
 
 
 def committed_agents() -> list[Path]:
-    return sorted(p for p in AGENTS.glob("*-RollerRacer-v0") if (p / "result.json").exists())
+    return sorted(p.parent for p in AGENTS.glob("**/RollerRacer-v0_*/result.json"))
 
 
-@pytest.mark.parametrize("agent", committed_agents(), ids=lambda p: p.name)
+@pytest.mark.parametrize("agent", committed_agents(), ids=lambda p: str(p.relative_to(AGENTS)))
 def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
     recorded = json.loads((agent / "result.json").read_text())
     res = run_script("compare", [str(agent), "--out", str(tmp_path), "--gif-seconds", "1"])

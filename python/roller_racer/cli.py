@@ -1,4 +1,5 @@
-"""The ``roller-racer`` command: demo, optimum, bench, soak, and train, compare, reproduce."""
+"""The ``roller-racer`` command: demo, optimum, bench, soak, and train, compare, reproduce,
+tune, zoo-config."""
 
 from __future__ import annotations
 
@@ -56,7 +57,9 @@ count = _number(int, "count", 1, False)
 natural = _number(int, "natural", 0, False)
 
 
-def parse_dataclass(cls: type[T], argv: list[str] | None = None, doc: str | None = None) -> T:
+def parse_dataclass(
+    cls: type[T], argv: list[str] | None = None, doc: str | None = None, command: str | None = None
+) -> T:
     """Parses command-line flags into the dataclass ``cls`` (CleanRL-style Args): one
     ``--flag`` per field, its type from the annotation (``X | None`` accepts ``none``), its
     help from the docstring under the field."""
@@ -73,7 +76,7 @@ def parse_dataclass(cls: type[T], argv: list[str] | None = None, doc: str | None
     except (OSError, TypeError, IndexError):
         pass
     hints = typing.get_type_hints(cls)
-    command = cls.__module__.rpartition(".")[2]  # roller_racer.train -> "train"
+    command = command or cls.__module__.rpartition(".")[2]  # roller_racer.train -> "train"
     parser = Parser(
         prog=f"roller-racer {command}",
         description=doc,
@@ -123,6 +126,7 @@ _CHECKS: dict[tuple[Any, str], Any] = {
     (int, "total_timesteps"): count,
     (int, "num_envs"): count,
     (int, "torch_threads"): count,
+    (int, "heartbeat"): count,
     (float, "phase_clock"): positive,
     (float, "seconds"): positive,
     (float, "tail"): positive,
@@ -276,17 +280,34 @@ def _soak(args: argparse.Namespace) -> int:
     return 0
 
 
+# the commands that run a module's main, with the module and the extra it needs
+_SCRIPTS = {
+    "train": ("train", "train", "train a policy with stable-baselines3 (roller_racer.train)"),
+    "compare": (
+        "compare",
+        "train",
+        "report a trained run against the bounds (roller_racer.compare)",
+    ),
+    "reproduce": (
+        "reproduce",
+        "train",
+        "the paper's Fig. 3 and experiment table (roller_racer.reproduce)",
+    ),
+    "tune": ("tune", "tune", "hyper-parameter search with Optuna (roller_racer.tune)"),
+    "zoo-config": ("agents", "train", "a training config as an rl-zoo3 hyper-parameter file"),
+}
+
+
 def _run_module(name: str, argv: list[str]) -> int:
-    """Runs ``roller_racer.<name>.main`` (train, compare, reproduce: the ``train`` extra)."""
+    """Runs the ``main`` of a command's module (train, compare, ...: see ``_SCRIPTS``)."""
     import importlib
 
+    module_name, extra, _ = _SCRIPTS[name]
     try:
-        module = importlib.import_module(f"roller_racer.{name}")
+        module = importlib.import_module(f"roller_racer.{module_name}")
     except ImportError as e:
-        print(
-            f'roller-racer {name}: {e}; install the train extra: pip install "roller-racer[train]"',
-            file=sys.stderr,
-        )
+        hint = f'install the {extra} extra: pip install "roller-racer[{extra}]"'
+        print(f"roller-racer {name}: {e}; {hint}", file=sys.stderr)
         return 2
     try:
         module.main(argv)
@@ -331,14 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     soak.add_argument("--num-envs", type=count, default=4096)
     soak.add_argument("--seed", type=natural, default=0)
     soak.set_defaults(func=_soak)
-    scripts = {
-        "train": "train a policy with stable-baselines3 (roller_racer.train)",
-        "compare": "report a trained run against the bounds (roller_racer.compare)",
-        "reproduce": "the paper's Fig. 3 and experiment table (roller_racer.reproduce)",
-    }
-    for name, text in scripts.items():
+    for name, (_, _, text) in _SCRIPTS.items():
         sub.add_parser(name, help=text, add_help=False)
-    if argv and argv[0] in scripts:
+    if argv and argv[0] in _SCRIPTS:
         return _run_module(argv[0], argv[1:])
     args = parser.parse_args(argv)
     try:

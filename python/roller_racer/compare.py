@@ -24,10 +24,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import yaml  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, analysis  # noqa: E402
+from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, agents, analysis  # noqa: E402
 from roller_racer.cli import UserError, parse_dataclass  # noqa: E402
 from roller_racer.gaits import TabulatedGait  # noqa: E402
 from roller_racer.sb3 import load_policy  # noqa: E402
@@ -36,7 +35,8 @@ from roller_racer.sb3 import load_policy  # noqa: E402
 @dataclass
 class Args:
     run: str
-    """the run's folder (runs/<name>) or a committed agent's (training/agents/<name>)"""
+    """the run's folder (runs/<name>), an rl-zoo3 run's (logs/ppo/RollerRacer-v0_1) or a
+    committed agent's (training/agents/ppo/RollerRacer-v0_1)"""
     which: str = "best"
     """best (the best checkpoint by steady speed) or final"""
     seconds: float = 300.0
@@ -50,17 +50,8 @@ class Args:
     out: str | None = None
     """where to write the report (default: the run's folder)"""
     export: str | None = None
-    """copy the model, its statistics, config and a result.json to this folder
-    (training/agents/<algo>-RollerRacer-v0 for the committed agents)"""
-
-
-def find_model(run: Path, which: str) -> tuple[Path, Path | None]:
-    names = [("best_model.zip", "best_vecnormalize.pkl")] if which == "best" else []
-    names += [("model.zip", "vecnormalize.pkl")]
-    for m, v in names:
-        if (run / m).exists():
-            return run / m, (run / v if (run / v).exists() else None)
-    raise UserError(f"no model.zip or best_model.zip in {run}")
+    """write the agent to this folder in rl-zoo3's layout, with its config.yaml and a
+    result.json (training/agents/<algo>/RollerRacer-v0_<id> for the committed agents)"""
 
 
 def detect_period(phi: np.ndarray, dt: float) -> float:
@@ -88,17 +79,14 @@ def moving_speed(run: dict[str, np.ndarray], window: float) -> tuple[np.ndarray,
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__)
     run_dir = Path(args.run)
-    if args.which not in ("best", "final"):
-        raise UserError(f"--which must be best or final, got {args.which!r}")
-    if not (run_dir / "config.yaml").is_file():
-        raise UserError(f"{run_dir} is not a run folder (it has no config.yaml)")
-    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    env_kwargs = {k: v for k, v in cfg.get("env", {}).items() if v is not None}
+    agent = agents.locate(run_dir, args.which)
+    cfg = agent.cfg
+    env_kwargs = agents.env_kwargs_of(cfg)
     try:
         env = RollerRacerEnv(**env_kwargs)
     except (TypeError, ValueError) as e:
-        raise UserError(f"{run_dir / 'config.yaml'}: env: {e}") from None
-    model_path, vn_path = find_model(run_dir, args.which)
+        raise UserError(f"{run_dir}: the agent's env: {e}") from None
+    model_path, vn_path = agent.model, agent.vecnormalize
     out = Path(args.out) if args.out else run_dir
     out.mkdir(parents=True, exist_ok=True)
     dt, limits, params = env.dt, env.limits, env.params
@@ -204,7 +192,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     (out / "results.json").write_text(json.dumps(results, indent=2))
     write_report(out / "report.md", results)
     if args.export:
-        export(Path(args.export), model_path, vn_path, run_dir, results)
+        agents.export(Path(args.export), agent, agent_result(results, run_dir))
     print(
         f"Learned steady speed {learned_speed:.3f} m/s = {results['ratio_to_bound']:.4f} x the "
         f"optimal-control bound ({results['bound']:.4f} m/s) = "
@@ -250,17 +238,10 @@ def stroke_policy(s: dict[str, Any], limits: Any, dt: float, mode: str) -> Tabul
     return TabulatedGait(lambda x: np.interp(np.mod(x, period), t, phi), period, dt, limits, mode)
 
 
-def export(dest: Path, model: Path, vn: Path | None, run_dir: Path, res: dict[str, Any]) -> None:
-    """A small, self-contained agent: model.zip, vecnormalize.pkl, config.yaml, result.json."""
-    import shutil
-
-    dest.mkdir(parents=True, exist_ok=True)
-    shutil.copy(model, dest / "model.zip")
-    if vn is not None:
-        shutil.copy(vn, dest / "vecnormalize.pkl")
-    shutil.copy(run_dir / "config.yaml", dest / "config.yaml")
+def agent_result(res: dict[str, Any], run_dir: Path) -> dict[str, Any]:
+    """The result.json of an exported agent: what ``compare`` measured, in brief."""
     b = res["baselines"]
-    result = {
+    return {
         "algo": res["algo"],
         "env_kwargs": res["env_kwargs"],
         "steady_speed": res["learned"]["steady_speed"],
@@ -274,8 +255,6 @@ def export(dest: Path, model: Path, vn: Path | None, run_dir: Path, res: dict[st
         "training": res.get("training"),
         "source_run": str(run_dir),
     }
-    (dest / "result.json").write_text(json.dumps(result, indent=2))
-    print(f"exported the agent to {dest}")
 
 
 def _last_periods(r: dict[str, np.ndarray], seconds: float) -> tuple[np.ndarray, np.ndarray]:

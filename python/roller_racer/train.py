@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -133,42 +134,60 @@ class SteadySpeedEval(BaseCallback):
     """Every ``every`` steps: the deterministic policy's steady speed in a fresh env; keeps
     the best model (the limit cycle can be lost between checkpoints) by steady speed, or with
     ``select="reward_rate"`` by the mean reward per step over the same tail (for runs with a
-    control cost, where the fastest gait is not the best one)."""
+    control cost, where the fastest gait is not the best one).
+
+    Also a callback of rl-zoo3's hyper-parameter files (``callback:``), with only ``every``,
+    ``seconds`` and ``tail``: the env keywords are then the training env's and, without a
+    ``run_dir``, the evaluations are logged (``eval/steady_speed``) but no model is saved.
+    """
 
     def __init__(
         self,
-        run_dir: Path,
-        env_kwargs: dict[str, Any],
-        every: int,
-        seconds: float,
-        tail: float,
-        seed: int,
+        run_dir: Path | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        every: int = 50_000,
+        seconds: float = 200.0,
+        tail: float = 60.0,
+        seed: int = 0,
         select: str = "steady_speed",
+        on_evaluation: Callable[[SteadySpeedEval], bool] | None = None,
     ) -> None:
         super().__init__()
+        self.on_evaluation = on_evaluation
+        self.stopped = False
         if select not in ("steady_speed", "reward_rate"):
             raise UserError(f"eval.select must be steady_speed or reward_rate, got {select!r}")
         self.select = select
         self.run_dir, self.env_kwargs = run_dir, env_kwargs
-        self.every, self.seconds, self.tail, self.seed = every, seconds, tail, seed
+        self.every, self.seconds, self.tail, self.seed = int(every), seconds, tail, seed
         self.history: list[dict[str, float]] = []
         self.best = -np.inf
         self.best_speed = float("nan")
-        self._next = every
+        self._next = self.every
         self._t0 = time.perf_counter()
         self.eval_seconds = 0.0
+
+    def _init_callback(self) -> None:
+        if self.env_kwargs is None:  # the training env's keywords, as gym.make was given them
+            spec = self.training_env.get_attr("spec", [0])[0]
+            self.env_kwargs = {
+                k: v for k, v in spec.kwargs.items() if k != "render_mode" and v is not None
+            }
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
             self._next += self.every
             self.evaluate()
+            if self.on_evaluation is not None and not self.on_evaluation(self):
+                self.stopped = True
+                return False
         return True
 
     def evaluate(self) -> float:
         t_eval = time.perf_counter()
         vn = self.model.get_vec_normalize_env()
         policy = NormalizedPolicy(self.model, vn)
-        run = rollout(policy, self.seconds, self.env_kwargs, self.seed)
+        run = rollout(policy, self.seconds, self.env_kwargs or {}, self.seed)
         speed = tail_speed(run, self.tail)
         k = int(round(self.tail / (run["t"][1] - run["t"][0])))
         reward_rate = float(np.mean(run["reward"][-k:]))
@@ -187,9 +206,10 @@ class SteadySpeedEval(BaseCallback):
         score = speed if self.select == "steady_speed" else reward_rate
         if score > self.best:
             self.best, self.best_speed = score, speed
-            self.model.save(self.run_dir / "best_model.zip")
-            if vn is not None:
-                vn.save(str(self.run_dir / "best_vecnormalize.pkl"))
+            if self.run_dir is not None:
+                self.model.save(self.run_dir / "best_model.zip")
+                if vn is not None:
+                    vn.save(str(self.run_dir / "best_vecnormalize.pkl"))
         print(
             f"[eval] {self.num_timesteps:>8d} steps  steady speed {speed:.3f} m/s  "
             f"reward rate {reward_rate:.3f}  (best {self.select} {self.best:.3f})  {wall:.0f} s",
@@ -239,7 +259,8 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
         raise UserError(f"env: {e}") from None
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            probe = VecNormalize(VecMonitor(RollerRacerVecEnv(1, **env_kwargs)))
+            # as many envs as the run: the algorithms check their batch sizes against them
+            probe = VecNormalize(VecMonitor(RollerRacerVecEnv(cfg["num_envs"], **env_kwargs)))
             make_model(cfg, probe, Path(tmp), 0)
     except (TypeError, ValueError, AssertionError, KeyError) as e:
         raise UserError(f"hyperparams: {e}") from None
@@ -255,15 +276,30 @@ def main(argv: list[str] | None = None) -> Path:
         f"RollerRacer-v0__{args.exp_name}__{args.algo}__{args.seed}__{int(time.time())}"
     )
     run_dir = Path(args.runs_dir) / run_name
+    train(cfg, env_kwargs, run_dir, args.seed, progress_bar=args.progress_bar)
+    return run_dir
+
+
+def train(
+    cfg: dict[str, Any],
+    env_kwargs: dict[str, Any],
+    run_dir: Path,
+    seed: int,
+    progress_bar: bool = False,
+    on_evaluation: Callable[[SteadySpeedEval], bool] | None = None,
+) -> dict[str, Any]:
+    """One training run of a checked config (``_check_config``) into ``run_dir``; returns
+    its metrics (also written to metrics.json). ``on_evaluation`` is called after every
+    evaluation but the final one; when it returns False, training stops there."""
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-
+    algo = cfg["algo"]
     gamma = cfg.get("hyperparams", {}).get("gamma", 0.99)
     # the env's own time (kernel and SB3 interface), for its share of the wall time
     timed = TimedVecEnv(
         RollerRacerVecEnv(
             cfg["num_envs"],
-            seed=args.seed,
+            seed=seed,
             max_episode_steps=cfg.get("max_episode_steps", 1000),
             **env_kwargs,
         )
@@ -273,7 +309,7 @@ def main(argv: list[str] | None = None) -> Path:
         gamma=gamma,
         **cfg.get("normalize", {}),
     )
-    model = make_model(cfg, venv, run_dir, args.seed)
+    model = make_model(cfg, venv, run_dir, seed)
     ev = cfg.get("eval", {})
     evaluator = SteadySpeedEval(
         run_dir,
@@ -281,15 +317,16 @@ def main(argv: list[str] | None = None) -> Path:
         int(ev.get("every", 50_000)),
         float(ev.get("seconds", 200)),
         float(ev.get("tail", 60)),
-        seed=args.seed,
+        seed=seed,
         select=str(ev.get("select", "steady_speed")),
+        on_evaluation=on_evaluation,
     )
     every = max(1, int(cfg.get("checkpoint_every", 100_000)) // cfg["num_envs"])
     checkpoints = CheckpointCallback(
-        every, str(run_dir / "checkpoints"), name_prefix=args.algo, save_vecnormalize=True
+        every, str(run_dir / "checkpoints"), name_prefix=algo, save_vecnormalize=True
     )
     print(
-        f"Training {args.algo.upper()} on RollerRacer-v0 for {cfg['total_timesteps']} steps "
+        f"Training {algo.upper()} on RollerRacer-v0 for {cfg['total_timesteps']} steps "
         f"({cfg['num_envs']} envs, env {env_kwargs or 'defaults'}) -> {run_dir}",
         flush=True,
     )
@@ -297,8 +334,8 @@ def main(argv: list[str] | None = None) -> Path:
     model.learn(
         cfg["total_timesteps"],
         callback=CallbackList([evaluator, checkpoints]),
-        progress_bar=args.progress_bar,
-        tb_log_name=args.algo,
+        progress_bar=progress_bar,
+        tb_log_name=algo,
     )
     train_seconds = time.perf_counter() - t0
     learn_seconds = train_seconds - evaluator.eval_seconds
@@ -313,9 +350,10 @@ def main(argv: list[str] | None = None) -> Path:
     venv.save(str(run_dir / "vecnormalize.pkl"))
     final = evaluator.evaluate()
     metrics = {
-        "algo": args.algo,
-        "seed": args.seed,
+        "algo": algo,
+        "seed": seed,
         "total_timesteps": int(model.num_timesteps),
+        "stopped_early": evaluator.stopped,
         "train_seconds": train_seconds,
         "timing": timing,
         "env_kwargs": env_kwargs,
@@ -338,7 +376,7 @@ def main(argv: list[str] | None = None) -> Path:
         f"best {evaluator.best:.3f} m/s; run in {run_dir}",
         flush=True,
     )
-    return run_dir
+    return metrics
 
 
 if __name__ == "__main__":

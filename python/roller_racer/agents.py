@@ -1,0 +1,222 @@
+"""Agent folders, and training configs in rl-zoo3's hyper-parameter format.
+
+    roller-racer zoo-config --algo ppo                 (the zoo entry of configs/ppo.yaml)
+    roller-racer zoo-config --config my.yaml --out hyperparams/ppo.yml
+
+A folder holds an agent in one of three layouts, and ``locate`` reads all of them:
+
+- a run of ``roller-racer train``: ``config.yaml``, ``model.zip`` and ``best_model.zip``
+  with their ``vecnormalize.pkl`` and ``best_vecnormalize.pkl``;
+- rl-zoo3's, as ``rl_zoo3.train`` writes it and ``rl_zoo3.enjoy`` /
+  ``rl_zoo3.record_video`` read it: ``<algo>/RollerRacer-v0_<id>/RollerRacer-v0.zip``
+  (and ``best_model.zip``) with ``RollerRacer-v0/{config.yml, args.yml, vecnormalize.pkl}``;
+- a committed agent (``training/agents``, written by ``roller-racer compare --export``):
+  the zoo's layout plus this project's ``config.yaml`` and ``result.json``.
+
+The zoo's entry of a config (``zoo_hyperparams``) carries the same algorithm settings, env
+keywords (the episode length as ``max_episode_steps``), normalisation (the zoo gives
+VecNormalize the algorithm's gamma, as ``roller-racer train`` does) and, as a zoo callback,
+the same steady-speed evaluation. Nothing here imports rl_zoo3.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from roller_racer.cli import UserError, parse_dataclass
+
+ENV_ID = "RollerRacer-v0"
+#: The zoo callback that evaluates the steady speed, as ``roller-racer train`` does.
+EVAL_CALLBACK = "roller_racer.train.SteadySpeedEval"
+CONFIGS = Path(__file__).resolve().parent / "configs"
+
+
+def env_kwargs_of(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The env keywords of a training config (its ``env`` table, without the unset ones)."""
+    return {k: v for k, v in (cfg.get("env") or {}).items() if v is not None}
+
+
+def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The rl-zoo3 hyper-parameter entry of a ``roller-racer train`` config."""
+    hyper = dict(cfg.get("hyperparams") or {})
+    entry: dict[str, Any] = {
+        "n_timesteps": int(cfg["total_timesteps"]),
+        "n_envs": int(cfg["num_envs"]),
+        "policy": "MlpPolicy",
+        # gym.make's own keyword: the TimeLimit of the training episodes
+        "env_kwargs": {"max_episode_steps": int(cfg.get("max_episode_steps", 1000))}
+        | env_kwargs_of(cfg),
+    }
+    if cfg.get("normalize"):
+        entry["normalize"] = dict(cfg["normalize"])
+    if cfg.get("policy_kwargs"):
+        entry["policy_kwargs"] = dict(cfg["policy_kwargs"])
+    if "action_noise_sigma" in hyper:  # TD3's Gaussian exploration noise
+        entry["noise_type"] = "normal"
+        entry["noise_std"] = float(hyper.pop("action_noise_sigma"))
+    entry.update(hyper)
+    ev = cfg.get("eval") or {}
+    entry["callback"] = [
+        {
+            EVAL_CALLBACK: {
+                "every": int(ev.get("every", 50_000)),
+                "seconds": float(ev.get("seconds", 200)),
+                "tail": float(ev.get("tail", 60)),
+            }
+        }
+    ]
+    return entry
+
+
+def zoo_file(cfg: dict[str, Any], source: str) -> str:
+    """A zoo hyper-parameter file (YAML, keyed by the env id) of one config."""
+    header = (
+        f"# rl-zoo3 hyper-parameters of {source} for {cfg['algo']} on {ENV_ID}, written by\n"
+        f"# `roller-racer zoo-config`. Train with:\n"
+        f"#   python -m rl_zoo3.train --algo {cfg['algo']} --env {ENV_ID} "
+        f"--gym-packages roller_racer.zoo --conf-file <this file>\n"
+        "# (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)\n"
+    )
+    return header + yaml.safe_dump({ENV_ID: zoo_hyperparams(cfg)}, sort_keys=False)
+
+
+def read_config(algo: str, path: str | None = None) -> dict[str, Any]:
+    """A training config: the file, or the package's ``configs/<algo>.yaml``."""
+    p = Path(path) if path else CONFIGS / f"{algo}.yaml"
+    if not p.is_file():
+        raise UserError(f"--config {path}: no such file" if path else f"no config for {algo}")
+    cfg = yaml.safe_load(p.read_text())
+    if not isinstance(cfg, dict) or "algo" not in cfg:
+        raise UserError(f"{p} is not a training config (no algo)")
+    return cfg
+
+
+@dataclass
+class Agent:
+    """A trained agent found in a folder: its config (the ``roller-racer train`` format, at
+    least ``algo`` and ``env``), the model and its VecNormalize statistics."""
+
+    folder: Path
+    cfg: dict[str, Any]
+    model: Path
+    vecnormalize: Path | None
+    layout: str  # "run" or "zoo"
+
+
+def _unsafe_yaml(path: Path) -> Any:
+    # the zoo writes its config.yml and args.yml with PyYAML's python tags (OrderedDict)
+    return yaml.load(path.read_text(), Loader=yaml.UnsafeLoader)
+
+
+def locate(folder: Path, which: str = "best") -> Agent:
+    """The agent in ``folder`` (any of the three layouts); ``which`` is ``best`` (the best
+    model where the folder has one) or ``final``."""
+    if which not in ("best", "final"):
+        raise UserError(f"--which must be best or final, got {which!r}")
+    zoo_model, stats = folder / f"{ENV_ID}.zip", folder / ENV_ID
+    if zoo_model.is_file() or (stats / "config.yml").is_file():
+        if (folder / "config.yaml").is_file():
+            cfg = yaml.safe_load((folder / "config.yaml").read_text())
+        else:
+            cfg = config_from_zoo(stats)
+        model = folder / "best_model.zip"
+        if which == "final" or not model.is_file():
+            model = zoo_model
+        if not model.is_file():
+            raise UserError(f"no {ENV_ID}.zip or best_model.zip in {folder}")
+        vn = stats / "vecnormalize.pkl"
+        return Agent(folder, cfg, model, vn if vn.is_file() else None, "zoo")
+    if not (folder / "config.yaml").is_file():
+        raise UserError(
+            f"{folder} is not a run folder (it has no config.yaml) nor an rl-zoo3 one "
+            f"(no {ENV_ID}.zip)"
+        )
+    cfg = yaml.safe_load((folder / "config.yaml").read_text())
+    names = [("best_model.zip", "best_vecnormalize.pkl")] if which == "best" else []
+    names += [("model.zip", "vecnormalize.pkl")]
+    for m, v in names:
+        if (folder / m).is_file():
+            vn = folder / v
+            return Agent(folder, cfg, folder / m, vn if vn.is_file() else None, "run")
+    raise UserError(f"no model.zip or best_model.zip in {folder}")
+
+
+def config_from_zoo(stats: Path) -> dict[str, Any]:
+    """The part of a training config that a zoo run's saved ``config.yml`` and ``args.yml``
+    determine: the algorithm and the env keywords."""
+    if not (stats / "args.yml").is_file():
+        raise UserError(f"{stats} has no args.yml: not a folder rl_zoo3.train wrote")
+    args = _unsafe_yaml(stats / "args.yml")
+    hyper = _unsafe_yaml(stats / "config.yml") if (stats / "config.yml").is_file() else {}
+    env = dict(args.get("env_kwargs") or hyper.get("env_kwargs") or {})
+    max_steps = env.pop("max_episode_steps", 1000)
+    env.pop("render_mode", None)
+    return {
+        "algo": args["algo"],
+        "env": env,
+        "max_episode_steps": max_steps,
+        "seed": args.get("seed"),
+        "zoo_hyperparams": dict(hyper),
+    }
+
+
+def export(dest: Path, agent: Agent, result: dict[str, Any]) -> None:
+    """A committed agent in ``dest`` (``<folder>/<algo>/RollerRacer-v0_<id>``): the zoo's
+    layout, loadable by ``rl_zoo3.enjoy -f <folder>`` and ``rl_zoo3.record_video``, with this
+    project's ``config.yaml`` and ``result.json`` beside it for ``roller-racer compare``."""
+    stats = dest / ENV_ID
+    stats.mkdir(parents=True, exist_ok=True)
+    shutil.copy(agent.model, dest / f"{ENV_ID}.zip")
+    if agent.vecnormalize is not None:
+        shutil.copy(agent.vecnormalize, stats / "vecnormalize.pkl")
+    (dest / "config.yaml").write_text(yaml.safe_dump(agent.cfg, sort_keys=False))
+    write_zoo_stats(stats, agent.cfg)
+    (dest / "result.json").write_text(json.dumps(result, indent=2))
+    print(f"exported the agent to {dest}")
+
+
+def write_zoo_stats(stats: Path, cfg: dict[str, Any]) -> None:
+    """The zoo's ``config.yml`` and ``args.yml`` of an agent trained with ``cfg``."""
+    entry = zoo_hyperparams(cfg) if "hyperparams" in cfg else dict(cfg.get("zoo_hyperparams", {}))
+    # the zoo's enjoy renders in "human" mode unless the env keywords name a render mode,
+    # and record_video reads the env keywords from args.yml only: both get them here
+    env_kwargs = dict(entry.get("env_kwargs", {})) | {"render_mode": None}
+    entry["env_kwargs"] = env_kwargs
+    (stats / "config.yml").write_text(yaml.safe_dump(entry, sort_keys=False))
+    args = {
+        "algo": cfg["algo"],
+        "env": ENV_ID,
+        "env_kwargs": env_kwargs,
+        "gym_packages": ["roller_racer"],
+        "seed": cfg.get("seed", 0),
+    }
+    (stats / "args.yml").write_text(yaml.safe_dump(args, sort_keys=False))
+
+
+@dataclass
+class Args:
+    algo: str = "ppo"
+    """the algorithm whose package config is converted (configs/<algo>.yaml)"""
+    config: str | None = None
+    """convert this config file instead"""
+    out: str | None = None
+    """write the zoo file here (default: print it)"""
+
+
+def main(argv: list[str] | None = None) -> str:
+    args = parse_dataclass(Args, argv, __doc__, command="zoo-config")
+    cfg = read_config(args.algo, args.config)
+    text = zoo_file(cfg, args.config or f"roller_racer/configs/{cfg['algo']}.yaml")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text, end="")
+    return text

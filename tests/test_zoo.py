@@ -1,0 +1,249 @@
+"""rl-zoo3: the hyper-parameter files, the native VecEnv hook (``roller_racer.zoo``), the
+committed agents in the zoo's layout. Needs the ``zoo`` extra."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+rl_zoo3 = pytest.importorskip("rl_zoo3")
+
+import torch  # noqa: E402
+from rl_zoo3.exp_manager import ExperimentManager  # noqa: E402
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor  # noqa: E402
+
+import roller_racer  # noqa: E402, F401
+from roller_racer import agents, zoo  # noqa: E402
+from roller_racer.sb3 import RollerRacerVecEnv, load_policy  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+HYPERPARAMS = ROOT / "training" / "hyperparams"
+AGENTS = ROOT / "training" / "agents"
+CONFIGS = Path(agents.CONFIGS)
+
+
+@pytest.mark.parametrize("config", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_each_config_has_its_zoo_file_and_they_agree(config):
+    cfg = yaml.safe_load(config.read_text())
+    path = HYPERPARAMS / f"{cfg['algo']}.yml"
+    assert path.is_file(), f"no zoo file for {config.name}: roller-racer zoo-config --out {path}"
+    entry = yaml.safe_load(path.read_text())[agents.ENV_ID]
+    # an independent reading of the two formats, key by key
+    assert entry["n_timesteps"] == cfg["total_timesteps"]
+    assert entry["n_envs"] == cfg["num_envs"]
+    assert entry["env_kwargs"]["max_episode_steps"] == cfg["max_episode_steps"]
+    for k, v in (cfg.get("env") or {}).items():
+        assert entry["env_kwargs"].get(k) == v
+    assert entry["normalize"] == cfg["normalize"]
+    assert entry["policy_kwargs"] == cfg["policy_kwargs"]
+    for k, v in cfg["hyperparams"].items():
+        assert entry[k] == v, k
+    ev = entry["callback"][0][agents.EVAL_CALLBACK]
+    assert ev == {k: cfg["eval"][k] for k in ("every", "seconds", "tail")}
+    assert path.read_text() == agents.zoo_file(cfg, f"roller_racer/configs/{config.name}")
+
+
+def zoo_factories(n: int, monitor_dir: Path | None, **env_kwargs):
+    """The env factories the zoo hands its VecEnv class (its make_env of the spec)."""
+    spec = gym.spec("RollerRacer-v0")
+    captured = {}
+
+    def capture(env_fns, **kwargs):
+        captured["fns"] = env_fns
+        return DummyVecEnv(env_fns, **kwargs)
+
+    make_vec_env(
+        lambda **kw: spec.make(**kw),
+        n_envs=n,
+        seed=0,
+        env_kwargs=env_kwargs,
+        monitor_dir=str(monitor_dir) if monitor_dir else None,
+        vec_env_cls=capture,
+    ).close()
+    return captured["fns"]
+
+
+def test_native_vec_env_steps_as_the_zoos_dummy_vec_env(tmp_path):
+    n, horizon = 3, 40
+    kw = {"max_episode_steps": horizon, "ctrl_cost_weight": 0.5, "reset_noise_scale": 0.05}
+    spec = gym.spec("RollerRacer-v0")
+
+    def build(cls, d):
+        return make_vec_env(
+            lambda **k: spec.make(**k),
+            n_envs=n,
+            seed=7,
+            env_kwargs=kw,
+            monitor_dir=str(d),
+            vec_env_cls=cls,
+        )
+
+    native, dummy = build(zoo.native_vec_env, tmp_path / "a"), build(DummyVecEnv, tmp_path / "b")
+    assert isinstance(native, VecMonitor) and isinstance(native.venv, RollerRacerVecEnv)
+    assert native.venv.max_episode_steps == horizon
+    assert native.get_attr("spec")[0].kwargs["ctrl_cost_weight"] == 0.5
+    np.testing.assert_array_equal(native.reset(), dummy.reset())
+    rng = np.random.default_rng(0)
+    episodes = 0
+    for _ in range(3 * horizon + 5):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        o1, r1, d1, i1 = native.step(a)
+        o2, r2, d2, i2 = dummy.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for x, y in zip(i1, i2, strict=True):
+            assert x.get("TimeLimit.truncated", False) == y.get("TimeLimit.truncated", False)
+            if "terminal_observation" in y:
+                np.testing.assert_array_equal(x["terminal_observation"], y["terminal_observation"])
+                assert x["episode"]["r"] == pytest.approx(y["episode"]["r"], rel=1e-6)
+                assert x["episode"]["l"] == y["episode"]["l"] == horizon
+                episodes += 1
+    assert episodes == 3 * n
+    native.close()
+    dummy.close()
+    # the zoo's monitor statistics: the same episodes in the monitor files
+    rows = {}
+    for d in ("a", "b"):
+        rows[d] = sorted(
+            (round(float(r["r"]), 4), int(r["l"]))
+            for f in sorted((tmp_path / d).glob("*.monitor.csv"))
+            for r in csv.DictReader(line for line in f.open() if not line.startswith("#"))
+        )
+    assert len(rows["a"]) == 3 * n and rows["a"] == rows["b"]
+    assert [p.name for p in (tmp_path / "a").glob("*.monitor.csv")] == ["0.monitor.csv"]
+
+
+def test_native_vec_env_refuses_per_env_wrappers_and_passes_other_envs_on(tmp_path):
+    spec = gym.spec("RollerRacer-v0")
+    with pytest.raises(ValueError, match="ClipAction"):
+        make_vec_env(
+            lambda **k: spec.make(**k),
+            n_envs=2,
+            wrapper_class=gym.wrappers.ClipAction,
+            vec_env_cls=zoo.native_vec_env,
+        )
+    other = make_vec_env("CartPole-v1", n_envs=2, vec_env_cls=zoo.native_vec_env)
+    assert isinstance(other, DummyVecEnv)
+    other.close()
+
+
+def run_zoo_train(folder: Path, seed: int, native: bool, monkeypatch) -> Path:
+    """rl_zoo3.train in this process (its flags in sys.argv), as the command line runs it."""
+    from rl_zoo3.train import train
+
+    argv = ["rl_zoo3.train", "--algo", "ppo", "--env", "RollerRacer-v0"]
+    argv += ["--gym-packages", "roller_racer.zoo" if native else "roller_racer"]
+    argv += ["--conf-file", str(HYPERPARAMS / "ppo.yml"), "-n", "2048", "--seed", str(seed)]
+    argv += ["--eval-freq", "-1", "--save-freq", "-1", "-f", str(folder), "--num-threads", "1"]
+    argv += ["--hyperparams", "n_envs:2", "--log-interval", "-2"]
+    with monkeypatch.context() as m:
+        m.setattr(sys, "argv", argv)
+        m.setattr(
+            ExperimentManager,
+            "default_vec_env_cls",
+            staticmethod(zoo.native_vec_env) if native else None,
+        )
+        train()
+    (run,) = (folder / "ppo").iterdir()
+    return run
+
+
+def weights(path: Path) -> dict[str, torch.Tensor]:
+    return PPO.load(path, device="cpu").policy.state_dict()
+
+
+def test_the_zoo_trains_the_same_weights_as_roller_racer_train(tmp_path, monkeypatch):
+    from roller_racer import train
+
+    ours = train.main(
+        [
+            "--algo",
+            "ppo",
+            "--total-timesteps",
+            "2048",
+            "--num-envs",
+            "2",
+            "--seed",
+            "3",
+            "--runs-dir",
+            str(tmp_path),
+            "--run-name",
+            "ours",
+            "--no-progress-bar",
+        ]
+    )
+    ref = weights(ours / "model.zip")
+    init = PPO("MlpPolicy", RollerRacerVecEnv(2), seed=3, device="cpu").policy.state_dict()
+    for native in (True, False):
+        run = run_zoo_train(tmp_path / f"zoo-{native}", 3, native, monkeypatch)
+        w = weights(run / "RollerRacer-v0.zip")
+        assert all(torch.equal(w[k], ref[k]) for k in ref), f"native={native}"
+        # the VecNormalize statistics too
+        a = agents.locate(run, "final")
+        pa = load_policy(str(a.model), str(a.vecnormalize), "ppo")
+        pb = load_policy(str(ours / "model.zip"), str(ours / "vecnormalize.pkl"), "ppo")
+        np.testing.assert_array_equal(pa.vecnormalize.obs_rms.mean, pb.vecnormalize.obs_rms.mean)
+        # the comparison can fail: training moved the weights, and another seed differs
+        assert not all(torch.equal(init[k], ref[k]) for k in ref)
+    other = weights(run_zoo_train(tmp_path / "seed4", 4, True, monkeypatch) / "RollerRacer-v0.zip")
+    assert not all(torch.equal(other[k], ref[k]) for k in ref)
+    # compare reads the zoo's run folder: its algorithm and env keywords
+    cfg = agents.locate(tmp_path / "zoo-True" / "ppo" / "RollerRacer-v0_1").cfg
+    assert cfg["algo"] == "ppo" and cfg["env"] == {"action_mode": "velocity"}
+    assert cfg["max_episode_steps"] == 5000
+
+
+def test_the_command_line_zoo_uses_the_native_vec_env(tmp_path):
+    """``python -m rl_zoo3.train --gym-packages roller_racer.zoo``: the hook is set by the
+    import the zoo does; the run's monitor file is the VecMonitor's single one."""
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "RollerRacer-v0"]
+    cmd += ["--gym-packages", "roller_racer.zoo", "--conf-file", str(HYPERPARAMS / "ppo.yml")]
+    cmd += ["-n", "1024", "--eval-freq", "-1", "--save-freq", "-1", "-f", str(tmp_path)]
+    cmd += ["--hyperparams", "n_envs:4", "--env-kwargs", "max_episode_steps:100"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run = tmp_path / "ppo" / "RollerRacer-v0_1"
+    assert sorted(p.name for p in run.glob("*.monitor.csv")) == ["0.monitor.csv"]
+    lines = [x for x in (run / "0.monitor.csv").read_text().splitlines()[2:] if x]
+    # one rollout (n_steps 512 >= 1024 / 4 envs): five 100-step episodes in each of the 4 envs
+    assert len(lines) == 4 * 5 and all(int(x.split(",")[1]) == 100 for x in lines)
+
+
+def committed() -> list[Path]:
+    return sorted(p.parent for p in AGENTS.glob("**/RollerRacer-v0_*/result.json"))
+
+
+def test_committed_agents_are_in_the_zoos_layout():
+    assert (AGENTS / "ppo" / "RollerRacer-v0_1" / "result.json").is_file()
+    for run in committed():
+        assert run.parent.name == yaml.safe_load((run / "config.yaml").read_text())["algo"]
+        stats = run / "RollerRacer-v0"
+        for f in ("config.yml", "args.yml", "vecnormalize.pkl"):
+            assert (stats / f).is_file(), stats / f
+        assert (run / "RollerRacer-v0.zip").is_file()
+        a = agents.locate(run)
+        assert a.layout == "zoo" and a.model == run / "RollerRacer-v0.zip"
+
+
+def test_the_zoos_enjoy_and_record_video_load_the_committed_agent(tmp_path):
+    enjoy = [sys.executable, "-m", "rl_zoo3.enjoy", "--algo", "ppo", "--env", "RollerRacer-v0"]
+    enjoy += ["--gym-packages", "roller_racer", "-f", str(AGENTS), "-n", "300", "--no-render"]
+    out = subprocess.run(enjoy, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "ppo/RollerRacer-v0_1/RollerRacer-v0.zip" in out.stdout
+    video = [sys.executable, "-m", "roller_racer.zoo", "record_video", "--algo", "ppo"]
+    video += ["--env", "RollerRacer-v0", "-f", str(AGENTS), "-n", "50", "-o", str(tmp_path / "v")]
+    out = subprocess.run(video, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    (mp4,) = (tmp_path / "v").glob("*.mp4")
+    assert mp4.stat().st_size > 10_000

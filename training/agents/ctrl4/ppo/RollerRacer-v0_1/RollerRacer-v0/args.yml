@@ -1,0 +1,10 @@
+algo: ppo
+env: RollerRacer-v0
+env_kwargs:
+  max_episode_steps: 5000
+  action_mode: velocity
+  ctrl_cost_weight: 4.0
+  render_mode: null
+gym_packages:
+- roller_racer
+seed: 0
