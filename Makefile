@@ -1,7 +1,7 @@
 # The README's two commands do all set-up on a fresh machine:
 #   make demo   the main job
 #   make test   every test (cargo test and pytest), after the linters
-# The virtual environments live in the repo (.venv, .venv-wheel, .venv-floor; ignored by git) and
+# The virtual environments live in the repo (.venv, .venv-wheel, .venv-floor, .venv-rllib; ignored by git) and
 # are reused by later runs. uv installs into all of them from one cache, hard-linking the files, so
 # PyTorch (about 6 GB unpacked) is on disk once however many environments hold it: with pip's copies
 # three environments did not fit on a CI machine's disk.
@@ -14,15 +14,29 @@ DEPS := $(VENV)/.deps-installed
 export PYO3_PYTHON := $(abspath $(PY))
 export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: test demo build rust-test py-test lint bench clean-venv dist wheel-test floor-test
+.PHONY: test demo build rust-test py-test lint bench clean-venv dist wheel-test floor-test \
+	rllib-test postgres
 
 # The wheel is tested in environments of its own (reused by later runs; the wheel itself is
 # reinstalled every time): the newest versions uv resolves, and the floors of pyproject.toml.
 WHEEL_VENV := .venv-wheel
 FLOOR_VENV := .venv-floor
 FLOORS := "gymnasium==1.1.0" "stable-baselines3==2.6.0" "numpy==2.0.0"
+# Ray RLlib pins gymnasium 1.2.2: its tests run in an environment of their own
+RLLIB_VENV := .venv-rllib
+EXTRAS := train,optimal,dev,zoo,tune
+FLOOR_EXTRAS := train,optimal,dev
 
-test: lint rust-test py-test wheel-test floor-test
+test: lint rust-test py-test wheel-test floor-test rllib-test
+
+# The tune tests start their own PostgreSQL server (Debian's postgresql package, installed here
+# where it is missing) and fail rather than skip without it.
+SUDO := $(if $(filter 0,$(shell id -u)),,sudo)
+postgres:
+	@if ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || command -v initdb >/dev/null; then :; \
+	else echo "installing Debian's postgresql (for the tune tests)"; \
+		$(SUDO) apt-get update -qq && $(SUDO) env DEBIAN_FRONTEND=noninteractive \
+			apt-get install -y -qq --no-install-recommends postgresql >/dev/null; fi
 
 # Trains PPO on the default config and writes runs/demo/report.md (about 3 minutes here).
 demo: build
@@ -34,11 +48,11 @@ $(PY):
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet "uv>=0.9,<1"
 
-# First install: the package in editable mode with its train, optimal and dev extras (uv resolves
-# them from pyproject.toml); this pulls PyTorch with SB3 (a minute or two, about 6 GB).
+# First install: the package in editable mode with its train, optimal, dev, zoo and tune extras (uv
+# resolves them from pyproject.toml); this pulls PyTorch with SB3 (a minute or two, about 6 GB).
 $(DEPS): pyproject.toml | $(PY)
 	$(UV) pip install --quiet --python $(PY) "maturin>=1.9.4,<2"
-	$(VENV)/bin/maturin develop --uv --release --extras train,optimal,dev
+	$(VENV)/bin/maturin develop --uv --release --extras $(EXTRAS)
 	touch $(DEPS)
 
 # Rebuild the extension in place, in release mode (cargo rebuilds only what changed).
@@ -50,9 +64,9 @@ build: $(DEPS)
 rust-test: $(DEPS)
 	cargo test --workspace --release
 
-py-test: build
+py-test: build postgres
 	$(PY) -m mypy.stubtest roller_racer._core
-	$(PY) -m pytest -q tests
+	ROLLER_RACER_REQUIRE_POSTGRES=1 $(PY) -m pytest -q tests
 
 lint: $(DEPS)
 	cargo fmt --all -- --check
@@ -72,25 +86,32 @@ dist: $(DEPS)
 	$(PY) -m pip wheel --quiet --no-deps --no-build-isolation dist/*.tar.gz -w dist/from-sdist
 
 # The test suite against the installed wheel, not the source tree (the check makes sure).
+# $(1): the environment, $(2): its extras, $(3): pinned versions, $(4): the tests
 define wheel_suite
 	test -x $(1)/bin/python || $(UV) venv --quiet --python python3 $(1)
-	$(UV) pip install --quiet --python $(1)/bin/python "$$(ls dist/*.whl)[train,optimal,dev]" $(2)
+	$(UV) pip install --quiet --python $(1)/bin/python "$$(ls dist/*.whl)[$(2)]" pytest $(3)
 	$(UV) pip install --quiet --python $(1)/bin/python --reinstall --no-deps dist/*.whl
-	cd tests && ../$(1)/bin/python -c "import roller_racer, gymnasium, numpy, stable_baselines3 as s; \
+	cd tests && ../$(1)/bin/python -c "import roller_racer, gymnasium, numpy; \
 		assert 'site-packages' in roller_racer.__file__, roller_racer.__file__; \
 		print('testing', roller_racer.__file__, 'gymnasium', gymnasium.__version__, \
-		'numpy', numpy.__version__, 'stable-baselines3', s.__version__)"
-	$(1)/bin/python -m pytest -q -p no:cacheprovider tests
+		'numpy', numpy.__version__)"
+	ROLLER_RACER_REQUIRE_POSTGRES=1 $(1)/bin/python -m pytest -q -p no:cacheprovider $(4)
 endef
 
-wheel-test: dist
-	$(call wheel_suite,$(WHEEL_VENV),)
+# the newest versions, every extra but rllib
+wheel-test: dist postgres
+	$(call wheel_suite,$(WHEEL_VENV),$(EXTRAS),,tests)
 
+# the floors of the core and train dependencies (the zoo and tune tests skip: no extras)
 floor-test: dist
-	$(call wheel_suite,$(FLOOR_VENV),$(FLOORS))
+	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
+
+# RLlib's tests and the env's, on the gymnasium Ray pins
+rllib-test: dist
+	$(call wheel_suite,$(RLLIB_VENV),rllib,,tests/test_rllib.py tests/test_env.py)
 
 bench: build
 	cargo bench -p roller-racer --bench batch_step
 
 clean-venv:
-	rm -rf $(VENV) $(WHEEL_VENV) $(FLOOR_VENV)
+	rm -rf $(VENV) $(WHEEL_VENV) $(FLOOR_VENV) $(RLLIB_VENV)

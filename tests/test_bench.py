@@ -39,6 +39,11 @@ def test_bench_command_prints_the_table(tmp_path, capsys):
     assert main(["bench", "--seconds", "0.02", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "| 4096 |" in text
-    rows = json.loads(out.read_text())
+    data = json.loads(out.read_text())
+    rows = data["native_vector_env"]
     assert [r["batch"] for r in rows] == [1, 64, 1024, 4096]
     assert all(r["kernel_1_thread"] > 0 and r["numpy"] > 0 for r in rows)
+    assert "native_vec_env" in text
+    sb3 = data["sb3_make_vec_env"]
+    assert [r["batch"] for r in sb3] == [16, 256]
+    assert all(r["dummy"] > 0 and r["native"] > 0 for r in sb3)

@@ -22,8 +22,8 @@ from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor  # noqa: E402
 
 import roller_racer  # noqa: E402, F401
-from roller_racer import agents, zoo  # noqa: E402
-from roller_racer.sb3 import RollerRacerVecEnv, load_policy  # noqa: E402
+from roller_racer import agents, zoo  # noqa: E402, F401  (the import sets the zoo's hook)
+from roller_racer.sb3 import RollerRacerVecEnv, load_policy, native_vec_env  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 HYPERPARAMS = ROOT / "training" / "hyperparams"
@@ -52,26 +52,6 @@ def test_each_config_has_its_zoo_file_and_they_agree(config):
     assert path.read_text() == agents.zoo_file(cfg, f"roller_racer/configs/{config.name}")
 
 
-def zoo_factories(n: int, monitor_dir: Path | None, **env_kwargs):
-    """The env factories the zoo hands its VecEnv class (its make_env of the spec)."""
-    spec = gym.spec("RollerRacer-v0")
-    captured = {}
-
-    def capture(env_fns, **kwargs):
-        captured["fns"] = env_fns
-        return DummyVecEnv(env_fns, **kwargs)
-
-    make_vec_env(
-        lambda **kw: spec.make(**kw),
-        n_envs=n,
-        seed=0,
-        env_kwargs=env_kwargs,
-        monitor_dir=str(monitor_dir) if monitor_dir else None,
-        vec_env_cls=capture,
-    ).close()
-    return captured["fns"]
-
-
 def test_native_vec_env_steps_as_the_zoos_dummy_vec_env(tmp_path):
     n, horizon = 3, 40
     kw = {"max_episode_steps": horizon, "ctrl_cost_weight": 0.5, "reset_noise_scale": 0.05}
@@ -87,7 +67,7 @@ def test_native_vec_env_steps_as_the_zoos_dummy_vec_env(tmp_path):
             vec_env_cls=cls,
         )
 
-    native, dummy = build(zoo.native_vec_env, tmp_path / "a"), build(DummyVecEnv, tmp_path / "b")
+    native, dummy = build(native_vec_env, tmp_path / "a"), build(DummyVecEnv, tmp_path / "b")
     assert isinstance(native, VecMonitor) and isinstance(native.venv, RollerRacerVecEnv)
     assert native.venv.max_episode_steps == horizon
     assert native.get_attr("spec")[0].kwargs["ctrl_cost_weight"] == 0.5
@@ -123,6 +103,10 @@ def test_native_vec_env_steps_as_the_zoos_dummy_vec_env(tmp_path):
     assert [p.name for p in (tmp_path / "a").glob("*.monitor.csv")] == ["0.monitor.csv"]
 
 
+def test_importing_roller_racer_zoo_sets_the_zoos_vec_env_hook():
+    assert ExperimentManager.default_vec_env_cls is native_vec_env
+
+
 def test_native_vec_env_refuses_per_env_wrappers_and_passes_other_envs_on(tmp_path):
     spec = gym.spec("RollerRacer-v0")
     with pytest.raises(ValueError, match="ClipAction"):
@@ -130,9 +114,9 @@ def test_native_vec_env_refuses_per_env_wrappers_and_passes_other_envs_on(tmp_pa
             lambda **k: spec.make(**k),
             n_envs=2,
             wrapper_class=gym.wrappers.ClipAction,
-            vec_env_cls=zoo.native_vec_env,
+            vec_env_cls=native_vec_env,
         )
-    other = make_vec_env("CartPole-v1", n_envs=2, vec_env_cls=zoo.native_vec_env)
+    other = make_vec_env("CartPole-v1", n_envs=2, vec_env_cls=native_vec_env)
     assert isinstance(other, DummyVecEnv)
     other.close()
 
@@ -151,7 +135,7 @@ def run_zoo_train(folder: Path, seed: int, native: bool, monkeypatch) -> Path:
         m.setattr(
             ExperimentManager,
             "default_vec_env_cls",
-            staticmethod(zoo.native_vec_env) if native else None,
+            staticmethod(native_vec_env) if native else None,
         )
         train()
     (run,) = (folder / "ppo").iterdir()

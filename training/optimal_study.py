@@ -44,7 +44,7 @@ class Args:
     mesh: int = 200
     """collocation intervals of the sweeps (the default bound uses 400)"""
     agents: str = (
-        "training/agents/ppo-ctrl1-RollerRacer-v0,training/agents/ppo-ctrl4-RollerRacer-v0"
+        "training/agents/ctrl1/ppo/RollerRacer-v0_1,training/agents/ctrl4/ppo/RollerRacer-v0_1"
     )
     """comma-separated agents (or runs) trained with a control cost, placed on the front"""
     seconds: float = 300.0

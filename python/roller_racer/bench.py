@@ -213,6 +213,37 @@ def run(batches=(1, 64, 1024, 4096), min_seconds: float = 1.0) -> list[dict[str,
     return rows
 
 
+def run_sb3(batches=(16, 256), min_seconds: float = 1.0) -> list[dict[str, Any]] | None:
+    """SB3 VecEnvs as ``make_vec_env`` builds them (what rl-zoo3 trains on): the zoo's
+    DummyVecEnv of Monitor-wrapped single envs beside ``native_vec_env`` (one
+    RollerRacerVecEnv under a VecMonitor); None without stable-baselines3."""
+    try:
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        from roller_racer.sb3 import native_vec_env
+    except ImportError:
+        return None
+    rows = []
+    for n in batches:
+        row: dict[str, Any] = {"batch": n}
+        for name, cls in (("dummy", DummyVecEnv), ("native", native_vec_env)):
+            venv = make_vec_env("RollerRacer-v0", n_envs=n, seed=0, vec_env_cls=cls)
+            venv.reset()
+            acts = [np.full((n, 1), s, np.float32) for s in (1.0, -1.0)]
+            k = [0]
+
+            def step(venv=venv, acts=acts, k=k):
+                venv.step(acts[(k[0] // 25) % 2])
+                k[0] += 1
+
+            row[name] = _rate(step, n, min_seconds)
+            venv.close()
+        row["speedup"] = row["native"] / row["dummy"]
+        rows.append(row)
+    return rows
+
+
 def main(json_out: str | None = None, min_seconds: float = 1.0) -> list[dict[str, Any]]:
     rows = run(min_seconds=min_seconds)
     head = (
@@ -241,7 +272,18 @@ def main(json_out: str | None = None, min_seconds: float = 1.0) -> list[dict[str
             f"{r['numpy'] / 1e6:.3g} | {r['python_over_numpy']:.1f}x | "
             f"{r['python_overhead_us']:.1f} us |"
         )
+    sb3 = run_sb3(min_seconds=min_seconds)
+    if sb3 is not None:
+        print(
+            "\nSB3 VecEnvs from make_vec_env (rl-zoo3's envs), env-steps per second:"
+            " DummyVecEnv of Monitor-wrapped envs (the zoo's default) and native_vec_env"
+            " (--gym-packages roller_racer.zoo)"
+        )
+        print("| batch | DummyVecEnv | native_vec_env | speed-up |")
+        print("|---:|---:|---:|---:|")
+        for r in sb3:
+            print(f"| {r['batch']} | {r['dummy']:.3g} | {r['native']:.3g} | {r['speedup']:.0f}x |")
     if json_out:
         with open(json_out, "w") as f:
-            json.dump(rows, f, indent=2)
+            json.dump({"native_vector_env": rows, "sb3_make_vec_env": sb3}, f, indent=2)
     return rows

@@ -1,5 +1,5 @@
 """The ``roller-racer`` command: demo, optimum, bench, soak, and train, compare, reproduce,
-tune, zoo-config."""
+tune, zoo-config, rllib."""
 
 from __future__ import annotations
 
@@ -295,6 +295,7 @@ _SCRIPTS = {
     ),
     "tune": ("tune", "tune", "hyper-parameter search with Optuna (roller_racer.tune)"),
     "zoo-config": ("agents", "train", "a training config as an rl-zoo3 hyper-parameter file"),
+    "rllib": ("rllib", "rllib", "PPO with Ray RLlib on the native vector env (roller_racer.rllib)"),
 }
 
 

@@ -10,12 +10,15 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnv,
     VecEnvIndices,
@@ -30,6 +33,7 @@ from roller_racer.env import (
     _X,
     _Y,
     ENV_DEFAULTS,
+    RollerRacerEnv,
     _as_actions,
     _check_num_envs,
     _check_seed,
@@ -224,6 +228,56 @@ class RollerRacerVecEnv(VecEnv):
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
         self._core.set_state(state)
         self._core.observe(self._obs)
+
+
+# the wrappers gym.make and make_vec_env put around an env; any other one (the zoo's
+# env_wrapper) cannot be applied to the envs of one native VecEnv
+_KNOWN = (Monitor, TimeLimit, OrderEnforcing, PassiveEnvChecker)
+
+
+def native_vec_env(env_fns: Sequence[Callable[[], gym.Env]], **vec_env_kwargs: Any) -> VecEnv:
+    """A VecEnv of the envs ``env_fns`` make, for SB3's ``make_vec_env(...,
+    vec_env_cls=native_vec_env)`` (and rl-zoo3's hook, ``roller_racer.zoo``): one
+    ``RollerRacerVecEnv`` under a VecMonitor where they are RollerRacer envs (the first is
+    built to read its keywords, time limit and Monitor file, then closed), else the
+    DummyVecEnv ``make_vec_env`` would have built."""
+    first = env_fns[0]()
+    env: Any = first
+    monitor: Monitor | None = None
+    max_episode_steps: int | None = None
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, Monitor):
+            monitor = env
+        elif isinstance(env, TimeLimit):
+            max_episode_steps = env._max_episode_steps
+        elif not isinstance(env, _KNOWN):
+            if isinstance(env.unwrapped, RollerRacerEnv):
+                raise ValueError(
+                    f"native_vec_env: the native VecEnv cannot apply the per-env wrapper "
+                    f"{type(env).__name__} (the zoo's env_wrapper); build a DummyVecEnv (in the "
+                    "zoo: --gym-packages roller_racer)"
+                )
+            break
+        env = env.env
+    if not isinstance(env, RollerRacerEnv):
+        return DummyVecEnv([lambda: first, *env_fns[1:]], **vec_env_kwargs)
+    if vec_env_kwargs:
+        raise ValueError(f"native_vec_env: unexpected vec_env_kwargs {sorted(vec_env_kwargs)}")
+    kwargs: dict[str, Any] = dict(env._init_kwargs)
+    filename = info_keywords = None
+    if monitor is not None:
+        info_keywords = monitor.info_keywords
+        writer = monitor.results_writer
+        if writer is not None:
+            filename = writer.file_handler.name
+    first.close()  # closes its monitor file: the VecMonitor writes it anew
+    venv = RollerRacerVecEnv(
+        len(env_fns),
+        max_episode_steps=max_episode_steps,
+        render_mode=kwargs.pop("render_mode"),
+        **kwargs,
+    )
+    return VecMonitor(venv, filename=filename, info_keywords=info_keywords or ())
 
 
 class TimedVecEnv(VecEnvWrapper):

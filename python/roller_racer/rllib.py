@@ -1,0 +1,201 @@
+"""Ray RLlib (the new API stack) on the native vector env.
+
+    roller-racer rllib --iterations 75                      (a local Ray: ray.init())
+    ray start --head --num-cpus 2 && roller-racer rllib --address auto
+    python training/rllib_seeds.py --seeds 0 1 2            (a Ray Tune seed sweep)
+
+RLlib's env runners are actor processes: they build their envs with
+``gymnasium.make_vec(ENV, num_envs, vectorization_mode="vector_entry_point")``, which is one
+``RollerRacerVectorEnv`` per runner. The env id carries its module (``roller_racer:``):
+Gymnasium imports the package in each runner before it looks the id up; the plain id is
+registered only in a process that imported ``roller_racer`` (the driver), not in a runner.
+
+The config (``ppo_config``) follows ``configs/ppo.yaml``: 16 envs per runner, 100 s episodes,
+rollouts of 512 steps per env, 10 epochs of minibatches of 256, gamma 0.999, GAE lambda
+0.98, learning rate 3e-4, a [64, 64] network; observations are normalised by RLlib's
+MeanStdFilter connector (RLlib has no reward normalisation). ``evaluate`` drives the
+deterministic policy in an evaluation runner for ``seconds`` from rest and reports the
+steady speed, measured as ``roller-racer train`` measures it (the net displacement of P
+over the last ``tail`` seconds), through an RLlib callback (``SteadySpeed``).
+
+Needs the ``rllib`` extra (``ray[rllib]``, which pins gymnasium 1.2.2).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from ray.rllib.algorithms.ppo import PPOConfig
+from ray.rllib.callbacks.callbacks import RLlibCallback
+from ray.rllib.connectors.env_to_module import MeanStdFilter
+
+from roller_racer.cli import UserError, parse_dataclass
+
+#: The env id for RLlib: with its module, so that every env runner imports the package.
+ENV = "roller_racer:RollerRacer-v0"
+
+
+class SteadySpeed(RLlibCallback):
+    """Logs ``steady_speed``: an episode's net displacement of P over its last ``tail``
+    seconds, over that time; episodes shorter than the tail log nothing."""
+
+    tail = 60.0
+
+    def on_episode_end(  # type: ignore[override]
+        self, *, episode: Any, metrics_logger: Any = None, env: Any = None, **kwargs: Any
+    ) -> None:
+        infos = episode.get_infos()
+        dt = float(env.unwrapped.dt)
+        k = int(round(self.tail / dt))
+        if len(infos) <= k:
+            return
+        dx = infos[-1]["x"] - infos[-1 - k]["x"]
+        dy = infos[-1]["y"] - infos[-1 - k]["y"]
+        if metrics_logger is not None:
+            metrics_logger.log_value("steady_speed", float(np.hypot(dx, dy) / (k * dt)))
+
+
+def ppo_config(
+    num_env_runners: int = 1,
+    num_envs_per_env_runner: int = 16,
+    max_episode_steps: int = 5000,
+    seed: int = 0,
+    env_config: dict[str, Any] | None = None,
+    eval_seconds: float = 200.0,
+) -> PPOConfig:
+    """RLlib's PPO on RollerRacer-v0 with the native vector env in every env runner."""
+    env_config = {"max_episode_steps": max_episode_steps, **(env_config or {})}
+    rollout = 512 * num_envs_per_env_runner * max(1, num_env_runners)
+    eval_steps = int(round(eval_seconds / float(env_config.get("dt", 0.02))))
+    return (
+        PPOConfig()
+        .environment(ENV, env_config=env_config)
+        .env_runners(
+            num_env_runners=num_env_runners,
+            num_envs_per_env_runner=num_envs_per_env_runner,
+            gym_env_vectorize_mode="vector_entry_point",
+            # the evaluation runner is the driver's own (no CPU of its own): it needs an env
+            create_env_on_local_worker=True,
+            env_to_module_connector=lambda env, spaces, device: MeanStdFilter(),
+        )
+        .training(
+            train_batch_size_per_learner=rollout,
+            minibatch_size=256,
+            num_epochs=10,
+            gamma=0.999,
+            lambda_=0.98,
+            lr=3e-4,
+            vf_clip_param=1e6,  # the returns are not clipped (SB3 does not clip them)
+        )
+        .rl_module(model_config={"fcnet_hiddens": [64, 64]})
+        .evaluation(
+            evaluation_num_env_runners=0,
+            evaluation_duration=1,
+            evaluation_duration_unit="episodes",
+            evaluation_config={
+                "explore": False,
+                "num_envs_per_env_runner": 1,
+                "env_config": {**env_config, "max_episode_steps": eval_steps},
+            },
+        )
+        .callbacks(SteadySpeed)
+        .debugging(seed=seed)
+    )
+
+
+def evaluate(algo: Any) -> float:
+    """The deterministic policy's steady speed: one evaluation episode from rest."""
+    result = algo.evaluate()
+    runners = result.get("env_runners", result)
+    return float(runners.get("steady_speed", float("nan")))
+
+
+@dataclass
+class Args:
+    iterations: int = 75
+    """training iterations (one rollout of 512 steps per env each)"""
+    num_env_runners: int = 1
+    """env runner processes"""
+    num_envs_per_env_runner: int = 16
+    """envs of each runner's native vector env"""
+    seed: int = 0
+    """RLlib's seed"""
+    address: str | None = None
+    """a running Ray cluster (auto: the one `ray start --head` started); default: a local one"""
+    eval_seconds: float = 200.0
+    """length of the final evaluation episode (s); the speed is over its last 60 s"""
+    num_cpus: int | None = None
+    """CPUs of the local Ray (default: all)"""
+    out: str = "runs/rllib"
+    """where metrics.json and the checkpoint go (out/<seed>)"""
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    import ray
+
+    args = parse_dataclass(Args, argv, __doc__, command="rllib")
+    if args.iterations < 1:
+        raise UserError(f"--iterations must be >= 1, got {args.iterations}")
+    if args.address:
+        ray.init(address=args.address, log_to_driver=False)
+    else:
+        ray.init(num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
+    try:
+        config = ppo_config(
+            args.num_env_runners,
+            args.num_envs_per_env_runner,
+            seed=args.seed,
+            eval_seconds=args.eval_seconds,
+        )
+        algo = config.build_algo()
+        history = []
+        t0 = time.perf_counter()
+        for i in range(args.iterations):
+            t = time.perf_counter()
+            r = algo.train()
+            er = r["env_runners"]
+            wall = time.perf_counter() - t
+            row = {
+                "iteration": i + 1,
+                "env_steps": int(er["num_env_steps_sampled_lifetime"]),
+                "iteration_seconds": wall,
+                "sample_seconds": float(er["sample"]),
+                "episode_return_mean": float(er.get("episode_return_mean", float("nan"))),
+            }
+            history.append(row)
+            print(
+                f"[rllib] {row['iteration']:>4d}  {row['env_steps']:>9d} env steps  "
+                f"{row['env_steps'] / (time.perf_counter() - t0):>7.0f} env-steps/s overall  "
+                f"sampling {er['num_env_steps_sampled'] / row['sample_seconds']:>7.0f}/s",
+                flush=True,
+            )
+        train_seconds = time.perf_counter() - t0
+        speed = evaluate(algo)
+        out = Path(args.out) / str(args.seed)
+        out.mkdir(parents=True, exist_ok=True)
+        algo.save(str((out / "checkpoint").resolve()))
+        metrics = {
+            "num_env_runners": args.num_env_runners,
+            "num_envs_per_env_runner": args.num_envs_per_env_runner,
+            "seed": args.seed,
+            "train_seconds": train_seconds,
+            "env_steps": history[-1]["env_steps"],
+            "env_steps_per_second": history[-1]["env_steps"] / train_seconds,
+            "steady_speed": speed,
+            "history": history,
+        }
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        print(
+            f"{metrics['env_steps']} env steps in {train_seconds:.0f} s "
+            f"({metrics['env_steps_per_second']:.0f}/s); steady speed {speed:.3f} m/s -> {out}",
+            flush=True,
+        )
+        algo.stop()
+        return metrics
+    finally:
+        ray.shutdown()

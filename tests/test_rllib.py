@@ -1,0 +1,117 @@
+"""Ray RLlib (new API stack): PPO with the native vector env in env runner processes, on a
+local Ray and on a cluster started by ``ray start --head``; the Tune seed sweep example.
+Needs the ``rllib`` extra (``make test`` runs this file in .venv-rllib, gymnasium 1.2.2)."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray")
+pytest.importorskip("ray.rllib")
+
+from roller_racer import rllib  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+RAY = str(Path(sys.executable).parent / "ray")
+
+
+def test_the_steady_speed_callback_measures_the_tail_displacement():
+    dt, n = 0.02, 5000
+    t = np.arange(n + 1) * dt
+    # a path along a line at 30 degrees whose speed grows: x(t) = (t + t^2 / 200) (cos, sin)
+    s = t + t**2 / 200
+    infos = [{"x": float(si * np.cos(0.5)), "y": float(si * np.sin(0.5))} for si in s]
+    logged = {}
+    episode = SimpleNamespace(get_infos=lambda: infos)
+    env = SimpleNamespace(unwrapped=SimpleNamespace(dt=dt))
+    logger = SimpleNamespace(log_value=lambda k, v: logged.setdefault(k, v))
+    rllib.SteadySpeed().on_episode_end(episode=episode, metrics_logger=logger, env=env)
+    T = n * dt
+    expected = ((T - (T - 60)) + (T**2 - (T - 60) ** 2) / 200) / 60
+    assert logged["steady_speed"] == pytest.approx(expected, rel=1e-9)
+    short = SimpleNamespace(get_infos=lambda: infos[:3000])  # 60 s: not longer than the tail
+    logged.clear()
+    rllib.SteadySpeed().on_episode_end(episode=short, metrics_logger=logger, env=env)
+    assert logged == {}
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_ppo_trains_with_the_native_vector_env_in_an_env_runner(local_ray):
+    config = rllib.ppo_config(num_env_runners=1, num_envs_per_env_runner=4, eval_seconds=70)
+    algo = config.build_algo()
+    try:
+        remote = algo.env_runner_group.foreach_env_runner(
+            lambda r: (type(r.env.unwrapped).__name__, r.env.num_envs, r.env.unwrapped.spec.id),
+            local_env_runner=False,
+        )
+        assert remote == [("RollerRacerVectorEnv", 4, "RollerRacer-v0")]
+        before = {k: v.copy() for k, v in algo.get_module().get_state().items()}
+        steps = []
+        for _ in range(2):
+            r = algo.train()
+            steps.append(r["env_runners"]["num_env_steps_sampled_lifetime"])
+        assert steps == [512 * 4, 2 * 512 * 4]
+        after = algo.get_module().get_state()
+        assert any(not np.array_equal(before[k], after[k]) for k in before)
+        speed = rllib.evaluate(algo)
+        assert np.isfinite(speed) and speed >= 0.0
+    finally:
+        algo.stop()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_the_rllib_command_on_a_cluster_started_by_ray_start(tmp_path):
+    if ray.is_initialized():
+        ray.shutdown()
+    port = _free_port()
+    start = [RAY, "start", "--head", "--num-cpus", "2", "--port", str(port)]
+    start += ["--include-dashboard", "false", "--disable-usage-stats"]
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    out = subprocess.run(start, capture_output=True, text=True, timeout=180, env=env)
+    assert out.returncode == 0, out.stdout + out.stderr
+    try:
+        cmd = [sys.executable, "-m", "roller_racer.cli", "rllib", "--address", f"127.0.0.1:{port}"]
+        cmd += ["--iterations", "2", "--num-envs-per-env-runner", "4", "--eval-seconds", "70"]
+        cmd += ["--out", str(tmp_path)]
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+        assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+        m = json.loads((tmp_path / "0" / "metrics.json").read_text())
+        assert m["env_steps"] == 2 * 512 * 4 and m["env_steps_per_second"] > 0
+        assert np.isfinite(m["steady_speed"])
+        assert (tmp_path / "0" / "checkpoint").is_dir()
+    finally:
+        subprocess.run([RAY, "stop", "--force"], capture_output=True, timeout=120, env=env)
+
+
+def test_the_tune_seed_sweep_example_runs_one_trial_per_seed(tmp_path):
+    if ray.is_initialized():
+        ray.shutdown()
+    cmd = [sys.executable, str(ROOT / "training" / "rllib_seeds.py"), "--seeds", "0,1"]
+    cmd += ["--iterations", "1", "--num-envs-per-env-runner", "4", "--eval-seconds", "70"]
+    cmd += ["--storage", str(tmp_path)]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    rows = json.loads(run.stdout.strip().splitlines()[-1])
+    assert [r["seed"] for r in rows] == [0, 1]
+    assert all(r["env_steps"] == 512 * 4 and np.isfinite(r["steady_speed"]) for r in rows)
