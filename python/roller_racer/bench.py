@@ -227,7 +227,9 @@ def run_sb3(batches=(16, 256), min_seconds: float = 1.0) -> list[dict[str, Any]]
     rows = []
     for n in batches:
         row: dict[str, Any] = {"batch": n}
-        for name, cls in (("dummy", DummyVecEnv), ("native", native_vec_env)):
+        builders: tuple[tuple[str, Any], ...] = (("dummy", DummyVecEnv), ("native", native_vec_env))
+        for name, cls in builders:
+            # SB3 types vec_env_cls as a class; any callable of the factories works
             venv = make_vec_env("RollerRacer-v0", n_envs=n, seed=0, vec_env_cls=cls)
             venv.reset()
             acts = [np.full((n, 1), s, np.float32) for s in (1.0, -1.0)]
