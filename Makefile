@@ -24,7 +24,7 @@ FLOOR_VENV := .venv-floor
 FLOORS := "gymnasium==1.1.0" "stable-baselines3==2.6.0" "numpy==2.0.0"
 # Ray RLlib pins gymnasium 1.2.2: its tests run in an environment of their own
 RLLIB_VENV := .venv-rllib
-EXTRAS := train,optimal,dev,zoo,tune
+EXTRAS := train,optimal,dev,zoo,tune,benchmark
 FLOOR_EXTRAS := train,optimal,dev
 
 test: lint rust-test py-test wheel-test floor-test rllib-test
@@ -48,7 +48,7 @@ $(PY):
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet "uv>=0.9,<1"
 
-# First install: the package in editable mode with its train, optimal, dev, zoo and tune extras (uv
+# First install: the package in editable mode with its train, optimal, dev, zoo, tune and benchmark extras (uv
 # resolves them from pyproject.toml); this pulls PyTorch with SB3 (a minute or two, about 6 GB).
 $(DEPS): pyproject.toml | $(PY)
 	$(UV) pip install --quiet --python $(PY) "maturin>=1.9.4,<2"

@@ -46,7 +46,10 @@ def test_each_config_has_its_zoo_file_and_they_agree(config):
     assert entry["normalize"] == cfg["normalize"]
     assert entry["policy_kwargs"] == cfg["policy_kwargs"]
     for k, v in cfg["hyperparams"].items():
-        assert entry[k] == v, k
+        if k == "action_noise_sigma":  # TD3's Gaussian noise, in the zoo's two keys
+            assert (entry["noise_type"], entry["noise_std"]) == ("normal", v)
+        else:
+            assert entry[k] == v, k
     ev = entry["callback"][0][agents.EVAL_CALLBACK]
     assert ev == {k: cfg["eval"][k] for k in ("every", "seconds", "tail")}
     assert path.read_text() == agents.zoo_file(cfg, f"roller_racer/configs/{config.name}")

@@ -1,5 +1,5 @@
 """The ``roller-racer`` command: demo, optimum, bench, soak, and train, compare, reproduce,
-tune, zoo-config, rllib."""
+tune, zoo-config, benchmark, rllib."""
 
 from __future__ import annotations
 
@@ -127,6 +127,7 @@ _CHECKS: dict[tuple[Any, str], Any] = {
     (int, "num_envs"): count,
     (int, "torch_threads"): count,
     (int, "heartbeat"): count,
+    (int, "jobs"): count,
     (float, "phase_clock"): positive,
     (float, "seconds"): positive,
     (float, "tail"): positive,
@@ -295,6 +296,7 @@ _SCRIPTS = {
     ),
     "tune": ("tune", "tune", "hyper-parameter search with Optuna (roller_racer.tune)"),
     "zoo-config": ("agents", "train", "a training config as an rl-zoo3 hyper-parameter file"),
+    "benchmark": ("benchmark", "benchmark", "every algorithm over many seeds, against the bound"),
     "rllib": ("rllib", "rllib", "PPO with Ray RLlib on the native vector env (roller_racer.rllib)"),
 }
 

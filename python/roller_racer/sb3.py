@@ -333,17 +333,33 @@ class NormalizedPolicy:
         )
 
 
-ALGOS = ("ppo", "sac", "td3")
+#: The algorithms of ``roller-racer train``: SB3's, and sb3-contrib's (the ``benchmark`` extra).
+ALGOS = ("ppo", "a2c", "sac", "td3", "tqc", "crossq")
+_CLASSES = {
+    "ppo": ("stable_baselines3", "PPO"),
+    "a2c": ("stable_baselines3", "A2C"),
+    "sac": ("stable_baselines3", "SAC"),
+    "td3": ("stable_baselines3", "TD3"),
+    "tqc": ("sb3_contrib", "TQC"),
+    "crossq": ("sb3_contrib", "CrossQ"),
+}
 
 
 def algorithm_class(algo: str) -> type[BaseAlgorithm]:
-    """The SB3 class of an algorithm name of ``ALGOS``; ValueError for any other name."""
-    import stable_baselines3 as sb3
+    """The class of an algorithm name of ``ALGOS``; ValueError for any other name, and for
+    sb3-contrib's algorithms without sb3-contrib."""
+    import importlib
 
-    classes: dict[str, type[BaseAlgorithm]] = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
-    if algo not in classes:
+    if algo not in _CLASSES:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
-    return classes[algo]
+    module, name = _CLASSES[algo]
+    try:
+        cls: type[BaseAlgorithm] = getattr(importlib.import_module(module), name)
+    except ImportError:
+        raise ValueError(
+            f"{algo} needs sb3-contrib: pip install 'roller-racer[benchmark]'"
+        ) from None
+    return cls
 
 
 def load_policy(

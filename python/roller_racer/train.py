@@ -43,7 +43,7 @@ CONFIGS = Path(__file__).resolve().parent / "configs"
 @dataclass
 class Args:
     algo: str = "ppo"
-    """ppo, sac or td3"""
+    """ppo, a2c, sac, td3, tqc or crossq (the last two: the benchmark extra)"""
     config: str | None = None
     """YAML config (default: the package's configs/<algo>.yaml)"""
     seed: int = 0
@@ -199,6 +199,7 @@ class SteadySpeedEval(BaseCallback):
                 "steady_speed": speed,
                 "reward_rate": reward_rate,
                 "wall_seconds": wall,
+                "train_seconds": wall - self.eval_seconds,
             }
         )
         self.logger.record("eval/steady_speed", speed)
@@ -221,7 +222,7 @@ class SteadySpeedEval(BaseCallback):
 def make_model(cfg: dict[str, Any], venv: VecNormalize, run_dir: Path, seed: int) -> Any:
     cls = algorithm_class(cfg["algo"])
     hyper = dict(cfg.get("hyperparams", {}))
-    if cfg["algo"] == "td3" and "action_noise_sigma" in hyper:
+    if cfg["algo"] in ("td3", "tqc", "crossq", "sac") and "action_noise_sigma" in hyper:
         from stable_baselines3.common.noise import NormalActionNoise
 
         sigma = hyper.pop("action_noise_sigma")
@@ -233,7 +234,8 @@ def make_model(cfg: dict[str, Any], venv: VecNormalize, run_dir: Path, seed: int
         device="cpu",
         verbose=0,
         tensorboard_log=str(run_dir / "tb"),
-        policy_kwargs=cfg.get("policy_kwargs"),
+        # a copy: A2C writes its optimizer class into the dict it gets
+        policy_kwargs=dict(cfg.get("policy_kwargs") or {}),
         **hyper,
     )
 
@@ -287,10 +289,12 @@ def train(
     seed: int,
     progress_bar: bool = False,
     on_evaluation: Callable[[SteadySpeedEval], bool] | None = None,
+    eval_seed: int | None = None,
 ) -> dict[str, Any]:
     """One training run of a checked config (``_check_config``) into ``run_dir``; returns
-    its metrics (also written to metrics.json). ``on_evaluation`` is called after every
-    evaluation but the final one; when it returns False, training stops there."""
+    its metrics (also written to metrics.json). The evaluations reset their env with
+    ``eval_seed`` (default: ``seed``). ``on_evaluation`` is called after every evaluation
+    but the final one; when it returns False, training stops there."""
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     algo = cfg["algo"]
@@ -317,7 +321,7 @@ def train(
         int(ev.get("every", 50_000)),
         float(ev.get("seconds", 200)),
         float(ev.get("tail", 60)),
-        seed=seed,
+        seed=seed if eval_seed is None else eval_seed,
         select=str(ev.get("select", "steady_speed")),
         on_evaluation=on_evaluation,
     )

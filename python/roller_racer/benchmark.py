@@ -1,0 +1,415 @@
+"""The benchmark: every algorithm, many seeds, scored against the optimal-control bound.
+
+    roller-racer benchmark                              (the whole grid, resuming)
+    roller-racer benchmark --algos ppo,sac --seeds 0-4 --commit
+    roller-racer benchmark --report-only                (docs/benchmark.md from the results)
+
+Each run trains one entry of ``GRID`` (an algorithm with its config of ``configs/``) with
+one seed at the config's budget, evaluating the deterministic policy's steady speed in the
+default env every ``eval.every`` steps (``roller-racer train``'s measurement) on an
+evaluation seed apart from the training seeds (``EVAL_SEED_OFFSET + seed``). Score = steady
+speed / the optimal-control bound of the default env (the family (5) optimum's ratio beside
+it). A finished run leaves ``training/benchmark/<entry>/seed_<s>.json`` (the evaluations,
+wall times, the steps and training seconds to 0.95 and 0.99 of the bound, the machine); a
+run whose file exists is skipped, so a grid that was cut off resumes where it stopped, and
+``--commit`` commits each file as it comes. Runs go one after another (``--jobs 2`` runs two
+at a time, one per core: their wall times are then those of a shared machine, as the report
+says).
+
+The report (``--report`` path, default docs/benchmark.md, with plots in docs/benchmark/)
+aggregates with rliable: the IQM with a 95% stratified-bootstrap interval, the median, the
+minimum and the fraction of seeds above 0.95; performance profiles; IQM sample-efficiency
+curves over env steps and over training seconds; medians of the time to 0.95 and 0.99.
+Needs the ``train`` and ``benchmark`` extras.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from roller_racer.cli import UserError, parse_dataclass
+
+#: The benchmark's entries: name -> (config file of configs/, number of seeds).
+GRID: dict[str, tuple[str, int]] = {
+    "ppo": ("ppo.yaml", 10),
+    "a2c": ("a2c.yaml", 5),
+    "sac": ("sac.yaml", 5),
+    "td3": ("td3.yaml", 5),
+    "tqc": ("tqc.yaml", 5),
+    "crossq": ("crossq.yaml", 5),
+}
+#: The evaluation env of training seed s is seeded with EVAL_SEED_OFFSET + s.
+EVAL_SEED_OFFSET = 1_000_000
+THRESHOLDS = (0.95, 0.99)
+RESULTS = Path("training/benchmark")
+
+
+def machine() -> dict[str, Any]:
+    """The machine a run was measured on."""
+    model = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version()}
+
+
+def time_to(history: list[dict[str, float]], bound: float) -> dict[str, dict[str, float] | None]:
+    """The first evaluation at or above each threshold of the bound: its env steps and its
+    training seconds (wall time outside the evaluations); None where none reached it."""
+    out: dict[str, dict[str, float] | None] = {}
+    for thr in THRESHOLDS:
+        hit = next((e for e in history if e["steady_speed"] >= thr * bound), None)
+        out[f"{thr:.2f}"] = (
+            None
+            if hit is None
+            else {"steps": int(hit["timesteps"]), "seconds": float(hit["train_seconds"])}
+        )
+    return out
+
+
+def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:
+    """The training config of a grid entry for one seed (``overrides`` as train's --set)."""
+    from roller_racer import agents
+    from roller_racer.train import Args as TrainArgs
+    from roller_racer.train import load_config
+
+    cfg_path = agents.CONFIGS / GRID[entry][0]
+    algo = agents.read_config("", str(cfg_path))["algo"]
+    return load_config(TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=overrides))
+
+
+def bound_of(env_kwargs: dict[str, Any]) -> float:
+    """The optimal-control bound's k_x of an env configuration: the kernel's closed form
+    (the best stroke gait; the collocation over every gait agrees with it, docs/optimal.md)."""
+    from roller_racer import analysis
+    from roller_racer.env import RollerRacerEnv
+
+    env = RollerRacerEnv(**env_kwargs)
+    s = analysis.optimal_stroke(env.params, env.limits, 0.0, env_kwargs.get("dynamics", "derived"))
+    return float(s["speed"])
+
+
+def run_one(
+    entry: str, seed: int, results: str, runs_dir: str, overrides: str | None = None
+) -> Path:
+    """Trains one (entry, seed) of the grid and writes its result file; returns the path."""
+    import torch
+
+    from roller_racer.train import _check_config, train
+
+    torch.set_num_threads(1)
+    config = GRID[entry][0]
+    cfg = entry_config(entry, seed, overrides)
+    algo = cfg["algo"]
+    env_kwargs = _check_config(cfg)
+    kx = bound_of(env_kwargs)
+    run_dir = Path(runs_dir) / entry / f"seed_{seed}"
+    m = train(cfg, env_kwargs, run_dir, seed, eval_seed=EVAL_SEED_OFFSET + seed)
+    history = [
+        {**e, "score": e["steady_speed"] / kx}
+        for e in m["evaluations"][:-1]  # the last is the final evaluation of the last model
+    ]
+    result = {
+        "entry": entry,
+        "algo": algo,
+        "config": config,
+        "overrides": overrides,
+        "seed": seed,
+        "eval_seed": EVAL_SEED_OFFSET + seed,
+        "budget": int(cfg["total_timesteps"]),
+        "bound": kx,
+        "final_steady_speed": m["final_steady_speed"],
+        "final_score": m["final_steady_speed"] / kx,
+        "best_steady_speed": m["best_steady_speed"],
+        "best_score": m["best_steady_speed"] / kx,
+        "time_to": time_to(history, kx),
+        "train_seconds": m["train_seconds"],
+        "eval_seconds": m["timing"]["eval_seconds"],
+        "evaluations": history,
+        "machine": machine(),
+        "jobs": int(os.environ.get("ROLLER_RACER_BENCHMARK_JOBS", "1")),
+        "run_dir": str(run_dir),
+        "hyperparams": cfg.get("hyperparams"),
+    }
+    path = Path(results) / entry / f"seed_{seed}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    tmp.replace(path)  # a file is there only once the run has finished
+    return path
+
+
+def load_results(results: Path) -> dict[str, list[dict[str, Any]]]:
+    """The finished runs, by entry (in GRID's order), each list by seed."""
+    out: dict[str, list[dict[str, Any]]] = {}
+    for entry in GRID:
+        files = sorted((results / entry).glob("seed_*.json"))
+        runs = [json.loads(f.read_text()) for f in files]
+        if runs:
+            out[entry] = sorted(runs, key=lambda r: r["seed"])
+    return out
+
+
+def iqm(x: np.ndarray) -> float:
+    """rliable's interquartile mean of scores (n_runs, n_tasks)."""
+    from rliable import metrics
+
+    return float(metrics.aggregate_iqm(x))
+
+
+def summarise(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
+    """The aggregate figures of one entry's runs (scores of the best checkpoint)."""
+    from rliable import library as rly
+
+    scores = np.array([[r["best_score"] for r in runs]]).T  # (n_runs, 1 task)
+    est, ci = rly.get_interval_estimates(
+        {"x": scores},
+        lambda s: np.array([iqm(s)]),
+        reps=reps,
+        random_state=np.random.RandomState(0),
+    )
+
+    def median_of(key: str, field: str) -> float | None:
+        vals = [r["time_to"][key][field] for r in runs if r["time_to"][key] is not None]
+        return float(np.median(vals)) if len(vals) > len(runs) / 2 else None
+
+    return {
+        "seeds": len(runs),
+        "budget": runs[0]["budget"],
+        "iqm": float(est["x"][0]),
+        "ci": [float(ci["x"][0][0]), float(ci["x"][1][0])],
+        "median": float(np.median(scores)),
+        "min": float(np.min(scores)),
+        "max": float(np.max(scores)),
+        "above_0.95": float(np.mean(scores >= 0.95)),
+        "reached": {k: sum(r["time_to"][k] is not None for r in runs) for k in ("0.95", "0.99")},
+        "median_seconds_to": {k: median_of(k, "seconds") for k in ("0.95", "0.99")},
+        "median_steps_to": {k: median_of(k, "steps") for k in ("0.95", "0.99")},
+        "median_train_seconds": float(np.median([r["train_seconds"] for r in runs])),
+    }
+
+
+def _curves(runs: list[dict[str, Any]], key: str, grid: np.ndarray) -> np.ndarray:
+    """Scores of every run on a common grid of ``key`` (timesteps or train_seconds), which
+    starts at or after every run's first evaluation: the score of the latest evaluation at or
+    before each point (the best-so-far is not used)."""
+    out = np.empty((len(runs), len(grid)))
+    for i, r in enumerate(runs):
+        xs = np.array([e[key] for e in r["evaluations"]])
+        ys = np.array([e["score"] for e in r["evaluations"]])
+        idx = np.searchsorted(xs, grid, side="right") - 1
+        if (idx < 0).any():
+            raise ValueError(f"the grid starts before run {r['seed']}'s first evaluation")
+        out[i] = ys[idx]
+    return out
+
+
+def write_report(results: Path, report: Path) -> dict[str, Any]:
+    """docs/benchmark.md and its plots from the result files."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from rliable import library as rly
+
+    data = load_results(results)
+    if not data:
+        raise UserError(f"no results under {results}")
+    figs = report.with_suffix("")
+    figs.mkdir(parents=True, exist_ok=True)
+    summary = {entry: summarise(runs) for entry, runs in data.items()}
+    any_run = next(iter(data.values()))[0]
+    bound = any_run["bound"]
+
+    # performance profiles: the fraction of runs above each score
+    taus = np.linspace(0.0, 1.05, 106)
+    scores = {e: np.array([[r["best_score"] for r in runs]]).T for e, runs in data.items()}
+    prof, prof_ci = rly.create_performance_profile(scores, taus, reps=500)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for e in data:
+        ax.plot(taus, prof[e], label=e)
+        ax.fill_between(taus, prof_ci[e][0], prof_ci[e][1], alpha=0.2)
+    ax.set_xlabel("score tau (steady speed / optimal-control bound)")
+    ax.set_ylabel("fraction of runs with score > tau")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(figs / "profiles.png", dpi=110)
+    plt.close(fig)
+
+    # IQM sample-efficiency curves, over env steps and over training seconds
+    for key, label, name in (
+        ("timesteps", "env steps", "steps.png"),
+        ("train_seconds", "training seconds (evaluations excluded)", "seconds.png"),
+    ):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for e, runs in data.items():
+            first = max(r["evaluations"][0][key] for r in runs)
+            top = min(r["evaluations"][-1][key] for r in runs)
+            grid = np.linspace(first, max(first, top), 40)
+            curves = _curves(runs, key, grid)
+            est, ci = rly.get_interval_estimates(
+                {e: curves},
+                lambda s: np.array([iqm(s[:, [j]]) for j in range(s.shape[1])]),
+                reps=300,
+                random_state=np.random.RandomState(0),
+            )
+            ax.plot(grid, est[e], label=e)
+            ax.fill_between(grid, ci[e][0], ci[e][1], alpha=0.2)
+        ax.axhline(0.95, color="gray", lw=0.8, ls="--")
+        ax.axhline(0.99, color="gray", lw=0.8, ls=":")
+        ax.set_xlabel(label)
+        ax.set_ylabel("IQM score")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(figs / name, dpi=110)
+        plt.close(fig)
+
+    m = any_run["machine"]
+    jobs = sorted({r.get("jobs", 1) for runs in data.values() for r in runs})
+
+    def fmt(v: float | None, spec: str) -> str:
+        return "not reached" if v is None else format(v, spec)
+
+    lines = [
+        "# Benchmark: SB3 algorithms against the optimal-control bound",
+        "",
+        "Written by `roller-racer benchmark` from the result files in `training/benchmark/`",
+        "(one per algorithm and seed). Score = the deterministic policy's steady speed in the",
+        f"default env / the optimal-control bound ({bound:.4f} m/s); each run's score is that of",
+        "its best evaluation. Evaluation seeds are apart from the training seeds.",
+        f"Machine: {m['cpu']}, {m['cores']} cores; runs at a time: {', '.join(map(str, jobs))}.",
+        "IQM and its 95% interval: rliable (stratified bootstrap, 2000 resamples).",
+        "",
+        "| algorithm | seeds | budget (steps) | IQM score [95% CI] | median | min | best |"
+        " seeds >= 0.95 | median time to 0.95 (s; steps) | median time to 0.99 (s; steps) |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for e, s in summary.items():
+        t95, t99 = s["median_seconds_to"]["0.95"], s["median_seconds_to"]["0.99"]
+        n95, n99 = s["median_steps_to"]["0.95"], s["median_steps_to"]["0.99"]
+        lines.append(
+            f"| {e} | {s['seeds']} | {s['budget']:,} | {s['iqm']:.3f} "
+            f"[{s['ci'][0]:.3f}, {s['ci'][1]:.3f}] | {s['median']:.3f} | {s['min']:.3f} | "
+            f"{s['max']:.3f} | {100 * s['above_0.95']:.0f}% | {fmt(t95, '.0f')}; "
+            f"{fmt(n95, ',.0f')} | {fmt(t99, '.0f')}; {fmt(n99, ',.0f')} |"
+        )
+    lines += [
+        "",
+        "Times to a threshold are medians over the seeds that reached it, shown where more",
+        "than half did; training seconds exclude the evaluations.",
+        "",
+        "![performance profiles](benchmark/profiles.png)",
+        "",
+        "![IQM score over env steps](benchmark/steps.png)",
+        "",
+        "![IQM score over training seconds](benchmark/seconds.png)",
+        "",
+        "## Runs",
+        "",
+        "| algorithm | seed | best score | final score | training s | steps to 0.95 |"
+        " steps to 0.99 |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for e, runs in data.items():
+        for r in runs:
+            t = r["time_to"]
+            lines.append(
+                f"| {e} | {r['seed']} | {r['best_score']:.4f} | {r['final_score']:.4f} | "
+                f"{r['train_seconds']:.0f} | "
+                f"{fmt(t['0.95'] and t['0.95']['steps'], ',.0f')} | "
+                f"{fmt(t['0.99'] and t['0.99']['steps'], ',.0f')} |"
+            )
+    report.write_text("\n".join(lines) + "\n")
+    print(f"wrote {report} and {figs}/*.png")
+    return summary
+
+
+def _seeds(text: str) -> list[int]:
+    """Seeds as ``0-4`` or ``0,2,5``."""
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        lo, sep, hi = part.partition("-")
+        try:
+            out += list(range(int(lo), int(hi) + 1)) if sep else [int(part)]
+        except ValueError:
+            raise UserError(f"--seeds: expected seeds like 0-4 or 0,2,5, got {text!r}") from None
+    if any(s < 0 for s in out):
+        raise UserError(f"--seeds must be >= 0, got {text!r}")
+    return out
+
+
+@dataclass
+class Args:
+    algos: str | None = None
+    """comma-separated entries of the grid (default: all: ppo,a2c,sac,td3,tqc,crossq)"""
+    seeds: str | None = None
+    """seeds like 0-4 or 0,2,5 (default: each entry's own count from 0)"""
+    jobs: int = 1
+    """runs at a time (one core each)"""
+    results: str = str(RESULTS)
+    """where the result files go (<results>/<entry>/seed_<s>.json)"""
+    runs_dir: str = "runs/benchmark"
+    """where the runs (models, logs) go"""
+    report: str = "docs/benchmark.md"
+    """the report written at the end"""
+    report_only: bool = False
+    """only write the report from the result files"""
+    commit: bool = False
+    """git-commit each result file as it is written"""
+    set: str | None = None
+    """override config entries of every run, as train's --set (recorded in the results)"""
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args = parse_dataclass(Args, argv, __doc__, command="benchmark")
+    entries = [a.strip() for a in (args.algos or ",".join(GRID)).split(",") if a.strip()]
+    unknown = [e for e in entries if e not in GRID]
+    if unknown:
+        raise UserError(f"--algos: unknown {', '.join(unknown)} (the grid: {', '.join(GRID)})")
+    chosen = _seeds(args.seeds) if args.seeds else None
+    results = Path(args.results)
+    for e in entries:  # every config loads, before any run starts
+        from roller_racer.train import _check_config
+
+        _check_config(entry_config(e, 0, args.set))
+    if not args.report_only:
+        todo = []
+        for e in entries:
+            seeds = chosen if chosen is not None else list(range(GRID[e][1]))
+            done = [s for s in seeds if (results / e / f"seed_{s}.json").is_file()]
+            todo += [(e, s) for s in seeds if s not in done]
+            print(f"{e}: {len(done)} of {len(seeds)} seeds done", flush=True)
+        os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(args.jobs)
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            futures = [
+                pool.submit(run_one, e, s, str(results), args.runs_dir, args.set) for e, s in todo
+            ]
+            for (e, s), f in zip(todo, futures, strict=True):
+                path = f.result()
+                print(f"[benchmark] {e} seed {s} done -> {path}", flush=True)
+                if args.commit:
+                    subprocess.run(["git", "add", str(path)], check=True)
+                    subprocess.run(
+                        ["git", "commit", "-q", "-m", f"benchmark: {e} seed {s}", "--", str(path)],
+                        check=True,
+                    )
+        print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
+    return write_report(results, Path(args.report))

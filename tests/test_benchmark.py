@@ -1,0 +1,127 @@
+"""roller-racer benchmark: the measures of a run, the aggregates (against a hand-computed
+IQM), and a small grid that resumes, commits and reports. Needs the benchmark extra."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rliable")
+pytest.importorskip("sb3_contrib")
+
+from roller_racer import analysis, benchmark  # noqa: E402
+from roller_racer.params import Limits, RacerParams  # noqa: E402
+
+SMALL = "total_timesteps=2048,num_envs=2,eval.every=1024,eval.seconds=20,eval.tail=10"
+
+
+def test_time_to_a_threshold_is_the_first_evaluation_at_or_above_it():
+    bound = 2.0
+    history = [
+        {"timesteps": 100, "train_seconds": 1.0, "steady_speed": 1.0},
+        {"timesteps": 200, "train_seconds": 2.0, "steady_speed": 1.9},  # 0.95 exactly
+        {"timesteps": 300, "train_seconds": 3.0, "steady_speed": 1.5},
+        {"timesteps": 400, "train_seconds": 4.5, "steady_speed": 1.99},  # 0.995
+    ]
+    t = benchmark.time_to(history, bound)
+    assert t["0.95"] == {"steps": 200, "seconds": 2.0}
+    assert t["0.99"] == {"steps": 400, "seconds": 4.5}
+    assert benchmark.time_to(history[:3], bound)["0.99"] is None
+
+
+def run(seed: int, score: float, reached: bool) -> dict:
+    return {
+        "seed": seed,
+        "budget": 1000,
+        "best_score": score,
+        "train_seconds": 10.0 + seed,
+        "time_to": {
+            "0.95": {"steps": 100 * (seed + 1), "seconds": float(seed + 1)} if reached else None,
+            "0.99": None,
+        },
+    }
+
+
+def test_the_aggregates_against_a_hand_computed_iqm():
+    scores = [0.2, 0.97, 0.99, 1.0, 0.5, 0.96, 0.999, 0.3]
+    runs = [run(i, s, s >= 0.95) for i, s in enumerate(scores)]
+    s = benchmark.summarise(runs, reps=500)
+    middle = sorted(scores)[2:6]  # eight runs: drop two at each end
+    assert s["iqm"] == pytest.approx(np.mean(middle), abs=1e-12)
+    assert s["ci"][0] <= s["iqm"] <= s["ci"][1]
+    assert s["median"] == pytest.approx(np.median(scores))
+    assert s["min"] == 0.2 and s["max"] == 1.0
+    assert s["above_0.95"] == pytest.approx(5 / 8)
+    # time to 0.95: the median of the five runs that reached it (seeds 1, 2, 3, 5, 6)
+    assert s["median_seconds_to"]["0.95"] == pytest.approx(np.median([2, 3, 4, 6, 7]))
+    assert s["median_seconds_to"]["0.99"] is None and s["reached"]["0.99"] == 0
+    same = benchmark.summarise([run(i, 0.9, False) for i in range(5)], reps=200)
+    assert same["ci"] == pytest.approx([0.9, 0.9])
+
+
+def test_the_bound_is_the_closed_form_of_the_env():
+    assert benchmark.bound_of({}) == pytest.approx(
+        analysis.optimal_stroke(RacerParams(), Limits(), 0.0, "derived")["speed"]
+    )
+    assert benchmark.bound_of({}) == pytest.approx(2.4758, abs=1e-4)  # docs/optimal.md
+
+
+def test_a_small_grid_resumes_commits_and_reports(tmp_path):
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
+    for k, v in (("user.email", "t@t"), ("user.name", "t")):
+        subprocess.run(["git", "-C", str(tmp_path), "config", k, v], check=True)
+    results, report = tmp_path / "results", tmp_path / "docs" / "benchmark.md"
+    argv = ["--algos", "ppo,a2c", "--seeds", "0-1", "--set", SMALL]
+    argv += ["--results", str(results), "--runs-dir", str(tmp_path / "runs")]
+    argv += ["--report", str(report)]
+    import os
+
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        summary = benchmark.main([*argv, "--commit"])
+        files = sorted(results.glob("*/seed_*.json"))
+        assert [f.relative_to(results).as_posix() for f in files] == [
+            "a2c/seed_0.json",
+            "a2c/seed_1.json",
+            "ppo/seed_0.json",
+            "ppo/seed_1.json",
+        ]
+        log = subprocess.run(["git", "log", "--format=%s"], capture_output=True, text=True)
+        assert sorted(log.stdout.split("\n")[:-1]) == [
+            f"benchmark: {e} seed {s}" for e in ("a2c", "ppo") for s in (0, 1)
+        ]
+        r = json.loads(files[2].read_text())
+        assert r["entry"] == "ppo" and r["seed"] == 0 and r["eval_seed"] != 0
+        assert r["overrides"] == SMALL and r["budget"] == 2048
+        assert [e["timesteps"] for e in r["evaluations"]] == [1024, 2048]
+        for e in r["evaluations"]:
+            assert e["score"] == pytest.approx(e["steady_speed"] / r["bound"])
+            assert 0 < e["train_seconds"] <= e["wall_seconds"]
+        assert r["best_score"] == pytest.approx(r["best_steady_speed"] / r["bound"])
+        assert set(summary) == {"ppo", "a2c"} and summary["ppo"]["seeds"] == 2
+        text = report.read_text()
+        assert "| ppo | 2 | 2,048 |" in text and "| a2c | 2 | 2,048 |" in text
+        for png in ("profiles.png", "steps.png", "seconds.png"):
+            assert (report.parent / "benchmark" / png).stat().st_size > 1000
+        # resuming: nothing is run again; a lost result is run again, alone
+        before = {f: f.stat().st_mtime_ns for f in files}
+        files[0].unlink()
+        benchmark.main(argv)
+        after = {f: f.stat().st_mtime_ns for f in files}
+        assert files[0].is_file() and after[files[0]] != before[files[0]]
+        assert all(after[f] == before[f] for f in files[1:])
+    finally:
+        os.chdir(cwd)
+
+
+def test_bad_grid_arguments_are_user_errors(capsys):
+    from roller_racer import cli
+
+    assert cli.main(["benchmark", "--algos", "dqn"]) == 2
+    assert "unknown dqn" in capsys.readouterr().err
+    assert cli.main(["benchmark", "--seeds", "a-b"]) == 2
+    assert "--seeds" in capsys.readouterr().err

@@ -1,0 +1,32 @@
+# rl-zoo3 hyper-parameters of roller_racer/configs/tqc.yaml for tqc on RollerRacer-v0, written by
+# `roller-racer zoo-config`. Train with:
+#   python -m rl_zoo3.train --algo tqc --env RollerRacer-v0 --gym-packages roller_racer.zoo --conf-file <this file>
+# (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)
+RollerRacer-v0:
+  n_timesteps: 200000
+  n_envs: 4
+  policy: MlpPolicy
+  env_kwargs:
+    max_episode_steps: 5000
+    action_mode: velocity
+  normalize:
+    norm_obs: true
+    norm_reward: true
+  policy_kwargs:
+    net_arch:
+    - 128
+    - 128
+  buffer_size: 300000
+  learning_starts: 5000
+  batch_size: 256
+  gamma: 0.995
+  learning_rate: 0.0003
+  train_freq: 4
+  gradient_steps: 2
+  ent_coef: auto
+  top_quantiles_to_drop_per_net: 2
+  callback:
+  - roller_racer.train.SteadySpeedEval:
+      every: 10000
+      seconds: 200.0
+      tail: 60.0
