@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from roller_racer import analysis
-from roller_racer.sb3 import load_policy
+from roller_racer.sb3 import ALGOS, load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "training" / "agents"
@@ -22,8 +22,10 @@ def run_script(name: str, argv: list[str]):
     return importlib.import_module(f"roller_racer.{name}").main(argv)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("algo", ALGOS)
 def test_a_short_training_run_writes_a_run_that_loads(tmp_path, algo):
+    if algo in ("tqc", "crossq"):
+        pytest.importorskip("sb3_contrib")
     run = run_script(
         "train",
         [

@@ -34,7 +34,7 @@ CONFIGS = Path(agents.CONFIGS)
 @pytest.mark.parametrize("config", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.stem)
 def test_each_config_has_its_zoo_file_and_they_agree(config):
     cfg = yaml.safe_load(config.read_text())
-    path = HYPERPARAMS / f"{cfg['algo']}.yml"
+    path = HYPERPARAMS / f"{config.stem}.yml"
     assert path.is_file(), f"no zoo file for {config.name}: roller-racer zoo-config --out {path}"
     entry = yaml.safe_load(path.read_text())[agents.ENV_ID]
     # an independent reading of the two formats, key by key

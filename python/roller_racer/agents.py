@@ -202,7 +202,7 @@ def write_zoo_stats(stats: Path, cfg: dict[str, Any]) -> None:
 @dataclass
 class Args:
     algo: str = "ppo"
-    """the algorithm whose package config is converted (configs/<algo>.yaml)"""
+    """the package config to convert (configs/<algo>.yaml: ppo, ppo-reference, sac, ...)"""
     config: str | None = None
     """convert this config file instead"""
     out: str | None = None
@@ -212,7 +212,7 @@ class Args:
 def main(argv: list[str] | None = None) -> str:
     args = parse_dataclass(Args, argv, __doc__, command="zoo-config")
     cfg = read_config(args.algo, args.config)
-    text = zoo_file(cfg, args.config or f"roller_racer/configs/{cfg['algo']}.yaml")
+    text = zoo_file(cfg, args.config or f"roller_racer/configs/{args.algo}.yaml")
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text)

@@ -6,7 +6,7 @@
 
 Each run trains one entry of ``GRID`` (an algorithm with its config of ``configs/``) with
 one seed at the config's budget, evaluating the deterministic policy's steady speed in the
-default env every ``eval.every`` steps (``roller-racer train``'s measurement) on an
+default env at the entry's interval of env steps (``roller-racer train``'s measurement) on an
 evaluation seed apart from the training seeds (``EVAL_SEED_OFFSET + seed``). Score = steady
 speed / the optimal-control bound of the default env (the family (5) optimum's ratio beside
 it). A finished run leaves ``training/benchmark/<entry>/seed_<s>.json`` (the evaluations,
@@ -39,14 +39,15 @@ import numpy as np
 
 from roller_racer.cli import UserError, parse_dataclass
 
-#: The benchmark's entries: name -> (config file of configs/, number of seeds).
-GRID: dict[str, tuple[str, int]] = {
-    "ppo": ("ppo.yaml", 10),
-    "a2c": ("a2c.yaml", 5),
-    "sac": ("sac.yaml", 5),
-    "td3": ("td3.yaml", 5),
-    "tqc": ("tqc.yaml", 5),
-    "crossq": ("crossq.yaml", 5),
+#: The benchmark's entries: name -> (config file of configs/, number of seeds, evaluation
+#: interval in env steps: the benchmark's own, the same for every seed of an entry).
+GRID: dict[str, tuple[str, int, int]] = {
+    "ppo": ("ppo.yaml", 10, 25_000),
+    "a2c": ("a2c.yaml", 5, 25_000),
+    "sac": ("sac.yaml", 5, 10_000),
+    "td3": ("td3.yaml", 5, 10_000),
+    "tqc": ("tqc.yaml", 5, 10_000),
+    "crossq": ("crossq.yaml", 5, 10_000),
 }
 #: The evaluation env of training seed s is seeded with EVAL_SEED_OFFSET + s.
 EVAL_SEED_OFFSET = 1_000_000
@@ -87,9 +88,11 @@ def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[st
     from roller_racer.train import Args as TrainArgs
     from roller_racer.train import load_config
 
-    cfg_path = agents.CONFIGS / GRID[entry][0]
+    config, _, every = GRID[entry]
+    cfg_path = agents.CONFIGS / config
     algo = agents.read_config("", str(cfg_path))["algo"]
-    return load_config(TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=overrides))
+    own = f"eval.every={every}" + (f",{overrides}" if overrides else "")
+    return load_config(TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=own))
 
 
 def bound_of(env_kwargs: dict[str, Any]) -> float:
