@@ -388,9 +388,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise UserError(f"--algos: unknown {', '.join(unknown)} (the grid: {', '.join(GRID)})")
     chosen = _seeds(args.seeds) if args.seeds else None
     results = Path(args.results)
-    for e in entries:  # every config loads, before any run starts
-        from roller_racer.train import _check_config
+    from roller_racer.train import _check_config
 
+    for e in entries:  # every config loads, before any run starts
         _check_config(entry_config(e, 0, args.set))
     if not args.report_only:
         todo = []

@@ -34,6 +34,7 @@ from ray.rllib.algorithms.ppo import PPOConfig
 from ray.rllib.callbacks.callbacks import RLlibCallback
 from ray.rllib.connectors.env_to_module import MeanStdFilter
 
+from roller_racer.analysis import tail_speed
 from roller_racer.cli import UserError, parse_dataclass
 
 #: The env id for RLlib: with its module, so that every env runner imports the package.
@@ -54,10 +55,13 @@ class SteadySpeed(RLlibCallback):
         k = int(round(self.tail / dt))
         if len(infos) <= k:
             return
-        dx = infos[-1]["x"] - infos[-1 - k]["x"]
-        dy = infos[-1]["y"] - infos[-1 - k]["y"]
-        if metrics_logger is not None:
-            metrics_logger.log_value("steady_speed", float(np.hypot(dx, dy) / (k * dt)))
+        run = {
+            "t": np.arange(len(infos)) * dt,
+            "x": np.array([i["x"] for i in infos]),
+            "y": np.array([i["y"] for i in infos]),
+        }
+        if metrics_logger is not None:  # the measurement of roller-racer train
+            metrics_logger.log_value("steady_speed", tail_speed(run, self.tail))
 
 
 def ppo_config(
