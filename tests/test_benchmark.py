@@ -76,7 +76,7 @@ def test_a_small_grid_resumes_commits_and_reports(tmp_path):
     results, report = tmp_path / "results", tmp_path / "docs" / "benchmark.md"
     argv = ["--algos", "ppo,a2c", "--seeds", "0-1", "--set", SMALL]
     argv += ["--results", str(results), "--runs-dir", str(tmp_path / "runs")]
-    argv += ["--report", str(report)]
+    argv += ["--report", str(report), "--robustness-vehicles", "2"]
     import os
 
     cwd = os.getcwd()
@@ -102,9 +102,15 @@ def test_a_small_grid_resumes_commits_and_reports(tmp_path):
             assert e["score"] == pytest.approx(e["steady_speed"] / r["bound"])
             assert 0 < e["train_seconds"] <= e["wall_seconds"]
         assert r["best_score"] == pytest.approx(r["best_steady_speed"] / r["bound"])
+        rob = r["robustness"]
+        assert rob["vehicles"] == 2 and rob["spread"] == 0.1 and rob["summary"]["n"] <= 2
         assert set(summary) == {"ppo", "a2c"} and summary["ppo"]["seeds"] == 2
         text = report.read_text()
         assert "| ppo | 2 | 2,048 |" in text and "| a2c | 2 | 2,048 |" in text
+        med = np.median(
+            [json.loads(f.read_text())["robustness"]["summary"]["median"] for f in files[2:]]
+        )
+        assert summary["ppo"]["robustness"]["median"] == pytest.approx(med)
         for png in ("profiles.png", "steps.png", "seconds.png"):
             assert (report.parent / "benchmark" / png).stat().st_size > 1000
         # resuming: nothing is run again; a lost result is run again, alone

@@ -16,7 +16,7 @@ from gymnasium.envs.registration import register, registry
 from roller_racer import dynamics
 from roller_racer._core import __version__
 from roller_racer.env import RollerRacerEnv, RollerRacerVectorEnv
-from roller_racer.gaits import BangBangFeedback, NSharpGait, SinusoidGait
+from roller_racer.gaits import BangBangFeedback, NSharpGait, SinusoidGait, StrokeGait
 from roller_racer.params import Limits, RacerParams
 
 __all__ = [
@@ -27,6 +27,7 @@ __all__ = [
     "RollerRacerEnv",
     "RollerRacerVectorEnv",
     "SinusoidGait",
+    "StrokeGait",
     "__version__",
     "dynamics",
 ]

@@ -42,6 +42,12 @@ def env_kwargs_of(cfg: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in (cfg.get("env") or {}).items() if v is not None}
 
 
+def measured_env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The env an agent is measured in: its training env without ``domain_randomization``
+    (a randomised agent is measured on Table II; ``roller-racer robustness`` draws vehicles)."""
+    return {k: v for k, v in env_kwargs_of(cfg).items() if k != "domain_randomization"}
+
+
 def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
     """The rl-zoo3 hyper-parameter entry of a ``roller-racer train`` config."""
     hyper = dict(cfg.get("hyperparams") or {})

@@ -20,6 +20,11 @@ The report (``--report`` path, default docs/benchmark.md, with plots in docs/ben
 aggregates with rliable: the IQM with a 95% stratified-bootstrap interval, the median, the
 minimum and the fraction of seeds above 0.95; performance profiles; IQM sample-efficiency
 curves over env steps and over training seconds; medians of the time to 0.95 and 0.99.
+Each run's best model is also driven on ``--robustness-vehicles`` vehicles (32) within
++-``ROBUSTNESS["spread"]`` (10%) of Table II (``roller_racer.robustness``, each vehicle against its
+own bound): the report's robustness column is the median over the seeds of each run's
+median score and 10th percentile. ``--robustness-only`` adds these figures to finished runs
+that lack them (their models must still be in ``--runs-dir``).
 Needs the ``train`` and ``benchmark`` extras.
 """
 
@@ -106,8 +111,39 @@ def bound_of(env_kwargs: dict[str, Any]) -> float:
     return float(s["speed"])
 
 
+#: The robustness figures of every run: vehicles within +-spread, measured as the command does.
+ROBUSTNESS: dict[str, Any] = {"spread": 0.1, "vehicles": 32}
+
+
+def robustness_of(run_dir: Path, vehicles: int = ROBUSTNESS["vehicles"]) -> dict[str, Any] | None:
+    """The robustness figures of a run's best model (``roller_racer.robustness``), on
+    ``vehicles`` vehicles (none: None)."""
+    from roller_racer import robustness
+
+    if vehicles < 1:
+        return None
+    res, _ = robustness.evaluate_agent(
+        run_dir, "best", gaits=False, spread=ROBUSTNESS["spread"], vehicles=vehicles
+    )
+    return {k: res[k] for k in ("spread", "vehicles", "seed", "min_bound", "no_forward")} | {
+        "summary": res["summary"]["agent"]
+    }
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    tmp.replace(path)  # a file is there only once it is whole
+
+
 def run_one(
-    entry: str, seed: int, results: str, runs_dir: str, overrides: str | None = None
+    entry: str,
+    seed: int,
+    results: str,
+    runs_dir: str,
+    overrides: str | None = None,
+    robustness_vehicles: int = ROBUSTNESS["vehicles"],
 ) -> Path:
     """Trains one (entry, seed) of the grid and writes its result file; returns the path."""
     import torch
@@ -147,12 +183,10 @@ def run_one(
         "jobs": int(os.environ.get("ROLLER_RACER_BENCHMARK_JOBS", "1")),
         "run_dir": str(run_dir),
         "hyperparams": cfg.get("hyperparams"),
+        "robustness": robustness_of(run_dir, robustness_vehicles),
     }
     path = Path(results) / entry / f"seed_{seed}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    tmp.replace(path)  # a file is there only once the run has finished
+    _write_json(path, result)  # a file is there only once the run has finished
     return path
 
 
@@ -203,6 +237,22 @@ def summarise(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
         "median_seconds_to": {k: median_of(k, "seconds") for k in ("0.95", "0.99")},
         "median_steps_to": {k: median_of(k, "steps") for k in ("0.95", "0.99")},
         "median_train_seconds": float(np.median([r["train_seconds"] for r in runs])),
+        "robustness": _robustness_summary(runs),
+    }
+
+
+def _robustness_summary(runs: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The medians over the runs of their robustness median and 10th percentile (of the runs
+    that have the figures; None where none has)."""
+    rob = [r["robustness"] for r in runs if r.get("robustness")]
+    if not rob:
+        return None
+    return {
+        "runs": len(rob),
+        "spread": rob[0]["spread"],
+        "vehicles": rob[0]["vehicles"],
+        "median": float(np.median([x["summary"]["median"] for x in rob])),
+        "p10": float(np.median([x["summary"]["p10"] for x in rob])),
     }
 
 
@@ -298,8 +348,9 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         "IQM and its 95% interval: rliable (stratified bootstrap, 2000 resamples).",
         "",
         "| algorithm | seeds | budget (steps) | IQM score [95% CI] | median | min | best |"
-        " seeds >= 0.95 | median time to 0.95 (s; steps) | median time to 0.99 (s; steps) |",
-        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+        " seeds >= 0.95 | median time to 0.95 (s; steps) | median time to 0.99 (s; steps) |"
+        " robustness: median; 10th percentile |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for e, s in summary.items():
         t95, t99 = s["median_seconds_to"]["0.95"], s["median_seconds_to"]["0.99"]
@@ -308,12 +359,21 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
             f"| {e} | {s['seeds']} | {s['budget']:,} | {s['iqm']:.3f} "
             f"[{s['ci'][0]:.3f}, {s['ci'][1]:.3f}] | {s['median']:.3f} | {s['min']:.3f} | "
             f"{s['max']:.3f} | {100 * s['above_0.95']:.0f}% | {fmt(t95, '.0f')}; "
-            f"{fmt(n95, ',.0f')} | {fmt(t99, '.0f')}; {fmt(n99, ',.0f')} |"
+            f"{fmt(n95, ',.0f')} | {fmt(t99, '.0f')}; {fmt(n99, ',.0f')} | "
+            + (
+                "not measured |"
+                if s["robustness"] is None
+                else f"{s['robustness']['median']:.3f}; {s['robustness']['p10']:.3f} |"
+            )
         )
     lines += [
         "",
         "Times to a threshold are medians over the seeds that reached it, shown where more",
         "than half did; training seconds exclude the evaluations.",
+        f"Robustness: each run's best model on {ROBUSTNESS['vehicles']} vehicles within "
+        f"+-{ROBUSTNESS['spread']:.0%} of Table II, scored against each vehicle's own bound "
+        "(`roller-racer robustness`, docs/robustness.md); the column gives the medians over "
+        "the seeds of each run's median and 10th percentile.",
         "",
         "![performance profiles](benchmark/profiles.png)",
         "",
@@ -339,6 +399,11 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     report.write_text("\n".join(lines) + "\n")
     print(f"wrote {report} and {figs}/*.png")
     return summary
+
+
+def _commit(path: Path, message: str) -> None:
+    subprocess.run(["git", "add", str(path)], check=True)
+    subprocess.run(["git", "commit", "-q", "-m", message, "--", str(path)], check=True)
 
 
 def _seeds(text: str) -> list[int]:
@@ -378,6 +443,10 @@ class Args:
     """git-commit each result file as it is written"""
     set: str | None = None
     """override config entries of every run, as train's --set (recorded in the results)"""
+    robustness_vehicles: int = ROBUSTNESS["vehicles"]
+    """vehicles of each run's robustness figures (0: none)"""
+    robustness_only: bool = False
+    """only add the robustness figures to finished runs that lack them (models in runs_dir)"""
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -392,7 +461,25 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     for e in entries:  # every config loads, before any run starts
         _check_config(entry_config(e, 0, args.set))
-    if not args.report_only:
+    if args.robustness_only:
+        for e in entries:
+            for done_file in sorted((results / e).glob("seed_*.json")):
+                r = json.loads(done_file.read_text())
+                if r.get("robustness"):
+                    continue
+                run_dir = Path(args.runs_dir) / e / f"seed_{r['seed']}"
+                if not (run_dir / "best_model.zip").is_file():
+                    print(f"{e} seed {r['seed']}: no model in {run_dir}, skipped", flush=True)
+                    continue
+                r["robustness"] = robustness_of(run_dir, args.robustness_vehicles)
+                if r["robustness"] is None:
+                    continue
+                _write_json(done_file, r)
+                s = r["robustness"]["summary"]
+                print(f"{e} seed {r['seed']}: median {s['median']:.3f}, p10 {s['p10']:.3f}")
+                if args.commit:
+                    _commit(done_file, f"benchmark: {e} seed {r['seed']}: robustness")
+    elif not args.report_only:
         todo = []
         for e in entries:
             seeds = chosen if chosen is not None else list(range(GRID[e][1]))
@@ -403,16 +490,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         t0 = time.perf_counter()
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
             futures = [
-                pool.submit(run_one, e, s, str(results), args.runs_dir, args.set) for e, s in todo
+                pool.submit(
+                    run_one, e, s, str(results), args.runs_dir, args.set, args.robustness_vehicles
+                )
+                for e, s in todo
             ]
             for (e, s), f in zip(todo, futures, strict=True):
                 path = f.result()
                 print(f"[benchmark] {e} seed {s} done -> {path}", flush=True)
                 if args.commit:
-                    subprocess.run(["git", "add", str(path)], check=True)
-                    subprocess.run(
-                        ["git", "commit", "-q", "-m", f"benchmark: {e} seed {s}", "--", str(path)],
-                        check=True,
-                    )
+                    _commit(path, f"benchmark: {e} seed {s}")
         print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
     return write_report(results, Path(args.report))

@@ -1,5 +1,5 @@
 """The ``roller-racer`` command: demo, optimum, bench, soak, and train, compare, reproduce,
-tune, zoo-config, benchmark, rllib."""
+tune, zoo-config, robustness, benchmark, rllib."""
 
 from __future__ import annotations
 
@@ -135,6 +135,8 @@ _CHECKS: dict[tuple[Any, str], Any] = {
     (int, "points"): count,
     (float, "alpha_max"): positive,
     (float, "period"): positive,
+    (int, "vehicles"): count,
+    (float, "spread"): nonnegative,
 }
 
 
@@ -296,6 +298,11 @@ _SCRIPTS = {
     ),
     "tune": ("tune", "tune", "hyper-parameter search with Optuna (roller_racer.tune)"),
     "zoo-config": ("agents", "train", "a training config as an rl-zoo3 hyper-parameter file"),
+    "robustness": (
+        "robustness",
+        "train",
+        "a policy on many vehicles around Table II, each against its own bound",
+    ),
     "benchmark": ("benchmark", "benchmark", "every algorithm over many seeds, against the bound"),
     "rllib": ("rllib", "rllib", "PPO with Ray RLlib on the native vector env (roller_racer.rllib)"),
 }

@@ -6,9 +6,10 @@ Measures the steady speed of the learned policy (net displacement over the last 
 seconds of a `seconds`-long run), detects the period of its gait, and measures the
 baselines in the same env with the same measurement: the best family (5) gait under the
 env's limits (free period, and T = 1 s), the best sinusoids, and a bang-bang feedback gait
-(best threshold by a scan). Writes <run>/report.md, <run>/results.json and PNG plots of the
-gaits, the trajectories of P and the speed over time, and an animated GIF of the learned
-gait.
+(best threshold by a scan); then drives it on vehicles drawn around Table II and scores it
+against each vehicle's bound (``roller_racer.robustness``). Writes <run>/report.md,
+<run>/results.json and PNG plots of the gaits, the trajectories of P, the speed over time
+and the robustness, and an animated GIF of the learned gait.
 """
 
 from __future__ import annotations
@@ -26,7 +27,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, agents, analysis  # noqa: E402
+from roller_racer import (  # noqa: E402
+    BangBangFeedback,
+    NSharpGait,
+    RollerRacerEnv,
+    agents,
+    analysis,
+    robustness,
+)
 from roller_racer.cli import UserError, parse_dataclass  # noqa: E402
 from roller_racer.gaits import TabulatedGait  # noqa: E402
 from roller_racer.sb3 import load_policy  # noqa: E402
@@ -49,6 +57,10 @@ class Args:
     """length of the GIF of the learned gait (s), taken after 60 s at speed"""
     out: str | None = None
     """where to write the report (default: the run's folder)"""
+    robustness_spread: float = 0.1
+    """also drive the agent on vehicles within +-this of Table II (roller-racer robustness)"""
+    robustness_vehicles: int = 32
+    """how many vehicles for the robustness figures (0: none)"""
     export: str | None = None
     """write the agent to this folder in rl-zoo3's layout, with its config.yaml and a
     result.json (training/agents/<algo>/RollerRacer-v0_<id> for the committed agents)"""
@@ -81,7 +93,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     run_dir = Path(args.run)
     agent = agents.locate(run_dir, args.which)
     cfg = agent.cfg
-    env_kwargs = agents.env_kwargs_of(cfg)
+    env_kwargs = agents.measured_env_kwargs(cfg)
+    if not 0 <= args.robustness_spread < 1:
+        raise UserError(f"--robustness-spread must be in [0, 1), got {args.robustness_spread}")
     try:
         env = RollerRacerEnv(**env_kwargs)
     except (TypeError, ValueError) as e:
@@ -183,6 +197,25 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     results["ratio_to_bound"] = learned_speed / bound["kx_analytic"]
     results["ratio_to_family_optimum"] = learned_speed / ref
     results["ratio_to_bang_bang"] = learned_speed / bb_speed
+    if args.robustness_vehicles > 0:
+        print(
+            f"  robustness: {args.robustness_vehicles} vehicles within "
+            f"+-{args.robustness_spread:.0%} ...",
+            flush=True,
+        )
+        rob = robustness.evaluate(
+            {"learned": learned},
+            args.robustness_spread,
+            args.robustness_vehicles,
+            env_kwargs=env_kwargs,
+            seconds=args.seconds,
+            tail=args.tail,
+        )
+        results["robustness"] = {
+            k: rob[k] for k in ("spread", "vehicles", "seed", "min_bound", "summary", "no_forward")
+        }
+        robustness.plot(out / "robustness.png", rob)
+        (out / "robustness.json").write_text(json.dumps(rob, indent=1))
     results["measure_seconds"] = time.perf_counter() - t0
 
     plot_gaits(out / "gait.png", runs, baselines, dt, period, args)
@@ -252,6 +285,7 @@ def agent_result(res: dict[str, Any], run_dir: Path) -> dict[str, Any]:
         "bound": res["bound"],
         "ratio_to_bound": res["ratio_to_bound"],
         "bang_bang_steady_speed": b["bang_bang"]["steady_speed"],
+        "robustness": res.get("robustness"),
         "training": res.get("training"),
         "source_run": str(run_dir),
     }
@@ -441,6 +475,26 @@ def write_report(path: Path, res: dict[str, Any]) -> None:
     if "training" in res and res["training"].get("total_timesteps"):
         tr = res["training"]
         lines += ["", f"Training: {tr['total_timesteps']} steps in {tr['train_seconds']:.0f} s."]
+    if "robustness" in res:
+        r = res["robustness"]
+        lines += [
+            "",
+            f"## On {r['vehicles']} vehicles within +-{r['spread']:.0%} of Table II",
+            "",
+            "Each Table II parameter drawn within the spread (`roller-racer robustness`); the "
+            "score is the forward progress over the tail divided by the vehicle's own bound "
+            "(its best stroke gait, the kernel's closed form). "
+            f"{len(r['no_forward'])} vehicle(s) with no forward stroke faster than "
+            f"{r['min_bound']:g} m/s are left out.",
+            "",
+            "| policy | median | 10th percentile | worst | CVaR 10% |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        lines += [
+            f"| {n} | {x['median']:.3f} | {x['p10']:.3f} | {x['worst']:.3f} | {x['cvar10']:.3f} |"
+            for n, x in r["summary"].items()
+        ]
+        lines += ["", "![robustness](robustness.png)"]
     lines += [
         "",
         "![gaits](gait.png)",

@@ -154,6 +154,111 @@ class TabulatedGait(_Tracking):
         return f"TabulatedGait(period={self.T})"
 
 
+class StrokeGait(_Tracking):
+    """The stroke gait of ``analysis.optimal_stroke``: phi swings from -A to +A and back,
+    each stroke from rest to rest at the acceleration ``accel``, cruising at ``rate`` (or
+    peaking at sqrt(2 A accel) when the stroke is too short to reach it).
+
+    ``amplitude`` and ``rate`` may be arrays with one entry per env of a batch, so that each
+    env tracks its own stroke (each vehicle's best one, in ``roller_racer.robustness``).
+    The clock starts at the middle of an upward stroke (phi = 0, where the env's reset puts
+    the joint). ``predict`` has SB3's signature; the returned state is the time of each env.
+
+    The commanded rate is the gait's mean rate over the step plus ``gain`` times the angle
+    error over dt: (phi(t + dt) - phi(t)) / dt + gain (phi(t) - phi_observed) / dt. With
+    gain 1 this is the tracking of the other gaits. The stroke runs at the drive's
+    acceleration limit throughout, so the drive has no margin to close an error quickly:
+
+    - at the full stroke (A = phi_max) the joint limit stops the drive at the stroke's end
+      whatever it is commanded, and gain 1 is exact (within 0.35% of the kernel's k_x on 22
+      vehicles within +-10% of Table II);
+    - below it nothing stops an overshoot: gain 1 settles into a lopsided, curving cycle
+      (a median 0.71 of each vehicle's best stroke on 58 vehicles), gain 0.1 keeps a median
+      0.990 (10th percentile 0.974).
+
+    ``gain=None`` (the default) picks 1 at the full stroke and 0.1 below it, env by env.
+    """
+
+    def __init__(
+        self,
+        amplitude: float | np.ndarray,
+        rate: float | np.ndarray,
+        accel: float,
+        dt: float = 0.02,
+        limits: Limits | dict[str, float] | None = None,
+        action_mode: str = "velocity",
+        gain: float | None = None,
+    ) -> None:
+        A = np.asarray(amplitude, dtype=float)
+        u = np.asarray(rate, dtype=float)
+        for name, v in (("amplitude", A), ("rate", u), ("accel", np.asarray(accel, float))):
+            if not (np.all(np.isfinite(v)) and np.all(v > 0)):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        if action_mode not in ("velocity", "position"):
+            raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
+        self.amplitude, self.accel, self.dt = A, float(accel), float(dt)
+        self.limits = coerce_limits(limits)
+        self.action_mode = action_mode
+        self.peak = np.minimum(u, np.sqrt(2.0 * A * self.accel))
+        self.t_acc = self.peak / self.accel
+        self.t_cruise = np.maximum((2.0 * A - self.peak * self.t_acc) / self.peak, 0.0)
+        self.t_stroke = 2.0 * self.t_acc + self.t_cruise
+        self.T = 2.0 * self.t_stroke
+        if gain is None:
+            self.gain = np.where(A >= self.limits.phi_max * (1 - 1e-9), 1.0, 0.1)
+        elif np.isfinite(gain) and 0 <= gain <= 1:
+            self.gain = np.asarray(float(gain))
+        else:
+            raise ValueError(f"gain must be in [0, 1] or None, got {gain!r}")
+
+    def phi(self, t: np.ndarray | float) -> np.ndarray:
+        """The gait's angle at time(s) t after the clock starts."""
+        tau = np.mod(np.asarray(t, dtype=float) + 0.5 * self.t_stroke, self.T)
+        second = tau >= self.t_stroke
+        tau = np.where(second, tau - self.t_stroke, tau)
+        # the distance covered since the stroke began: accelerate, cruise, brake
+        dist = np.where(
+            tau <= self.t_acc,
+            0.5 * self.accel * tau**2,
+            np.where(
+                tau <= self.t_acc + self.t_cruise,
+                0.5 * self.peak * self.t_acc + self.peak * (tau - self.t_acc),
+                2.0 * self.amplitude - 0.5 * self.accel * (self.t_stroke - tau) ** 2,
+            ),
+        )
+        return np.where(second, self.amplitude - dist, dist - self.amplitude)
+
+    def phid(self, t: np.ndarray | float) -> np.ndarray:
+        """The gait's rate at time(s) t after the clock starts."""
+        tau = np.mod(np.asarray(t, dtype=float) + 0.5 * self.t_stroke, self.T)
+        second = tau >= self.t_stroke
+        tau = np.where(second, tau - self.t_stroke, tau)
+        rate = np.minimum(
+            np.minimum(self.accel * tau, self.peak), self.accel * (self.t_stroke - tau)
+        )
+        return np.where(second, -rate, rate)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self.action_mode == "position":
+            return super().predict(observation, state, episode_start, deterministic)
+        obs2, t, batched = _batched(observation, state, episode_start, 0.0)
+        now = self.phi(t)
+        u = (self.phi(t + self.dt) - now + self.gain * (now - obs2[:, 0])) / self.dt
+        actions = np.clip(u / self.limits.phid_max, -1.0, 1.0).astype(np.float32)[:, None]
+        return (actions if batched else actions[0]), t + self.dt
+
+    def __repr__(self) -> str:
+        return f"StrokeGait(amplitude={self.amplitude}, peak={self.peak}, accel={self.accel})"
+
+
 class BangBangFeedback:
     """A feedback baseline: full rate toward the far joint limit, reversing when |phi|
     passes ``threshold`` (rad). The state is the current direction (+1 or -1) per env.

@@ -315,9 +315,12 @@ def train(
     )
     model = make_model(cfg, venv, run_dir, seed)
     ev = cfg.get("eval", {})
+    # evaluations drive the nominal vehicle: a randomised training env is evaluated without
+    # its randomisation (`roller-racer robustness` measures the spread)
+    eval_kwargs = {k: v for k, v in env_kwargs.items() if k != "domain_randomization"}
     evaluator = SteadySpeedEval(
         run_dir,
-        env_kwargs,
+        eval_kwargs,
         int(ev.get("every", 50_000)),
         float(ev.get("seconds", 200)),
         float(ev.get("tail", 60)),

@@ -1,0 +1,183 @@
+"""Robustness: the stroke gait as a policy, the vehicles drawn, the forward-progress measure
+against the kernel's periodic regime, the score statistics, and the command."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from roller_racer import RollerRacerVectorEnv, StrokeGait, _core, analysis
+from roller_racer import robustness as rb
+from roller_racer.params import RacerParams
+
+ROOT = Path(__file__).resolve().parents[1]
+AGENT = ROOT / "training" / "agents" / "ppo" / "RollerRacer-v0_1"
+
+
+@pytest.mark.parametrize(
+    "A, rate, accel",
+    [(0.8, 10.0, 120.0), (0.3, 10.0, 120.0), (0.5, 3.0, 50.0), (0.05, 10.0, 120.0)],
+)
+def test_stroke_gait_is_the_kernels_stroke(A, rate, accel):
+    # the kernel's StrokeGait (Rust) starts at phi = -A; ours half a stroke later, at phi = 0
+    t, phi, phid, _ = (np.array(v) for v in _core.stroke_gait(A, rate, accel, 997))
+    g = StrokeGait(A, rate, accel)
+    assert g.T == pytest.approx(t[-1], rel=1e-12)
+    shift = 0.5 * g.t_stroke
+    np.testing.assert_allclose(g.phi(t - shift), phi, atol=1e-12)
+    np.testing.assert_allclose(g.phid(t - shift), phid, atol=1e-9)
+    assert g.phi(0.0) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_stroke_gait_batches_its_parameters():
+    A, rate = np.array([0.8, 0.4, 0.6]), np.array([10.0, 10.0, 4.0])
+    batched = StrokeGait(A, rate, 120.0)
+    t = np.array([0.13, 0.29, 1.7])
+    for i in range(3):
+        single = StrokeGait(A[i], rate[i], 120.0)
+        assert batched.phi(t)[i] == pytest.approx(float(single.phi(t[i])), abs=1e-15)
+    obs = np.zeros((3, 6), dtype=np.float32)
+    action, clock = batched.predict(obs)
+    assert action.shape == (3, 1) and action.dtype == np.float32
+    np.testing.assert_allclose(clock, 0.02)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(amplitude=-0.1, rate=10.0, accel=120.0), "amplitude"),
+        (dict(amplitude=0.5, rate=np.array([10.0, np.nan]), accel=120.0), "rate"),
+        (dict(amplitude=0.5, rate=10.0, accel=0.0), "accel"),
+        (dict(amplitude=0.5, rate=10.0, accel=120.0, gain=2.0), "gain"),
+        (dict(amplitude=0.5, rate=10.0, accel=120.0, action_mode="torque"), "action_mode"),
+    ],
+)
+def test_stroke_gait_refuses_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        StrokeGait(**kwargs)
+
+
+def test_vehicle_i_is_the_one_the_reset_with_seed_plus_i_draws():
+    params = rb.draw(0.1, 5, seed=7)
+    table2 = RacerParams().as_dict()
+    for i, p in enumerate(params):
+        one = RollerRacerVectorEnv(1, domain_randomization=0.1, max_episode_steps=None)
+        one.reset(seed=7 + i)
+        assert one.env_params(0) == p
+        for k, v in p.items():
+            assert abs(v / table2[k] - 1) <= 0.1 + 1e-12, k
+    assert len({p["I1"] for p in params}) == 5
+    assert all(p == table2 for p in rb.draw(0.0, 3))
+
+
+def test_summary_against_a_hand_computation():
+    s = rb.summary(np.arange(20, 0, -1) / 20)  # 0.05, 0.10, ..., 1.00, shuffled order
+    assert s["worst"] == pytest.approx(0.05)
+    assert s["cvar10"] == pytest.approx((0.05 + 0.10) / 2)  # the worst ceil(20 / 10) = 2
+    assert s["median"] == pytest.approx((0.50 + 0.55) / 2)
+    # the 10th percentile, interpolated between order statistics 1.9 of 0..19
+    assert s["p10"] == pytest.approx(0.10 + 0.9 * 0.05)
+    assert s["mean"] == pytest.approx(0.525) and s["n"] == 20
+    one = rb.summary(np.array([0.3]))
+    assert one["worst"] == one["cvar10"] == one["median"] == 0.3
+    assert math.isnan(rb.summary(np.array([]))["median"])
+
+
+def _stroke_kx(A: float, rate: float, accel: float, params: dict[str, float]) -> float:
+    t, phi, phid, _ = (np.array(v) for v in _core.stroke_gait(A, rate, accel, 4000))
+    return analysis.gait_regime(t[:-1], phi[:-1], phid[:-1], t[-1], params)["kx"]
+
+
+def test_forward_speed_is_the_kernels_k_x_with_its_sign():
+    """The env-driven, tracked full stroke against the kernel's periodic regime of the exact
+    stroke (monodromy, no time stepping), vehicle by vehicle: forwards and backwards, and on
+    vehicles whose heading swings by more than half a turn."""
+    n = 24
+    params = rb.draw(0.1, n, seed=0)
+    kx = np.array([_stroke_kx(0.8, 10.0, 120.0, p) for p in params])
+    assert (kx < -0.5).any() and (kx > 0.5).any(), "the draw should hold both directions"
+    run = rb.drive(StrokeGait(0.8, 10.0, 120.0), 0.1, n, seed=0)
+    assert run["speed"].shape == (n,)
+    # at the full stroke the joint limit does the braking, so the tracking is exact to the
+    # drive's substeps: within 1% of k_x on every vehicle that moves
+    moving = np.abs(kx) > 0.5
+    np.testing.assert_allclose(run["speed"][moving], kx[moving], rtol=0.01)
+    # the displacement is a chord at least as long as its projection
+    assert np.all(run["chord"] >= np.abs(run["speed"]) - 1e-12)
+
+
+def test_drive_measures_what_a_single_env_rollout_measures():
+    # vehicle 3 of the batch = a single env reset with seed 3 (same draw, same reset noise)
+    policy = StrokeGait(0.8, 10.0, 120.0)
+    batch = rb.drive(policy, 0.1, 4, seed=0, seconds=60.0, tail=20.0)
+    run = analysis.rollout(policy, 60.0, {"domain_randomization": 0.1}, seed=3)
+    assert batch["chord"][3] == pytest.approx(analysis.tail_speed(run, 20.0), rel=1e-9)
+    k = int(round(20.0 / 0.02))
+    psi = run["psi"][-k:].mean()
+    dx, dy = run["x"][-1] - run["x"][-1 - k], run["y"][-1] - run["y"][-1 - k]
+    forward = (dx * np.cos(psi) + dy * np.sin(psi)) / 20.0
+    assert batch["speed"][3] == pytest.approx(forward, rel=1e-6)
+    assert batch["heading_drift"][3] == pytest.approx(run["psi"][-1] - run["psi"][-1 - k])
+
+
+def test_each_vehicles_own_stroke_reaches_its_bound():
+    res = rb.evaluate({}, spread=0.1, vehicles=8, seed=0)
+    assert res["policies"] == list(rb.GAITS)
+    s = res["summary"]["own_stroke"]
+    assert s["median"] >= 0.97 and s["worst"] >= 0.85, s
+    for row in res["table"]:
+        assert row["forward"] == (row["bound"] >= res["min_bound"])
+        assert (row["own_stroke"]["score"] is None) == (not row["forward"])
+        # the bound is the best stroke: no amplitude of the scan beats it
+        if row["forward"]:
+            best = max(_stroke_kx(a, 10.0, 120.0, row["params"]) for a in (0.5, 0.6, 0.7, 0.8))
+            assert row["bound"] >= best - 1e-6
+    assert res["no_forward"] == [r["vehicle"] for r in res["table"] if not r["forward"]]
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(spread=1.5), "spread"),
+        (dict(spread=float("nan")), "spread"),
+        (dict(vehicles=0), "vehicles"),
+    ],
+)
+def test_evaluate_refuses_bad_arguments(kwargs, match):
+    args = dict(spread=0.1, vehicles=2) | kwargs
+    with pytest.raises(ValueError, match=match):
+        rb.evaluate({}, **args)
+
+
+def test_the_command_on_the_committed_agent(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    argv = [
+        str(AGENT),
+        "--vehicles",
+        "4",
+        "--seconds",
+        "40",
+        "--tail",
+        "10",
+        "--out",
+        str(tmp_path),
+    ]
+    res = rb.main(argv)
+    saved = json.loads((tmp_path / "robustness.json").read_text())
+    assert (tmp_path / "robustness.png").stat().st_size > 0
+    assert saved["policies"] == ["agent", *rb.GAITS] and len(saved["table"]) == 4
+    for name in saved["policies"]:
+        scores = [r[name]["score"] for r in saved["table"] if r["forward"]]
+        assert saved["summary"][name]["worst"] == pytest.approx(min(scores))
+    assert res["summary"]["agent"]["n"] == sum(r["forward"] for r in saved["table"])
+
+
+def test_the_command_refuses_a_bad_spread(capsys):
+    from roller_racer.cli import main
+
+    assert main(["robustness", str(AGENT), "--spread", "1.5"]) == 2
+    assert "spread" in capsys.readouterr().err
