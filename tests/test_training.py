@@ -73,9 +73,13 @@ def committed_agents() -> list[Path]:
 @pytest.mark.parametrize("agent", committed_agents(), ids=lambda p: str(p.relative_to(AGENTS)))
 def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
     recorded = json.loads((agent / "result.json").read_text())
-    res = run_script("compare", [str(agent), "--out", str(tmp_path), "--gif-seconds", "1"])
+    argv = [str(agent), "--out", str(tmp_path), "--gif-seconds", "1", "--robustness-vehicles", "3"]
+    res = run_script("compare", argv)
     assert res["learned"]["steady_speed"] == pytest.approx(recorded["steady_speed"], rel=0.01)
     assert (tmp_path / "report.md").exists() and (tmp_path / "learned.gif").exists()
+    rob = json.loads((tmp_path / "robustness.json").read_text())
+    assert rob["vehicles"] == 3 and res["robustness"]["summary"] == rob["summary"]
+    assert "## On 3 vehicles within +-10% of Table II" in (tmp_path / "report.md").read_text()
 
 
 def test_there_is_a_committed_agent():

@@ -45,9 +45,17 @@ import numpy as np
 from roller_racer.cli import UserError, parse_dataclass
 
 #: The benchmark's entries: name -> (config file of configs/, number of seeds, evaluation
-#: interval in env steps: the benchmark's own, the same for every seed of an entry).
-GRID: dict[str, tuple[str, int, int]] = {
+#: interval in env steps: the benchmark's own, the same for every seed of an entry[, config
+#: overrides as train's --set]).
+GRID: dict[str, tuple[Any, ...]] = {
     "ppo": ("ppo.yaml", 10, 25_000),
+    # ppo.yaml before it was tuned for wall time (issue #16): the reference it is timed against
+    "ppo-v1": (
+        "ppo.yaml",
+        5,
+        25_000,
+        "num_envs=16,hyperparams.n_steps=512,hyperparams.use_sde=false,total_timesteps=600000",
+    ),
     "a2c": ("a2c.yaml", 5, 25_000),
     "sac": ("sac.yaml", 5, 10_000),
     "td3": ("td3.yaml", 5, 10_000),
@@ -93,10 +101,10 @@ def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[st
     from roller_racer.train import Args as TrainArgs
     from roller_racer.train import load_config
 
-    config, _, every = GRID[entry]
+    config, _, every, *own_overrides = GRID[entry]
     cfg_path = agents.CONFIGS / config
     algo = agents.read_config("", str(cfg_path))["algo"]
-    own = f"eval.every={every}" + (f",{overrides}" if overrides else "")
+    own = ",".join([f"eval.every={every}", *own_overrides] + ([overrides] if overrides else []))
     return load_config(TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=own))
 
 
@@ -167,6 +175,7 @@ def run_one(
         "algo": algo,
         "config": config,
         "overrides": overrides,
+        "entry_overrides": ",".join(GRID[entry][3:]) or None,
         "seed": seed,
         "eval_seed": EVAL_SEED_OFFSET + seed,
         "budget": int(cfg["total_timesteps"]),

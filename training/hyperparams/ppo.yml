@@ -3,8 +3,8 @@
 #   python -m rl_zoo3.train --algo ppo --env RollerRacer-v0 --gym-packages roller_racer.zoo --conf-file <this file>
 # (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)
 RollerRacer-v0:
-  n_timesteps: 600000
-  n_envs: 16
+  n_timesteps: 400000
+  n_envs: 32
   policy: MlpPolicy
   env_kwargs:
     max_episode_steps: 5000
@@ -16,7 +16,7 @@ RollerRacer-v0:
     net_arch:
     - 64
     - 64
-  n_steps: 512
+  n_steps: 256
   batch_size: 256
   n_epochs: 10
   gamma: 0.999
@@ -24,6 +24,7 @@ RollerRacer-v0:
   learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
+  use_sde: true
   callback:
   - roller_racer.train.SteadySpeedEval:
       every: 50000
