@@ -202,8 +202,11 @@ def test_the_command_line_zoo_uses_the_native_vec_env(tmp_path):
     run = tmp_path / "ppo" / "RollerRacer-v0_1"
     assert sorted(p.name for p in run.glob("*.monitor.csv")) == ["0.monitor.csv"]
     lines = [x for x in (run / "0.monitor.csv").read_text().splitlines()[2:] if x]
-    # one rollout (n_steps 512 >= 1024 / 4 envs): five 100-step episodes in each of the 4 envs
-    assert len(lines) == 4 * 5 and all(int(x.split(",")[1]) == 100 for x in lines)
+    # PPO collects whole rollouts of n_steps per env until 1024 steps are done: each of the 4
+    # envs runs rollouts * n_steps steps, whole 100-step episodes of them in the file
+    n_steps = yaml.safe_load((HYPERPARAMS / "ppo.yml").read_text())[agents.ENV_ID]["n_steps"]
+    per_env = -(-1024 // (4 * n_steps)) * n_steps
+    assert len(lines) == 4 * (per_env // 100) and all(int(x.split(",")[1]) == 100 for x in lines)
 
 
 def committed() -> list[Path]:

@@ -10,13 +10,14 @@ RLlib's env runners are actor processes: they build their envs with
 Gymnasium imports the package in each runner before it looks the id up; the plain id is
 registered only in a process that imported ``roller_racer`` (the driver), not in a runner.
 
-The config (``ppo_config``) follows ``configs/ppo.yaml``: 16 envs per runner, 100 s episodes,
-rollouts of 512 steps per env, 10 epochs of minibatches of 256, gamma 0.999, GAE lambda
-0.98, learning rate 3e-4, a [64, 64] network; observations are normalised by RLlib's
-MeanStdFilter connector (RLlib has no reward normalisation). ``evaluate`` drives the
-deterministic policy in an evaluation runner for ``seconds`` from rest and reports the
-steady speed, measured as ``roller-racer train`` measures it (the net displacement of P
-over the last ``tail`` seconds), through an RLlib callback (``SteadySpeed``).
+The config (``ppo_config``) follows the earlier ``configs/ppo.yaml`` (the benchmark's
+ppo-v1, without gSDE): 16 envs per runner, 100 s episodes, rollouts of 512 steps per env, 10
+epochs of minibatches of 256, gamma 0.999, GAE lambda 0.98, learning rate 3e-4, a [64, 64]
+network; observations are normalised by RLlib's MeanStdFilter connector (RLlib has no reward
+normalisation). ``evaluate`` drives the deterministic policy in an evaluation runner for
+``seconds`` from rest and reports the steady speed, measured as ``roller-racer train``
+measures it (the net displacement of P over the last ``tail`` seconds), through an RLlib
+callback (``SteadySpeed``).
 
 Needs the ``rllib`` extra (``ray[rllib]``, which pins gymnasium 1.2.2).
 """

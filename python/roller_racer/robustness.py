@@ -7,8 +7,11 @@ Draws ``vehicles`` vehicles with every Table II parameter within +-``spread`` (t
 spread).reset(seed=seed + i)`` draws), drives the policy on all of them at once in one
 ``RollerRacerVectorEnv`` (no time limit, so no redraw), and scores each vehicle's speed
 against that vehicle's own bound: its best stroke gait, the kernel's closed form
-(``analysis.optimal_stroke``, a fraction of a second per vehicle). The hand-made gaits run
-on the same vehicles beside it:
+(``analysis.optimal_stroke``, a fraction of a second per vehicle). That is the optimum over
+every gait on the fast vehicles; on some slow ones (below about 1 m/s) collocation finds
+other shapes up to 20% faster (docs/robustness.md), and ``--collocation`` solves each
+vehicle's bound that way too (10-40 s per vehicle) and divides by the larger. The hand-made
+gaits run on the same vehicles beside it:
 
 - ``bang_bang_0.7``: the bang-bang feedback gait reversing at |phi| = 0.7 rad;
 - ``nominal_stroke``: Table II's best stroke (the full stroke at the rate limit), the gait
@@ -80,6 +83,9 @@ class Args:
     """the speed is the forward progress over the last `tail` seconds over `tail`"""
     min_bound: float = 0.1
     """vehicles whose best forward stroke is slower than this (m/s) are left out of the scores"""
+    collocation: bool = False
+    """also solve each vehicle's bound by collocation over every gait (the optimal extra;
+    10-40 s per vehicle) and divide by the larger of the two"""
     out: str | None = None
     """where to write robustness.json and robustness.png (default: <agent>/robustness_<spread>)"""
 
@@ -108,6 +114,23 @@ def bounds(
     limits, dynamics = kw.get("limits"), kw.get("dynamics", "derived")
     with ThreadPoolExecutor(2) as pool:
         return list(pool.map(lambda p: analysis.optimal_stroke(p, limits, 0.0, dynamics), params))
+
+
+def collocation_bounds(
+    params: list[dict[str, float]],
+    strokes: list[dict[str, Any]],
+    env_kwargs: dict[str, Any] | None = None,
+    min_bound: float = 0.1,
+) -> list[float | None]:
+    """The collocation optimum over every periodic gait (``analysis.optimal_gait``, the
+    ``optimal`` extra; 10-40 s per vehicle) of each vehicle whose best stroke is at least
+    ``min_bound``; None for the others."""
+    kw = env_kwargs or {}
+    limits, dynamics = kw.get("limits"), kw.get("dynamics", "derived")
+    return [
+        analysis.optimal_gait(p, limits, dynamics).speed if s["speed"] >= min_bound else None
+        for p, s in zip(params, strokes, strict=True)
+    ]
 
 
 def drive(
@@ -189,11 +212,14 @@ def evaluate(
     tail: float = 100.0,
     min_bound: float = 0.1,
     gaits: bool = True,
+    collocation: bool = False,
 ) -> dict[str, Any]:
     """Drives every policy of ``policies`` (and, with ``gaits``, the hand-made ``GAITS``)
     on the same vehicles and scores them against each vehicle's bound. Returns a dict:
     ``vehicles`` (per vehicle: params, bound, the speeds), ``summary`` (per policy, over the
-    vehicles with a forward bound >= ``min_bound``), ``no_forward`` (the others)."""
+    vehicles with a forward bound >= ``min_bound``), ``no_forward`` (the others). With
+    ``collocation`` each forward vehicle's bound is the larger of its best stroke and the
+    collocation optimum over every gait (slow: 10-40 s per vehicle)."""
     if not (math.isfinite(spread) and 0 <= spread < 1):
         raise ValueError(f"spread must be in [0, 1), got {spread!r}")
     if isinstance(vehicles, bool) or not isinstance(vehicles, int) or vehicles < 1:
@@ -202,7 +228,13 @@ def evaluate(
     t0 = time.perf_counter()
     params = draw(spread, vehicles, seed, kw)
     best = bounds(params, kw)
-    bound = np.array([b["speed"] for b in best])
+    stroke = np.array([b["speed"] for b in best])
+    colloc = collocation_bounds(params, best, kw, min_bound) if collocation else None
+    bound = stroke.copy()
+    if colloc is not None:
+        bound = np.array(
+            [s if c is None else max(s, c) for s, c in zip(stroke, colloc, strict=True)]
+        )
     runs: dict[str, dict[str, np.ndarray]] = {}
     for name, policy in policies.items():
         runs[name] = drive(policy, spread, vehicles, seed, kw, seconds, tail)
@@ -236,6 +268,8 @@ def evaluate(
             "reset_seed": seed + i,
             "params": params[i],
             "bound": float(bound[i]),
+            "bound_stroke": float(stroke[i]),
+            "bound_collocation": None if colloc is None else colloc[i],
             "bound_amplitude": best[i]["amplitude"],
             "bound_rate": best[i]["rate"],
             "forward": bool(ok[i]),
@@ -251,6 +285,7 @@ def evaluate(
         "seconds": seconds,
         "tail": tail,
         "min_bound": min_bound,
+        "bound_method": "best stroke and collocation" if collocation else "best stroke",
         "env_kwargs": kw,
         "policies": list(runs),
         "summary": {name: summary(r["speed"][ok] / bound[ok]) for name, r in runs.items()},
@@ -270,7 +305,8 @@ def format_summary(res: dict[str, Any]) -> str:
     lines = [
         f"{res['vehicles']} vehicles within +-{res['spread']:.0%} of Table II (reset seeds "
         f"{res['seed']}..{res['seed'] + res['vehicles'] - 1}); score = forward speed over the "
-        f"last {res['tail']:g} s of {res['seconds']:g} s / the vehicle's best stroke.",
+        f"last {res['tail']:g} s of {res['seconds']:g} s / the vehicle's bound "
+        f"({res['bound_method']}).",
         f"{len(res['no_forward'])} vehicle(s) have no forward stroke faster than "
         f"{res['min_bound']:g} m/s and are left out: {res['no_forward']}.",
         "",
@@ -361,6 +397,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             seconds=args.seconds,
             tail=args.tail,
             min_bound=args.min_bound,
+            collocation=args.collocation,
         )
     except ValueError as e:
         raise UserError(str(e)) from None
