@@ -41,6 +41,18 @@ class _Tracking:
     limits: Limits
     action_mode: str
 
+    def _set_tracking(
+        self, dt: float, limits: Limits | dict[str, float] | None, action_mode: str
+    ) -> None:
+        """Checks and sets what every tracked gait shares: its step, limits and action mode."""
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        if action_mode not in ("velocity", "position"):
+            raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
+        self.dt = float(dt)
+        self.limits = coerce_limits(limits)
+        self.action_mode = action_mode
+
     def phi(self, t: np.ndarray | float) -> np.ndarray:
         raise NotImplementedError
 
@@ -52,13 +64,16 @@ class _Tracking:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
         obs2, t, batched = _batched(observation, state, episode_start, 0.0)
-        target = self.phi(t + self.dt)
         if self.action_mode == "velocity":
-            a = (target - obs2[:, 0]) / self.dt / self.limits.phid_max
+            a = self._rate(t, obs2[:, 0]) / self.limits.phid_max
         else:
-            a = target / self.limits.phi_max
+            a = self.phi(t + self.dt) / self.limits.phi_max
         actions = np.clip(a, -1.0, 1.0).astype(np.float32)[:, None]
         return (actions if batched else actions[0]), t + self.dt
+
+    def _rate(self, t: np.ndarray, phi_observed: np.ndarray) -> np.ndarray:
+        """The commanded rate at clock t (velocity mode)."""
+        return (self.phi(t + self.dt) - phi_observed) / self.dt
 
 
 class NSharpGait(_Tracking):
@@ -82,14 +97,8 @@ class NSharpGait(_Tracking):
             raise ValueError(f"N must be an int >= 0, got {N!r}")
         if not (np.isfinite(T) and T > 0):
             raise ValueError(f"T must be finite and > 0, got {T!r}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
-        if action_mode not in ("velocity", "position"):
-            raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
+        self._set_tracking(dt, limits, action_mode)
         self.alpha, self.N, self.T, self.phi0 = float(alpha), int(N), float(T), float(phi0)
-        self.dt = float(dt)
-        self.limits = coerce_limits(limits)
-        self.action_mode = action_mode
         self._c = prod((2 * n + 1) / (2 * n) for n in range(1, self.N + 1))
         self._coef = np.array(
             [(-1) ** j * comb(self.N, j) / (2 * j + 1) for j in range(self.N + 1)]
@@ -134,13 +143,8 @@ class TabulatedGait(_Tracking):
     ) -> None:
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be finite and > 0, got {period!r}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
-        if action_mode not in ("velocity", "position"):
-            raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
-        self._phi, self.T, self.dt = phi, float(period), float(dt)
-        self.limits = coerce_limits(limits)
-        self.action_mode = action_mode
+        self._set_tracking(dt, limits, action_mode)
+        self._phi, self.T = phi, float(period)
         grid = np.linspace(0.0, self.T, 2001)
         v = np.asarray(phi(grid))
         up = np.flatnonzero((v[:-1] < 0) & (v[1:] >= 0))
@@ -194,13 +198,8 @@ class StrokeGait(_Tracking):
         for name, v in (("amplitude", A), ("rate", u), ("accel", np.asarray(accel, float))):
             if not (np.all(np.isfinite(v)) and np.all(v > 0)):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
-        if action_mode not in ("velocity", "position"):
-            raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
-        self.amplitude, self.accel, self.dt = A, float(accel), float(dt)
-        self.limits = coerce_limits(limits)
-        self.action_mode = action_mode
+        self._set_tracking(dt, limits, action_mode)
+        self.amplitude, self.accel = A, float(accel)
         self.peak = np.minimum(u, np.sqrt(2.0 * A * self.accel))
         self.t_acc = self.peak / self.accel
         self.t_cruise = np.maximum((2.0 * A - self.peak * self.t_acc) / self.peak, 0.0)
@@ -240,20 +239,10 @@ class StrokeGait(_Tracking):
         )
         return np.where(second, -rate, rate)
 
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: np.ndarray | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        if self.action_mode == "position":
-            return super().predict(observation, state, episode_start, deterministic)
-        obs2, t, batched = _batched(observation, state, episode_start, 0.0)
+    def _rate(self, t: np.ndarray, phi_observed: np.ndarray) -> np.ndarray:
+        """The gait's mean rate over the step plus ``gain`` times the angle error over dt."""
         now = self.phi(t)
-        u = (self.phi(t + self.dt) - now + self.gain * (now - obs2[:, 0])) / self.dt
-        actions = np.clip(u / self.limits.phid_max, -1.0, 1.0).astype(np.float32)[:, None]
-        return (actions if batched else actions[0]), t + self.dt
+        return (self.phi(t + self.dt) - now + self.gain * (now - phi_observed)) / self.dt
 
     def __repr__(self) -> str:
         return f"StrokeGait(amplitude={self.amplitude}, peak={self.peak}, accel={self.accel})"
