@@ -8,10 +8,10 @@ spread).reset(seed=seed + i)`` draws), drives the policy on all of them at once 
 ``RollerRacerVectorEnv`` (no time limit, so no redraw), and scores each vehicle's speed
 against that vehicle's own bound: its best stroke gait, the kernel's closed form
 (``analysis.optimal_stroke``, a fraction of a second per vehicle). That is the optimum over
-every gait on the fast vehicles; on some slow ones (below about 1 m/s) collocation finds
-other shapes up to 20% faster (docs/robustness.md), and ``--collocation`` solves each
-vehicle's bound that way too (10-40 s per vehicle) and divides by the larger. The hand-made
-gaits run on the same vehicles beside it:
+every gait on the fast vehicles; on slow ones (below about 1 m/s, 7 of 58 at +-10%)
+collocation finds other shapes, up to 2.3x faster (docs/robustness.md), and
+``--collocation`` solves each vehicle's bound that way too (10-40 s per vehicle) and divides
+by the larger. The hand-made gaits run on the same vehicles beside it:
 
 - ``bang_bang_0.7``: the bang-bang feedback gait reversing at |phi| = 0.7 rad;
 - ``nominal_stroke``: Table II's best stroke (the full stroke at the rate limit), the gait
