@@ -38,10 +38,11 @@ postgres:
 		$(SUDO) apt-get update -qq && $(SUDO) env DEBIAN_FRONTEND=noninteractive \
 			apt-get install -y -qq --no-install-recommends postgresql >/dev/null; fi
 
-# Trains PPO on the default config and writes runs/demo/report.md (about 3 minutes here).
+# Trains PPO on the default config for 200k of its 400k steps (every seed of the benchmark
+# reached 0.99 of the bound by then) and writes runs/demo/report.md (1.5 minutes here).
 demo: build
 	rm -rf runs/demo
-	$(VENV)/bin/roller-racer train --algo ppo --run-name demo
+	$(VENV)/bin/roller-racer train --algo ppo --run-name demo --total-timesteps 200000
 	$(VENV)/bin/roller-racer compare runs/demo
 
 $(PY):
