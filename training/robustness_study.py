@@ -22,10 +22,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from roller_racer import BangBangFeedback, RollerRacerEnv, _core, agents, analysis  # noqa: E402
+from roller_racer import BangBangFeedback, RollerRacerEnv, _core, analysis  # noqa: E402
 from roller_racer import robustness as rb  # noqa: E402
 from roller_racer.cli import parse_dataclass  # noqa: E402
-from roller_racer.sb3 import load_policy  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SPREADS = (0.05, 0.1, 0.2)
@@ -47,10 +46,8 @@ class Args:
 
 
 def _policy(folder: Path) -> tuple[Any, dict[str, Any]]:
-    agent = agents.locate(folder, "best")
-    kw = agents.measured_env_kwargs(agent.cfg)
-    vn = str(agent.vecnormalize) if agent.vecnormalize else None
-    return load_policy(str(agent.model), vn, agent.cfg["algo"], kw), kw
+    policy, kw, _ = rb.load_agent(folder, "best")
+    return policy, kw
 
 
 def stroke_kx(A: float, params: dict[str, float]) -> float:

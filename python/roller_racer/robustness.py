@@ -353,23 +353,25 @@ def plot(path: Path, res: dict[str, Any]) -> None:
     plt.close(fig)
 
 
-def evaluate_agent(
-    folder: Path, which: str = "best", **kwargs: Any
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Loads an agent (any layout ``agents.locate`` reads) and runs ``evaluate`` on it
-    (named ``agent``) with its own env keywords; returns (result, the agent's config)."""
+def load_agent(folder: Path, which: str = "best") -> tuple[Any, dict[str, Any], dict[str, Any]]:
+    """An agent (any layout ``agents.locate`` reads) as a policy, with the env keywords it is
+    measured in (``agents.measured_env_kwargs``) and its config."""
     from roller_racer import agents
     from roller_racer.sb3 import load_policy
 
     agent = agents.locate(folder, which)
     env_kwargs = agents.measured_env_kwargs(agent.cfg)
-    policy = load_policy(
-        str(agent.model),
-        str(agent.vecnormalize) if agent.vecnormalize else None,
-        agent.cfg["algo"],
-        env_kwargs,
-    )
-    return evaluate({"agent": policy}, env_kwargs=env_kwargs, **kwargs), agent.cfg
+    vn = str(agent.vecnormalize) if agent.vecnormalize else None
+    return load_policy(str(agent.model), vn, agent.cfg["algo"], env_kwargs), env_kwargs, agent.cfg
+
+
+def evaluate_agent(
+    folder: Path, which: str = "best", **kwargs: Any
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Runs ``evaluate`` on an agent (named ``agent``) in its own env; returns (result, the
+    agent's config)."""
+    policy, env_kwargs, cfg = load_agent(folder, which)
+    return evaluate({"agent": policy}, env_kwargs=env_kwargs, **kwargs), cfg
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
