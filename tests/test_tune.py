@@ -121,7 +121,9 @@ def test_workers_share_a_study_on_postgresql_and_a_killed_workers_trial_fails(tm
             for _ in range(2)
         ]
         outs = [p.communicate(timeout=600)[0] for p in procs]
-        assert [p.returncode for p in procs] == [0, 0], outs
+        # the whole output of a failed worker (a list's repr would be cut short)
+        failed = "\n".join(o for p, o in zip(procs, outs, strict=True) if p.returncode)
+        assert [p.returncode for p in procs] == [0, 0], failed
         study = optuna.load_study(
             study_name="s", storage=tune.storage_url(tune.Args(storage=url), "s")
         )
