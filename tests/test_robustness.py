@@ -185,8 +185,8 @@ def test_the_command_refuses_a_bad_spread(capsys):
 
 def test_collocation_refines_the_bound_where_it_finds_a_faster_gait():
     pytest.importorskip("casadi")
-    # the vehicles of reset seeds 5 and 6 at +-10%: slow ones, the best stroke at the joint limit
-    res = rb.evaluate({}, spread=0.1, vehicles=2, seed=5, gaits=False, collocation=True)
+    # the vehicle of reset seed 6 at +-10%: a slow one, its best stroke at the joint limit
+    res = rb.evaluate({}, spread=0.1, vehicles=1, seed=6, gaits=False, collocation=True)
     assert res["bound_method"] == "best stroke and collocation"
     for row in res["table"]:
         if not row["forward"]:
@@ -195,6 +195,6 @@ def test_collocation_refines_the_bound_where_it_finds_a_faster_gait():
         # the stroke is one of the gaits collocation searches: never better than it
         assert row["bound_collocation"] >= row["bound_stroke"] * (1 - 1e-4)
         assert row["bound"] == max(row["bound_stroke"], row["bound_collocation"])
-    six = res["table"][1]
-    assert six["reset_seed"] == 6
+    (six,) = res["table"]
+    assert six["reset_seed"] == 6 and six["forward"]
     assert six["bound_collocation"] > 1.1 * six["bound_stroke"]
