@@ -168,3 +168,39 @@ def test_workers_share_a_study_on_postgresql_and_a_killed_workers_trial_fails(tm
         assert states[killed.number] == States.FAIL
         assert sorted(states) == [0, 1, 2, 3, 4, 5]
         assert [n for n, s in states.items() if s == States.COMPLETE] == [0, 1, 2, 3, 5]
+
+
+def test_a_worker_waits_for_the_schema_lock_before_creating_the_tables():
+    # Workers starting together on an empty database raced on CREATE TABLE alembic_version
+    # (a UniqueViolation in one of them). While another session holds the schema lock, a
+    # worker opening the study must wait and create nothing; once it is released, it goes on.
+    import threading
+
+    import sqlalchemy
+
+    with pg.server() as url:
+        sa_url = tune.storage_url(tune.Args(storage=url), "s")
+        engine = sqlalchemy.create_engine(sa_url, poolclass=sqlalchemy.pool.NullPool)
+
+        def tables() -> set[str]:
+            return set(sqlalchemy.inspect(engine).get_table_names())
+
+        opened: list[optuna.Study] = []
+        with engine.connect() as holder:
+            holder.execute(sqlalchemy.text("SELECT pg_advisory_lock(:k)"), {"k": tune.SCHEMA_LOCK})
+            t = threading.Thread(
+                target=lambda: opened.append(
+                    tune.open_study(tune.Args(storage=url, study_name="s"))
+                )
+            )
+            t.start()
+            t.join(timeout=3.0)
+            assert t.is_alive() and not opened, "open_study did not wait for the lock"
+            assert tables() == set(), "tables were created under another session's lock"
+            holder.execute(
+                sqlalchemy.text("SELECT pg_advisory_unlock(:k)"), {"k": tune.SCHEMA_LOCK}
+            )
+            t.join(timeout=120)
+        assert not t.is_alive() and [s.study_name for s in opened] == ["s"]
+        assert {"studies", "trials", "alembic_version"} <= tables()
+        engine.dispose()

@@ -17,16 +17,21 @@ With ``--storage postgresql://...`` (psycopg 3; the ``tune`` extra) any number o
 processes, on one machine or several, run trials of one study at the same time. Each worker
 runs ``--n-trials`` trials. Workers send a heartbeat (``--heartbeat`` seconds): a trial whose
 worker died (killed, lost machine) is marked failed by the next worker that starts a trial
-after two missed heartbeats, and the study goes on without it.
+after two missed heartbeats, and the study goes on without it. Workers that start together
+on an empty database take turns creating Optuna's tables (a PostgreSQL advisory lock):
+left alone, PostgreSQL lets two ``CREATE TABLE`` of the same table both start, and the
+second fails with a duplicate key.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import socket
 import time
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -119,6 +124,36 @@ def storage_url(args: Args, study: str) -> str:
     return url
 
 
+# the advisory lock's key: any 64-bit number, the same in every worker ("rrtune")
+SCHEMA_LOCK = 0x727274756E65
+
+
+@contextlib.contextmanager
+def schema_lock(url: str) -> Iterator[None]:
+    """Holds a PostgreSQL session-level advisory lock while the block runs (nothing for
+    other databases). Optuna's RDBStorage creates its tables and Alembic's version table
+    with check-then-create, which is not atomic: two workers starting together on an
+    empty database both issue the CREATE TABLE, and the loser fails with a UniqueViolation
+    on ``pg_type_typname_nsp_index``. Under the lock the second worker finds the schema."""
+    if not url.startswith("postgresql"):
+        yield
+        return
+    import sqlalchemy
+
+    engine = sqlalchemy.create_engine(url, poolclass=sqlalchemy.pool.NullPool)
+    try:
+        with engine.connect() as conn:
+            conn.execute(sqlalchemy.text("SELECT pg_advisory_lock(:k)"), {"k": SCHEMA_LOCK})
+            conn.commit()
+            try:
+                yield
+            finally:
+                conn.execute(sqlalchemy.text("SELECT pg_advisory_unlock(:k)"), {"k": SCHEMA_LOCK})
+                conn.commit()
+    finally:
+        engine.dispose()
+
+
 def open_study(args: Args) -> optuna.Study:
     name = args.study_name or f"{args.algo}-RollerRacer-v0"
     url = storage_url(args, name)
@@ -127,22 +162,23 @@ def open_study(args: Args) -> optuna.Study:
     # the heartbeat is marked experimental (since Optuna 2.9); it is what fails dead trials
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     try:
-        storage = optuna.storages.RDBStorage(
-            url,
-            heartbeat_interval=args.heartbeat,
-            grace_period=2 * args.heartbeat,
-            engine_kwargs={"pool_pre_ping": True},
-        )
+        with schema_lock(url):
+            storage = optuna.storages.RDBStorage(
+                url,
+                heartbeat_interval=args.heartbeat,
+                grace_period=2 * args.heartbeat,
+                engine_kwargs={"pool_pre_ping": True},
+            )
+            return optuna.create_study(
+                study_name=name,
+                storage=storage,
+                load_if_exists=True,
+                direction="maximize",
+                sampler=optuna.samplers.TPESampler(n_startup_trials=5, multivariate=True),
+                pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0),
+            )
     except Exception as e:  # SQLAlchemy's and the drivers' errors share no base class
         raise UserError(f"--storage {args.storage or url}: {type(e).__name__}: {e}") from None
-    return optuna.create_study(
-        study_name=name,
-        storage=storage,
-        load_if_exists=True,
-        direction="maximize",
-        sampler=optuna.samplers.TPESampler(n_startup_trials=5, multivariate=True),
-        pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0),
-    )
 
 
 def base_config(args: Args) -> dict[str, Any]:
