@@ -57,8 +57,26 @@ GRID: dict[str, tuple[Any, ...]] = {
         "num_envs=16,hyperparams.n_steps=512,hyperparams.use_sde=false,total_timesteps=600000",
     ),
     "a2c": ("a2c.yaml", 5, 25_000),
+    # the first settings of A2C, SAC and TD3 (issue #16): white noise, normalised rewards, and
+    # for the off-policy two gamma 0.995 and 4-step collection rounds; they learned nothing
+    "a2c-v1": ("a2c.yaml", 5, 25_000, "hyperparams.use_sde=false,hyperparams.learning_rate=0.0007"),
     "sac": ("sac.yaml", 5, 10_000),
+    "sac-v1": (
+        "sac.yaml",
+        5,
+        10_000,
+        "normalize.norm_reward=true,hyperparams.gamma=0.995,hyperparams.train_freq=4,"
+        "hyperparams.gradient_steps=2,hyperparams.use_sde=false,hyperparams.target_entropy=-1,"
+        "total_timesteps=200000",
+    ),
     "td3": ("td3.yaml", 5, 10_000),
+    "td3-v1": (
+        "td3.yaml",
+        5,
+        10_000,
+        "normalize.norm_reward=true,hyperparams.gamma=0.995,hyperparams.train_freq=4,"
+        "hyperparams.gradient_steps=2,total_timesteps=200000",
+    ),
     "tqc": ("tqc.yaml", 5, 10_000),
     "crossq": ("crossq.yaml", 5, 10_000),
 }

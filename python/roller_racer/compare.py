@@ -14,6 +14,7 @@ and the robustness, and an animated GIF of the learned gait.
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from dataclasses import dataclass
@@ -237,11 +238,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     return results
 
 
+@functools.lru_cache(maxsize=8)
+def _optimal_gait(params: Any, limits: Any, dynamics: str) -> Any:
+    """The collocation optimum, solved once per configuration in a process (about 12 s):
+    comparing several agents of one vehicle, in a notebook or the tests, shares it. The
+    parameters and limits are frozen dataclasses, so they key the cache."""
+    return analysis.optimal_gait(params, limits, dynamics)
+
+
 def optimal_bound(params: Any, limits: Any, dynamics: str) -> dict[str, Any]:
     """The optimal-control bound of the env's configuration: the collocation optimum when
     CasADi is installed, else the kernel's closed form (the best stroke gait)."""
     try:
-        g = analysis.optimal_gait(params, limits, dynamics)
+        g = _optimal_gait(params, limits, dynamics)
     except ImportError:
         s = analysis.optimal_stroke(params, limits, 0.0, dynamics)
         return {

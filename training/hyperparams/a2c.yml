@@ -19,7 +19,8 @@ RollerRacer-v0:
   n_steps: 64
   gamma: 0.999
   gae_lambda: 0.98
-  learning_rate: 0.0007
+  learning_rate: 0.0003
+  use_sde: true
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5

@@ -3,7 +3,7 @@
 #   python -m rl_zoo3.train --algo sac --env RollerRacer-v0 --gym-packages roller_racer.zoo --conf-file <this file>
 # (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)
 RollerRacer-v0:
-  n_timesteps: 200000
+  n_timesteps: 300000
   n_envs: 4
   policy: MlpPolicy
   env_kwargs:
@@ -11,19 +11,21 @@ RollerRacer-v0:
     action_mode: velocity
   normalize:
     norm_obs: true
-    norm_reward: true
+    norm_reward: false
   policy_kwargs:
     net_arch:
     - 128
     - 128
+  target_entropy: -5
+  use_sde: true
   buffer_size: 300000
   learning_starts: 5000
   batch_size: 256
-  gamma: 0.995
+  gamma: 0.999
   tau: 0.01
   learning_rate: 0.0003
-  train_freq: 4
-  gradient_steps: 2
+  train_freq: 64
+  gradient_steps: 32
   ent_coef: auto
   callback:
   - roller_racer.train.SteadySpeedEval:

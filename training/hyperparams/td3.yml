@@ -3,7 +3,7 @@
 #   python -m rl_zoo3.train --algo td3 --env RollerRacer-v0 --gym-packages roller_racer.zoo --conf-file <this file>
 # (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)
 RollerRacer-v0:
-  n_timesteps: 200000
+  n_timesteps: 300000
   n_envs: 4
   policy: MlpPolicy
   env_kwargs:
@@ -11,7 +11,7 @@ RollerRacer-v0:
     action_mode: velocity
   normalize:
     norm_obs: true
-    norm_reward: true
+    norm_reward: false
   policy_kwargs:
     net_arch:
     - 128
@@ -21,10 +21,10 @@ RollerRacer-v0:
   buffer_size: 300000
   learning_starts: 5000
   batch_size: 256
-  gamma: 0.995
+  gamma: 0.999
   learning_rate: 0.0003
-  train_freq: 4
-  gradient_steps: 2
+  train_freq: 64
+  gradient_steps: 32
   callback:
   - roller_racer.train.SteadySpeedEval:
       every: 10000

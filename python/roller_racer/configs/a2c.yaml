@@ -1,6 +1,9 @@
-# A2C on RollerRacer-v0, the benchmark's first setting (not tuned yet): PPO's episodes and
-# discount (100 s episodes, gamma 0.999: a 20 s horizon, the friction time constant), one
-# gradient step per 16 x 64-step rollout.
+# A2C on RollerRacer-v0: PPO's episodes and discount (100 s episodes, gamma 0.999: a 20 s
+# horizon, the friction time constant), one gradient step per 16 x 64-step rollout, and,
+# as PPO, gSDE: with white Gaussian noise (the benchmark's a2c-v1 entry, learning rate
+# 7e-4) A2C learned nothing in 600k steps (0.01 of the bound over 5 seeds). With gSDE and
+# 7e-4 one run reached the bound at 75k steps and fell back to standing still by 150k; at
+# 2e-4 it reached it at 425k and stayed: 3e-4 is between the two.
 algo: a2c
 total_timesteps: 600000
 num_envs: 16
@@ -17,7 +20,8 @@ hyperparams:
   n_steps: 64
   gamma: 0.999
   gae_lambda: 0.98
-  learning_rate: 7.0e-4
+  learning_rate: 3.0e-4
+  use_sde: true
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5

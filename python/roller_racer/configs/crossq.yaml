@@ -1,7 +1,15 @@
-# CrossQ (sb3-contrib) on RollerRacer-v0, the benchmark's first setting (not tuned yet): SAC's
-# (sac.yaml): 4 envs feeding the buffer, 100 s episodes, gamma 0.995.
+# CrossQ (sb3-contrib) on RollerRacer-v0: SAC's setting (sac.yaml), no target networks.
+# Why the first setting (norm_reward, white noise, gamma 0.995, train_freq 4) learned nothing
+# (SAC's 0.01 of the bound over 5 seeds): VecNormalize divides
+# the reward by the spread of the discounted return, which leaves per-step rewards of about
+# 1 - gamma, and SAC-style entropy bonuses (alpha starting at 1) then outweigh the speed for
+# the whole budget. Here: raw rewards (norm_reward false; speeds of 0-2.5 m/s per step),
+# gamma 0.999 (a 20 s horizon, the friction time constant, as PPO's), 64-step collection
+# rounds of 4 envs with 32 gradient steps (the same ratio of updates to samples as before,
+# fewer switches between collecting and training),
+# gSDE and a target entropy of -5 (sac.yaml says why).
 algo: crossq
-total_timesteps: 200000
+total_timesteps: 300000
 num_envs: 4
 max_episode_steps: 5000
 env:
@@ -9,17 +17,19 @@ env:
   phase_clock: null
 normalize:
   norm_obs: true
-  norm_reward: true
+  norm_reward: false
 policy_kwargs:
   net_arch: [128, 128]
 hyperparams:
+  target_entropy: -5
+  use_sde: true
   buffer_size: 300000
   learning_starts: 5000
   batch_size: 256
-  gamma: 0.995
+  gamma: 0.999
   learning_rate: 3.0e-4
-  train_freq: 4
-  gradient_steps: 2
+  train_freq: 64
+  gradient_steps: 32
   ent_coef: auto
 eval:
   every: 10000
