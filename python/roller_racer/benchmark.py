@@ -66,7 +66,7 @@ GRID: dict[str, tuple[Any, ...]] = {
         5,
         10_000,
         "normalize.norm_reward=true,hyperparams.gamma=0.995,hyperparams.train_freq=4,"
-        "hyperparams.gradient_steps=2,hyperparams.use_sde=false,hyperparams.target_entropy=-1,"
+        "hyperparams.gradient_steps=2,hyperparams.use_sde=false,"
         "total_timesteps=200000",
     ),
     "td3": ("td3.yaml", 5, 10_000),

@@ -1,15 +1,16 @@
-# SAC on RollerRacer-v0. Off-policy: several envs feed the buffer.
-# Why the first setting (norm_reward, white noise, gamma 0.995, train_freq 4) learned nothing
-# (0.01 of the bound over 5 seeds; the benchmark's sac-v1 entry): VecNormalize divides
-# the reward by the spread of the discounted return, which leaves per-step rewards of about
-# 1 - gamma, and SAC-style entropy bonuses (alpha starting at 1) then outweigh the speed for
-# the whole budget. Here: raw rewards (norm_reward false; speeds of 0-2.5 m/s per step),
-# gamma 0.999 (a 20 s horizon, the friction time constant, as PPO's), 64-step collection
-# rounds of 4 envs with 32 gradient steps (the same ratio of updates to samples as before,
-# fewer switches between collecting and training),
-# gSDE (exploration noise that is a fixed function of the state between collection rounds,
-# not white noise that breaks strokes at 50 Hz) and a target entropy of -5 (the best gait is
-# bang-bang, |a| = 1: SAC's default target, -1, keeps the squashed Gaussian off the bounds).
+# SAC on RollerRacer-v0: several envs feed the buffer.
+# The first setting (normalised rewards, gamma 0.995, 4-step collection rounds, white
+# noise: the benchmark's sac-v1 entry) learned nothing: 0.01 of the bound over 5 seeds,
+# while its stochastic policy moved at about 0.4 m/s in training (the deterministic one
+# stood still). Single runs of seed 0 (issue #16): raw rewards (norm_reward false) alone
+# 0.37 of the bound at 200k steps; with gSDE (exploration noise that is a fixed function
+# of the state between collection rounds, not white noise that breaks strokes at 50 Hz) and
+# 64-step rounds of 4 envs with 32 gradient steps (the same ratio of updates to samples)
+# 0.49; with gamma 0.999 as well (a 20 s horizon, the friction time constant, as PPO's)
+# 0.66 at 300k steps, the training return still rising. Why normalised rewards stall it
+# was not isolated (VecNormalize leaves per-step rewards of about 1 - gamma; the entropy
+# coefficient fell alike with and without). A target entropy of -5 (for bang-bang
+# strokes, |a| = 1) let the entropy coefficient fall to 2e-5 and one of two seeds stalled.
 algo: sac
 total_timesteps: 300000
 num_envs: 4
@@ -23,7 +24,6 @@ normalize:
 policy_kwargs:
   net_arch: [128, 128]
 hyperparams:
-  target_entropy: -5
   use_sde: true
   buffer_size: 300000
   learning_starts: 5000

@@ -1,10 +1,10 @@
-# TD3 on RollerRacer-v0: SAC's setting (sac.yaml) with a deterministic actor and white
-# Gaussian exploration noise (std 0.3; TD3 has no gSDE). The first setting (norm_reward,
-# gamma 0.995, train_freq 4; the benchmark's td3-v1 entry) learned nothing (0.01 of the
-# bound over 5 seeds). Here: raw rewards (norm_reward false; VecNormalize divides the reward
-# by the spread of the discounted return, which leaves per-step rewards of about 1 - gamma),
-# gamma 0.999 (a 20 s horizon, the friction time constant, as PPO's), 64-step collection
-# rounds of 4 envs with 32 gradient steps.
+# TD3 on RollerRacer-v0: SAC's setting (sac.yaml, which says why: raw rewards, gamma
+# 0.999, 64-step collection rounds of 4 envs with 32 gradient steps) with a deterministic
+# actor and white Gaussian exploration noise (std 0.3; TD3 has no gSDE). The first setting
+# (normalised rewards, gamma 0.995, 4-step rounds: the benchmark's td3-v1 entry) learned
+# nothing (0.01 of the bound over 5 seeds). Single runs of seed 0 at 300k steps, this
+# setting: best 0.06 of the bound; with Ornstein-Uhlenbeck noise (std 0.5, correlated over
+# 10 steps) 0.10.
 algo: td3
 total_timesteps: 300000
 num_envs: 4

@@ -1,13 +1,5 @@
-# TQC (sb3-contrib) on RollerRacer-v0: SAC's setting (sac.yaml) with its quantile critics.
-# Why the first setting (norm_reward, white noise, gamma 0.995, train_freq 4) learned nothing
-# (SAC's 0.01 of the bound over 5 seeds): VecNormalize divides
-# the reward by the spread of the discounted return, which leaves per-step rewards of about
-# 1 - gamma, and SAC-style entropy bonuses (alpha starting at 1) then outweigh the speed for
-# the whole budget. Here: raw rewards (norm_reward false; speeds of 0-2.5 m/s per step),
-# gamma 0.999 (a 20 s horizon, the friction time constant, as PPO's), 64-step collection
-# rounds of 4 envs with 32 gradient steps (the same ratio of updates to samples as before,
-# fewer switches between collecting and training),
-# gSDE and a target entropy of -5 (sac.yaml says why).
+# TQC (sb3-contrib) on RollerRacer-v0: SAC's setting (sac.yaml, which says why: raw
+# rewards, gSDE, gamma 0.999, 64-step collection rounds) with its quantile critics.
 algo: tqc
 total_timesteps: 300000
 num_envs: 4
@@ -21,7 +13,6 @@ normalize:
 policy_kwargs:
   net_arch: [128, 128]
 hyperparams:
-  target_entropy: -5
   use_sde: true
   buffer_size: 300000
   learning_starts: 5000
