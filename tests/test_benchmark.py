@@ -37,6 +37,13 @@ def run(seed: int, score: float, reached: bool) -> dict:
         "seed": seed,
         "budget": 1000,
         "best_score": score,
+        "bound": 2.0,
+        # the best reward rate (1.2 + seed / 10) is not the last one
+        "evaluations": [
+            {"reward_rate": 1.0},
+            {"reward_rate": 1.2 + seed / 10},
+            {"reward_rate": 0.1},
+        ],
         "train_seconds": 10.0 + seed,
         "time_to": {
             "0.95": {"steps": 100 * (seed + 1), "seconds": float(seed + 1)} if reached else None,
@@ -58,6 +65,8 @@ def test_the_aggregates_against_a_hand_computed_iqm():
     # time to 0.95: the median of the five runs that reached it (seeds 1, 2, 3, 5, 6)
     assert s["median_seconds_to"]["0.95"] == pytest.approx(np.median([2, 3, 4, 6, 7]))
     assert s["median_seconds_to"]["0.99"] is None and s["reached"]["0.99"] == 0
+    # the best reward rates are 1.2 + seed / 10 over a bound of 2: seeds 0-7, median 1.55 / 2
+    assert s["reward_median"] == pytest.approx(1.55 / 2)
     same = benchmark.summarise([run(i, 0.9, False) for i in range(5)], reps=200)
     assert same["ci"] == pytest.approx([0.9, 0.9])
 

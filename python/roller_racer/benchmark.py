@@ -265,7 +265,17 @@ def summarise(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
         "median_steps_to": {k: median_of(k, "steps") for k in ("0.95", "0.99")},
         "median_train_seconds": float(np.median([r["train_seconds"] for r in runs])),
         "robustness": _robustness_summary(runs),
+        "reward_median": float(np.median([reward_score(r) for r in runs])),
     }
+
+
+def reward_score(run: dict[str, Any]) -> float:
+    """A run's best reward rate (the mean reward per step over an evaluation's tail, the
+    env's own objective) / the bound. Beside the score it tells a run that did not optimise
+    its reward from one whose reward does not ask for straight lines: the default reward
+    axis, a 1 s moving average of the heading, pays a slowly circling full stroke as much
+    as the straight one, while the steady speed (the chord) counts what the circle gains."""
+    return max(e["reward_rate"] for e in run["evaluations"]) / run["bound"]
 
 
 def _robustness_summary(runs: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -376,8 +386,8 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         "",
         "| algorithm | seeds | budget (steps) | IQM score [95% CI] | median | min | best |"
         " seeds >= 0.95 | median time to 0.95 (s; steps) | median time to 0.99 (s; steps) |"
-        " robustness: median; 10th percentile |",
-        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+        " robustness: median; 10th percentile | median best reward rate / bound |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for e, s in summary.items():
         t95, t99 = s["median_seconds_to"]["0.95"], s["median_seconds_to"]["0.99"]
@@ -392,6 +402,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
                 if s["robustness"] is None
                 else f"{s['robustness']['median']:.3f}; {s['robustness']['p10']:.3f} |"
             )
+            + f" {s['reward_median']:.3f} |"
         )
     lines += [
         "",
@@ -401,6 +412,10 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         f"+-{ROBUSTNESS['spread']:.0%} of Table II, scored against each vehicle's own bound "
         "(`roller-racer robustness`, docs/robustness.md); the column gives the medians over "
         "the seeds of each run's median and 10th percentile.",
+        "Reward rate: the mean reward per step over the same tail, the env's own objective",
+        "(the speed along a 1 s moving average of the heading). It pays a slowly circling",
+        "full stroke as much as the straight one, or more; the score, the chord over the",
+        "tail, does not. A run with a high reward rate and a low score circles.",
         "",
         "![performance profiles](benchmark/profiles.png)",
         "",
@@ -410,16 +425,16 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         "",
         "## Runs",
         "",
-        "| algorithm | seed | best score | final score | training s | steps to 0.95 |"
-        " steps to 0.99 |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| algorithm | seed | best score | final score | best reward rate / bound |"
+        " training s | steps to 0.95 | steps to 0.99 |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for e, runs in data.items():
         for r in runs:
             t = r["time_to"]
             lines.append(
                 f"| {e} | {r['seed']} | {r['best_score']:.4f} | {r['final_score']:.4f} | "
-                f"{r['train_seconds']:.0f} | "
+                f"{reward_score(r):.4f} | {r['train_seconds']:.0f} | "
                 f"{fmt(t['0.95'] and t['0.95']['steps'], ',.0f')} | "
                 f"{fmt(t['0.99'] and t['0.99']['steps'], ',.0f')} |"
             )
