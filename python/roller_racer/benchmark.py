@@ -69,8 +69,8 @@ GRID: dict[str, tuple[Any, ...]] = {
         "hyperparams.gradient_steps=2,hyperparams.use_sde=false,"
         "total_timesteps=200000",
     ),
-    # sac.yaml with SB3's default clip of the gSDE actor's mean (+-2: |a| <= tanh 2 = 0.964)
-    "sac-clip2": ("sac.yaml", 5, 10_000, "policy_kwargs.clip_mean=2.0"),
+    # sac.yaml with the gSDE actor's mean clipped to +-4 instead of SB3's +-2 (|a| <= 0.964)
+    "sac-clip4": ("sac.yaml", 2, 10_000, "policy_kwargs.clip_mean=4.0"),
     "td3": ("td3.yaml", 5, 10_000),
     "td3-v1": (
         "td3.yaml",

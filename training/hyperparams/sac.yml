@@ -16,7 +16,7 @@ RollerRacer-v0:
     net_arch:
     - 128
     - 128
-    clip_mean: 4.0
+    clip_mean: 2.0
   use_sde: true
   buffer_size: 300000
   learning_starts: 5000

@@ -1,5 +1,5 @@
 # CrossQ (sb3-contrib) on RollerRacer-v0: SAC's setting (sac.yaml, which says why: raw
-# rewards, gSDE, gamma 0.999, 64-step collection rounds, clip_mean 4) without target networks.
+# rewards, gSDE, gamma 0.999, 64-step collection rounds) without target networks.
 algo: crossq
 total_timesteps: 300000
 num_envs: 4
@@ -12,7 +12,6 @@ normalize:
   norm_reward: false
 policy_kwargs:
   net_arch: [128, 128]
-  clip_mean: 4.0
 hyperparams:
   use_sde: true
   buffer_size: 300000

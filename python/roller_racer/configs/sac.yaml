@@ -11,10 +11,11 @@
 # was not isolated (VecNormalize leaves per-step rewards of about 1 - gamma; the entropy
 # coefficient fell alike with and without). A target entropy of -5 (for bang-bang
 # strokes, |a| = 1) let the entropy coefficient fall to 2e-5 and one of two seeds stalled.
-# clip_mean 4: with gSDE, SB3 clips the actor's mean to +-2 (its default), so the
-# deterministic action is at most tanh(2) = 0.964 of the rate limit. The gait of the
-# benchmark's sac-clip2 entry (5 seeds, IQM 0.59 of the bound) is a bang-bang stroke at
-# |a| = 0.96; tanh(4) = 0.9993.
+# clip_mean 2 (SB3's default, written out): with gSDE the actor's mean is clipped to +-2,
+# so the deterministic action is at most tanh(2) = 0.964 of the rate limit, and the gait
+# of every seed here is a bang-bang stroke at |a| = 0.96. Raising the clip to 4 (the
+# benchmark's sac-clip4 entry, 2 seeds: 0.42 and 0.58 against 0.56 and 0.69) did not help
+# at this budget: the policies did not saturate either.
 algo: sac
 total_timesteps: 300000
 num_envs: 4
@@ -27,7 +28,7 @@ normalize:
   norm_reward: false
 policy_kwargs:
   net_arch: [128, 128]
-  clip_mean: 4.0
+  clip_mean: 2.0
 hyperparams:
   use_sde: true
   buffer_size: 300000

@@ -1,5 +1,5 @@
 # TQC (sb3-contrib) on RollerRacer-v0: SAC's setting (sac.yaml, which says why: raw
-# rewards, gSDE, gamma 0.999, 64-step collection rounds, clip_mean 4) with its quantile critics.
+# rewards, gSDE, gamma 0.999, 64-step collection rounds) with its quantile critics.
 algo: tqc
 total_timesteps: 300000
 num_envs: 4
@@ -12,7 +12,6 @@ normalize:
   norm_reward: false
 policy_kwargs:
   net_arch: [128, 128]
-  clip_mean: 4.0
 hyperparams:
   use_sde: true
   buffer_size: 300000
