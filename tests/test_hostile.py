@@ -481,6 +481,7 @@ def test_a_bad_trace_buffer_is_named():
 
 # --- 8. the command line: a user error is one line on stderr, exit status 2 --------------
 
+AGENT = Path(__file__).resolve().parents[1] / "training" / "agents" / "ppo" / "RollerRacer-v0_1"
 CLI_ERRORS = [
     ["demo", "--seconds", "-5"],
     ["demo", "--seconds", "nan"],
@@ -512,6 +513,9 @@ CLI_ERRORS = [
     ["train", "--num-envs", "-1"],
     ["train", "--seed", "x"],
     ["train", "--phase-clock", "-1"],
+    # a real agent: the thread count is what is wrong
+    ["compare", str(AGENT), "--torch-threads", "0"],
+    ["robustness", str(AGENT), "--torch-threads", "-2"],
 ]
 
 

@@ -65,6 +65,18 @@ class Args:
     export: str | None = None
     """write the agent to this folder in rl-zoo3's layout, with its config.yaml and a
     result.json (training/agents/<algo>/RollerRacer-v0_<id> for the committed agents)"""
+    torch_threads: int = 1
+    """torch threads (small MLPs run fastest on one: a policy's forward pass is one env step)"""
+
+
+def set_torch_threads(n: int) -> None:
+    """torch's intra-op threads for the policy's forward passes (one per env step, on a
+    64 x 64 MLP: a second thread only adds synchronisation)."""
+    if isinstance(n, bool) or n < 1:
+        raise UserError(f"--torch-threads must be >= 1, got {n}")
+    import torch
+
+    torch.set_num_threads(n)
 
 
 def detect_period(phi: np.ndarray, dt: float) -> float:
@@ -91,6 +103,7 @@ def moving_speed(run: dict[str, np.ndarray], window: float) -> tuple[np.ndarray,
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__)
+    set_torch_threads(args.torch_threads)
     run_dir = Path(args.run)
     agent = agents.locate(run_dir, args.which)
     cfg = agent.cfg

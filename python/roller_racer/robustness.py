@@ -88,6 +88,8 @@ class Args:
     10-40 s per vehicle) and divide by the larger of the two"""
     out: str | None = None
     """where to write robustness.json and robustness.png (default: <agent>/robustness_<spread>)"""
+    torch_threads: int = 1
+    """torch threads (small MLPs run fastest on one)"""
 
 
 def draw(
@@ -378,6 +380,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from roller_racer.cli import UserError, parse_dataclass
 
     args = parse_dataclass(Args, argv, __doc__)
+    from roller_racer.compare import set_torch_threads
+
+    set_torch_threads(args.torch_threads)
     if not 0 <= args.spread < 1:
         raise UserError(f"--spread must be in [0, 1), got {args.spread}")
     if args.vehicles < 1:
