@@ -73,6 +73,8 @@ def committed_agents() -> list[Path]:
 @pytest.mark.parametrize("agent", committed_agents(), ids=lambda p: str(p.relative_to(AGENTS)))
 def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
     recorded = json.loads((agent / "result.json").read_text())
+    if recorded["algo"] in ("tqc", "crossq"):
+        pytest.importorskip("sb3_contrib")
     argv = [str(agent), "--out", str(tmp_path), "--gif-seconds", "1", "--robustness-vehicles", "3"]
     res = run_script("compare", argv)
     assert res["learned"]["steady_speed"] == pytest.approx(recorded["steady_speed"], rel=0.01)
