@@ -12,8 +12,9 @@
 # coefficient fell alike with and without). A target entropy of -5 (for bang-bang
 # strokes, |a| = 1) let the entropy coefficient fall to 2e-5 and one of two seeds stalled.
 # clip_mean 2 (SB3's default, written out): with gSDE the actor's mean is clipped to +-2,
-# so the deterministic action is at most tanh(2) = 0.964 of the rate limit, and the gait
-# of every seed here is a bang-bang stroke at |a| = 0.96. Raising the clip to 4 (the
+# so the deterministic action is at most tanh(2) = 0.964 of the rate limit: the best
+# models of the five seeds here command at most 0.96 (median |a| 0.56-0.96, where the
+# bound's gait is bang-bang at 1). Raising the clip to 4 (the
 # benchmark's sac-clip4 entry, 2 seeds: 0.42 and 0.58 against 0.56 and 0.69) did not help
 # at this budget: the policies did not saturate either.
 algo: sac
