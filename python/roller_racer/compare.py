@@ -69,16 +69,6 @@ class Args:
     """torch threads (small MLPs run fastest on one: a policy's forward pass is one env step)"""
 
 
-def set_torch_threads(n: int) -> None:
-    """torch's intra-op threads for the policy's forward passes (one per env step, on a
-    64 x 64 MLP: a second thread only adds synchronisation)."""
-    if isinstance(n, bool) or n < 1:
-        raise UserError(f"--torch-threads must be >= 1, got {n}")
-    import torch
-
-    torch.set_num_threads(n)
-
-
 def detect_period(phi: np.ndarray, dt: float) -> float:
     """The period of a signal from the first strong peak of its autocorrelation (s)."""
     x = phi - phi.mean()
@@ -103,7 +93,9 @@ def moving_speed(run: dict[str, np.ndarray], window: float) -> tuple[np.ndarray,
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__)
-    set_torch_threads(args.torch_threads)
+    import torch
+
+    torch.set_num_threads(args.torch_threads)  # parse_dataclass checks it is >= 1
     run_dir = Path(args.run)
     agent = agents.locate(run_dir, args.which)
     cfg = agent.cfg

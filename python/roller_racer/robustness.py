@@ -380,9 +380,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from roller_racer.cli import UserError, parse_dataclass
 
     args = parse_dataclass(Args, argv, __doc__)
-    from roller_racer.compare import set_torch_threads
+    import torch
 
-    set_torch_threads(args.torch_threads)
+    torch.set_num_threads(args.torch_threads)  # parse_dataclass checks it is >= 1
     if not 0 <= args.spread < 1:
         raise UserError(f"--spread must be in [0, 1), got {args.spread}")
     if args.vehicles < 1:
