@@ -123,3 +123,45 @@ def test_render_fps_is_one_frame_per_env_step():
             assert env.metadata["render_fps"] == pytest.approx(1.0 / dt)
     # the class attribute is not changed by an instance
     assert RollerRacerEnv.metadata["render_fps"] == 50
+
+
+@pytest.mark.parametrize(
+    ("algo", "kwargs"),
+    [
+        ("ppo", {}),
+        ("ppo", {"use_sde": True}),
+        ("a2c", {}),
+        ("sac", {"use_sde": True}),
+        ("td3", {}),
+        ("tqc", {}),
+        ("crossq", {}),
+    ],
+)
+def test_normalized_policy_predicts_what_sb3s_predict_does(algo, kwargs):
+    """NormalizedPolicy's shortcut against SB3's own ``model.predict`` on the normalised
+    observations: the same actions, bit for bit, for one observation and a batch, in
+    both modes, and after the policy was put back in training mode (CrossQ's batch norm
+    answers differently there, so a missed switch to eval mode shows)."""
+    from roller_racer.sb3 import NormalizedPolicy, algorithm_class
+
+    if algo in ("tqc", "crossq"):
+        pytest.importorskip("sb3_contrib")
+    venv = VecNormalize(RollerRacerVecEnv(num_envs=3, seed=0))
+    rng = np.random.default_rng(1)
+    for _ in range(50):  # statistics away from the identity
+        venv.step(rng.uniform(-1, 1, (3, 1)).astype(np.float32))
+    venv.training = False
+    model = algorithm_class(algo)("MlpPolicy", venv, seed=0, device="cpu", **kwargs)
+    policy = NormalizedPolicy(model, venv)
+    raw = (rng.normal(size=(5, 6)) * [0.5, 5, 2, 4, 0.7, 0.7]).astype(np.float32)
+    import torch as th
+
+    for deterministic in (True, False):
+        for obs in (raw, raw[0]):
+            model.policy.set_training_mode(True)
+            th.manual_seed(3)
+            got, state = policy.predict(obs, deterministic=deterministic)
+            th.manual_seed(3)
+            want, _ = model.predict(venv.normalize_obs(obs), deterministic=deterministic)
+            assert state is None and got.shape == want.shape
+            np.testing.assert_array_equal(got, want)

@@ -14,6 +14,7 @@ and the robustness, and an animated GIF of the learned gait.
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import time
@@ -109,8 +110,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     model_path, vn_path = agent.model, agent.vecnormalize
     out = Path(args.out) if args.out else run_dir
     out.mkdir(parents=True, exist_ok=True)
-    dt, limits, params = env.dt, env.limits, env.params
-    mode = env_kwargs.get("action_mode", "velocity")
+    dt = env.dt
     learned = load_policy(
         str(model_path), str(vn_path) if vn_path else None, cfg["algo"], env_kwargs
     )
@@ -145,59 +145,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         m = json.loads(metrics_path.read_text())
         results["training"] = {k: m.get(k) for k in ("total_timesteps", "train_seconds")}
 
-    # the baselines, each driven through the same env and measured the same way
-    def gait(alpha: float, N: int, T: float) -> NSharpGait:
-        return NSharpGait(alpha, N, T, dt=dt, limits=limits, action_mode=mode)
-
-    baselines: dict[str, dict[str, Any]] = {}
-    runs: dict[str, dict[str, np.ndarray]] = {"learned": learned_run}
-    searches = [
-        ("family_optimum", None, 8),
-        ("family_optimum_T1", 1.0, 8),
-        ("sinusoid_optimum", None, 0),
-        ("sinusoid_T1", 1.0, 0),
-    ]
-    for name, T, n_max in searches:
-        opt = analysis.optimize_family(params, limits, T=T, N_max=n_max)
-        speed, r = measure(gait(opt["alpha"], opt["N"], opt["T"]))
-        baselines[name] = {
-            "N": opt["N"],
-            "alpha": opt["alpha"],
-            "T": opt["T"],
-            "kx_analytic": opt["speed"],
-            "binding": opt["binding"],
-            "steady_speed": speed,
-        }
-        runs[name] = r
-        print(
-            f"  {name}: N = {opt['N']}, alpha = {opt['alpha']:.3f}, T = {opt['T']:.3f} s: "
-            f"k_x {opt['speed']:.3f}, in the env {speed:.3f} m/s",
-            flush=True,
-        )
-    scan = {}
-    for thr in np.linspace(0.3, limits.phi_max, 11):
-        scan[float(thr)] = analysis.steady_speed(
-            BangBangFeedback(thr, mode), 150.0, 50.0, env_kwargs, args.seed
-        )
-    best_thr = max(scan, key=lambda k: scan[k])
-    bb_speed, runs["bang_bang"] = measure(BangBangFeedback(best_thr, mode))
-    baselines["bang_bang"] = {
-        "threshold": best_thr,
-        "steady_speed": bb_speed,
-        "scan": {f"{k:.3f}": v for k, v in scan.items()},
-    }
-    print(f"  bang-bang feedback: threshold {best_thr:.3f} rad: {bb_speed:.3f} m/s", flush=True)
-    bound = optimal_bound(params, limits, env_kwargs.get("dynamics", "derived"))
-    oc_speed, runs["optimal_control"] = measure(bound["policy"](dt, mode))
-    baselines["optimal_control"] = {k: v for k, v in bound.items() if k != "policy"} | {
-        "steady_speed": oc_speed
-    }
-    print(
-        f"  optimal-control bound ({bound['method']}): k_x {bound['kx_analytic']:.4f} m/s, "
-        f"T = {bound['T']:.4f} s; its gait tracked in the env {oc_speed:.4f} m/s",
-        flush=True,
-    )
+    baselines, baseline_runs = measure_baselines(env_kwargs, args.seconds, args.tail, args.seed)
+    runs: dict[str, dict[str, np.ndarray]] = {"learned": learned_run} | baseline_runs
     results["baselines"] = baselines
+    bound, bb_speed = baselines["optimal_control"], baselines["bang_bang"]["steady_speed"]
     ref = baselines["family_optimum"]["steady_speed"]
     results["bound"] = bound["kx_analytic"]
     results["ratio_to_bound"] = learned_speed / bound["kx_analytic"]
@@ -241,6 +192,85 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         flush=True,
     )
     return results
+
+
+def measure_baselines(
+    env_kwargs: dict[str, Any], seconds: float, tail: float, seed: int
+) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarray]]]:
+    """The hand-made gaits and the optimal-control gait of the agent's env, each driven
+    through the same env and measured the same way as the agent: their figures and runs.
+    They do not depend on the agent, so they are measured once per configuration in a
+    process (comparing several agents, in a notebook or the tests, shares them); each call
+    returns its own copy."""
+    key = json.dumps(env_kwargs, sort_keys=True)
+    return copy.deepcopy(_measure_baselines(key, seconds, tail, seed))
+
+
+@functools.lru_cache(maxsize=8)
+def _measure_baselines(
+    env_key: str, seconds: float, tail: float, seed: int
+) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarray]]]:
+    env_kwargs = json.loads(env_key)
+    env = RollerRacerEnv(**env_kwargs)
+    dt, limits, params = env.dt, env.limits, env.params
+    mode = env_kwargs.get("action_mode", "velocity")
+
+    def measure(policy: Any) -> tuple[float, dict[str, np.ndarray]]:
+        r = analysis.rollout(policy, seconds, env_kwargs, seed)
+        return analysis.tail_speed(r, tail), r
+
+    def gait(alpha: float, N: int, T: float) -> NSharpGait:
+        return NSharpGait(alpha, N, T, dt=dt, limits=limits, action_mode=mode)
+
+    baselines: dict[str, dict[str, Any]] = {}
+    runs: dict[str, dict[str, np.ndarray]] = {}
+    searches = [
+        ("family_optimum", None, 8),
+        ("family_optimum_T1", 1.0, 8),
+        ("sinusoid_optimum", None, 0),
+        ("sinusoid_T1", 1.0, 0),
+    ]
+    for name, T, n_max in searches:
+        opt = analysis.optimize_family(params, limits, T=T, N_max=n_max)
+        speed, r = measure(gait(opt["alpha"], opt["N"], opt["T"]))
+        baselines[name] = {
+            "N": opt["N"],
+            "alpha": opt["alpha"],
+            "T": opt["T"],
+            "kx_analytic": opt["speed"],
+            "binding": opt["binding"],
+            "steady_speed": speed,
+        }
+        runs[name] = r
+        print(
+            f"  {name}: N = {opt['N']}, alpha = {opt['alpha']:.3f}, T = {opt['T']:.3f} s: "
+            f"k_x {opt['speed']:.3f}, in the env {speed:.3f} m/s",
+            flush=True,
+        )
+    scan = {}
+    for thr in np.linspace(0.3, limits.phi_max, 11):
+        scan[float(thr)] = analysis.steady_speed(
+            BangBangFeedback(thr, mode), 150.0, 50.0, env_kwargs, seed
+        )
+    best_thr = max(scan, key=lambda k: scan[k])
+    bb_speed, runs["bang_bang"] = measure(BangBangFeedback(best_thr, mode))
+    baselines["bang_bang"] = {
+        "threshold": best_thr,
+        "steady_speed": bb_speed,
+        "scan": {f"{k:.3f}": v for k, v in scan.items()},
+    }
+    print(f"  bang-bang feedback: threshold {best_thr:.3f} rad: {bb_speed:.3f} m/s", flush=True)
+    bound = optimal_bound(params, limits, env_kwargs.get("dynamics", "derived"))
+    oc_speed, runs["optimal_control"] = measure(bound["policy"](dt, mode))
+    baselines["optimal_control"] = {k: v for k, v in bound.items() if k != "policy"} | {
+        "steady_speed": oc_speed
+    }
+    print(
+        f"  optimal-control bound ({bound['method']}): k_x {bound['kx_analytic']:.4f} m/s, "
+        f"T = {bound['T']:.4f} s; its gait tracked in the env {oc_speed:.4f} m/s",
+        flush=True,
+    )
+    return baselines, runs
 
 
 @functools.lru_cache(maxsize=8)

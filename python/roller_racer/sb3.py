@@ -312,7 +312,13 @@ class TimedVecEnv(VecEnvWrapper):
 class NormalizedPolicy:
     """A trained SB3 model with its VecNormalize observation statistics, as a policy with
     SB3's ``predict`` signature for unnormalised observations (for ``steady_speed`` and the
-    analysis tools). The statistics are frozen: predicting never updates them."""
+    analysis tools). The statistics are frozen: predicting never updates them.
+
+    The measurements predict one step at a time, tens of thousands of times, so ``predict``
+    takes SB3's own path without its per-call overhead: it switches the policy to eval mode
+    only when it is not already there (the model may train between calls), and calls the
+    policy's ``_predict`` under ``no_grad``, then clips or unscales the actions as
+    ``BasePolicy.predict`` does. A recurrent state goes through ``model.predict``."""
 
     def __init__(self, model: Any, vecnormalize: Any | None) -> None:
         self.model = model
@@ -325,12 +331,29 @@ class NormalizedPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
+        import torch as th
+
         obs = np.asarray(observation, dtype=np.float32)
         if self.vecnormalize is not None:
             obs = self.vecnormalize.normalize_obs(obs).astype(np.float32)
-        return self.model.predict(
-            obs, state=state, episode_start=episode_start, deterministic=deterministic
-        )
+        policy = self.model.policy
+        if state is not None or not hasattr(policy, "_predict"):
+            return self.model.predict(
+                obs, state=state, episode_start=episode_start, deterministic=deterministic
+            )
+        if policy.training:
+            policy.set_training_mode(False)
+        space = policy.action_space
+        vectorized = obs.shape != policy.observation_space.shape
+        with th.no_grad():
+            t = th.as_tensor(obs.reshape((-1, *policy.observation_space.shape)))
+            actions = policy._predict(t.to(policy.device), deterministic=deterministic)
+        actions = actions.cpu().numpy().reshape((-1, *space.shape))
+        if policy.squash_output:
+            actions = policy.unscale_action(actions)
+        else:
+            actions = np.clip(actions, space.low, space.high)
+        return (actions if vectorized else actions.squeeze(axis=0)), None
 
 
 #: The algorithms of ``roller-racer train``: SB3's, and sb3-contrib's (the ``benchmark`` extra).
