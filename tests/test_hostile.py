@@ -508,6 +508,15 @@ CLI_ERRORS = [
     ["train", "--set", "env.substeps=99999"],
     ["train", "--set", "hyperparams.nosuch=1"],
     ["train", "--set", "eval.select=x"],
+    ["train", "--set", "eval.select=robustness.p10"],  # without eval.robustness
+    ["train", "--set", "eval.select=robustness.nosuch,eval.robustness.spread=0.1"],
+    ["train", "--set", "eval.robustness.spread=2,eval.robustness.vehicles=4"],
+    ["train", "--set", "eval.robustness.spread=0.1,eval.robustness.vehicles=0"],
+    ["train", "--set", "eval.robustness.spread=0.1"],  # no vehicles
+    ["train", "--set", "reward_per_bound.floor=-1"],
+    ["train", "--set", "reward_per_bound.floor=x"],
+    ["train", "--set", "reward_per_bound.nosuch=1"],
+    ["train", "--set", "reward_per_bound=3"],
     ["train", "--torch-threads", "0"],
     ["train", "--total-timesteps", "0"],
     ["train", "--num-envs", "-1"],

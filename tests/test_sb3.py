@@ -165,3 +165,54 @@ def test_normalized_policy_predicts_what_sb3s_predict_does(algo, kwargs):
             want, _ = model.predict(venv.normalize_obs(obs), deterministic=deterministic)
             assert state is None and got.shape == want.shape
             np.testing.assert_array_equal(got, want)
+
+
+def test_bound_reward_scale_divides_each_envs_reward_by_its_own_vehicles_bound():
+    """Two identical randomised VecEnvs, one wrapped: each step's reward is the raw one over
+    the bound of the vehicle that step ran on (asked of the raw env before the step, so an
+    episode's last step keeps the old vehicle and the next one has the new)."""
+    from roller_racer.analysis import optimal_stroke
+    from roller_racer.sb3 import BoundRewardScale
+
+    kw = dict(num_envs=3, seed=5, domain_randomization=0.2, max_episode_steps=40)
+    raw, scaled = RollerRacerVecEnv(**kw), BoundRewardScale(RollerRacerVecEnv(**kw), floor=0.3)
+    raw.reset(), scaled.reset()
+
+    def bound(p):
+        return max(optimal_stroke(p, None, 1e-4)["reward_rate"], 0.3)
+
+    vehicles = [raw.env_params(i) for i in range(3)]
+    bounds = [bound(p) for p in vehicles]
+    ends = 0
+    for k in range(100):
+        a = actions(k, 3)
+        _, r_raw, done, _ = raw.step(a)
+        _, r_scaled, done2, _ = scaled.step(a)
+        np.testing.assert_array_equal(done, done2)
+        assert r_scaled.dtype == r_raw.dtype == np.float32
+        np.testing.assert_array_equal(r_scaled, (r_raw / np.array(bounds)).astype(np.float32))
+        for i in np.flatnonzero(done):
+            ends += 1
+            assert raw.env_params(int(i)) != vehicles[i]  # a new vehicle
+            vehicles[i] = raw.env_params(int(i))
+            bounds[i] = bound(vehicles[i])
+    assert ends == 6 and len(set(bounds)) == 3 and min(bounds) > 0.3
+
+
+def test_bound_reward_scale_floors_the_bound_and_refuses_bad_input():
+    from roller_racer.sb3 import BoundRewardScale
+
+    raw, big = RollerRacerVecEnv(2, seed=1), BoundRewardScale(RollerRacerVecEnv(2, seed=1), 100)
+    raw.reset(), big.reset()
+    for k in range(30):
+        r, s = raw.step(actions(k, 2))[1], big.step(actions(k, 2))[1]
+        np.testing.assert_array_equal(s, (r.astype(np.float64) / 100.0).astype(np.float32))
+    for floor in (0, -1.0, float("nan"), True, "x"):
+        with pytest.raises(ValueError, match="floor must be a number > 0"):
+            BoundRewardScale(RollerRacerVecEnv(1), floor)  # type: ignore[arg-type]
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    with pytest.raises(TypeError, match="wraps a RollerRacerVecEnv, not DummyVecEnv"):
+        BoundRewardScale(DummyVecEnv([lambda: RollerRacerEnv()]))
+    with pytest.raises(ValueError, match=r"index must be in \[0, 2\)"):
+        raw.env_params(2)

@@ -66,6 +66,51 @@ def test_a_short_training_run_writes_a_run_that_loads(tmp_path, algo):
     assert list((run / "tb").iterdir()), "no TensorBoard logs"
 
 
+def test_robustness_selection_keeps_the_model_with_the_best_score_on_vehicles(tmp_path):
+    """A randomised run with each reward over its vehicle's bound, evaluated on vehicles and
+    selected by their mean score: every evaluation records its vehicles' summary, the kept
+    model is the one with the largest mean, and it is the model that scores so."""
+    from roller_racer import robustness
+
+    run = run_script(
+        "train",
+        [
+            "--total-timesteps",
+            "3072",
+            "--num-envs",
+            "2",
+            "--runs-dir",
+            str(tmp_path),
+            "--run-name",
+            "rob",
+            "--no-progress-bar",
+            "--set",
+            "hyperparams.n_steps=512,hyperparams.batch_size=256,env.domain_randomization=0.1,"
+            "eval.every=1024,eval.seconds=20,eval.tail=10,eval.robustness.spread=0.1,"
+            "eval.robustness.vehicles=3,eval.select=robustness.mean,reward_per_bound.floor=0.3",
+        ],
+    )
+    metrics = json.loads((run / "metrics.json").read_text())
+    history = metrics["evaluations"]
+    assert len(history) == 4 and metrics["select"] == "robustness.mean"
+    means = [h["robustness"]["mean"] for h in history]
+    assert all(h["robustness"]["n"] <= 3 for h in history)
+    assert metrics["best_score"] == max(m for m in means if m == m)
+    best = load_policy(str(run / "best_model.zip"), str(run / "best_vecnormalize.pkl"), "ppo")
+    env_kwargs = {"domain_randomization": None}
+    rob = robustness.evaluate(
+        {"best": best},
+        0.1,
+        3,
+        seed=100_000,
+        env_kwargs=env_kwargs,
+        seconds=20,
+        tail=10,
+        gaits=False,
+    )
+    assert rob["summary"]["best"]["mean"] == metrics["best_score"]
+
+
 def committed_agents() -> list[Path]:
     return sorted(p.parent for p in AGENTS.glob("**/RollerRacer-v0_*/result.json"))
 

@@ -219,6 +219,14 @@ class RollerRacerVecEnv(VecEnv):
     def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
         return super()._get_indices(indices)
 
+    def env_params(self, index: int) -> dict[str, float]:
+        """The parameters env ``index`` runs with now (per env under domain randomization)."""
+        if isinstance(index, bool) or not isinstance(index, int | np.integer):
+            raise TypeError(f"index must be an int, got {type(index).__name__}")
+        if not 0 <= index < self.num_envs:
+            raise ValueError(f"index must be in [0, {self.num_envs}), got {index}")
+        return self._core.env_params(int(index))
+
     def get_state(self) -> bytes:
         """The exact kernel state of all envs as bytes."""
         return self._core.get_state()
@@ -307,6 +315,54 @@ class TimedVecEnv(VecEnvWrapper):
         self.seconds += time.perf_counter() - t0
         self.steps += self.num_envs
         return out
+
+
+class BoundRewardScale(VecEnvWrapper):
+    """Divides each env's reward by its vehicle's own bound: the best stroke's reward rate
+    (``analysis.optimal_stroke`` with the env's limits, dynamics and control cost), floored
+    at ``floor`` m/s. Under domain randomisation the vehicles' bounds range over an order of
+    magnitude (0.2-6.4 m/s at +-10%); in these units every vehicle's return says how close
+    to its own best the policy drives it, so the slow vehicles weigh as much as the fast
+    ones. The training objective is then the mean score that ``roller-racer robustness``
+    reports. The bound is solved at every reset, for the vehicle the reset drew (about
+    0.1 s); with the same-step autoreset, the step that ends an episode is still divided by
+    the old vehicle's bound. A training device: the policy does not see the bound."""
+
+    def __init__(self, venv: VecEnv, floor: float = 0.3) -> None:
+        super().__init__(venv)
+        if isinstance(floor, bool) or not isinstance(floor, int | float) or not floor > 0:
+            raise ValueError(f"floor must be a number > 0 (m/s), got {floor!r}")
+        base = venv.unwrapped
+        if not isinstance(base, RollerRacerVecEnv):
+            name = type(base).__name__
+            raise TypeError(f"BoundRewardScale wraps a RollerRacerVecEnv, not {name}")
+        self.base, self.floor = base, float(floor)
+        self.bound = np.ones(self.num_envs)
+
+    def _refresh(self, index: int) -> None:
+        from roller_racer.analysis import optimal_stroke
+
+        kw = self.base.env_kwargs
+        best = optimal_stroke(
+            self.base.env_params(index),
+            self.base.limits,
+            kw["ctrl_cost_weight"],
+            kw["dynamics"],
+        )
+        self.bound[index] = max(best["reward_rate"], self.floor)
+
+    def reset(self) -> VecEnvObs:
+        obs = self.venv.reset()
+        for i in range(self.num_envs):
+            self._refresh(i)
+        return obs
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, reward, done, infos = self.venv.step_wait()
+        reward = (reward / self.bound).astype(reward.dtype)  # the env's float32 rewards
+        for i in np.flatnonzero(done):
+            self._refresh(int(i))
+        return obs, reward, done, infos
 
 
 class NormalizedPolicy:

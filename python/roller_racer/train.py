@@ -29,8 +29,10 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from roller_racer.analysis import rollout, tail_speed
 from roller_racer.cli import UserError, parse_dataclass
+from roller_racer.robustness import evaluate as robustness_evaluate
 from roller_racer.sb3 import (
     ALGOS,
+    BoundRewardScale,
     NormalizedPolicy,
     RollerRacerVecEnv,
     TimedVecEnv,
@@ -136,6 +138,13 @@ class SteadySpeedEval(BaseCallback):
     ``select="reward_rate"`` by the mean reward per step over the same tail (for runs with a
     control cost, where the fastest gait is not the best one).
 
+    With ``robustness`` (a dict of ``spread``, ``vehicles`` and optionally ``seed``, the first
+    vehicle's reset seed, default ``ROBUSTNESS_SEED``) every evaluation also drives the policy
+    on that many vehicles drawn within the spread (``robustness.evaluate``, scored against
+    each vehicle's own bound), and ``select="robustness.<stat>"`` (median, p10,
+    worst, cvar10 or mean) keeps the best model by that statistic of the scores: for
+    training on randomised vehicles, where the nominal vehicle's speed says little.
+
     Also a callback of rl-zoo3's hyper-parameter files (``callback:``), with only ``every``,
     ``seconds`` and ``tail``: the env keywords are then the training env's and, without a
     ``run_dir``, the evaluations are logged (``eval/steady_speed``) but no model is saved.
@@ -151,16 +160,17 @@ class SteadySpeedEval(BaseCallback):
         seed: int = 0,
         select: str = "steady_speed",
         on_evaluation: Callable[[SteadySpeedEval], bool] | None = None,
+        robustness: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
         self.on_evaluation = on_evaluation
         self.stopped = False
-        if select not in ("steady_speed", "reward_rate"):
-            raise UserError(f"eval.select must be steady_speed or reward_rate, got {select!r}")
+        self.robustness = _check_robustness(robustness)
+        _check_select(select, self.robustness)
         self.select = select
         self.run_dir, self.env_kwargs = run_dir, env_kwargs
         self.every, self.seconds, self.tail, self.seed = int(every), seconds, tail, seed
-        self.history: list[dict[str, float]] = []
+        self.history: list[dict[str, Any]] = []
         self.best = -np.inf
         self.best_speed = float("nan")
         self._next = self.every
@@ -204,19 +214,94 @@ class SteadySpeedEval(BaseCallback):
         )
         self.logger.record("eval/steady_speed", speed)
         self.logger.record("eval/reward_rate", reward_rate)
-        score = speed if self.select == "steady_speed" else reward_rate
+        entry = self.history[-1]
+        if self.robustness is not None:
+            t_rob = time.perf_counter()
+            rob = robustness_evaluate(
+                {"agent": policy},
+                self.robustness["spread"],
+                self.robustness["vehicles"],
+                seed=self.robustness["seed"],
+                env_kwargs=self.env_kwargs or {},
+                seconds=self.seconds,
+                tail=self.tail,
+                gaits=False,
+            )
+            self.eval_seconds += time.perf_counter() - t_rob
+            entry["robustness"] = rob["summary"]["agent"]
+            for k, v in entry["robustness"].items():
+                self.logger.record(f"eval/robustness_{k}", v)
+        if self.select.startswith("robustness."):
+            score = entry["robustness"][self.select.partition(".")[2]]
+        else:
+            score = entry[self.select]
         if score > self.best:
             self.best, self.best_speed = score, speed
             if self.run_dir is not None:
                 self.model.save(self.run_dir / "best_model.zip")
                 if vn is not None:
                     vn.save(str(self.run_dir / "best_vecnormalize.pkl"))
+        rob_text = ""
+        if "robustness" in entry:
+            r = entry["robustness"]
+            rob_text = f"  robustness median {r['median']:.3f} p10 {r['p10']:.3f}"
         print(
             f"[eval] {self.num_timesteps:>8d} steps  steady speed {speed:.3f} m/s  "
-            f"reward rate {reward_rate:.3f}  (best {self.select} {self.best:.3f})  {wall:.0f} s",
+            f"reward rate {reward_rate:.3f}{rob_text}  (best {self.select} {self.best:.3f})  "
+            f"{wall:.0f} s",
             flush=True,
         )
         return speed
+
+
+#: the first reset seed of the vehicles the evaluations select a model on: apart from the
+#: vehicles ``roller-racer robustness`` reports (reset seeds 0, 1, ...)
+ROBUSTNESS_SEED = 100_000
+
+#: the statistics of ``robustness.summary`` that ``eval.select`` can name
+ROBUSTNESS_STATS = ("median", "p10", "worst", "cvar10", "mean")
+
+
+def _check_robustness(rob: Any) -> dict[str, Any] | None:
+    """``eval.robustness``: None, or a mapping of spread in (0, 1) and vehicles >= 1."""
+    if rob is None:
+        return None
+    if not isinstance(rob, dict) or not {"spread", "vehicles"} <= set(rob) <= {
+        "spread",
+        "vehicles",
+        "seed",
+    }:
+        raise UserError(
+            f"eval.robustness must be a mapping of spread, vehicles and seed, got {rob!r}"
+        )
+    spread, n, seed = rob["spread"], rob["vehicles"], rob.get("seed", ROBUSTNESS_SEED)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise UserError(f"eval.robustness.seed must be an integer >= 0, got {seed!r}")
+    if isinstance(spread, bool) or not isinstance(spread, int | float) or not 0 < spread < 1:
+        raise UserError(f"eval.robustness.spread must be a number in (0, 1), got {spread!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise UserError(f"eval.robustness.vehicles must be an integer >= 1, got {n!r}")
+    return {"spread": float(spread), "vehicles": n, "seed": seed}
+
+
+def _check_select(select: Any, rob: dict[str, Any] | None) -> None:
+    choices = ["steady_speed", "reward_rate"] + [f"robustness.{k}" for k in ROBUSTNESS_STATS]
+    if select not in choices:
+        raise UserError(f"eval.select must be one of {', '.join(choices)}, got {select!r}")
+    if select.startswith("robustness.") and rob is None:
+        raise UserError(f"eval.select {select} needs eval.robustness (spread and vehicles)")
+
+
+def _check_reward_per_bound(v: Any) -> dict[str, Any] | None:
+    """``reward_per_bound``: None (off), or a mapping with ``floor`` (m/s, > 0)."""
+    if v is None:
+        return None
+    if not isinstance(v, dict) or set(v) - {"floor"}:
+        raise UserError(f"reward_per_bound must be a mapping with floor (m/s), got {v!r}")
+    floor = v.get("floor", 0.3)
+    if isinstance(floor, bool) or not isinstance(floor, int | float) or not 0 < floor < 1e3:
+        raise UserError(f"reward_per_bound.floor must be a number > 0 (m/s), got {floor!r}")
+    return {"floor": float(floor)}
 
 
 def make_model(cfg: dict[str, Any], venv: VecNormalize, run_dir: Path, seed: int) -> Any:
@@ -249,8 +334,8 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise UserError(f"{key} must be an integer >= 1, got {v!r}")
     ev = cfg.get("eval") or {}
-    if ev.get("select", "steady_speed") not in ("steady_speed", "reward_rate"):
-        raise UserError(f"eval.select must be steady_speed or reward_rate, got {ev['select']!r}")
+    _check_select(ev.get("select", "steady_speed"), _check_robustness(ev.get("robustness")))
+    _check_reward_per_bound(cfg.get("reward_per_bound"))
     for key in ("every", "seconds", "tail"):
         v = ev.get(key, 1)
         if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < float("inf"):
@@ -308,8 +393,10 @@ def train(
             **env_kwargs,
         )
     )
+    per_bound = _check_reward_per_bound(cfg.get("reward_per_bound"))
+    inner: Any = timed if per_bound is None else BoundRewardScale(timed, **per_bound)
     venv = VecNormalize(
-        VecMonitor(timed),
+        VecMonitor(inner),
         gamma=gamma,
         **cfg.get("normalize", {}),
     )
@@ -327,6 +414,7 @@ def train(
         seed=seed if eval_seed is None else eval_seed,
         select=str(ev.get("select", "steady_speed")),
         on_evaluation=on_evaluation,
+        robustness=ev.get("robustness"),
     )
     every = max(1, int(cfg.get("checkpoint_every", 100_000)) // cfg["num_envs"])
     checkpoints = CheckpointCallback(
