@@ -509,7 +509,11 @@ CLI_ERRORS = [
     ["train", "--set", "hyperparams.nosuch=1"],
     ["train", "--set", "eval.select=x"],
     ["train", "--set", "eval.select=robustness.p10"],  # without eval.robustness
-    ["train", "--set", "eval.select=robustness.nosuch,eval.robustness.spread=0.1"],
+    [
+        "train",
+        "--set",
+        "eval.select=robustness.x,eval.robustness.spread=0.1,eval.robustness.vehicles=2",
+    ],
     ["train", "--set", "eval.robustness.spread=2,eval.robustness.vehicles=4"],
     ["train", "--set", "eval.robustness.spread=0.1,eval.robustness.vehicles=0"],
     ["train", "--set", "eval.robustness.spread=0.1"],  # no vehicles
