@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import re
 
-from roller_racer import analysis
+import pytest
+
+from roller_racer import analysis, cli
 from roller_racer.cli import main
 
 
@@ -103,3 +105,27 @@ def test_train_compare_reproduce_work_in_an_empty_directory(tmp_path):
     run("reproduce", "--out", "out", "--points", "10")
     assert (tmp_path / "out" / "fig3.png").stat().st_size > 10_000
     assert not (tmp_path / "training").exists()
+
+
+@pytest.mark.parametrize("command", sorted(cli._SCRIPTS))
+def test_every_commands_help_prints_its_flags(command, capsys):
+    """``roller-racer <command> --help`` exits 0 with the usage and every flag's help (a
+    literal % in a help text once made argparse raise). A command whose extra is missing
+    says which extra to install instead."""
+    import dataclasses
+    import importlib
+
+    module_name, extra, _ = cli._SCRIPTS[command]
+    try:
+        module = importlib.import_module(f"roller_racer.{module_name}")
+    except ImportError:
+        assert cli.main([command, "--help"]) == 2
+        assert f"roller-racer[{extra}]" in capsys.readouterr().err
+        return
+    with pytest.raises(SystemExit) as e:
+        cli.main([command, "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: roller-racer {command}")
+    for f in dataclasses.fields(module.Args):
+        assert f.name.replace("_", "-") in out or f.name in out, f.name

@@ -92,7 +92,8 @@ def parse_dataclass(
         positional = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         flag = f.name if positional else "--" + f.name.replace("_", "-")
         default = None if positional else f.default
-        text = f"{helps.get(f.name, '')} (default: {default})"
+        # argparse %-formats help strings: a literal % (as in "+-10%") must be doubled
+        text = f"{helps.get(f.name, '')} (default: {default})".replace("%", "%%")
         if base is bool:
             parser.add_argument(
                 flag, action=argparse.BooleanOptionalAction, default=default, help=text
@@ -112,7 +113,7 @@ def parse_dataclass(
                 raise argparse.ArgumentTypeError(f"expected {base.__name__}, got {v!r}") from None
 
         if positional:
-            parser.add_argument(flag, type=convert, help=helps.get(f.name, ""))
+            parser.add_argument(flag, type=convert, help=helps.get(f.name, "").replace("%", "%%"))
         else:
             parser.add_argument(flag, type=convert, default=default, help=text, dest=f.name)
     return cls(**vars(parser.parse_args(argv)))
