@@ -131,3 +131,18 @@ def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
 
 def test_there_is_a_committed_agent():
     assert committed_agents(), "no agent committed under training/agents/"
+
+
+def test_the_zoos_evaluation_callback_drives_the_nominal_vehicle_of_a_randomised_env():
+    """Built as the zoo builds it (no env keywords): it reads the training env's keywords,
+    keeps them but the randomisation, as ``train`` does."""
+    from stable_baselines3 import PPO
+
+    from roller_racer.sb3 import RollerRacerVecEnv
+    from roller_racer.train import SteadySpeedEval
+
+    venv = RollerRacerVecEnv(2, seed=0, domain_randomization=0.1, heading_tau=20.0)
+    cb = SteadySpeedEval(every=10, seconds=2, tail=1)
+    cb.init_callback(PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu"))
+    assert cb.env_kwargs is not None
+    assert "domain_randomization" not in cb.env_kwargs and cb.env_kwargs["heading_tau"] == 20.0

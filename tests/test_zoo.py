@@ -237,3 +237,24 @@ def test_the_zoos_enjoy_and_record_video_load_the_committed_agent(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     (mp4,) = (tmp_path / "v").glob("*.mp4")
     assert mp4.stat().st_size > 10_000
+
+
+def test_a_per_bound_config_becomes_the_zoos_vec_env_wrapper():
+    """training/configs/ppo_robust.yaml: its reward_per_bound is the zoo's vec_env_wrapper
+    (read by the zoo's own get_wrapper_class), applied to the native VecEnv as the zoo applies
+    it; the robustness evaluation goes to the callback."""
+    from rl_zoo3.utils import get_wrapper_class
+
+    from roller_racer.sb3 import BoundRewardScale
+
+    cfg = yaml.safe_load((ROOT / "training" / "configs" / "ppo_robust.yaml").read_text())
+    entry = agents.zoo_hyperparams(cfg)
+    wrap = get_wrapper_class(entry, "vec_env_wrapper")
+    spec = gym.spec("RollerRacer-v0")
+    venv = wrap(make_vec_env(lambda **k: spec.make(**k), n_envs=2, vec_env_cls=native_vec_env))
+    assert isinstance(venv, BoundRewardScale) and venv.floor == cfg["reward_per_bound"]["floor"]
+    assert isinstance(venv.base, RollerRacerVecEnv)
+    ev = entry["callback"][0][agents.EVAL_CALLBACK]
+    assert ev["robustness"] == cfg["eval"]["robustness"]
+    venv.reset()
+    assert venv.step(np.zeros((2, 1), np.float32))[1].shape == (2,)

@@ -67,16 +67,19 @@ def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
         entry["noise_type"] = "normal"
         entry["noise_std"] = float(hyper.pop("action_noise_sigma"))
     entry.update(hyper)
+    if cfg.get("reward_per_bound") is not None:  # the zoo's own hook for a VecEnv wrapper
+        entry["vec_env_wrapper"] = [
+            {"roller_racer.sb3.BoundRewardScale": dict(cfg["reward_per_bound"])}
+        ]
     ev = cfg.get("eval") or {}
-    entry["callback"] = [
-        {
-            EVAL_CALLBACK: {
-                "every": int(ev.get("every", 50_000)),
-                "seconds": float(ev.get("seconds", 200)),
-                "tail": float(ev.get("tail", 60)),
-            }
-        }
-    ]
+    callback: dict[str, Any] = {
+        "every": int(ev.get("every", 50_000)),
+        "seconds": float(ev.get("seconds", 200)),
+        "tail": float(ev.get("tail", 60)),
+    }
+    if ev.get("robustness") is not None:
+        callback["robustness"] = dict(ev["robustness"])
+    entry["callback"] = [{EVAL_CALLBACK: callback}]
     return entry
 
 

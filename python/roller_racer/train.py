@@ -179,9 +179,12 @@ class SteadySpeedEval(BaseCallback):
 
     def _init_callback(self) -> None:
         if self.env_kwargs is None:  # the training env's keywords, as gym.make was given them
+            # as in ``train``: the nominal vehicle, without the training env's randomisation
             spec = self.training_env.get_attr("spec", [0])[0]
             self.env_kwargs = {
-                k: v for k, v in spec.kwargs.items() if k != "render_mode" and v is not None
+                k: v
+                for k, v in spec.kwargs.items()
+                if k not in ("render_mode", "domain_randomization") and v is not None
             }
 
     def _on_step(self) -> bool:
