@@ -48,7 +48,7 @@ class Args:
     """the run's folder (runs/<name>), an rl-zoo3 run's (logs/ppo/RollerRacer-v0_1) or a
     committed agent's (training/agents/ppo/RollerRacer-v0_1)"""
     which: str = "best"
-    """best (the best checkpoint by steady speed) or final"""
+    """best (the model the run kept by its eval.select: steady speed by default) or final"""
     seconds: float = 300.0
     """length of each measured run (s)"""
     tail: float = 100.0

@@ -70,7 +70,7 @@ class Args:
     """a run's folder (runs/<name>), an rl-zoo3 run's or a committed agent's
     (training/agents/ppo/RollerRacer-v0_1)"""
     which: str = "best"
-    """best (the best checkpoint by steady speed) or final"""
+    """best (the model the run kept by its eval.select: steady speed by default) or final"""
     spread: float = 0.1
     """relative spread of every Table II parameter (0.1: within +-10%)"""
     vehicles: int = 64

@@ -471,7 +471,7 @@ def train(
     )
     print(
         f"Done in {train_seconds:.0f} s: final steady speed {final:.3f} m/s, "
-        f"best {evaluator.best:.3f} m/s; run in {run_dir}",
+        f"best {evaluator.select} {evaluator.best:.3f}; run in {run_dir}",
         flush=True,
     )
     return metrics
