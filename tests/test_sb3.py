@@ -212,7 +212,23 @@ def test_bound_reward_scale_floors_the_bound_and_refuses_bad_input():
             BoundRewardScale(RollerRacerVecEnv(1), floor)  # type: ignore[arg-type]
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    with pytest.raises(TypeError, match="wraps a RollerRacerVecEnv, not DummyVecEnv"):
-        BoundRewardScale(DummyVecEnv([lambda: RollerRacerEnv()]))
+    with pytest.raises(TypeError, match="RollerRacerEnvs, not DummyVecEnv"):
+        BoundRewardScale(DummyVecEnv([lambda: gym.make("CartPole-v1")]))
     with pytest.raises(ValueError, match=r"index must be in \[0, 2\)"):
         raw.env_params(2)
+
+
+def test_bound_reward_scale_reads_the_vehicles_of_single_envs_as_of_its_own_vec_env():
+    """make_vec_env's DummyVecEnv of RollerRacerEnvs (rl-zoo3's enjoy builds one): the same
+    vehicles, with the same seeds, give the same bounds as on the native VecEnv."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from roller_racer.sb3 import BoundRewardScale
+
+    dr = dict(domain_randomization=0.1)
+    native = BoundRewardScale(RollerRacerVecEnv(2, seed=3, **dr))
+    dummy = BoundRewardScale(DummyVecEnv([lambda: RollerRacerEnv(**dr) for _ in range(2)]))
+    dummy.seed(3)
+    native.reset(), dummy.reset()
+    assert len(set(native.bound)) == 2
+    np.testing.assert_array_equal(native.bound, dummy.bound)

@@ -253,7 +253,7 @@ def test_a_per_bound_config_becomes_the_zoos_vec_env_wrapper():
     spec = gym.spec("RollerRacer-v0")
     venv = wrap(make_vec_env(lambda **k: spec.make(**k), n_envs=2, vec_env_cls=native_vec_env))
     assert isinstance(venv, BoundRewardScale) and venv.floor == cfg["reward_per_bound"]["floor"]
-    assert isinstance(venv.base, RollerRacerVecEnv)
+    assert isinstance(venv.unwrapped, RollerRacerVecEnv)
     ev = entry["callback"][0][agents.EVAL_CALLBACK]
     assert ev["robustness"] == cfg["eval"]["robustness"]
     venv.reset()

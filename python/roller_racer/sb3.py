@@ -333,21 +333,29 @@ class BoundRewardScale(VecEnvWrapper):
         if isinstance(floor, bool) or not isinstance(floor, int | float) or not floor > 0:
             raise ValueError(f"floor must be a number > 0 (m/s), got {floor!r}")
         base = venv.unwrapped
-        if not isinstance(base, RollerRacerVecEnv):
-            name = type(base).__name__
-            raise TypeError(f"BoundRewardScale wraps a RollerRacerVecEnv, not {name}")
-        self.base, self.floor = base, float(floor)
+        if isinstance(base, RollerRacerVecEnv):
+            self._vehicle: Callable[[int], dict[str, float]] = base.env_params
+            cfg, limits = base.env_kwargs, base.limits
+        elif isinstance(base, DummyVecEnv) and all(
+            isinstance(e.unwrapped, RollerRacerEnv) for e in base.envs
+        ):  # make_vec_env's default, as rl-zoo3's enjoy builds it
+            singles: list[Any] = [e.unwrapped for e in base.envs]
+            self._vehicle = lambda i: singles[i]._core.env_params(0)
+            cfg, limits = singles[0]._init_kwargs, singles[0].limits
+        else:
+            raise TypeError(
+                "BoundRewardScale wraps a RollerRacerVecEnv or a DummyVecEnv of "
+                f"RollerRacerEnvs, not {type(base).__name__}"
+            )
+        self.floor, self.limits = float(floor), limits
+        self.dynamics, self.ctrl_cost_weight = cfg["dynamics"], cfg["ctrl_cost_weight"]
         self.bound = np.ones(self.num_envs)
 
     def _refresh(self, index: int) -> None:
         from roller_racer.analysis import optimal_stroke
 
-        kw = self.base.env_kwargs
         best = optimal_stroke(
-            self.base.env_params(index),
-            self.base.limits,
-            kw["ctrl_cost_weight"],
-            kw["dynamics"],
+            self._vehicle(index), self.limits, self.ctrl_cost_weight, self.dynamics
         )
         self.bound[index] = max(best["reward_rate"], self.floor)
 
