@@ -7,11 +7,12 @@ import importlib
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
-from roller_racer import analysis
-from roller_racer.sb3 import ALGOS, load_policy
+from roller_racer import agents, analysis
+from roller_racer.sb3 import ALGOS, RollerRacerVecEnv, load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "training" / "agents"
@@ -115,14 +116,51 @@ def committed_agents() -> list[Path]:
     return sorted(p.parent for p in AGENTS.glob("**/RollerRacer-v0_*/result.json"))
 
 
+def perturbed_speeds(agent: Path, copies: int = 16, noise: float = 1e-6) -> np.ndarray:
+    """The agent's steady speed (chord of P over the last 100 s of 300 s from rest) in
+    ``copies`` runs whose observations carry relative noise of ``noise`` (16 float32 ulps):
+    the spread rounding alone can make. One vector env, one batched forward pass a step."""
+    a = agents.locate(agent)
+    env_kwargs = agents.measured_env_kwargs(a.cfg)
+    policy = load_policy(str(a.model), str(a.vecnormalize), a.cfg["algo"], env_kwargs)
+    venv = RollerRacerVecEnv(copies, seed=0, max_episode_steps=10**9, **env_kwargs)
+    obs = venv.reset()
+    rng = np.random.default_rng(0)
+    steps, tail = 300 * 50, 100 * 50
+    assert venv.dt == 0.02
+    xy = np.zeros((steps + 1, copies, 2))
+    for k in range(1, steps + 1):
+        noisy = obs * (1 + noise * rng.standard_normal(obs.shape)).astype(np.float32)
+        obs, _, _, infos = venv.step(policy.predict(noisy, deterministic=True)[0])
+        xy[k] = [(i["x"], i["y"]) for i in infos]
+    return np.linalg.norm(xy[-1] - xy[-1 - tail], axis=1) / (tail * venv.dt)
+
+
 @pytest.mark.parametrize("agent", committed_agents(), ids=lambda p: str(p.relative_to(AGENTS)))
 def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
+    """compare's steady speed is the chord of P over the last 100 s of its rollout, and the
+    figure recorded with the agent is what the agent does. Where the gait is a stable cycle
+    on a straight line, that figure is one number and the recorded one must match it within
+    1%. Some agents' paths wander (the SAC agent's heading random-walks, the robust agent's
+    swings with a 60 s period), and where a wander goes depends on the last bits of the
+    policy's float32 outputs, which differ between CPUs (MKL's AVX2 and AVX-512 paths give
+    the SAC agent 1.66 and 1.56 m/s). So the recorded figure must lie within 1% of the
+    spread of the agent's steady speeds under rounding-level noise (``perturbed_speeds``);
+    for a stable straight gait that spread is a point, and the check the 1% one."""
     recorded = json.loads((agent / "result.json").read_text())
     if recorded["algo"] in ("tqc", "crossq"):
         pytest.importorskip("sb3_contrib")
     argv = [str(agent), "--out", str(tmp_path), "--gif-seconds", "1", "--robustness-vehicles", "3"]
     res = run_script("compare", argv)
-    assert res["learned"]["steady_speed"] == pytest.approx(recorded["steady_speed"], rel=0.01)
+    run = np.load(tmp_path / "learned.npz")
+    t, x, y = run["t"], run["x"], run["y"]
+    k = int(round(res["tail"] / (t[1] - t[0])))
+    assert t[-1] == pytest.approx(res["seconds"]) and (res["seconds"], res["tail"]) == (300, 100)
+    chord = np.hypot(x[-1] - x[-1 - k], y[-1] - y[-1 - k]) / (t[-1] - t[-1 - k])
+    assert res["learned"]["steady_speed"] == pytest.approx(chord, rel=1e-12)
+    speeds = np.append(perturbed_speeds(agent), chord)
+    lo, hi = speeds.min(), speeds.max()
+    assert 0.99 * lo <= recorded["steady_speed"] <= 1.01 * hi, (recorded["steady_speed"], lo, hi)
     assert (tmp_path / "report.md").exists() and (tmp_path / "learned.gif").exists()
     rob = json.loads((tmp_path / "robustness.json").read_text())
     assert rob["vehicles"] == 3 and res["robustness"]["summary"] == rob["summary"]

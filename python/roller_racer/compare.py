@@ -8,8 +8,9 @@ baselines in the same env with the same measurement: the best family (5) gait un
 env's limits (free period, and T = 1 s), the best sinusoids, and a bang-bang feedback gait
 (best threshold by a scan); then drives it on vehicles drawn around Table II and scores it
 against each vehicle's bound (``roller_racer.robustness``). Writes <run>/report.md,
-<run>/results.json and PNG plots of the gaits, the trajectories of P, the speed over time
-and the robustness, and an animated GIF of the learned gait.
+<run>/results.json, the learned policy's rollout (<run>/learned.npz: t, x, y, phi, phid, v1,
+psi, action, reward over the steps), PNG plots of the gaits, the trajectories of P, the
+speed over time and the robustness, and an animated GIF of the learned gait.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import matplotlib
 
@@ -180,6 +181,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     plot_speed(out / "speed.png", runs)
     write_gif(out / "learned.gif", learned, env_kwargs, args)
     (out / "results.json").write_text(json.dumps(results, indent=2))
+    np.savez_compressed(out / "learned.npz", **cast(dict[str, Any], learned_run))
     write_report(out / "report.md", results)
     if args.export:
         agents.export(Path(args.export), agent, agent_result(results, run_dir))
