@@ -521,6 +521,12 @@ CLI_ERRORS = [
     ["train", "--set", "reward_per_bound.floor=x"],
     ["train", "--set", "reward_per_bound.nosuch=1"],
     ["train", "--set", "reward_per_bound=3"],
+    # schedules: rl-zoo3's lin_<initial>, nothing else
+    ["train", "--set", "hyperparams.learning_rate=lin_x"],
+    ["train", "--set", "hyperparams.learning_rate=cos_1e-3"],
+    ["train", "--set", "hyperparams.learning_rate=lin_-1e-3"],
+    ["train", "--set", "hyperparams.clip_range=lin_nan"],
+    ["train", "--set", "hyperparams.learning_rate=[1]"],
     ["train", "--torch-threads", "0"],
     ["train", "--total-timesteps", "0"],
     ["train", "--num-envs", "-1"],

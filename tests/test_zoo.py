@@ -124,15 +124,18 @@ def test_native_vec_env_refuses_per_env_wrappers_and_passes_other_envs_on(tmp_pa
     other.close()
 
 
-def run_zoo_train(folder: Path, seed: int, native: bool, monkeypatch) -> Path:
-    """rl_zoo3.train in this process (its flags in sys.argv), as the command line runs it."""
+def run_zoo_train(
+    folder: Path, seed: int, native: bool, monkeypatch, hyperparams: tuple[str, ...] = ()
+) -> Path:
+    """rl_zoo3.train in this process (its flags in sys.argv), as the command line runs it;
+    ``hyperparams``: more of the zoo's ``--hyperparams`` overrides (key:python-literal)."""
     from rl_zoo3.train import train
 
     argv = ["rl_zoo3.train", "--algo", "ppo", "--env", "RollerRacer-v0"]
     argv += ["--gym-packages", "roller_racer.zoo" if native else "roller_racer"]
     argv += ["--conf-file", str(HYPERPARAMS / "ppo.yml"), "-n", "2048", "--seed", str(seed)]
     argv += ["--eval-freq", "-1", "--save-freq", "-1", "-f", str(folder), "--num-threads", "1"]
-    argv += ["--hyperparams", "n_envs:2", "--log-interval", "-2"]
+    argv += ["--hyperparams", "n_envs:2", *hyperparams, "--log-interval", "-2"]
     with monkeypatch.context() as m:
         m.setattr(sys, "argv", argv)
         m.setattr(
@@ -188,6 +191,27 @@ def test_the_zoo_trains_the_same_weights_as_roller_racer_train(tmp_path, monkeyp
     cfg = agents.locate(tmp_path / "zoo-True" / "ppo" / "RollerRacer-v0_1").cfg
     assert cfg["algo"] == "ppo" and cfg["env"] == {"action_mode": "velocity"}
     assert cfg["max_episode_steps"] == 5000
+
+
+def test_a_linear_schedule_trains_as_the_zoos_lin_schedule(tmp_path, monkeypatch):
+    """``lin_<initial>`` in a config (``--set``) is the zoo's own notation: our run and the
+    zoo's, which builds its schedules itself (``SimpleLinearSchedule``), train the same
+    weights; and the schedule changes them (against the constant rates)."""
+    from roller_racer import train
+
+    def ours(name: str, overrides: str | None) -> dict[str, torch.Tensor]:
+        argv = ["--algo", "ppo", "--total-timesteps", "2048", "--num-envs", "2", "--seed", "3"]
+        argv += ["--runs-dir", str(tmp_path), "--run-name", name, "--no-progress-bar"]
+        run = train.main(argv + (["--set", overrides] if overrides else []))
+        return weights(run / "model.zip")
+
+    sched = ours("lin", "hyperparams.learning_rate=lin_1e-3,hyperparams.clip_range=lin_0.3")
+    zoo_hp = ("learning_rate:'lin_1e-3'", "clip_range:'lin_0.3'")
+    run = run_zoo_train(tmp_path / "zoo-lin", 3, True, monkeypatch, zoo_hp)
+    w = weights(run / "RollerRacer-v0.zip")
+    assert all(torch.equal(w[k], sched[k]) for k in sched)
+    const = ours("const", None)
+    assert not all(torch.equal(const[k], sched[k]) for k in sched)
 
 
 def test_the_command_line_zoo_uses_the_native_vec_env(tmp_path):

@@ -41,6 +41,9 @@ from roller_racer.sb3 import (
 
 CONFIGS = Path(__file__).resolve().parent / "configs"
 
+# hyper-parameters that take a schedule: a number, or rl-zoo3's "lin_<initial>"
+SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
+
 
 @dataclass
 class Args:
@@ -68,6 +71,39 @@ class Args:
     """show SB3's progress bar"""
     torch_threads: int = 1
     """torch threads (small MLPs run fastest on one)"""
+
+
+class LinearSchedule:
+    """rl-zoo3's ``lin_<initial>``: ``initial`` at the start of training, falling linearly to
+    0 at its end (SB3 calls a schedule with the remaining progress, 1 -> 0); the zoo's own
+    ``SimpleLinearSchedule`` computes the same product, so a config trains alike in both."""
+
+    def __init__(self, initial: float) -> None:
+        self.initial = initial
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+    def __repr__(self) -> str:
+        return f"lin_{self.initial!r}"
+
+
+def schedule(key: str, v: Any) -> Any:
+    """A scheduled hyper-parameter's value for SB3: numbers as they are, ``lin_<initial>`` as
+    a ``LinearSchedule``; anything else is a ValueError naming the key."""
+    if not isinstance(v, str):
+        return v
+    kind, _, value = v.partition("_")
+    try:
+        initial = float(value) if kind == "lin" else float("nan")
+    except ValueError:
+        initial = float("nan")
+    if not 0 < initial < float("inf"):
+        raise ValueError(
+            f"{key} must be a number or lin_<initial value> (a linear schedule from the "
+            f"initial value to 0, as in rl-zoo3), got {v!r}"
+        )
+    return LinearSchedule(initial)
 
 
 def _kind(v: Any) -> str:
@@ -124,6 +160,10 @@ def load_config(args: Args) -> dict[str, Any]:
         except yaml.YAMLError:
             raise UserError(f"--set {item!r}: {value!r} is not a YAML value") from None
         old = node.get(leaf)
+        # a scheduled hyper-parameter takes a number or a "lin_<initial>" string alike
+        scheduled = parents == ["hyperparams"] and leaf in SCHEDULED
+        if scheduled and {_kind(old), _kind(new)} <= {"a number", "a string"}:
+            old = None
         if old is not None and new is not None and _kind(old) != _kind(new):
             raise UserError(f"--set {key}: expected {_kind(old)} like {old!r}, got {value!r}")
         node[leaf] = new
@@ -310,6 +350,9 @@ def _check_reward_per_bound(v: Any) -> dict[str, Any] | None:
 def make_model(cfg: dict[str, Any], venv: VecNormalize, run_dir: Path, seed: int) -> Any:
     cls = algorithm_class(cfg["algo"])
     hyper = dict(cfg.get("hyperparams", {}))
+    for key in SCHEDULED:
+        if key in hyper:
+            hyper[key] = schedule(key, hyper[key])
     if cfg["algo"] in ("td3", "tqc", "crossq", "sac") and "action_noise_sigma" in hyper:
         from stable_baselines3.common.noise import NormalActionNoise
 
