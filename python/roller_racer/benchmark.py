@@ -60,6 +60,13 @@ GRID: dict[str, tuple[Any, ...]] = {
     # the first settings of A2C, SAC and TD3 (issue #16): white noise, normalised rewards, and
     # for the off-policy two gamma 0.995 and 4-step collection rounds; they learned nothing
     "a2c-v1": ("a2c.yaml", 5, 25_000, "hyperparams.use_sde=false,hyperparams.learning_rate=0.0007"),
+    # A2C's circling and collapse, one change at a time (issue #16): gSDE noise redrawn every
+    # 4 steps instead of once per 64-step rollout; the reward's axis averaged over 10 s of
+    # heading instead of 1 s (a training-env keyword: a 1 s axis turns with a slow circle, so
+    # the reward pays circles as much as a straight line; the score is the chord either way)
+    "a2c-sf4": ("a2c.yaml", 5, 25_000, "hyperparams.sde_sample_freq=4"),
+    "a2c-tau10": ("a2c.yaml", 5, 25_000, "env.heading_tau=10.0"),
+    "a2c-sf4-tau10": ("a2c.yaml", 5, 25_000, "hyperparams.sde_sample_freq=4,env.heading_tau=10.0"),
     "sac": ("sac.yaml", 5, 10_000),
     "sac-v1": (
         "sac.yaml",
