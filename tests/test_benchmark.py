@@ -129,6 +129,17 @@ def test_a_small_grid_resumes_commits_and_reports(tmp_path):
         after = {f: f.stat().st_mtime_ns for f in files}
         assert files[0].is_file() and after[files[0]] != before[files[0]]
         assert all(after[f] == before[f] for f in files[1:])
+        # one machine is named once; runs from two are grouped by machine, entry by entry
+        here = benchmark.machine()
+        assert f"Machine: {here['cpu']}, {here['cores']} cores;" in report.read_text()
+        moved = json.loads(files[0].read_text())
+        moved["machine"]["cpu"] = "Another CPU"
+        files[0].write_text(json.dumps(moved))
+        benchmark.main([*argv, "--report-only"])
+        text = report.read_text()
+        assert "Machine: " not in text and "Machines (wall times compare within one): " in text
+        assert f"Another CPU, {moved['machine']['cores']} cores (a2c)" in text
+        assert f"{here['cpu']}, {here['cores']} cores (" in text
     finally:
         os.chdir(cwd)
 

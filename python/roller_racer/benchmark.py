@@ -377,7 +377,17 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         fig.savefig(figs / name, dpi=110)
         plt.close(fig)
 
-    m = any_run["machine"]
+    # entries grouped by the machine their runs were measured on (wall times compare within one)
+    by_machine: dict[str, list[str]] = {}
+    for e, runs in data.items():
+        for m in sorted({f"{r['machine']['cpu']}, {r['machine']['cores']} cores" for r in runs}):
+            by_machine.setdefault(m, []).append(e)
+    if len(by_machine) == 1:
+        machines = f"Machine: {next(iter(by_machine))}"
+    else:
+        machines = "Machines (wall times compare within one): " + "; ".join(
+            f"{m} ({', '.join(es)})" for m, es in by_machine.items()
+        )
     jobs = sorted({r.get("jobs", 1) for runs in data.values() for r in runs})
 
     def fmt(v: float | None, spec: str) -> str:
@@ -390,7 +400,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         "(one per algorithm and seed). Score = the deterministic policy's steady speed in the",
         f"default env / the optimal-control bound ({bound:.4f} m/s); each run's score is that of",
         "its best evaluation. Evaluation seeds are apart from the training seeds.",
-        f"Machine: {m['cpu']}, {m['cores']} cores; runs at a time: {', '.join(map(str, jobs))}.",
+        f"{machines}; runs at a time: {', '.join(map(str, jobs))}.",
         "IQM and its 95% interval: rliable (stratified bootstrap, 2000 resamples).",
         "",
         "| algorithm | seeds | budget (steps) | IQM score [95% CI] | median | min | best |"
