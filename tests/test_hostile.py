@@ -534,6 +534,9 @@ CLI_ERRORS = [
     ["train", "--phase-clock", "-1"],
     # a real agent: the thread count is what is wrong
     ["compare", str(AGENT), "--torch-threads", "0"],
+    ["robustness", str(AGENT), "--replicas", "-1"],
+    ["robustness", str(AGENT), "--noise", "nan"],
+    ["robustness", str(AGENT), "--noise", "-1"],
     ["robustness", str(AGENT), "--torch-threads", "-2"],
 ]
 

@@ -145,6 +145,10 @@ def test_each_vehicles_own_stroke_reaches_its_bound():
         (dict(spread=1.5), "spread"),
         (dict(spread=float("nan")), "spread"),
         (dict(vehicles=0), "vehicles"),
+        (dict(replicas=-1), "replicas"),
+        (dict(replicas=1.5), "replicas"),
+        (dict(noise=float("nan")), "noise"),
+        (dict(noise=-1e-6), "noise"),
     ],
 )
 def test_evaluate_refuses_bad_arguments(kwargs, match):
@@ -174,6 +178,39 @@ def test_the_command_on_the_committed_agent(tmp_path):
         scores = [r[name]["score"] for r in saved["table"] if r["forward"]]
         assert saved["summary"][name]["worst"] == pytest.approx(min(scores))
     assert res["summary"]["agent"]["n"] == sum(r["forward"] for r in saved["table"])
+
+
+ROBUST = ROOT / "training" / "agents" / "robust10_bound" / "ppo" / "RollerRacer-v0_1"
+
+
+def test_replicas_repeat_the_run_without_noise_and_range_its_statistics_with_it():
+    """Replicas without noise are the unperturbed run, bit for bit; with noise they move
+    (the robust agent's strokes do not saturate, so its observations reach its actions), and
+    each statistic's range is the one the test computes from the per-vehicle scores."""
+    pytest.importorskip("stable_baselines3")
+    policy, env_kwargs, _ = rb.load_agent(ROBUST)
+    kw = dict(spread=0.1, vehicles=6, env_kwargs=env_kwargs, seconds=40, tail=10, gaits=False)
+    quiet = rb.evaluate({"agent": policy}, replicas=2, noise=0.0, **kw)
+    rows = [r["agent"] for r in quiet["table"] if r["forward"]]
+    assert rows and all(r["replica_scores"] == [r["score"]] * 2 for r in rows)
+    res = rb.evaluate({"agent": policy}, replicas=3, **kw)
+    assert res["replicas"] == 3 and res["noise"] == 1e-6
+    rows = [r["agent"] for r in res["table"] if r["forward"]]
+    runs = np.array([[r["score"], *r["replica_scores"]] for r in rows]).T  # (4 runs, vehicles)
+    assert not np.array_equal(runs[0], runs[1])
+    stats = {
+        "median": np.median(runs, axis=1),
+        "p10": np.quantile(runs, 0.1, axis=1),
+        "worst": runs.min(axis=1),
+        "mean": runs.mean(axis=1),
+    }
+    for k, v in stats.items():
+        r = res["summary"]["agent"]["replicas"][k]
+        assert (r["min"], r["median"], r["max"]) == pytest.approx(
+            (v.min(), np.median(v), v.max()), rel=1e-12
+        ), k
+    assert "replicas" not in rb.evaluate({"agent": policy}, **kw)["summary"]["agent"]
+    assert "3 replicas with relative observation noise 1e-06" in rb.format_summary(res)
 
 
 def test_the_command_refuses_a_bad_spread(capsys):

@@ -86,6 +86,12 @@ class Args:
     collocation: bool = False
     """also solve each vehicle's bound by collocation over every gait (the optimal extra;
     10-40 s per vehicle) and divide by the larger of the two"""
+    replicas: int = 0
+    """drive the agent this many more times with rounding-level noise on its observations
+    and report each statistic's range over the runs (a policy whose path depends on the
+    last bits of its float32 outputs scores differently on another CPU)"""
+    noise: float = 1e-6
+    """the replicas' relative observation noise (1e-6: about 16 float32 ulps)"""
     out: str | None = None
     """where to write robustness.json and robustness.png (default: <agent>/robustness_<spread>)"""
     torch_threads: int = 1
@@ -204,6 +210,33 @@ def summary(scores: np.ndarray) -> dict[str, float]:
     }
 
 
+class ObservationNoise:
+    """A policy whose observations carry relative Gaussian noise: ``obs * (1 + noise * z)``,
+    ``z`` standard normal from its own seeded stream, in float32 (the rounding-level
+    perturbation of ``evaluate``'s replicas)."""
+
+    def __init__(self, policy: analysis.Policy, noise: float, seed: int) -> None:
+        self.policy, self.noise = policy, noise
+        self.rng = np.random.default_rng(seed)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float32)
+        z = self.rng.standard_normal(obs.shape)
+        noisy = (obs * (1 + self.noise * z)).astype(np.float32)
+        return self.policy.predict(
+            noisy, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+
+
+REPLICA_STATS = ("median", "p10", "worst", "cvar10", "mean")
+
+
 def evaluate(
     policies: dict[str, analysis.Policy],
     spread: float,
@@ -215,13 +248,23 @@ def evaluate(
     min_bound: float = 0.1,
     gaits: bool = True,
     collocation: bool = False,
+    replicas: int = 0,
+    noise: float = 1e-6,
 ) -> dict[str, Any]:
     """Drives every policy of ``policies`` (and, with ``gaits``, the hand-made ``GAITS``)
     on the same vehicles and scores them against each vehicle's bound. Returns a dict:
     ``vehicles`` (per vehicle: params, bound, the speeds), ``summary`` (per policy, over the
     vehicles with a forward bound >= ``min_bound``), ``no_forward`` (the others). With
     ``collocation`` each forward vehicle's bound is the larger of its best stroke and the
-    collocation optimum over every gait (slow: 10-40 s per vehicle)."""
+    collocation optimum over every gait (slow: 10-40 s per vehicle). With ``replicas``
+    every policy of ``policies`` is driven that many more times through
+    ``ObservationNoise(policy, noise, k)``: each vehicle's row gets the replicas' scores
+    (``replica_scores``) and each policy's summary the range of every statistic over the
+    runs, the unperturbed one included (``replicas``: min, median, max)."""
+    if isinstance(replicas, bool) or not isinstance(replicas, int) or replicas < 0:
+        raise ValueError(f"replicas must be an int >= 0, got {replicas!r}")
+    if not (isinstance(noise, int | float) and math.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise must be a finite number >= 0, got {noise!r}")
     if not (math.isfinite(spread) and 0 <= spread < 1):
         raise ValueError(f"spread must be in [0, 1), got {spread!r}")
     if isinstance(vehicles, bool) or not isinstance(vehicles, int) or vehicles < 1:
@@ -238,8 +281,13 @@ def evaluate(
             [s if c is None else max(s, c) for s, c in zip(stroke, colloc, strict=True)]
         )
     runs: dict[str, dict[str, np.ndarray]] = {}
+    copies: dict[str, list[dict[str, np.ndarray]]] = {}
     for name, policy in policies.items():
         runs[name] = drive(policy, spread, vehicles, seed, kw, seconds, tail)
+        copies[name] = [
+            drive(ObservationNoise(policy, noise, k), spread, vehicles, seed, kw, seconds, tail)
+            for k in range(replicas)
+        ]
     if gaits:
         env = _envs(spread, 1, kw)
         mode, limits, dt = env.action_mode, env.limits, env.dt
@@ -279,7 +327,25 @@ def evaluate(
         for name, r in runs.items():
             row[name] = {k: float(v[i]) for k, v in r.items()}
             row[name]["score"] = float(r["speed"][i] / bound[i]) if ok[i] else None
+            if copies.get(name):
+                row[name]["replica_scores"] = [
+                    float(c["speed"][i] / bound[i]) if ok[i] else None for c in copies[name]
+                ]
         table.append(row)
+    summaries: dict[str, dict[str, Any]] = {
+        name: summary(r["speed"][ok] / bound[ok]) for name, r in runs.items()
+    }
+    for name, reps in copies.items():
+        if reps:
+            each = [summaries[name]] + [summary(c["speed"][ok] / bound[ok]) for c in reps]
+            summaries[name]["replicas"] = {
+                k: {
+                    "min": float(min(e[k] for e in each)),
+                    "median": float(np.median([e[k] for e in each])),
+                    "max": float(max(e[k] for e in each)),
+                }
+                for k in REPLICA_STATS
+            }
     return {
         "spread": spread,
         "vehicles": vehicles,
@@ -290,7 +356,9 @@ def evaluate(
         "bound_method": "best stroke and collocation" if collocation else "best stroke",
         "env_kwargs": kw,
         "policies": list(runs),
-        "summary": {name: summary(r["speed"][ok] / bound[ok]) for name, r in runs.items()},
+        "summary": summaries,
+        "replicas": replicas,
+        "noise": noise,
         "no_forward": [i for i in range(vehicles) if not ok[i]],
         "bound_summary": {
             "median": float(np.median(bound)),
@@ -320,6 +388,22 @@ def format_summary(res: dict[str, Any]) -> str:
             f"| {name} | {s['median']:.3f} | {s['p10']:.3f} | {s['worst']:.3f} | "
             f"{s['cvar10']:.3f} | {s['mean']:.3f} |"
         )
+    ranged = {name: s["replicas"] for name, s in res["summary"].items() if "replicas" in s}
+    if ranged:
+        lines += [
+            "",
+            f"Over the unperturbed run and {res['replicas']} replicas with relative observation "
+            f"noise {res['noise']:g}: the median of each statistic over the runs [min, max].",
+            "",
+            "| policy | median | 10th percentile | worst | CVaR 10% | mean |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for name, r in ranged.items():
+            cells = [
+                f"{r[k]['median']:.3f} [{r[k]['min']:.3f}, {r[k]['max']:.3f}]"
+                for k in REPLICA_STATS
+            ]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -405,6 +489,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             tail=args.tail,
             min_bound=args.min_bound,
             collocation=args.collocation,
+            replicas=args.replicas,
+            noise=args.noise,
         )
     except ValueError as e:
         raise UserError(str(e)) from None
