@@ -27,7 +27,12 @@ RLLIB_VENV := .venv-rllib
 EXTRAS := train,optimal,dev,zoo,tune,benchmark
 FLOOR_EXTRAS := train,optimal,dev
 
-test: lint rust-test py-test wheel-test floor-test rllib-test
+# The wheel's two suites (newest versions, floors) run side by side, one per core (each is a
+# single-threaded pytest; their PostgreSQL servers take free ports); RLlib's after them, as
+# Ray wants both cores. Each suite's output comes whole when it ends (-O).
+test: lint rust-test py-test
+	$(MAKE) --no-print-directory -j2 -O wheel-test floor-test
+	$(MAKE) --no-print-directory rllib-test
 
 # The tune tests start their own PostgreSQL server (Debian's postgresql package, installed here
 # where it is missing) and fail rather than skip without it.
