@@ -194,11 +194,15 @@ def drive(
     }
 
 
+#: the statistics ``summary`` gives of a policy's scores over the vehicles
+STATS = ("median", "p10", "worst", "cvar10", "mean")
+
+
 def summary(scores: np.ndarray) -> dict[str, float]:
     """Median, 10th percentile, worst, CVaR at 10% (mean of the worst ceil(n / 10)) and mean."""
     s = np.sort(np.asarray(scores, dtype=float))
     if s.size == 0:
-        return {k: math.nan for k in ("median", "p10", "worst", "cvar10", "mean")} | {"n": 0}
+        return {k: math.nan for k in STATS} | {"n": 0}
     tenth = max(1, math.ceil(s.size / 10))
     return {
         "median": float(np.median(s)),
@@ -232,9 +236,6 @@ class ObservationNoise:
         return self.policy.predict(
             noisy, state=state, episode_start=episode_start, deterministic=deterministic
         )
-
-
-REPLICA_STATS = ("median", "p10", "worst", "cvar10", "mean")
 
 
 def evaluate(
@@ -344,7 +345,7 @@ def evaluate(
                     "median": float(np.median([e[k] for e in each])),
                     "max": float(max(e[k] for e in each)),
                 }
-                for k in REPLICA_STATS
+                for k in STATS
             }
     return {
         "spread": spread,
@@ -399,10 +400,7 @@ def format_summary(res: dict[str, Any]) -> str:
             "|---|---:|---:|---:|---:|---:|",
         ]
         for name, r in ranged.items():
-            cells = [
-                f"{r[k]['median']:.3f} [{r[k]['min']:.3f}, {r[k]['max']:.3f}]"
-                for k in REPLICA_STATS
-            ]
+            cells = [f"{r[k]['median']:.3f} [{r[k]['min']:.3f}, {r[k]['max']:.3f}]" for k in STATS]
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -29,6 +29,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from roller_racer.analysis import rollout, tail_speed
 from roller_racer.cli import UserError, parse_dataclass
+from roller_racer.robustness import STATS as ROBUSTNESS_STATS
 from roller_racer.robustness import evaluate as robustness_evaluate
 from roller_racer.sb3 import (
     ALGOS,
@@ -300,9 +301,6 @@ class SteadySpeedEval(BaseCallback):
 #: the first reset seed of the vehicles the evaluations select a model on: apart from the
 #: vehicles ``roller-racer robustness`` reports (reset seeds 0, 1, ...)
 ROBUSTNESS_SEED = 100_000
-
-#: the statistics of ``robustness.summary`` that ``eval.select`` can name
-ROBUSTNESS_STATS = ("median", "p10", "worst", "cvar10", "mean")
 
 
 def _check_robustness(rob: Any) -> dict[str, Any] | None:
