@@ -21,7 +21,7 @@ export VIRTUAL_ENV := $(abspath $(VENV))
 # reinstalled every time): the newest versions uv resolves, and the floors of pyproject.toml.
 WHEEL_VENV := .venv-wheel
 FLOOR_VENV := .venv-floor
-FLOORS := "gymnasium==1.1.0" "stable-baselines3==2.6.0" "numpy==2.0.0"
+FLOORS := "gymnasium==1.1.0" "stable-baselines3==2.7.0" "numpy==2.0.0"
 # Ray RLlib pins gymnasium 1.2.2: its tests run in an environment of their own
 RLLIB_VENV := .venv-rllib
 EXTRAS := train,optimal,dev,zoo,tune,benchmark

@@ -79,12 +79,14 @@ GRID: dict[str, tuple[Any, ...]] = {
     # sac.yaml with the gSDE actor's mean clipped to +-4 instead of SB3's +-2 (|a| <= 0.964)
     "sac-clip4": ("sac.yaml", 2, 10_000, "policy_kwargs.clip_mean=4.0"),
     "td3": ("td3.yaml", 5, 10_000),
+    # td3.yaml before n-step returns (1-step targets, SB3's default): it learned nothing
+    "td3-v2": ("td3.yaml", 5, 10_000, "hyperparams.n_steps=1"),
     "td3-v1": (
         "td3.yaml",
         5,
         10_000,
         "normalize.norm_reward=true,hyperparams.gamma=0.995,hyperparams.train_freq=4,"
-        "hyperparams.gradient_steps=2,total_timesteps=200000",
+        "hyperparams.gradient_steps=2,total_timesteps=200000,hyperparams.n_steps=1",
     ),
     "tqc": ("tqc.yaml", 5, 10_000),
     "crossq": ("crossq.yaml", 5, 10_000),

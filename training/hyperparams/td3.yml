@@ -25,6 +25,7 @@ RollerRacer-v0:
   learning_rate: 0.0003
   train_freq: 64
   gradient_steps: 32
+  n_steps: 16
   callback:
   - roller_racer.train.SteadySpeedEval:
       every: 10000
