@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
@@ -459,7 +460,16 @@ def load_policy(
     ``env_kwargs``) as a NormalizedPolicy."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    model = algorithm_class(algo).load(model_path, device="cpu")
+    with warnings.catch_warnings():
+        # SB3 2.9 warns, loading a model trained with n-step returns, that its saved
+        # NStepReplayBuffer class makes n_steps be ignored; the saved buffer keywords carry
+        # n_steps and gamma already, and no buffer is used here
+        warnings.filterwarnings(
+            "ignore",
+            message=r"`n_steps=\d+` is ignored because a custom `replay_buffer_class` "
+            r"\(`NStepReplayBuffer`\)",
+        )
+        model = algorithm_class(algo).load(model_path, device="cpu")
     vn = None
     if vecnormalize_path is not None:
         vn = VecNormalize.load(vecnormalize_path, RollerRacerVecEnv(1, **(env_kwargs or {})))
