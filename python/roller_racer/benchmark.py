@@ -68,16 +68,29 @@ GRID: dict[str, tuple[Any, ...]] = {
     "a2c-tau10": ("a2c.yaml", 5, 25_000, "env.heading_tau=10.0"),
     "a2c-sf4-tau10": ("a2c.yaml", 5, 25_000, "hyperparams.sde_sample_freq=4,env.heading_tau=10.0"),
     "sac": ("sac.yaml", 5, 10_000),
+    # sac.yaml before n-step returns: gSDE, 1-step targets (SB3's default), 300k steps
+    "sac-v2": (
+        "sac.yaml",
+        5,
+        10_000,
+        "hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
+    ),
     "sac-v1": (
         "sac.yaml",
         5,
         10_000,
         "normalize.norm_reward=true,hyperparams.gamma=0.995,hyperparams.train_freq=4,"
         "hyperparams.gradient_steps=2,hyperparams.use_sde=false,"
-        "total_timesteps=200000",
+        "total_timesteps=200000,hyperparams.n_steps=1",
     ),
-    # sac.yaml with the gSDE actor's mean clipped to +-4 instead of SB3's +-2 (|a| <= 0.964)
-    "sac-clip4": ("sac.yaml", 2, 10_000, "policy_kwargs.clip_mean=4.0"),
+    # sac-v2 with the gSDE actor's mean clipped to +-4 instead of SB3's +-2 (|a| <= 0.964)
+    "sac-clip4": (
+        "sac.yaml",
+        2,
+        10_000,
+        "policy_kwargs.clip_mean=4.0,hyperparams.use_sde=true,hyperparams.n_steps=1,"
+        "total_timesteps=300000",
+    ),
     "td3": ("td3.yaml", 5, 10_000),
     # td3.yaml before n-step returns (1-step targets, SB3's default): it learned nothing
     "td3-v2": ("td3.yaml", 5, 10_000, "hyperparams.n_steps=1"),
@@ -89,7 +102,20 @@ GRID: dict[str, tuple[Any, ...]] = {
         "hyperparams.gradient_steps=2,total_timesteps=200000,hyperparams.n_steps=1",
     ),
     "tqc": ("tqc.yaml", 5, 10_000),
+    # tqc.yaml and crossq.yaml before n-step returns: gSDE, 1-step targets, 300k steps
+    "tqc-v2": (
+        "tqc.yaml",
+        5,
+        10_000,
+        "hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
+    ),
     "crossq": ("crossq.yaml", 5, 10_000),
+    "crossq-v2": (
+        "crossq.yaml",
+        5,
+        10_000,
+        "hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
+    ),
 }
 #: The evaluation env of training seed s is seeded with EVAL_SEED_OFFSET + s.
 EVAL_SEED_OFFSET = 1_000_000

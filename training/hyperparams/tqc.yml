@@ -3,7 +3,7 @@
 #   python -m rl_zoo3.train --algo tqc --env RollerRacer-v0 --gym-packages roller_racer.zoo --conf-file <this file>
 # (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)
 RollerRacer-v0:
-  n_timesteps: 300000
+  n_timesteps: 200000
   n_envs: 4
   policy: MlpPolicy
   env_kwargs:
@@ -16,7 +16,7 @@ RollerRacer-v0:
     net_arch:
     - 128
     - 128
-  use_sde: true
+  use_sde: false
   buffer_size: 300000
   learning_starts: 5000
   batch_size: 256
@@ -25,6 +25,7 @@ RollerRacer-v0:
   train_freq: 64
   gradient_steps: 32
   ent_coef: auto
+  n_steps: 16
   top_quantiles_to_drop_per_net: 2
   callback:
   - roller_racer.train.SteadySpeedEval:

@@ -1,7 +1,10 @@
 # CrossQ (sb3-contrib) on RollerRacer-v0: SAC's setting (sac.yaml, which says why: raw
-# rewards, gSDE, gamma 0.999, 64-step collection rounds) without target networks.
+# rewards, gamma 0.999, 64-step collection rounds, n-step returns with white noise)
+# without target networks.
+# The former setting (gSDE, 1-step targets, 300k steps: the benchmark's crossq-v2 entry)
+# reached 0.22 of the bound over 5 seeds.
 algo: crossq
-total_timesteps: 300000
+total_timesteps: 200000
 num_envs: 4
 max_episode_steps: 5000
 env:
@@ -13,7 +16,7 @@ normalize:
 policy_kwargs:
   net_arch: [128, 128]
 hyperparams:
-  use_sde: true
+  use_sde: false
   buffer_size: 300000
   learning_starts: 5000
   batch_size: 256
@@ -22,6 +25,7 @@ hyperparams:
   train_freq: 64
   gradient_steps: 32
   ent_coef: auto
+  n_steps: 16
 eval:
   every: 10000
   seconds: 200

@@ -16,9 +16,16 @@
 # models of the five seeds here command at most 0.96 (median |a| 0.56-0.96, where the
 # bound's gait is bang-bang at 1). Raising the clip to 4 (the
 # benchmark's sac-clip4 entry, 2 seeds: 0.42 and 0.58 against 0.56 and 0.69) did not help
-# at this budget: the policies did not saturate either.
+# at this budget: the policies did not saturate either. Those are the benchmark's sac-v2 and
+# sac-clip4 entries (0.59 and 0.50 of the bound).
+# The cure was n-step returns (n_steps 16: each target sums 16 rewards, 0.32 s, before it
+# bootstraps) with white noise (SAC's own squashed Gaussian, use_sde false) in place of
+# gSDE: seed 0 reached 0.98 of the bound at 40k steps. n-step returns with gSDE stayed at
+# 0.21 of the bound (reward rate 0.42 of it) over 220k steps: a faster, smaller stroke
+# (deterministic |a| <= 0.96, a half-period of 0.16 s where the bound's is 0.24 s).
+# clip_mean acts only with gSDE. n_steps needs SB3 >= 2.7.
 algo: sac
-total_timesteps: 300000
+total_timesteps: 200000
 num_envs: 4
 max_episode_steps: 5000
 env:
@@ -31,7 +38,7 @@ policy_kwargs:
   net_arch: [128, 128]
   clip_mean: 2.0
 hyperparams:
-  use_sde: true
+  use_sde: false
   buffer_size: 300000
   learning_starts: 5000
   batch_size: 256
@@ -41,6 +48,7 @@ hyperparams:
   train_freq: 64
   gradient_steps: 32
   ent_coef: auto
+  n_steps: 16
 eval:
   every: 20000
   seconds: 200
