@@ -138,6 +138,13 @@ def test_a_small_grid_resumes_commits_and_reports(tmp_path):
         benchmark.main([*argv, "--report-only"])
         text = report.read_text()
         assert "Machine: " not in text and "Machines (wall times compare within one): " in text
+        # the hand-written section survives a new report, in its place before the runs
+        kept = f"{benchmark.KEPT}\n\nNotes a person wrote.\n\n- one\n- two\n"
+        report.write_text(text.replace("## Runs", kept + "\n## Runs"))
+        benchmark.main([*argv, "--report-only"])
+        new = report.read_text()
+        assert new.count(benchmark.KEPT) == 1 and kept + "\n## Runs" in new
+        assert new.replace(kept + "\n", "") == text
         assert f"Another CPU, {moved['machine']['cores']} cores (a2c)" in text
         assert f"{here['cpu']}, {here['cores']} cores (" in text
     finally:

@@ -121,6 +121,9 @@ GRID: dict[str, tuple[Any, ...]] = {
 EVAL_SEED_OFFSET = 1_000_000
 THRESHOLDS = (0.95, 0.99)
 RESULTS = Path("training/benchmark")
+#: The heading of the report's hand-written part (what mattered and why), which a new report
+#: keeps as it is, between the plots and the table of runs.
+KEPT = "## What mattered"
 
 
 def machine() -> dict[str, Any]:
@@ -345,6 +348,19 @@ def _curves(runs: list[dict[str, Any]], key: str, grid: np.ndarray) -> np.ndarra
     return out
 
 
+def _kept(report: Path) -> list[str]:
+    """The lines of the old report's hand-written section (from ``KEPT`` to the next heading
+    of its level), none where it has none."""
+    if not report.is_file():
+        return []
+    old = report.read_text().split("\n")
+    if KEPT not in old:
+        return []
+    start = old.index(KEPT)
+    end = next((i for i in range(start + 1, len(old)) if old[i].startswith("## ")), len(old))
+    return old[start:end]
+
+
 def write_report(results: Path, report: Path) -> dict[str, Any]:
     """docs/benchmark.md and its plots from the result files."""
     import matplotlib
@@ -470,6 +486,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         "",
         "![IQM score over training seconds](benchmark/seconds.png)",
         "",
+        *_kept(report),
         "## Runs",
         "",
         "| algorithm | seed | best score | final score | best reward rate / bound |"
