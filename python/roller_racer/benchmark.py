@@ -110,6 +110,8 @@ GRID: dict[str, tuple[Any, ...]] = {
         "hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
     ),
     "crossq": ("crossq.yaml", 5, 10_000),
+    # CrossQ's circling: the reward's axis averaged over 10 s of heading, as a2c-tau10
+    "crossq-tau10": ("crossq.yaml", 5, 10_000, "env.heading_tau=10.0"),
     "crossq-v2": (
         "crossq.yaml",
         5,
