@@ -204,3 +204,29 @@ def test_a_worker_waits_for_the_schema_lock_before_creating_the_tables():
         assert not t.is_alive() and [s.study_name for s in opened] == ["s"]
         assert {"studies", "trials", "alembic_version"} <= tables()
         engine.dispose()
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_the_off_policy_space_samples_n_step_returns_into_the_config(algo):
+    """A trial's parameters land in the config train runs, n-step returns among them, over
+    the algorithm's own config (the rest of it unchanged)."""
+    fixed = {
+        "learning_rate": 1e-3,
+        "gamma": 0.99,
+        "batch_size": 128,
+        "tau": 0.02,
+        "train_freq": 8,
+        "gradient_steps": 4,
+        "learning_starts": 1000,
+        "n_steps": 4,
+        "net_width": 64,
+    }
+    fixed |= {"use_sde": True} if algo == "sac" else {"action_noise_sigma": 0.5}
+    base = load_config(TrainArgs(algo=algo))
+    cfg = load_config(TrainArgs(algo=algo))
+    for sample in tune.SPACES[algo]:
+        sample(optuna.trial.FixedTrial(fixed), cfg)
+    width = fixed.pop("net_width")
+    assert cfg["hyperparams"] == base["hyperparams"] | fixed
+    assert base["hyperparams"]["n_steps"] == 16 and cfg["hyperparams"]["n_steps"] == 4
+    assert cfg["policy_kwargs"] == (base["policy_kwargs"] or {}) | {"net_arch": [width, width]}

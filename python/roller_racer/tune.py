@@ -70,6 +70,8 @@ def _off_policy(trial: optuna.Trial, cfg: dict[str, Any]) -> None:
     h["train_freq"] = trial.suggest_categorical("train_freq", [1, 4, 8])
     h["gradient_steps"] = trial.suggest_categorical("gradient_steps", [1, 2, 4])
     h["learning_starts"] = trial.suggest_categorical("learning_starts", [1000, 5000, 10000])
+    # n-step returns (the configs' 16 made SAC and TD3 learn: docs/benchmark.md)
+    h["n_steps"] = trial.suggest_categorical("n_steps", [1, 4, 16, 32])
     if cfg["algo"] == "sac":
         h["use_sde"] = trial.suggest_categorical("use_sde", [False, True])
     else:
