@@ -141,10 +141,10 @@ def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
     """compare's steady speed is the chord of P over the last 100 s of its rollout, and the
     figure recorded with the agent is what the agent does. Where the gait is a stable cycle
     on a straight line, that figure is one number and the recorded one must match it within
-    1%. Some agents' paths wander (the SAC agent's heading random-walks, the robust agent's
-    swings with a 60 s period), and where a wander goes depends on the last bits of the
-    policy's float32 outputs, which differ between CPUs (MKL's AVX2 and AVX-512 paths give
-    the SAC agent 1.66 and 1.56 m/s). So the recorded figure must lie within 1% of the
+    1%. Some agents' paths wander (the robust agent's heading swings with a 60 s period; an
+    earlier SAC agent's random-walked), and where a wander goes depends on the last bits of
+    the policy's float32 outputs, which differ between CPUs (MKL's AVX2 and AVX-512 paths
+    gave that SAC agent 1.66 and 1.56 m/s). So the recorded figure must lie within 1% of the
     spread of the agent's steady speeds under rounding-level noise (``perturbed_speeds``);
     for a stable straight gait that spread is a point, and the check the 1% one."""
     recorded = json.loads((agent / "result.json").read_text())

@@ -1,5 +1,5 @@
 algo: sac
-total_timesteps: 300000
+total_timesteps: 200000
 num_envs: 4
 max_episode_steps: 5000
 env:
@@ -12,8 +12,9 @@ policy_kwargs:
   net_arch:
   - 128
   - 128
+  clip_mean: 2.0
 hyperparams:
-  use_sde: true
+  use_sde: false
   buffer_size: 300000
   learning_starts: 5000
   batch_size: 256
@@ -23,10 +24,11 @@ hyperparams:
   train_freq: 64
   gradient_steps: 32
   ent_coef: auto
+  n_steps: 16
 eval:
   every: 10000
   seconds: 200
   tail: 60
 checkpoint_every: 50000
-seed: 1
+seed: 3
 config_file: /work/main/python/roller_racer/configs/sac.yaml

@@ -1,5 +1,5 @@
 algo: tqc
-total_timesteps: 300000
+total_timesteps: 200000
 num_envs: 4
 max_episode_steps: 5000
 env:
@@ -13,7 +13,7 @@ policy_kwargs:
   - 128
   - 128
 hyperparams:
-  use_sde: true
+  use_sde: false
   buffer_size: 300000
   learning_starts: 5000
   batch_size: 256
@@ -22,11 +22,12 @@ hyperparams:
   train_freq: 64
   gradient_steps: 32
   ent_coef: auto
+  n_steps: 16
   top_quantiles_to_drop_per_net: 2
 eval:
   every: 10000
   seconds: 200
   tail: 60
 checkpoint_every: 50000
-seed: 2
+seed: 1
 config_file: /work/main/python/roller_racer/configs/tqc.yaml

@@ -6,4 +6,4 @@ env_kwargs:
   render_mode: null
 gym_packages:
 - roller_racer
-seed: 1
+seed: 3

@@ -1,4 +1,4 @@
-n_timesteps: 300000
+n_timesteps: 200000
 n_envs: 4
 policy: MlpPolicy
 env_kwargs:
@@ -12,7 +12,7 @@ policy_kwargs:
   net_arch:
   - 128
   - 128
-use_sde: true
+use_sde: false
 buffer_size: 300000
 learning_starts: 5000
 batch_size: 256
@@ -21,6 +21,7 @@ learning_rate: 0.0003
 train_freq: 64
 gradient_steps: 32
 ent_coef: auto
+n_steps: 16
 top_quantiles_to_drop_per_net: 2
 callback:
 - roller_racer.train.SteadySpeedEval:
