@@ -67,6 +67,15 @@ def test_the_aggregates_against_a_hand_computed_iqm():
     assert s["median_seconds_to"]["0.99"] is None and s["reached"]["0.99"] == 0
     # the best reward rates are 1.2 + seed / 10 over a bound of 2: seeds 0-7, median 1.55 / 2
     assert s["reward_median"] == pytest.approx(1.55 / 2)
+    # the interval is the same whatever drew from numpy's global random state before (rliable
+    # resamples from it), and the global state goes on as if the bootstrap had not run
+    np.random.seed(7)  # noqa: NPY002 (the legacy global state is what rliable draws from)
+    first = np.random.random()  # noqa: NPY002
+    np.random.seed(7)  # noqa: NPY002
+    again = benchmark.summarise(runs, reps=500)
+    assert np.random.random() == first  # noqa: NPY002
+    np.random.random(1000)  # noqa: NPY002
+    assert benchmark.summarise(runs, reps=500)["ci"] == again["ci"] == s["ci"]
     same = benchmark.summarise([run(i, 0.9, False) for i in range(5)], reps=200)
     assert same["ci"] == pytest.approx([0.9, 0.9])
 

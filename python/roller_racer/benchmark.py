@@ -30,11 +30,13 @@ Needs the ``train`` and ``benchmark`` extras.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
 import subprocess
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -277,17 +279,32 @@ def iqm(x: np.ndarray) -> float:
     return float(metrics.aggregate_iqm(x))
 
 
+@contextlib.contextmanager
+def _bootstrap_seed(seed: int = 0) -> Iterator[None]:
+    """numpy's global random state seeded for a block, and put back after it. rliable's
+    StratifiedBootstrap draws its resamples with ``np.random.choice`` (its
+    ``update_indices``), not from the ``random_state`` it is given, so without this an
+    interval depends on whatever drew from the global state before."""
+    state = np.random.get_state()  # noqa: NPY002 (the legacy global state rliable draws from)
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        yield
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
 def summarise(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
     """The aggregate figures of one entry's runs (scores of the best checkpoint)."""
     from rliable import library as rly
 
     scores = np.array([[r["best_score"] for r in runs]]).T  # (n_runs, 1 task)
-    est, ci = rly.get_interval_estimates(
-        {"x": scores},
-        lambda s: np.array([iqm(s)]),
-        reps=reps,
-        random_state=np.random.RandomState(0),
-    )
+    with _bootstrap_seed():
+        est, ci = rly.get_interval_estimates(
+            {"x": scores},
+            lambda s: np.array([iqm(s)]),
+            reps=reps,
+            random_state=np.random.RandomState(0),
+        )
 
     def median_of(key: str, field: str) -> float | None:
         vals = [r["time_to"][key][field] for r in runs if r["time_to"][key] is not None]
@@ -383,7 +400,8 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     # performance profiles: the fraction of runs above each score
     taus = np.linspace(0.0, 1.05, 106)
     scores = {e: np.array([[r["best_score"] for r in runs]]).T for e, runs in data.items()}
-    prof, prof_ci = rly.create_performance_profile(scores, taus, reps=500)
+    with _bootstrap_seed():
+        prof, prof_ci = rly.create_performance_profile(scores, taus, reps=500)
     fig, ax = plt.subplots(figsize=(6, 4))
     for e in data:
         ax.plot(taus, prof[e], label=e)
@@ -406,12 +424,13 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
             top = min(r["evaluations"][-1][key] for r in runs)
             grid = np.linspace(first, max(first, top), 40)
             curves = _curves(runs, key, grid)
-            est, ci = rly.get_interval_estimates(
-                {e: curves},
-                lambda s: np.array([iqm(s[:, [j]]) for j in range(s.shape[1])]),
-                reps=300,
-                random_state=np.random.RandomState(0),
-            )
+            with _bootstrap_seed():
+                est, ci = rly.get_interval_estimates(
+                    {e: curves},
+                    lambda s: np.array([iqm(s[:, [j]]) for j in range(s.shape[1])]),
+                    reps=300,
+                    random_state=np.random.RandomState(0),
+                )
             ax.plot(grid, est[e], label=e)
             ax.fill_between(grid, ci[e][0], ci[e][1], alpha=0.2)
         ax.axhline(0.95, color="gray", lw=0.8, ls="--")
