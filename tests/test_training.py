@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -165,6 +166,19 @@ def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
     rob = json.loads((tmp_path / "robustness.json").read_text())
     assert rob["vehicles"] == 3 and res["robustness"]["summary"] == rob["summary"]
     assert "## On 3 vehicles within +-10% of Table II" in (tmp_path / "report.md").read_text()
+
+
+def test_loading_an_agent_trained_with_n_step_returns_warns_of_nothing_it_ignores():
+    """The committed TD3 agent trained with n-step returns; SB3 2.9 warns on loading it that
+    n_steps is ignored, which is not so (the saved buffer keywords carry it): load_policy
+    keeps that warning from the user, and the loaded model still has its n-step setting."""
+    agent = agents.locate(AGENTS / "td3" / "RollerRacer-v0_1")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        policy = load_policy(str(agent.model), str(agent.vecnormalize), "td3")
+    assert not [w for w in caught if "n_steps" in str(w.message)]
+    assert policy.model.n_steps == 16
+    assert policy.model.replay_buffer_kwargs == {"n_steps": 16, "gamma": 0.999}
 
 
 def test_there_is_a_committed_agent():
