@@ -104,7 +104,7 @@ GRID: dict[str, tuple[Any, ...]] = {
         "hyperparams.gradient_steps=2,total_timesteps=200000,hyperparams.n_steps=1",
     ),
     "tqc": ("tqc.yaml", 5, 10_000),
-    # tqc.yaml and crossq.yaml before n-step returns: gSDE, 1-step targets, 300k steps
+    # tqc.yaml before n-step returns: gSDE, 1-step targets, 300k steps
     "tqc-v2": (
         "tqc.yaml",
         5,
@@ -114,6 +114,7 @@ GRID: dict[str, tuple[Any, ...]] = {
     "crossq": ("crossq.yaml", 5, 10_000),
     # CrossQ's circling: the reward's axis averaged over 10 s of heading, as a2c-tau10
     "crossq-tau10": ("crossq.yaml", 5, 10_000, "env.heading_tau=10.0"),
+    # crossq.yaml before n-step returns: gSDE, 1-step targets, 300k steps
     "crossq-v2": (
         "crossq.yaml",
         5,
@@ -283,7 +284,7 @@ def iqm(x: np.ndarray) -> float:
 def _bootstrap_seed(seed: int = 0) -> Iterator[None]:
     """numpy's global random state seeded for a block, and put back after it. rliable's
     StratifiedBootstrap draws its resamples with ``np.random.choice`` (its
-    ``update_indices``), not from the ``random_state`` it is given, so without this an
+    ``update_indices``) and never reads a ``random_state`` it is given, so without this an
     interval depends on whatever drew from the global state before."""
     state = np.random.get_state()  # noqa: NPY002 (the legacy global state rliable draws from)
     np.random.seed(seed)  # noqa: NPY002
@@ -303,7 +304,6 @@ def summarise(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
             {"x": scores},
             lambda s: np.array([iqm(s)]),
             reps=reps,
-            random_state=np.random.RandomState(0),
         )
 
     def median_of(key: str, field: str) -> float | None:
@@ -429,7 +429,6 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
                     {e: curves},
                     lambda s: np.array([iqm(s[:, [j]]) for j in range(s.shape[1])]),
                     reps=300,
-                    random_state=np.random.RandomState(0),
                 )
             ax.plot(grid, est[e], label=e)
             ax.fill_between(grid, ci[e][0], ci[e][1], alpha=0.2)
