@@ -198,3 +198,22 @@ def test_the_zoos_evaluation_callback_drives_the_nominal_vehicle_of_a_randomised
     cb.init_callback(PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu"))
     assert cb.env_kwargs is not None
     assert "domain_randomization" not in cb.env_kwargs and cb.env_kwargs["heading_tau"] == 20.0
+
+
+def test_the_algorithm_comes_from_the_config_when_no_algo_is_given(tmp_path):
+    """``train --config F`` runs the algorithm F names; --algo, if given, must agree."""
+    from roller_racer.cli import UserError
+    from roller_racer.train import Args, load_config
+
+    td3 = tmp_path / "td3.yaml"
+    td3.write_text((ROOT / "python/roller_racer/configs/td3.yaml").read_text())
+    cfg = load_config(Args(config=str(td3)))
+    assert cfg["algo"] == "td3" and cfg["hyperparams"]["n_steps"] == 16
+    assert load_config(Args(algo="td3", config=str(td3)))["algo"] == "td3"
+    with pytest.raises(UserError, match="is a config for td3, not ppo"):
+        load_config(Args(algo="ppo", config=str(td3)))
+    assert load_config(Args())["algo"] == "ppo"  # neither: the package's ppo.yaml
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("algo: nosuch\ntotal_timesteps: 10\n")
+    with pytest.raises(UserError, match="algo must be one of .* got 'nosuch'"):
+        load_config(Args(config=str(bad)))

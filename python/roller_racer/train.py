@@ -48,8 +48,9 @@ SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 
 @dataclass
 class Args:
-    algo: str = "ppo"
-    """ppo, a2c, sac, td3, tqc or crossq (the last two: the benchmark extra)"""
+    algo: str | None = None
+    """ppo, a2c, sac, td3, tqc or crossq (the last two: the benchmark extra); default: the
+    config's algo, else ppo"""
     config: str | None = None
     """YAML config (default: the package's configs/<algo>.yaml)"""
     seed: int = 0
@@ -121,9 +122,9 @@ def _kind(v: Any) -> str:
 def load_config(args: Args) -> dict[str, Any]:
     """The run's config: the file, then the flags; every mistake is a UserError found here,
     before any work starts."""
-    if args.algo not in ALGOS:
+    if args.algo is not None and args.algo not in ALGOS:
         raise UserError(f"--algo must be one of {', '.join(ALGOS)}, got {args.algo!r}")
-    path = Path(args.config) if args.config else CONFIGS / f"{args.algo}.yaml"
+    path = Path(args.config) if args.config else CONFIGS / f"{args.algo or 'ppo'}.yaml"
     if not path.is_file():
         if args.config:
             raise UserError(f"--config {args.config}: no such file")
@@ -134,9 +135,12 @@ def load_config(args: Args) -> dict[str, Any]:
         raise UserError(f"{path} is not valid YAML: {e}".replace("\n", " ")) from None
     if not isinstance(cfg, dict):
         raise UserError(f"{path} must hold a YAML mapping, got {type(cfg).__name__}")
-    if cfg.get("algo", args.algo) != args.algo:
-        raise UserError(f"{path} is a config for {cfg['algo']}, not {args.algo}")
-    cfg["algo"] = args.algo
+    algo = args.algo or cfg.get("algo", "ppo")
+    if algo not in ALGOS:
+        raise UserError(f"{path}: algo must be one of {', '.join(ALGOS)}, got {algo!r}")
+    if cfg.get("algo", algo) != algo:
+        raise UserError(f"{path} is a config for {cfg['algo']}, not {algo}")
+    cfg["algo"] = algo
     if args.total_timesteps is not None:
         cfg["total_timesteps"] = args.total_timesteps
     if args.num_envs is not None:
@@ -169,7 +173,7 @@ def load_config(args: Args) -> dict[str, Any]:
             raise UserError(f"--set {key}: expected {_kind(old)} like {old!r}, got {value!r}")
         node[leaf] = new
     cfg["seed"] = args.seed
-    cfg["config_file"] = args.config or f"roller_racer/configs/{args.algo}.yaml"
+    cfg["config_file"] = args.config or f"roller_racer/configs/{cfg['algo']}.yaml"
     return cfg
 
 
@@ -404,7 +408,7 @@ def main(argv: list[str] | None = None) -> Path:
     env_kwargs = _check_config(cfg)
     torch.set_num_threads(args.torch_threads)
     run_name = args.run_name or (
-        f"RollerRacer-v0__{args.exp_name}__{args.algo}__{args.seed}__{int(time.time())}"
+        f"RollerRacer-v0__{args.exp_name}__{cfg['algo']}__{args.seed}__{int(time.time())}"
     )
     run_dir = Path(args.runs_dir) / run_name
     train(cfg, env_kwargs, run_dir, args.seed, progress_bar=args.progress_bar)
