@@ -46,6 +46,8 @@ import numpy as np
 
 from roller_racer.cli import UserError, parse_dataclass
 
+#: crossq.yaml's actor and BatchRenorm settings before they were changed: CrossQ's defaults
+CROSSQ_V3 = "hyperparams.policy_delay=3,policy_kwargs.renorm_warmup_steps=100000"
 #: The benchmark's entries: name -> (config file of configs/, number of seeds, evaluation
 #: interval in env steps: the benchmark's own, the same for every seed of an entry[, config
 #: overrides as train's --set]).
@@ -114,6 +116,9 @@ GRID: dict[str, tuple[Any, ...]] = {
     "crossq": ("crossq.yaml", 5, 10_000),
     # CrossQ's circling: the reward's axis averaged over 10 s of heading, as a2c-tau10
     "crossq-tau10": ("crossq.yaml", 5, 10_000, "env.heading_tau=10.0"),
+    # crossq.yaml before its actor and BatchRenorm settings: CrossQ's defaults of both
+    "crossq-v3": ("crossq.yaml", 5, 10_000, CROSSQ_V3),
+    "crossq-v3-tau10": ("crossq.yaml", 5, 10_000, CROSSQ_V3 + ",env.heading_tau=10.0"),
     # crossq.yaml before n-step returns: gSDE, 1-step targets, 300k steps
     "crossq-v2": (
         "crossq.yaml",

@@ -1,8 +1,13 @@
 # CrossQ (sb3-contrib) on RollerRacer-v0: SAC's setting (sac.yaml, which says why: raw
 # rewards, gamma 0.999, 64-step collection rounds, n-step returns with white noise)
-# without target networks.
-# The former setting (gSDE, 1-step targets, 300k steps: the benchmark's crossq-v2 entry)
-# reached 0.22 of the bound over 5 seeds.
+# without target networks, with the actor updated at every gradient step (policy_delay 1;
+# CrossQ's default 3 is for one gradient step per env step, and at this setting's 1 per 8 it
+# left the actor a third of SAC's updates) and BatchRenorm's running statistics in use after
+# 5k gradient steps (the default, 100k, is more than the 25k of the whole run, so the critics
+# normalised by batch statistics throughout). Seed 1, single runs: the best reward rate rose
+# from 2.25 to 2.40 m/s (the bound: 2.48) and the best steady speed from 0.28 to 1.87 m/s.
+# The former settings are the benchmark's entries crossq-v3 (policy_delay 3, the default
+# warm-up) and crossq-v2 (gSDE and 1-step targets besides: 0.22 of the bound over 5 seeds).
 algo: crossq
 total_timesteps: 200000
 num_envs: 4
@@ -15,6 +20,7 @@ normalize:
   norm_reward: false
 policy_kwargs:
   net_arch: [128, 128]
+  renorm_warmup_steps: 5000
 hyperparams:
   use_sde: false
   buffer_size: 300000
@@ -26,6 +32,7 @@ hyperparams:
   gradient_steps: 32
   ent_coef: auto
   n_steps: 16
+  policy_delay: 1
 eval:
   every: 10000
   seconds: 200
