@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from roller_racer import agents, analysis
-from roller_racer.sb3 import ALGOS, RollerRacerVecEnv, load_policy
+from roller_racer.sb3 import ALGOS, NormalizedPolicy, RollerRacerVecEnv, load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "training" / "agents"
@@ -217,3 +217,58 @@ def test_the_algorithm_comes_from_the_config_when_no_algo_is_given(tmp_path):
     bad.write_text("algo: nosuch\ntotal_timesteps: 10\n")
     with pytest.raises(UserError, match="algo must be one of .* got 'nosuch'"):
         load_config(Args(config=str(bad)))
+
+
+def test_a_frame_stacked_policy_acts_as_sb3s_vecframestack_drives_it(tmp_path):
+    """``frame_stack: 3``: the model sees the last three normalised observations. Driven by
+    ``NormalizedPolicy`` on plain observations, it must act exactly as it does behind SB3's
+    own ``VecNormalize`` + ``VecFrameStack`` (the oracle), across episode ends, where
+    VecFrameStack zeroes the stack."""
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+
+    from roller_racer.agents import zoo_hyperparams
+
+    run = run_script(
+        "train",
+        ["--algo", "ppo", "--total-timesteps", "1024", "--num-envs", "2", "--set",
+         "frame_stack=3,hyperparams.n_steps=256,hyperparams.batch_size=128",
+         "--runs-dir", str(tmp_path), "--run-name", "fs", "--no-progress-bar"],
+    )  # fmt: skip
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert zoo_hyperparams(cfg)["frame_stack"] == 3
+    policy = load_policy(str(run / "model.zip"), str(run / "vecnormalize.pkl"), "ppo")
+    assert policy.model.observation_space.shape == (18,) and policy.frames(6) == 3
+
+    def env() -> RollerRacerVecEnv:  # short episodes: several resets in 70 steps
+        return RollerRacerVecEnv(2, seed=5, max_episode_steps=25, reset_noise_scale=0.1)
+
+    oracle = VecNormalize.load(str(run / "vecnormalize.pkl"), env())
+    oracle.training = False
+    oracle = VecFrameStack(oracle, 3)
+    plain = env()
+    stacked_obs, obs = oracle.reset(), plain.reset()
+    state, start, resets = None, np.ones(2, dtype=bool), 0
+    for _ in range(70):
+        want, _ = policy.model.predict(stacked_obs, deterministic=True)
+        got, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        np.testing.assert_array_equal(got, want)
+        stacked_obs, _, dones, _ = oracle.step(want)
+        obs, _, start, _ = plain.step(got)
+        np.testing.assert_array_equal(start, dones)
+        resets += int(dones.sum())
+    assert resets >= 4
+    # one env at a time, as the measurements drive it: env 0's action (to float32 rounding:
+    # torch's matrix product of one row rounds differently from that of two)
+    single = RollerRacerVecEnv(1, seed=5, max_episode_steps=25, reset_noise_scale=0.1)
+    o1, s1 = single.reset()[0], None
+    o2 = env().reset()
+    a2, s2 = policy.predict(o2, episode_start=np.ones(2, dtype=bool))
+    a1, s1 = policy.predict(o1, state=s1, episode_start=np.array([True]))
+    assert a1.shape == (1,) and s1.shape == (1, 18)
+    np.testing.assert_allclose(a1[0], a2[0, 0], rtol=1e-5)
+    with pytest.raises(ValueError, match=r"the VecNormalize statistics are of .* \(6,\)"):
+        policy.predict(np.zeros(4, np.float32))
+    with pytest.raises(ValueError, match="observations of size 18, not a stack of frames of 4"):
+        NormalizedPolicy(policy.model, None).predict(np.zeros(4, np.float32))
+    with pytest.raises(ValueError, match=r"state must be the stack of 3 frames of 2 env\(s\)"):
+        policy.predict(o2, state=np.zeros((2, 6), np.float32))

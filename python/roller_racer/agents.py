@@ -63,6 +63,8 @@ def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
         entry["normalize"] = dict(cfg["normalize"])
     if cfg.get("policy_kwargs"):
         entry["policy_kwargs"] = dict(cfg["policy_kwargs"])
+    if (cfg.get("frame_stack") or 1) > 1:  # the zoo stacks after VecNormalize, as train does
+        entry["frame_stack"] = int(cfg["frame_stack"])
     if "action_noise_sigma" in hyper:  # TD3's Gaussian exploration noise
         entry["noise_type"] = "normal"
         entry["noise_std"] = float(hyper.pop("action_noise_sigma"))

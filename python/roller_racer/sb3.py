@@ -379,6 +379,13 @@ class NormalizedPolicy:
     SB3's ``predict`` signature for unnormalised observations (for ``steady_speed`` and the
     analysis tools). The statistics are frozen: predicting never updates them.
 
+    A model trained on stacked frames (``frame_stack: k`` of a config: SB3's
+    ``VecFrameStack`` over the ``VecNormalize``, as rl-zoo3 stacks them) takes the env's
+    plain observations here: the last k normalised observations of each env are the
+    ``state`` that ``predict`` returns and takes back, zeroed where ``episode_start`` is
+    set, as ``VecFrameStack`` zeroes them at a reset. k is the model's observation size over
+    the env's, found at the first call.
+
     The measurements predict one step at a time, tens of thousands of times, so ``predict``
     takes SB3's own path without its per-call overhead: it switches the policy to eval mode
     only when it is not already there (the model may train between calls), and calls the
@@ -389,6 +396,16 @@ class NormalizedPolicy:
         self.model = model
         self.vecnormalize = vecnormalize
 
+    def frames(self, obs_dim: int) -> int:
+        """How many frames of ``obs_dim`` observations the model takes at once."""
+        (size,) = self.model.policy.observation_space.shape
+        if obs_dim < 1 or size % obs_dim:
+            raise ValueError(
+                f"the model takes observations of size {size}, not a stack of frames of "
+                f"{obs_dim}: was it trained on this env?"
+            )
+        return size // obs_dim
+
     def predict(
         self,
         observation: np.ndarray,
@@ -396,29 +413,58 @@ class NormalizedPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        import torch as th
-
         obs = np.asarray(observation, dtype=np.float32)
         if self.vecnormalize is not None:
+            shape = self.vecnormalize.observation_space.shape
+            if obs.shape[-1:] != shape:
+                raise ValueError(
+                    f"observations of shape {obs.shape}: the VecNormalize statistics are "
+                    f"of observations of shape {shape}"
+                )
             obs = self.vecnormalize.normalize_obs(obs).astype(np.float32)
         policy = self.model.policy
-        if state is not None or not hasattr(policy, "_predict"):
+        if not hasattr(policy, "_predict") or (
+            state is not None and not isinstance(state, np.ndarray)
+        ):
             return self.model.predict(
                 obs, state=state, episode_start=episode_start, deterministic=deterministic
             )
+        od = obs.shape[-1]
+        k = self.frames(od)
+        single = obs.ndim == 1
+        rows = obs.reshape(-1, od)
+        if k == 1:
+            return self._act(rows, single, deterministic), None
+        n = rows.shape[0]
+        stack = np.zeros((n, k * od), np.float32)
+        if state is not None:
+            if state.shape != stack.shape:
+                raise ValueError(
+                    f"state must be the stack of {k} frames of {n} env(s), shape "
+                    f"{stack.shape}, got {state.shape}"
+                )
+            stack[:, :-od] = state[:, od:]
+        if episode_start is not None:
+            stack[np.asarray(episode_start, dtype=bool).reshape(n)] = 0.0
+        stack[:, -od:] = rows
+        return self._act(stack, single, deterministic), stack
+
+    def _act(self, obs: np.ndarray, single: bool, deterministic: bool) -> np.ndarray:
+        import torch as th
+
+        policy = self.model.policy
         if policy.training:
             policy.set_training_mode(False)
         space = policy.action_space
-        vectorized = obs.shape != policy.observation_space.shape
         with th.no_grad():
-            t = th.as_tensor(obs.reshape((-1, *policy.observation_space.shape)))
-            actions = policy._predict(t.to(policy.device), deterministic=deterministic)
+            t = th.as_tensor(obs).to(policy.device)
+            actions = policy._predict(t, deterministic=deterministic)
         actions = actions.cpu().numpy().reshape((-1, *space.shape))
         if policy.squash_output:
             actions = policy.unscale_action(actions)
         else:
             actions = np.clip(actions, space.low, space.high)
-        return (actions if vectorized else actions.squeeze(axis=0)), None
+        return actions.squeeze(axis=0) if single else actions
 
 
 #: The algorithms of ``roller-racer train``: SB3's, and sb3-contrib's (the ``benchmark`` extra).

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
-from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, VecNormalize
 
 from roller_racer.analysis import rollout, tail_speed
 from roller_racer.cli import UserError, parse_dataclass
@@ -349,7 +349,25 @@ def _check_reward_per_bound(v: Any) -> dict[str, Any] | None:
     return {"floor": float(floor)}
 
 
-def make_model(cfg: dict[str, Any], venv: VecNormalize, run_dir: Path, seed: int) -> Any:
+def _check_frame_stack(v: Any) -> int:
+    """``frame_stack``: how many of the last observations the policy sees (1: the current
+    one; None: 1)."""
+    if v is None:
+        return 1
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 1000:
+        raise UserError(f"frame_stack must be an integer in [1, 1000], got {v!r}")
+    return v
+
+
+def stacked(venv: VecNormalize, cfg: dict[str, Any]) -> VecEnv:
+    """The env the algorithm sees: ``venv``, or with ``frame_stack: k`` > 1 SB3's
+    ``VecFrameStack`` of its last k normalised observations (rl-zoo3's order: normalised,
+    then stacked; ``NormalizedPolicy`` stacks them the same way when it drives the model)."""
+    k = _check_frame_stack(cfg.get("frame_stack"))
+    return venv if k == 1 else VecFrameStack(venv, k)
+
+
+def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> Any:
     cls = algorithm_class(cfg["algo"])
     hyper = dict(cfg.get("hyperparams", {}))
     for key in SCHEDULED:
@@ -384,6 +402,7 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
     ev = cfg.get("eval") or {}
     _check_select(ev.get("select", "steady_speed"), _check_robustness(ev.get("robustness")))
     _check_reward_per_bound(cfg.get("reward_per_bound"))
+    _check_frame_stack(cfg.get("frame_stack"))
     for key in ("every", "seconds", "tail"):
         v = ev.get(key, 1)
         if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < float("inf"):
@@ -396,7 +415,7 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
         with tempfile.TemporaryDirectory() as tmp:
             # as many envs as the run: the algorithms check their batch sizes against them
             probe = VecNormalize(VecMonitor(RollerRacerVecEnv(cfg["num_envs"], **env_kwargs)))
-            make_model(cfg, probe, Path(tmp), 0)
+            make_model(cfg, stacked(probe, cfg), Path(tmp), 0)
     except (TypeError, ValueError, AssertionError, KeyError) as e:
         raise UserError(f"hyperparams: {e}") from None
     return env_kwargs
@@ -448,7 +467,7 @@ def train(
         gamma=gamma,
         **cfg.get("normalize", {}),
     )
-    model = make_model(cfg, venv, run_dir, seed)
+    model = make_model(cfg, stacked(venv, cfg), run_dir, seed)
     ev = cfg.get("eval", {})
     # evaluations drive the nominal vehicle: a randomised training env is evaluated without
     # its randomisation (`roller-racer robustness` measures the spread)
