@@ -12,6 +12,7 @@ policy_kwargs:
   net_arch:
   - 128
   - 128
+  renorm_warmup_steps: 5000
 hyperparams:
   use_sde: false
   buffer_size: 300000
@@ -23,6 +24,7 @@ hyperparams:
   gradient_steps: 32
   ent_coef: auto
   n_steps: 16
+  policy_delay: 1
 eval:
   every: 10000
   seconds: 200

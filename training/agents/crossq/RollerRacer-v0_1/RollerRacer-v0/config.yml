@@ -12,6 +12,7 @@ policy_kwargs:
   net_arch:
   - 128
   - 128
+  renorm_warmup_steps: 5000
 use_sde: false
 buffer_size: 300000
 learning_starts: 5000
@@ -22,6 +23,7 @@ train_freq: 64
 gradient_steps: 32
 ent_coef: auto
 n_steps: 16
+policy_delay: 1
 callback:
 - roller_racer.train.SteadySpeedEval:
     every: 10000
