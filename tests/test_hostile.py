@@ -521,6 +521,10 @@ CLI_ERRORS = [
     ["train", "--set", "reward_per_bound.floor=x"],
     ["train", "--set", "reward_per_bound.nosuch=1"],
     ["train", "--set", "reward_per_bound=3"],
+    ["train", "--set", "frame_stack=0"],
+    ["train", "--set", "frame_stack=x"],
+    ["train", "--set", "frame_stack=true"],
+    ["train", "--config", "/dev/null"],  # not a mapping
     # schedules: rl-zoo3's lin_<initial>, nothing else
     ["train", "--set", "hyperparams.learning_rate=lin_x"],
     ["train", "--set", "hyperparams.learning_rate=cos_1e-3"],
