@@ -54,7 +54,7 @@ def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
     entry: dict[str, Any] = {
         "n_timesteps": int(cfg["total_timesteps"]),
         "n_envs": int(cfg["num_envs"]),
-        "policy": "MlpPolicy",
+        "policy": cfg.get("policy", "MlpPolicy"),
         # gym.make's own keyword: the TimeLimit of the training episodes
         "env_kwargs": {"max_episode_steps": int(cfg.get("max_episode_steps", 1000))}
         | env_kwargs_of(cfg),

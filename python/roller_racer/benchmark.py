@@ -71,6 +71,15 @@ GRID: dict[str, tuple[Any, ...]] = {
     "a2c-sf4": ("a2c.yaml", 5, 25_000, "hyperparams.sde_sample_freq=4"),
     "a2c-tau10": ("a2c.yaml", 5, 25_000, "env.heading_tau=10.0"),
     "a2c-sf4-tau10": ("a2c.yaml", 5, 25_000, "hyperparams.sde_sample_freq=4,env.heading_tau=10.0"),
+    # A2C with its observations as they are (no VecNormalize of them), and with them the
+    # mirror-equivariant policy (roller_racer.policies): pi(M s) = -pi(s), no lopsided default
+    "a2c-rawobs": ("a2c.yaml", 5, 25_000, "normalize.norm_obs=false"),
+    "a2c-mirror": (
+        "a2c.yaml",
+        5,
+        25_000,
+        "normalize.norm_obs=false,policy=roller_racer.policies.MirrorActorCriticPolicy",
+    ),
     "sac": ("sac.yaml", 5, 10_000),
     # sac.yaml before n-step returns: gSDE, 1-step targets (SB3's default), 300k steps
     "sac-v2": (

@@ -13,6 +13,7 @@ metrics.json (the evaluation history, the wall time and the env's share of it).
 
 from __future__ import annotations
 
+import importlib
 import json
 import tempfile
 import time
@@ -367,6 +368,25 @@ def stacked(venv: VecNormalize, cfg: dict[str, Any]) -> VecEnv:
     return venv if k == 1 else VecFrameStack(venv, k)
 
 
+def policy_of(cfg: dict[str, Any]) -> Any:
+    """``policy``: SB3's ``"MlpPolicy"`` (the default), or the import path of a policy class,
+    ``package.module.Class`` (rl-zoo3's form), e.g.
+    ``roller_racer.policies.MirrorActorCriticPolicy``."""
+    name = cfg.get("policy", "MlpPolicy")
+    if not isinstance(name, str) or not name:
+        raise UserError(f"policy must be MlpPolicy or module.Class, got {name!r}")
+    if "." not in name:
+        return name
+    module, _, attr = name.rpartition(".")
+    try:
+        cls = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as e:
+        raise UserError(f"policy {name!r}: {e}") from None
+    if not isinstance(cls, type):
+        raise UserError(f"policy {name!r} is not a class")
+    return cls
+
+
 def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> Any:
     cls = algorithm_class(cfg["algo"])
     hyper = dict(cfg.get("hyperparams", {}))
@@ -379,7 +399,7 @@ def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> A
         sigma = hyper.pop("action_noise_sigma")
         hyper["action_noise"] = NormalActionNoise(np.zeros(1), sigma * np.ones(1))
     return cls(
-        "MlpPolicy",
+        policy_of(cfg),
         venv,
         seed=seed,
         device="cpu",
