@@ -525,6 +525,34 @@ CLI_ERRORS = [
     ["train", "--set", "frame_stack=x"],
     ["train", "--set", "frame_stack=true"],
     ["train", "--config", "/dev/null"],  # not a mapping
+    # a policy: MlpPolicy or module.Class, a class of SB3's that fits the algorithm
+    ["train", "--set", "policy=nosuch.Policy"],
+    ["train", "--set", "policy=roller_racer.policies.NoSuchPolicy"],
+    ["train", "--set", "policy=roller_racer.policies.MIRROR_SIGN"],  # not a class
+    ["train", "--set", "policy=3"],
+    ["train", "--set", "policy=stable_baselines3.sac.policies.SACPolicy"],  # off-policy
+    [
+        "train",
+        "--algo",
+        "sac",
+        "--set",
+        "policy=roller_racer.policies.MirrorActorCriticPolicy,normalize.norm_obs=false",
+    ],
+    # the mirror policy under VecNormalize's observation offsets
+    [
+        "train",
+        "--algo",
+        "ppo",  # its config normalises the observations
+        "--set",
+        "policy=roller_racer.policies.MirrorActorCriticPolicy",
+    ],
+    [
+        "train",
+        "--algo",
+        "a2c",
+        "--set",
+        "policy=roller_racer.policies.MirrorActorCriticPolicy,normalize.norm_obs=true",
+    ],
     # schedules: rl-zoo3's lin_<initial>, nothing else
     ["train", "--set", "hyperparams.learning_rate=lin_x"],
     ["train", "--set", "hyperparams.learning_rate=cos_1e-3"],

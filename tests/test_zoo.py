@@ -45,6 +45,7 @@ def test_each_config_has_its_zoo_file_and_they_agree(config):
         assert entry["env_kwargs"].get(k) == v
     assert entry["normalize"] == cfg["normalize"]
     assert entry["policy_kwargs"] == cfg["policy_kwargs"]
+    assert entry["policy"] == cfg.get("policy", "MlpPolicy")
     for k, v in cfg["hyperparams"].items():
         if k == "action_noise_sigma":  # TD3's Gaussian noise, in the zoo's two keys
             assert (entry["noise_type"], entry["noise_std"]) == ("normal", v)
@@ -212,6 +213,33 @@ def test_a_linear_schedule_trains_as_the_zoos_lin_schedule(tmp_path, monkeypatch
     assert all(torch.equal(w[k], sched[k]) for k in sched)
     const = ours("const", None)
     assert not all(torch.equal(const[k], sched[k]) for k in sched)
+
+
+def test_the_zoo_trains_the_mirror_policy_as_roller_racer_train(tmp_path, monkeypatch):
+    """``policy: roller_racer.policies.MirrorActorCriticPolicy`` (the zoo file's form, which
+    the zoo imports itself) with raw observations: the same weights as our run, and they are
+    not those of SB3's MlpPolicy."""
+    from roller_racer import train
+    from roller_racer.policies import MirrorActorCriticPolicy
+
+    argv = ["--algo", "ppo", "--total-timesteps", "2048", "--num-envs", "2", "--seed", "3"]
+    argv += ["--runs-dir", str(tmp_path), "--run-name", "ours", "--no-progress-bar"]
+    policy = "roller_racer.policies.MirrorActorCriticPolicy"
+    ours = train.main(argv + ["--set", f"policy={policy},normalize.norm_obs=false"])
+    cfg = yaml.safe_load((ours / "config.yaml").read_text())
+    assert agents.zoo_hyperparams(cfg)["policy"] == policy
+    ref = PPO.load(ours / "model.zip", device="cpu")
+    assert type(ref.policy) is MirrorActorCriticPolicy
+    zoo_hp = (f"policy:'{policy}'", "normalize:dict(norm_obs=False,norm_reward=True)")
+    run = run_zoo_train(tmp_path / "zoo-mirror", 3, True, monkeypatch, zoo_hp)
+    model = PPO.load(run / "RollerRacer-v0.zip", device="cpu")
+    assert type(model.policy) is MirrorActorCriticPolicy
+    w, r = model.policy.state_dict(), ref.policy.state_dict()
+    assert set(w) == set(r) and all(torch.equal(w[k], r[k]) for k in r)
+    plain = weights(
+        run_zoo_train(tmp_path / "zoo-plain", 3, True, monkeypatch) / "RollerRacer-v0.zip"
+    )
+    assert set(plain) != set(r)  # the mirror wraps the MLP: other parameter names
 
 
 def test_the_command_line_zoo_uses_the_native_vec_env(tmp_path):

@@ -27,7 +27,7 @@ In a config or an rl-zoo3 file: ``policy: roller_racer.policies.MirrorActorCriti
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch as th
@@ -38,6 +38,7 @@ from stable_baselines3.common.distributions import (
     StateDependentNoiseDistribution,
 )
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import MlpExtractor
 from torch import nn
 
 # the signs of the 6 observations under the mirror: phi, phid, v1, omega, sin, cos
@@ -67,7 +68,10 @@ class MirrorMlpExtractor(nn.Module):
     [(f(x) - f(Mx)) / 2, (f(x) + f(Mx)) / 2]; the critic's latent is the even part of the
     critic MLP."""
 
-    def __init__(self, inner: nn.Module, sign: Sequence[float], scale: Sequence[float]):
+    sign: th.Tensor
+    inv_scale: th.Tensor
+
+    def __init__(self, inner: MlpExtractor, sign: Sequence[float], scale: Sequence[float]):
         super().__init__()
         self.inner = inner
         self.latent_dim_pi = 2 * inner.latent_dim_pi
@@ -135,7 +139,8 @@ class MirrorActorCriticPolicy(ActorCriticPolicy):
 
     def _build_mlp_extractor(self) -> None:
         super()._build_mlp_extractor()
-        self.mlp_extractor = MirrorMlpExtractor(self.mlp_extractor, self.obs_sign, self.obs_scale)
+        mirrored = MirrorMlpExtractor(self.mlp_extractor, self.obs_sign, self.obs_scale)
+        self.mlp_extractor = mirrored  # type: ignore[assignment]  # the same interface
 
     def _get_action_dist_from_latent(self, latent_pi: th.Tensor) -> Distribution:
         """The mean from the odd half of the latent alone (the head's weights on the even
@@ -143,10 +148,10 @@ class MirrorActorCriticPolicy(ActorCriticPolicy):
         sum of latent_j^2 sigma_j^2, is then even and its mean 0, so the action's
         distribution at M x is the negation of that at x. An odd latent alone would starve
         the exploration where the state is nearly symmetric (at rest, where every run
-        starts); an even one alone cannot explore an odd stroke: with either, A2C did not
-        move in 600k steps."""
+        starts); an even one alone cannot explore an odd stroke (on scaled inputs neither
+        moved in 600k steps of A2C; docs/benchmark.md)."""
         odd = latent_pi[..., : latent_pi.shape[-1] // 2]
-        weight = self.action_net.weight[:, : odd.shape[-1]]
+        weight = cast(nn.Linear, self.action_net).weight[:, : odd.shape[-1]]
         mean_actions = nn.functional.linear(odd, weight)
         if isinstance(self.action_dist, DiagGaussianDistribution):
             return self.action_dist.proba_distribution(mean_actions, self.log_std)

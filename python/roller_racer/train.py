@@ -382,8 +382,25 @@ def policy_of(cfg: dict[str, Any]) -> Any:
         cls = getattr(importlib.import_module(module), attr)
     except (ImportError, AttributeError) as e:
         raise UserError(f"policy {name!r}: {e}") from None
-    if not isinstance(cls, type):
-        raise UserError(f"policy {name!r} is not a class")
+    from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+
+    if not isinstance(cls, type) or not issubclass(cls, BasePolicy):
+        raise UserError(f"policy {name!r} is not an SB3 policy class")
+    on_policy = cfg.get("algo") in ("ppo", "a2c")
+    if issubclass(cls, ActorCriticPolicy) != on_policy:
+        raise UserError(
+            f"policy {name!r} is {'not ' if on_policy else ''}an actor-critic policy "
+            f"(for ppo and a2c), and the algo is {cfg.get('algo')}"
+        )
+    from roller_racer.policies import MirrorActorCriticPolicy
+
+    if issubclass(cls, MirrorActorCriticPolicy) and (cfg.get("normalize") or {}).get(
+        "norm_obs", True
+    ):
+        raise UserError(
+            f"policy {name!r} mirrors the observations it gets, which VecNormalize's offsets "
+            "would make lopsided: set normalize.norm_obs: false (obs_scale: a fixed scale)"
+        )
     return cls
 
 
