@@ -48,6 +48,8 @@ from roller_racer.cli import UserError, parse_dataclass
 
 #: crossq.yaml's actor and BatchRenorm settings before they were changed: CrossQ's defaults
 CROSSQ_V3 = "hyperparams.policy_delay=3,policy_kwargs.renorm_warmup_steps=100000"
+#: a2c.yaml before its observations went to the policy as they are
+A2C_V2 = "normalize.norm_obs=true"
 #: The benchmark's entries: name -> (config file of configs/, number of seeds, evaluation
 #: interval in env steps: the benchmark's own, the same for every seed of an entry[, config
 #: overrides as train's --set]).
@@ -61,24 +63,30 @@ GRID: dict[str, tuple[Any, ...]] = {
         "num_envs=16,hyperparams.n_steps=512,hyperparams.use_sde=false,total_timesteps=600000",
     ),
     "a2c": ("a2c.yaml", 5, 25_000),
+    # a2c.yaml with its observations normalised by VecNormalize (issue #16's first setting)
+    "a2c-v2": ("a2c.yaml", 5, 25_000, A2C_V2),
+    # the mirror-equivariant policy (roller_racer.policies): pi(M s) = -pi(s)
+    "a2c-mirror": ("a2c.yaml", 5, 25_000, "policy=roller_racer.policies.MirrorActorCriticPolicy"),
     # the first settings of A2C, SAC and TD3 (issue #16): white noise, normalised rewards, and
     # for the off-policy two gamma 0.995 and 4-step collection rounds; they learned nothing
-    "a2c-v1": ("a2c.yaml", 5, 25_000, "hyperparams.use_sde=false,hyperparams.learning_rate=0.0007"),
-    # A2C's circling and collapse, one change at a time (issue #16): gSDE noise redrawn every
-    # 4 steps instead of once per 64-step rollout; the reward's axis averaged over 10 s of
-    # heading instead of 1 s (a training-env keyword: a 1 s axis turns with a slow circle, so
-    # the reward pays circles as much as a straight line; the score is the chord either way)
-    "a2c-sf4": ("a2c.yaml", 5, 25_000, "hyperparams.sde_sample_freq=4"),
-    "a2c-tau10": ("a2c.yaml", 5, 25_000, "env.heading_tau=10.0"),
-    "a2c-sf4-tau10": ("a2c.yaml", 5, 25_000, "hyperparams.sde_sample_freq=4,env.heading_tau=10.0"),
-    # A2C with its observations as they are (no VecNormalize of them), and with them the
-    # mirror-equivariant policy (roller_racer.policies): pi(M s) = -pi(s), no lopsided default
-    "a2c-rawobs": ("a2c.yaml", 5, 25_000, "normalize.norm_obs=false"),
-    "a2c-mirror": (
+    "a2c-v1": (
         "a2c.yaml",
         5,
         25_000,
-        "normalize.norm_obs=false,policy=roller_racer.policies.MirrorActorCriticPolicy",
+        A2C_V2 + ",hyperparams.use_sde=false,hyperparams.learning_rate=0.0007",
+    ),
+    # A2C's circling and collapse under a2c-v2, one change at a time (issue #16): gSDE noise
+    # redrawn every 4 steps instead of once per 64-step rollout; the reward's axis averaged
+    # over 10 s of heading instead of 1 s (a training-env keyword: a 1 s axis turns with a
+    # slow circle, so the reward pays circles as much as a straight line; the score is the
+    # chord either way)
+    "a2c-sf4": ("a2c.yaml", 5, 25_000, A2C_V2 + ",hyperparams.sde_sample_freq=4"),
+    "a2c-tau10": ("a2c.yaml", 5, 25_000, A2C_V2 + ",env.heading_tau=10.0"),
+    "a2c-sf4-tau10": (
+        "a2c.yaml",
+        5,
+        25_000,
+        A2C_V2 + ",hyperparams.sde_sample_freq=4,env.heading_tau=10.0",
     ),
     "sac": ("sac.yaml", 5, 10_000),
     # sac.yaml before n-step returns: gSDE, 1-step targets (SB3's default), 300k steps

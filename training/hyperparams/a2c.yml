@@ -10,7 +10,7 @@ RollerRacer-v0:
     max_episode_steps: 5000
     action_mode: velocity
   normalize:
-    norm_obs: true
+    norm_obs: false
     norm_reward: true
   policy_kwargs:
     net_arch:

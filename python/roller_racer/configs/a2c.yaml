@@ -4,11 +4,11 @@
 # 7e-4) A2C learned nothing in 600k steps (0.01 of the bound over 5 seeds). With gSDE and
 # 7e-4 one run reached the bound at 75k steps and fell back to standing still by 150k; at
 # 2e-4 it reached it at 425k and stayed: 3e-4 is between the two.
-# What is left of A2C's misses is circling: the env's 1 s reward axis pays a slow circle as
-# much as the straight stroke. The same config trained with env.heading_tau: 10 (the
-# benchmark's a2c-tau10 entry, a change of the training reward) reaches the bound on all five
-# seeds. Its final models stand still when deterministic: the stroke has moved into the gSDE
-# noise (1.77 m/s with it redrawn every 4 steps), so the best model, not the last, is the agent.
+# The observations go to the policy as they are (norm_obs: false): with VecNormalize's
+# running statistics of them (the benchmark's a2c-v2 entry) three of five seeds circled or
+# never found the stroke (IQM 0.72); as they are, all five reach 0.98-1.00 of the bound.
+# The final models can stand still when deterministic (the stroke moves into the gSDE
+# noise), so the best model, not the last, is the agent.
 algo: a2c
 total_timesteps: 600000
 num_envs: 16
@@ -17,7 +17,7 @@ env:
   action_mode: velocity
   phase_clock: null
 normalize:
-  norm_obs: true
+  norm_obs: false
   norm_reward: true
 policy_kwargs:
   net_arch: [64, 64]
