@@ -133,6 +133,15 @@ GRID: dict[str, tuple[Any, ...]] = {
     "crossq": ("crossq.yaml", 5, 10_000),
     # CrossQ's circling: the reward's axis averaged over 10 s of heading, as a2c-tau10
     "crossq-tau10": ("crossq.yaml", 5, 10_000, "env.heading_tau=10.0"),
+    # CrossQ on raw observations, and with them the mirror-equivariant actor
+    # (roller_racer.policies.MirrorCrossQPolicy: pi(M s) = -pi(s))
+    "crossq-rawobs": ("crossq.yaml", 5, 10_000, "normalize.norm_obs=false"),
+    "crossq-mirror": (
+        "crossq.yaml",
+        5,
+        10_000,
+        "normalize.norm_obs=false,policy=roller_racer.policies.MirrorCrossQPolicy",
+    ),
     # crossq.yaml before its actor and BatchRenorm settings: CrossQ's defaults of both
     "crossq-v3": ("crossq.yaml", 5, 10_000, CROSSQ_V3),
     "crossq-v3-tau10": ("crossq.yaml", 5, 10_000, CROSSQ_V3 + ",env.heading_tau=10.0"),

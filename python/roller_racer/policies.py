@@ -39,6 +39,7 @@ from stable_baselines3.common.distributions import (
 )
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import MlpExtractor
+from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
 
 # the signs of the 6 observations under the mirror: phi, phid, v1, omega, sin, cos
@@ -107,6 +108,9 @@ class MirrorActorCriticPolicy(ActorCriticPolicy):
     mirror is its negation (RollerRacer-v0's hinge command).
     """
 
+    #: it mirrors what it is given: observations with VecNormalize's offsets are refused
+    mirrors_observations = True
+
     def __init__(
         self,
         observation_space: spaces.Space,
@@ -163,3 +167,85 @@ class MirrorActorCriticPolicy(ActorCriticPolicy):
         data = super()._get_constructor_parameters()
         data.update(obs_sign=self.obs_sign, obs_scale=self.obs_scale)
         return data
+
+
+class _MirrorActorMixin:
+    """For the actors of SAC's family (a squashed Gaussian from ``get_action_dist_params``):
+    the pre-squash mean is made odd and the log-std even under the mirror, by running the
+    actor on the batch and its mirror image together, (m(x) - m(Mx)) / 2 and
+    (l(x) + l(Mx)) / 2. One batch of both keeps batch normalisation (CrossQ's BatchRenorm)
+    the same for the two halves, so the symmetry is exact in training mode too."""
+
+    sign: th.Tensor
+
+    def get_action_dist_params(
+        self, obs: PyTorchObs
+    ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
+        assert isinstance(obs, th.Tensor)  # a flat Box observation
+        n = obs.shape[0]
+        both = th.cat([obs, obs * self.sign])
+        mean, log_std, kwargs = super().get_action_dist_params(both)  # type: ignore[misc]
+        if kwargs:
+            raise ValueError("the mirror actor does not take gSDE (use_sde: false)")
+        return 0.5 * (mean[:n] - mean[n:]), 0.5 * (log_std[:n] + log_std[n:]), kwargs
+
+
+try:
+    from sb3_contrib.crossq.policies import Actor as _CrossQActor
+    from sb3_contrib.crossq.policies import CrossQPolicy as _CrossQPolicy
+except ImportError:  # sb3-contrib is the benchmark extra
+    _HAVE_CONTRIB = False
+else:
+    _HAVE_CONTRIB = True
+
+    class MirrorCrossQActor(_MirrorActorMixin, _CrossQActor):
+        """CrossQ's actor, equivariant under the mirror (``_MirrorActorMixin``)."""
+
+        def __init__(self, *args: Any, obs_sign: Sequence[float], **kwargs: Any):
+            super().__init__(*args, **kwargs)
+            self.register_buffer("sign", th.as_tensor(np.asarray(obs_sign, np.float32)))
+
+    class MirrorCrossQPolicy(_CrossQPolicy):  # type: ignore[misc, valid-type]
+        """sb3-contrib's ``CrossQPolicy`` with its actor equivariant under the Roller
+        Racer's mirror: pi(M s) = -pi(s) (the critic is CrossQ's own). Train it on raw
+        observations (``normalize.norm_obs: false``), as ``MirrorActorCriticPolicy``.
+
+        :param obs_sign: the sign of each observation under the mirror (default as
+            ``MirrorActorCriticPolicy``'s)
+        """
+
+        mirrors_observations = True
+
+        def __init__(
+            self,
+            observation_space: spaces.Space,
+            action_space: spaces.Box,
+            *args: Any,
+            obs_sign: Sequence[float] | None = None,
+            **kwargs: Any,
+        ):
+            if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+                raise ValueError(
+                    f"MirrorCrossQPolicy needs a flat Box observation, got {observation_space}"
+                )
+            n = observation_space.shape[0]
+            sign = np.asarray(default_sign(n) if obs_sign is None else obs_sign, np.float64)
+            if sign.shape != (n,) or not np.all(np.abs(sign) == 1.0):
+                raise ValueError(f"obs_sign must be {n} values of +1 or -1, got {obs_sign!r}")
+            self.obs_sign = tuple(float(s) for s in sign)
+            super().__init__(observation_space, action_space, *args, **kwargs)
+
+        def make_actor(self, features_extractor: Any = None) -> MirrorCrossQActor:
+            kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+            return MirrorCrossQActor(**kwargs, obs_sign=self.obs_sign).to(self.device)
+
+        def _get_constructor_parameters(self) -> dict[str, Any]:
+            data = super()._get_constructor_parameters()
+            data.update(obs_sign=self.obs_sign)
+            return data
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("MirrorCrossQPolicy", "MirrorCrossQActor") and not _HAVE_CONTRIB:
+        raise AttributeError(f"{name} needs sb3-contrib (the benchmark extra)")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

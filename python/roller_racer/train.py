@@ -392,9 +392,7 @@ def policy_of(cfg: dict[str, Any]) -> Any:
             f"policy {name!r} is {'not ' if on_policy else ''}an actor-critic policy "
             f"(for ppo and a2c), and the algo is {cfg.get('algo')}"
         )
-    from roller_racer.policies import MirrorActorCriticPolicy
-
-    if issubclass(cls, MirrorActorCriticPolicy) and (cfg.get("normalize") or {}).get(
+    if getattr(cls, "mirrors_observations", False) and (cfg.get("normalize") or {}).get(
         "norm_obs", True
     ):
         raise UserError(
