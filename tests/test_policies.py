@@ -148,3 +148,59 @@ ACTION = spaces.Box(-1.0, 1.0, (1,), np.float32)
 def test_bad_arguments_are_value_errors_naming_them(obs, action, kw, match):
     with pytest.raises(ValueError, match=match):
         MirrorActorCriticPolicy(obs, action, lambda _: 1e-3, **kw)
+
+
+def test_the_crossq_actor_is_equivariant_in_both_batch_norm_modes(tmp_path):
+    """CrossQ's BatchRenorm normalises by the batch in training mode: the mirror actor runs
+    a batch and its mirror image in one pass, so both halves are normalised alike."""
+    sb3_contrib = pytest.importorskip("sb3_contrib")
+    from roller_racer.policies import MirrorCrossQPolicy
+
+    def gaps(policy) -> list[tuple[float, float, float]]:
+        x, m = states(), th.tensor(MIRROR_SIGN)
+        out = []
+        for training in (True, False):
+            policy.set_training_mode(training)
+            with th.no_grad():
+                mean, log_std, _ = policy.actor.get_action_dist_params(x)
+                mean_m, log_std_m, _ = policy.actor.get_action_dist_params(x * m)
+            out.append(
+                (
+                    float((mean + mean_m).abs().max()),
+                    float((log_std - log_std_m).abs().max()),
+                    float(mean.abs().max()),
+                )
+            )
+        policy.set_training_mode(False)
+        return out
+
+    def crossq(policy):
+        model = sb3_contrib.CrossQ(
+            policy,
+            RollerRacerVecEnv(2, seed=1),
+            learning_starts=64,
+            batch_size=32,
+            seed=0,
+            device="cpu",
+            policy_kwargs={"net_arch": [32, 32]},
+        )
+        model.learn(400)
+        return model
+
+    model = crossq(MirrorCrossQPolicy)
+    for odd, even, scale in gaps(model.policy):
+        assert scale > 1e-2 and odd <= 1e-6 * max(scale, 1.0) and even <= 1e-6, (odd, even)
+    for odd, _, _ in gaps(crossq("MlpPolicy").policy):
+        assert odd > 1e-3  # the check can fail: CrossQ's own actor is not equivariant
+    model.save(tmp_path / "m.zip")
+    loaded = sb3_contrib.CrossQ.load(tmp_path / "m.zip", device="cpu")
+    assert type(loaded.policy) is MirrorCrossQPolicy
+    x = states()
+    loaded.policy.set_training_mode(False)
+    th.testing.assert_close(
+        loaded.policy.actor(x, deterministic=True), model.policy.actor(x, deterministic=True)
+    )
+    with pytest.raises(ValueError, match="gSDE"):
+        sb3_contrib.CrossQ(MirrorCrossQPolicy, RollerRacerVecEnv(2), use_sde=True).predict(
+            np.zeros((2, 6), np.float32)
+        )
