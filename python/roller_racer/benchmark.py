@@ -50,6 +50,8 @@ from roller_racer.cli import UserError, parse_dataclass
 CROSSQ_V3 = "hyperparams.policy_delay=3,policy_kwargs.renorm_warmup_steps=100000"
 #: a2c.yaml before its observations went to the policy as they are
 A2C_V2 = "normalize.norm_obs=true"
+#: crossq.yaml before its mirror actor on raw observations
+CROSSQ_V4 = "policy=MlpPolicy,normalize.norm_obs=true"
 #: The benchmark's entries: name -> (config file of configs/, number of seeds, evaluation
 #: interval in env steps: the benchmark's own, the same for every seed of an entry[, config
 #: overrides as train's --set]).
@@ -131,26 +133,26 @@ GRID: dict[str, tuple[Any, ...]] = {
         "hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
     ),
     "crossq": ("crossq.yaml", 5, 10_000),
-    # CrossQ's circling: the reward's axis averaged over 10 s of heading, as a2c-tau10
-    "crossq-tau10": ("crossq.yaml", 5, 10_000, "env.heading_tau=10.0"),
-    # CrossQ on raw observations, and with them the mirror-equivariant actor
-    # (roller_racer.policies.MirrorCrossQPolicy: pi(M s) = -pi(s))
-    "crossq-rawobs": ("crossq.yaml", 5, 10_000, "normalize.norm_obs=false"),
-    "crossq-mirror": (
+    # crossq.yaml with CrossQ's own actor on raw observations, and on VecNormalize's (its
+    # former setting)
+    "crossq-rawobs": ("crossq.yaml", 5, 10_000, "policy=MlpPolicy"),
+    "crossq-v4": ("crossq.yaml", 5, 10_000, CROSSQ_V4),
+    # CrossQ's circling under crossq-v4: the reward's axis averaged over 10 s of heading
+    "crossq-v4-tau10": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",env.heading_tau=10.0"),
+    # crossq.yaml before its actor and BatchRenorm settings: CrossQ's defaults of both
+    "crossq-v3": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + "," + CROSSQ_V3),
+    "crossq-v3-tau10": (
         "crossq.yaml",
         5,
         10_000,
-        "normalize.norm_obs=false,policy=roller_racer.policies.MirrorCrossQPolicy",
+        CROSSQ_V4 + "," + CROSSQ_V3 + ",env.heading_tau=10.0",
     ),
-    # crossq.yaml before its actor and BatchRenorm settings: CrossQ's defaults of both
-    "crossq-v3": ("crossq.yaml", 5, 10_000, CROSSQ_V3),
-    "crossq-v3-tau10": ("crossq.yaml", 5, 10_000, CROSSQ_V3 + ",env.heading_tau=10.0"),
     # crossq.yaml before n-step returns: gSDE, 1-step targets, 300k steps
     "crossq-v2": (
         "crossq.yaml",
         5,
         10_000,
-        "hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
+        CROSSQ_V4 + ",hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
     ),
 }
 #: The evaluation env of training seed s is seeded with EVAL_SEED_OFFSET + s.

@@ -1,4 +1,5 @@
-"""A mirror-equivariant actor-critic policy for SB3's on-policy algorithms (A2C, PPO).
+"""Mirror-equivariant policies: an actor-critic for SB3's on-policy algorithms (A2C, PPO),
+and CrossQ's policy with an equivariant actor (``MirrorCrossQPolicy``, with sb3-contrib).
 
 The Roller Racer is symmetric under the mirror through its reward axis: phi, phid, omega
 and sin(psi - axis) change sign, v1 and cos(psi - axis) do not, the hinge command changes

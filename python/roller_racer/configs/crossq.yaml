@@ -6,8 +6,12 @@
 # 5k gradient steps (the default, 100k, is more than the 25k of the whole run, so the critics
 # normalised by batch statistics throughout). Seed 1, single runs: the best reward rate rose
 # from 2.25 to 2.40 m/s (the bound: 2.48) and the best steady speed from 0.28 to 1.87 m/s.
-# The former settings are the benchmark's entries crossq-v3 (policy_delay 3, the default
-# warm-up) and crossq-v2 (gSDE and 1-step targets besides: 0.22 of the bound over 5 seeds).
+# The actor is equivariant under the vehicle's mirror (roller_racer.policies.
+# MirrorCrossQPolicy: pi(M s) = -pi(s)) and sees the raw observations (norm_obs: false),
+# which its exact mirror needs: IQM 0.859 -> 0.967 over 5 seeds, fewer runs circling.
+# The former settings are the benchmark's entries crossq-v4 (CrossQ's own actor on
+# VecNormalize's observations), crossq-v3 (policy_delay 3, the default warm-up besides)
+# and crossq-v2 (gSDE and 1-step targets besides: 0.22 of the bound over 5 seeds).
 algo: crossq
 total_timesteps: 200000
 num_envs: 4
@@ -15,8 +19,9 @@ max_episode_steps: 5000
 env:
   action_mode: velocity
   phase_clock: null
+policy: roller_racer.policies.MirrorCrossQPolicy
 normalize:
-  norm_obs: true
+  norm_obs: false
   norm_reward: false
 policy_kwargs:
   net_arch: [128, 128]

@@ -6,7 +6,7 @@ env:
   action_mode: velocity
   phase_clock: null
 normalize:
-  norm_obs: true
+  norm_obs: false
   norm_reward: false
 policy_kwargs:
   net_arch:
@@ -30,5 +30,6 @@ eval:
   seconds: 200
   tail: 60
 checkpoint_every: 50000
+policy: roller_racer.policies.MirrorCrossQPolicy
 seed: 3
 config_file: /work/main/python/roller_racer/configs/crossq.yaml

@@ -1,12 +1,12 @@
 n_timesteps: 200000
 n_envs: 4
-policy: MlpPolicy
+policy: roller_racer.policies.MirrorCrossQPolicy
 env_kwargs:
   max_episode_steps: 5000
   action_mode: velocity
   render_mode: null
 normalize:
-  norm_obs: true
+  norm_obs: false
   norm_reward: false
 policy_kwargs:
   net_arch:
