@@ -64,6 +64,20 @@ def default_sign(n: int) -> tuple[float, ...]:
     return fits[0]
 
 
+def checked_sign(
+    policy: str, observation_space: spaces.Space, obs_sign: Sequence[float] | None
+) -> tuple[float, ...]:
+    """The mirror's signs for ``policy``'s observations (``default_sign`` when None), or a
+    ValueError naming what is wrong."""
+    if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+        raise ValueError(f"{policy} needs a flat Box observation, got {observation_space}")
+    n = observation_space.shape[0]
+    sign = np.asarray(default_sign(n) if obs_sign is None else obs_sign, np.float64)
+    if sign.shape != (n,) or not np.all(np.abs(sign) == 1.0):
+        raise ValueError(f"obs_sign must be {n} values of +1 or -1, got {obs_sign!r}")
+    return tuple(float(v) for v in sign)
+
+
 class MirrorMlpExtractor(nn.Module):
     """Wraps SB3's ``MlpExtractor``: scales the features; the actor's latent is the odd part
     of the actor MLP f under ``features -> sign * features`` beside its even part,
@@ -121,25 +135,18 @@ class MirrorActorCriticPolicy(ActorCriticPolicy):
         obs_scale: Sequence[float] | None = None,
         **kwargs: Any,
     ):
-        if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
-            raise ValueError(
-                f"MirrorActorCriticPolicy needs a flat Box observation, got {observation_space}"
-            )
+        self.obs_sign = checked_sign("MirrorActorCriticPolicy", observation_space, obs_sign)
         if not isinstance(action_space, spaces.Box) or not np.allclose(
             action_space.low, -action_space.high
         ):
             raise ValueError(
                 f"MirrorActorCriticPolicy needs a Box action symmetric about 0, got {action_space}"
             )
-        n = observation_space.shape[0]
-        sign_a = np.asarray(default_sign(n) if obs_sign is None else obs_sign, np.float64)
-        scale_a = np.asarray((1.0,) * n if obs_scale is None else obs_scale, np.float64)
-        if sign_a.shape != (n,) or not np.all(np.abs(sign_a) == 1.0):
-            raise ValueError(f"obs_sign must be {n} values of +1 or -1, got {obs_sign!r}")
-        if scale_a.shape != (n,) or not np.all(np.isfinite(scale_a) & (scale_a > 0)):
+        n = len(self.obs_sign)
+        scale = np.asarray((1.0,) * n if obs_scale is None else obs_scale, np.float64)
+        if scale.shape != (n,) or not np.all(np.isfinite(scale) & (scale > 0)):
             raise ValueError(f"obs_scale must be {n} finite values > 0, got {obs_scale!r}")
-        self.obs_sign = tuple(float(s) for s in sign_a)
-        self.obs_scale = tuple(float(s) for s in scale_a)
+        self.obs_scale = tuple(float(v) for v in scale)
         super().__init__(observation_space, action_space, *args, **kwargs)
 
     def _build_mlp_extractor(self) -> None:
@@ -225,15 +232,7 @@ else:
             obs_sign: Sequence[float] | None = None,
             **kwargs: Any,
         ):
-            if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
-                raise ValueError(
-                    f"MirrorCrossQPolicy needs a flat Box observation, got {observation_space}"
-                )
-            n = observation_space.shape[0]
-            sign = np.asarray(default_sign(n) if obs_sign is None else obs_sign, np.float64)
-            if sign.shape != (n,) or not np.all(np.abs(sign) == 1.0):
-                raise ValueError(f"obs_sign must be {n} values of +1 or -1, got {obs_sign!r}")
-            self.obs_sign = tuple(float(s) for s in sign)
+            self.obs_sign = checked_sign("MirrorCrossQPolicy", observation_space, obs_sign)
             super().__init__(observation_space, action_space, *args, **kwargs)
 
         def make_actor(self, features_extractor: Any = None) -> MirrorCrossQActor:
