@@ -530,6 +530,7 @@ CLI_ERRORS = [
     ["train", "--set", "policy=roller_racer.policies.NoSuchPolicy"],
     ["train", "--set", "policy=roller_racer.policies.MIRROR_SIGN"],  # not a class
     ["train", "--set", "policy=3"],
+    ["train", "--set", "policy=.MirrorActorCriticPolicy"],
     ["train", "--set", "policy=stable_baselines3.sac.policies.SACPolicy"],  # off-policy
     [
         "train",

@@ -380,7 +380,7 @@ def policy_of(cfg: dict[str, Any]) -> Any:
     module, _, attr = name.rpartition(".")
     try:
         cls = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as e:
+    except (ImportError, AttributeError, ValueError) as e:  # ValueError: ".Class"
         raise UserError(f"policy {name!r}: {e}") from None
     from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 
