@@ -26,6 +26,7 @@ import numpy as np
 import torch
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, VecNormalize
 
 from roller_racer.analysis import rollout, tail_speed
@@ -382,8 +383,6 @@ def policy_of(cfg: dict[str, Any]) -> Any:
         cls = getattr(importlib.import_module(module), attr)
     except (ImportError, AttributeError, ValueError) as e:  # ValueError: ".Class"
         raise UserError(f"policy {name!r}: {e}") from None
-    from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
-
     if not isinstance(cls, type) or not issubclass(cls, BasePolicy):
         raise UserError(f"policy {name!r} is not an SB3 policy class")
     on_policy = cfg.get("algo") in ("ppo", "a2c")
