@@ -539,21 +539,6 @@ CLI_ERRORS = [
         "--set",
         "policy=roller_racer.policies.MirrorActorCriticPolicy,normalize.norm_obs=false",
     ],
-    # the mirror policy under VecNormalize's observation offsets
-    [
-        "train",
-        "--algo",
-        "ppo",  # its config normalises the observations
-        "--set",
-        "policy=roller_racer.policies.MirrorActorCriticPolicy",
-    ],
-    [
-        "train",
-        "--algo",
-        "a2c",
-        "--set",
-        "policy=roller_racer.policies.MirrorActorCriticPolicy,normalize.norm_obs=true",
-    ],
     # schedules: rl-zoo3's lin_<initial>, nothing else
     ["train", "--set", "hyperparams.learning_rate=lin_x"],
     ["train", "--set", "hyperparams.learning_rate=cos_1e-3"],

@@ -8,8 +8,15 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import A2C, PPO
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.vec_env import VecNormalize
 
-from roller_racer.policies import MIRROR_SIGN, MirrorActorCriticPolicy, default_sign
+from roller_racer.policies import (
+    MIRROR_SIGN,
+    MirrorActorCriticPolicy,
+    MirrorRunningMeanStd,
+    default_sign,
+)
 from roller_racer.sb3 import RollerRacerVecEnv
 
 
@@ -204,3 +211,98 @@ def test_the_crossq_actor_is_equivariant_in_both_batch_norm_modes(tmp_path):
         sb3_contrib.CrossQ(MirrorCrossQPolicy, RollerRacerVecEnv(2), use_sde=True).predict(
             np.zeros((2, 6), np.float32)
         )
+
+
+def driven_statistics(obs_rms) -> VecNormalize:
+    """VecNormalize over 4 envs driven by a lopsided random command (phi's mean is then far
+    from 0), its observation statistics ``obs_rms``."""
+    vn = VecNormalize(RollerRacerVecEnv(4, seed=2), norm_reward=False)
+    vn.obs_rms = obs_rms
+    vn.reset()
+    g = np.random.default_rng(3)
+    for _ in range(400):
+        vn.step(g.uniform(-0.5, 1.0, (4, 1)).astype(np.float32))
+    return vn
+
+
+def test_mirrored_statistics_are_those_of_the_observations_and_their_mirror_images():
+    """Oracle: numpy's mean and variance of every batch together with its mirror image."""
+    g = np.random.default_rng(0)
+    m = np.array(MIRROR_SIGN)
+    rms = MirrorRunningMeanStd(MIRROR_SIGN)
+    batches = [g.normal(1.0, 2.0, (16, 6)) * [1, 5, 1, 4, 0.5, 0.5] for _ in range(40)]
+    for b in batches:
+        rms.update(b)
+    both = np.concatenate([np.concatenate([b, b * m]) for b in batches])
+    assert np.all(rms.mean[m < 0] == 0.0)  # exactly
+    # the initial pseudo-count (1e-4) is all that separates them
+    np.testing.assert_allclose(rms.mean, both.mean(axis=0), rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(rms.var, both.var(axis=0), rtol=1e-6)
+    other = MirrorRunningMeanStd(MIRROR_SIGN)
+    other.combine(rms)  # SB3's way of merging statistics goes through the same moments
+    np.testing.assert_allclose(other.var, rms.var, rtol=1e-6)
+    copy = rms.copy()
+    assert type(copy) is MirrorRunningMeanStd and np.array_equal(copy.odd, rms.odd)
+    assert np.array_equal(copy.mean, rms.mean) and np.array_equal(copy.var, rms.var)
+
+
+def test_normalising_by_mirrored_statistics_commutes_with_the_mirror(tmp_path):
+    """normalize(M s) = M normalize(s) exactly, also after VecNormalize's save and load;
+    with VecNormalize's own statistics of the same drive it does not hold."""
+    vn = driven_statistics(MirrorRunningMeanStd(MIRROR_SIGN))
+    x, m = states().numpy() * 3.0, np.array(MIRROR_SIGN, np.float32)  # some beyond the clip
+    np.testing.assert_array_equal(vn.normalize_obs(x * m), vn.normalize_obs(x) * m)
+    vn.save(str(tmp_path / "vn.pkl"))
+    loaded = VecNormalize.load(str(tmp_path / "vn.pkl"), RollerRacerVecEnv(1))
+    assert type(loaded.obs_rms) is MirrorRunningMeanStd
+    np.testing.assert_array_equal(loaded.normalize_obs(x * m), loaded.normalize_obs(x) * m)
+    plain = driven_statistics(RunningMeanStd(shape=(6,)))
+    assert abs(plain.obs_rms.mean[0]) > 0.05 * np.sqrt(plain.obs_rms.var[0])  # lopsided
+    gap = np.abs(plain.normalize_obs(x * m) - plain.normalize_obs(x) * m).max()
+    assert gap > 1e-2, gap
+
+
+def test_train_normalises_a_mirror_policys_observations_symmetrically(tmp_path):
+    """``roller-racer train`` with the mirror policy and VecNormalize's observations: the
+    saved statistics are mirrored ones, and the trained agent, as ``compare`` and
+    ``robustness`` load it, drives -a where it drives a (and the plain MlpPolicy does not)."""
+    from roller_racer import train
+    from roller_racer.sb3 import load_policy
+
+    argv = ["--algo", "ppo", "--total-timesteps", "2048", "--num-envs", "2", "--seed", "3"]
+    argv += ["--runs-dir", str(tmp_path), "--no-progress-bar"]
+    policy = "roller_racer.policies.MirrorActorCriticPolicy"
+    x, m = states().numpy(), np.array(MIRROR_SIGN, np.float32)
+
+    def gap(run) -> float:
+        agent = load_policy(str(run / "model.zip"), str(run / "vecnormalize.pkl"), "ppo")
+        a, a_m = agent.predict(x)[0], agent.predict(x * m)[0]
+        assert np.abs(a).max() > 1e-2  # not 0 everywhere
+        return float(np.abs(a + a_m).max())
+
+    run = train.main(argv + ["--run-name", "mirror", "--set", f"policy={policy}"])
+    vn = VecNormalize.load(str(run / "vecnormalize.pkl"), RollerRacerVecEnv(1))
+    assert type(vn.obs_rms) is MirrorRunningMeanStd and vn.norm_obs
+    assert np.all(vn.obs_rms.mean[m < 0] == 0.0) and vn.obs_rms.count > 2048
+    assert gap(run) <= 1e-5
+    assert gap(train.main(argv + ["--run-name", "plain"])) > 1e-3
+
+
+def test_the_zoo_file_of_a_mirror_policy_on_normalised_observations_is_refused(tmp_path):
+    """rl-zoo3 builds its own VecNormalize, with lopsided statistics: ``zoo-config`` says so
+    rather than write a file that trains another policy; raw observations are fine."""
+    import yaml
+
+    from roller_racer import agents
+    from roller_racer.cli import UserError
+
+    cfg = yaml.safe_load((agents.CONFIGS / "ppo.yaml").read_text())
+    cfg["policy"] = "roller_racer.policies.MirrorActorCriticPolicy"
+    path = tmp_path / "mirror.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(UserError, match="normalize.norm_obs: false"):
+        agents.main(["--config", str(path)])
+    cfg["normalize"]["norm_obs"] = False
+    path.write_text(yaml.safe_dump(cfg))
+    entry = yaml.safe_load(agents.main(["--config", str(path)]))["RollerRacer-v0"]
+    assert entry["policy"] == cfg["policy"] and entry["normalize"]["norm_obs"] is False

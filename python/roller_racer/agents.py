@@ -86,7 +86,21 @@ def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 def zoo_file(cfg: dict[str, Any], source: str) -> str:
-    """A zoo hyper-parameter file (YAML, keyed by the env id) of one config."""
+    """A zoo hyper-parameter file (YAML, keyed by the env id) of one config; a UserError for
+    a config the zoo would train otherwise than ``roller-racer train``: a mirror policy on
+    normalised observations (the zoo's VecNormalize keeps its own, lopsided statistics,
+    where ``train`` gives it ``MirrorRunningMeanStd``)."""
+    policy = str(cfg.get("policy", "MlpPolicy"))
+    normalize = cfg.get("normalize") or {}
+    if "." in policy and normalize and normalize.get("norm_obs", True):
+        from roller_racer.train import policy_of
+
+        if getattr(policy_of(cfg), "mirrors_observations", False):
+            raise UserError(
+                f"policy {policy} with normalize.norm_obs: rl-zoo3 would normalise its "
+                "observations by VecNormalize's own statistics, whose offsets break the "
+                "mirror (roller-racer train mirrors them); set normalize.norm_obs: false"
+            )
     header = (
         f"# rl-zoo3 hyper-parameters of {source} for {cfg['algo']} on {ENV_ID}, written by\n"
         f"# `roller-racer zoo-config`. Train with:\n"

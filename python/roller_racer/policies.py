@@ -17,10 +17,12 @@ default: its action is 0 where the state is its own mirror image. It can still b
 symmetry spontaneously (a gait whose mirror image is another gait), so it does not rule
 circles out.
 
-The mirror must be a mirror of what the network sees, so the observations are not
-normalised by VecNormalize's running mean and variance, whose offsets are not symmetric:
-train it with ``normalize: {norm_obs: false, ...}`` (a fixed scale, ``obs_scale``, can be
-given instead).
+The mirror must be a mirror of what the network sees. VecNormalize's running mean and
+variance of the observations alone have offsets that are not symmetric; ``roller-racer
+train`` gives a mirror policy ``MirrorRunningMeanStd`` instead, the statistics of the
+observations and their mirror images, with which the normalisation commutes with the
+mirror. Raw observations (``normalize: {norm_obs: false, ...}``, with a fixed scale,
+``obs_scale``, if wanted) need nothing.
 
 In a config or an rl-zoo3 file: ``policy: roller_racer.policies.MirrorActorCriticPolicy``.
 """
@@ -39,6 +41,7 @@ from stable_baselines3.common.distributions import (
     StateDependentNoiseDistribution,
 )
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.torch_layers import MlpExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs
 from torch import nn
@@ -76,6 +79,35 @@ def checked_sign(
     if sign.shape != (n,) or not np.all(np.abs(sign) == 1.0):
         raise ValueError(f"obs_sign must be {n} values of +1 or -1, got {obs_sign!r}")
     return tuple(float(v) for v in sign)
+
+
+class MirrorRunningMeanStd(RunningMeanStd):
+    """SB3's running mean and variance (VecNormalize's ``obs_rms``) of the observations
+    together with their mirror images: the odd observations' mean is then exactly 0 and
+    each variance the same for both, so that VecNormalize's normalisation (and its clip)
+    commutes with the mirror, normalize(M s) = M normalize(s), and a mirror-equivariant
+    policy stays equivariant on normalised observations.
+
+    A batch's moments are those of the batch and its mirror image (for an odd observation:
+    mean 0, variance mean(x^2)); ``update``, ``combine`` and ``copy`` keep them so."""
+
+    def __init__(self, sign: Sequence[float], epsilon: float = 1e-4):
+        super().__init__(epsilon, shape=(len(sign),))
+        self.odd = np.asarray(sign, np.float64) < 0
+
+    def update_from_moments(
+        self, batch_mean: np.ndarray, batch_var: np.ndarray, batch_count: float
+    ) -> None:
+        batch_mean = np.array(batch_mean, np.float64)
+        batch_var = np.array(batch_var, np.float64)
+        batch_var[self.odd] += np.square(batch_mean[self.odd])
+        batch_mean[self.odd] = 0.0
+        super().update_from_moments(batch_mean, batch_var, batch_count)
+
+    def copy(self) -> MirrorRunningMeanStd:
+        new = MirrorRunningMeanStd([-1.0 if odd else 1.0 for odd in self.odd])
+        new.mean, new.var, new.count = self.mean.copy(), self.var.copy(), float(self.count)
+        return new
 
 
 class MirrorMlpExtractor(nn.Module):
@@ -123,7 +155,7 @@ class MirrorActorCriticPolicy(ActorCriticPolicy):
     mirror is its negation (RollerRacer-v0's hinge command).
     """
 
-    #: it mirrors what it is given: observations with VecNormalize's offsets are refused
+    #: it mirrors what it is given: VecNormalize's statistics must be MirrorRunningMeanStd
     mirrors_observations = True
 
     def __init__(
@@ -215,8 +247,9 @@ else:
 
     class MirrorCrossQPolicy(_CrossQPolicy):  # type: ignore[misc, valid-type]
         """sb3-contrib's ``CrossQPolicy`` with its actor equivariant under the Roller
-        Racer's mirror: pi(M s) = -pi(s) (the critic is CrossQ's own). Train it on raw
-        observations (``normalize.norm_obs: false``), as ``MirrorActorCriticPolicy``.
+        Racer's mirror: pi(M s) = -pi(s) (the critic is CrossQ's own). Its observations
+        are normalised as ``MirrorActorCriticPolicy``'s (raw, or by
+        ``MirrorRunningMeanStd``'s statistics).
 
         :param obs_sign: the sign of each observation under the mirror (default as
             ``MirrorActorCriticPolicy``'s)

@@ -391,14 +391,21 @@ def policy_of(cfg: dict[str, Any]) -> Any:
             f"policy {name!r} is {'not ' if on_policy else ''}an actor-critic policy "
             f"(for ppo and a2c), and the algo is {cfg.get('algo')}"
         )
-    if getattr(cls, "mirrors_observations", False) and (cfg.get("normalize") or {}).get(
-        "norm_obs", True
-    ):
-        raise UserError(
-            f"policy {name!r} mirrors the observations it gets, which VecNormalize's offsets "
-            "would make lopsided: set normalize.norm_obs: false (obs_scale: a fixed scale)"
-        )
     return cls
+
+
+def mirrored_statistics(cfg: dict[str, Any], venv: VecNormalize) -> None:
+    """For a policy that mirrors its observations (``mirrors_observations``), VecNormalize's
+    observation statistics become ``MirrorRunningMeanStd``'s (those of the observations
+    and their mirror images), with which the normalisation commutes with the mirror."""
+    if not (getattr(policy_of(cfg), "mirrors_observations", False) and venv.norm_obs):
+        return
+    from roller_racer.policies import MirrorRunningMeanStd, default_sign
+
+    n = int(np.prod(venv.observation_space.shape or (0,)))  # a flat Box
+    sign = (cfg.get("policy_kwargs") or {}).get("obs_sign")
+    stats = MirrorRunningMeanStd(default_sign(n) if sign is None else sign[:n])
+    venv.obs_rms = stats  # type: ignore[assignment]  # VecNormalize's type covers dict obs too
 
 
 def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> Any:
@@ -501,6 +508,7 @@ def train(
         gamma=gamma,
         **cfg.get("normalize", {}),
     )
+    mirrored_statistics(cfg, venv)
     model = make_model(cfg, stacked(venv, cfg), run_dir, seed)
     ev = cfg.get("eval", {})
     # evaluations drive the nominal vehicle: a randomised training env is evaluated without
