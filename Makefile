@@ -15,7 +15,7 @@ export PYO3_PYTHON := $(abspath $(PY))
 export VIRTUAL_ENV := $(abspath $(VENV))
 
 .PHONY: test demo build rust-test py-test lint bench clean-venv dist wheel-test floor-test \
-	rllib-test postgres
+	rllib-test floor-rllib-test postgres
 
 # The wheel is tested in environments of its own (reused by later runs; the wheel itself is
 # reinstalled every time): the newest versions uv resolves, and the floors of pyproject.toml.
@@ -27,12 +27,12 @@ RLLIB_VENV := .venv-rllib
 EXTRAS := train,optimal,dev,zoo,tune,benchmark
 FLOOR_EXTRAS := train,optimal,dev
 
-# The wheel's two suites (newest versions, floors) run side by side, one per core (each is a
-# single-threaded pytest; their PostgreSQL servers take free ports); RLlib's after them, as
-# Ray wants both cores. Each suite's output comes whole when it ends (-O).
+# The wheel's suites run side by side, one per core (each is a single-threaded pytest; their
+# PostgreSQL servers take free ports): the newest versions beside the floors and then RLlib's
+# (the floors take 7 minutes, RLlib's 2.5, the newest versions 10). Each suite's output comes
+# whole when it ends (-O).
 test: lint rust-test py-test
-	$(MAKE) --no-print-directory -j2 -O wheel-test floor-test
-	$(MAKE) --no-print-directory rllib-test
+	$(MAKE) --no-print-directory -j2 -O wheel-test floor-rllib-test
 
 # The tune tests start their own PostgreSQL server (Debian's postgresql package, installed here
 # where it is missing) and fail rather than skip without it.
@@ -113,8 +113,13 @@ floor-test: dist
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 
 # RLlib's tests and the env's, on the gymnasium Ray pins
+RLLIB_TESTS := tests/test_rllib.py tests/test_env.py
 rllib-test: dist
-	$(call wheel_suite,$(RLLIB_VENV),rllib,,tests/test_rllib.py tests/test_env.py)
+	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
+
+# make test's second lane: the floors, then RLlib's suite (on the same dist)
+floor-rllib-test: floor-test
+	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
 
 bench: build
 	cargo bench -p roller-racer --bench batch_step
