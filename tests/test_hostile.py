@@ -482,6 +482,7 @@ def test_a_bad_trace_buffer_is_named():
 # --- 8. the command line: a user error is one line on stderr, exit status 2 --------------
 
 AGENT = Path(__file__).resolve().parents[1] / "training" / "agents" / "ppo" / "RollerRacer-v0_1"
+ADAPTIVE = Path(__file__).resolve().parents[1] / "training" / "agents" / "robust10_adaptive"
 CLI_ERRORS = [
     ["demo", "--seconds", "-5"],
     ["demo", "--seconds", "nan"],
@@ -550,6 +551,12 @@ CLI_ERRORS = [
     ["train", "--num-envs", "-1"],
     ["train", "--seed", "x"],
     ["train", "--phase-clock", "-1"],
+    # the adaptive stroke's training: bad numbers; its agent cannot be exported
+    ["adaptive", "out", "--spread", "1.5"],
+    ["adaptive", "out", "--vehicles", "3"],
+    ["adaptive", "out", "--holdout", "0.9"],
+    ["adaptive", "out", "--epochs", "0"],
+    ["compare", str(ADAPTIVE), "--export", "out"],
     # a real agent: the thread count is what is wrong
     ["compare", str(AGENT), "--torch-threads", "0"],
     ["robustness", str(AGENT), "--replicas", "-1"],

@@ -1,5 +1,5 @@
 """The ``roller-racer`` command: demo, optimum, bench, soak, and train, compare, reproduce,
-tune, zoo-config, robustness, benchmark, rllib."""
+tune, zoo-config, robustness, adaptive, benchmark, rllib."""
 
 from __future__ import annotations
 
@@ -303,6 +303,11 @@ _SCRIPTS = {
         "robustness",
         "train",
         "a policy on many vehicles around Table II, each against its own bound",
+    ),
+    "adaptive": (
+        "adaptive",
+        "train",
+        "train the adaptive stroke: an identifier of each vehicle's best stroke",
     ),
     "benchmark": ("benchmark", "benchmark", "every algorithm over many seeds, against the bound"),
     "rllib": ("rllib", "rllib", "PPO with Ray RLlib on the native vector env (roller_racer.rllib)"),

@@ -34,6 +34,7 @@ from roller_racer import (  # noqa: E402
     BangBangFeedback,
     NSharpGait,
     RollerRacerEnv,
+    adaptive,  # noqa: E402
     agents,
     analysis,
     robustness,
@@ -99,21 +100,32 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     torch.set_num_threads(args.torch_threads)  # parse_dataclass checks it is >= 1
     run_dir = Path(args.run)
-    agent = agents.locate(run_dir, args.which)
-    cfg = agent.cfg
-    env_kwargs = agents.measured_env_kwargs(cfg)
+    agent: agents.Agent | None = None
+    if adaptive.is_agent(run_dir):  # an identifier and the stroke gait (roller_racer.adaptive)
+        if args.export:
+            raise UserError(f"{run_dir} is an adaptive agent, which is exported as it is")
+        adaptive_policy, cfg, env_kwargs = adaptive.load(run_dir)
+        model_path, vn_path = run_dir / "identifier.npz", None
+    else:
+        agent = agents.locate(run_dir, args.which)
+        cfg = agent.cfg
+        env_kwargs = agents.measured_env_kwargs(cfg)
+        model_path, vn_path = agent.model, agent.vecnormalize
     if not 0 <= args.robustness_spread < 1:
         raise UserError(f"--robustness-spread must be in [0, 1), got {args.robustness_spread}")
     try:
         env = RollerRacerEnv(**env_kwargs)
     except (TypeError, ValueError) as e:
         raise UserError(f"{run_dir}: the agent's env: {e}") from None
-    model_path, vn_path = agent.model, agent.vecnormalize
     out = Path(args.out) if args.out else run_dir
     out.mkdir(parents=True, exist_ok=True)
     dt = env.dt
-    learned = load_policy(
-        str(model_path), str(vn_path) if vn_path else None, cfg["algo"], env_kwargs
+    learned = (
+        adaptive_policy
+        if agent is None
+        else load_policy(
+            str(model_path), str(vn_path) if vn_path else None, cfg["algo"], env_kwargs
+        )
     )
     t0 = time.perf_counter()
 
@@ -183,7 +195,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     (out / "results.json").write_text(json.dumps(results, indent=2))
     np.savez_compressed(out / "learned.npz", **cast(dict[str, Any], learned_run))
     write_report(out / "report.md", results)
-    if args.export:
+    if args.export and agent is not None:
         agents.export(Path(args.export), agent, agent_result(results, run_dir))
     print(
         f"Learned steady speed {learned_speed:.3f} m/s = {results['ratio_to_bound']:.4f} x the "

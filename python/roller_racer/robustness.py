@@ -440,9 +440,12 @@ def plot(path: Path, res: dict[str, Any]) -> None:
 def load_agent(folder: Path, which: str = "best") -> tuple[Any, dict[str, Any], dict[str, Any]]:
     """An agent (any layout ``agents.locate`` reads) as a policy, with the env keywords it is
     measured in (``agents.measured_env_kwargs``) and its config."""
-    from roller_racer import agents
+    from roller_racer import adaptive, agents
     from roller_racer.sb3 import load_policy
 
+    if adaptive.is_agent(folder):  # an identifier and the stroke gait (roller_racer.adaptive)
+        policy, cfg, env_kwargs = adaptive.load(folder)
+        return policy, env_kwargs, cfg
     agent = agents.locate(folder, which)
     env_kwargs = agents.measured_env_kwargs(agent.cfg)
     vn = str(agent.vecnormalize) if agent.vecnormalize else None
