@@ -21,7 +21,6 @@ from roller_racer.adaptive import (
     fit,
     load,
     probe_windows,
-    stroke_speed,
     targets,
 )
 from roller_racer.gaits import StrokeGait
@@ -194,10 +193,10 @@ def test_an_adaptive_agent_without_its_identifier_is_a_user_error(tmp_path):
 
 
 def test_the_stroke_speed_is_the_closed_forms_at_the_best_stroke():
-    """``stroke_speed`` (the periodic regime of the tabulated stroke, with which the snap
-    is chosen) against the kernel's closed form at each vehicle's best stroke."""
+    """``analysis.stroke_speed`` (the periodic regime of the tabulated stroke, with which
+    the snap is chosen) against the kernel's closed form at each vehicle's best stroke."""
     limits = RollerRacerVectorEnv(1).limits
     for p in robustness.draw(0.1, 4, 11):
         s = analysis.optimal_stroke(p)
-        speed = stroke_speed(s["amplitude"], s["rate"], p, limits)
+        speed = analysis.stroke_speed(s["amplitude"], s["rate"], p, limits)
         assert abs(speed - s["speed"]) <= 1e-3 * max(1.0, abs(s["speed"])), (speed, s)

@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from roller_racer import BangBangFeedback, RollerRacerEnv, _core, analysis  # noqa: E402
+from roller_racer import BangBangFeedback, RollerRacerEnv, analysis  # noqa: E402
 from roller_racer import robustness as rb  # noqa: E402
 from roller_racer.cli import parse_dataclass  # noqa: E402
 
@@ -52,8 +52,7 @@ def _policy(folder: Path) -> tuple[Any, dict[str, Any]]:
 
 def stroke_kx(A: float, params: dict[str, float]) -> float:
     """k_x of the stroke of amplitude A at the default rate and acceleration limits."""
-    t, phi, phid, _ = (np.array(v) for v in _core.stroke_gait(A, 10.0, 120.0, 2000))
-    return float(analysis.gait_regime(t[:-1], phi[:-1], phid[:-1], t[-1], params)["kx"])
+    return analysis.stroke_speed(A, 10.0, params)
 
 
 def stall(folder: Path, seed: int = 2, spread: float = 0.1) -> dict[str, Any]:

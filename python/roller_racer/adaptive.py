@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from roller_racer import RollerRacerVectorEnv
+from roller_racer import RollerRacerVectorEnv, analysis
 from roller_racer.gaits import StrokeGait
 
 #: the probe's length (env steps: 15 s at the default dt)
@@ -61,7 +61,7 @@ class Identifier:
     ``snap`` (amplitude, rate): an estimate within this of the drive's limit is taken as
     the limit itself (``AdaptiveStroke``). Many vehicles' best stroke is at a limit (at
     +-10%, 24 of 58 at phi_max), and a regression lands a little inside it, where k_x is
-    steep: 0.005 rad below phi_max costs those vehicles 0.2-11% (``main`` sets it from the
+    steep: 0.005 rad below phi_max costs ten of them 0.2-11% (``main`` sets it from the
     held-out vehicles)."""
 
     weights: list[tuple[np.ndarray, np.ndarray]]
@@ -165,16 +165,6 @@ class AdaptiveStroke:
             np.zeros((n, 2)), z.copy(), np.zeros(n, bool), obs_dim,
         )  # fmt: skip
 
-    def _set_strokes(self, gait: StrokeGait, A: np.ndarray, rate: np.ndarray) -> None:
-        """Gives ``gait`` the strokes (A, rate), env by env (``StrokeGait.__init__``'s)."""
-        gait.amplitude = A
-        gait.peak = np.minimum(rate, np.sqrt(2.0 * A * gait.accel))
-        gait.t_acc = gait.peak / gait.accel
-        gait.t_cruise = np.maximum((2.0 * A - gait.peak * gait.t_acc) / gait.peak, 0.0)
-        gait.t_stroke = 2.0 * gait.t_acc + gait.t_cruise
-        gait.T = 2.0 * gait.t_stroke
-        gait.gain = np.where(A >= self.limits.phi_max * (1 - 1e-9), 1.0, 0.1)
-
     def predict(
         self,
         observation: np.ndarray,
@@ -203,7 +193,7 @@ class AdaptiveStroke:
                     getattr(state, name)[rows] = getattr(new, name)[rows]
                 A = np.where(rows, new.gait.amplitude, state.gait.amplitude)
                 peak = np.where(rows, new.gait.peak, state.gait.peak)
-                self._set_strokes(state.gait, A, peak)
+                state.gait.set_strokes(A, peak)
         s = state
         s.window[:, :-1] = s.window[:, 1:]
         s.window[:, -1] = obs2
@@ -227,7 +217,7 @@ class AdaptiveStroke:
             stroke = self.stroke(est)
             A[switch], peak[switch] = stroke[:, 0], stroke[:, 1]
             phase = t_next - np.floor(t_next / T) * T  # past the boundary: phi = 0, rising
-            self._set_strokes(s.gait, A, peak)
+            s.gait.set_strokes(A, peak)
             t_next = np.where(switch, phase, t_next)
             s.switched |= switch
         s.t = t_next
@@ -334,17 +324,6 @@ def targets(best: list[dict[str, Any]], min_bound: float = 0.1) -> tuple[np.ndar
     return y, np.array([b["speed"] >= min_bound for b in best])
 
 
-def stroke_speed(amplitude: float, rate: float, params: dict[str, float], limits: Any) -> float:
-    """k_x of the stroke gait (amplitude, rate) at the drive's acceleration limit on the
-    vehicle ``params`` (the kernel's periodic regime of the exact gait)."""
-    from roller_racer import _core, analysis
-
-    t, phi, phid, _ = (
-        np.array(v) for v in _core.stroke_gait(amplitude, rate, limits.phidd_max, 2000)
-    )
-    return float(analysis.gait_regime(t[:-1], phi[:-1], phid[:-1], t[-1], params)["kx"])
-
-
 #: the amplitude snaps ``best_snap`` tries (rad)
 SNAPS = tuple(np.round(np.arange(0.0, 0.0301, 0.0025), 4))
 
@@ -375,7 +354,8 @@ def best_snap(
         for i, (A, u) in enumerate(strokes):
             key = (i, float(A), float(u))
             if key not in memo:
-                memo[key] = stroke_speed(float(A), float(u), params[i], limits) / bound[i]
+                speed = analysis.stroke_speed(float(A), float(u), params[i], limits)
+                memo[key] = speed / bound[i]
             total += memo[key]
         scores.append(total / len(strokes))
     return np.array([SNAPS[int(np.argmax(scores))], rate_snap])

@@ -131,6 +131,25 @@ def optimal_stroke(
     )
 
 
+def stroke_speed(
+    amplitude: float,
+    rate: float,
+    params: ParamsLike = None,
+    limits: Limits | dict[str, float] | None = None,
+    dynamics: str = "derived",
+) -> float:
+    """k_x of the stroke gait (``optimal_stroke``'s shape) of ``amplitude`` cruising at
+    ``rate``, at the drive's acceleration limit: the periodic regime of the exact gait."""
+    lim = coerce_limits(limits)
+    t, phi, phid, _ = (
+        np.array(v)
+        for v in _core.stroke_gait(
+            _as_float(amplitude, "amplitude"), _as_float(rate, "rate"), lim.phidd_max, 2000
+        )
+    )
+    return float(gait_regime(t[:-1], phi[:-1], phid[:-1], t[-1], params, dynamics)["kx"])
+
+
 def optimal_gait(
     params: ParamsLike = None,
     limits: Limits | dict[str, float] | None = None,

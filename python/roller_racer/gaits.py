@@ -199,18 +199,25 @@ class StrokeGait(_Tracking):
             if not (np.all(np.isfinite(v)) and np.all(v > 0)):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         self._set_tracking(dt, limits, action_mode)
-        self.amplitude, self.accel = A, float(accel)
-        self.peak = np.minimum(u, np.sqrt(2.0 * A * self.accel))
+        if gain is not None and not (np.isfinite(gain) and 0 <= gain <= 1):
+            raise ValueError(f"gain must be in [0, 1] or None, got {gain!r}")
+        self.accel, self._gain = float(accel), gain
+        self.set_strokes(A, u)
+
+    def set_strokes(self, amplitude: np.ndarray, rate: np.ndarray) -> None:
+        """Gives the gait the strokes (amplitude, rate), env by env (finite and > 0, as
+        checked by the constructor): its timing and, with ``gain=None``, its gain."""
+        A = np.asarray(amplitude, dtype=float)
+        self.amplitude = A
+        self.peak = np.minimum(np.asarray(rate, dtype=float), np.sqrt(2.0 * A * self.accel))
         self.t_acc = self.peak / self.accel
         self.t_cruise = np.maximum((2.0 * A - self.peak * self.t_acc) / self.peak, 0.0)
         self.t_stroke = 2.0 * self.t_acc + self.t_cruise
         self.T = 2.0 * self.t_stroke
-        if gain is None:
+        if self._gain is None:
             self.gain = np.where(A >= self.limits.phi_max * (1 - 1e-9), 1.0, 0.1)
-        elif np.isfinite(gain) and 0 <= gain <= 1:
-            self.gain = np.asarray(float(gain))
         else:
-            raise ValueError(f"gain must be in [0, 1] or None, got {gain!r}")
+            self.gain = np.asarray(float(self._gain))
 
     def phi(self, t: np.ndarray | float) -> np.ndarray:
         """The gait's angle at time(s) t after the clock starts."""
