@@ -34,7 +34,7 @@ from roller_racer import (  # noqa: E402
     BangBangFeedback,
     NSharpGait,
     RollerRacerEnv,
-    adaptive,  # noqa: E402
+    adaptive,
     agents,
     analysis,
     robustness,
@@ -103,7 +103,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     agent: agents.Agent | None = None
     if adaptive.is_agent(run_dir):  # an identifier and the stroke gait (roller_racer.adaptive)
         if args.export:
-            raise UserError(f"{run_dir} is an adaptive agent, which is exported as it is")
+            raise UserError(
+                f"{run_dir} is an adaptive agent (roller_racer.adaptive): --export writes "
+                "SB3 agents; copy its folder instead"
+            )
         adaptive_policy, cfg, env_kwargs = adaptive.load(run_dir)
         model_path, vn_path = run_dir / "identifier.npz", None
     else:
