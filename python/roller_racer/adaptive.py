@@ -254,7 +254,7 @@ def probe_windows(
     from roller_racer import robustness
 
     kw = {k: v for k, v in (env_kwargs or {}).items() if k != "domain_randomization"}
-    env = RollerRacerVectorEnv(vehicles, domain_randomization=spread, max_episode_steps=None, **kw)
+    env = robustness._envs(spread, vehicles, kw)  # the vehicles robustness.draw draws
     obs, _ = env.reset(seed=seed)
     params = [env.env_params(i) for i in range(vehicles)]
     best = robustness.bounds(params, kw)
@@ -377,6 +377,7 @@ def is_agent(folder: Path) -> bool:
 
 def load(folder: Path) -> tuple[AdaptiveStroke, dict[str, Any], dict[str, Any]]:
     """An adaptive agent's policy, its config and the env keywords it is measured in."""
+    from roller_racer import agents
     from roller_racer.cli import UserError
 
     cfg = yaml.safe_load((folder / "config.yaml").read_text())
@@ -387,10 +388,7 @@ def load(folder: Path) -> tuple[AdaptiveStroke, dict[str, Any], dict[str, Any]]:
         ident = Identifier.load(path)
     except (ValueError, KeyError, OSError) as e:
         raise UserError(f"{path}: {e}") from None
-    env_kwargs = {
-        k: v for k, v in (cfg.get("env") or {}).items()
-        if v is not None and k != "domain_randomization"
-    }  # fmt: skip
+    env_kwargs = agents.measured_env_kwargs(cfg)
     try:
         env = RollerRacerVectorEnv(1, **env_kwargs)
     except (TypeError, ValueError) as e:
