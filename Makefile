@@ -14,7 +14,7 @@ DEPS := $(VENV)/.deps-installed
 export PYO3_PYTHON := $(abspath $(PY))
 export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: test demo build rust-test py-test lint bench clean-venv dist wheel-test floor-test \
+.PHONY: test demo build rust-test py-test stubtest lint bench clean-venv dist wheel-test floor-test \
 	rllib-test floor-rllib-test postgres
 
 # The wheel is tested in environments of its own (reused by later runs; the wheel itself is
@@ -27,11 +27,13 @@ RLLIB_VENV := .venv-rllib
 EXTRAS := train,optimal,dev,zoo,tune,benchmark
 FLOOR_EXTRAS := train,optimal,dev
 
-# The wheel's suites run side by side, one per core (each is a single-threaded pytest; their
-# PostgreSQL servers take free ports): the newest versions beside the floors and then RLlib's
-# (the floors take 7 minutes, RLlib's 2.5, the newest versions 10). Each suite's output comes
-# whole when it ends (-O).
-test: lint rust-test py-test
+# The Python suite runs once per set of versions, against the installed wheel: the newest
+# versions beside the floors and then RLlib's, side by side, one per core (each is a
+# single-threaded pytest; their PostgreSQL servers take free ports; the floors take 7 minutes,
+# RLlib's 2.5, the newest versions 10). Each suite's output comes whole when it ends (-O). The
+# development environment holds the same newest versions as .venv-wheel, so its own pytest run
+# (make py-test, for working on the source tree) is not repeated here; its stubs are checked.
+test: lint rust-test stubtest
 	$(MAKE) --no-print-directory -j2 -O wheel-test floor-rllib-test
 
 # The tune tests start their own PostgreSQL server (Debian's postgresql package, installed here
@@ -70,9 +72,12 @@ build: $(DEPS)
 rust-test: $(DEPS)
 	cargo test --workspace --release
 
-py-test: build postgres
+stubtest: build
 	$(PY) -m mypy.stubtest roller_racer._core
-	ROLLER_RACER_REQUIRE_POSTGRES=1 $(PY) -m pytest -q tests
+
+# the suite on the source tree (the editable install), for development
+py-test: stubtest postgres
+	ROLLER_RACER_REQUIRE_POSTGRES=1 ROLLER_RACER_REQUIRE_EXTRAS=$(EXTRAS) $(PY) -m pytest -q tests
 
 lint: $(DEPS)
 	cargo fmt --all -- --check
@@ -92,6 +97,8 @@ dist: $(DEPS)
 	$(PY) -m pip wheel --quiet --no-deps --no-build-isolation dist/*.tar.gz -w dist/from-sdist
 
 # The test suite against the installed wheel, not the source tree (the check makes sure).
+# A test that needs one of the extras the environment installs fails without it instead of
+# skipping (ROLLER_RACER_REQUIRE_EXTRAS, tests/extras.py).
 # $(1): the environment, $(2): its extras, $(3): pinned versions, $(4): the tests
 define wheel_suite
 	test -x $(1)/bin/python || $(UV) venv --quiet --python python3 $(1)
@@ -101,7 +108,8 @@ define wheel_suite
 		assert 'site-packages' in roller_racer.__file__, roller_racer.__file__; \
 		print('testing', roller_racer.__file__, 'gymnasium', gymnasium.__version__, \
 		'numpy', numpy.__version__)"
-	ROLLER_RACER_REQUIRE_POSTGRES=1 $(1)/bin/python -m pytest -q -p no:cacheprovider $(4)
+	ROLLER_RACER_REQUIRE_POSTGRES=1 ROLLER_RACER_REQUIRE_EXTRAS=$(2) \
+		$(1)/bin/python -m pytest -q -p no:cacheprovider $(4)
 endef
 
 # the newest versions, every extra but rllib

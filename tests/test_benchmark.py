@@ -9,11 +9,14 @@ import subprocess
 import numpy as np
 import pytest
 
-pytest.importorskip("rliable")
-pytest.importorskip("sb3_contrib")
+from extras import need  # noqa: E402, I001
 
-from roller_racer import analysis, benchmark  # noqa: E402
-from roller_racer.params import Limits, RacerParams  # noqa: E402
+need("rliable")
+need("sb3_contrib")
+
+from roller_racer import benchmark  # noqa: E402
+
+from numpy_oracle import periodic_kx, stroke  # noqa: E402
 
 SMALL = "total_timesteps=2048,num_envs=2,eval.every=1024,eval.seconds=20,eval.tail=10"
 
@@ -80,11 +83,24 @@ def test_the_aggregates_against_a_hand_computed_iqm():
     assert same["ci"] == pytest.approx([0.9, 0.9])
 
 
-def test_the_bound_is_the_closed_form_of_the_env():
-    assert benchmark.bound_of({}) == pytest.approx(
-        analysis.optimal_stroke(RacerParams(), Limits(), 0.0, "derived")["speed"]
-    )
-    assert benchmark.bound_of({}) == pytest.approx(2.4758, abs=1e-4)  # docs/optimal.md
+@pytest.mark.parametrize(
+    "limits", [None, {"phi_max": 0.6, "phid_max": 8.0, "phidd_max": 120.0}], ids=["table2", "slow"]
+)
+def test_the_bound_is_the_best_stroke_of_the_envs_own_limits(limits):
+    """The bound of an env configuration against the solve_ivp oracle of the stroke gait
+    typed in from its definition: at these limits the best stroke is the one at the joint
+    and rate limits (the oracle's k_x falls when the amplitude or the rate is lowered from
+    there), and the bound is its k_x; a configuration with other limits has its own bound."""
+    lim = limits or {"phi_max": 0.8, "phid_max": 10.0, "phidd_max": 120.0}
+    amp, rate, acc = lim["phi_max"], lim["phid_max"], lim["phidd_max"]
+    corner = periodic_kx(*stroke(amp, rate, acc))["kx"]
+    for lower in (
+        periodic_kx(*stroke(0.95 * amp, rate, acc)),
+        periodic_kx(*stroke(amp, 0.95 * rate, acc)),
+    ):
+        assert lower["kx"] < corner
+    kwargs = {} if limits is None else {"limits": limits}
+    assert benchmark.bound_of(kwargs) == pytest.approx(corner, rel=1e-7)
 
 
 def test_a_small_grid_resumes_commits_and_reports(tmp_path):

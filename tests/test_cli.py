@@ -9,6 +9,8 @@ import pytest
 from roller_racer import analysis, cli
 from roller_racer.cli import main
 
+from extras import required_extras
+
 
 def test_demo_prints_the_distance(capsys):
     assert main(["demo", "--seconds", "5"]) == 0
@@ -111,14 +113,16 @@ def test_train_compare_reproduce_work_in_an_empty_directory(tmp_path):
 def test_every_commands_help_prints_its_flags(command, capsys):
     """``roller-racer <command> --help`` exits 0 with the usage and every flag's help (a
     literal % in a help text once made argparse raise). A command whose extra is missing
-    says which extra to install instead."""
+    says which extra to install instead; where that extra is one this environment is meant
+    to have (ROLLER_RACER_REQUIRE_EXTRAS), its module must import."""
     import dataclasses
     import importlib
 
     module_name, extra, _ = cli._SCRIPTS[command]
     try:
         module = importlib.import_module(f"roller_racer.{module_name}")
-    except ImportError:
+    except ImportError as e:
+        assert extra not in required_extras(), f"roller_racer.{module_name} must import: {e}"
         assert cli.main([command, "--help"]) == 2
         assert f"roller-racer[{extra}]" in capsys.readouterr().err
         return

@@ -19,6 +19,8 @@ from roller_racer.policies import (
 )
 from roller_racer.sb3 import RollerRacerVecEnv
 
+from extras import need
+
 
 def trained(policy, use_sde: bool, algo=A2C, n_obs: int = 6):
     kw = {"phase_clock": 1.0} if n_obs == 8 else {}
@@ -160,7 +162,7 @@ def test_bad_arguments_are_value_errors_naming_them(obs, action, kw, match):
 def test_the_crossq_actor_is_equivariant_in_both_batch_norm_modes(tmp_path):
     """CrossQ's BatchRenorm normalises by the batch in training mode: the mirror actor runs
     a batch and its mirror image in one pass, so both halves are normalised alike."""
-    sb3_contrib = pytest.importorskip("sb3_contrib")
+    sb3_contrib = need("sb3_contrib")
     from roller_racer.policies import MirrorCrossQPolicy
 
     def gaps(policy) -> list[tuple[float, float, float]]:

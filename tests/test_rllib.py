@@ -15,8 +15,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-ray = pytest.importorskip("ray")
-pytest.importorskip("ray.rllib")
+from extras import need  # noqa: E402, I001
+
+ray = need("ray")
+need("ray.rllib")
 
 from roller_racer import rllib  # noqa: E402
 
@@ -69,7 +71,8 @@ def test_ppo_trains_with_the_native_vector_env_in_an_env_runner(local_ray):
         after = algo.get_module().get_state()
         assert any(not np.array_equal(before[k], after[k]) for k in before)
         speed = rllib.evaluate(algo)
-        assert np.isfinite(speed) and speed >= 0.0
+        # a speed was logged (the callback measured the episode: test above); NaN if none
+        assert np.isfinite(speed)
     finally:
         algo.stop()
 

@@ -12,6 +12,8 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 from roller_racer import RollerRacerEnv
 from roller_racer.sb3 import RollerRacerVecEnv
 
+from extras import need
+
 
 def actions(k: int, n: int) -> np.ndarray:
     return np.full((n, 1), 1.0 if (k // 25) % 2 == 0 else -1.0, dtype=np.float32)
@@ -145,7 +147,7 @@ def test_normalized_policy_predicts_what_sb3s_predict_does(algo, kwargs):
     from roller_racer.sb3 import NormalizedPolicy, algorithm_class
 
     if algo in ("tqc", "crossq"):
-        pytest.importorskip("sb3_contrib")
+        need("sb3_contrib")
     venv = VecNormalize(RollerRacerVecEnv(num_envs=3, seed=0))
     rng = np.random.default_rng(1)
     for _ in range(50):  # statistics away from the identity

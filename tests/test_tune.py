@@ -13,14 +13,16 @@ from pathlib import Path
 import pytest
 import yaml
 
-optuna = pytest.importorskip("optuna")
-pytest.importorskip("psycopg")
+from extras import need  # noqa: E402, I001
 
-import pg  # noqa: E402
+optuna = need("optuna")
+need("psycopg")
 
 from roller_racer import tune  # noqa: E402
 from roller_racer.train import Args as TrainArgs  # noqa: E402
 from roller_racer.train import load_config  # noqa: E402
+
+import pg  # noqa: E402
 
 # small trials: 4 envs, 4096 steps, an evaluation every 2048 steps of 20 s
 SMALL = [

@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 import yaml
 
-rl_zoo3 = pytest.importorskip("rl_zoo3")
+from extras import need  # noqa: E402, I001
+
+rl_zoo3 = need("rl_zoo3")
 
 import torch  # noqa: E402
 from rl_zoo3.exp_manager import ExperimentManager  # noqa: E402
