@@ -166,3 +166,70 @@ class Oracle:
             norm = math.hypot(nx, ny)
             ax, ay = nx / norm, ny / norm
         return dict(p=p_mom, phi=phi, phid=u, psi=psi, x=x, y=y, axis_x=ax, axis_y=ay), reward
+
+
+def periodic_kx(
+    phi, phid, phidd, T: float, params: dict | None = None, dynamics: str = "derived"
+) -> dict[str, float]:
+    """k_x of a T-periodic hinge trajectory (phi, phid, phidd: functions of t) by solve_ivp
+    (DOP853, rtol 1e-11) on the v1 form of the reduced equation: the periodic v1(0) from the
+    monodromy of the linear v1 equation (runs from v1(0) = 0 and 1), then one period of (v1,
+    psi, x, y, integral of psi); k_x is P's displacement along the mean heading per period."""
+    from scipy.integrate import solve_ivp
+
+    p = TABLE_II if params is None else params
+    o = Oracle(p, dynamics)
+    c1, c2 = p["c1"], p["c2"]
+
+    def f(t, y):
+        ph, u, ud = phi(t), phid(t), phidd(t)
+        v1, psi = y[0], y[1]
+        om = -(v1 * np.sin(ph) + c2 * u) / (c1 * np.cos(ph) + c2)
+        v2 = -c1 * om
+        return [
+            o.v1_dot(ph, u, ud, v1),
+            om,
+            v1 * np.cos(psi) - v2 * np.sin(psi),
+            v1 * np.sin(psi) + v2 * np.cos(psi),
+            psi,
+        ]
+
+    kw = dict(method="DOP853", rtol=1e-11, atol=1e-13)
+    a = solve_ivp(lambda t, y: f(t, [y[0], 0, 0, 0, 0])[:1], (0, T), [0.0], **kw).y[0, -1]
+    b = solve_ivp(lambda t, y: f(t, [y[0], 0, 0, 0, 0])[:1], (0, T), [1.0], **kw).y[0, -1]
+    q0 = a / (1 - (b - a))
+    y = solve_ivp(f, (0, T), [q0, 0, 0, 0, 0], **kw).y[:, -1]
+    psi_star = y[4] / T
+    kx = (y[2] * np.cos(psi_star) + y[3] * np.sin(psi_star)) / T
+    return dict(kx=kx, v1_0=q0, psi_star=psi_star)
+
+
+def stroke(amplitude: float, rate: float, accel: float):
+    """The stroke gait typed in from its definition: phi from -amplitude to +amplitude and
+    back, starting and ending each half at rest, accelerating and braking at ``accel`` and
+    cruising at ``rate`` between (a triangle-topped rate profile where the half-stroke is too
+    short to reach it). Returns phi, phid, phidd (functions of t) and the period."""
+    span = 2 * amplitude
+    top = min(rate, math.sqrt(accel * span))  # the cruise rate the half-stroke reaches
+    ramp = top / accel
+    cruise = (span - top * ramp) / top
+    half = 2 * ramp + cruise
+
+    def state(t):
+        k, s = divmod(t, half)
+        sign = 1.0 if int(k) % 2 == 0 else -1.0  # up, then down
+        if s < ramp:
+            x, u, a = 0.5 * accel * s * s, accel * s, accel
+        elif s < ramp + cruise:
+            x, u, a = top * ramp / 2 + top * (s - ramp), top, 0.0
+        else:
+            r = half - s
+            x, u, a = span - 0.5 * accel * r * r, accel * r, -accel
+        return sign * (x - amplitude), sign * u, sign * a
+
+    return (
+        lambda t: state(t)[0],
+        lambda t: state(t)[1],
+        lambda t: state(t)[2],
+        2 * half,
+    )

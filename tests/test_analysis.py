@@ -11,7 +11,7 @@ from scipy.integrate import quad, solve_ivp
 from roller_racer import NSharpGait, SinusoidGait
 from roller_racer import analysis as A
 
-from numpy_oracle import TABLE_II, Oracle
+from numpy_oracle import TABLE_II, Oracle, periodic_kx
 
 
 def family(alpha: float, N: int, T: float):
@@ -37,33 +37,8 @@ def family(alpha: float, N: int, T: float):
 
 
 def scipy_kx(alpha: float, N: int, T: float, dynamics: str = "derived") -> dict[str, float]:
-    """k_x by solve_ivp (rtol 1e-11) on the v1 form of the reduced equation: monodromy from
-    v1(0) = 0 and 1, then one period of (v1, psi, x, y, integral of psi)."""
-    o = Oracle(TABLE_II, dynamics)
-    phi, phid, phidd = family(alpha, N, T)
-    c1, c2 = TABLE_II["c1"], TABLE_II["c2"]
-
-    def f(t, y):
-        ph, u, ud = phi(t), phid(t), phidd(t)
-        v1, psi = y[0], y[1]
-        om = -(v1 * np.sin(ph) + c2 * u) / (c1 * np.cos(ph) + c2)
-        v2 = -c1 * om
-        return [
-            o.v1_dot(ph, u, ud, v1),
-            om,
-            v1 * np.cos(psi) - v2 * np.sin(psi),
-            v1 * np.sin(psi) + v2 * np.cos(psi),
-            psi,
-        ]
-
-    kw = dict(method="DOP853", rtol=1e-11, atol=1e-13)
-    a = solve_ivp(lambda t, y: f(t, [y[0], 0, 0, 0, 0])[:1], (0, T), [0.0], **kw).y[0, -1]
-    b = solve_ivp(lambda t, y: f(t, [y[0], 0, 0, 0, 0])[:1], (0, T), [1.0], **kw).y[0, -1]
-    q0 = a / (1 - (b - a))
-    y = solve_ivp(f, (0, T), [q0, 0, 0, 0, 0], **kw).y[:, -1]
-    psi_star = y[4] / T
-    kx = (y[2] * np.cos(psi_star) + y[3] * np.sin(psi_star)) / T
-    return dict(kx=kx, v1_0=q0, psi_star=psi_star)
+    """k_x of the family (5) gait by the solve_ivp oracle (``numpy_oracle.periodic_kx``)."""
+    return periodic_kx(*family(alpha, N, T), T, dynamics=dynamics)
 
 
 @pytest.mark.parametrize(
@@ -153,9 +128,41 @@ def test_phi0_turns_the_heading_and_phi0_zero_does_not():
     assert abs(straight["heading_turn"]) < 1e-8 and straight["radius"] > 1e6
     turning = A.periodic_regime(0.5, 2, 1.0, 0.1)
     assert abs(turning["heading_turn"]) > 1e-3
-    # the chord per period on a circle of that radius
-    chord = np.hypot(turning["dx"], turning["dy"])
-    assert chord == pytest.approx(2 * turning["radius"] * abs(np.sin(turning["heading_turn"] / 2)))
+    # solve_ivp from the periodic state the kernel reports (v1_0, psi = 0, P at the origin),
+    # with the hinge at phi0 + eq. (5): each period turns the heading and moves P by what the
+    # kernel says, and P's positions at the period boundaries lie on a circle of its radius
+    o, phi0 = Oracle(TABLE_II), 0.1
+    phi, phid, phidd = family(0.5, 2, 1.0)
+    c1, c2 = TABLE_II["c1"], TABLE_II["c2"]
+
+    def f(t, y):
+        ph, u = phi0 + phi(t), phid(t)
+        v1, psi = y[0], y[1]
+        om = -(v1 * np.sin(ph) + c2 * u) / (c1 * np.cos(ph) + c2)
+        return [
+            o.v1_dot(ph, u, phidd(t), v1),
+            om,
+            v1 * np.cos(psi) + c1 * om * np.sin(psi),
+            v1 * np.sin(psi) - c1 * om * np.cos(psi),
+        ]
+
+    sol = solve_ivp(
+        f,
+        (0, 3),
+        [turning["v1_0"], 0, 0, 0],
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-13,
+        t_eval=[0, 1, 2, 3],
+    )
+    v1, psi, x, y = sol.y
+    assert v1[1:] == pytest.approx([turning["v1_0"]] * 3, rel=1e-7)  # periodic
+    assert np.diff(psi) == pytest.approx([turning["heading_turn"]] * 3, rel=1e-7)
+    assert (x[1], y[1]) == pytest.approx((turning["dx"], turning["dy"]), rel=1e-7)
+    a, b, c = (np.array([x[k], y[k]]) for k in range(3))
+    cross = (b - a)[0] * (c - a)[1] - (b - a)[1] * (c - a)[0]
+    circumradius = np.linalg.norm(b - a) * np.linalg.norm(c - b) * np.linalg.norm(c - a)
+    assert circumradius / (2 * abs(cross)) == pytest.approx(turning["radius"], rel=1e-6)
     mirrored = A.periodic_regime(0.5, 2, 1.0, -0.1)
     assert mirrored["heading_turn"] == pytest.approx(-turning["heading_turn"], rel=1e-8)
 

@@ -46,14 +46,33 @@ def _check_invariants(env: RollerRacerEnv) -> None:
     assert abs(np.hypot(s["axis_x"], s["axis_y"]) - 1) < 1e-9
 
 
+def _valid(name: str, arg) -> bool:
+    """Whether the API must accept the call (an oracle written from the documented
+    contract, not from what the env does): a finite float32 or float64 action of shape
+    (1,), a seed in [0, 2**64) or None, a save, the restore of a blob the env wrote."""
+    if name == "step":
+        return (
+            isinstance(arg, np.ndarray)
+            and arg.dtype in (np.float32, np.float64)
+            and arg.shape == (1,)
+            and bool(np.isfinite(arg).all())
+        )
+    if name == "reset":
+        return arg is None or 0 <= arg < 2**64
+    return name == "save" or arg == "good"
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(op, min_size=1, max_size=60), st.sampled_from(["velocity", "position"]))
 def test_random_api_sequences_never_crash_and_keep_the_invariants(ops, mode):
+    """A valid call succeeds; an invalid one is a ValueError that leaves the state exactly
+    as it was."""
     env = RollerRacerEnv(action_mode=mode)
     env.reset(seed=0)
     saved = env.get_state()
     for name, arg in ops:
         before = env.get_state()
+        valid = _valid(name, arg)
         try:
             if name == "step":
                 obs, r, term, trunc, info = env.step(arg)
@@ -70,9 +89,11 @@ def test_random_api_sequences_never_crash_and_keep_the_invariants(ops, mode):
                     "empty": b"",
                 }[arg]
                 env.set_state(blob)
-        except ValueError:
-            # a refused call leaves the state exactly as it was
+        except ValueError as e:
+            assert not valid, f"a valid {name}({arg!r}) was refused: {e}"
             assert env.get_state() == before
+        else:
+            assert valid, f"an invalid {name}({arg!r}) was accepted"
         _check_invariants(env)
 
 

@@ -14,6 +14,8 @@ from roller_racer import RollerRacerVectorEnv, StrokeGait, _core, analysis
 from roller_racer import robustness as rb
 from roller_racer.params import RacerParams
 
+from extras import need
+
 ROOT = Path(__file__).resolve().parents[1]
 AGENT = ROOT / "training" / "agents" / "ppo" / "RollerRacer-v0_1"
 
@@ -125,10 +127,18 @@ def test_drive_measures_what_a_single_env_rollout_measures():
 
 
 def test_each_vehicles_own_stroke_reaches_its_bound():
+    """Each vehicle's best stroke, driven by StrokeGait's tracking in the env, against the
+    closed-form bound of the exact stroke. Nothing here is learned: the scores are the
+    kernel's and the gait's, the same on every CPU to rounding. Measured on these 8 vehicles
+    (7 with a forward stroke): median 0.9922, worst 0.9611 (vehicle 6, the slowest, 0.38
+    m/s, the only one whose best stroke cruises below the drive's rate limit, at 8.1 rad/s:
+    there the gait's tracking at 50 Hz, not the limit, holds the rate). The thresholds sit
+    0.002 below those figures: a change to the tracking or the bound that costs more than
+    that fails here."""
     res = rb.evaluate({}, spread=0.1, vehicles=8, seed=0)
     assert res["policies"] == list(rb.GAITS)
     s = res["summary"]["own_stroke"]
-    assert s["median"] >= 0.97 and s["worst"] >= 0.85, s
+    assert s["n"] == 7 and s["median"] >= 0.990 and s["worst"] >= 0.959, s
     for row in res["table"]:
         assert row["forward"] == (row["bound"] >= res["min_bound"])
         assert (row["own_stroke"]["score"] is None) == (not row["forward"])
@@ -158,7 +168,7 @@ def test_evaluate_refuses_bad_arguments(kwargs, match):
 
 
 def test_the_command_on_the_committed_agent(tmp_path):
-    pytest.importorskip("stable_baselines3")
+    need("stable_baselines3")
     argv = [
         str(AGENT),
         "--vehicles",
@@ -187,7 +197,7 @@ def test_replicas_repeat_the_run_without_noise_and_range_its_statistics_with_it(
     """Replicas without noise are the unperturbed run, bit for bit; with noise they move
     (the robust agent's strokes do not saturate, so its observations reach its actions), and
     each statistic's range is the one the test computes from the per-vehicle scores."""
-    pytest.importorskip("stable_baselines3")
+    need("stable_baselines3")
     policy, env_kwargs, _ = rb.load_agent(ROBUST)
     kw = dict(spread=0.1, vehicles=6, env_kwargs=env_kwargs, seconds=40, tail=10, gaits=False)
     quiet = rb.evaluate({"agent": policy}, replicas=2, noise=0.0, **kw)
@@ -221,7 +231,7 @@ def test_the_command_refuses_a_bad_spread(capsys):
 
 
 def test_collocation_refines_the_bound_where_it_finds_a_faster_gait():
-    pytest.importorskip("casadi")
+    need("casadi")
     # the vehicle of reset seed 6 at +-10%: a slow one, its best stroke at the joint limit
     res = rb.evaluate({}, spread=0.1, vehicles=1, seed=6, gaits=False, collocation=True)
     assert res["bound_method"] == "best stroke and collocation"

@@ -11,9 +11,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from stable_baselines3.common.vec_env import VecNormalize
 
 from roller_racer import agents, analysis
-from roller_racer.sb3 import ALGOS, NormalizedPolicy, RollerRacerVecEnv, load_policy
+from roller_racer.sb3 import (
+    ALGOS,
+    NormalizedPolicy,
+    RollerRacerVecEnv,
+    algorithm_class,
+    load_policy,
+)
+
+from extras import need
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "training" / "agents"
@@ -27,7 +36,7 @@ def run_script(name: str, argv: list[str]):
 @pytest.mark.parametrize("algo", ALGOS)
 def test_a_short_training_run_writes_a_run_that_loads(tmp_path, algo):
     if algo in ("tqc", "crossq"):
-        pytest.importorskip("sb3_contrib")
+        need("sb3_contrib")
     run = run_script(
         "train",
         [
@@ -56,15 +65,20 @@ def test_a_short_training_run_writes_a_run_that_loads(tmp_path, algo):
         assert (run / f).exists(), f
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["total_timesteps"] >= 2048 and metrics["algo"] == algo
-    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    # the saved run loads as the policy SB3 itself would rebuild from the two files: its
+    # model (trained for the run's steps) on observations normalised by its statistics
     policy = load_policy(str(run / "model.zip"), str(run / "vecnormalize.pkl"), algo)
-    speed = analysis.steady_speed(
-        policy,
-        seconds=20,
-        tail=10,
-        env_kwargs=cfg["env"] and {k: v for k, v in cfg["env"].items() if v is not None},
-    )
-    assert speed >= 0.0
+    model = algorithm_class(algo).load(run / "model.zip", device="cpu")
+    assert model.num_timesteps == metrics["total_timesteps"]
+    vn = VecNormalize.load(str(run / "vecnormalize.pkl"), RollerRacerVecEnv(1))
+    venv = RollerRacerVecEnv(4, seed=3)
+    obs = [venv.reset()]
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        obs.append(venv.step(rng.uniform(-1, 1, (4, 1)).astype(np.float32))[0])
+    batch = np.concatenate(obs)
+    expected = model.predict(vn.normalize_obs(batch), deterministic=True)[0]
+    np.testing.assert_array_equal(policy.predict(batch, deterministic=True)[0], expected)
     assert list((run / "tb").iterdir()), "no TensorBoard logs"
 
 
@@ -150,7 +164,7 @@ def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
     for a stable straight gait that spread is a point, and the check the 1% one."""
     recorded = json.loads((agent / "result.json").read_text())
     if recorded["algo"] in ("tqc", "crossq"):
-        pytest.importorskip("sb3_contrib")
+        need("sb3_contrib")
     argv = [str(agent), "--out", str(tmp_path), "--gif-seconds", "1", "--robustness-vehicles", "3"]
     res = run_script("compare", argv)
     run = np.load(tmp_path / "learned.npz")
@@ -272,3 +286,71 @@ def test_a_frame_stacked_policy_acts_as_sb3s_vecframestack_drives_it(tmp_path):
         NormalizedPolicy(policy.model, None).predict(np.zeros(4, np.float32))
     with pytest.raises(ValueError, match=r"state must be the stack of 3 frames of 2 env\(s\)"):
         policy.predict(o2, state=np.zeros((2, 6), np.float32))
+
+
+BENCHMARK = ROOT / "training" / "benchmark"
+
+
+def benchmark_agents() -> list[tuple[Path, Path]]:
+    """The committed agents that are a benchmark run's best model, with that run's result
+    file: the run of the agent's algorithm's own entry with the agent's seed, trained with
+    the agent's hyper-parameters (the export keeps the run's config)."""
+    found = []
+    for agent in committed_agents():
+        a = agents.locate(agent)
+        result = BENCHMARK / a.cfg["algo"] / f"seed_{a.cfg['seed']}.json"
+        if agent.parent.name == a.cfg["algo"] and result.exists():
+            if json.loads(result.read_text())["hyperparams"] == a.cfg["hyperparams"]:
+                found.append((agent, result))
+    return found
+
+
+@pytest.mark.parametrize(
+    ("agent", "result"), benchmark_agents(), ids=lambda p: str(p.relative_to(ROOT))
+)
+def test_a_committed_benchmark_record_is_what_its_best_model_does(agent, result):
+    """The benchmark's result files are records of runs whose models are not committed,
+    but the committed agents of five algorithms are such runs' best models (the PPO agent
+    was trained before ppo.yaml took its current form, and no committed run holds it). Each
+    is driven again as the benchmark measured it (``SteadySpeedEval``: one env reset with
+    the run's evaluation seed, the deterministic policy, the steady speed over the last 60
+    s of 200 s) and must give the recorded best speed and score. Where the two differ by
+    more than 1e-6, the recorded figure must lie within the spread that rounding-level
+    observation noise (1e-6, relative) makes over four runs: a wandering gait's speed
+    depends on the last bits of the policy's float32 outputs, which differ between CPUs."""
+    rec = json.loads(result.read_text())
+    a = agents.locate(agent)
+    if a.cfg["algo"] in ("tqc", "crossq"):
+        need("sb3_contrib")
+    env_kwargs = agents.measured_env_kwargs(a.cfg)
+    vecnormalize = str(a.vecnormalize) if a.vecnormalize else None
+    policy = load_policy(str(a.model), vecnormalize, a.cfg["algo"], env_kwargs)
+    seconds, tail = float(a.cfg["eval"]["seconds"]), float(a.cfg["eval"]["tail"])
+    assert (seconds, tail) == (200.0, 60.0)
+
+    def measure(p) -> float:
+        return analysis.tail_speed(analysis.rollout(p, seconds, env_kwargs, rec["eval_seed"]), tail)
+
+    speed = measure(policy)
+    assert rec["best_score"] == pytest.approx(rec["best_steady_speed"] / rec["bound"], rel=1e-12)
+    if speed == pytest.approx(rec["best_steady_speed"], rel=1e-6):
+        return
+    rng = np.random.default_rng(0)
+
+    class Noisy:
+        def predict(self, obs, **kw):
+            noise = (1 + 1e-6 * rng.standard_normal(np.shape(obs))).astype(np.float32)
+            return policy.predict(obs * noise, **kw)
+
+    runs = [speed] + [measure(Noisy()) for _ in range(4)]
+    assert 0.99 * min(runs) <= rec["best_steady_speed"] <= 1.01 * max(runs), (rec, runs)
+
+
+def test_five_algorithms_have_a_committed_benchmark_record_to_check():
+    assert sorted(a.parent.name for a, _ in benchmark_agents()) == [
+        "a2c",
+        "crossq",
+        "sac",
+        "td3",
+        "tqc",
+    ]
