@@ -7,7 +7,7 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum Error {
     /// A physical parameter, a drive limit or an env option is out of its allowed range.
-    #[error("invalid {field} = {value}: {requirement}")]
+    #[error("invalid {field} = {}: {requirement}", Shown(*.value))]
     InvalidParameter {
         /// The field's name as the user spells it (`m1`, `phi_max`, `dt`, ...).
         field: &'static str,
@@ -64,6 +64,23 @@ pub enum Error {
     InvalidState(String),
 }
 
+/// A number as a message shows it: plain where that is short, in exponent form where
+/// plain notation would be long (`1e300` has 301 digits plainly), NaN and inf as such.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shown(pub f64);
+
+impl std::fmt::Display for Shown {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.0;
+        let a = v.abs();
+        if v == 0.0 || !v.is_finite() || (1e-4..1e6).contains(&a) {
+            write!(f, "{v}")
+        } else {
+            write!(f, "{v:e}")
+        }
+    }
+}
+
 /// Shorthand for results of the kernel.
 pub type Result<T> = std::result::Result<T, Error>;
 
@@ -76,5 +93,29 @@ pub(crate) fn check(cond: bool, field: &'static str, value: f64, requirement: &s
             value,
             requirement: requirement.to_string(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_refusal_shows_its_value_briefly() {
+        let e = |value: f64| {
+            Error::InvalidParameter {
+                field: "dt",
+                value,
+                requirement: "must be > 0".into(),
+            }
+            .to_string()
+        };
+        assert_eq!(e(-1e300), "invalid dt = -1e300: must be > 0");
+        assert_eq!(e(2.5e-9), "invalid dt = 2.5e-9: must be > 0");
+        assert_eq!(e(-0.02), "invalid dt = -0.02: must be > 0");
+        assert_eq!(e(123456.0), "invalid dt = 123456: must be > 0");
+        assert_eq!(e(f64::NAN), "invalid dt = NaN: must be > 0");
+        assert_eq!(e(f64::NEG_INFINITY), "invalid dt = -inf: must be > 0");
+        assert_eq!(e(0.0), "invalid dt = 0: must be > 0");
     }
 }

@@ -260,3 +260,66 @@ mod tests {
         }
     }
 }
+
+/// RK4's stability interval on the negative real axis: its amplification factor
+/// R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 satisfies |R(z)| <= 1 for real z in
+/// [-RK4_REAL_STABILITY, 0] and |R(z)| > 1 just beyond it (docs/dynamics.md §12).
+pub const RK4_REAL_STABILITY: f64 = 2.785_293_563_405_282;
+
+/// Points of the joint range at which [`largest_stable_step`] evaluates the decay rate.
+const STABILITY_GRID: usize = 512;
+
+/// The largest RK4 substep that is stable for `model` under the drive's `limits`
+/// (docs/dynamics.md §12): RK4_REAL_STABILITY / max over |phi| <= phi_max of
+/// C(phi) + phid_max |A(phi) / phid|, the fastest decay rate the momentum equation can have
+/// with the rate held at any |phid| <= phid_max. Infinite where nothing decays.
+pub fn largest_stable_step(model: &Model, limits: &crate::params::Limits) -> f64 {
+    let mut fastest = 0.0f64;
+    for k in 0..=STABILITY_GRID {
+        let phi = limits.phi_max * (2.0 * k as f64 / STABILITY_GRID as f64 - 1.0);
+        let t = model.terms(phi);
+        fastest = fastest.max(t.c + limits.phid_max * t.a_hat.abs());
+    }
+    if fastest > 0.0 {
+        RK4_REAL_STABILITY / fastest
+    } else {
+        f64::INFINITY
+    }
+}
+
+#[cfg(test)]
+mod stability_tests {
+    use super::*;
+    use crate::params::{Dynamics, Limits, Params};
+
+    fn r(z: f64) -> f64 {
+        1.0 + z + z * z / 2.0 + z.powi(3) / 6.0 + z.powi(4) / 24.0
+    }
+
+    #[test]
+    fn the_stability_interval_is_where_rk4s_amplification_reaches_one() {
+        assert!((r(-RK4_REAL_STABILITY).abs() - 1.0).abs() < 1e-12);
+        for z in [-2.7, -2.0, -1.0, -0.1] {
+            assert!(r(z).abs() < 1.0, "{z}");
+        }
+        assert!(r(-RK4_REAL_STABILITY * 1.001).abs() > 1.0);
+    }
+
+    #[test]
+    fn table_ii_is_stable_far_beyond_the_default_step_and_scales_with_the_masses() {
+        let lim = Limits::default();
+        let nominal = largest_stable_step(
+            &Model::new(&Params::default(), Dynamics::Derived).unwrap(),
+            &lim,
+        );
+        assert!(nominal > 10.0 * 0.02 / 4.0, "{nominal}");
+        // masses and inertias scaled by s: A / phid is unchanged (a ratio of inertias), the
+        // friction rate C grows as 1 / s, so the bound falls
+        let mut light = Params::default();
+        for m in [&mut light.m1, &mut light.m2, &mut light.i1, &mut light.i2] {
+            *m *= 1e-4;
+        }
+        let small = largest_stable_step(&Model::new(&light, Dynamics::Derived).unwrap(), &lim);
+        assert!(small < nominal / 10.0, "{small} {nominal}");
+    }
+}

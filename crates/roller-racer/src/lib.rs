@@ -37,7 +37,7 @@ pub use batch::{
 };
 pub use dynamics::{Model, PhiTerms};
 pub use error::{Error, Result};
-pub use integrator::{rk4_substep, KinState, Trig};
+pub use integrator::{largest_stable_step, rk4_substep, KinState, Trig, RK4_REAL_STABILITY};
 pub use named::Named;
 pub use params::{Dynamics, Limits, Params, PARAM_NAMES, S1_MARGIN};
 pub use render::{render_frame, View};

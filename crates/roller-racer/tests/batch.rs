@@ -755,15 +755,66 @@ fn sizes_that_cannot_be_allocated_and_counts_that_would_hang_are_refused() {
 }
 
 #[test]
-fn a_step_whose_outputs_leave_float32_is_a_numerical_failure() {
-    // stiff friction: RK4 at the default step diverges within a few steps; every output is
-    // then either finite in float32 or the step is a failure that keeps the last state
+fn stiff_friction_beyond_rk4s_stability_is_refused_and_runs_with_the_substeps_it_asks_for() {
+    // k2 = 1200 kg/s: RK4 at the default step (0.005 s) would diverge within a few steps
     let params = Params {
         k2: 1200.0,
         ..Default::default()
     };
     let cfg = EnvConfig {
         params,
+        autoreset: AutoReset::Disabled,
+        max_episode_steps: None,
+        ..EnvConfig::default()
+    };
+    let h_max = roller_racer::largest_stable_step(
+        &roller_racer::Model::new(&params, cfg.dynamics).unwrap(),
+        &cfg.limits,
+    );
+    let need = (cfg.dt / h_max).ceil() as u32;
+    let e = Batch::new(cfg, 4, 0).unwrap_err().to_string();
+    assert!(
+        e.contains("invalid dt = 0.02") && e.contains(&format!("substeps to >= {need}")),
+        "{e}"
+    );
+    // with those substeps the same vehicle steps with finite, decaying speeds
+    let cfg = EnvConfig {
+        substeps: need,
+        ..cfg
+    };
+    let mut b = Batch::new(cfg, 4, 0).unwrap();
+    let mut bufs = Bufs::new(&b);
+    bufs.reset(&mut b);
+    for k in 0..200 {
+        let a = if k % 10 < 5 { 1.0f32 } else { -1.0 };
+        bufs.step(&mut b, &[a; 4]).unwrap();
+        assert!(
+            bufs.obs.iter().all(|v| v.is_finite() && v.abs() < 1e3),
+            "step {k}"
+        );
+        assert!(
+            bufs.te.iter().all(|&t| !t),
+            "step {k}: no numerical failure"
+        );
+    }
+    // one substep fewer is refused (the bound is tight to the substep)
+    let fewer = EnvConfig {
+        substeps: need - 1,
+        ..EnvConfig {
+            params,
+            ..EnvConfig::default()
+        }
+    };
+    assert!(Batch::new(fewer, 4, 0).is_err());
+}
+
+#[test]
+fn a_step_whose_outputs_leave_float32_is_a_numerical_failure() {
+    // a control cost so large that the reward leaves float32 at the first full command;
+    // every output is then either finite in float32 or the step is a failure that keeps the
+    // last state
+    let cfg = EnvConfig {
+        ctrl_cost_weight: 1e300,
         autoreset: AutoReset::Disabled,
         max_episode_steps: None,
         ..EnvConfig::default()

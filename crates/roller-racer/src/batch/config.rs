@@ -2,7 +2,9 @@
 //! the layouts of the observation and info buffers.
 
 use crate::actuator::ActionMode;
-use crate::error::{check, Result};
+use crate::dynamics::Model;
+use crate::error::{check, Result, Shown};
+use crate::integrator::largest_stable_step;
 use crate::params::{Dynamics, Limits, Params, PARAM_NAMES};
 
 use super::snapshot::Fnv;
@@ -163,6 +165,32 @@ impl EnvConfig {
             self.substeps as f64,
             "must be in 1..=10000 (each is an RK4 step of every env)",
         )?;
+        // the RK4 substep must lie inside RK4's stability interval for the fastest decay of
+        // this vehicle's momentum equation (docs/dynamics.md §12); beyond it the step
+        // returns huge finite values instead of failing
+        let h = self.dt / self.substeps as f64;
+        let h_max = largest_stable_step(
+            &Model::new_unchecked(&self.params, self.dynamics),
+            &self.limits,
+        );
+        if h > h_max {
+            let need = (self.dt / h_max).ceil();
+            return Err(crate::Error::InvalidParameter {
+                field: "dt",
+                value: self.dt,
+                requirement: format!(
+                    "the RK4 substep dt / substeps = {} s (substeps = {}) is beyond the largest \
+                     stable step {} s of these parameters and limits (RK4's stability interval \
+                     2.785 over the fastest decay rate of the momentum equation, \
+                     docs/dynamics.md §12): lower dt to <= {} s or raise substeps to >= {}",
+                    Shown(h),
+                    self.substeps,
+                    Shown(h_max),
+                    Shown(h_max * self.substeps as f64),
+                    Shown(need),
+                ),
+            });
+        }
         check(
             self.heading_tau.is_finite() && self.heading_tau > 0.0,
             "heading_tau",

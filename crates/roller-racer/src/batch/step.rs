@@ -6,7 +6,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::actuator::command_rate_lanes;
 use crate::dynamics::{Consts, Model, PhiTerms};
-use crate::integrator::{rk4_substep_trig, KinState, Trig};
+use crate::integrator::{largest_stable_step, rk4_substep_trig, KinState, Trig};
 use crate::params::Params;
 use crate::simd::{Real, V};
 
@@ -84,8 +84,10 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
     let cfg = &ctx.cfg;
     let rng = &mut l.rngs[i];
     if let Some(spread) = &cfg.domain_randomization {
-        // Redraw until the geometry is admissible (the drive's limits need S1 > 0); with
-        // moderate spreads the first draw always is.
+        // Redraw until the geometry is admissible (the drive's limits need S1 > 0) and the
+        // RK4 substep is stable for the drawn vehicle (docs/dynamics.md §12); with moderate
+        // spreads the first draw always is.
+        let h = cfg.dt / cfg.substeps as f64;
         let base = cfg.params.to_array();
         let sp = spread.to_array();
         let mut params = cfg.params;
@@ -95,7 +97,10 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
                 *x *= 1.0 + uniform(rng, s);
             }
             let cand = Params::from_array(v);
-            if cand.validate().is_ok() && cfg.limits.validate(&cand).is_ok() {
+            if cand.validate().is_ok()
+                && cfg.limits.validate(&cand).is_ok()
+                && largest_stable_step(&Model::new_unchecked(&cand, cfg.dynamics), &cfg.limits) >= h
+            {
                 params = cand;
                 break;
             }
