@@ -134,6 +134,14 @@ fn array_arg<'py, A: FromPyObjectOwned<'py>>(
 ) -> PyResult<A> {
     v.extract::<A>().map_err(|e| {
         let e: PyErr = e.into();
+        // numpy's borrow checking: the array is one this call already holds as another
+        // argument (the same array, or a view of it)
+        if e.to_string().contains("already borrowed") {
+            return PyValueError::new_err(format!(
+                "{name} shares memory with another array of this call: each buffer must be \
+                 an array of its own"
+            ));
+        }
         let got = match (v.getattr("dtype"), v.getattr("shape")) {
             (Ok(d), Ok(s)) => format!("an array of dtype {d} and shape {s}"),
             _ => format!(
@@ -801,6 +809,20 @@ impl BatchCore {
             check_action_shape(a.shape(), n)?;
             let s = c_slice(&a, "actions")?;
             detached(py, || inner.step(s, out))
+        } else if actions
+            .getattr("dtype")
+            .and_then(|d| d.getattr("name"))
+            .is_ok_and(|d| d.to_string() == "float32" || d.to_string() == "float64")
+            && actions
+                .getattr("ndim")
+                .and_then(|d| d.extract::<usize>())
+                .is_ok_and(|d| d == 1 || d == 2)
+        {
+            // the dtype and dimensions fit: the array is borrowed by this call already
+            Err(PyValueError::new_err(
+                "actions share memory with an output buffer of this call (obs, reward, \
+                 terminated, truncated, info or final_obs): pass them in an array of their own",
+            ))
         } else {
             let desc = match actions.getattr("dtype") {
                 Ok(d) => format!(
