@@ -90,6 +90,21 @@ def _check_seed(seed: Any, what: str = "seed") -> int:
     return int(seed)
 
 
+def _check_options(options: Any, accepted: tuple[str, ...], where: str) -> dict[str, Any]:
+    """The reset options as a dict, or ValueError naming a key the env does not know (a
+    misspelt option would otherwise be ignored without a word)."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    unknown = sorted(str(k) for k in options if k not in accepted)
+    if unknown:
+        known = ", ".join(repr(k) for k in accepted) if accepted else "none"
+        hint = "; the seed is reset's own argument: reset(seed=...)" if "seed" in unknown else ""
+        raise ValueError(f"unknown reset option(s) {unknown}: {where} accepts {known}{hint}")
+    return options
+
+
 def _core_kwargs(
     params: RacerParams | dict[str, float] | None,
     limits: Limits | dict[str, float] | None,
@@ -340,6 +355,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        _check_options(options, (), "RollerRacerEnv.reset")
         s = None if seed is None else _check_seed(seed)
         before = None if s is None else (self._core.get_state(), self._np_random)
         super().reset(seed=s)
@@ -389,11 +405,13 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         return self._renderer.frame(self._core, 0)
 
+    @serialised
     def state_dict(self) -> dict[str, float]:
         """The continuous state in float64: p (momentum), phi, phid, psi, x, y, the reward
         axis (axis_x, axis_y), the step count and whether a reset is pending."""
         return self._core.env_state(0)
 
+    @serialised
     def get_state(self) -> bytes:
         """The exact kernel state (dynamics, random stream, parameters) as bytes."""
         return self._core.get_state()
@@ -404,6 +422,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._core.set_state(state)
         self._core.observe(self._obs)
 
+    @serialised
     def __getstate__(self) -> dict[str, Any]:
         return {
             "kwargs": self._init_kwargs,
@@ -553,6 +572,12 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         n = self.num_envs
+        options = _check_options(options, ("reset_mask",), "RollerRacerVectorEnv.reset")
+        mask = None  # checked before the seeds change anything
+        if "reset_mask" in options:
+            mask = np.ascontiguousarray(options["reset_mask"])
+            if mask.dtype != np.bool_ or mask.shape != (n,):
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
         before = None if seed is None else (self._core.get_state(), self._np_random)
         if isinstance(seed, (list, tuple)):
             if len(seed) != n:
@@ -570,11 +595,6 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             s = _check_seed(seed)
             super().reset(seed=s)
             self._core.seed(s)
-        mask = None
-        if options and "reset_mask" in options:
-            mask = np.ascontiguousarray(options["reset_mask"])
-            if mask.dtype != np.bool_ or mask.shape != (n,):
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
         obs = np.empty((n, self._od), dtype=np.float32)
         info = np.zeros((self._core.info_dim, n))  # one row per field
         if mask is not None:
@@ -670,10 +690,12 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             return None
         return tuple(self._renderer.frame(self._core, i) for i in range(self.num_envs))
 
+    @serialised
     def state_dict(self, index: int) -> dict[str, float]:
         """The float64 state of env ``index`` (see ``RollerRacerEnv.state_dict``)."""
         return self._core.env_state(index)
 
+    @serialised
     def get_state(self) -> bytes:
         """The exact kernel state of all envs as bytes."""
         return self._core.get_state()
@@ -683,10 +705,12 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
         self._core.set_state(state)
 
+    @serialised
     def env_params(self, index: int) -> dict[str, float]:
         """The parameters env ``index`` runs with now (per env under domain randomization)."""
         return self._core.env_params(index)
 
+    @serialised
     def __getstate__(self) -> dict[str, Any]:
         return {
             "kwargs": self._init_kwargs,

@@ -37,13 +37,14 @@ from roller_racer.env import (
     RollerRacerEnv,
     _as_actions,
     _check_num_envs,
+    _check_options,
     _check_seed,
     _configure,
     _fresh_seed,
     _spaces,
     serialised,
 )
-from roller_racer.params import Limits, RacerParams
+from roller_racer.params import Limits, RacerParams, check_real
 from roller_racer.render import TraceRenderer
 
 
@@ -111,7 +112,17 @@ class RollerRacerVecEnv(VecEnv):
         self._renderer = TraceRenderer(n, enabled=render_mode is not None)
 
     @serialised
+    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
+        """SB3's options for the next reset, checked now: this env takes no reset options,
+        so any key is refused (a ValueError naming it; the options set before stay)."""
+        for o in options if isinstance(options, list) else [options]:
+            _check_options(o, (), "RollerRacerVecEnv.reset")
+        super().set_options(options)
+
+    @serialised
     def reset(self) -> VecEnvObs:
+        for o in self._options:  # set through VecEnv's own attribute, they are checked here
+            _check_options(o, (), "RollerRacerVecEnv.reset")
         for i, s in enumerate(self._seeds):
             if s is not None:
                 self._core.seed_env(i, _check_seed(s, f"seed[{i}]"))
@@ -168,6 +179,7 @@ class RollerRacerVecEnv(VecEnv):
     def close(self) -> None:
         pass
 
+    @serialised
     def __getstate__(self) -> dict[str, Any]:
         # everything but the native core, which travels as its exact state
         state = {k: v for k, v in self.__dict__.items() if k not in ("_core", "_lock")}
@@ -193,15 +205,18 @@ class RollerRacerVecEnv(VecEnv):
             return [None] * self.num_envs
         return [self._renderer.frame(self._core, i) for i in range(self.num_envs)]
 
+    @serialised
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         value = getattr(self, attr_name)
         return [value for _ in self._get_indices(indices)]
 
+    @serialised
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         if list(self._get_indices(indices)) != list(range(self.num_envs)):
             raise ValueError("the envs share one configuration: set_attr applies to all envs only")
         setattr(self, attr_name, value)
 
+    @serialised
     def env_method(
         self,
         method_name: str,
@@ -220,6 +235,7 @@ class RollerRacerVecEnv(VecEnv):
     def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
         return super()._get_indices(indices)
 
+    @serialised
     def env_params(self, index: int) -> dict[str, float]:
         """The parameters env ``index`` runs with now (per env under domain randomization)."""
         if isinstance(index, bool) or not isinstance(index, int | np.integer):
@@ -228,6 +244,7 @@ class RollerRacerVecEnv(VecEnv):
             raise ValueError(f"index must be in [0, {self.num_envs}), got {index}")
         return self._core.env_params(int(index))
 
+    @serialised
     def get_state(self) -> bytes:
         """The exact kernel state of all envs as bytes."""
         return self._core.get_state()
@@ -331,8 +348,7 @@ class BoundRewardScale(VecEnvWrapper):
 
     def __init__(self, venv: VecEnv, floor: float = 0.3) -> None:
         super().__init__(venv)
-        if isinstance(floor, bool) or not isinstance(floor, int | float) or not floor > 0:
-            raise ValueError(f"floor must be a number > 0 (m/s), got {floor!r}")
+        self.floor = check_real(floor, "floor (m/s)", 0.0, low_open=True)
         base = venv.unwrapped
         if isinstance(base, RollerRacerVecEnv):
             self._vehicle: Callable[[int], dict[str, float]] = base.env_params
@@ -348,7 +364,7 @@ class BoundRewardScale(VecEnvWrapper):
                 "BoundRewardScale wraps a RollerRacerVecEnv or a DummyVecEnv of "
                 f"RollerRacerEnvs, not {type(base).__name__}"
             )
-        self.floor, self.limits = float(floor), limits
+        self.limits = limits
         self.dynamics, self.ctrl_cost_weight = cfg["dynamics"], cfg["ctrl_cost_weight"]
         self.bound = np.ones(self.num_envs)
 
@@ -496,6 +512,22 @@ def algorithm_class(algo: str) -> type[BaseAlgorithm]:
     return cls
 
 
+#: SB3 (2.9) warns, loading a model trained with n-step returns, that its saved
+#: NStepReplayBuffer class makes ``n_steps`` be ignored. That is not so: the saved buffer
+#: keywords carry n_steps and gamma, and the loaded model has its n-step setting (tested).
+#: The warning is about SB3's own save format, not anything the user did, so the project's
+#: loaders (``load_policy``, and rl-zoo3's through ``roller_racer.zoo``) leave it out.
+NSTEP_LOAD_WARNING = (
+    r"`n_steps=\d+` is ignored because a custom `replay_buffer_class` \(`NStepReplayBuffer`\)"
+)
+
+
+def _brief(e: BaseException) -> str:
+    """An exception as a short phrase for a one-line error."""
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text[:200]}" if text else type(e).__name__
+
+
 def load_policy(
     model_path: str,
     vecnormalize_path: str | None,
@@ -503,22 +535,36 @@ def load_policy(
     env_kwargs: dict[str, Any] | None = None,
 ) -> NormalizedPolicy:
     """Loads a saved SB3 model (and its VecNormalize statistics, for an env built with
-    ``env_kwargs``) as a NormalizedPolicy."""
+    ``env_kwargs``) as a NormalizedPolicy; a file that is not one is a ValueError naming it.
+
+    Both files are unpickled: SB3's zip holds cloudpickled entries (schedules, spaces) and
+    ``vecnormalize.pkl`` is a pickle. Loading an agent from a folder runs code its author
+    could have put there: load only agents from sources you trust."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     with warnings.catch_warnings():
-        # SB3 2.9 warns, loading a model trained with n-step returns, that its saved
-        # NStepReplayBuffer class makes n_steps be ignored; the saved buffer keywords carry
-        # n_steps and gamma already, and no buffer is used here
-        warnings.filterwarnings(
-            "ignore",
-            message=r"`n_steps=\d+` is ignored because a custom `replay_buffer_class` "
-            r"\(`NStepReplayBuffer`\)",
-        )
-        model = algorithm_class(algo).load(model_path, device="cpu")
+        warnings.filterwarnings("ignore", message=NSTEP_LOAD_WARNING)
+        try:
+            model = algorithm_class(algo).load(model_path, device="cpu")
+        except Exception as e:  # SB3 raises what its zip, pickle and torch readers raise
+            raise ValueError(f"{model_path}: not a loadable {algo} model ({_brief(e)})") from None
     vn = None
     if vecnormalize_path is not None:
-        vn = VecNormalize.load(vecnormalize_path, RollerRacerVecEnv(1, **(env_kwargs or {})))
+        env = RollerRacerVecEnv(1, **(env_kwargs or {}))
+        try:
+            vn = VecNormalize.load(vecnormalize_path, env)
+        except Exception as e:  # an unpickling error can be of any type
+            raise ValueError(
+                f"{vecnormalize_path}: not VecNormalize statistics ({_brief(e)})"
+            ) from None
+        if not isinstance(vn, VecNormalize):
+            raise ValueError(f"{vecnormalize_path}: holds a {type(vn).__name__}, not VecNormalize")
+        shape = getattr(getattr(vn, "obs_rms", None), "mean", np.zeros(0)).shape
+        if vn.norm_obs and shape != env.observation_space.shape:
+            raise ValueError(
+                f"{vecnormalize_path}: statistics of observations of shape {shape}, but the "
+                f"agent's env observes {env.observation_space.shape}: another env's file"
+            )
         vn.training = False
         vn.norm_reward = False
     return NormalizedPolicy(model, vn)
