@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,7 @@ import yaml
 
 from roller_racer import RollerRacerVectorEnv, analysis
 from roller_racer.gaits import StrokeGait
+from roller_racer.params import coerce_limits
 
 #: the probe's length (env steps: 15 s at the default dt)
 PROBE_STEPS = 750
@@ -95,11 +97,14 @@ class Identifier:
 
     @classmethod
     def load(cls, path: Path) -> Identifier:
-        with np.load(path, allow_pickle=False) as z:
-            layers = sum(1 for k in z.files if k.startswith("w"))
-            weights = [(z[f"w{i}"], z[f"b{i}"]) for i in range(layers)]
-            snap = z["snap"] if "snap" in z.files else np.zeros(2)
-            ident = cls(weights, z["x_mean"], z["x_std"], z["y_mean"], z["y_std"], snap)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                layers = sum(1 for k in z.files if k.startswith("w"))
+                weights = [(z[f"w{i}"], z[f"b{i}"]) for i in range(layers)]
+                snap = z["snap"] if "snap" in z.files else np.zeros(2)
+                ident = cls(weights, z["x_mean"], z["x_std"], z["y_mean"], z["y_std"], snap)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+            raise ValueError(f"{path}: not an identifier file ({type(e).__name__}: {e})") from None
         shapes = [ident.n_inputs] + [w.shape[1] for w, _ in weights]
         if (
             not layers
@@ -147,9 +152,9 @@ class AdaptiveStroke:
         record: list[tuple[np.ndarray, np.ndarray]] | None = None,
     ) -> None:
         self.identifier, self.record = identifier, record
-        self.dt, self.action_mode = float(dt), action_mode
-        probe = StrokeGait(1.0, 1.0, 1.0, dt, limits, action_mode)  # checks dt, limits, mode
-        self.limits = probe.limits
+        lim = coerce_limits(limits)
+        probe = StrokeGait(lim.phi_max, lim.phid_max, lim.phidd_max, dt, lim, action_mode)
+        self.limits, self.dt, self.action_mode = lim, probe.dt, action_mode  # checked by it
         if identifier is not None and identifier.n_inputs % WINDOW:
             raise ValueError(f"the identifier takes {identifier.n_inputs} inputs, not k x {WINDOW}")
 
@@ -371,8 +376,9 @@ def is_agent(folder: Path) -> bool:
     p = folder / "config.yaml"
     if not p.is_file():
         return False
-    cfg = yaml.safe_load(p.read_text())
-    return isinstance(cfg, dict) and cfg.get("algo") == ALGO
+    from roller_racer import agents
+
+    return agents.read_yaml(p).get("algo") == ALGO  # a bad file: a UserError naming it
 
 
 def load(folder: Path) -> tuple[AdaptiveStroke, dict[str, Any], dict[str, Any]]:
@@ -380,14 +386,14 @@ def load(folder: Path) -> tuple[AdaptiveStroke, dict[str, Any], dict[str, Any]]:
     from roller_racer import agents
     from roller_racer.cli import UserError
 
-    cfg = yaml.safe_load((folder / "config.yaml").read_text())
+    cfg = agents.check_tables(agents.read_yaml(folder / "config.yaml"), folder / "config.yaml")
     path = folder / "identifier.npz"
     if not path.is_file():
         raise UserError(f"{folder}: an adaptive agent without its identifier.npz")
     try:
         ident = Identifier.load(path)
     except (ValueError, KeyError, OSError) as e:
-        raise UserError(f"{path}: {e}") from None
+        raise UserError(str(e) if str(path) in str(e) else f"{path}: {e}") from None
     env_kwargs = agents.measured_env_kwargs(cfg)
     try:
         env = RollerRacerVectorEnv(1, **env_kwargs)
@@ -417,7 +423,7 @@ class Args:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    from roller_racer.cli import UserError, parse_dataclass
+    from roller_racer.cli import UserError, output_dir, parse_dataclass
 
     args = parse_dataclass(Args, argv, __doc__)
     import torch
@@ -431,7 +437,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.epochs < 1:
         raise UserError(f"--epochs must be >= 1, got {args.epochs}")
     torch.set_num_threads(args.torch_threads)
-    out = Path(args.out)
+    out = output_dir(args.out, "out")
     env_kwargs: dict[str, Any] = {"action_mode": "velocity"}
     t0 = time.perf_counter()
     print(

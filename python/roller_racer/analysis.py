@@ -12,7 +12,14 @@ from typing import Any, Protocol
 import numpy as np
 
 from roller_racer import _core
-from roller_racer.params import Limits, RacerParams, _as_float, coerce_limits, coerce_params
+from roller_racer.params import (
+    Limits,
+    RacerParams,
+    _as_float,
+    check_real,
+    coerce_limits,
+    coerce_params,
+)
 
 ParamsLike = RacerParams | dict[str, float] | None
 
@@ -141,12 +148,9 @@ def stroke_speed(
     """k_x of the stroke gait (``optimal_stroke``'s shape) of ``amplitude`` cruising at
     ``rate``, at the drive's acceleration limit: the periodic regime of the exact gait."""
     lim = coerce_limits(limits)
-    t, phi, phid, _ = (
-        np.array(v)
-        for v in _core.stroke_gait(
-            _as_float(amplitude, "amplitude"), _as_float(rate, "rate"), lim.phidd_max, 2000
-        )
-    )
+    amplitude = check_real(amplitude, "amplitude", 0.0, lim.phi_max, True, " (the drive's phi_max)")
+    rate = check_real(rate, "rate", 0.0, lim.phid_max, True, " (the drive's phid_max)")
+    t, phi, phid, _ = (np.array(v) for v in _core.stroke_gait(amplitude, rate, lim.phidd_max, 2000))
     return float(gait_regime(t[:-1], phi[:-1], phid[:-1], t[-1], params, dynamics)["kx"])
 
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from roller_racer.params import Limits, coerce_limits
+from roller_racer.params import Limits, check_real, check_reals, coerce_limits
 
 
 def _batched(
@@ -45,11 +45,9 @@ class _Tracking:
         self, dt: float, limits: Limits | dict[str, float] | None, action_mode: str
     ) -> None:
         """Checks and sets what every tracked gait shares: its step, limits and action mode."""
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+        self.dt = check_real(dt, "dt", 0.0, low_open=True)
         if action_mode not in ("velocity", "position"):
             raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
-        self.dt = float(dt)
         self.limits = coerce_limits(limits)
         self.action_mode = action_mode
 
@@ -95,10 +93,15 @@ class NSharpGait(_Tracking):
     ) -> None:
         if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 0:
             raise ValueError(f"N must be an int >= 0, got {N!r}")
-        if not (np.isfinite(T) and T > 0):
-            raise ValueError(f"T must be finite and > 0, got {T!r}")
+        T = check_real(T, "T", 0.0, low_open=True)
         self._set_tracking(dt, limits, action_mode)
-        self.alpha, self.N, self.T, self.phi0 = float(alpha), int(N), float(T), float(phi0)
+        # the gait swings over phi0 +- alpha, which the drive's joint limit must hold
+        pm = self.limits.phi_max
+        phi0 = check_real(phi0, "phi0", -pm, pm, why=" (the drive's phi_max)")
+        alpha = check_real(
+            alpha, "alpha", 0.0, pm - abs(phi0), why=" (phi_max - |phi0|: the joint limit)"
+        )
+        self.alpha, self.N, self.T, self.phi0 = alpha, int(N), T, phi0
         self._c = prod((2 * n + 1) / (2 * n) for n in range(1, self.N + 1))
         self._coef = np.array(
             [(-1) ** j * comb(self.N, j) / (2 * j + 1) for j in range(self.N + 1)]
@@ -141,10 +144,11 @@ class TabulatedGait(_Tracking):
         limits: Limits | dict[str, float] | None = None,
         action_mode: str = "velocity",
     ) -> None:
-        if not (np.isfinite(period) and period > 0):
-            raise ValueError(f"period must be finite and > 0, got {period!r}")
+        period = check_real(period, "period", 0.0, low_open=True)
+        if not callable(phi):
+            raise ValueError(f"phi must be a function of time, got {type(phi).__name__}")
         self._set_tracking(dt, limits, action_mode)
-        self._phi, self.T = phi, float(period)
+        self._phi, self.T = phi, period
         grid = np.linspace(0.0, self.T, 2001)
         v = np.asarray(phi(grid))
         up = np.flatnonzero((v[:-1] < 0) & (v[1:] >= 0))
@@ -193,23 +197,29 @@ class StrokeGait(_Tracking):
         action_mode: str = "velocity",
         gain: float | None = None,
     ) -> None:
-        A = np.asarray(amplitude, dtype=float)
-        u = np.asarray(rate, dtype=float)
-        for name, v in (("amplitude", A), ("rate", u), ("accel", np.asarray(accel, float))):
-            if not (np.all(np.isfinite(v)) and np.all(v > 0)):
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         self._set_tracking(dt, limits, action_mode)
-        if gain is not None and not (np.isfinite(gain) and 0 <= gain <= 1):
-            raise ValueError(f"gain must be in [0, 1] or None, got {gain!r}")
-        self.accel, self._gain = float(accel), gain
-        self.set_strokes(A, u)
+        accel = check_real(
+            accel, "accel", 0.0, self.limits.phidd_max, True, " (the drive's phidd_max)"
+        )
+        if gain is not None:
+            gain = check_real(gain, "gain", 0.0, 1.0)
+        self.accel, self._gain = accel, gain
+        self.set_strokes(amplitude, rate)
 
-    def set_strokes(self, amplitude: np.ndarray, rate: np.ndarray) -> None:
-        """Gives the gait the strokes (amplitude, rate), env by env (finite and > 0, as
-        checked by the constructor): its timing and, with ``gain=None``, its gain."""
-        A = np.asarray(amplitude, dtype=float)
+    def set_strokes(self, amplitude: float | np.ndarray, rate: float | np.ndarray) -> None:
+        """Gives the gait the strokes (amplitude, rate), env by env: its timing and, with
+        ``gain=None``, its gain. Each amplitude is in (0, phi_max] and each rate in (0,
+        phid_max] (the drive's limits); a number or arrays of one shape (one per env)."""
+        lim = self.limits
+        A = check_reals(amplitude, "amplitude", 0.0, lim.phi_max, True, " (the drive's phi_max)")
+        u = check_reals(rate, "rate", 0.0, lim.phid_max, True, " (the drive's phid_max)")
+        if A.ndim and u.ndim and A.shape != u.shape:
+            raise ValueError(
+                f"amplitude and rate must have one shape (one stroke per env), got "
+                f"{A.shape} and {u.shape}"
+            )
         self.amplitude = A
-        self.peak = np.minimum(np.asarray(rate, dtype=float), np.sqrt(2.0 * A * self.accel))
+        self.peak = np.minimum(u, np.sqrt(2.0 * A * self.accel))
         self.t_acc = self.peak / self.accel
         self.t_cruise = np.maximum((2.0 * A - self.peak * self.t_acc) / self.peak, 0.0)
         self.t_stroke = 2.0 * self.t_acc + self.t_cruise
@@ -263,12 +273,18 @@ class BangBangFeedback:
     target angle +-phi_max. The braking drive turns this into a trapezoid-like gait.
     """
 
-    def __init__(self, threshold: float, action_mode: str = "velocity") -> None:
-        if not (np.isfinite(threshold) and threshold > 0):
-            raise ValueError(f"threshold must be finite and > 0, got {threshold!r}")
+    def __init__(
+        self,
+        threshold: float,
+        action_mode: str = "velocity",
+        limits: Limits | dict[str, float] | None = None,
+    ) -> None:
+        # beyond the joint limit phi never reaches the threshold: the gait would not reverse
+        pm = coerce_limits(limits).phi_max
+        threshold = check_real(threshold, "threshold", 0.0, pm, True, " (the drive's phi_max)")
         if action_mode not in ("velocity", "position"):
             raise ValueError(f"action_mode must be 'velocity' or 'position', got {action_mode!r}")
-        self.threshold = float(threshold)
+        self.threshold = threshold
         self.action_mode = action_mode
 
     def predict(

@@ -7,9 +7,12 @@ friction k1 = k2 = 0.012 kg/s), so there is one source for every number.
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from roller_racer import _core
 
@@ -96,6 +99,54 @@ def _as_float(value: Any, name: str) -> float:
     if isinstance(value, bool | str | bytes) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a real number, got {value!r}")
     return float(value)
+
+
+def check_real(
+    value: Any,
+    name: str,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    why: str = "",
+) -> float:
+    """``value`` as a finite float within [low, high] (``low_open``: (low, high]), or a
+    ValueError naming ``name``, the range and the value (``why`` says where a bound comes
+    from, say "the drive's phi_max"). Every public constructor and setter checks its
+    numbers through this, so a refusal reads the same everywhere."""
+    v = _as_float(value, name)
+    lo_ok = low is None or (v > low if low_open else v >= low)
+    if not (math.isfinite(v) and lo_ok and (high is None or v <= high)):
+        lo = "" if low is None else f"{'>' if low_open else '>='} {low:g}"
+        hi = "" if high is None else f"<= {high:g}"
+        rng = " and ".join(x for x in (lo, hi) if x)
+        raise ValueError(f"{name} must be finite{' and ' + rng if rng else ''}{why}, got {v:.6g}")
+    return v
+
+
+def check_reals(
+    value: Any,
+    name: str,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    why: str = "",
+) -> np.ndarray:
+    """``check_real`` for a number or an array of them (a float array of the same shape)."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):  # a ragged list, say
+        raw = np.asarray(None)
+    if raw.dtype.kind in "iuf" and raw.size:
+        arr = raw.astype(float)
+    elif raw.dtype == object and raw.size and raw.ndim:  # each entry a real number itself
+        arr = np.array([_as_float(x, name) for x in raw.ravel()]).reshape(raw.shape)
+    else:
+        raise ValueError(
+            f"{name} must be a real number or a non-empty array of them, got {value!r}"
+        )
+    for x in arr.ravel():
+        check_real(float(x), name, low, high, low_open, why)
+    return arr
 
 
 def _coerce(value: Any, cls: type[Any], what: str, keyword: str) -> Any:

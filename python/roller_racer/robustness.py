@@ -59,6 +59,7 @@ import numpy as np
 
 from roller_racer import BangBangFeedback, RollerRacerVectorEnv, analysis
 from roller_racer.gaits import StrokeGait
+from roller_racer.params import check_real
 
 #: The hand-made gaits driven beside the policy, in the order they are reported.
 GAITS = ("bang_bang_0.7", "nominal_stroke", "own_stroke")
@@ -220,7 +221,9 @@ class ObservationNoise:
     perturbation of ``evaluate``'s replicas)."""
 
     def __init__(self, policy: analysis.Policy, noise: float, seed: int) -> None:
-        self.policy, self.noise = policy, noise
+        self.policy, self.noise = policy, check_real(noise, "noise", 0.0)
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed must be an int >= 0, got {seed!r}")
         self.rng = np.random.default_rng(seed)
 
     def predict(
@@ -462,7 +465,7 @@ def evaluate_agent(
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    from roller_racer.cli import UserError, parse_dataclass
+    from roller_racer.cli import UserError, output_dir, parse_dataclass
 
     args = parse_dataclass(Args, argv, __doc__)
     import torch
@@ -473,7 +476,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.vehicles < 1:
         raise UserError(f"--vehicles must be >= 1, got {args.vehicles}")
     folder = Path(args.agent)
-    out = Path(args.out) if args.out else folder / f"robustness_{args.spread:g}"
+    out = output_dir(args.out or folder / f"robustness_{args.spread:g}", "--out")
     print(
         f"Driving {folder} and the hand-made gaits on {args.vehicles} vehicles within "
         f"+-{args.spread:.0%} ...",
