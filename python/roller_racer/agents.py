@@ -29,7 +29,7 @@ from typing import Any
 
 import yaml
 
-from roller_racer.cli import UserError, parse_dataclass
+from roller_racer.cli import UserError, output_file, parse_dataclass
 
 ENV_ID = "RollerRacer-v0"
 #: The zoo callback that evaluates the steady speed, as ``roller-racer train`` does.
@@ -116,9 +116,12 @@ def read_config(algo: str, path: str | None = None) -> dict[str, Any]:
     p = Path(path) if path else CONFIGS / f"{algo}.yaml"
     if not p.is_file():
         raise UserError(f"--config {path}: no such file" if path else f"no config for {algo}")
-    cfg = yaml.safe_load(p.read_text())
-    if not isinstance(cfg, dict) or "algo" not in cfg:
+    cfg = check_tables(read_yaml(p), p)
+    if "algo" not in cfg:
         raise UserError(f"{p} is not a training config (no algo)")
+    for key in ("total_timesteps", "num_envs"):
+        if key not in cfg:
+            raise UserError(f"{p}: a training config needs {key}")
     return cfg
 
 
@@ -134,9 +137,90 @@ class Agent:
     layout: str  # "run" or "zoo"
 
 
-def _unsafe_yaml(path: Path) -> Any:
-    # the zoo writes its config.yml and args.yml with PyYAML's python tags (OrderedDict)
-    return yaml.load(path.read_text(), Loader=yaml.UnsafeLoader)
+class _ZooLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, plus the two python tags rl-zoo3's config.yml and args.yml
+    carry (an OrderedDict, a tuple), built as a dict and a list: an agent folder from
+    elsewhere cannot run code through them, as it could through PyYAML's UnsafeLoader."""
+
+
+def _ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict[Any, Any]:
+    items = loader.construct_sequence(node, deep=True)  # type: ignore[arg-type]
+    return dict(items[0]) if items else {}
+
+
+_ZooLoader.add_constructor(
+    "tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict
+)
+_ZooLoader.add_constructor(
+    "tag:yaml.org,2002:python/tuple",
+    lambda loader, node: loader.construct_sequence(node, deep=True),  # type: ignore[arg-type]
+)
+
+
+def read_yaml(path: Path, zoo: bool = False) -> dict[str, Any]:
+    """A YAML mapping read from ``path`` (with ``zoo``, one of rl-zoo3's files), or a
+    UserError naming the file and what is wrong in it."""
+    try:
+        text = path.read_text()
+        data = yaml.load(text, Loader=_ZooLoader if zoo else yaml.SafeLoader)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        raise UserError(f"{path}: not a readable YAML file ({' '.join(str(e).split())})") from None
+    if not isinstance(data, dict):
+        raise UserError(f"{path}: must hold a YAML mapping, got {type(data).__name__}")
+    return data
+
+
+def read_agent_config(path: Path) -> dict[str, Any]:
+    """An agent's or a run's ``config.yaml``: a mapping with a known ``algo`` and an ``env``
+    table (the env keywords are checked where the env is built)."""
+    from roller_racer.sb3 import ALGOS
+
+    cfg = check_tables(read_yaml(path), path)
+    if cfg.get("algo") not in ALGOS:
+        raise UserError(f"{path}: algo must be one of {', '.join(ALGOS)}, got {cfg.get('algo')!r}")
+    return cfg
+
+
+#: The tables of a training config, and its whole numbers.
+TABLES = ("env", "hyperparams", "normalize", "eval", "policy_kwargs", "reward_per_bound")
+COUNTS = ("total_timesteps", "num_envs", "max_episode_steps", "checkpoint_every", "frame_stack")
+
+
+def check_tables(cfg: dict[str, Any], where: Path | str) -> dict[str, Any]:
+    """The shape of a training config, checked where it is read (a UserError naming the
+    file): each table a mapping (or unset), each count a whole number >= 1 (or unset), the
+    algorithm and the policy strings. The values inside the tables are checked where they
+    are used: the env keywords by the env, the hyper-parameters by the algorithm."""
+    for table in TABLES:
+        if cfg.get(table) is not None and not isinstance(cfg[table], dict):
+            got = type(cfg[table]).__name__
+            raise UserError(f"{where}: {table} must be a mapping of keywords, got {got}")
+    for key in COUNTS:
+        v = cfg.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+            raise UserError(f"{where}: {key} must be a whole number >= 1, got {v!r}")
+    for key in ("algo", "policy"):
+        if cfg.get(key) is not None and not isinstance(cfg[key], str):
+            raise UserError(f"{where}: {key} must be a string, got {cfg[key]!r}")
+    return cfg
+
+
+def check_model_file(path: Path) -> Path:
+    """A saved SB3 model: a zip archive with SB3's ``data`` and ``policy.pth`` entries
+    (checked without unpickling anything), or a UserError naming the file."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            bad = z.testzip()
+    except (OSError, zipfile.BadZipFile) as e:
+        raise UserError(f"{path}: not a saved model (not a readable zip archive: {e})") from None
+    if not {"data", "policy.pth"} <= names:
+        raise UserError(f"{path}: not a saved SB3 model (no data and policy.pth in the archive)")
+    if bad is not None:
+        raise UserError(f"{path}: a saved model with a corrupt entry ({bad})")
+    return path
 
 
 def locate(folder: Path, which: str = "best") -> Agent:
@@ -147,7 +231,7 @@ def locate(folder: Path, which: str = "best") -> Agent:
     zoo_model, stats = folder / f"{ENV_ID}.zip", folder / ENV_ID
     if zoo_model.is_file() or (stats / "config.yml").is_file():
         if (folder / "config.yaml").is_file():
-            cfg = yaml.safe_load((folder / "config.yaml").read_text())
+            cfg = read_agent_config(folder / "config.yaml")
         else:
             cfg = config_from_zoo(stats)
         model = folder / "best_model.zip"
@@ -156,19 +240,21 @@ def locate(folder: Path, which: str = "best") -> Agent:
         if not model.is_file():
             raise UserError(f"no {ENV_ID}.zip or best_model.zip in {folder}")
         vn = stats / "vecnormalize.pkl"
-        return Agent(folder, cfg, model, vn if vn.is_file() else None, "zoo")
+        return Agent(folder, cfg, check_model_file(model), vn if vn.is_file() else None, "zoo")
     if not (folder / "config.yaml").is_file():
         raise UserError(
             f"{folder} is not a run folder (it has no config.yaml) nor an rl-zoo3 one "
             f"(no {ENV_ID}.zip)"
         )
-    cfg = yaml.safe_load((folder / "config.yaml").read_text())
+    cfg = read_agent_config(folder / "config.yaml")
     names = [("best_model.zip", "best_vecnormalize.pkl")] if which == "best" else []
     names += [("model.zip", "vecnormalize.pkl")]
     for m, v in names:
         if (folder / m).is_file():
             vn = folder / v
-            return Agent(folder, cfg, folder / m, vn if vn.is_file() else None, "run")
+            return Agent(
+                folder, cfg, check_model_file(folder / m), vn if vn.is_file() else None, "run"
+            )
     raise UserError(f"no model.zip or best_model.zip in {folder}")
 
 
@@ -177,8 +263,8 @@ def config_from_zoo(stats: Path) -> dict[str, Any]:
     determine: the algorithm and the env keywords."""
     if not (stats / "args.yml").is_file():
         raise UserError(f"{stats} has no args.yml: not a folder rl_zoo3.train wrote")
-    args = _unsafe_yaml(stats / "args.yml")
-    hyper = _unsafe_yaml(stats / "config.yml") if (stats / "config.yml").is_file() else {}
+    args = read_yaml(stats / "args.yml", zoo=True)
+    hyper = read_yaml(stats / "config.yml", zoo=True) if (stats / "config.yml").is_file() else {}
     env = dict(args.get("env_kwargs") or hyper.get("env_kwargs") or {})
     max_steps = env.pop("max_episode_steps", 1000)
     env.pop("render_mode", None)
@@ -236,11 +322,12 @@ class Args:
 
 def main(argv: list[str] | None = None) -> str:
     args = parse_dataclass(Args, argv, __doc__, command="zoo-config")
+    out = output_file(args.out, "--out") if args.out else None
     cfg = read_config(args.algo, args.config)
     text = zoo_file(cfg, args.config or f"roller_racer/configs/{args.algo}.yaml")
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
         print(f"wrote {args.out}")
     else:
         print(text, end="")

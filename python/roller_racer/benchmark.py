@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from roller_racer.cli import UserError, parse_dataclass
+from roller_racer.cli import UserError, output_dir, output_file, parse_dataclass
 
 #: crossq.yaml's actor and BatchRenorm settings before they were changed: CrossQ's defaults
 CROSSQ_V3 = "hyperparams.policy_delay=3,policy_kwargs.renorm_warmup_steps=100000"
@@ -616,6 +616,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise UserError(f"--algos: unknown {', '.join(unknown)} (the grid: {', '.join(GRID)})")
     chosen = _seeds(args.seeds) if args.seeds else None
     results = Path(args.results)
+    if not args.report_only:  # the runs write their results, models and the report
+        output_dir(results, "--results")
+        output_dir(args.runs_dir, "--runs-dir")
+    output_file(args.report, "--report")
     from roller_racer.train import _check_config
 
     for e in entries:  # every config loads, before any run starts

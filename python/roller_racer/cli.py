@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import types
 import typing
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -18,6 +20,36 @@ T = TypeVar("T")
 class UserError(Exception):
     """A mistake in what the user asked for (a missing file, a bad value): the command
     prints it as one line on stderr and exits with status 2, before any work starts."""
+
+
+def _writable_dir(folder: Path, flag: str, path: str | Path) -> None:
+    """That the command will be able to make ``folder`` and write in it: its first existing
+    ancestor is a folder with write permission. Nothing is made here, so a command whose
+    later output is refused has left nothing behind."""
+    p = folder.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        raise UserError(f"{flag} {path}: cannot write there ({p} is a file, not a folder)")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise UserError(f"{flag} {path}: cannot write there (no write permission in {p})")
+
+
+def output_dir(path: str | Path, flag: str) -> Path:
+    """An output folder, made now (with its parents) so that one the command cannot write
+    is a UserError before any work starts rather than a traceback after it."""
+    _writable_dir(Path(path), flag, path)
+    return Path(path)
+
+
+def output_file(path: str | Path, flag: str) -> Path:
+    """An output file: its folder is made and checked as ``output_dir`` does, and the path
+    must not be a folder."""
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"{flag} {path}: is a folder, not a file")
+    _writable_dir(p.parent, flag, path)
+    return p
 
 
 class Parser(argparse.ArgumentParser):
@@ -237,6 +269,8 @@ def _bench(args: argparse.Namespace) -> int:
     """Prints the throughput table (kernel, Python API, NumPy) and optionally its JSON."""
     from roller_racer import bench
 
+    if args.json is not None:
+        output_file(args.json, "--json")
     bench.main(args.json, args.seconds)
     return 0
 
@@ -327,10 +361,20 @@ def _run_module(name: str, argv: list[str]) -> int:
         return 2
     try:
         module.main(argv)
-    except UserError as e:
-        print(f"roller-racer {name}: error: {e}", file=sys.stderr)
-        return 2
+    except (UserError, ValueError) as e:
+        return _refused(name, e)
     return 0
+
+
+def _refused(command: str, e: Exception) -> int:
+    """A UserError, or a library's refusal of an argument (a ValueError, the project's
+    convention for bad arguments), as the command's one-line error (exit status 2).
+    ROLLER_RACER_TRACEBACK=1 shows the traceback of a ValueError instead."""
+    if isinstance(e, ValueError) and os.environ.get("ROLLER_RACER_TRACEBACK"):
+        raise e
+    text = " ".join(str(e).split())  # one line
+    print(f"roller-racer {command}: error: {text}", file=sys.stderr)
+    return 2
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -375,9 +419,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except UserError as e:
-        print(f"roller-racer {args.command}: error: {e}", file=sys.stderr)
-        return 2
+    except (UserError, ValueError) as e:
+        return _refused(args.command, e)
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ from roller_racer import (  # noqa: E402
     analysis,
     robustness,
 )
-from roller_racer.cli import UserError, parse_dataclass  # noqa: E402
+from roller_racer.cli import UserError, output_dir, parse_dataclass  # noqa: E402
 from roller_racer.gaits import TabulatedGait  # noqa: E402
 from roller_racer.sb3 import load_policy  # noqa: E402
 
@@ -100,6 +100,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     torch.set_num_threads(args.torch_threads)  # parse_dataclass checks it is >= 1
     run_dir = Path(args.run)
+    out = output_dir(args.out, "--out") if args.out else run_dir
+    if args.export:
+        output_dir(args.export, "--export")
     agent: agents.Agent | None = None
     if adaptive.is_agent(run_dir):  # an identifier and the stroke gait (roller_racer.adaptive)
         if args.export:
@@ -120,7 +123,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         env = RollerRacerEnv(**env_kwargs)
     except (TypeError, ValueError) as e:
         raise UserError(f"{run_dir}: the agent's env: {e}") from None
-    out = Path(args.out) if args.out else run_dir
     out.mkdir(parents=True, exist_ok=True)
     dt = env.dt
     learned = (

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import matplotlib
 
@@ -17,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from roller_racer import analysis  # noqa: E402
-from roller_racer.cli import parse_dataclass  # noqa: E402
+from roller_racer.cli import output_dir, parse_dataclass  # noqa: E402
 
 #: The paper's Section IV: (N, alpha, measured speed in m/s), T = 1.
 EXPERIMENTS = [(5, 0.3, 0.13), (5, 0.5, 0.35), (1, 0.27, 0.077)]
@@ -37,7 +36,7 @@ class Args:
 
 def main(argv: list[str] | None = None) -> dict:
     args = parse_dataclass(Args, argv, __doc__)
-    out = Path(args.out)
+    out = output_dir(args.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     alphas = np.linspace(args.alpha_max / args.points, args.alpha_max, args.points)
 

@@ -36,7 +36,7 @@ from ray.rllib.callbacks.callbacks import RLlibCallback
 from ray.rllib.connectors.env_to_module import MeanStdFilter
 
 from roller_racer.analysis import tail_speed
-from roller_racer.cli import UserError, parse_dataclass
+from roller_racer.cli import UserError, output_dir, parse_dataclass
 
 #: The env id for RLlib: with its module, so that every env runner imports the package.
 ENV = "roller_racer:RollerRacer-v0"
@@ -146,6 +146,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__, command="rllib")
     if args.iterations < 1:
         raise UserError(f"--iterations must be >= 1, got {args.iterations}")
+    output_dir(Path(args.out) / str(args.seed), "--out")
     if args.address:
         ray.init(address=args.address, log_to_driver=False)
     else:

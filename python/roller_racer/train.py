@@ -29,8 +29,9 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Check
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, VecNormalize
 
+from roller_racer.agents import check_tables, read_yaml
 from roller_racer.analysis import rollout, tail_speed
-from roller_racer.cli import UserError, parse_dataclass
+from roller_racer.cli import UserError, output_dir, parse_dataclass
 from roller_racer.robustness import STATS as ROBUSTNESS_STATS
 from roller_racer.robustness import evaluate as robustness_evaluate
 from roller_racer.sb3 import (
@@ -131,12 +132,7 @@ def load_config(args: Args) -> dict[str, Any]:
         if args.config:
             raise UserError(f"--config {args.config}: no such file")
         raise UserError(f"no default config for {args.algo} (pass --config FILE)")
-    try:
-        cfg = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise UserError(f"{path} is not valid YAML: {e}".replace("\n", " ")) from None
-    if not isinstance(cfg, dict):
-        raise UserError(f"{path} must hold a YAML mapping, got {type(cfg).__name__}")
+    cfg = check_tables(read_yaml(path), path)
     algo = args.algo or cfg.get("algo", "ppo")
     if algo not in ALGOS:
         raise UserError(f"{path}: algo must be one of {', '.join(ALGOS)}, got {algo!r}")
@@ -174,6 +170,11 @@ def load_config(args: Args) -> dict[str, Any]:
         if old is not None and new is not None and _kind(old) != _kind(new):
             raise UserError(f"--set {key}: expected {_kind(old)} like {old!r}, got {value!r}")
         node[leaf] = new
+    check_tables(cfg, f"{path} with the flags")
+    for key in ("total_timesteps", "num_envs"):
+        if cfg.get(key) is None:
+            flag = "--" + key.replace("_", "-")
+            raise UserError(f"{path}: a training config needs {key} (or pass {flag})")
     cfg["seed"] = args.seed
     cfg["config_file"] = args.config or f"roller_racer/configs/{cfg['algo']}.yaml"
     return cfg
@@ -465,6 +466,7 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> Path:
     args = parse_dataclass(Args, argv, __doc__)
     cfg = load_config(args)
+    output_dir(args.runs_dir, "--runs-dir")
     env_kwargs = _check_config(cfg)
     torch.set_num_threads(args.torch_threads)
     run_name = args.run_name or (

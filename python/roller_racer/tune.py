@@ -40,7 +40,7 @@ import optuna
 import yaml
 
 from roller_racer import agents
-from roller_racer.cli import UserError, parse_dataclass
+from roller_racer.cli import UserError, output_dir, output_file, parse_dataclass
 from roller_racer.train import Args as TrainArgs
 from roller_racer.train import SteadySpeedEval, _check_config, load_config
 from roller_racer.train import train as train_run
@@ -160,7 +160,9 @@ def open_study(args: Args) -> optuna.Study:
     name = args.study_name or f"{args.algo}-RollerRacer-v0"
     url = storage_url(args, name)
     if url.startswith("sqlite:///"):
-        Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+        output_file(url.removeprefix("sqlite:///"), "--storage").parent.mkdir(
+            parents=True, exist_ok=True
+        )
     # the heartbeat is marked experimental (since Optuna 2.9); it is what fails dead trials
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     try:
@@ -250,6 +252,7 @@ def export(study: optuna.Study, args: Args) -> dict[str, Any] | None:
         flush=True,
     )
     if args.export_config:
+        Path(args.export_config).parent.mkdir(parents=True, exist_ok=True)
         Path(args.export_config).write_text(
             f"# the best trial (#{best.number}, {best.value:.4f} m/s) of the study "
             f"{study.study_name}, exported by roller-racer tune\n"
@@ -258,6 +261,7 @@ def export(study: optuna.Study, args: Args) -> dict[str, Any] | None:
         print(f"wrote {args.export_config}")
     if args.export_zoo:
         src = f"trial {best.number} of the study {study.study_name}"
+        Path(args.export_zoo).parent.mkdir(parents=True, exist_ok=True)
         Path(args.export_zoo).write_text(agents.zoo_file(cfg, src))
         print(f"wrote {args.export_zoo}")
     return cfg
@@ -268,6 +272,10 @@ def main(argv: list[str] | None = None) -> optuna.Study:
     if args.algo not in SPACES:
         raise UserError(f"--algo must be one of {', '.join(SPACES)}, got {args.algo!r}")
     base = base_config(args) if args.n_trials > 0 else {}
+    output_dir(args.runs_dir, "--runs-dir")
+    for flag, path in (("--export-config", args.export_config), ("--export-zoo", args.export_zoo)):
+        if path:
+            output_file(path, flag)
     study = open_study(args)
     import torch
 

@@ -25,13 +25,17 @@ from __future__ import annotations
 
 import runpy
 import sys
+import warnings
 
 from rl_zoo3.exp_manager import ExperimentManager
 
-from roller_racer.sb3 import native_vec_env
+from roller_racer.sb3 import NSTEP_LOAD_WARNING, native_vec_env
 
 # a staticmethod: the zoo reads the hook from instances too
 ExperimentManager.default_vec_env_cls = staticmethod(native_vec_env)  # type: ignore[assignment]
+# the zoo's enjoy loads the committed SAC, TD3 and TQC agents (n-step returns) with SB3's own
+# load, which would warn of nothing the user did (roller_racer.sb3.NSTEP_LOAD_WARNING)
+warnings.filterwarnings("ignore", message=NSTEP_LOAD_WARNING)
 
 
 #: The zoo's scripts that ``python -m roller_racer.zoo <script>`` runs.
