@@ -21,10 +21,22 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from roller_racer import RollerRacerEnv, RollerRacerVectorEnv, _core, analysis
+from roller_racer import (
+    BangBangFeedback,
+    NSharpGait,
+    RollerRacerEnv,
+    RollerRacerVectorEnv,
+    SinusoidGait,
+    StrokeGait,
+    _core,
+    analysis,
+)
 from roller_racer.cli import main as cli_main
 from roller_racer.env import ENV_DEFAULTS
+from roller_racer.gaits import TabulatedGait
 from roller_racer.sb3 import RollerRacerVecEnv
+
+from extras import need
 
 nan, inf = float("nan"), float("inf")
 BASE = _core.default_params()
@@ -405,13 +417,19 @@ def _refusal_or_env(make, name: str, value):
         return None
 
 
-@pytest.mark.parametrize("where", list(CLASSES))
-@pytest.mark.parametrize("name", KEYWORDS)
+# every keyword of every class that has it: the core has no render mode, and the single env
+# no num_envs, max_episode_steps or seed keyword
+KEYWORD_CASES = [
+    (where, name)
+    for name in KEYWORDS
+    for where in CLASSES
+    if not (where == "core" and name == "render_mode")
+    and not (where == "env" and name in ("num_envs", "max_episode_steps", "seed"))
+]
+
+
+@pytest.mark.parametrize(("where", "name"), KEYWORD_CASES)
 def test_every_refusal_of_a_keyword_names_it(where, name):
-    if where == "core" and name == "render_mode":
-        pytest.skip("the core has no render mode")
-    if where == "env" and name in ("num_envs", "max_episode_steps", "seed"):
-        pytest.skip("not a keyword of the single env")
     for value in HOSTILE:
         if where == "core" and name in ("num_envs", "seed"):
             make = (
@@ -598,3 +616,559 @@ def test_the_console_script_reports_a_user_error_in_one_line(tmp_path):
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
     assert "no-such-run" in r.stderr
+
+
+# === second round (issue #33) =============================================================
+# Each class is fixed at its root (one reader per kind of file, one check of every output
+# path, one place where a library's refusal becomes the command's error, one checker of
+# numbers, the kernel's stability bound, one check of reset options, the env's lock on every
+# public method, one formatter of numbers in the kernel's messages); the cases try each root
+# from several sides.
+
+TRAINED = Path(__file__).resolve().parents[1] / "training" / "agents" / "a2c" / "RollerRacer-v0_1"
+
+
+def _one_line_error(args: list[str], *names: str) -> str:
+    status, stderr = _run_cli(args)
+    lines = stderr.strip().splitlines()
+    assert status == 2, (args, status, stderr[-1500:])
+    assert len(lines) == 1 and "Traceback" not in stderr, (args, stderr[-1500:])
+    assert lines[0].startswith("roller-racer") and "error" in lines[0], (args, lines)
+    for n in names:
+        assert n in lines[0], (args, n, lines[0])
+    return lines[0]
+
+
+# --- 9. corrupt or foreign files: a one-line error naming the file ------------------------
+
+BAD_CONFIGS = {
+    "env_list.yaml": "algo: ppo\ntotal_timesteps: 64\nnum_envs: 2\nenv: [1, 2]\n",
+    "hyper_int.yaml": "algo: ppo\ntotal_timesteps: 64\nnum_envs: 2\nhyperparams: 3\n",
+    "eval_list.yaml": "algo: ppo\ntotal_timesteps: 64\nnum_envs: 2\neval: [1]\n",
+    "normalize_bool.yaml": "algo: ppo\ntotal_timesteps: 64\nnum_envs: 2\nnormalize: yes\n",
+    "steps_text.yaml": "algo: ppo\ntotal_timesteps: many\nnum_envs: 2\n",
+    "envs_float.yaml": "algo: ppo\ntotal_timesteps: 64\nnum_envs: 2.5\n",
+    "algo_list.yaml": "algo: [ppo]\ntotal_timesteps: 64\nnum_envs: 2\n",
+    "no_steps.yaml": "algo: ppo\nnum_envs: 2\n",
+    "a_list.yaml": "- 1\n- 2\n",
+    "binary.yaml": "\x00\x01 not yaml",
+    "unclosed.yaml": "algo: [ppo\n",
+    "python_tag.yaml": "algo: !!python/object/apply:os.getcwd []\n",
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_CONFIGS))
+@pytest.mark.parametrize("command", ["train", "zoo-config"])
+def test_a_bad_config_file_is_named_in_one_line(tmp_path, monkeypatch, name, command):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / name).write_text(BAD_CONFIGS[name])
+    _one_line_error([command, "--config", name], name)
+    assert not (tmp_path / "runs").exists()
+
+
+def _copy_agent(tmp_path: Path, src: Path = TRAINED) -> Path:
+    import shutil
+
+    dest = tmp_path / "agent"
+    shutil.copytree(src, dest)
+    return dest
+
+
+def _pickle_of_another_env(path: Path) -> None:
+    """VecNormalize statistics of an env with a phase clock (8 observations, not 6)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    VecNormalize(RollerRacerVecEnv(1, phase_clock=1.0)).save(str(path))
+
+
+AGENT_DAMAGE = {
+    "truncated model": lambda a: (a / "RollerRacer-v0.zip").write_bytes(
+        (a / "RollerRacer-v0.zip").read_bytes()[:1000]
+    ),
+    "a zip that is no model": lambda a: (
+        __import__("zipfile").ZipFile(a / "RollerRacer-v0.zip", "w").close()
+    ),
+    "statistics not a pickle": lambda a: (a / "RollerRacer-v0" / "vecnormalize.pkl").write_text(
+        "not a pickle"
+    ),
+    "statistics a pickle of something else": lambda a: (
+        a / "RollerRacer-v0" / "vecnormalize.pkl"
+    ).write_bytes(pickle.dumps({"obs_rms": 1})),
+    "statistics of another env": lambda a: _pickle_of_another_env(
+        a / "RollerRacer-v0" / "vecnormalize.pkl"
+    ),
+    "config not yaml": lambda a: (a / "config.yaml").write_text("algo: [a2c\n"),
+    "config of an unknown algorithm": lambda a: (a / "config.yaml").write_text("algo: nosuch\n"),
+    "config env a list": lambda a: (a / "config.yaml").write_text("algo: a2c\nenv: [1]\n"),
+}
+DAMAGED_FILE = {
+    "truncated model": "RollerRacer-v0.zip",
+    "a zip that is no model": "RollerRacer-v0.zip",
+    "statistics not a pickle": "vecnormalize.pkl",
+    "statistics a pickle of something else": "vecnormalize.pkl",
+    "statistics of another env": "vecnormalize.pkl",
+    "config not yaml": "config.yaml",
+    "config of an unknown algorithm": "config.yaml",
+    "config env a list": "config.yaml",
+}
+
+
+@pytest.mark.parametrize("damage", sorted(AGENT_DAMAGE))
+@pytest.mark.parametrize("command", ["compare", "robustness"])
+def test_a_damaged_agent_is_a_one_line_error_naming_its_file(tmp_path, damage, command):
+    agent = _copy_agent(tmp_path)
+    AGENT_DAMAGE[damage](agent)
+    _one_line_error([command, str(agent), "--out", str(tmp_path / "out")], DAMAGED_FILE[damage])
+
+
+IDENTIFIER_DAMAGE = {
+    "truncated": lambda p: p.write_bytes(p.read_bytes()[:500]),
+    "empty": lambda p: p.write_bytes(b""),
+    "text": lambda p: p.write_text("weights"),
+    "no layers": lambda p: np.savez(p, x_mean=np.zeros(300), x_std=np.ones(300)),
+    "wrong shapes": lambda p: np.savez(
+        p,
+        w0=np.zeros((3, 2)),
+        b0=np.zeros(2),
+        x_mean=np.zeros(300),
+        x_std=np.ones(300),
+        y_mean=np.zeros(2),
+        y_std=np.ones(2),
+    ),  # fmt: skip
+}
+
+
+@pytest.mark.parametrize("damage", sorted(IDENTIFIER_DAMAGE))
+def test_a_damaged_identifier_is_a_one_line_error_naming_it(tmp_path, damage):
+    agent = _copy_agent(tmp_path, ADAPTIVE)
+    path = agent / "identifier.npz"
+    IDENTIFIER_DAMAGE[damage](path)
+    if not path.exists():  # np.savez appends .npz to a name without it; this one has it
+        raise AssertionError(path)
+    _one_line_error(["robustness", str(agent), "--out", str(tmp_path / "out")], "identifier.npz")
+
+
+def test_a_zoo_file_cannot_run_code_through_yaml_tags(tmp_path):
+    """rl-zoo3's config.yml and args.yml are read with the safe loader plus the two python
+    tags the zoo writes (an OrderedDict, a tuple): a tag that would call a function is an
+    error naming the file, and the function is not called."""
+    import collections
+
+    from roller_racer import agents
+
+    stats = tmp_path / "RollerRacer-v0"
+    stats.mkdir()
+    marker = tmp_path / "ran"
+    (stats / "args.yml").write_text(
+        "!!python/object/apply:pathlib.Path.touch "
+        f"[!!python/object/apply:pathlib.Path [{marker}]]\n"
+    )
+    with pytest.raises(agents.UserError, match="args.yml"):
+        agents.config_from_zoo(stats)
+    assert not marker.exists()
+    zoo_args = collections.OrderedDict(
+        [
+            ("algo", "ppo"),
+            ("env_kwargs", collections.OrderedDict(action_mode="velocity")),
+            ("pair", (1, 2)),
+        ]
+    )
+    import yaml
+
+    (stats / "args.yml").write_text(yaml.dump(zoo_args))  # the python tags the zoo writes
+    cfg = agents.config_from_zoo(stats)
+    assert cfg["algo"] == "ppo" and cfg["env"] == {"action_mode": "velocity"}
+
+
+# --- 10. outputs that cannot be written fail before the work, in one line -----------------
+
+
+def _outputs(b: str) -> list[tuple[str, list[str]]]:
+    """Every output path of every command (the flag, the command), each under a regular
+    file ``b``, so that nothing, root included, can make the folder."""
+    return [
+        ("--runs-dir", ["train", "--runs-dir", f"{b}/runs", "--total-timesteps", "64"]),
+        ("--out", ["compare", str(TRAINED), "--out", f"{b}/out"]),
+        ("--export", ["compare", str(TRAINED), "--export", f"{b}/agent"]),
+        ("--out", ["robustness", str(TRAINED), "--out", f"{b}/out", "--vehicles", "2"]),
+        ("--json", ["bench", "--json", f"{b}/bench.json", "--seconds", "0.01"]),
+        ("--out", ["zoo-config", "--algo", "ppo", "--out", f"{b}/ppo.yml"]),
+        ("--results", ["benchmark", "--algos", "ppo", "--seeds", "0", "--results", f"{b}/r"]),
+        ("--runs-dir", ["benchmark", "--algos", "ppo", "--seeds", "0", "--runs-dir", f"{b}/r"]),
+        ("--report", ["benchmark", "--report-only", "--report", f"{b}/benchmark.md"]),
+        ("--out", ["reproduce", "--out", f"{b}/out"]),
+        ("out", ["adaptive", f"{b}/agent", "--vehicles", "10"]),
+    ]
+
+
+def test_every_output_path_is_checked_before_the_work_starts(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    for flag, args in _outputs(str(blocked)):
+        _one_line_error(args, f"{flag} {blocked}/", "cannot write there")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]  # nothing was written
+
+
+def test_the_tune_commands_outputs_are_checked_before_the_study_opens(tmp_path):
+    need("optuna")
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    for args in (
+        ["tune", "--runs-dir", f"{blocked}/runs", "--n-trials", "0"],
+        ["tune", "--storage", f"sqlite:///{blocked}/t.db", "--n-trials", "0"],
+        ["tune", "--export-config", f"{blocked}/best.yaml", "--n-trials", "0"],
+    ):
+        _one_line_error(args, "cannot write there")
+
+
+# --- 11. a library's refusal of an argument is the command's one-line error --------------
+
+LIBRARY_REFUSALS = [
+    (["optimum", "--phi-max", "4", "--no-collocation"], "phi_max"),
+    (["optimum", "--phi-max", "2.5", "--no-collocation"], "phi_max"),
+    (["optimum", "--phi-max", "3.1", "--no-collocation"], "phi_max"),
+    (["demo", "--alpha", "5"], "alpha"),
+    (["demo", "--alpha", "-0.5"], "alpha"),
+    (["train", "--set", "env.dt=1000.0", "--total-timesteps", "64"], "dt"),
+]
+
+
+@pytest.mark.parametrize(("args", "name"), LIBRARY_REFUSALS, ids=lambda a: " ".join(a)[:40])
+def test_a_library_refusal_reaches_the_user_as_one_line(tmp_path, monkeypatch, args, name):
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(args, name)
+
+
+# --- 12. every public constructor and setter checks its numbers ---------------------------
+
+
+# (the argument, a call that passes it, whether it has an upper bound: the drive's limits,
+# or 1 for a gain; a period or step of 1e300 s is absurd but well defined)
+CONSTRUCTORS = [
+    ("alpha", lambda v: NSharpGait(v, 2), True),
+    ("alpha", lambda v: SinusoidGait(v), True),
+    ("T", lambda v: NSharpGait(0.5, 2, v), False),
+    ("phi0", lambda v: NSharpGait(0.5, 2, phi0=v), True),
+    ("dt", lambda v: NSharpGait(0.5, 2, dt=v), False),
+    ("period", lambda v: TabulatedGait(np.sin, v), False),
+    ("amplitude", lambda v: StrokeGait(v, 10.0, 120.0), True),
+    ("rate", lambda v: StrokeGait(0.8, v, 120.0), True),
+    ("accel", lambda v: StrokeGait(0.8, 10.0, v), True),
+    ("gain", lambda v: StrokeGait(0.8, 10.0, 120.0, gain=v), True),
+    (
+        "amplitude",
+        lambda v: StrokeGait(0.8, 10.0, 120.0).set_strokes(np.array([0.5, v]), 10.0),
+        True,
+    ),
+    ("threshold", lambda v: BangBangFeedback(v), True),
+]
+BAD_NUMBERS = [nan, inf, -inf, -1.0, "0.5", True]
+
+
+@pytest.mark.parametrize(
+    ("name", "make", "bounded"),
+    CONSTRUCTORS,
+    ids=[f"{c[0]}-{i}" for i, c in enumerate(CONSTRUCTORS)],
+)
+def test_every_gait_refuses_a_bad_number_naming_it(name, make, bounded):
+    values = BAD_NUMBERS + [1e300] * bounded + [None] * (name != "gain")  # gain=None: the default
+    for v in values:
+        with pytest.raises(ValueError, match=name) as e:
+            make(v)
+        assert len(str(e.value)) < 200, str(e.value)
+
+
+def test_gaits_beyond_the_drives_limits_are_refused():
+    with pytest.raises(ValueError, match=r"alpha .*phi_max - \|phi0\|"):
+        NSharpGait(0.5, 2, phi0=0.4)  # swings to 0.9 > 0.8
+    with pytest.raises(ValueError, match="amplitude .*phi_max"):
+        StrokeGait(0.9, 10.0, 120.0)
+    with pytest.raises(ValueError, match="rate .*phid_max"):
+        StrokeGait(0.8, 11.0, 120.0)
+    with pytest.raises(ValueError, match="threshold .*phi_max"):
+        BangBangFeedback(0.81)
+    with pytest.raises(ValueError, match="one shape"):
+        StrokeGait(np.array([0.5, 0.6]), np.array([8.0, 9.0, 10.0]), 120.0)
+    with pytest.raises(ValueError, match="phi must be a function"):
+        TabulatedGait(3.0, 1.0)  # type: ignore[arg-type]
+    # the limits are the gait's own: a wider joint admits the wider swing
+    assert NSharpGait(0.5, 2, phi0=0.4, limits={"phi_max": 1.0}).alpha == 0.5
+
+
+def test_the_wrappers_refuse_bad_numbers():
+    from roller_racer.robustness import ObservationNoise
+    from roller_racer.sb3 import BoundRewardScale
+
+    gait = NSharpGait(0.5, 2)
+    for v in (nan, inf, -1e-6):
+        with pytest.raises(ValueError, match="noise"):
+            ObservationNoise(gait, v, 0)
+    for v in (-1, 1.5, "0"):
+        with pytest.raises(ValueError, match="seed"):
+            ObservationNoise(gait, 1e-6, v)
+    for v in (0.0, -1.0, nan, inf):
+        with pytest.raises(ValueError, match="floor"):
+            BoundRewardScale(RollerRacerVecEnv(1), floor=v)
+    assert analysis is not None
+
+
+def test_stroke_speed_names_the_amplitude_and_the_rate():
+    with pytest.raises(ValueError, match="amplitude") as e:
+        analysis.stroke_speed(5, 10)
+    assert "alpha" not in str(e.value)
+    with pytest.raises(ValueError, match="rate"):
+        analysis.stroke_speed(0.5, 11)
+
+
+# --- 13. a step beyond RK4's stability is refused at construction (docs/dynamics.md §12) --
+
+
+def _h_max_oracle(p: dict, phid_max: float = 10.0, phi_max: float = 0.8) -> float:
+    """The largest stable RK4 step by the NumPy oracle's own coefficients: RK4's real
+    stability bound (the root of |R(z)| = 1, found here by bisection) over the fastest decay
+    rate of the momentum equation, C + phid_max |A / phid|, on a fine grid of the joint
+    range."""
+    from numpy_oracle import Oracle
+
+    def R(z: float) -> float:
+        return 1 + z + z * z / 2 + z**3 / 6 + z**4 / 24
+
+    lo, hi = -3.0, -2.0  # |R| > 1 at -3, < 1 at -2
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if abs(R(mid)) > 1 else (lo, mid)
+    A, _, _, C, *_ = Oracle(p).terms(np.linspace(-phi_max, phi_max, 20001))
+    return -hi / np.max(C + phid_max * np.abs(A))
+
+
+@pytest.mark.parametrize(
+    "scale",
+    [
+        {"m1": 2e-5, "m2": 2e-5, "I1": 2e-5, "I2": 2e-5},  # light: C grows as 1 / mass
+        {"k1": 1e5, "k2": 1e5},  # stiff friction
+        {"k2": 1e5},
+        {"m1": 1e-4, "m2": 1e-4, "I1": 1e-4, "I2": 1e-4, "k1": 10.0},
+    ],
+    ids=["light", "stiff", "stiff-rear", "light-stiff"],
+)
+def test_the_largest_stable_step_is_the_oracles_and_holds_on_both_sides(scale):
+    """The refusal's largest stable step against the oracle's; a step 2% inside it runs
+    20 s of a full-rate bang-bang gait with every output finite and no numerical failure,
+    and one 2% beyond it is refused, naming dt, substeps and that step."""
+    from numpy_oracle import TABLE_II
+
+    p = {k: v * scale.get(k, 1.0) for k, v in TABLE_II.items()}
+    h = _h_max_oracle(p)
+    with pytest.raises(ValueError, match=r"invalid dt = .*substeps = 4.*largest stable step") as e:
+        RollerRacerVectorEnv(num_envs=2, params=p, dt=4 * h * 1.02)
+    got = float(re.search(r"largest stable step ([0-9.e+-]+) s", str(e.value)).group(1))
+    assert got == pytest.approx(h, rel=1e-4)  # the kernel's grid of 513 angles
+    env = RollerRacerVectorEnv(num_envs=2, params=p, dt=4 * h * 0.98, max_episode_steps=None)
+    env.reset(seed=0)
+    for k in range(int(20 / env.dt)):
+        a = np.full((2, 1), 1.0 if (k * env.dt) % 0.5 < 0.25 else -1.0, np.float32)
+        obs, r, term, _, info = env.step(a)
+        assert not term.any() and np.isfinite(obs).all() and np.isfinite(r).all(), k
+    # friction dominates these vehicles: the speed stays of the order the gait can give
+    assert np.abs(obs[:, 2]).max() < 100.0, obs
+
+
+def test_the_reported_blow_ups_are_refused_naming_the_step():
+    for kw in (
+        {"dt": 1000.0},
+        {"dt": 5.0, "substeps": 1},
+        {"params": {k: BASE[k] * 1e-5 for k in ("m1", "m2", "I1", "I2")}},
+    ):
+        for make in (RollerRacerEnv, RollerRacerVectorEnv, lambda **k: RollerRacerVecEnv(1, **k)):
+            with pytest.raises(ValueError, match=r"invalid dt .*raise substeps to >= \d+"):
+                make(**kw)
+
+
+def test_a_randomised_vehicle_beyond_the_step_is_drawn_again():
+    """Masses drawn within +-99%: a vehicle drawn near the light end has a smaller stable
+    step than the configured one (6e-5 s here); it is drawn again, so every drawn vehicle's
+    own bound holds it."""
+    dt = 4 * 1.2e-4
+    env = RollerRacerVectorEnv(
+        num_envs=64,
+        dt=dt,
+        domain_randomization={k: 0.99 for k in ("m1", "m2", "I1", "I2")},
+        params={k: BASE[k] * 1e-3 for k in ("m1", "m2", "I1", "I2")},
+    )
+    env.reset(seed=1)
+    limits = {"phi_max": 0.8, "phid_max": 10.0}
+    for i in range(64):
+        assert _h_max_oracle(env.env_params(i), **limits) >= dt / 4 * (1 - 1e-4), i
+
+
+# --- 14. reset options: unknown keys are refused, in all three env classes -----------------
+
+
+@pytest.mark.parametrize(
+    ("options", "where"),
+    [
+        ({"seed": 3}, "env"),
+        ({"reset_mak": np.ones(2, bool)}, "vector"),
+        ({"seed": 3}, "vector"),
+        ({"noise": 0.1}, "env"),
+        ({"x": 1, "y": 2}, "vector"),
+        (["reset_mask"], "vector"),
+        ("seed=3", "env"),
+    ],
+)
+def test_an_unknown_reset_option_is_refused_naming_it_and_leaves_the_env(options, where):
+    env = RollerRacerEnv() if where == "env" else RollerRacerVectorEnv(num_envs=2)
+    env.reset(seed=5)
+    before = env.get_state()
+    with pytest.raises(ValueError, match="option") as e:
+        env.reset(seed=9, options=options)
+    if isinstance(options, dict):
+        assert all(str(k) in str(e.value) for k in options), str(e.value)
+        accepted = "'reset_mask'" if where == "vector" else "none"
+        assert f"accepts {accepted}" in str(e.value)
+    if isinstance(options, dict) and "seed" in options:
+        assert "reset(seed=...)" in str(e.value)
+    assert env.get_state() == before
+
+
+def test_the_vector_envs_reset_mask_still_works_and_a_bad_one_changes_nothing():
+    env = RollerRacerVectorEnv(num_envs=3)
+    env.reset(seed=1)
+    before = env.get_state()
+    with pytest.raises(ValueError, match="reset_mask"):
+        env.reset(seed=2, options={"reset_mask": np.ones(2, bool)})
+    assert env.get_state() == before  # the seed was not applied either
+    obs, _ = env.reset(options={"reset_mask": np.array([True, False, False])})
+    assert obs.shape == (3, 6)
+
+
+def test_sb3_set_options_reaches_the_next_reset():
+    """This env takes no reset options: set_options refuses a key at once (the options set
+    before stay), and options put into SB3's own attribute behind its back are refused by
+    the next reset, which then changes nothing."""
+    venv = RollerRacerVecEnv(2, seed=0)
+    venv.reset()
+    before = venv.get_state()
+    for options in ({"seed": 3}, [{}, {"bad": 1}]):
+        with pytest.raises(ValueError, match="unknown reset option"):
+            venv.set_options(options)
+    assert venv._options == [{}, {}]
+    venv.set_options({})  # nothing to pass: accepted
+    venv._options = [{"seed": 3}, {}]
+    with pytest.raises(ValueError, match=r"\['seed'\]"):
+        venv.reset()
+    assert venv.get_state() == before
+
+
+# --- 15. threads: every public method runs under the env's lock ---------------------------
+
+
+@pytest.mark.parametrize("where", ["env", "vector", "sb3"])
+def test_reading_an_env_while_another_thread_steps_it(where):
+    n = 1 if where == "env" else 4096
+    env = {
+        "env": lambda: RollerRacerEnv(),
+        "vector": lambda: RollerRacerVectorEnv(num_envs=n, max_episode_steps=None),
+        "sb3": lambda: RollerRacerVecEnv(n, max_episode_steps=None),
+    }[where]()
+    if where == "sb3":
+        env.reset()
+        step = lambda: env.step(np.full((n, 1), 0.5, np.float32))  # noqa: E731
+        reads = [env.get_state, lambda: env.env_params(0), lambda: env.get_attr("dt"),
+                 lambda: pickle.dumps(env)]  # fmt: skip
+    else:
+        env.reset(seed=0)
+        a = np.full((n, 1) if where == "vector" else (1,), 0.5, np.float32)
+        step = lambda: env.step(a)  # noqa: E731
+        reads = [env.get_state, lambda: pickle.dumps(env)]
+        reads += (
+            [lambda: env.state_dict(0), lambda: env.env_params(0)] if n > 1 else [env.state_dict]
+        )
+    errors: list[BaseException] = []
+    done = threading.Event()
+
+    def stepper() -> None:
+        try:
+            for _ in range(300):
+                step()
+        except BaseException as e:  # noqa: BLE001
+            errors.append(e)
+        finally:
+            done.set()
+
+    t = threading.Thread(target=stepper)
+    t.start()
+    reads_done = 0
+    while not done.is_set():
+        for r in reads:
+            try:
+                r()
+            except BaseException as e:  # noqa: BLE001
+                errors.append(e)
+            reads_done += 1
+    t.join()
+    assert not errors, errors[:3]
+    assert reads_done > 0
+
+
+# --- 16. messages ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kw", "name"),
+    [
+        ({"heading_tau": -1e200}, "heading_tau"),
+        ({"dt": 1e300}, "dt"),
+        ({"ctrl_cost_weight": -1e300}, "ctrl_cost_weight"),
+        ({"reset_noise_scale": -1e-300}, "reset_noise_scale"),
+        ({"params": {"m1": -1e250}}, "m1"),
+        ({"limits": {"phid_max": -1e308}}, "phid_max"),
+        ({"phase_clock": -1e300}, "phase_clock"),
+    ],
+)
+def test_a_refusal_shows_its_number_briefly(kw, name):
+    with pytest.raises(ValueError, match=name) as e:
+        RollerRacerEnv(**kw)
+    assert len(str(e.value)) < 400 and "0000000000" not in str(e.value), str(e.value)
+
+
+def test_an_action_buffer_that_aliases_an_output_says_so():
+    core = _core.BatchCore(4, 0)
+    obs = np.zeros((4, core.obs_dim), np.float32)
+    info = np.zeros((core.info_dim, 4))
+    rew, term, trunc = np.zeros(4), np.zeros(4, bool), np.zeros(4, bool)
+    core.reset(obs, info)
+    with pytest.raises(ValueError, match="actions share memory with an output buffer"):
+        core.step(obs[:, :1], obs, rew, term, trunc, info)
+    with pytest.raises(ValueError, match="truncated shares memory with another array"):
+        core.step(np.zeros((4, 1), np.float32), obs, rew, term, term, info)
+    with pytest.raises(ValueError, match="final_obs shares memory"):
+        core.step(np.zeros((4, 1), np.float32), obs, rew, term, trunc, info, obs)
+    # and a wrong dtype is still reported as one
+    with pytest.raises(ValueError, match="got an array of dtype int64"):
+        core.step(np.zeros((4, 1), np.int64), obs, rew, term, trunc, info)
+
+
+@pytest.mark.parametrize("algo", ["sac", "tqc", "td3"])
+def test_loading_a_committed_n_step_agent_through_the_zoo_warns_of_nothing(algo):
+    """rl-zoo3's enjoy loads with SB3's own ``load``: ``roller_racer.zoo`` (its
+    --gym-packages module) keeps SB3's warning about the saved n-step buffer from the user."""
+    need("rl_zoo3")
+    if algo == "tqc":
+        need("sb3_contrib")
+    root = Path(__file__).resolve().parents[1]
+    model = root / "training" / "agents" / algo / "RollerRacer-v0_1" / "RollerRacer-v0.zip"
+    module = "sb3_contrib" if algo == "tqc" else "stable_baselines3"
+    code = (
+        "import roller_racer.zoo\n"
+        f"from {module} import {algo.upper()}\n"
+        f"m = {algo.upper()}.load({str(model)!r}, device='cpu')\n"
+        "print(m.n_steps)\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-W", "default", "-c", code], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "n_steps" not in r.stderr, r.stderr[-2000:]
+    assert int(r.stdout.strip()) > 1  # the agent does use n-step returns
