@@ -168,15 +168,9 @@ class Oracle:
         return dict(p=p_mom, phi=phi, phid=u, psi=psi, x=x, y=y, axis_x=ax, axis_y=ay), reward
 
 
-def periodic_kx(
-    phi, phid, phidd, T: float, params: dict | None = None, dynamics: str = "derived"
-) -> dict[str, float]:
-    """k_x of a T-periodic hinge trajectory (phi, phid, phidd: functions of t) by solve_ivp
-    (DOP853, rtol 1e-11) on the v1 form of the reduced equation: the periodic v1(0) from the
-    monodromy of the linear v1 equation (runs from v1(0) = 0 and 1), then one period of (v1,
-    psi, x, y, integral of psi); k_x is P's displacement along the mean heading per period."""
-    from scipy.integrate import solve_ivp
-
+def reduced_rhs(phi, phid, phidd, params: dict | None = None, dynamics: str = "derived"):
+    """d/dt of (v1, psi, x, y, integral of psi) for a hinge trajectory phi(t), phid(t),
+    phidd(t): the reduced equation (docs/dynamics.md §2) and the reconstruction (§3)."""
     p = TABLE_II if params is None else params
     o = Oracle(p, dynamics)
     c1, c2 = p["c1"], p["c2"]
@@ -194,6 +188,19 @@ def periodic_kx(
             psi,
         ]
 
+    return f
+
+
+def periodic_kx(
+    phi, phid, phidd, T: float, params: dict | None = None, dynamics: str = "derived"
+) -> dict[str, float]:
+    """k_x of a T-periodic hinge trajectory (phi, phid, phidd: functions of t) by solve_ivp
+    (DOP853, rtol 1e-11) on the v1 form of the reduced equation: the periodic v1(0) from the
+    monodromy of the linear v1 equation (runs from v1(0) = 0 and 1), then one period of (v1,
+    psi, x, y, integral of psi); k_x is P's displacement along the mean heading per period."""
+    from scipy.integrate import solve_ivp
+
+    f = reduced_rhs(phi, phid, phidd, params, dynamics)
     kw = dict(method="DOP853", rtol=1e-11, atol=1e-13)
     a = solve_ivp(lambda t, y: f(t, [y[0], 0, 0, 0, 0])[:1], (0, T), [0.0], **kw).y[0, -1]
     b = solve_ivp(lambda t, y: f(t, [y[0], 0, 0, 0, 0])[:1], (0, T), [1.0], **kw).y[0, -1]

@@ -11,7 +11,7 @@ from scipy.integrate import quad, solve_ivp
 from roller_racer import NSharpGait, SinusoidGait
 from roller_racer import analysis as A
 
-from numpy_oracle import TABLE_II, Oracle, periodic_kx
+from numpy_oracle import TABLE_II, Oracle, periodic_kx, reduced_rhs
 
 
 def family(alpha: float, N: int, T: float):
@@ -97,25 +97,11 @@ def test_closed_form_eq_8_equals_the_monodromy(alpha, N):
 
 def test_a_long_plain_simulation_converges_to_kx():
     alpha, N, T = 0.6, 3, 1.0
-    o = Oracle(TABLE_II)
-    phi, phid, phidd = family(alpha, N, T)
-    c1, c2 = TABLE_II["c1"], TABLE_II["c2"]
-
-    def f(t, y):
-        ph, u = phi(t), phid(t)
-        v1, psi = y[0], y[1]
-        om = -(v1 * np.sin(ph) + c2 * u) / (c1 * np.cos(ph) + c2)
-        return [
-            o.v1_dot(ph, u, phidd(t), v1),
-            om,
-            v1 * np.cos(psi) + c1 * om * np.sin(psi),
-            v1 * np.sin(psi) - c1 * om * np.cos(psi),
-        ]
-
+    f = reduced_rhs(*family(alpha, N, T))
     periods = 200
     ts = np.arange(periods + 1) * T
     sol = solve_ivp(
-        f, (0, periods * T), [0.0, 0.0, 0.0, 0.0], method="DOP853", rtol=1e-9, atol=1e-11, t_eval=ts
+        f, (0, periods * T), [0.0] * 5, method="DOP853", rtol=1e-9, atol=1e-11, t_eval=ts
     )
     x, y = sol.y[2], sol.y[3]
     last = 80
@@ -131,31 +117,13 @@ def test_phi0_turns_the_heading_and_phi0_zero_does_not():
     # solve_ivp from the periodic state the kernel reports (v1_0, psi = 0, P at the origin),
     # with the hinge at phi0 + eq. (5): each period turns the heading and moves P by what the
     # kernel says, and P's positions at the period boundaries lie on a circle of its radius
-    o, phi0 = Oracle(TABLE_II), 0.1
     phi, phid, phidd = family(0.5, 2, 1.0)
-    c1, c2 = TABLE_II["c1"], TABLE_II["c2"]
-
-    def f(t, y):
-        ph, u = phi0 + phi(t), phid(t)
-        v1, psi = y[0], y[1]
-        om = -(v1 * np.sin(ph) + c2 * u) / (c1 * np.cos(ph) + c2)
-        return [
-            o.v1_dot(ph, u, phidd(t), v1),
-            om,
-            v1 * np.cos(psi) + c1 * om * np.sin(psi),
-            v1 * np.sin(psi) - c1 * om * np.cos(psi),
-        ]
-
+    f = reduced_rhs(lambda t: 0.1 + phi(t), phid, phidd)
     sol = solve_ivp(
-        f,
-        (0, 3),
-        [turning["v1_0"], 0, 0, 0],
-        method="DOP853",
-        rtol=1e-11,
-        atol=1e-13,
+        f, (0, 3), [turning["v1_0"], 0, 0, 0, 0], method="DOP853", rtol=1e-11, atol=1e-13,
         t_eval=[0, 1, 2, 3],
-    )
-    v1, psi, x, y = sol.y
+    )  # fmt: skip
+    v1, psi, x, y, _ = sol.y
     assert v1[1:] == pytest.approx([turning["v1_0"]] * 3, rel=1e-7)  # periodic
     assert np.diff(psi) == pytest.approx([turning["heading_turn"]] * 3, rel=1e-7)
     assert (x[1], y[1]) == pytest.approx((turning["dx"], turning["dy"]), rel=1e-7)
