@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 
 from roller_racer import analysis, cli
@@ -12,11 +13,26 @@ from roller_racer.cli import main
 from extras import required_extras
 
 
-def test_demo_prints_the_distance(capsys):
+def test_demo_prints_the_distance_the_oracle_drives(capsys):
+    """The demo's distance against the NumPy oracle's step driven by eq. (5) typed in
+    (test_analysis.family) and the gait's tracking law typed in from its docstring: the
+    commanded rate (phi_gait(t + dt) - phi_observed) / dt over phid_max, clipped, with phi
+    observed in float32 as the env reports it."""
+    from test_analysis import family
+
+    from numpy_oracle import TABLE_II, Oracle
+
     assert main(["demo", "--seconds", "5"]) == 0
     out = capsys.readouterr().out
     m = re.search(r"Distance covered in 5 s: ([0-9.]+) m", out)
-    assert m and float(m.group(1)) > 0.1
+    assert m, out
+    oracle, (phi_g, _, _) = Oracle(TABLE_II), family(0.8, 2, 1.0)
+    st = dict(p=0.0, phi=0.0, phid=0.0, psi=0.0, x=0.0, y=0.0, axis_x=1.0, axis_y=0.0)
+    for k in range(250):
+        phi_obs = float(np.float32(st["phi"]))
+        a = float(np.float32(np.clip((phi_g((k + 1) * 0.02) - phi_obs) / 0.02 / 10.0, -1, 1)))
+        st, _ = oracle.step(st, a)
+    assert float(m.group(1)) == pytest.approx(np.hypot(st["x"], st["y"]), abs=6e-4)
 
 
 def test_optimum_prints_the_optimiser_result(capsys):
