@@ -1150,25 +1150,20 @@ def test_an_action_buffer_that_aliases_an_output_says_so():
         core.step(np.zeros((4, 1), np.int64), obs, rew, term, trunc, info)
 
 
-@pytest.mark.parametrize("algo", ["sac", "tqc", "td3"])
-def test_loading_a_committed_n_step_agent_through_the_zoo_warns_of_nothing(algo):
+def test_loading_the_committed_n_step_agents_through_the_zoo_warns_of_nothing():
     """rl-zoo3's enjoy loads with SB3's own ``load``: ``roller_racer.zoo`` (its
-    --gym-packages module) keeps SB3's warning about the saved n-step buffer from the user."""
+    --gym-packages module) keeps SB3's warning about the saved n-step buffer from the user.
+    The committed SAC, TD3 and TQC agents train with n-step returns."""
     need("rl_zoo3")
-    if algo == "tqc":
-        need("sb3_contrib")
-    root = Path(__file__).resolve().parents[1]
-    model = root / "training" / "agents" / algo / "RollerRacer-v0_1" / "RollerRacer-v0.zip"
-    module = "sb3_contrib" if algo == "tqc" else "stable_baselines3"
-    code = (
-        "import roller_racer.zoo\n"
-        f"from {module} import {algo.upper()}\n"
-        f"m = {algo.upper()}.load({str(model)!r}, device='cpu')\n"
-        "print(m.n_steps)\n"
-    )
-    r = subprocess.run(
-        [sys.executable, "-W", "default", "-c", code], capture_output=True, text=True
-    )
+    need("sb3_contrib")
+    root = Path(__file__).resolve().parents[1] / "training" / "agents"
+    code = "import roller_racer.zoo\nfrom sb3_contrib import TQC\n"
+    code += "from stable_baselines3 import SAC, TD3\n"
+    for algo in ("sac", "td3", "tqc"):
+        model = root / algo / "RollerRacer-v0_1" / "RollerRacer-v0.zip"
+        code += f"print({algo.upper()}.load({str(model)!r}, device='cpu').n_steps)\n"
+    argv = [sys.executable, "-W", "default", "-c", code]
+    r = subprocess.run(argv, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "n_steps" not in r.stderr, r.stderr[-2000:]
-    assert int(r.stdout.strip()) > 1  # the agent does use n-step returns
+    assert all(int(n) > 1 for n in r.stdout.split()), r.stdout  # they do use n-step returns

@@ -210,7 +210,7 @@ def test_bound_reward_scale_floors_the_bound_and_refuses_bad_input():
         r, s = raw.step(actions(k, 2))[1], big.step(actions(k, 2))[1]
         np.testing.assert_array_equal(s, (r.astype(np.float64) / 100.0).astype(np.float32))
     for floor in (0, -1.0, float("nan"), True, "x"):
-        with pytest.raises(ValueError, match="floor must be a number > 0"):
+        with pytest.raises(ValueError, match=r"floor \(m/s\) must be (finite and > 0|a real)"):
             BoundRewardScale(RollerRacerVecEnv(1), floor)  # type: ignore[arg-type]
     from stable_baselines3.common.vec_env import DummyVecEnv
 
