@@ -913,6 +913,23 @@ def test_the_wrappers_refuse_bad_numbers():
     assert analysis is not None
 
 
+def test_the_zoos_evaluation_callback_checks_its_numbers():
+    """rl-zoo3 builds SteadySpeedEval from its hyper-parameter file's callback entry."""
+    from roller_racer.train import SteadySpeedEval
+
+    for kw, name in (
+        ({"every": 0}, "every"),
+        ({"every": 2.5}, "every"),
+        ({"seconds": nan}, "seconds"),
+        ({"seconds": -1.0}, "seconds"),
+        ({"tail": 0.0}, "tail"),
+        ({"seconds": 10.0, "tail": 20.0}, "tail"),
+        ({"seed": -1}, "seed"),
+    ):
+        with pytest.raises(ValueError, match=name):
+            SteadySpeedEval(**kw)
+
+
 def test_stroke_speed_names_the_amplitude_and_the_rate():
     with pytest.raises(ValueError, match="amplitude") as e:
         analysis.stroke_speed(5, 10)

@@ -32,6 +32,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, 
 from roller_racer.agents import check_tables, read_yaml
 from roller_racer.analysis import rollout, tail_speed
 from roller_racer.cli import UserError, output_dir, parse_dataclass
+from roller_racer.params import check_real
 from roller_racer.robustness import STATS as ROBUSTNESS_STATS
 from roller_racer.robustness import evaluate as robustness_evaluate
 from roller_racer.sb3 import (
@@ -217,7 +218,15 @@ class SteadySpeedEval(BaseCallback):
         _check_select(select, self.robustness)
         self.select = select
         self.run_dir, self.env_kwargs = run_dir, env_kwargs
-        self.every, self.seconds, self.tail, self.seed = int(every), seconds, tail, seed
+        # the zoo builds this callback from its hyper-parameter file: checked here as
+        # roller-racer train checks a config's eval table
+        if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
+            raise ValueError(f"every must be a whole number of steps >= 1, got {every!r}")
+        seconds = check_real(seconds, "seconds", 0.0, low_open=True)
+        tail = check_real(tail, "tail", 0.0, seconds, True, " (the evaluation's seconds)")
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
+        self.every, self.seconds, self.tail, self.seed = int(every), seconds, tail, int(seed)
         self.history: list[dict[str, Any]] = []
         self.best = -np.inf
         self.best_speed = float("nan")
