@@ -314,9 +314,11 @@ def _fnv(data: bytes) -> int:
     return h
 
 
-HEADER, ROWS = 24, 12
+# the record's rows: p, phi, phid, psi, x, y, the axis (2), the carried sin/cos of phi and
+# psi (4), and the score's bound, x0, y0 and sum of psi
+HEADER, ROWS = 24, 16
 RECORD = ROWS * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8
-ROW = {"p": 0, "phi": 1, "phid": 2, "psi": 3, "x": 4, "y": 5}
+ROW = {"p": 0, "phi": 1, "phid": 2, "psi": 3, "x": 4, "y": 5, "bound": 12, "psi_sum": 15}
 PARAMS_AT = ROWS * 8 + 8 + 1 + 32 + 8 + 16
 
 
@@ -334,6 +336,9 @@ TAMPER = [
     (ROW["phi"] * 8, "d", 0.81, "phi_max"),
     (ROW["phid"] * 8, "d", 10.5, "phid_max"),
     (ROW["x"] * 8, "d", nan, "not finite"),
+    (ROW["bound"] * 8, "d", 1e300, "float32"),
+    (ROW["bound"] * 8, "d", 0.5, "measures no bound"),
+    (ROW["psi_sum"] * 8, "d", inf, "float32"),
     (ROWS * 8, "Q", 1001, "max_episode_steps"),
     (ROWS * 8, "Q", 2**64 - 1, "max_episode_steps"),
     (ROWS * 8 + 8, "B", 2, "reset flag"),

@@ -112,7 +112,9 @@ def test_random_vector_actions_keep_the_invariants(actions):
 
 def test_the_core_refuses_non_contiguous_buffers_and_the_envs_accept_views():
     core = _core.BatchCore(4, 0, max_episode_steps=None)
-    obs, info = np.zeros((4, 6), np.float32), np.zeros((5, 4))  # info: one row per field
+    # info: one row per field (x, y, reward_forward, reward_ctrl, numerical_failure, bound,
+    # score)
+    obs, info = np.zeros((4, 6), np.float32), np.zeros((7, 4))
     core.reset(obs, info)
     out = (obs, np.zeros(4), np.zeros(4, bool), np.zeros(4, bool), info)
     wide = np.zeros((4, 2), np.float32)
@@ -125,10 +127,10 @@ def test_the_core_refuses_non_contiguous_buffers_and_the_envs_accept_views():
     with pytest.raises(ValueError, match=r"obs must have shape \[4, 6\], got \[3, 6\]"):
         core.step(np.zeros(4, np.float32), np.zeros((3, 6), np.float32), *out[1:])
     # an env-major info buffer has the right length but the wrong layout
-    with pytest.raises(ValueError, match=r"info must have shape \(5, 4\)"):
-        core.step(np.zeros(4, np.float32), *out[:4], np.zeros((4, 5)))
-    with pytest.raises(ValueError, match=r"info must have shape \(5, 4\)"):
-        core.reset(obs, np.zeros((4, 5)))
+    with pytest.raises(ValueError, match=r"info must have shape \(7, 4\)"):
+        core.step(np.zeros(4, np.float32), *out[:4], np.zeros((4, 7)))
+    with pytest.raises(ValueError, match=r"info must have shape \(7, 4\)"):
+        core.reset(obs, np.zeros((4, 7)))
     assert core.get_state() == before
     # the Gymnasium env copies a strided view of valid actions and steps as usual
     a, b = RollerRacerVectorEnv(num_envs=4), RollerRacerVectorEnv(num_envs=4)
@@ -147,7 +149,7 @@ def _run_kernel(kernel: str) -> bytes:
     n = 13
     core = _core.BatchCore(n, 7, max_episode_steps=60, action_mode="position")
     core.kernel = kernel
-    obs, info = np.zeros((n, 6), np.float32), np.zeros((5, n))
+    obs, info = np.zeros((n, 6), np.float32), np.zeros((7, n))
     rew, te, tr = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
     core.reset(obs, info)
     rng = np.random.default_rng(3)

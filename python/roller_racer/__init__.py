@@ -1,6 +1,8 @@
 """roller-racer: the Roller Racer as a native, vectorised Gymnasium environment.
 
-``import roller_racer`` registers ``RollerRacer-v0``::
+``import roller_racer`` registers the tasks (``roller_racer.tasks``): ``RollerRacer-v0``, the
+nominal vehicle; ``RollerRacer-v1``, the same scored over 100 s episodes; and
+``RollerRacerRandom-v0``, a vehicle drawn within +-10% of Table II at each reset::
 
     import gymnasium as gym
     import roller_racer
@@ -11,15 +13,15 @@
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
-
 from roller_racer import dynamics
 from roller_racer._core import __version__
 from roller_racer.env import RollerRacerEnv, RollerRacerVectorEnv
 from roller_racer.gaits import BangBangFeedback, NSharpGait, SinusoidGait, StrokeGait
 from roller_racer.params import Limits, RacerParams
+from roller_racer.tasks import ENV_IDS, register_all
 
 __all__ = [
+    "ENV_IDS",
     "BangBangFeedback",
     "Limits",
     "NSharpGait",
@@ -32,10 +34,4 @@ __all__ = [
     "dynamics",
 ]
 
-if "RollerRacer-v0" not in registry:
-    register(
-        id="RollerRacer-v0",
-        entry_point="roller_racer.env:RollerRacerEnv",
-        vector_entry_point="roller_racer.env:RollerRacerVectorEnv",
-        max_episode_steps=1000,
-    )
+register_all()

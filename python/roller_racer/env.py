@@ -45,10 +45,13 @@ ENV_DEFAULTS: dict[str, Any] = {
         )
     },
     "domain_randomization": None,
+    "score_from": None,
+    "min_bound": None,
 }
 # the kernel's info rows, by name (the kernel owns their order)
-_X, _Y, _FWD, _CTRL, _FAIL = (
-    INFO_FIELDS.index(f) for f in ("x", "y", "reward_forward", "reward_ctrl", "numerical_failure")
+_X, _Y, _FWD, _CTRL, _FAIL, _BOUND, _SCORE = (
+    INFO_FIELDS.index(f)
+    for f in ("x", "y", "reward_forward", "reward_ctrl", "numerical_failure", "bound", "score")
 )
 
 
@@ -118,6 +121,8 @@ def _core_kwargs(
     reset_noise_scale: float,
     phase_clock: float | None,
     domain_randomization: float | dict[str, float] | None,
+    score_from: float | None,
+    min_bound: float | None,
 ) -> dict[str, Any]:
     """Checks the Python-side types of the constructor keywords and builds the kernel's."""
     for name, value in (
@@ -158,6 +163,8 @@ def _core_kwargs(
         reset_noise_scale=_as_float(reset_noise_scale, "reset_noise_scale"),
         phase_clock=None if phase_clock is None else _as_float(phase_clock, "phase_clock"),
         domain_randomization=spread,
+        score_from=None if score_from is None else _as_float(score_from, "score_from"),
+        min_bound=None if min_bound is None else _as_float(min_bound, "min_bound"),
     )
 
 
@@ -173,6 +180,8 @@ def _configure(env: Any, cfg: dict[str, Any]) -> dict[str, Any]:
     env.dt = float(cfg["dt"])
     env.action_mode = cfg["action_mode"]
     env.phase_clock = cfg["phase_clock"]
+    # whether the info carries each vehicle's bound (and, with score_from, the score)
+    env._measures_bound = cfg["score_from"] is not None or cfg["min_bound"] is not None
     env.render_mode = render_mode
     # one frame per env step: recorded videos play in real time (a bad dt is refused by the
     # kernel right after this, with a ValueError naming it)
@@ -255,12 +264,28 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     - *ctrl*: -`ctrl_cost_weight` * a^2.
 
     `info` carries `x`, `y` (position of P), `speed` (= `reward_forward`), `reward_forward`,
-    `reward_ctrl` and `numerical_failure`.
+    `reward_ctrl` and `numerical_failure`. Where the vehicle's bound is measured (`score_from`
+    or `min_bound` set, as on the scored tasks) it also carries `bound`, the speed of the
+    vehicle's best stroke gait (m/s, the kernel's closed form), and from step `score_from /
+    dt + 1` on `score`: the forward progress since `score_from` (the displacement of P
+    projected on the mean heading psi over that part, per second) over `bound`. At the
+    episode's end `score` is the episode's score (docs/tasks.md).
+
+    ## Tasks
+
+    | Id | Vehicle | Episode | Score |
+    |---|---|---|---|
+    | `RollerRacer-v0` | Table II | 1000 steps (20 s) | none |
+    | `RollerRacer-v1` | Table II | 15000 steps (300 s) | the last 100 s over the bound |
+    | `RollerRacerRandom-v0` | Table II +-10% per reset | 15000 steps (300 s) | the same |
 
     ## Starting State
 
     At rest at the origin, with uniform noise in [-`reset_noise_scale`, `reset_noise_scale`]
-    on phi, v1 and psi.
+    on phi, v1 and psi. With `domain_randomization`, every parameter is drawn within its
+    relative spread of the configured value; with `min_bound` too, a vehicle whose best
+    forward stroke is slower than it is drawn again from the same random stream (vehicles
+    fast enough keep their first draw).
 
     ## Episode End
 
@@ -285,6 +310,8 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `reset_noise_scale` | `0.1` | half-width of the uniform reset noise on phi, v1, psi |
     | `phase_clock` | `None` | period T (s): adds [sin 2 pi t/T, cos 2 pi t/T] to the observation |
     | `domain_randomization` | `None` | relative spread drawn at each reset (float, or dict) |
+    | `score_from` | `None` | time (s) from which each episode's `score` is measured |
+    | `min_bound` | `None` | vehicles with a slower best stroke (m/s) are drawn again |
     | `render_mode` | `None` | `"rgb_array"`: a top-down frame drawn by the kernel |
 
     ```python
@@ -296,6 +323,9 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
 
     * v0: initial version (derived dynamics, braking drive, mean-heading reward).
+    * v1: the same env with 300 s episodes and `info["score"]` over their last 100 s
+      (Gymnasium's `make` now suggests it to users of v0, which stays as it was).
+      `RollerRacerRandom-v0`: the same on a vehicle drawn within +-10% at each reset.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -305,6 +335,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     dt: float
     action_mode: str
     phase_clock: float | None
+    _measures_bound: bool
 
     def __init__(
         self,
@@ -320,6 +351,8 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         reset_noise_scale: float = _DEFAULTS["reset_noise_scale"],
         phase_clock: float | None = None,
         domain_randomization: float | dict[str, float] | None = None,
+        score_from: float | None = None,
+        min_bound: float | None = None,
         render_mode: str | None = None,
     ) -> None:
         self._init_kwargs = dict(
@@ -335,6 +368,8 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
             reset_noise_scale=reset_noise_scale,
             phase_clock=phase_clock,
             domain_randomization=domain_randomization,
+            score_from=score_from,
+            min_bound=min_bound,
             render_mode=render_mode,
         )
         self._lock = threading.RLock()
@@ -389,7 +424,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _info_dict(self) -> dict[str, Any]:
         col = self._info[:, 0]
-        return {
+        info: dict[str, Any] = {
             "x": float(col[_X]),
             "y": float(col[_Y]),
             "speed": float(col[_FWD]),
@@ -397,6 +432,11 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
             "reward_ctrl": float(col[_CTRL]),
             "numerical_failure": bool(col[_FAIL]),
         }
+        if self._measures_bound:
+            info["bound"] = float(col[_BOUND])
+            if np.isfinite(col[_SCORE]):
+                info["score"] = float(col[_SCORE])
+        return info
 
     @serialised
     def render(self) -> np.ndarray | None:  # type: ignore[override]
@@ -490,6 +530,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     dt: float
     action_mode: str
     phase_clock: float | None
+    _measures_bound: bool
 
     def __init__(
         self,
@@ -506,6 +547,8 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         reset_noise_scale: float = _DEFAULTS["reset_noise_scale"],
         phase_clock: float | None = None,
         domain_randomization: float | dict[str, float] | None = None,
+        score_from: float | None = None,
+        min_bound: float | None = None,
         render_mode: str | None = None,
         max_episode_steps: int | None = _DEFAULTS["max_episode_steps"],
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
@@ -524,6 +567,8 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             reset_noise_scale=reset_noise_scale,
             phase_clock=phase_clock,
             domain_randomization=domain_randomization,
+            score_from=score_from,
+            min_bound=min_bound,
             render_mode=render_mode,
             max_episode_steps=max_episode_steps,
             autoreset_mode=autoreset_mode,
@@ -636,6 +681,8 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         # to final_info, the last observation to final_obs, as Gymnasium's SyncVectorEnv.
         final_info = self._info_dict(info, term, mask=done, copy=True)
         info[:, done] = 0.0
+        info[_SCORE, done] = np.nan  # a fresh episode has no score yet
+        info[_BOUND, done] = self._core.bounds()[done]  # the new vehicles' (NaN unmeasured)
         infos = self._info_dict(info, np.zeros(n, dtype=bool))
         final_obs = np.full(n, None, dtype=object)
         for i in np.flatnonzero(done):
@@ -668,6 +715,15 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         else:
             m = mask.copy()
             m.flags.writeable = False
+        extra: dict[str, Any] = {}
+        if self._measures_bound:
+            bound, score = rows[_BOUND], rows[_SCORE]
+            scored = np.isfinite(score) if mask is None else np.isfinite(score) & mask
+            bound.flags.writeable = False
+            extra.update(bound=bound, _bound=m)
+            if scored.any():
+                score.flags.writeable = scored.flags.writeable = False
+                extra.update(score=score, _score=scored)
         return {
             "x": x,
             "y": y,
@@ -681,7 +737,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             "_reward_forward": m,
             "_reward_ctrl": m,
             "_numerical_failure": m,
-        }
+        } | extra
 
     @serialised
     def render(self) -> tuple[np.ndarray, ...] | None:

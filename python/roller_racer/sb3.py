@@ -8,6 +8,7 @@ so nothing is stepped twice and the terminal observation is the true last one.
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 import time
 import warnings
@@ -30,7 +31,11 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from roller_racer import _core
 from roller_racer.env import (
-    _DEFAULTS,
+    _BOUND,
+    _CTRL,
+    _FAIL,
+    _FWD,
+    _SCORE,
     _X,
     _Y,
     ENV_DEFAULTS,
@@ -46,13 +51,16 @@ from roller_racer.env import (
 )
 from roller_racer.params import Limits, RacerParams, check_real
 from roller_racer.render import TraceRenderer
+from roller_racer.tasks import ENV_IDS, REGISTERED
 
 
 class RollerRacerVecEnv(VecEnv):
     """``num_envs`` Roller Racers as one SB3 VecEnv, stepped by the Rust kernel.
 
-    Takes the keywords of ``RollerRacerEnv`` plus ``max_episode_steps`` (default 1000)
-    and ``seed`` (the first reset's seed; env i gets seed + i). Works under VecNormalize and
+    Takes the keywords of ``RollerRacerEnv`` plus ``env_id`` (the registered task whose
+    keywords and episode length are the defaults: ``RollerRacer-v0``, ``RollerRacer-v1`` or
+    ``RollerRacerRandom-v0``), ``max_episode_steps`` (default: the task's) and ``seed`` (the
+    first reset's seed; env i gets seed + i). Works under VecNormalize and
     VecMonitor. ``get_attr`` and ``env_method`` act on this adapter (all envs share one
     configuration), answering once per requested index.
     """
@@ -64,30 +72,40 @@ class RollerRacerVecEnv(VecEnv):
     dt: float
     action_mode: str
     phase_clock: float | None
+    _measures_bound: bool
 
     def __init__(
         self,
         num_envs: int = 1,
         seed: int | None = None,
-        max_episode_steps: int | None = _DEFAULTS["max_episode_steps"],
+        max_episode_steps: int | None | str = REGISTERED,
         render_mode: str | None = None,
+        env_id: str = ENV_IDS[0],
         **env_kwargs: Any,
     ) -> None:
         n = _check_num_envs(num_envs)
+        if env_id not in ENV_IDS:
+            raise ValueError(f"env_id must be one of {', '.join(ENV_IDS)}, got {env_id!r}")
+        spec = gym.spec(env_id)
+        steps = spec.max_episode_steps if max_episode_steps == REGISTERED else max_episode_steps
+        if isinstance(steps, str):
+            raise ValueError(
+                f"max_episode_steps must be an int >= 1, None or {REGISTERED!r}, got {steps!r}"
+            )
         defaults = ENV_DEFAULTS
         unknown = set(env_kwargs) - set(defaults)
         if unknown:
             raise ValueError(f"unknown env keyword(s) {sorted(unknown)}")
-        cfg = {**defaults, **env_kwargs}
+        cfg = {**defaults, **spec.kwargs, **env_kwargs}
         self._lock = threading.RLock()
         kw = _configure(self, {**cfg, "render_mode": render_mode})
         self.env_kwargs = cfg
-        self.max_episode_steps = max_episode_steps
+        self.max_episode_steps = steps
         first_seed = _fresh_seed() if seed is None else _check_seed(seed)
         self._core = _core.BatchCore(
             n,
             first_seed,
-            max_episode_steps=max_episode_steps,
+            max_episode_steps=steps,
             autoreset_mode="same_step",
             **kw,
         )
@@ -96,10 +114,11 @@ class RollerRacerVecEnv(VecEnv):
         # SB3's VecEnv sets its own metadata; VecVideoRecorder reads render_fps from it
         self.metadata["render_fps"] = 1.0 / self.dt
         # like an env made by gym.make: the registered spec with this adapter's keywords
+        self.env_id = env_id
         self.spec = dataclasses.replace(
-            gym.spec("RollerRacer-v0"),
+            spec,
             kwargs={**cfg, "render_mode": render_mode},
-            max_episode_steps=max_episode_steps,
+            max_episode_steps=steps,
         )
         od = self._core.obs_dim
         self._obs = np.zeros((n, od), dtype=np.float32)
@@ -169,8 +188,15 @@ class RollerRacerVecEnv(VecEnv):
                 "reward_ctrl": ctrl,
                 "numerical_failure": fail != 0.0,
             }
-            for x, y, fwd, ctrl, fail in self._info.T.tolist()
+            for x, y, fwd, ctrl, fail in self._info[[_X, _Y, _FWD, _CTRL, _FAIL]].T.tolist()
         ]
+        if self._measures_bound:  # the vehicle's bound, and the score where there is one
+            for info, bound, score in zip(
+                infos, self._info[_BOUND].tolist(), self._info[_SCORE].tolist(), strict=True
+            ):
+                info["bound"] = bound
+                if math.isfinite(score):
+                    info["score"] = score
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = self._final[i].copy()
             infos[i]["TimeLimit.truncated"] = bool(self._trunc[i] and not self._term[i])
@@ -193,6 +219,7 @@ class RollerRacerVecEnv(VecEnv):
             seed=0,
             max_episode_steps=state["max_episode_steps"],
             render_mode=state["render_mode"],
+            env_id=state.get("env_id", ENV_IDS[0]),
             **state["env_kwargs"],
         )
         self.__dict__.update(state)
@@ -300,6 +327,7 @@ def native_vec_env(env_fns: Sequence[Callable[[], gym.Env]], **vec_env_kwargs: A
     venv = RollerRacerVecEnv(
         len(env_fns),
         max_episode_steps=max_episode_steps,
+        env_id=first.spec.id if first.spec is not None and first.spec.id in ENV_IDS else ENV_IDS[0],
         render_mode=kwargs.pop("render_mode"),
         **kwargs,
     )

@@ -265,6 +265,8 @@ fn default_env_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("reset_noise_scale", c.reset_noise_scale)?;
     d.set_item("phase_clock", c.phase_clock)?;
     d.set_item("max_episode_steps", c.max_episode_steps)?;
+    d.set_item("score_from", c.score_from)?;
+    d.set_item("min_bound", c.min_bound)?;
     d.set_item("autoreset_mode", c.autoreset.name())?;
     Ok(d)
 }
@@ -562,12 +564,12 @@ impl BatchCore {
 impl BatchCore {
     #[new]
     /// Every keyword left out (or None) takes the core's default (`EnvConfig::default()`,
-    /// as `default_env_config()` lists it), but for `phase_clock`, `max_episode_steps` and
-    /// `domain_randomization`, where None means none.
+    /// as `default_env_config()` lists it), but for `phase_clock`, `max_episode_steps`,
+    /// `domain_randomization`, `score_from` and `min_bound`, where None means none.
     #[pyo3(signature = (num_envs, seed, *, params=None, limits=None, dynamics=None, dt=None,
         substeps=None, action_mode=None, reward_axis=None, heading_tau=None,
         ctrl_cost_weight=None, reset_noise_scale=None, phase_clock=None, max_episode_steps=None,
-        domain_randomization=None, autoreset_mode=None))]
+        domain_randomization=None, score_from=None, min_bound=None, autoreset_mode=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: &Bound<'_, PyAny>,
@@ -585,6 +587,8 @@ impl BatchCore {
         phase_clock: Option<&Bound<'_, PyAny>>,
         max_episode_steps: Option<&Bound<'_, PyAny>>,
         domain_randomization: Option<&Bound<'_, PyAny>>,
+        score_from: Option<&Bound<'_, PyAny>>,
+        min_bound: Option<&Bound<'_, PyAny>>,
         autoreset_mode: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let d = rr::EnvConfig::default();
@@ -619,6 +623,8 @@ impl BatchCore {
             phase_clock: opt_float_arg(phase_clock, "phase_clock")?,
             max_episode_steps,
             domain_randomization: spread,
+            score_from: opt_float_arg(score_from, "score_from")?,
+            min_bound: opt_float_arg(min_bound, "min_bound")?,
             autoreset: opt_named(autoreset_mode, "autoreset_mode", d.autoreset)?,
         };
         Ok(Self {
@@ -906,6 +912,13 @@ impl BatchCore {
         params_to_dict(py, &p)
     }
 
+    /// Each env's bound (m/s) as the info reports it: the best stroke's speed of the vehicle
+    /// it runs now, NaN where bounds are not measured (neither score_from nor min_bound).
+    fn bounds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+        let b = guard(|| Ok(self.inner.bounds()))?;
+        Ok(numpy::PyArray1::from_vec(py, b))
+    }
+
     /// A top-down RGB frame of env i, (height, width, 3) uint8. `trace` is an (k, 2)
     /// float64 array of past hinge positions; the view is centred at (center_x, center_y)
     /// and shows `view_width` metres across.
@@ -1006,13 +1019,7 @@ mod _core {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add(
             "INFO_FIELDS",
-            (
-                "x",
-                "y",
-                "reward_forward",
-                "reward_ctrl",
-                "numerical_failure",
-            ),
+            pyo3::types::PyTuple::new(m.py(), super::rr::info::NAMES)?,
         )?;
         Ok(())
     }

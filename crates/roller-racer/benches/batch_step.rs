@@ -1,5 +1,6 @@
-//! Env-steps per second of the batch step at n = 1, 64, 1024, 4096 (all threads), and of
-//! each kernel on one thread at n = 4096 (`batch_step_1_thread`).
+//! Env-steps per second of the batch step at n = 1, 64, 1024, 4096 (all threads), of each
+//! kernel on one thread at n = 4096 (`batch_step_1_thread`), and of a scored env (the score's
+//! bookkeeping at every step, `batch_step_scored`) beside the plain one at n = 1024.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use roller_racer::{info, Batch, EnvConfig, Kernel, StepOutput};
@@ -20,6 +21,10 @@ fn bench_step(c: &mut Criterion) {
         run(&mut g, 4096, kernel, true, &format!("{name}/4096"));
     }
     g.finish();
+    let mut g = c.benchmark_group("batch_step_scored");
+    run(&mut g, 1024, Kernel::Auto, false, "plain/1024");
+    run_cfg(&mut g, 1024, Kernel::Auto, false, "scored/1024", Some(0.0));
+    g.finish();
 }
 
 fn run(
@@ -29,9 +34,22 @@ fn run(
     one_thread: bool,
     id: &str,
 ) {
+    run_cfg(g, n, kernel, one_thread, id, None)
+}
+
+/// As `run`, with the score measured from `score_from` (s) on, if given.
+fn run_cfg(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    n: usize,
+    kernel: Kernel,
+    one_thread: bool,
+    id: &str,
+    score_from: Option<f64>,
+) {
     {
         let cfg = EnvConfig {
             max_episode_steps: None,
+            score_from,
             ..EnvConfig::default()
         };
         let mut b = Batch::new(cfg, n, 0).unwrap();

@@ -662,6 +662,12 @@ fn every_kernel_gives_the_same_bits() {
         autoreset: AutoReset::SameStep,
         ..randomized_cfg()
     };
+    // the score's bookkeeping (NaN before score_from, bound and score rows after)
+    let scored = EnvConfig {
+        score_from: Some(1.0),
+        max_episode_steps: Some(150),
+        ..EnvConfig::default()
+    };
     // a bang-bang pattern that holds the joint at its limits (the braking branch), and a
     // smooth one; 13 envs: three groups of lanes and a remainder of one
     let bang = |i: usize, k: usize| if (k / 20 + i) % 2 == 0 { 1.4 } else { -0.9 };
@@ -670,6 +676,7 @@ fn every_kernel_gives_the_same_bits() {
         ("default", EnvConfig::default()),
         ("position/printed", position),
         ("randomized/same_step", same_step),
+        ("scored", scored),
     ] {
         for (pattern, f) in [
             ("bang", &bang as &dyn Fn(usize, usize) -> f64),
@@ -843,4 +850,170 @@ fn a_step_whose_outputs_leave_float32_is_a_numerical_failure() {
         failures > 0,
         "this configuration diverges: the failure must be reported"
     );
+}
+
+/// A batch of `n` envs under `cfg`, reset with `seed`.
+fn reset_batch(cfg: EnvConfig, n: usize, seed: u64) -> (Batch, Bufs) {
+    let mut b = Batch::new(cfg, n, seed).unwrap();
+    let mut bufs = Bufs::new(&b);
+    bufs.reset(&mut b);
+    (b, bufs)
+}
+
+fn best_stroke(params: &Params) -> f64 {
+    let m = roller_racer::Model::new(params, roller_racer::Dynamics::Derived).unwrap();
+    roller_racer::stroke::optimal_stroke(&m, &Limits::default(), 0.0)
+        .unwrap()
+        .speed
+}
+
+#[test]
+fn slow_vehicles_are_drawn_again_and_the_others_keep_their_first_draw() {
+    // +-30%: about one vehicle in six has no forward stroke at 0.5 m/s
+    let spread = Params::from_array([0.3; 12]);
+    let plain = EnvConfig {
+        domain_randomization: Some(spread),
+        ..EnvConfig::default()
+    };
+    let kept = EnvConfig {
+        min_bound: Some(0.5),
+        ..plain
+    };
+    let n = 24;
+    let (first, _) = reset_batch(plain, n, 7);
+    let (b, bufs) = reset_batch(kept, n, 7);
+    // the draws are shared between threads; on one thread they are the same
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let (again, again_bufs) = one.install(|| reset_batch(kept, n, 7));
+    assert_eq!(again_bufs.obs, bufs.obs);
+    let mut redrawn = 0;
+    for i in 0..n {
+        let p0 = first.model(i).unwrap().params;
+        let p = b.model(i).unwrap().params;
+        // the bound the info reports is the closed form of the vehicle it runs
+        let bound = bufs.inf[info::BOUND * n + i];
+        assert_eq!(bound, best_stroke(&p), "env {i}");
+        assert!(bound >= 0.5, "env {i}: {bound}");
+        if best_stroke(&p0) >= 0.5 {
+            assert_eq!(p, p0, "env {i} had a forward stroke and was drawn again");
+        } else {
+            assert_ne!(p, p0, "env {i}");
+            redrawn += 1;
+        }
+        // deterministic from the seed, whatever the threads
+        assert_eq!(again.model(i).unwrap().params, p, "env {i}");
+        assert_eq!(again_bufs.inf[info::BOUND * n + i], bound, "env {i}");
+    }
+    assert!(
+        redrawn >= 1,
+        "no slow vehicle among {n}: the test checks nothing"
+    );
+}
+
+#[test]
+fn the_score_is_the_progress_along_the_mean_heading_over_the_bound() {
+    let n = 3;
+    let cfg = EnvConfig {
+        score_from: Some(0.4), // 20 steps
+        max_episode_steps: Some(150),
+        domain_randomization: Some(Params::from_array([0.05; 12])),
+        ..EnvConfig::default()
+    };
+    let (mut b, mut bufs) = reset_batch(cfg, n, 3);
+    for i in 0..n {
+        assert!(bufs.inf[info::SCORE * n + i].is_nan());
+    }
+    let bounds: Vec<f64> = (0..n)
+        .map(|i| best_stroke(&b.model(i).unwrap().params))
+        .collect();
+    // an independent tally of the same measure from the state after every step
+    let mut start = vec![(0.0, 0.0); n];
+    let mut psi_sum = vec![0.0; n];
+    for k in 1..=150usize {
+        let a: Vec<f32> = (0..n)
+            .map(|i| if (k / 9 + i) % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        bufs.step(&mut b, &a).unwrap();
+        for i in 0..n {
+            let s = b.env_state(i).unwrap();
+            let got = bufs.inf[info::SCORE * n + i];
+            assert_eq!(bufs.inf[info::BOUND * n + i], bounds[i]);
+            if k < 20 {
+                assert!(got.is_nan(), "step {k}");
+                continue;
+            }
+            if k == 20 {
+                start[i] = (s.x, s.y);
+                assert!(got.is_nan());
+                continue;
+            }
+            psi_sum[i] += s.psi;
+            let m = (k - 20) as f64;
+            let h = psi_sum[i] / m;
+            let d = (s.x - start[i].0) * h.cos() + (s.y - start[i].1) * h.sin();
+            let want = d / (m * 0.02) / bounds[i];
+            assert!(
+                (got - want).abs() <= 1e-12 * want.abs().max(1.0),
+                "env {i} step {k}: {got} vs {want}"
+            );
+        }
+    }
+    assert!(bufs.tr.iter().all(|&t| t), "the episode ends at 150 steps");
+}
+
+#[test]
+fn score_options_are_checked() {
+    let bad = [
+        (
+            EnvConfig {
+                score_from: Some(0.03),
+                ..EnvConfig::default()
+            },
+            "score_from",
+        ),
+        (
+            EnvConfig {
+                score_from: Some(-0.02),
+                ..EnvConfig::default()
+            },
+            "score_from",
+        ),
+        (
+            EnvConfig {
+                min_bound: Some(f64::NAN),
+                ..EnvConfig::default()
+            },
+            "min_bound",
+        ),
+        (
+            // above Table II's own bound (2.4758 m/s)
+            EnvConfig {
+                min_bound: Some(2.5),
+                ..EnvConfig::default()
+            },
+            "min_bound",
+        ),
+    ];
+    for (cfg, field) in bad {
+        match Batch::new(cfg, 1, 0) {
+            Err(Error::InvalidParameter { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{field}: {other:?}"),
+        }
+    }
+    // an episode that ends before score_from is never scored, and is no error: training
+    // episodes may be shorter than the task's
+    let short = EnvConfig {
+        score_from: Some(0.5),
+        max_episode_steps: Some(20),
+        ..EnvConfig::default()
+    };
+    let (mut b, mut bufs) = reset_batch(short, 1, 0);
+    for _ in 0..60 {
+        bufs.step(&mut b, &[1.0f32]).unwrap();
+        assert!(bufs.inf[info::SCORE].is_nan());
+        assert_eq!(bufs.inf[info::BOUND], best_stroke(&Params::default()));
+    }
 }

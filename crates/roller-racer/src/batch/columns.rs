@@ -39,10 +39,23 @@ pub(super) mod row {
     pub const SPSI: usize = 10;
     /// cos psi.
     pub const CPSI: usize = 11;
+    /// The vehicle's bound (m/s), where it is measured (0 elsewhere): set at every reset
+    /// that draws a vehicle. The next three rows are the score's measurement.
+    pub const BOUND: usize = 12;
+    /// Hinge x when the scored part of the episode began (m).
+    pub const X0: usize = 13;
+    /// Hinge y when the scored part began (m).
+    pub const Y0: usize = 14;
+    /// The sum of psi over the steps since the scored part began (rad).
+    pub const PSI_SUM: usize = 15;
     /// Number of rows.
-    pub const DIM: usize = 12;
+    pub const DIM: usize = 16;
     /// An env at rest at the origin, heading and axis along x.
-    pub const AT_REST: [f64; DIM] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0];
+    pub const AT_REST: [f64; DIM] = [
+        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
+    ];
+    /// The rows of the score's measurement (kept when a state is set through `EnvState`).
+    pub const SCORING: [usize; 4] = [BOUND, X0, Y0, PSI_SUM];
 }
 
 /// The state of n envs.

@@ -98,6 +98,12 @@ pub struct EnvConfig {
     pub max_episode_steps: Option<u64>,
     /// Relative spread of each parameter, drawn uniformly at every reset, if any.
     pub domain_randomization: Option<Params>,
+    /// The time (s, a whole number of steps) from which each episode's score is measured,
+    /// if any: the forward progress from then on over the vehicle's bound ([`info::SCORE`]).
+    pub score_from: Option<f64>,
+    /// The slowest bound (m/s) a vehicle may have, if any: under domain randomization a
+    /// vehicle whose best forward stroke is slower is drawn again (from the same stream).
+    pub min_bound: Option<f64>,
     /// Autoreset behaviour.
     pub autoreset: AutoReset,
 }
@@ -118,6 +124,8 @@ impl Default for EnvConfig {
             phase_clock: None,
             max_episode_steps: Some(1000),
             domain_randomization: None,
+            score_from: None,
+            min_bound: None,
             autoreset: AutoReset::NextStep,
         }
     }
@@ -144,8 +152,26 @@ pub mod info {
     pub const REWARD_CTRL: usize = 3;
     /// 1.0 where the step produced a non-finite state (the step was undone).
     pub const FAILURE: usize = 4;
+    /// The vehicle's bound (m/s): the speed of its best stroke gait (the closed form,
+    /// [`crate::stroke::optimal_stroke`]); NaN unless `score_from` or `min_bound` is set.
+    pub const BOUND: usize = 5;
+    /// The episode's score so far: the forward progress since `score_from` (the displacement
+    /// of P projected on the mean heading psi over that part, per second) over the bound;
+    /// NaN before `score_from`, without one, and where the bound is not positive. At the
+    /// episode's end it is the episode's score.
+    pub const SCORE: usize = 6;
     /// Number of info fields.
-    pub const DIM: usize = 5;
+    pub const DIM: usize = 7;
+    /// The fields' names, in row order (the keys of the Python envs' info dicts).
+    pub const NAMES: [&str; DIM] = [
+        "x",
+        "y",
+        "reward_forward",
+        "reward_ctrl",
+        "numerical_failure",
+        "bound",
+        "score",
+    ];
 }
 
 impl EnvConfig {
@@ -230,7 +256,38 @@ impl EnvConfig {
                 )?;
             }
         }
+        if let Some(t) = self.score_from {
+            let k = (t / self.dt).round();
+            check(
+                t.is_finite() && t >= 0.0 && (k * self.dt - t).abs() <= 1e-9 * self.dt.max(t),
+                "score_from",
+                t,
+                &format!(
+                    "must be finite, >= 0 and a whole number of steps of dt = {}",
+                    Shown(self.dt)
+                ),
+            )?;
+        }
+        if let Some(b) = self.min_bound {
+            check(
+                b.is_finite() && b > 0.0,
+                "min_bound",
+                b,
+                "must be finite and > 0 (m/s)",
+            )?;
+        }
         Ok(())
+    }
+
+    /// The step count from which the score is measured, if any.
+    pub fn score_from_steps(&self) -> Option<u64> {
+        self.score_from.map(|t| (t / self.dt).round() as u64)
+    }
+
+    /// Whether each vehicle's bound is computed (at construction and at every reset that
+    /// draws a vehicle): for the score, or to redraw slow vehicles.
+    pub fn measures_bound(&self) -> bool {
+        self.score_from.is_some() || self.min_bound.is_some()
     }
 
     /// Length of one observation row.
@@ -262,6 +319,8 @@ impl EnvConfig {
             Some(s) => s.to_array().iter().for_each(|&v| h.f64(v)),
             None => h.u64(u64::MAX),
         }
+        h.f64(self.score_from.unwrap_or(-1.0));
+        h.f64(self.min_bound.unwrap_or(-1.0));
         h.finish()
     }
 }

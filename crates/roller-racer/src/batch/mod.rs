@@ -24,7 +24,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::actuator::Drive;
 use crate::dynamics::Model;
-use crate::error::{check, Error, Result};
+use crate::error::{check, Error, Result, Shown};
 use crate::integrator::Trig;
 
 use columns::{info_rows, row, write_info, Columns, Outs};
@@ -140,6 +140,10 @@ struct Ctx {
     /// The model of the configured parameters, which every env runs with when the
     /// parameters are not randomized.
     model: Model,
+    /// The bound of the configured parameters (m/s) where bounds are measured, else 0.
+    bound: f64,
+    /// The step count from which the score is measured, if any.
+    score_from: Option<u64>,
 }
 
 /// n Roller Racers stepped together.
@@ -169,6 +173,24 @@ impl Batch {
         check(num_envs >= 1, "num_envs", num_envs as f64, "must be >= 1")?;
         let model = Model::new(&cfg.params, cfg.dynamics)?;
         let h = cfg.dt / cfg.substeps as f64;
+        let bound = if cfg.measures_bound() {
+            let o = crate::stroke::optimal_stroke(&model, &cfg.limits, 0.0)?;
+            if let Some(m) = cfg.min_bound {
+                check(
+                    o.speed >= m,
+                    "min_bound",
+                    m,
+                    &format!(
+                        "must not exceed the bound of the configured parameters, {} m/s \
+                         (their best stroke): no vehicle could be kept",
+                        Shown(o.speed)
+                    ),
+                )?;
+            }
+            o.speed
+        } else {
+            0.0
+        };
         let ctx = Ctx {
             cfg,
             obs_dim: cfg.obs_dim(),
@@ -176,6 +198,8 @@ impl Batch {
             drive: Drive::new(&cfg.limits, h),
             ema_w: 1.0 - (-cfg.dt / cfg.heading_tau).exp(),
             model,
+            bound,
+            score_from: cfg.score_from_steps(),
         };
         let mut b = Self {
             ctx,
@@ -247,32 +271,43 @@ impl Batch {
         expect_len("obs", obs.len(), n * od)?;
         expect_len("info", info.len(), n * info::DIM)?;
         let ctx = self.ctx;
+        let chosen: Vec<bool> = (0..n).map(|i| mask.is_none_or(|m| m[i])).collect();
         let mut envs = self.state.view();
-        // every reset is tried first and undone, so that a refused one changes nothing
-        for i in (0..n).filter(|&i| mask.is_none_or(|m| m[i])) {
-            let saved = envs.save(i);
-            reset_env(&ctx, &mut envs, i);
-            let ok = state_in_f32_range(&ctx, &envs, i);
-            envs.restore(i, saved);
-            if !ok {
-                return Err(Error::InvalidParameter {
-                    field: "reset_noise_scale",
-                    value: ctx.cfg.reset_noise_scale,
-                    requirement: format!(
-                        "env {i} would start from a state whose observation is not finite in \
-                         float32 (|v1| or |omega| too large for these parameters); the reset \
-                         was refused and changed nothing"
-                    ),
-                });
+        let saved: Vec<_> = (0..n)
+            .filter(|&i| chosen[i])
+            .map(|i| (i, envs.save(i)))
+            .collect();
+        if ctx.cfg.measures_bound() && ctx.cfg.domain_randomization.is_some() {
+            // each drawn vehicle's bound takes a fraction of a second: the threads share them
+            threads::each_env(self.state.view(), &chosen, |one| reset_env(&ctx, one, 0));
+        } else {
+            for &(i, _) in &saved {
+                reset_env(&ctx, &mut envs, i);
             }
         }
-        let mut rows = info_rows(info, n);
-        for i in 0..n {
-            if mask.is_none_or(|m| m[i]) {
-                reset_env(&ctx, &mut envs, i);
-                write_obs(&ctx, &envs, i, &mut obs[i * od..(i + 1) * od]);
-                write_info(&mut rows, i, reset_info(&envs, i));
+        let mut envs = self.state.view();
+        // every reset is checked before any output is written; a refused one undoes them all
+        if let Some(&(i, _)) = saved
+            .iter()
+            .find(|(i, _)| !state_in_f32_range(&ctx, &envs, *i))
+        {
+            for (j, s) in saved {
+                envs.restore(j, s);
             }
+            return Err(Error::InvalidParameter {
+                field: "reset_noise_scale",
+                value: ctx.cfg.reset_noise_scale,
+                requirement: format!(
+                    "env {i} would start from a state whose observation is not finite in \
+                     float32 (|v1| or |omega| too large for these parameters); the reset \
+                     was refused and changed nothing"
+                ),
+            });
+        }
+        let mut rows = info_rows(info, n);
+        for &(i, _) in &saved {
+            write_obs(&ctx, &envs, i, &mut obs[i * od..(i + 1) * od]);
+            write_info(&mut rows, i, reset_info(&ctx, &envs, i));
         }
         Ok(())
     }
@@ -385,6 +420,14 @@ impl Batch {
         })
     }
 
+    /// Each env's bound as the info reports it ([`info::BOUND`]: the best stroke's speed of
+    /// the vehicle it runs now, NaN where bounds are not measured).
+    pub fn bounds(&self) -> Vec<f64> {
+        (0..self.n)
+            .map(|i| step::info_bound(&self.ctx, &self.state.values_at(i)))
+            .collect()
+    }
+
     /// The state of env i.
     pub fn env_state(&self, i: usize) -> Result<EnvState> {
         self.index(i)?;
@@ -404,7 +447,12 @@ impl Batch {
         let ctx = self.ctx;
         let mut envs = self.state.view();
         let saved = envs.save(i);
-        envs.set_values(i, s.rows());
+        let mut v = s.rows();
+        let now = envs.values_at(i);
+        for r in row::SCORING {
+            v[r] = now[r]; // the vehicle's bound and the score's measurement stay
+        }
+        envs.set_values(i, v);
         envs.steps[i] = s.steps;
         envs.needs_reset[i] = s.needs_reset;
         if !state_in_f32_range(&ctx, &envs, i) {

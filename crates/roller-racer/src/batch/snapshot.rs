@@ -97,6 +97,7 @@ impl Batch {
             }
             let s = EnvState::from_rows(f, steps, flag == 1);
             validate_env_state(&self.ctx.cfg, &s).map_err(|m| bad(format!("env {i}: {m}")))?;
+            validate_scoring(&self.ctx.cfg, &f).map_err(|m| bad(format!("env {i}: {m}")))?;
             let seed: [u8; 32] = r.take(32).try_into().expect("32 bytes");
             let stream = r.u64();
             let word_pos = u128::from_le_bytes(r.take(16).try_into().expect("16 bytes"));
@@ -191,6 +192,36 @@ pub(super) fn validate_env_state(cfg: &EnvConfig, s: &EnvState) -> std::result::
     Ok(())
 }
 
+/// The rows of the score's measurement: finite and within float32's range, and a bound the
+/// configuration could have drawn (none where bounds are not measured, at least `min_bound`).
+fn validate_scoring(cfg: &EnvConfig, f: &[f64; row::DIM]) -> std::result::Result<(), String> {
+    let named = [
+        ("bound", f[row::BOUND]),
+        ("the score's x0", f[row::X0]),
+        ("the score's y0", f[row::Y0]),
+        ("the score's sum of psi", f[row::PSI_SUM]),
+    ];
+    for (name, v) in named {
+        if !(v.is_finite() && v.abs() <= F32_MAX) {
+            return Err(format!(
+                "{name} = {v} is not finite within float32's range (|value| <= {F32_MAX:e})"
+            ));
+        }
+    }
+    let b = f[row::BOUND];
+    if !cfg.measures_bound() && b != 0.0 {
+        return Err(format!(
+            "bound = {b}, but this configuration measures no bound (it holds 0)"
+        ));
+    }
+    if let Some(m) = cfg.min_bound {
+        if b < m {
+            return Err(format!("bound = {b} is below min_bound = {m}"));
+        }
+    }
+    Ok(())
+}
+
 /// Under domain randomisation each parameter of an env was drawn within its relative spread
 /// of the base value (with a rounding allowance of a few ulps).
 fn check_within_spread(
@@ -235,7 +266,7 @@ fn check_trig(t: [f64; 4]) -> std::result::Result<(), String> {
 }
 
 const MAGIC: &[u8; 4] = b"RRST";
-const STATE_VERSION: u32 = 2;
+const STATE_VERSION: u32 = 3;
 const HEADER_BYTES: usize = 4 + 4 + 8 + 8;
 const RECORD_BYTES: usize = row::DIM * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8;
 

@@ -9,6 +9,7 @@ use crate::dynamics::{Consts, Model, PhiTerms};
 use crate::integrator::{largest_stable_step, rk4_substep_trig, KinState, Trig};
 use crate::params::Params;
 use crate::simd::{Real, V};
+use crate::stroke::optimal_stroke;
 
 use super::columns::{row, write_info, EnvRange, Outs};
 use super::config::{info, AutoReset, RewardAxis};
@@ -80,13 +81,24 @@ fn uniform(rng: &mut ChaCha8Rng, half_width: f64) -> f64 {
     half_width * (2.0 * rng.random::<f64>() - 1.0)
 }
 
+/// The bound of a vehicle: its best stroke's speed (the closed form), or None where it has
+/// none (the search failed).
+pub(super) fn bound_of(model: &Model, limits: &crate::params::Limits) -> Option<f64> {
+    optimal_stroke(model, limits, 0.0)
+        .ok()
+        .map(|o| o.speed)
+        .filter(|v| v.is_finite())
+}
+
 pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
     let cfg = &ctx.cfg;
     let rng = &mut l.rngs[i];
+    let mut bound = ctx.bound;
     if let Some(spread) = &cfg.domain_randomization {
-        // Redraw until the geometry is admissible (the drive's limits need S1 > 0) and the
-        // RK4 substep is stable for the drawn vehicle (docs/dynamics.md §12); with moderate
-        // spreads the first draw always is.
+        // Redraw until the geometry is admissible (the drive's limits need S1 > 0), the
+        // RK4 substep is stable for the drawn vehicle (docs/dynamics.md §12) and, with
+        // `min_bound`, the vehicle has a forward stroke at least that fast; with moderate
+        // spreads the first draw nearly always is. After 64 draws: the base vehicle.
         let h = cfg.dt / cfg.substeps as f64;
         let base = cfg.params.to_array();
         let sp = spread.to_array();
@@ -97,13 +109,26 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
                 *x *= 1.0 + uniform(rng, s);
             }
             let cand = Params::from_array(v);
-            if cand.validate().is_ok()
+            if !(cand.validate().is_ok()
                 && cfg.limits.validate(&cand).is_ok()
-                && largest_stable_step(&Model::new_unchecked(&cand, cfg.dynamics), &cfg.limits) >= h
+                && largest_stable_step(&Model::new_unchecked(&cand, cfg.dynamics), &cfg.limits)
+                    >= h)
             {
-                params = cand;
-                break;
+                continue;
             }
+            if cfg.measures_bound() {
+                let b = bound_of(&Model::new_unchecked(&cand, cfg.dynamics), &cfg.limits);
+                match (b, cfg.min_bound) {
+                    (Some(b), Some(m)) if b >= m => bound = b,
+                    (Some(b), None) => bound = b,
+                    _ => continue,
+                }
+            }
+            params = cand;
+            break;
+        }
+        if params == cfg.params {
+            bound = ctx.bound;
         }
         l.models[i] = Model::new_unchecked(&params, cfg.dynamics);
     }
@@ -121,9 +146,59 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
         RewardAxis::MeanHeading => (psi.cos(), psi.sin()),
         RewardAxis::Fixed => (1.0, 0.0),
     };
+    // the scored part's start (at the origin: x0 = y0 = 0) and an empty sum of psi
+    v[row::BOUND] = bound;
     l.set_values(i, v);
     l.steps[i] = 0;
     l.needs_reset[i] = false;
+}
+
+/// Advances env i's score measurement by the step just committed (its step count already
+/// counted) and returns its score: the forward progress since step `score_from` — the
+/// displacement of P projected on the mean of psi over that part — per second, over the
+/// bound (the measure of `roller-racer robustness`); NaN before that step, without a
+/// score, and where the bound is not positive.
+#[inline(always)]
+pub(super) fn score_step(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) -> f64 {
+    let Some(k0) = ctx.score_from else {
+        return f64::NAN;
+    };
+    let k = l.steps[i];
+    let r = &mut l.rows;
+    if k <= k0 {
+        if k == k0 {
+            r[row::X0][i] = r[row::X][i];
+            r[row::Y0][i] = r[row::Y][i];
+            r[row::PSI_SUM][i] = 0.0;
+        }
+        return f64::NAN;
+    }
+    r[row::PSI_SUM][i] += r[row::PSI][i];
+    score_of(ctx, &l.values_at(i), k)
+}
+
+/// The score held in an env's rows at step count `k` (see [`score_step`]).
+#[inline(always)]
+pub(super) fn score_of(ctx: &Ctx, v: &[f64; row::DIM], k: u64) -> f64 {
+    match ctx.score_from {
+        Some(k0) if k > k0 && v[row::BOUND] > 0.0 => {
+            let m = (k - k0) as f64;
+            let (s, c) = (v[row::PSI_SUM] / m).sin_cos();
+            let d = (v[row::X] - v[row::X0]) * c + (v[row::Y] - v[row::Y0]) * s;
+            d / (m * ctx.cfg.dt) / v[row::BOUND]
+        }
+        _ => f64::NAN,
+    }
+}
+
+/// The bound as the info reports it: NaN where it is not measured.
+#[inline(always)]
+pub(super) fn info_bound(ctx: &Ctx, v: &[f64; row::DIM]) -> f64 {
+    if ctx.cfg.measures_bound() {
+        v[row::BOUND]
+    } else {
+        f64::NAN
+    }
 }
 
 /// The carried sines and cosines of the envs `at..at + T::LANES` from the columns
@@ -188,8 +263,18 @@ fn write_obs_row(ctx: &Ctx, vals: [f64; 6], steps: u64, row: &mut [f32]) {
 }
 
 /// The info values of env i just after its reset.
-pub(super) fn reset_info(l: &EnvRange<'_>, i: usize) -> [f64; info::DIM] {
-    [l.rows[row::X][i], l.rows[row::Y][i], 0.0, 0.0, 0.0]
+pub(super) fn reset_info(ctx: &Ctx, l: &EnvRange<'_>, i: usize) -> [f64; info::DIM] {
+    let v = l.values_at(i);
+    let score = score_of(ctx, &v, l.steps[i]);
+    [
+        v[row::X],
+        v[row::Y],
+        0.0,
+        0.0,
+        0.0,
+        info_bound(ctx, &v),
+        score,
+    ]
 }
 
 /// One env step of the envs `i0..i0 + T::LANES`: the numerics in lanes, then each env's
@@ -302,10 +387,22 @@ fn step_at<T: Real, A: ActionScalar>(
         forward.store(o.info[info::FORWARD], i0);
         (T::splat(0.0) - ctrl).store(o.info[info::REWARD_CTRL], i0);
         T::splat(0.0).store(o.info[info::FAILURE], i0);
+        let measures = cfg.measures_bound();
+        if measures {
+            T::load(l.rows[row::BOUND], i0).store(o.info[info::BOUND], i0);
+        } else {
+            T::splat(f64::NAN).store(o.info[info::BOUND], i0);
+        }
+        if ctx.score_from.is_none() {
+            T::splat(f64::NAN).store(o.info[info::SCORE], i0);
+        }
         #[allow(clippy::needless_range_loop)]
         for j in 0..n {
             let i = i0 + j;
             l.steps[i] += 1;
+            if ctx.score_from.is_some() {
+                o.info[info::SCORE][i] = score_step(ctx, l, i);
+            }
             let od = ctx.obs_dim;
             let row = [
                 obs[0][j], obs[1][j], obs[2][j], obs[3][j], obs[4][j], obs[5][j],
@@ -336,6 +433,9 @@ fn step_at<T: Real, A: ActionScalar>(
         v[row::CPHI] = tr.cphi;
         v[row::SPSI] = tr.spsi;
         v[row::CPSI] = tr.cpsi;
+        for r in row::SCORING {
+            v[r] = T::load(l.rows[r], i0); // not changed by the numerics
+        }
         v
     };
     let next = next.map(T::to_array);
@@ -404,7 +504,7 @@ fn finish_env(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize, e: &E
         // this env's numbers are discarded: the step after an episode's end resets it
         reset_env(ctx, l, i);
         write_obs(ctx, l, i, obs);
-        write_info(&mut o.info, i, reset_info(l, i));
+        write_info(&mut o.info, i, reset_info(ctx, l, i));
         o.reward[i] = 0.0;
         o.terminated[i] = false;
         o.truncated[i] = false;
@@ -430,8 +530,25 @@ fn finish_env(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize, e: &E
     let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
     let forward = if failure { 0.0 } else { e.forward };
     let failure = if failure { 1.0 } else { 0.0 };
-    let (x, y) = (l.rows[row::X][i], l.rows[row::Y][i]);
-    write_info(&mut o.info, i, [x, y, forward, 0.0 - e.ctrl, failure]);
+    let score = if !finite {
+        score_of(ctx, &l.values_at(i), l.steps[i] - 1) // the measurement stops with the state
+    } else if cfg.measures_bound() {
+        score_step(ctx, l, i)
+    } else {
+        f64::NAN
+    };
+    let v = l.values_at(i);
+    let bound = info_bound(ctx, &v);
+    let row = [
+        v[row::X],
+        v[row::Y],
+        forward,
+        0.0 - e.ctrl,
+        failure,
+        bound,
+        score,
+    ];
+    write_info(&mut o.info, i, row);
     o.reward[i] = reward;
     o.terminated[i] = terminated;
     o.truncated[i] = truncated;

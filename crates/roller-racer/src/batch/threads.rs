@@ -95,6 +95,60 @@ pub(super) fn run<A: ActionScalar>(
     }
 }
 
+/// Runs `f` on each env where `chosen` is true, as a range of that env alone, shared between
+/// the calling thread and the helper threads as [`run`] shares a step: for resets that draw
+/// vehicles and compute their bounds, a fraction of a second each. Each env's work depends on
+/// that env alone, so the result does not depend on who runs it.
+pub(super) fn each_env<F: Fn(&mut EnvRange<'_>) + Sync>(envs: EnvRange<'_>, chosen: &[bool], f: F) {
+    let mut ranges = Vec::with_capacity(envs.len());
+    let mut rest = envs;
+    while rest.len() > 1 {
+        let (one, others) = rest.split_at(1);
+        ranges.push(one);
+        rest = others;
+    }
+    ranges.push(rest);
+    let jobs: Vec<Mutex<Option<EnvRange<'_>>>> = ranges
+        .into_iter()
+        .zip(chosen)
+        .filter(|(_, &c)| c)
+        .map(|(r, _)| Mutex::new(Some(r)))
+        .collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let work = || loop {
+        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let Some(job) = jobs.get(k) else { break };
+        if let Some(mut r) = lock(job).take() {
+            f(&mut r);
+        }
+    };
+    let pool = if rayon::current_thread_index().is_some() {
+        None
+    } else {
+        helper_pool()
+    };
+    let helpers = match pool {
+        Some(p) => p.current_num_threads(),
+        None if rayon::current_thread_index().is_some() => rayon::current_num_threads() - 1,
+        None => 0,
+    };
+    let spawned = helpers.min(jobs.len().saturating_sub(1));
+    if spawned == 0 {
+        work();
+        return;
+    }
+    match pool {
+        Some(p) => p.in_place_scope(|s| {
+            (0..spawned).for_each(|_| s.spawn(|_| work()));
+            work();
+        }),
+        None => rayon::in_place_scope(|s| {
+            (0..spawned).for_each(|_| s.spawn(|_| work()));
+            work();
+        }),
+    }
+}
+
 /// The threads that help callers from outside any rayon pool: rayon's default number of
 /// threads (RAYON_NUM_THREADS or the cores) less one for the caller; none on one core.
 fn helper_pool() -> Option<&'static rayon::ThreadPool> {

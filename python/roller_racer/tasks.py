@@ -1,0 +1,80 @@
+"""The registered tasks: their ids, keywords and episode lengths.
+
+``import roller_racer`` registers each of them with Gymnasium (``gym.make``, ``gym.make_vec``
+with ``vectorization_mode="vector_entry_point"``, SB3's ``make_vec_env``, rl-zoo3).
+
+- ``RollerRacer-v0``: the nominal vehicle (Table II), 20 s episodes from rest; no score.
+- ``RollerRacer-v1``: the nominal vehicle, 300 s episodes, scored.
+- ``RollerRacerRandom-v0``: every Table II parameter drawn within +-10% at each reset
+  (``domain_randomization=0.1``), 300 s episodes, scored; a vehicle whose best forward
+  stroke is slower than 0.1 m/s is drawn again (``min_bound``).
+
+**The score** of a scored task's episode is its ``info["score"]`` at the episode's end: the
+forward progress over the episode's last 100 s (from ``score_from`` = 200 s to 300 s) — the
+displacement of the hinge P projected on the mean heading psi over that part, per second —
+divided by the vehicle's bound ``info["bound"]``, the speed of its best stroke gait (the
+kernel's closed form, ``analysis.optimal_stroke``). It is the measure of ``roller-racer
+robustness`` (300 s from rest, the last 100 s): 1 is the best stroke in its periodic regime.
+The first 200 s are the policy's to adapt to the vehicle and to reach its regime, which is
+slow: from rest, the best stroke itself makes 0.91 of its speed over 50-60 s, 0.98 over
+90-100 s and 0.99-1.00 from 200 s on (docs/tasks.md). ``info["score"]`` is present from
+step 10001 on: the score so far.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+#: ``max_episode_steps`` meaning "the registered task's episode length"
+REGISTERED = "registered"
+
+#: the scored tasks' episode length (s) and the start of the scored part (s)
+EPISODE_SECONDS = 300.0
+SCORE_FROM = 200.0
+#: the slowest bound (m/s) a drawn vehicle may have
+MIN_BOUND = 0.1
+#: the env step of every task (s): the env's default
+_DT = 0.02
+
+
+@dataclass(frozen=True)
+class Task:
+    """A registered task: the env keywords it fixes and its episode length."""
+
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    max_episode_steps: int = 1000
+
+    @property
+    def scored(self) -> bool:
+        return self.kwargs.get("score_from") is not None
+
+
+_SCORED = {"score_from": SCORE_FROM}
+_STEPS = int(round(EPISODE_SECONDS / _DT))
+
+#: every registered task, by id
+TASKS: dict[str, Task] = {
+    "RollerRacer-v0": Task(),
+    "RollerRacer-v1": Task(dict(_SCORED), _STEPS),
+    "RollerRacerRandom-v0": Task(
+        {"domain_randomization": 0.1, **_SCORED, "min_bound": MIN_BOUND}, _STEPS
+    ),
+}
+#: the registered ids, the nominal one first
+ENV_IDS: tuple[str, ...] = tuple(TASKS)
+
+
+def register_all() -> None:
+    """Registers every task with Gymnasium (once)."""
+    from gymnasium.envs.registration import register, registry
+
+    for env_id, task in TASKS.items():
+        if env_id not in registry:
+            register(
+                id=env_id,
+                entry_point="roller_racer.env:RollerRacerEnv",
+                vector_entry_point="roller_racer.env:RollerRacerVectorEnv",
+                max_episode_steps=task.max_episode_steps,
+                kwargs=dict(task.kwargs),
+            )

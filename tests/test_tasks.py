@@ -1,0 +1,214 @@
+"""The registered tasks: their ids, the vehicle's bound in info, the redraw of slow vehicles
+and the score, each against an independent tally of the measure it claims to be."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import roller_racer
+from roller_racer import RollerRacerEnv, RollerRacerVectorEnv, analysis, tasks
+from roller_racer.gaits import StrokeGait
+
+from extras import need
+
+STEPS = tasks.TASKS["RollerRacerRandom-v0"].max_episode_steps  # 15000: 300 s
+K0 = int(round(tasks.SCORE_FROM / 0.02))  # 10000: the scored part starts after this step
+
+
+class Tally:
+    """The score typed in from its definition (docs/tasks.md, `roller-racer robustness`):
+    the displacement of P from step K0 to the end, projected on the plain mean of psi over
+    steps K0 + 1 .. end, per second, over the vehicle's best stroke speed."""
+
+    def __init__(self, n: int) -> None:
+        self.xy0 = np.zeros((n, 2))
+        self.psi_sum = np.zeros(n)
+        self.samples = 0
+
+    def mark(self, k: int, x: np.ndarray, y: np.ndarray, psi: np.ndarray) -> None:
+        if k == K0:
+            self.xy0 = np.stack([x, y], axis=1)
+        elif k > K0:
+            self.psi_sum = self.psi_sum + psi
+            self.samples += 1
+
+    def score(self, x: np.ndarray, y: np.ndarray, bound: np.ndarray) -> np.ndarray:
+        h = self.psi_sum / self.samples
+        d = np.stack([x, y], axis=1) - self.xy0
+        return (d[:, 0] * np.cos(h) + d[:, 1] * np.sin(h)) / (self.samples * 0.02) / bound
+
+
+def test_the_tasks_are_registered_with_their_episode_and_keywords():
+    assert roller_racer.ENV_IDS == ("RollerRacer-v0", "RollerRacer-v1", "RollerRacerRandom-v0")
+    v0, v1, rnd = (gym.spec(i) for i in roller_racer.ENV_IDS)
+    assert v0.max_episode_steps == 1000 and v0.kwargs == {}  # unchanged
+    assert v1.max_episode_steps == rnd.max_episode_steps == 15000  # 300 s of 0.02 s
+    assert v1.kwargs == {"score_from": 200.0}
+    assert rnd.kwargs == {"domain_randomization": 0.1, "score_from": 200.0, "min_bound": 0.1}
+    for env_id in roller_racer.ENV_IDS:
+        env = gym.make(env_id)
+        assert isinstance(env.unwrapped, RollerRacerEnv)
+        venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+        assert isinstance(venv.unwrapped, RollerRacerVectorEnv)
+
+
+@pytest.mark.filterwarnings("ignore:.*infinity")
+@pytest.mark.parametrize("env_id", ["RollerRacer-v1", "RollerRacerRandom-v0"])
+def test_gymnasium_and_sb3_checkers_pass_on_the_scored_tasks(env_id):
+    check_env(gym.make(env_id).unwrapped)
+    need("stable_baselines3")
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    sb3_check_env(gym.make(env_id), warn=True)
+
+
+def test_the_bound_is_the_vehicles_best_stroke_and_slow_vehicles_are_drawn_again():
+    n, seed = 8, 100
+    # the same draws without min_bound: two of these eight vehicles have no forward stroke
+    # of 0.1 m/s, and the task draws them again
+    plain = RollerRacerVectorEnv(n, domain_randomization=0.1, max_episode_steps=None)
+    plain.reset(seed=seed)
+    first = [plain.env_params(i) for i in range(n)]
+    first_bound = [analysis.optimal_stroke(p)["speed"] for p in first]
+    envs = gym.make_vec("RollerRacerRandom-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    _, info = envs.reset(seed=seed)
+    assert "score" not in info and info["_bound"].all()
+    redrawn = 0
+    for i in range(n):
+        p = envs.unwrapped.env_params(i)
+        assert info["bound"][i] == analysis.optimal_stroke(p)["speed"]
+        assert info["bound"][i] >= 0.1
+        if first_bound[i] >= 0.1:
+            assert p == first[i], f"vehicle {i} had a forward stroke but was drawn again"
+        else:
+            assert p != first[i]
+            redrawn += 1
+    assert redrawn == 2, first_bound
+    # deterministic from the seed
+    again = gym.make_vec(
+        "RollerRacerRandom-v0", num_envs=n, vectorization_mode="vector_entry_point"
+    )
+    again.reset(seed=seed)
+    assert [again.unwrapped.env_params(i) for i in range(n)] == [
+        envs.unwrapped.env_params(i) for i in range(n)
+    ]
+
+
+def test_the_vector_task_scores_its_last_100_s_and_the_best_stroke_scores_about_1():
+    n, seed = 3, 100
+    envs = gym.make_vec("RollerRacerRandom-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    u = envs.unwrapped
+    obs, info = envs.reset(seed=seed)
+    best = [analysis.optimal_stroke(u.env_params(i)) for i in range(n)]
+    bound = info["bound"].copy()
+    gait = StrokeGait(
+        np.array([b["amplitude"] for b in best]),
+        np.array([b["rate"] for b in best]),
+        best[0]["accel"],
+        u.dt,
+        u.limits,
+        u.action_mode,
+    )
+    tally, state, start = Tally(n), None, np.ones(n, dtype=bool)
+    for k in range(1, STEPS + 1):
+        action, state = gait.predict(obs, state=state, episode_start=start, deterministic=True)
+        start[:] = False
+        obs, _, term, trunc, info = envs.step(np.asarray(action, dtype=np.float32))
+        psi = np.array([u.state_dict(i)["psi"] for i in range(n)])
+        tally.mark(k, info["x"], info["y"], psi)
+        assert not term.any()
+        assert ("score" in info) == (k > K0), k
+        assert (trunc.all()) == (k == STEPS)
+    want = tally.score(info["x"], info["y"], bound)
+    np.testing.assert_allclose(info["score"], want, rtol=1e-12)
+    assert info["_score"].all()
+    # the bound's own gait, tracked at the env's step: 1 to within the tracking (0.990,
+    # 1.0005 and 0.990 on these three; below 0.98 the measure or the regime would be off)
+    assert np.all((info["score"] > 0.98) & (info["score"] < 1.002)), info["score"]
+    # the next step starts the next episode: new vehicles, their bounds, no score yet
+    before = [u.env_params(i) for i in range(n)]
+    obs, _, _, _, info = envs.step(np.zeros((n, 1), dtype=np.float32))
+    assert "score" not in info
+    for i in range(n):
+        assert u.env_params(i) != before[i]
+        assert info["bound"][i] == analysis.optimal_stroke(u.env_params(i))["speed"]
+
+
+def bang_bang(k: int) -> np.ndarray:
+    """Full rate, reversing every 15 steps."""
+    return np.array([1.0 if (k // 15) % 2 == 0 else -1.0], dtype=np.float32)
+
+
+def test_the_single_env_is_scored_through_its_time_limit():
+    env = gym.make("RollerRacer-v1")
+    _, info = env.reset(seed=3)
+    bound = info["bound"]
+    assert bound == analysis.optimal_stroke()["speed"]  # the nominal vehicle's
+    tally = Tally(1)
+    for k in range(1, STEPS + 1):
+        _, _, term, trunc, info = env.step(bang_bang(k))
+        s = env.unwrapped.state_dict()
+        tally.mark(k, np.array([info["x"]]), np.array([info["y"]]), np.array([s["psi"]]))
+        assert ("score" in info) == (k > K0)
+        assert trunc == (k == STEPS) and not term
+    want = tally.score(np.array([info["x"]]), np.array([info["y"]]), np.array([bound]))[0]
+    assert info["score"] == pytest.approx(want, rel=1e-12)
+    assert 0.0 < info["score"] < 1.0  # a fixed bang-bang is a slower gait than the best stroke
+
+
+def test_the_sb3_vec_env_builds_the_task_and_reports_its_score_at_the_end():
+    need("stable_baselines3")
+    from roller_racer.sb3 import RollerRacerVecEnv
+
+    n = 2
+    venv = RollerRacerVecEnv(n, seed=5, env_id="RollerRacerRandom-v0")
+    assert venv.spec.id == "RollerRacerRandom-v0" and venv.max_episode_steps == STEPS
+    ref = gym.make_vec("RollerRacerRandom-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    ref.reset(seed=5)
+    venv.reset()
+    for k in range(1, STEPS + 1):
+        a = np.stack([bang_bang(k + 7 * i) for i in range(n)])
+        _, _, dones, infos = venv.step(a)
+        _, _, _, _, rinfo = ref.step(a)
+        assert all(("score" in i) == (k > K0) for i in infos)
+    assert dones.all()
+    for i in range(n):
+        assert infos[i]["score"] == rinfo["score"][i]  # the same vehicles, the same bits
+        assert infos[i]["bound"] == rinfo["bound"][i]
+
+
+def test_a_state_taken_in_the_scored_part_continues_identically():
+    envs = RollerRacerVectorEnv(2, max_episode_steps=60, score_from=0.6)
+    envs.reset(seed=1)
+    for k in range(40):
+        envs.step(np.stack([bang_bang(k), bang_bang(k + 4)]))
+    saved = envs.get_state()
+    runs = []
+    for _ in range(2):
+        envs.set_state(saved)
+        out = []
+        for k in range(40, 70):
+            _, _, _, _, info = envs.step(np.stack([bang_bang(k), bang_bang(k + 4)]))
+            out.append((info.get("score", np.full(2, np.nan)).tobytes(), info["bound"].tobytes()))
+        runs.append(out)
+    assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "named"),
+    [
+        ({"score_from": 0.03}, "score_from"),  # not a whole number of 0.02 s steps
+        ({"score_from": -1.0}, "score_from"),
+        ({"score_from": "200"}, "score_from"),
+        ({"min_bound": 0.0}, "min_bound"),
+        ({"min_bound": 2.5}, "min_bound"),  # above Table II's own bound, 2.476 m/s
+        ({"min_bound": float("nan")}, "min_bound"),
+    ],
+)
+def test_bad_task_keywords_are_refused_and_named(kwargs, named):
+    for make in (RollerRacerEnv, RollerRacerVectorEnv):
+        with pytest.raises(ValueError, match=named):
+            make(**kwargs)
