@@ -354,3 +354,39 @@ def test_five_algorithms_have_a_committed_benchmark_record_to_check():
         "td3",
         "tqc",
     ]
+
+
+def test_a_config_trains_on_the_task_it_names(tmp_path):
+    """``env_id`` picks the registered task: its keywords (here a vehicle drawn at every
+    reset) under the config's own ``env`` table, its episode length unless the config sets
+    one; the run records the task. An unknown id is refused naming the key."""
+    from roller_racer.cli import UserError
+    from roller_racer.train import Args, load_config
+
+    cfg = tmp_path / "random.yaml"
+    cfg.write_text(
+        "algo: ppo\nenv_id: RollerRacerRandom-v0\ntotal_timesteps: 512\nnum_envs: 2\n"
+        "max_episode_steps: 100\nenv:\n  heading_tau: 20.0\n"
+        "hyperparams:\n  n_steps: 128\n  batch_size: 64\n"
+        "eval:\n  every: 100000\n  seconds: 10\n  tail: 5\n"
+    )
+    run = run_script(
+        "train",
+        ["--config", str(cfg), "--runs-dir", str(tmp_path), "--run-name", "r", "--no-progress-bar"],
+    )
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["env"] == "RollerRacerRandom-v0"
+    assert metrics["env_kwargs"] == {"heading_tau": 20.0}
+    # the environment it trained in: the task's keywords under the config's
+    from roller_racer import agents
+
+    loaded = load_config(Args(config=str(cfg)))
+    assert agents.env_id_of(loaded) == "RollerRacerRandom-v0"
+    assert agents.episode_steps_of(loaded) == 100
+    assert agents.episode_steps_of({"env_id": "RollerRacerRandom-v0"}) == 15000
+    venv = RollerRacerVecEnv(2, seed=0, env_id="RollerRacerRandom-v0", heading_tau=20.0)
+    assert venv.env_kwargs["domain_randomization"] == 0.1 and venv.env_kwargs["heading_tau"] == 20.0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("algo: ppo\nenv_id: RollerRacer-v9\ntotal_timesteps: 10\nnum_envs: 1\n")
+    with pytest.raises(UserError, match="env_id must be one of .*RollerRacer-v9"):
+        load_config(Args(config=str(bad)))

@@ -312,3 +312,27 @@ def test_a_per_bound_config_becomes_the_zoos_vec_env_wrapper():
     assert ev["robustness"] == cfg["eval"]["robustness"]
     venv.reset()
     assert venv.step(np.zeros((2, 1), np.float32))[1].shape == (2,)
+
+
+def test_the_zoo_trains_on_the_random_task_with_its_shipped_file(tmp_path):
+    """``training/hyperparams/ppo_random.yml`` is ``roller-racer zoo-config`` of
+    ``training/configs/ppo_random.yaml``, keyed by its task; the zoo trains on the task
+    (the native VecEnv of RollerRacerRandom-v0: a vehicle drawn at each reset)."""
+    config = ROOT / "training" / "configs" / "ppo_random.yaml"
+    path = HYPERPARAMS / "ppo_random.yml"
+    cfg = yaml.safe_load(config.read_text())
+    assert path.read_text() == agents.zoo_file(cfg, "training/configs/ppo_random.yaml")
+    entry = yaml.safe_load(path.read_text())["RollerRacerRandom-v0"]
+    assert entry["env_kwargs"]["max_episode_steps"] == cfg["max_episode_steps"]
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env"]
+    cmd += ["RollerRacerRandom-v0", "--gym-packages", "roller_racer.zoo", "--conf-file", str(path)]
+    cmd += ["-n", "512", "--eval-freq", "-1", "--save-freq", "-1", "-f", str(tmp_path)]
+    cmd += ["--hyperparams", "n_envs:2", "n_steps:128", "batch_size:64", "callback:[]"]
+    cmd += ["--env-kwargs", "max_episode_steps:100"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run = tmp_path / "ppo" / "RollerRacerRandom-v0_1"
+    lines = [x for x in (run / "0.monitor.csv").read_text().splitlines()[2:] if x]
+    assert len(lines) == 2 * (256 // 100)  # whole 100-step episodes of each env's 256 steps
+    args = agents.read_yaml(run / "RollerRacerRandom-v0" / "args.yml", zoo=True)
+    assert dict(args)["env"] == "RollerRacerRandom-v0"

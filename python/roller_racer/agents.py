@@ -30,11 +30,28 @@ from typing import Any
 import yaml
 
 from roller_racer.cli import UserError, output_file, parse_dataclass
+from roller_racer.tasks import ENV_IDS, TASKS
 
-ENV_ID = "RollerRacer-v0"
+#: the task a config trains on when it names none
+ENV_ID = ENV_IDS[0]
 #: The zoo callback that evaluates the steady speed, as ``roller-racer train`` does.
 EVAL_CALLBACK = "roller_racer.train.SteadySpeedEval"
 CONFIGS = Path(__file__).resolve().parent / "configs"
+
+
+def env_id_of(cfg: dict[str, Any]) -> str:
+    """The registered task a training config trains on (its ``env_id``, default
+    RollerRacer-v0); its ``env`` table overrides the task's keywords."""
+    v = cfg.get("env_id", ENV_ID)
+    if v not in ENV_IDS:
+        raise UserError(f"env_id must be one of {', '.join(ENV_IDS)}, got {v!r}")
+    return str(v)
+
+
+def episode_steps_of(cfg: dict[str, Any]) -> int:
+    """The training episodes' length: the config's ``max_episode_steps``, else its task's."""
+    v = cfg.get("max_episode_steps")
+    return int(v) if v is not None else TASKS[env_id_of(cfg)].max_episode_steps
 
 
 def env_kwargs_of(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -56,8 +73,7 @@ def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
         "n_envs": int(cfg["num_envs"]),
         "policy": cfg.get("policy", "MlpPolicy"),
         # gym.make's own keyword: the TimeLimit of the training episodes
-        "env_kwargs": {"max_episode_steps": int(cfg.get("max_episode_steps", 1000))}
-        | env_kwargs_of(cfg),
+        "env_kwargs": {"max_episode_steps": episode_steps_of(cfg)} | env_kwargs_of(cfg),
     }
     if cfg.get("normalize"):
         entry["normalize"] = dict(cfg["normalize"])
@@ -101,14 +117,15 @@ def zoo_file(cfg: dict[str, Any], source: str) -> str:
                 "observations by VecNormalize's own statistics, whose offsets break the "
                 "mirror (roller-racer train mirrors them); set normalize.norm_obs: false"
             )
+    env_id = env_id_of(cfg)
     header = (
-        f"# rl-zoo3 hyper-parameters of {source} for {cfg['algo']} on {ENV_ID}, written by\n"
+        f"# rl-zoo3 hyper-parameters of {source} for {cfg['algo']} on {env_id}, written by\n"
         f"# `roller-racer zoo-config`. Train with:\n"
-        f"#   python -m rl_zoo3.train --algo {cfg['algo']} --env {ENV_ID} "
+        f"#   python -m rl_zoo3.train --algo {cfg['algo']} --env {env_id} "
         f"--gym-packages roller_racer.zoo --conf-file <this file>\n"
         "# (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)\n"
     )
-    return header + yaml.safe_dump({ENV_ID: zoo_hyperparams(cfg)}, sort_keys=False)
+    return header + yaml.safe_dump({env_id: zoo_hyperparams(cfg)}, sort_keys=False)
 
 
 def read_config(algo: str, path: str | None = None) -> dict[str, Any]:
@@ -199,6 +216,11 @@ def check_tables(cfg: dict[str, Any], where: Path | str) -> dict[str, Any]:
         v = cfg.get(key)
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
             raise UserError(f"{where}: {key} must be a whole number >= 1, got {v!r}")
+    if cfg.get("env_id") is not None:
+        try:
+            env_id_of(cfg)
+        except UserError as e:
+            raise UserError(f"{where}: {e}") from None
     for key in ("algo", "policy"):
         if cfg.get(key) is not None and not isinstance(cfg[key], str):
             raise UserError(f"{where}: {key} must be a string, got {cfg[key]!r}")

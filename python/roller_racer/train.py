@@ -29,7 +29,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Check
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, VecNormalize
 
-from roller_racer.agents import check_tables, read_yaml
+from roller_racer.agents import check_tables, env_id_of, episode_steps_of, read_yaml
 from roller_racer.analysis import rollout, tail_speed
 from roller_racer.cli import UserError, output_dir, parse_dataclass
 from roller_racer.params import check_real
@@ -458,14 +458,17 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
         v = ev.get(key, 1)
         if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < float("inf"):
             raise UserError(f"eval.{key} must be a number > 0, got {v!r}")
+    env_id = env_id_of(cfg)
     try:
-        RollerRacerVecEnv(1, max_episode_steps=cfg.get("max_episode_steps", 1000), **env_kwargs)
+        RollerRacerVecEnv(1, max_episode_steps=episode_steps_of(cfg), env_id=env_id, **env_kwargs)
     except (TypeError, ValueError) as e:
         raise UserError(f"env: {e}") from None
     try:
         with tempfile.TemporaryDirectory() as tmp:
             # as many envs as the run: the algorithms check their batch sizes against them
-            probe = VecNormalize(VecMonitor(RollerRacerVecEnv(cfg["num_envs"], **env_kwargs)))
+            probe = VecNormalize(
+                VecMonitor(RollerRacerVecEnv(cfg["num_envs"], env_id=env_id, **env_kwargs))
+            )
             make_model(cfg, stacked(probe, cfg), Path(tmp), 0)
     except (TypeError, ValueError, AssertionError, KeyError) as e:
         raise UserError(f"hyperparams: {e}") from None
@@ -479,7 +482,7 @@ def main(argv: list[str] | None = None) -> Path:
     env_kwargs = _check_config(cfg)
     torch.set_num_threads(args.torch_threads)
     run_name = args.run_name or (
-        f"RollerRacer-v0__{args.exp_name}__{cfg['algo']}__{args.seed}__{int(time.time())}"
+        f"{env_id_of(cfg)}__{args.exp_name}__{cfg['algo']}__{args.seed}__{int(time.time())}"
     )
     run_dir = Path(args.runs_dir) / run_name
     train(cfg, env_kwargs, run_dir, args.seed, progress_bar=args.progress_bar)
@@ -504,11 +507,13 @@ def train(
     algo = cfg["algo"]
     gamma = cfg.get("hyperparams", {}).get("gamma", 0.99)
     # the env's own time (kernel and SB3 interface), for its share of the wall time
+    env_id = env_id_of(cfg)
     timed = TimedVecEnv(
         RollerRacerVecEnv(
             cfg["num_envs"],
             seed=seed,
-            max_episode_steps=cfg.get("max_episode_steps", 1000),
+            max_episode_steps=episode_steps_of(cfg),
+            env_id=env_id,
             **env_kwargs,
         )
     )
@@ -541,7 +546,7 @@ def train(
         every, str(run_dir / "checkpoints"), name_prefix=algo, save_vecnormalize=True
     )
     print(
-        f"Training {algo.upper()} on RollerRacer-v0 for {cfg['total_timesteps']} steps "
+        f"Training {algo.upper()} on {env_id} for {cfg['total_timesteps']} steps "
         f"({cfg['num_envs']} envs, env {env_kwargs or 'defaults'}) -> {run_dir}",
         flush=True,
     )
@@ -566,6 +571,7 @@ def train(
     final = evaluator.evaluate()
     metrics = {
         "algo": algo,
+        "env": env_id,
         "seed": seed,
         "total_timesteps": int(model.num_timesteps),
         "stopped_early": evaluator.stopped,
