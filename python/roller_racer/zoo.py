@@ -6,10 +6,11 @@
 The zoo builds its envs with SB3's ``make_vec_env``: a list of factories of single envs,
 each wrapped in a Monitor, handed to a DummyVecEnv. Importing this module sets the zoo's own
 hook for another VecEnv (``ExperimentManager.default_vec_env_cls``, which ``enjoy`` reads
-too) to ``roller_racer.sb3.native_vec_env``: for RollerRacer-v0 it builds the first env
-only to read its keywords, time limit and Monitor settings, and returns one
-``RollerRacerVecEnv`` of all the envs under a ``VecMonitor`` that writes the same monitor
-file (``<log>/0.monitor.csv``, the zoo's ``r, l, t`` columns and ``info_keywords``).
+too) to ``roller_racer.sb3.native_vec_env``: for the RollerRacer tasks (``roller_racer.tasks``)
+it builds the first env only to read its keywords, time limit and Monitor settings, and
+returns one ``RollerRacerVecEnv`` of the task with all the envs under a ``VecMonitor`` that
+writes the same monitor file (``<log>/0.monitor.csv``, the zoo's ``r, l, t`` columns and
+``info_keywords``).
 ``make_vec_env`` then seeds it as it seeds a DummyVecEnv (env i with seed + i), and the envs
 start from the same states as the single envs would. Any other env id gets the zoo's
 DummyVecEnv unchanged.
