@@ -1,0 +1,41 @@
+"""Writes one small result file of a training run on a task: its config, its training
+metrics' headline figures and its robustness summary on the reported vehicles.
+
+    python training/experiments/summarise.py RUN_DIR ROBUSTNESS_DIR OUT.json
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import yaml
+
+
+def main(run: str, rob: str, out: str) -> None:
+    cfg = yaml.safe_load((Path(run) / "config.yaml").read_text())
+    metrics = json.loads((Path(run) / "metrics.json").read_text())
+    r = json.loads((Path(rob) / "robustness.json").read_text())
+    data = {
+        "env": metrics.get("env", "RollerRacer-v0"),
+        "backend": "sb3",
+        "algo": metrics["algo"],
+        "seed": metrics["seed"],
+        "config": cfg,
+        "total_timesteps": metrics["total_timesteps"],
+        "train_seconds": metrics["train_seconds"],
+        "select": metrics["select"],
+        "best_score_on_selection_vehicles": metrics["best_score"],
+        "reported": {
+            k: r[k] for k in ("spread", "vehicles", "seed", "seconds", "tail", "min_bound")
+        }
+        | {"replicas": r["replicas"], "noise": r["noise"], "no_forward": r["no_forward"]},
+        "summary": r["summary"],
+    }
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(json.dumps(data, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:4])
