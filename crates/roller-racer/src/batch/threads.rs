@@ -26,19 +26,7 @@ pub(super) fn run<A: ActionScalar>(
     kernel: Kernel,
 ) {
     let n = envs.len();
-    // Inside a rayon pool the other threads of that pool help; outside one (a call from
-    // Python, say), the threads of a pool kept for this, one fewer than rayon's default, so
-    // the caller and its helpers together use the default number of threads.
-    let pool = if rayon::current_thread_index().is_some() {
-        None
-    } else {
-        helper_pool()
-    };
-    let helpers = match pool {
-        Some(p) => p.current_num_threads(),
-        None if rayon::current_thread_index().is_some() => rayon::current_num_threads() - 1,
-        None => 0,
-    };
+    let (pool, helpers) = helpers();
     if n <= chunk || helpers == 0 {
         run_piece(ctx, envs, outs, actions, kernel);
         return;
@@ -82,15 +70,39 @@ pub(super) fn run<A: ActionScalar>(
             }
         }
     };
-    let spawned = helpers.min(count - 1);
+    share(pool, helpers.min(count - 1), || work(false), || work(true));
+}
+
+/// Who helps the calling thread: inside a rayon pool the other threads of that pool; outside
+/// one (a call from Python, say), the threads of a pool kept for this, one fewer than
+/// rayon's default, so that the caller and its helpers together use the default number of
+/// threads. Returns that kept pool (None inside a pool) and the number of helpers.
+fn helpers() -> (Option<&'static rayon::ThreadPool>, usize) {
+    if rayon::current_thread_index().is_some() {
+        (None, rayon::current_num_threads() - 1)
+    } else {
+        let pool = helper_pool();
+        (pool, pool.map_or(0, |p| p.current_num_threads()))
+    }
+}
+
+/// Runs `caller` on the calling thread and `helper` on `spawned` threads of `pool` (of the
+/// current rayon pool when None), and returns when all are done.
+fn share(
+    pool: Option<&rayon::ThreadPool>,
+    spawned: usize,
+    helper: impl Fn() + Sync,
+    caller: impl FnOnce(),
+) {
+    let helper = &helper;
     match pool {
         Some(p) => p.in_place_scope(|s| {
-            (0..spawned).for_each(|_| s.spawn(|_| work(false)));
-            work(true);
+            (0..spawned).for_each(|_| s.spawn(move |_| helper()));
+            caller();
         }),
         None => rayon::in_place_scope(|s| {
-            (0..spawned).for_each(|_| s.spawn(|_| work(false)));
-            work(true);
+            (0..spawned).for_each(|_| s.spawn(move |_| helper()));
+            caller();
         }),
     }
 }
@@ -122,30 +134,12 @@ pub(super) fn each_env<F: Fn(&mut EnvRange<'_>) + Sync>(envs: EnvRange<'_>, chos
             f(&mut r);
         }
     };
-    let pool = if rayon::current_thread_index().is_some() {
-        None
-    } else {
-        helper_pool()
-    };
-    let helpers = match pool {
-        Some(p) => p.current_num_threads(),
-        None if rayon::current_thread_index().is_some() => rayon::current_num_threads() - 1,
-        None => 0,
-    };
+    let (pool, helpers) = helpers();
     let spawned = helpers.min(jobs.len().saturating_sub(1));
     if spawned == 0 {
         work();
-        return;
-    }
-    match pool {
-        Some(p) => p.in_place_scope(|s| {
-            (0..spawned).for_each(|_| s.spawn(|_| work()));
-            work();
-        }),
-        None => rayon::in_place_scope(|s| {
-            (0..spawned).for_each(|_| s.spawn(|_| work()));
-            work();
-        }),
+    } else {
+        share(pool, spawned, work, work);
     }
 }
 
