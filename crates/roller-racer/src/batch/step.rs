@@ -102,34 +102,34 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
         let h = cfg.dt / cfg.substeps as f64;
         let base = cfg.params.to_array();
         let sp = spread.to_array();
-        let mut params = cfg.params;
+        let mut drawn = None;
         for _ in 0..64 {
             let mut v = base;
             for (x, s) in v.iter_mut().zip(sp) {
                 *x *= 1.0 + uniform(rng, s);
             }
             let cand = Params::from_array(v);
-            if !(cand.validate().is_ok()
-                && cfg.limits.validate(&cand).is_ok()
-                && largest_stable_step(&Model::new_unchecked(&cand, cfg.dynamics), &cfg.limits)
-                    >= h)
-            {
+            if cand.validate().is_err() || cfg.limits.validate(&cand).is_err() {
                 continue;
             }
-            if cfg.measures_bound() {
-                let b = bound_of(&Model::new_unchecked(&cand, cfg.dynamics), &cfg.limits);
-                match (b, cfg.min_bound) {
-                    (Some(b), Some(m)) if b >= m => bound = b,
-                    (Some(b), None) => bound = b,
+            let model = Model::new_unchecked(&cand, cfg.dynamics);
+            let stable = largest_stable_step(&model, &cfg.limits) >= h; // false for NaN
+            if !stable {
+                continue;
+            }
+            let b = if cfg.measures_bound() {
+                match bound_of(&model, &cfg.limits) {
+                    Some(b) if cfg.min_bound.is_none_or(|m| b >= m) => b,
                     _ => continue,
                 }
-            }
-            params = cand;
+            } else {
+                ctx.bound
+            };
+            drawn = Some((cand, b));
             break;
         }
-        if params == cfg.params {
-            bound = ctx.bound;
-        }
+        let params;
+        (params, bound) = drawn.unwrap_or((cfg.params, ctx.bound));
         l.models[i] = Model::new_unchecked(&params, cfg.dynamics);
     }
     let s = cfg.reset_noise_scale;
@@ -146,7 +146,7 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
         RewardAxis::MeanHeading => (psi.cos(), psi.sin()),
         RewardAxis::Fixed => (1.0, 0.0),
     };
-    // the scored part's start (at the origin: x0 = y0 = 0) and an empty sum of psi
+    // the score's x0, y0 (the origin) and sum of psi start at 0
     v[row::BOUND] = bound;
     l.set_values(i, v);
     l.steps[i] = 0;
@@ -174,18 +174,38 @@ pub(super) fn score_step(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) -> f64 {
         return f64::NAN;
     }
     r[row::PSI_SUM][i] += r[row::PSI][i];
-    score_of(ctx, &l.values_at(i), k)
+    let m = (k - k0) as f64;
+    progress_over_bound(
+        ctx,
+        [r[row::X][i], r[row::Y][i]],
+        [r[row::X0][i], r[row::Y0][i]],
+        r[row::PSI_SUM][i] / m,
+        m,
+        r[row::BOUND][i],
+    )
+}
+
+/// The forward progress from `from` to `to` along the heading `h` over `m` steps, per
+/// second, over `bound` (NaN where the bound is not positive).
+#[inline(always)]
+fn progress_over_bound(ctx: &Ctx, to: [f64; 2], from: [f64; 2], h: f64, m: f64, bound: f64) -> f64 {
+    if bound > 0.0 {
+        let (s, c) = h.sin_cos();
+        let d = (to[0] - from[0]) * c + (to[1] - from[1]) * s;
+        d / (m * ctx.cfg.dt) / bound
+    } else {
+        f64::NAN
+    }
 }
 
 /// The score held in an env's rows at step count `k` (see [`score_step`]).
 #[inline(always)]
 pub(super) fn score_of(ctx: &Ctx, v: &[f64; row::DIM], k: u64) -> f64 {
     match ctx.score_from {
-        Some(k0) if k > k0 && v[row::BOUND] > 0.0 => {
+        Some(k0) if k > k0 => {
             let m = (k - k0) as f64;
-            let (s, c) = (v[row::PSI_SUM] / m).sin_cos();
-            let d = (v[row::X] - v[row::X0]) * c + (v[row::Y] - v[row::Y0]) * s;
-            d / (m * ctx.cfg.dt) / v[row::BOUND]
+            let (to, from) = ([v[row::X], v[row::Y]], [v[row::X0], v[row::Y0]]);
+            progress_over_bound(ctx, to, from, v[row::PSI_SUM] / m, m, v[row::BOUND])
         }
         _ => f64::NAN,
     }
@@ -387,8 +407,7 @@ fn step_at<T: Real, A: ActionScalar>(
         forward.store(o.info[info::FORWARD], i0);
         (T::splat(0.0) - ctrl).store(o.info[info::REWARD_CTRL], i0);
         T::splat(0.0).store(o.info[info::FAILURE], i0);
-        let measures = cfg.measures_bound();
-        if measures {
+        if cfg.measures_bound() {
             T::load(l.rows[row::BOUND], i0).store(o.info[info::BOUND], i0);
         } else {
             T::splat(f64::NAN).store(o.info[info::BOUND], i0);
@@ -530,12 +549,10 @@ fn finish_env(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize, e: &E
     let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
     let forward = if failure { 0.0 } else { e.forward };
     let failure = if failure { 1.0 } else { 0.0 };
-    let score = if !finite {
-        score_of(ctx, &l.values_at(i), l.steps[i] - 1) // the measurement stops with the state
-    } else if cfg.measures_bound() {
+    let score = if finite {
         score_step(ctx, l, i)
     } else {
-        f64::NAN
+        score_of(ctx, &l.values_at(i), l.steps[i] - 1) // the measurement stops with the state
     };
     let v = l.values_at(i);
     let bound = info_bound(ctx, &v);
