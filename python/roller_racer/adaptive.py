@@ -371,14 +371,19 @@ def policy_limits(env_kwargs: dict[str, Any]) -> Any:
     return RollerRacerVectorEnv(1, **env_kwargs).limits
 
 
+#: the algo names of agents that drive a stroke their identifier reads: this module's and
+#: the student of ``roller_racer.teacher``
+ALGOS = (ALGO, "ppo_teacher_student")
+
+
 def is_agent(folder: Path) -> bool:
-    """Whether ``folder`` holds an adaptive agent (its config.yaml's algo is ALGO)."""
+    """Whether ``folder`` holds an adaptive agent (its config.yaml's algo is in ALGOS)."""
     p = folder / "config.yaml"
     if not p.is_file():
         return False
     from roller_racer import agents
 
-    return agents.read_yaml(p).get("algo") == ALGO  # a bad file: a UserError naming it
+    return agents.read_yaml(p).get("algo") in ALGOS  # a bad file: a UserError naming it
 
 
 def load(folder: Path) -> tuple[AdaptiveStroke, dict[str, Any], dict[str, Any]]:
@@ -401,7 +406,12 @@ def load(folder: Path) -> tuple[AdaptiveStroke, dict[str, Any], dict[str, Any]]:
         raise UserError(f"{folder}: the agent's env: {e}") from None
     if ident.n_inputs != WINDOW * int(np.prod(env.single_observation_space.shape or (0,))):
         raise UserError(f"{path} reads {ident.n_inputs} inputs; its env observes another size")
-    return AdaptiveStroke(ident, env.dt, env.limits, env.action_mode), cfg, env_kwargs
+    cls = AdaptiveStroke
+    if cfg.get("algo") == ALGOS[1]:
+        from roller_racer.teacher import StudentStroke
+
+        cls = StudentStroke
+    return cls(ident, env.dt, env.limits, env.action_mode), cfg, env_kwargs
 
 
 @dataclass

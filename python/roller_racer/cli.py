@@ -1,5 +1,5 @@
 """The ``roller-racer`` command: demo, optimum, bench, soak, and train, compare, reproduce,
-tune, zoo-config, robustness, adaptive, benchmark, rllib."""
+tune, zoo-config, robustness, adaptive, teacher, benchmark, rllib."""
 
 from __future__ import annotations
 
@@ -342,6 +342,11 @@ _SCRIPTS = {
         "adaptive",
         "train",
         "train the adaptive stroke: an identifier of each vehicle's best stroke",
+    ),
+    "teacher": (
+        "teacher",
+        "train",
+        "train a PPO teacher on the vehicle's parameters and its student on observations",
     ),
     "benchmark": ("benchmark", "benchmark", "every algorithm over many seeds, against the bound"),
     "rllib": ("rllib", "rllib", "PPO with Ray RLlib on the native vector env (roller_racer.rllib)"),

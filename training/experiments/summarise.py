@@ -15,18 +15,35 @@ import yaml
 
 def main(run: str, rob: str, out: str) -> None:
     cfg = yaml.safe_load((Path(run) / "config.yaml").read_text())
-    metrics = json.loads((Path(run) / "metrics.json").read_text())
     r = json.loads((Path(rob) / "robustness.json").read_text())
-    data = {
-        "env": metrics.get("env", "RollerRacer-v0"),
-        "backend": "sb3",
-        "algo": metrics["algo"],
-        "seed": metrics["seed"],
-        "config": cfg,
-        "total_timesteps": metrics["total_timesteps"],
-        "train_seconds": metrics["train_seconds"],
-        "select": metrics["select"],
-        "best_score_on_selection_vehicles": metrics["best_score"],
+    if (Path(run) / "metrics.json").is_file():  # a roller-racer train run
+        metrics = json.loads((Path(run) / "metrics.json").read_text())
+        data = {
+            "env": metrics.get("env", "RollerRacer-v0"),
+            "backend": "sb3",
+            "algo": metrics["algo"],
+            "seed": metrics["seed"],
+            "config": cfg,
+            "total_timesteps": metrics["total_timesteps"],
+            "train_seconds": metrics["train_seconds"],
+            "select": metrics["select"],
+            "best_score_on_selection_vehicles": metrics["best_score"],
+        }
+    else:  # a teacher and its student (roller-racer teacher): nothing is selected
+        training = json.loads((Path(run) / "training.json").read_text())
+        data = {
+            "env": training["env"],
+            "backend": "sb3",
+            "algo": cfg["algo"],
+            "seed": training["seed"],
+            "config": cfg,
+            "teacher_episodes": cfg["teacher"]["episodes"],
+            "total_timesteps": cfg["teacher"]["episodes"] * 15000,
+            "teacher_seconds": training["teacher_seconds"],
+            "train_seconds": training["seconds"],
+            "select": None,
+        }
+    data |= {
         "reported": {
             k: r[k] for k in ("spread", "vehicles", "seed", "seconds", "tail", "min_bound")
         }
