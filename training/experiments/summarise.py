@@ -1,7 +1,10 @@
 """Writes one small result file of a training run on a task: its config, its training
 metrics' headline figures and its robustness summary on the reported vehicles.
 
-    python training/experiments/summarise.py RUN_DIR ROBUSTNESS_DIR OUT.json
+    python training/experiments/summarise.py RUN_DIR ROBUSTNESS_DIR OUT.json [TABLE_II_DIR]
+
+TABLE_II_DIR: the run's ``roller-racer robustness --spread 0 --vehicles 1`` (Table II
+itself), whose score is added as ``table_ii``.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from pathlib import Path
 import yaml
 
 
-def main(run: str, rob: str, out: str) -> None:
+def main(run: str, rob: str, out: str, table_ii: str | None = None) -> None:
     cfg = yaml.safe_load((Path(run) / "config.yaml").read_text())
     r = json.loads((Path(rob) / "robustness.json").read_text())
     if (Path(run) / "metrics.json").is_file():  # a roller-racer train run
@@ -50,9 +53,13 @@ def main(run: str, rob: str, out: str) -> None:
         | {"replicas": r["replicas"], "noise": r["noise"], "no_forward": r["no_forward"]},
         "summary": r["summary"],
     }
+    if table_ii is not None:
+        nominal = json.loads((Path(table_ii) / "robustness.json").read_text())
+        assert nominal["spread"] == 0 and nominal["vehicles"] == 1, "not Table II alone"
+        data["table_ii"] = nominal["summary"]["agent"]["median"]
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     Path(out).write_text(json.dumps(data, indent=2) + "\n")
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:4])
+    main(*sys.argv[1:5])
