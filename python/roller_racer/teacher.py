@@ -120,7 +120,7 @@ def make_bandit(
             self.spread, self.seed_ = spread, seed
             self.steps = int(round(episode_seconds / self.env.dt))
             self.scored = self.steps - int(round(score_from / self.env.dt))
-            self.scale = float(_nominal_bound(kw))
+            self.scale = float(nominal_bound(kw))
             obs_space = gym.spaces.Box(-2.0, 2.0, (len(PARAMS),), np.float32)
             act_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
             self.render_mode = None
@@ -172,7 +172,8 @@ def make_bandit(
     return _Bandit()
 
 
-def _nominal_bound(env_kwargs: dict[str, Any]) -> float:
+def nominal_bound(env_kwargs: dict[str, Any]) -> float:
+    """Table II's bound (m/s) under the env's limits: the teacher's reward unit."""
     from roller_racer import analysis
 
     kw = env_kwargs or {}
@@ -357,7 +358,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     y = teacher_actions(model, x_priv)
     # the vehicles the task would draw again (no forward stroke): the teacher's critic
     # expects them slower than the task's floor
-    scale = _nominal_bound(env_kwargs)
+    scale = nominal_bound(env_kwargs)
     forward = teacher_values(model, x_priv) * scale >= TASKS[ENV_ID].kwargs["min_bound"]
     n_test = int(round(args.holdout * args.student_vehicles))
     train_rows = np.flatnonzero(forward[n_test:]) + n_test

@@ -1,7 +1,7 @@
 """Writes the seeds' table of the teacher and its student on RollerRacerRandom-v0 into the
 marked sections (``<!-- teacher-seeds -->``) of docs/robustness.md, docs/tasks.md and the
-README, from
-the committed result files.
+README, and its ablations' table (``<!-- teacher-ablations -->``) into docs/robustness.md,
+from the committed result files.
 
     python training/experiments/tables.py
 """
@@ -13,9 +13,9 @@ import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-RESULTS = ROOT / "training" / "experiments" / "RollerRacerRandom-v0" / "ppo_teacher_student"
+TASK = ROOT / "training" / "experiments" / "RollerRacerRandom-v0"
+RESULTS = TASK / "ppo_teacher_student"
 DOCS = [ROOT / "docs" / "robustness.md", ROOT / "docs" / "tasks.md", ROOT / "README.md"]
-MARK = "teacher-seeds"
 
 
 def table() -> str:
@@ -36,13 +36,51 @@ def table() -> str:
     return "\n".join(rows)
 
 
+def ablations() -> str:
+    def load(path: Path) -> dict:
+        r = json.loads(path.read_text())
+        assert r["env"] == "RollerRacerRandom-v0" and r["reported"]["vehicles"] == 64, path
+        return r
+
+    seed0 = load(RESULTS / "seed0.json")
+    rows = [
+        ("the student (seed 0)", seed0["summary"]["agent"]),
+        (
+            "the teacher from rest, told the parameters",
+            load(TASK / "ablations" / "teacher_from_rest.json")["summary"],
+        ),
+        (
+            "the student fitted to clipped strokes",
+            load(TASK / "ablations" / "student_clipped_targets.json")["summary"],
+        ),
+        ("each vehicle's own best stroke, tracked", seed0["summary"]["own_stroke"]),
+        (
+            "PPO with the env's action (`ppo_random.yaml`, seed 0)",
+            load(TASK / "ppo_random" / "seed0.json")["summary"]["agent"],
+        ),
+    ]
+    out = ["| policy | median | 10th percentile | worst | CVaR 10% |", "|---|---:|---:|---:|---:|"]
+    for name, s in rows:
+        out.append(
+            f"| {name} | {s['median']:.3f} | {s['p10']:.3f} | {s['worst']:.3f} | "
+            f"{s['cvar10']:.3f} |"
+        )
+    return "\n".join(out)
+
+
+def fill(doc: Path, mark: str, body: str) -> None:
+    pattern = re.compile(rf"<!-- {mark} -->\n.*?<!-- /{mark} -->", re.S)
+    text = doc.read_text()
+    new, n = pattern.subn(lambda _: f"<!-- {mark} -->\n{body}\n<!-- /{mark} -->", text)
+    assert n == 1, f"{doc}: no {mark} section"
+    doc.write_text(new)
+
+
 def main() -> None:
-    pattern = re.compile(rf"(<!-- {MARK} -->\n).*?(\n?<!-- /{MARK} -->)", re.S)
+    seeds = table()
     for doc in DOCS:
-        text = doc.read_text()
-        new, n = pattern.subn(lambda m: m.group(1) + table() + "\n<!-- /" + MARK + " -->", text)
-        assert n == 1, f"{doc}: no {MARK} section"
-        doc.write_text(new)
+        fill(doc, "teacher-seeds", seeds)
+    fill(ROOT / "docs" / "robustness.md", "teacher-ablations", ablations())
 
 
 if __name__ == "__main__":

@@ -1,0 +1,90 @@
+"""Two ablations of the teacher and its student on RollerRacerRandom-v0 (seed 0's agent),
+measured on the 64 reported vehicles (reset seeds 0..63) as ``roller-racer robustness``
+measures: each writes a small result file into RollerRacerRandom-v0/ablations/.
+
+- ``teacher_from_rest``: the teacher itself, handed each vehicle's parameters (privileged:
+  not a deployable policy), its stroke driven from rest;
+- ``student_clipped_targets``: the student fitted to the teacher's strokes after clipping to
+  the drive's limits (amplitude, rate), as the adaptive stroke's identifier is, instead of
+  to its unclipped actions; the same vehicles, windows and fit otherwise, no snap.
+
+    python training/experiments/ablations.py
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+from stable_baselines3 import PPO
+
+from roller_racer import adaptive, analysis, robustness, teacher
+from roller_racer.gaits import StrokeGait
+
+ROOT = Path(__file__).resolve().parents[2]
+AGENT = ROOT / "training" / "agents" / "ppo_teacher_student" / "RollerRacerRandom-v0_1"
+OUT = ROOT / "training" / "experiments" / "RollerRacerRandom-v0" / "ablations"
+ENV = {"action_mode": "velocity"}
+VEHICLES, SPREAD = 64, 0.1
+
+
+def write(name: str, policy: analysis.Policy, what: str) -> None:
+    res = robustness.evaluate({"agent": policy}, SPREAD, VEHICLES, env_kwargs=ENV, gaits=False)
+    s = res["summary"]["agent"]
+    summary = {k: s[k] for k in ("median", "p10", "worst", "cvar10", "mean", "n")}
+    data = {
+        "env": teacher.ENV_ID,
+        "backend": "sb3",
+        "algo": f"{teacher.ALGO}:{name}",
+        "seed": 0,
+        "what": what,
+        "reported": {"spread": SPREAD, "vehicles": VEHICLES, "seed": 0},
+        "summary": summary,
+    }
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / f"{name}.json").write_text(json.dumps(data, indent=2) + "\n")
+    print(name, {k: round(v, 3) for k, v in summary.items()}, flush=True)
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    cfg = yaml.safe_load((AGENT / "config.yaml").read_text())
+    model = PPO.load(AGENT / "teacher.zip")
+    lim = adaptive.policy_limits(ENV)
+    # the teacher on the reported vehicles, told each one's parameters
+    env = robustness._envs(SPREAD, VEHICLES, ENV)
+    env.reset(seed=0)
+    params = [env.env_params(i) for i in range(VEHICLES)]
+    amp, rate = teacher.strokes(
+        teacher.teacher_actions(model, teacher.privileged(params, SPREAD)), lim
+    )
+    gait = StrokeGait(amp, rate, lim.phidd_max, env.dt, lim, ENV["action_mode"])
+    write("teacher_from_rest", gait, "the teacher's stroke per vehicle, from its parameters")
+    # the student on clipped targets
+    ident_cfg = cfg["identifier"]
+    windows, params = teacher.probe(SPREAD, ident_cfg["vehicles"], ident_cfg["seed"], ENV)
+    x = teacher.privileged(params, SPREAD)
+    y = np.stack(teacher.strokes(teacher.teacher_actions(model, x), lim), axis=1)
+    forward = teacher.teacher_values(model, x) * teacher.nominal_bound(ENV) >= 0.1
+    n_test = int(round(ident_cfg["holdout"] * ident_cfg["vehicles"]))
+    rows = np.flatnonzero(forward[n_test:]) + n_test
+    e, _, m = windows.shape
+    ident = adaptive.fit(
+        windows[:, rows].reshape(-1, m),
+        np.tile(y[rows], (e, 1)),
+        epochs=ident_cfg["epochs"],
+        seed=0,
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        ident.save(Path(tmp) / "identifier.npz")
+        (Path(tmp) / "config.yaml").write_text(yaml.safe_dump(cfg | {"algo": adaptive.ALGO}))
+        policy, _, _ = adaptive.load(Path(tmp))
+    write("student_clipped_targets", policy, "the student fitted to the clipped strokes, no snap")
+
+
+if __name__ == "__main__":
+    main()
