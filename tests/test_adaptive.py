@@ -20,6 +20,7 @@ from roller_racer.adaptive import (
     Identifier,
     fit,
     load,
+    probe,
     probe_windows,
     targets,
 )
@@ -200,3 +201,13 @@ def test_the_stroke_speed_is_the_closed_forms_at_the_best_stroke():
         s = analysis.optimal_stroke(p)
         speed = analysis.stroke_speed(s["amplitude"], s["rate"], p, limits)
         assert abs(speed - s["speed"]) <= 1e-3 * max(1.0, abs(s["speed"])), (speed, s)
+
+
+def test_the_probes_windows_are_the_same_in_any_batch_and_the_vehicles_robustness_draws():
+    """``probe`` in batches of 3 against one batch of 7: the same bits (each env's stream is
+    its own), and the vehicles are the ones ``robustness.draw`` draws for those seeds."""
+    whole, params = probe(0.1, 7, 40, {"action_mode": "velocity"})
+    parts, params3 = probe(0.1, 7, 40, {"action_mode": "velocity"}, batch=3)
+    assert np.array_equal(whole, parts) and params == params3
+    assert whole.shape == ((PROBE_STEPS - FIRST_ESTIMATE) // EVERY + 1, 7, WINDOW * 6)
+    assert params == robustness.draw(0.1, 7, 40)

@@ -247,34 +247,63 @@ class AdaptiveStroke:
         }
 
 
+def probe(
+    spread: float,
+    vehicles: int,
+    seed: int,
+    env_kwargs: dict[str, Any] | None = None,
+    batch: int = 2000,
+) -> tuple[np.ndarray, list[dict[str, float]]]:
+    """The probe on ``vehicles`` vehicles within ``spread`` (reset seeds seed.., the vehicles
+    ``robustness.draw`` draws; ``batch`` at a time): the windows the estimates are taken
+    from, (estimates per vehicle, vehicles, inputs), and each vehicle's parameters."""
+    kw = {k: v for k, v in (env_kwargs or {}).items() if k != "domain_randomization"}
+    windows, params = [], []
+    for start in range(seed, seed + vehicles, batch):
+        n = min(batch, seed + vehicles - start)
+        env = RollerRacerVectorEnv(n, domain_randomization=spread, max_episode_steps=None, **kw)
+        obs, _ = env.reset(seed=list(range(start, start + n)))
+        params += [env.env_params(i) for i in range(n)]
+        record: list[tuple[np.ndarray, np.ndarray]] = []
+        policy = AdaptiveStroke(None, env.dt, env.limits, env.action_mode, record=record)
+        state, first = None, np.ones(n, dtype=bool)
+        for _ in range(PROBE_STEPS):
+            action, state = policy.predict(obs, state, first)
+            first[:] = False
+            obs, _, terminated, _, _ = env.step(np.asarray(action, dtype=np.float32))
+            if terminated.any():
+                bad = np.flatnonzero(terminated) + start
+                raise RuntimeError(f"numerical failure on vehicle(s) {bad}")
+        for rows, _ in record:
+            assert np.array_equal(rows, np.arange(n))  # every vehicle at every estimate
+        windows.append(np.stack([x for _, x in record]))
+    return np.concatenate(windows, axis=1), params
+
+
 def probe_windows(
     spread: float,
     vehicles: int,
     seed: int,
     env_kwargs: dict[str, Any] | None = None,
 ) -> tuple[np.ndarray, list[dict[str, float]], list[dict[str, Any]]]:
-    """The probe on ``vehicles`` vehicles within ``spread`` (reset seeds seed..): the windows
-    the estimates are taken from, (estimates per vehicle, vehicles, inputs), with each
-    vehicle's parameters and best stroke (the same order)."""
+    """``probe``'s windows and parameters, with each vehicle's best stroke (the same order)."""
     from roller_racer import robustness
 
+    windows, params = probe(spread, vehicles, seed, env_kwargs)
     kw = {k: v for k, v in (env_kwargs or {}).items() if k != "domain_randomization"}
-    env = robustness._envs(spread, vehicles, kw)  # the vehicles robustness.draw draws
-    obs, _ = env.reset(seed=seed)
-    params = [env.env_params(i) for i in range(vehicles)]
-    best = robustness.bounds(params, kw)
-    record: list[tuple[np.ndarray, np.ndarray]] = []
-    policy = AdaptiveStroke(None, env.dt, env.limits, env.action_mode, record=record)
-    state, start = None, np.ones(vehicles, dtype=bool)
-    for _ in range(PROBE_STEPS):
-        action, state = policy.predict(obs, state, start)
-        start[:] = False
-        obs, _, terminated, _, _ = env.step(np.asarray(action, dtype=np.float32))
-        if terminated.any():
-            raise RuntimeError(f"numerical failure on vehicle(s) {np.flatnonzero(terminated)}")
-    for rows, _ in record:
-        assert np.array_equal(rows, np.arange(vehicles))  # every vehicle at every estimate
-    return np.stack([x for _, x in record]), params, best
+    return windows, params, robustness.bounds(params, kw)
+
+
+def check_student_args(spread: float, holdout: float, epochs: int) -> None:
+    """The checks every identifier's command makes of its shared flags (a UserError)."""
+    from roller_racer.cli import UserError
+
+    if not 0 < spread < 1:
+        raise UserError(f"--spread must be in (0, 1), got {spread}")
+    if not 0 < holdout < 0.5:
+        raise UserError(f"--holdout must be in (0, 0.5), got {holdout}")
+    if epochs < 1:
+        raise UserError(f"--epochs must be >= 1, got {epochs}")
 
 
 def fit(
@@ -438,14 +467,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__)
     import torch
 
-    if not 0 < args.spread < 1:
-        raise UserError(f"--spread must be in (0, 1), got {args.spread}")
+    check_student_args(args.spread, args.holdout, args.epochs)
     if args.vehicles < 10:
         raise UserError(f"--vehicles must be >= 10, got {args.vehicles}")
-    if not 0 < args.holdout < 0.5:
-        raise UserError(f"--holdout must be in (0, 0.5), got {args.holdout}")
-    if args.epochs < 1:
-        raise UserError(f"--epochs must be >= 1, got {args.epochs}")
     torch.set_num_threads(args.torch_threads)
     out = output_dir(args.out, "out")
     env_kwargs: dict[str, Any] = {"action_mode": "velocity"}

@@ -206,32 +206,6 @@ def teacher_values(model: Any, x: np.ndarray) -> np.ndarray:
         return model.policy.predict_values(model.policy.obs_to_tensor(x)[0]).cpu().numpy()[:, 0]
 
 
-def probe(
-    spread: float, vehicles: int, seed: int, env_kwargs: dict[str, Any], batch: int = 2000
-) -> tuple[np.ndarray, list[dict[str, float]]]:
-    """The probe's windows on ``vehicles`` vehicles within ``spread`` (reset seeds seed..,
-    in batches), as (estimates per vehicle, vehicles, inputs), and their parameters."""
-    windows, params = [], []
-    for start in range(seed, seed + vehicles, batch):
-        n = min(batch, seed + vehicles - start)
-        env = RollerRacerVectorEnv(
-            n, domain_randomization=spread, max_episode_steps=None, **env_kwargs
-        )
-        obs, _ = env.reset(seed=list(range(start, start + n)))
-        params += [env.env_params(i) for i in range(n)]
-        record: list[tuple[np.ndarray, np.ndarray]] = []
-        policy = adaptive.AdaptiveStroke(None, env.dt, env.limits, env.action_mode, record=record)
-        state, first = None, np.ones(n, dtype=bool)
-        for _ in range(adaptive.PROBE_STEPS):
-            action, state = policy.predict(obs, state, first)
-            first[:] = False
-            obs, _, terminated, _, _ = env.step(np.asarray(action, dtype=np.float32))
-            if terminated.any():
-                raise RuntimeError(f"numerical failure on vehicle(s) {np.flatnonzero(terminated)}")
-        windows.append(np.stack([x for _, x in record]))
-    return np.concatenate(windows, axis=1), params
-
-
 #: the teacher's PPO settings (a bandit: one decision per episode, so no discount)
 PPO_KWARGS: dict[str, Any] = {
     "n_steps": 1,
@@ -323,8 +297,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__)
     import torch
 
-    if not 0 < args.spread < 1:
-        raise UserError(f"--spread must be in (0, 1), got {args.spread}")
+    adaptive.check_student_args(args.spread, args.holdout, args.epochs)
     if args.teacher_episodes < args.num_envs or args.num_envs < 1:
         raise UserError(
             f"--teacher-episodes ({args.teacher_episodes}) must be >= --num-envs "
@@ -332,10 +305,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         )
     if args.student_vehicles < 10:
         raise UserError(f"--student-vehicles must be >= 10, got {args.student_vehicles}")
-    if not 0 < args.holdout < 0.5:
-        raise UserError(f"--holdout must be in (0, 0.5), got {args.holdout}")
-    if args.epochs < 1:
-        raise UserError(f"--epochs must be >= 1, got {args.epochs}")
     torch.set_num_threads(args.torch_threads)
     out = output_dir(args.out, "out")
     env_kwargs: dict[str, Any] = {"action_mode": "velocity"}
@@ -353,7 +322,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f"{first + args.student_vehicles - 1}) ...",
         flush=True,
     )
-    windows, params = probe(args.spread, args.student_vehicles, first, env_kwargs)
+    windows, params = adaptive.probe(args.spread, args.student_vehicles, first, env_kwargs)
     x_priv = privileged(params, args.spread)
     y = teacher_actions(model, x_priv)
     # the vehicles the task would draw again (no forward stroke): the teacher's critic

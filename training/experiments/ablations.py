@@ -66,7 +66,7 @@ def main() -> None:
     write("teacher_from_rest", gait, "the teacher's stroke per vehicle, from its parameters")
     # the student on clipped targets
     ident_cfg = cfg["identifier"]
-    windows, params = teacher.probe(SPREAD, ident_cfg["vehicles"], ident_cfg["seed"], ENV)
+    windows, params = adaptive.probe(SPREAD, ident_cfg["vehicles"], ident_cfg["seed"], ENV)
     x = teacher.privileged(params, SPREAD)
     y = np.stack(teacher.strokes(teacher.teacher_actions(model, x), lim), axis=1)
     forward = teacher.teacher_values(model, x) * teacher.nominal_bound(ENV) >= 0.1
