@@ -1,6 +1,7 @@
 """Writes the seeds' table of the teacher and its student on RollerRacerRandom-v0 into the
 marked sections (``<!-- teacher-seeds -->``) of docs/robustness.md, docs/tasks.md and the
-README, and its ablations' table (``<!-- teacher-ablations -->``) into docs/robustness.md,
+README, and its ablations' and +-20% tables (``<!-- teacher-ablations -->``,
+``<!-- teacher-spread-0.2 -->``) into docs/robustness.md,
 from the committed result files.
 
     python training/experiments/tables.py
@@ -24,7 +25,7 @@ def table() -> str:
         "| Table II |",
         "|---:|---:|---:|---|---:|---:|---:|",
     ]
-    for path in sorted(RESULTS.glob("seed*.json")):
+    for path in sorted(RESULTS.glob("seed*.json")):  # at +-10%, with 8 replicas
         r = json.loads(path.read_text())
         s = r["summary"]["agent"]
         assert r["env"] == "RollerRacerRandom-v0" and r["reported"]["replicas"] == 8, path
@@ -32,6 +33,23 @@ def table() -> str:
         rows.append(
             f"| {r['seed']} | {s['median']:.3f} | {s['p10']:.3f} | {p10['min']:.3f}-"
             f"{p10['max']:.3f} | {s['worst']:.3f} | {s['cvar10']:.3f} | {r['table_ii']:.4f} |"
+        )
+    return "\n".join(rows)
+
+
+def wider() -> str:
+    """The seeds at +-20% (beyond the training spread), with each vehicle's own stroke."""
+    rows = [
+        "| seed | median | 10th percentile | worst | CVaR 10% | own stroke: median; 10th pct |",
+        "|---:|---:|---:|---:|---:|---|",
+    ]
+    for path in sorted(RESULTS.glob("spread0.2_seed*.json")):
+        r = json.loads(path.read_text())
+        assert r["env"] == "RollerRacerRandom-v0" and r["reported"]["spread"] == 0.2, path
+        s, own = r["summary"]["agent"], r["summary"]["own_stroke"]
+        rows.append(
+            f"| {r['seed']} | {s['median']:.3f} | {s['p10']:.3f} | {s['worst']:.3f} | "
+            f"{s['cvar10']:.3f} | {own['median']:.3f}; {own['p10']:.3f} |"
         )
     return "\n".join(rows)
 
@@ -81,6 +99,7 @@ def main() -> None:
     for doc in DOCS:
         fill(doc, "teacher-seeds", seeds)
     fill(ROOT / "docs" / "robustness.md", "teacher-ablations", ablations())
+    fill(ROOT / "docs" / "robustness.md", "teacher-spread-0.2", wider())
 
 
 if __name__ == "__main__":
