@@ -10,8 +10,9 @@ et al. 2021) with a trajectory generator as the action space (PMTG, Iscen et al.
 **The teacher** is a PPO policy (stable-baselines3) whose observation is the vehicle's
 privileged parameters, each as (p / p0 - 1) / spread, and whose action is a stroke: the
 amplitude and rate of the stroke gait (``StrokeGait``, the family of the bound), driven for
-a whole episode of the task. Its env (``StrokeBandit``) runs one episode of the task per
-action, on a vehicle drawn as ``RollerRacerRandom-v0`` draws them, and pays the env's own
+a whole episode of the task. Its env (``make_bandit``) runs one episode of the task per
+action, on a vehicle drawn as ``RollerRacerRandom-v0`` draws them (but not drawn again where
+it has no forward stroke: the teacher learns on those too), and pays the env's own
 reward: the forward speed along the mean heading (``heading_tau`` 20 s), averaged over the
 task's scored part (its last 100 s) and divided by Table II's bound, a constant. Every
 episode is one decision, so the discount does not enter. The teacher is never told a
