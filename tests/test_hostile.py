@@ -1108,12 +1108,17 @@ def test_reading_an_env_while_another_thread_steps_it(where):
             [lambda: env.state_dict(0), lambda: env.env_params(0)] if n > 1 else [env.state_dict]
         )
     errors: list[BaseException] = []
-    done = threading.Event()
+    done, reads_over = threading.Event(), threading.Event()
 
     def stepper() -> None:
+        # at least 300 steps, and on until the reader has made its rounds, so that every
+        # read is made while this thread steps (on a loaded machine 300 steps could end
+        # before the reader's first round began)
         try:
-            for _ in range(300):
+            k = 0
+            while k < 300 or not reads_over.is_set():
                 step()
+                k += 1
         except BaseException as e:  # noqa: BLE001
             errors.append(e)
         finally:
@@ -1121,17 +1126,18 @@ def test_reading_an_env_while_another_thread_steps_it(where):
 
     t = threading.Thread(target=stepper)
     t.start()
-    reads_done = 0
-    while not done.is_set():
+    rounds = 0
+    while rounds < 20 and not done.is_set():  # done early only if the stepper failed
         for r in reads:
             try:
                 r()
             except BaseException as e:  # noqa: BLE001
                 errors.append(e)
-            reads_done += 1
+        rounds += 1
+    reads_over.set()
     t.join()
     assert not errors, errors[:3]
-    assert reads_done > 0
+    assert rounds == 20
 
 
 # --- 16. messages ----------------------------------------------------------------------------
