@@ -1,8 +1,8 @@
 """Teacher and student: a stroke learned by reinforcement learning on the vehicle's
 parameters, distilled into a policy that reads only the env's observations (issue #27).
 
-    roller-racer teacher training/agents/ppo_teacher/RollerRacerRandom-v0_1 --seed 0
-    roller-racer robustness training/agents/ppo_teacher/RollerRacerRandom-v0_1 --vehicles 64
+    roller-racer teacher training/agents/ppo_teacher_student/RollerRacerRandom-v0_1 --seed 0
+    roller-racer robustness training/agents/ppo_teacher_student/RollerRacerRandom-v0_1 --vehicles 64
 
 This is the teacher-student scheme of sim-to-real locomotion (Lee et al. 2020; RMA, Kumar
 et al. 2021) with a trajectory generator as the action space (PMTG, Iscen et al. 2018):
@@ -41,6 +41,7 @@ import numpy as np
 import yaml
 
 from roller_racer import RollerRacerVectorEnv, adaptive
+from roller_racer.benchmark import bound_of
 from roller_racer.gaits import StrokeGait
 from roller_racer.params import Limits, RacerParams
 from roller_racer.tasks import EPISODE_SECONDS, SCORE_FROM
@@ -121,7 +122,7 @@ def make_bandit(
             self.spread, self.seed_ = spread, seed
             self.steps = int(round(episode_seconds / self.env.dt))
             self.scored = self.steps - int(round(score_from / self.env.dt))
-            self.scale = float(nominal_bound(kw))
+            self.scale = bound_of(kw)  # Table II's bound: the reward's unit
             obs_space = gym.spaces.Box(-2.0, 2.0, (len(PARAMS),), np.float32)
             act_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
             self.render_mode = None
@@ -171,14 +172,6 @@ def make_bandit(
             return [False] * self.num_envs
 
     return _Bandit()
-
-
-def nominal_bound(env_kwargs: dict[str, Any]) -> float:
-    """Table II's bound (m/s) under the env's limits: the teacher's reward unit."""
-    from roller_racer import analysis
-
-    kw = env_kwargs or {}
-    return float(analysis.optimal_stroke(None, kw.get("limits"))["speed"])
 
 
 class StudentStroke(adaptive.AdaptiveStroke):
@@ -328,7 +321,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     y = teacher_actions(model, x_priv)
     # the vehicles the task would draw again (no forward stroke): the teacher's critic
     # expects them slower than the task's floor
-    scale = nominal_bound(env_kwargs)
+    scale = bound_of(env_kwargs)
     forward = teacher_values(model, x_priv) * scale >= TASKS[ENV_ID].kwargs["min_bound"]
     n_test = int(round(args.holdout * args.student_vehicles))
     train_rows = np.flatnonzero(forward[n_test:]) + n_test

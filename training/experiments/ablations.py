@@ -23,6 +23,7 @@ import yaml
 from stable_baselines3 import PPO
 
 from roller_racer import adaptive, analysis, robustness, teacher
+from roller_racer.benchmark import bound_of
 from roller_racer.gaits import StrokeGait
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -69,7 +70,7 @@ def main() -> None:
     windows, params = adaptive.probe(SPREAD, ident_cfg["vehicles"], ident_cfg["seed"], ENV)
     x = teacher.privileged(params, SPREAD)
     y = np.stack(teacher.strokes(teacher.teacher_actions(model, x), lim), axis=1)
-    forward = teacher.teacher_values(model, x) * teacher.nominal_bound(ENV) >= 0.1
+    forward = teacher.teacher_values(model, x) * bound_of(ENV) >= 0.1
     n_test = int(round(ident_cfg["holdout"] * ident_cfg["vehicles"]))
     rows = np.flatnonzero(forward[n_test:]) + n_test
     e, _, m = windows.shape
