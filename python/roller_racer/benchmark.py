@@ -3,6 +3,7 @@
     roller-racer benchmark                              (the whole grid, resuming)
     roller-racer benchmark --algos ppo,sac --seeds 0-4 --commit
     roller-racer benchmark --report-only                (docs/benchmark.md from the results)
+    roller-racer benchmark --task RollerRacerRandom-v0  (roller_racer.benchmark_random's grid)
 
 Each run trains one entry of ``GRID`` (an algorithm with its config of ``configs/``) with
 one seed at the config's budget, evaluating the deterministic policy's steady speed in the
@@ -560,9 +561,24 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     return summary
 
 
-def _commit(path: Path, message: str) -> None:
-    subprocess.run(["git", "add", str(path)], check=True)
-    subprocess.run(["git", "commit", "-q", "-m", message, "--", str(path)], check=True)
+def _commit(path: Path, message: str, tries: int = 10) -> None:
+    """Commits one result file (only it). Another git command holding the index's lock at
+    that moment is waited for: the grid runs for hours beside other work in the clone."""
+    for k in range(tries):
+        add = subprocess.run(["git", "add", str(path)], capture_output=True, text=True)
+        done = add.returncode == 0 and (
+            subprocess.run(
+                ["git", "commit", "-q", "-m", message, "--", str(path)],
+                capture_output=True,
+                text=True,
+            ).returncode
+            == 0
+        )
+        if done:
+            return
+        if k == tries - 1:
+            raise UserError(f"could not commit {path}: {add.stderr.strip()}")
+        time.sleep(3.0)
 
 
 def _seeds(text: str) -> list[int]:
@@ -584,18 +600,22 @@ def _seeds(text: str) -> list[int]:
 
 @dataclass
 class Args:
+    task: str = "RollerRacer-v0"
+    """the task: RollerRacer-v0 (this module's grid) or RollerRacerRandom-v0
+    (``roller_racer.benchmark_random``'s: scored on held-out vehicles)"""
     algos: str | None = None
-    """comma-separated entries of the grid (default: all: ppo,a2c,sac,td3,tqc,crossq)"""
+    """comma-separated entries of the task's grid (default: all of them)"""
     seeds: str | None = None
     """seeds like 0-4 or 0,2,5 (default: each entry's own count from 0)"""
     jobs: int = 1
     """runs at a time (one core each)"""
-    results: str = str(RESULTS)
-    """where the result files go (<results>/<entry>/seed_<s>.json)"""
-    runs_dir: str = "runs/benchmark"
-    """where the runs (models, logs) go"""
-    report: str = "docs/benchmark.md"
-    """the report written at the end"""
+    results: str | None = None
+    """where the result files go (<results>/<entry>/seed_<s>.json; default:
+    training/benchmark, and training/benchmark/<task> for another task)"""
+    runs_dir: str | None = None
+    """where the runs (models, logs) go (default: runs/benchmark, runs/benchmark/<task>)"""
+    report: str | None = None
+    """the report written at the end (default: docs/benchmark.md; docs/benchmark-random.md)"""
     report_only: bool = False
     """only write the report from the result files"""
     commit: bool = False
@@ -603,13 +623,27 @@ class Args:
     set: str | None = None
     """override config entries of every run, as train's --set (recorded in the results)"""
     robustness_vehicles: int = ROBUSTNESS["vehicles"]
-    """vehicles of each run's robustness figures (0: none)"""
+    """vehicles of each run's robustness figures (0: none; RollerRacer-v0 only)"""
     robustness_only: bool = False
-    """only add the robustness figures to finished runs that lack them (models in runs_dir)"""
+    """only add the robustness figures to finished runs that lack them (models in runs_dir;
+    RollerRacer-v0 only)"""
+    references: bool = True
+    """measure the reference rows that have no result file (RollerRacerRandom-v0)"""
+
+
+#: the tasks the benchmark runs on
+TASKS = ("RollerRacer-v0", "RollerRacerRandom-v0")
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__, command="benchmark")
+    if args.task not in TASKS:
+        raise UserError(f"--task must be one of {', '.join(TASKS)}, got {args.task!r}")
+    if args.task != TASKS[0]:
+        return _main_task(args)
+    args.results = args.results or str(RESULTS)
+    args.runs_dir = args.runs_dir or "runs/benchmark"
+    args.report = args.report or "docs/benchmark.md"
     entries = [a.strip() for a in (args.algos or ",".join(GRID)).split(",") if a.strip()]
     unknown = [e for e in entries if e not in GRID]
     if unknown:
@@ -665,3 +699,36 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     _commit(path, f"benchmark: {e} seed {s}")
         print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
     return write_report(results, Path(args.report))
+
+
+def _main_task(args: Args) -> dict[str, Any]:
+    """The benchmark on RollerRacerRandom-v0 (``roller_racer.benchmark_random``)."""
+    from roller_racer import benchmark_random as br
+
+    if args.robustness_only or args.robustness_vehicles != ROBUSTNESS["vehicles"]:
+        raise UserError(
+            f"--robustness-only and --robustness-vehicles are RollerRacer-v0's: {args.task} "
+            "scores every run on its held-out vehicles"
+        )
+    entries = [a.strip() for a in (args.algos or ",".join(br.GRID)).split(",") if a.strip()]
+    unknown = [e for e in entries if e not in br.GRID]
+    if unknown:
+        raise UserError(
+            f"--algos: unknown {', '.join(unknown)} (the grid of {args.task}: {', '.join(br.GRID)})"
+        )
+    chosen = _seeds(args.seeds) if args.seeds else None
+    results = Path(args.results or br.RESULTS)
+    runs_dir = args.runs_dir or f"runs/benchmark/{args.task}"
+    report = Path(args.report or br.REPORT)
+    if not args.report_only:
+        output_dir(results, "--results")
+        output_dir(runs_dir, "--runs-dir")
+    output_file(report, "--report")
+    if not args.report_only:
+        br.check_entries(entries, args.set)
+        if args.references:
+            for path in br.measure_references(results):
+                if args.commit:
+                    _commit(path, f"benchmark {args.task}: reference {path.stem}")
+        br.run_grid(entries, chosen, results, runs_dir, args.set, args.commit, args.jobs)
+    return br.write_report(results, report)

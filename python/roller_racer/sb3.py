@@ -434,7 +434,8 @@ class NormalizedPolicy:
     takes SB3's own path without its per-call overhead: it switches the policy to eval mode
     only when it is not already there (the model may train between calls), and calls the
     policy's ``_predict`` under ``no_grad``, then clips or unscales the actions as
-    ``BasePolicy.predict`` does. A recurrent state goes through ``model.predict``."""
+    ``BasePolicy.predict`` does. A recurrent policy (``ppo_lstm``: sb3-contrib's
+    ``RecurrentPPO``) and its LSTM state go through ``model.predict``."""
 
     def __init__(self, model: Any, vecnormalize: Any | None) -> None:
         self.model = model
@@ -467,8 +468,11 @@ class NormalizedPolicy:
                 )
             obs = self.vecnormalize.normalize_obs(obs).astype(np.float32)
         policy = self.model.policy
-        if not hasattr(policy, "_predict") or (
-            state is not None and not isinstance(state, np.ndarray)
+        recurrent = getattr(policy, "lstm_actor", None) is not None  # sb3-contrib's LSTM
+        if (
+            recurrent
+            or not hasattr(policy, "_predict")
+            or (state is not None and not isinstance(state, np.ndarray))
         ):
             return self.model.predict(
                 obs, state=state, episode_start=episode_start, deterministic=deterministic
@@ -512,7 +516,7 @@ class NormalizedPolicy:
 
 
 #: The algorithms of ``roller-racer train``: SB3's, and sb3-contrib's (the ``benchmark`` extra).
-ALGOS = ("ppo", "a2c", "sac", "td3", "tqc", "crossq")
+ALGOS = ("ppo", "a2c", "sac", "td3", "tqc", "crossq", "ppo_lstm")
 _CLASSES = {
     "ppo": ("stable_baselines3", "PPO"),
     "a2c": ("stable_baselines3", "A2C"),
@@ -520,6 +524,8 @@ _CLASSES = {
     "td3": ("stable_baselines3", "TD3"),
     "tqc": ("sb3_contrib", "TQC"),
     "crossq": ("sb3_contrib", "CrossQ"),
+    # rl-zoo3's name for sb3-contrib's RecurrentPPO (an LSTM in the actor and the critic)
+    "ppo_lstm": ("sb3_contrib", "RecurrentPPO"),
 }
 
 

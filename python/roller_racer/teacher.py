@@ -34,6 +34,7 @@ import dataclasses
 import json
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -44,7 +45,7 @@ from roller_racer import RollerRacerVectorEnv, adaptive
 from roller_racer.benchmark import bound_of
 from roller_racer.gaits import StrokeGait
 from roller_racer.params import Limits, RacerParams
-from roller_racer.tasks import EPISODE_SECONDS, SCORE_FROM
+from roller_racer.tasks import EPISODE_SECONDS, SCORE_FROM, TASKS
 
 #: the parameters the teacher observes, in this order (every field of RacerParams)
 PARAMS = tuple(f.name for f in dataclasses.fields(RacerParams))
@@ -200,6 +201,57 @@ def teacher_values(model: Any, x: np.ndarray) -> np.ndarray:
         return model.policy.predict_values(model.policy.obs_to_tensor(x)[0]).cpu().numpy()[:, 0]
 
 
+def _min_bound() -> float:
+    """The task's floor on a vehicle's bound (m/s): below it the task draws again."""
+    return float(TASKS[ENV_ID].kwargs["min_bound"])
+
+
+def from_rest(
+    model: Any, params: list[dict[str, float]], spread: float, env_kwargs: dict[str, Any]
+) -> StrokeGait:
+    """An ablation: the teacher itself, handed each vehicle's parameters (privileged, not a
+    deployable policy), its stroke driven from rest on the vehicles of ``params``."""
+    lim = adaptive.policy_limits(env_kwargs)
+    amp, rate = strokes(teacher_actions(model, privileged(params, spread)), lim)
+    dt = RollerRacerVectorEnv(1, **env_kwargs).dt
+    return StrokeGait(amp, rate, lim.phidd_max, dt, lim, env_kwargs.get("action_mode", "position"))
+
+
+def clipped_student(folder: Path, model: Any | None = None) -> adaptive.AdaptiveStroke:
+    """An ablation: the student of the agent in ``folder`` fitted again, on the same
+    vehicles, windows and fit, to the teacher's strokes after clipping to the drive's limits
+    (as the adaptive stroke's identifier is fitted) instead of to its unclipped actions;
+    the adaptive stroke's policy (no snap) drives it."""
+    import tempfile
+
+    from stable_baselines3 import PPO
+
+    cfg = yaml.safe_load((folder / "config.yaml").read_text())
+    env_kwargs = dict(cfg["env"])
+    model = model or PPO.load(folder / "teacher.zip", device="cpu")
+    lim = adaptive.policy_limits(env_kwargs)
+    ident_cfg = cfg["identifier"]
+    spread = cfg["teacher"]["spread"]
+    windows, params = adaptive.probe(spread, ident_cfg["vehicles"], ident_cfg["seed"], env_kwargs)
+    x = privileged(params, spread)
+    y = np.stack(strokes(teacher_actions(model, x), lim), axis=1)
+    forward = teacher_values(model, x) * bound_of(env_kwargs) >= _min_bound()
+    n_test = int(round(ident_cfg["holdout"] * ident_cfg["vehicles"]))
+    rows = np.flatnonzero(forward[n_test:]) + n_test
+    e, _, m = windows.shape
+    ident = adaptive.fit(
+        windows[:, rows].reshape(-1, m),
+        np.tile(y[rows], (e, 1)),
+        epochs=ident_cfg["epochs"],
+        seed=int(cfg["seed"]),
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        ident.save(Path(tmp) / "identifier.npz")
+        (Path(tmp) / "config.yaml").write_text(yaml.safe_dump(cfg | {"algo": adaptive.ALGO}))
+        policy, _, _ = adaptive.load(Path(tmp))
+    return policy
+
+
 #: the teacher's PPO settings (a bandit: one decision per episode, so no discount)
 PPO_KWARGS: dict[str, Any] = {
     "n_steps": 1,
@@ -286,7 +338,6 @@ def train_teacher(args: Args, env_kwargs: dict[str, Any]) -> tuple[Any, list[dic
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     from roller_racer.cli import UserError, output_dir, parse_dataclass
-    from roller_racer.tasks import TASKS
 
     args = parse_dataclass(Args, argv, __doc__)
     import torch
@@ -322,7 +373,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     # the vehicles the task would draw again (no forward stroke): the teacher's critic
     # expects them slower than the task's floor
     scale = bound_of(env_kwargs)
-    forward = teacher_values(model, x_priv) * scale >= TASKS[ENV_ID].kwargs["min_bound"]
+    forward = teacher_values(model, x_priv) * scale >= _min_bound()
     n_test = int(round(args.holdout * args.student_vehicles))
     train_rows = np.flatnonzero(forward[n_test:]) + n_test
     test_rows = np.flatnonzero(forward[:n_test])

@@ -46,6 +46,9 @@ from roller_racer.sb3 import (
 
 CONFIGS = Path(__file__).resolve().parent / "configs"
 
+#: the algorithms whose policies are SB3 actor-critic policies
+ON_POLICY = ("ppo", "a2c", "ppo_lstm")
+
 # hyper-parameters that take a schedule: a number, or rl-zoo3's "lin_<initial>"
 SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 
@@ -53,8 +56,8 @@ SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 @dataclass
 class Args:
     algo: str | None = None
-    """ppo, a2c, sac, td3, tqc or crossq (the last two: the benchmark extra); default: the
-    config's algo, else ppo"""
+    """ppo, a2c, sac, td3, tqc, crossq or ppo_lstm (the last three: sb3-contrib, the benchmark
+    extra); default: the config's algo, else ppo"""
     config: str | None = None
     """YAML config (default: the package's configs/<algo>.yaml)"""
     seed: int = 0
@@ -395,11 +398,11 @@ def policy_of(cfg: dict[str, Any]) -> Any:
         raise UserError(f"policy {name!r}: {e}") from None
     if not isinstance(cls, type) or not issubclass(cls, BasePolicy):
         raise UserError(f"policy {name!r} is not an SB3 policy class")
-    on_policy = cfg.get("algo") in ("ppo", "a2c")
+    on_policy = cfg.get("algo") in ON_POLICY
     if issubclass(cls, ActorCriticPolicy) != on_policy:
         raise UserError(
             f"policy {name!r} is {'not ' if on_policy else ''}an actor-critic policy "
-            f"(for ppo and a2c), and the algo is {cfg.get('algo')}"
+            f"(for {', '.join(ON_POLICY)}), and the algo is {cfg.get('algo')}"
         )
     return cls
 

@@ -14,17 +14,12 @@ measures: each writes a small result file into RollerRacerRandom-v0/ablations/.
 from __future__ import annotations
 
 import json
-import tempfile
 from pathlib import Path
 
-import numpy as np
 import torch
-import yaml
 from stable_baselines3 import PPO
 
-from roller_racer import adaptive, analysis, robustness, teacher
-from roller_racer.benchmark import bound_of
-from roller_racer.gaits import StrokeGait
+from roller_racer import analysis, robustness, teacher
 
 ROOT = Path(__file__).resolve().parents[2]
 AGENT = ROOT / "training" / "agents" / "ppo_teacher_student" / "RollerRacerRandom-v0_1"
@@ -53,37 +48,12 @@ def write(name: str, policy: analysis.Policy, what: str) -> None:
 
 def main() -> None:
     torch.set_num_threads(1)
-    cfg = yaml.safe_load((AGENT / "config.yaml").read_text())
-    model = PPO.load(AGENT / "teacher.zip")
-    lim = adaptive.policy_limits(ENV)
+    model = PPO.load(AGENT / "teacher.zip", device="cpu")
     # the teacher on the reported vehicles, told each one's parameters
-    env = robustness._envs(SPREAD, VEHICLES, ENV)
-    env.reset(seed=0)
-    params = [env.env_params(i) for i in range(VEHICLES)]
-    amp, rate = teacher.strokes(
-        teacher.teacher_actions(model, teacher.privileged(params, SPREAD)), lim
-    )
-    gait = StrokeGait(amp, rate, lim.phidd_max, env.dt, lim, ENV["action_mode"])
+    params = robustness.draw(SPREAD, VEHICLES, 0, ENV)
+    gait = teacher.from_rest(model, params, SPREAD, ENV)
     write("teacher_from_rest", gait, "the teacher's stroke per vehicle, from its parameters")
-    # the student on clipped targets
-    ident_cfg = cfg["identifier"]
-    windows, params = adaptive.probe(SPREAD, ident_cfg["vehicles"], ident_cfg["seed"], ENV)
-    x = teacher.privileged(params, SPREAD)
-    y = np.stack(teacher.strokes(teacher.teacher_actions(model, x), lim), axis=1)
-    forward = teacher.teacher_values(model, x) * bound_of(ENV) >= 0.1
-    n_test = int(round(ident_cfg["holdout"] * ident_cfg["vehicles"]))
-    rows = np.flatnonzero(forward[n_test:]) + n_test
-    e, _, m = windows.shape
-    ident = adaptive.fit(
-        windows[:, rows].reshape(-1, m),
-        np.tile(y[rows], (e, 1)),
-        epochs=ident_cfg["epochs"],
-        seed=0,
-    )
-    with tempfile.TemporaryDirectory() as tmp:
-        ident.save(Path(tmp) / "identifier.npz")
-        (Path(tmp) / "config.yaml").write_text(yaml.safe_dump(cfg | {"algo": adaptive.ALGO}))
-        policy, _, _ = adaptive.load(Path(tmp))
+    policy = teacher.clipped_student(AGENT, model)
     write("student_clipped_targets", policy, "the student fitted to the clipped strokes, no snap")
 
 
