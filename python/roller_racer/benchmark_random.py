@@ -225,7 +225,7 @@ def run_one(
         policy, measured, _ = robustness.load_agent(run_dir, "best")
     elif kind == "teacher":
         if not (run_dir / "training.json").is_file():  # a finished agent is scored as it is
-            teacher.main(["--out", str(run_dir), "--seed", str(seed)])
+            teacher.main([str(run_dir), "--seed", str(seed)])
         report = json.loads((run_dir / "training.json").read_text())
         result |= {
             "algo": teacher.ALGO,
@@ -543,6 +543,29 @@ def fill_section(text: str, mark: str, body: str) -> str:
     return new if n else text.rstrip("\n") + "\n\n" + section + "\n"
 
 
+def plan(entries: list[str], seeds: list[int] | None, results: Path) -> list[tuple[str, int]]:
+    """The runs of ``entries`` (each its own seeds, or ``seeds``) that have no result file,
+    seed by seed (every entry's seed 0 first, so that a grid cut off covers every entry),
+    in GRID's order within a seed (an ablation after its teacher entry)."""
+    todo: list[tuple[str, int]] = []
+    for e in entries:
+        mine = seeds if seeds is not None else list(range(GRID[e][2]))
+        done = [s for s in mine if (results / e / f"seed_{s}.json").is_file()]
+        todo += [(e, s) for s in mine if s not in done]
+        print(f"{e}: {len(done)} of {len(mine)} seeds done", flush=True)
+    order = list(GRID)
+    return sorted(todo, key=lambda es: (es[1], order.index(es[0])))
+
+
+def can_start(
+    entry: str, seed: int, pending: list[tuple[str, int]], running: list[tuple[str, int]]
+) -> bool:
+    """Whether a run may start: an ablation waits while its teacher entry's run of the same
+    seed is pending or running."""
+    kind, parent = GRID[entry][:2]
+    return kind != "ablation" or (parent, seed) not in pending + running
+
+
 def run_grid(
     entries: list[str],
     seeds: list[int] | None,
@@ -552,41 +575,23 @@ def run_grid(
     commit: bool,
     jobs: int,
 ) -> None:
-    """The runs of ``entries`` (each its own seeds, or ``seeds``) that have no result file,
-    seed by seed (every entry's seed 0 first, so that a grid cut off covers every entry),
-    ``jobs`` at a time; an ablation waits for its teacher entry's run of the same seed."""
-    from concurrent.futures import ProcessPoolExecutor
+    """Runs ``plan``'s runs, ``jobs`` at a time (``can_start`` holds an ablation back), and
+    with ``commit`` commits each result file as it comes."""
+    from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 
     from roller_racer.benchmark import _commit
 
-    todo: list[tuple[str, int]] = []
-    for e in entries:
-        mine = seeds if seeds is not None else list(range(GRID[e][2]))
-        done = [s for s in mine if (results / e / f"seed_{s}.json").is_file()]
-        todo += [(e, s) for s in mine if s not in done]
-        print(f"{e}: {len(done)} of {len(mine)} seeds done", flush=True)
-    order = list(GRID)
-    todo.sort(key=lambda es: (es[1], order.index(es[0])))
+    pending = plan(entries, seeds, results)
+    n = len(pending)
     os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(jobs)
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        pending = list(todo)
-        running: dict[Any, tuple[str, int]] = {}
+        running: dict[Future[Path], tuple[str, int]] = {}
         while pending or running:
-            # an ablation starts once its teacher's run of the seed is not pending or running
             for e, s in list(pending):
-                if len(running) >= jobs:
-                    break
-                parent = GRID[e][1] if GRID[e][0] == "ablation" else None
-                if parent and any(x == (parent, s) for x in pending + list(running.values())):
-                    continue
-                pending.remove((e, s))
-                f = pool.submit(run_one, e, s, str(results), runs_dir, overrides)
-                running[f] = (e, s)
-            if not running:
-                raise UserError(f"nothing can start: {pending}")
-            from concurrent.futures import FIRST_COMPLETED, wait
-
+                if len(running) < jobs and can_start(e, s, pending, list(running.values())):
+                    pending.remove((e, s))
+                    running[pool.submit(run_one, e, s, str(results), runs_dir, overrides)] = (e, s)
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for f in finished:
                 e, s = running.pop(f)
@@ -594,4 +599,4 @@ def run_grid(
                 print(f"[benchmark] {TASK} {e} seed {s} done -> {path}", flush=True)
                 if commit:
                     _commit(path, f"benchmark {TASK}: {e} seed {s}")
-    print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
+    print(f"{n} runs in {time.perf_counter() - t0:.0f} s", flush=True)
