@@ -390,3 +390,46 @@ def test_a_config_trains_on_the_task_it_names(tmp_path):
     bad.write_text("algo: ppo\nenv_id: RollerRacer-v9\ntotal_timesteps: 10\nnum_envs: 1\n")
     with pytest.raises(UserError, match="env_id must be one of .*RollerRacer-v9"):
         load_config(Args(config=str(bad)))
+
+
+def test_an_agent_of_another_task_is_exported_under_its_own_id(tmp_path):
+    """The zoo layout of an agent trained on RollerRacerRandom-v0 names that task (its model,
+    statistics folder and args.yml, as rl-zoo3 names them), reads back as the same agent,
+    and a folder whose config names another task than its zoo files is refused saying so."""
+    from roller_racer import agents
+    from roller_racer.cli import UserError
+
+    run = run_script(
+        "train",
+        [
+            "--total-timesteps",
+            "256",
+            "--num-envs",
+            "2",
+            "--runs-dir",
+            str(tmp_path),
+            "--run-name",
+            "r",
+            "--no-progress-bar",
+            "--set",
+            "env_id=RollerRacerRandom-v0,hyperparams.n_steps=128,hyperparams.batch_size=64,"
+            "eval.every=100000,eval.seconds=10,eval.tail=5",
+        ],
+    )
+    dest = tmp_path / "agents" / "ppo" / "RollerRacerRandom-v0_1"
+    agents.export(dest, agents.locate(run), {"note": "test"})
+    assert (dest / "RollerRacerRandom-v0.zip").is_file()
+    assert (dest / "RollerRacerRandom-v0" / "vecnormalize.pkl").is_file()
+    assert not (dest / "RollerRacer-v0.zip").exists()
+    args = yaml.safe_load((dest / "RollerRacerRandom-v0" / "args.yml").read_text())
+    assert args["env"] == "RollerRacerRandom-v0" and args["algo"] == "ppo"
+    back = agents.locate(dest)
+    assert back.layout == "zoo" and agents.env_id_of(back.cfg) == "RollerRacerRandom-v0"
+    assert back.model.read_bytes() == (run / "best_model.zip").read_bytes()
+    # without this project's config.yaml, the zoo's files name the task
+    (dest / "config.yaml").rename(tmp_path / "config.yaml")
+    assert agents.env_id_of(agents.locate(dest).cfg) == "RollerRacerRandom-v0"
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    (dest / "config.yaml").write_text(yaml.safe_dump(cfg | {"env_id": "RollerRacer-v0"}))
+    with pytest.raises(UserError, match="trains on RollerRacer-v0, but its zoo files are"):
+        agents.locate(dest)

@@ -8,8 +8,8 @@ A folder holds an agent in one of three layouts, and ``locate`` reads all of the
 - a run of ``roller-racer train``: ``config.yaml``, ``model.zip`` and ``best_model.zip``
   with their ``vecnormalize.pkl`` and ``best_vecnormalize.pkl``;
 - rl-zoo3's, as ``rl_zoo3.train`` writes it and ``rl_zoo3.enjoy`` /
-  ``rl_zoo3.record_video`` read it: ``<algo>/RollerRacer-v0_<id>/RollerRacer-v0.zip``
-  (and ``best_model.zip``) with ``RollerRacer-v0/{config.yml, args.yml, vecnormalize.pkl}``;
+  ``rl_zoo3.record_video`` read it: ``<algo>/<env id>_<id>/<env id>.zip``
+  (and ``best_model.zip``) with ``<env id>/{config.yml, args.yml, vecnormalize.pkl}``;
 - a committed agent (``training/agents``, written by ``roller-racer compare --export``):
   the zoo's layout plus this project's ``config.yaml`` and ``result.json``.
 
@@ -245,28 +245,51 @@ def check_model_file(path: Path) -> Path:
     return path
 
 
+def zoo_env_id(folder: Path) -> str | None:
+    """The task of an rl-zoo3 layout in ``folder`` (its ``<id>.zip`` or ``<id>/config.yml``
+    names it), None where the folder holds none; a folder with the files of two tasks is a
+    UserError."""
+    found = [
+        i
+        for i in ENV_IDS
+        if (folder / f"{i}.zip").is_file() or (folder / i / "config.yml").is_file()
+    ]
+    if len(found) > 1:
+        raise UserError(f"{folder} holds the zoo files of {' and '.join(found)}: keep one")
+    return found[0] if found else None
+
+
 def locate(folder: Path, which: str = "best") -> Agent:
     """The agent in ``folder`` (any of the three layouts); ``which`` is ``best`` (the best
-    model where the folder has one) or ``final``."""
+    model where the folder has one) or ``final``. A committed agent whose config names
+    another task than its zoo files is a UserError saying so."""
     if which not in ("best", "final"):
         raise UserError(f"--which must be best or final, got {which!r}")
-    zoo_model, stats = folder / f"{ENV_ID}.zip", folder / ENV_ID
-    if zoo_model.is_file() or (stats / "config.yml").is_file():
+    env_id = zoo_env_id(folder)
+    if env_id is not None:
+        zoo_model, stats = folder / f"{env_id}.zip", folder / env_id
         if (folder / "config.yaml").is_file():
             cfg = read_agent_config(folder / "config.yaml")
+            if env_id_of(cfg) != env_id:
+                raise UserError(
+                    f"{folder}: its config.yaml trains on {env_id_of(cfg)}, but its zoo files "
+                    f"are {env_id}'s"
+                )
         else:
             cfg = config_from_zoo(stats)
+            if env_id != ENV_ID:
+                cfg["env_id"] = env_id
         model = folder / "best_model.zip"
         if which == "final" or not model.is_file():
             model = zoo_model
         if not model.is_file():
-            raise UserError(f"no {ENV_ID}.zip or best_model.zip in {folder}")
+            raise UserError(f"no {env_id}.zip or best_model.zip in {folder}")
         vn = stats / "vecnormalize.pkl"
         return Agent(folder, cfg, check_model_file(model), vn if vn.is_file() else None, "zoo")
     if not (folder / "config.yaml").is_file():
         raise UserError(
             f"{folder} is not a run folder (it has no config.yaml) nor an rl-zoo3 one "
-            f"(no {ENV_ID}.zip)"
+            f"(no <env id>.zip of {', '.join(ENV_IDS)})"
         )
     cfg = read_agent_config(folder / "config.yaml")
     names = [("best_model.zip", "best_vecnormalize.pkl")] if which == "best" else []
@@ -300,12 +323,14 @@ def config_from_zoo(stats: Path) -> dict[str, Any]:
 
 
 def export(dest: Path, agent: Agent, result: dict[str, Any]) -> None:
-    """A committed agent in ``dest`` (``<folder>/<algo>/RollerRacer-v0_<id>``): the zoo's
-    layout, loadable by ``rl_zoo3.enjoy -f <folder>`` and ``rl_zoo3.record_video``, with this
-    project's ``config.yaml`` and ``result.json`` beside it for ``roller-racer compare``."""
-    stats = dest / ENV_ID
+    """A committed agent in ``dest`` (``<folder>/<algo>/<env id>_<id>``, the env id of the
+    task it trained on): the zoo's layout, loadable by ``rl_zoo3.enjoy -f <folder>`` and
+    ``rl_zoo3.record_video``, with this project's ``config.yaml`` and ``result.json`` beside
+    it for ``roller-racer compare``."""
+    env_id = env_id_of(agent.cfg)
+    stats = dest / env_id
     stats.mkdir(parents=True, exist_ok=True)
-    shutil.copy(agent.model, dest / f"{ENV_ID}.zip")
+    shutil.copy(agent.model, dest / f"{env_id}.zip")
     if agent.vecnormalize is not None:
         shutil.copy(agent.vecnormalize, stats / "vecnormalize.pkl")
     (dest / "config.yaml").write_text(yaml.safe_dump(agent.cfg, sort_keys=False))
@@ -324,7 +349,7 @@ def write_zoo_stats(stats: Path, cfg: dict[str, Any]) -> None:
     (stats / "config.yml").write_text(yaml.safe_dump(entry, sort_keys=False))
     args = {
         "algo": cfg["algo"],
-        "env": ENV_ID,
+        "env": env_id_of(cfg),
         "env_kwargs": env_kwargs,
         "gym_packages": ["roller_racer"],
         "seed": cfg.get("seed", 0),
