@@ -152,9 +152,10 @@ def perturbed_speeds(agent: Path, copies: int = 16, noise: float = 1e-6) -> np.n
 
 
 @pytest.mark.parametrize("agent", committed_agents(), ids=lambda p: str(p.relative_to(AGENTS)))
-def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
-    """compare's steady speed is the chord of P over the last 100 s of its rollout, and the
-    figure recorded with the agent is what the agent does. Where the gait is a stable cycle
+def test_a_committed_agents_recorded_steady_speed_is_what_it_does(agent):
+    """The steady speed recorded with an agent (by ``compare --export``: the chord of P over
+    the last 100 s of 300 s from rest, ``analysis.rollout`` and ``tail_speed``, as the next
+    test shows compare measures it) is what the agent does. Where the gait is a stable cycle
     on a straight line, that figure is one number and the recorded one must match it within
     1%. Some agents' paths wander (the robust agent's heading swings with a 60 s period; an
     earlier SAC agent's random-walked), and where a wander goes depends on the last bits of
@@ -165,6 +166,23 @@ def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
     recorded = json.loads((agent / "result.json").read_text())
     if recorded["algo"] in ("tqc", "crossq"):
         need("sb3_contrib")
+    m = recorded["measurement"]
+    assert (m["seconds"], m["tail"], m["seed"]) == (300, 100, 0)
+    a = agents.locate(agent)
+    env_kwargs = agents.measured_env_kwargs(a.cfg)
+    policy = load_policy(str(a.model), str(a.vecnormalize), a.cfg["algo"], env_kwargs)
+    steady = analysis.tail_speed(analysis.rollout(policy, 300.0, env_kwargs, 0), 100.0)
+    speeds = np.append(perturbed_speeds(agent), steady)
+    lo, hi = speeds.min(), speeds.max()
+    assert 0.99 * lo <= recorded["steady_speed"] <= 1.01 * hi, (recorded["steady_speed"], lo, hi)
+
+
+def test_compare_measures_the_chord_of_its_run_and_writes_its_report(tmp_path):
+    """compare on a committed agent: its steady speed is the chord of P over the last 100 s
+    of the rollout it saves, the same figure as ``analysis.rollout`` and ``tail_speed`` give
+    (what the test above checks of every agent), with the report, the GIF and the robustness
+    figures on the vehicles it was asked for."""
+    agent = AGENTS / "ppo" / "RollerRacer-v0_1"
     argv = [str(agent), "--out", str(tmp_path), "--gif-seconds", "1", "--robustness-vehicles", "3"]
     res = run_script("compare", argv)
     run = np.load(tmp_path / "learned.npz")
@@ -173,9 +191,11 @@ def test_compare_reproduces_a_committed_agents_steady_speed(agent, tmp_path):
     assert t[-1] == pytest.approx(res["seconds"]) and (res["seconds"], res["tail"]) == (300, 100)
     chord = np.hypot(x[-1] - x[-1 - k], y[-1] - y[-1 - k]) / (t[-1] - t[-1 - k])
     assert res["learned"]["steady_speed"] == pytest.approx(chord, rel=1e-12)
-    speeds = np.append(perturbed_speeds(agent), chord)
-    lo, hi = speeds.min(), speeds.max()
-    assert 0.99 * lo <= recorded["steady_speed"] <= 1.01 * hi, (recorded["steady_speed"], lo, hi)
+    a = agents.locate(agent)
+    env_kwargs = agents.measured_env_kwargs(a.cfg)
+    policy = load_policy(str(a.model), str(a.vecnormalize), a.cfg["algo"], env_kwargs)
+    steady = analysis.tail_speed(analysis.rollout(policy, 300.0, env_kwargs, 0), 100.0)
+    assert res["learned"]["steady_speed"] == steady
     assert (tmp_path / "report.md").exists() and (tmp_path / "learned.gif").exists()
     rob = json.loads((tmp_path / "robustness.json").read_text())
     assert rob["vehicles"] == 3 and res["robustness"]["summary"] == rob["summary"]
