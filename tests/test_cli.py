@@ -98,7 +98,19 @@ def test_train_compare_reproduce_work_in_an_empty_directory(tmp_path):
     run_dir = tmp_path / "runs" / "tiny"
     cfg = (run_dir / "config.yaml").read_text()
     assert "config_file: roller_racer/configs/ppo.yaml" in cfg
-    run("compare", "runs/tiny", "--seconds", "40", "--tail", "10", "--gif-seconds", "0.5")
+    # (compare's robustness figures are checked in test_training: two vehicles here)
+    run(
+        "compare",
+        "runs/tiny",
+        "--seconds",
+        "40",
+        "--tail",
+        "10",
+        "--gif-seconds",
+        "0.5",
+        "--robustness-vehicles",
+        "2",
+    )
     res = json.loads((run_dir / "results.json").read_text())
     assert res["ratio_to_bound"] == res["learned"]["steady_speed"] / res["bound"]
     assert (run_dir / "report.md").exists()

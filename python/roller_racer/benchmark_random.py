@@ -39,6 +39,7 @@ strokes) are measured once on the same vehicles, into ``<results>/references/``.
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import time
 from pathlib import Path
@@ -585,7 +586,10 @@ def run_grid(
     n = len(pending)
     os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(jobs)
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    # spawned, not forked: the parent has measured the references by then, and a child
+    # forked from a process whose torch and kernel threads ran hangs on their locks
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool:
         running: dict[Future[Path], tuple[str, int]] = {}
         while pending or running:
             for e, s in list(pending):
