@@ -86,15 +86,20 @@ lint: $(DEPS)
 	$(VENV)/bin/ruff format --check python tests training
 	$(PY) -m mypy
 
-# One abi3 wheel (CPython >= 3.10), linked by zig against glibc 2.17 (manylinux2014, checked by
-# auditwheel), and an sdist that is built into a wheel once to show that it builds.
+# The sdist, and one abi3 wheel (CPython >= 3.10) built from it, linked by zig against glibc
+# 2.17 (manylinux2014, checked by auditwheel): the wheel every suite tests is the sdist's, so
+# one build shows both (the sdist was once built into a second wheel: a third cold compile).
+# The build reuses the checkout's target/ for the dependencies.
+SDIST_BUILD := dist/sdist-build
 dist: $(DEPS)
 	rm -rf dist
-	PATH="$(abspath $(VENV))/bin:$$PATH" $(VENV)/bin/maturin build --release --zig \
-		--compatibility manylinux2014 -i $(PY) --out dist
-	$(VENV)/bin/auditwheel show dist/*.whl
 	$(VENV)/bin/maturin sdist --out dist
-	$(PY) -m pip wheel --quiet --no-deps --no-build-isolation dist/*.tar.gz -w dist/from-sdist
+	mkdir -p $(SDIST_BUILD) && tar -xzf dist/*.tar.gz -C $(SDIST_BUILD)
+	cd $(SDIST_BUILD)/roller_racer-* && CARGO_TARGET_DIR="$(abspath target)" \
+		PATH="$(abspath $(VENV))/bin:$$PATH" $(abspath $(VENV))/bin/maturin build --release \
+		--zig --compatibility manylinux2014 -i $(abspath $(PY)) --out $(abspath dist)
+	rm -rf $(SDIST_BUILD)
+	$(VENV)/bin/auditwheel show dist/*.whl
 
 # The test suite against the installed wheel, not the source tree (the check makes sure).
 # A test that needs one of the extras the environment installs fails without it instead of
