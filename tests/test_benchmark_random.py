@@ -5,6 +5,7 @@ teacher entry and its ablations, and the command's refusals. Needs the benchmark
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -175,3 +176,77 @@ def test_bad_task_arguments_are_user_errors(capsys):
     assert "held-out vehicles" in capsys.readouterr().err
     assert cli.main([*random, "--algos", "ppo_teacher_student", "--set", "seed=1"]) == 2
     assert "sb3 entries only" in capsys.readouterr().err
+
+
+AGENTS = Path(__file__).resolve().parents[1] / "training" / "agents"
+RESULTS = Path(__file__).resolve().parents[1] / br.RESULTS
+
+
+def random_task_agents() -> list[Path]:
+    return sorted(p.parent for p in AGENTS.glob(f"*/{br.TASK}_1/{br.TASK}.zip"))
+
+
+def test_the_random_task_has_committed_agents():
+    assert random_task_agents(), f"no agent committed under training/agents/<algo>/{br.TASK}_1"
+
+
+def drive_copies(policy, kw: dict, n: int, copies: int, noise: float = 1e-6) -> np.ndarray:
+    """The score's speed (typed in from docs/tasks.md: the displacement of P over the last
+    100 s of 300 s from rest, projected on the plain mean of psi over those steps, per
+    second) of ``copies`` runs of vehicles 0..n-1 in one vector env: the first copy as it
+    is, the others with relative noise on their observations."""
+    from roller_racer import RollerRacerVectorEnv
+
+    env = RollerRacerVectorEnv(n * copies, domain_randomization=0.1, max_episode_steps=None, **kw)
+    obs, info = env.reset(seed=list(range(n)) * copies)
+    rng = np.random.default_rng(0)
+    steps, tail = 15000, 5000
+    assert env.dt == 0.02
+    state, start = None, np.ones(n * copies, dtype=bool)
+    psi = np.zeros(n * copies)
+    for k in range(1, steps + 1):
+        scale = 1 + noise * rng.standard_normal(obs.shape)
+        scale[:n] = 1.0
+        act, state = policy.predict(
+            (obs * scale).astype(np.float32), state=state, episode_start=start, deterministic=True
+        )
+        start[:] = False
+        obs, _, terminated, _, info = env.step(np.asarray(act, dtype=np.float32))
+        assert not terminated.any()
+        if k == steps - tail:
+            x0, y0 = info["x"].copy(), info["y"].copy()
+        elif k > steps - tail:
+            psi += [env.state_dict(i)["psi"] for i in range(n * copies)]
+    heading = psi / tail
+    d = (info["x"] - x0) * np.cos(heading) + (info["y"] - y0) * np.sin(heading)
+    return (d / (tail * env.dt)).reshape(copies, n)
+
+
+@pytest.mark.parametrize("agent", random_task_agents(), ids=lambda p: p.parent.name)
+def test_a_committed_agent_of_the_random_task_scores_what_its_run_recorded(agent):
+    """A committed agent of RollerRacerRandom-v0 is its benchmark run's kept model (the
+    algorithm and seed of its config name the result file): driven on the first eight
+    held-out vehicles, each forward vehicle's score (against a bound computed here) is the
+    recorded one, within 1% of the range of the agent's scores under rounding-level noise on
+    its observations (where a path wanders, that range is what another CPU's last bits
+    can make of it; for a stable gait it is a point)."""
+    from roller_racer import agents
+
+    a = agents.locate(agent)
+    assert agents.env_id_of(a.cfg) == br.TASK
+    recorded = json.loads((RESULTS / a.cfg["algo"] / f"seed_{a.cfg['seed']}.json").read_text())
+    assert (recorded["env"], recorded["backend"]) == (br.TASK, "sb3")
+    policy, kw, _ = robustness.load_agent(agent)
+    n = 8
+    params = robustness.draw(0.1, n, 0, kw)
+    bound = np.array([analysis.optimal_stroke(p, None, 0.0)["speed"] for p in params])
+    scores = drive_copies(policy, kw, n, 3) / bound
+    checked = 0
+    for v, s in zip(recorded["vehicles"], recorded["scores"], strict=True):
+        if v >= n:
+            break
+        assert bound[v] >= 0.1
+        lo, hi = scores[:, v].min(), scores[:, v].max()
+        assert lo - 0.01 * abs(lo) <= s <= hi + 0.01 * abs(hi), (v, s, lo, hi)
+        checked += 1
+    assert checked == sum(bound >= 0.1)

@@ -202,7 +202,9 @@ def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[st
     cfg_path = agents.CONFIGS / config
     algo = agents.read_config("", str(cfg_path))["algo"]
     own = ",".join([f"eval.every={every}", *own_overrides] + ([overrides] if overrides else []))
-    return load_config(TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=own))
+    cfg = load_config(TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=own))
+    cfg["config_file"] = f"roller_racer/configs/{config}"  # the package's, wherever it is
+    return cfg
 
 
 def bound_of(env_kwargs: dict[str, Any]) -> float:

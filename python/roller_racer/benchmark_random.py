@@ -119,9 +119,11 @@ def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[st
     cfg_path = agents.CONFIGS / config
     algo = agents.read_config("", str(cfg_path))["algo"]
     sets = [TASK_SET, f"eval.every={every}", own, overrides or ""]
-    return load_config(
+    cfg = load_config(
         TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=",".join(s for s in sets if s))
     )
+    cfg["config_file"] = f"roller_racer/configs/{config}"  # the package's, wherever it is
+    return cfg
 
 
 def check_entries(entries: list[str], overrides: str | None) -> None:

@@ -27,4 +27,4 @@ eval:
   tail: 60
 checkpoint_every: 100000
 seed: 0
-config_file: /work/main/python/roller_racer/configs/a2c.yaml
+config_file: roller_racer/configs/a2c.yaml

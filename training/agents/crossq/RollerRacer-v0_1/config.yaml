@@ -32,4 +32,4 @@ eval:
 checkpoint_every: 50000
 policy: roller_racer.policies.MirrorCrossQPolicy
 seed: 3
-config_file: /work/main/python/roller_racer/configs/crossq.yaml
+config_file: roller_racer/configs/crossq.yaml

@@ -31,4 +31,4 @@ eval:
   tail: 60
 checkpoint_every: 50000
 seed: 3
-config_file: /work/main/python/roller_racer/configs/sac.yaml
+config_file: roller_racer/configs/sac.yaml

@@ -28,4 +28,4 @@ eval:
   tail: 60
 checkpoint_every: 50000
 seed: 1
-config_file: /work/main/python/roller_racer/configs/td3.yaml
+config_file: roller_racer/configs/td3.yaml
