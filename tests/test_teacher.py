@@ -87,6 +87,15 @@ def test_the_bandit_is_one_episode_per_step_paid_its_mean_reward():
     assert np.array_equal(obs2, b.step(act)[0])
 
 
+def test_relative_advantages_divide_by_the_critics_floored_value():
+    """``--relative``: a vehicle's advantage over its expected reward, which is floored; the
+    floor is RELATIVE_FLOOR m/s in the reward's unit (Table II's bound)."""
+    adv = np.array([[0.1, -0.2, 0.05, 0.3]])
+    values = np.array([[0.5, 1.0, 0.01, -0.4]])
+    got = teacher.relative_advantages(adv, values, 0.1)
+    np.testing.assert_array_equal(got, [[0.1 / 0.5, -0.2 / 1.0, 0.05 / 0.1, 0.3 / 0.1]])
+
+
 def test_the_student_drives_the_stroke_of_the_teachers_action():
     ident = adaptive.Identifier(
         [(np.zeros((300, 2), np.float32), np.zeros(2, np.float32))],

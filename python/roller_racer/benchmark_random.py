@@ -15,7 +15,8 @@ vehicles, each against its own bound.
   60 s), the best model kept by the 10th percentile of their scores. This is the setting
   of the best PPO before the teacher (``training/configs/ppo_random.yaml``, docs/tasks.md).
 - ``teacher``: ``roller-racer teacher`` (a PPO teacher on the vehicle's parameters, its
-  student on the observations); it keeps its last model, so no vehicles select it.
+  student on the observations), with the entry's flags; it keeps its last model, so no
+  vehicles select it.
 - ``ablation``: a variant of the teacher entry's agent of the same seed (``teacher.from_rest``,
   ``teacher.clipped_student``); it runs after that entry's run of its seed.
 
@@ -76,6 +77,9 @@ GRID: dict[str, tuple[str, str, int, int, str]] = {
     "crossq": ("sb3", "crossq.yaml", 5, 20_000, "total_timesteps=300000"),
     "ppo_lstm": ("sb3", "ppo_lstm.yaml", 5, 25_000, "total_timesteps=600000"),
     "ppo_teacher_student": ("teacher", "", 5, 0, ""),
+    # the teacher's advantages over its critic's expected reward (teacher --relative): each
+    # vehicle weighs by its relative gain, as in the score, not by its gain in m/s
+    "teacher_relative": ("teacher", "", 3, 0, "--relative"),
     # the teacher driven from rest with each vehicle's parameters (privileged)
     "teacher_from_rest": ("ablation", "ppo_teacher_student", 5, 0, ""),
     # the student fitted to the clipped strokes instead of the teacher's unclipped actions
@@ -228,10 +232,11 @@ def run_one(
         policy, measured, _ = robustness.load_agent(run_dir, "best")
     elif kind == "teacher":
         if not (run_dir / "training.json").is_file():  # a finished agent is scored as it is
-            teacher.main([str(run_dir), "--seed", str(seed)])
+            teacher.main([str(run_dir), "--seed", str(seed), *own.split()])
         report = json.loads((run_dir / "training.json").read_text())
         result |= {
             "algo": teacher.ALGO,
+            "entry_overrides": own or None,
             "budget": int(report["teacher_curve"][-1]["episodes"]),
             "train_seconds": report["seconds"],
             "time_to": None,

@@ -291,6 +291,20 @@ class Args:
     """the student's passes over its windows"""
     torch_threads: int = 1
     """torch threads (the kernel steps on the others)"""
+    relative: bool = False
+    """weigh each episode's advantage by the inverse of the teacher's critic's expected
+    reward for its vehicle (floored at RELATIVE_FLOOR m/s): every vehicle then counts by its
+    relative gain, as in the task's score, instead of by its gain in m/s"""
+
+
+#: the floor (m/s) of the expected speed ``--relative`` divides the advantages by
+RELATIVE_FLOOR = 0.3
+
+
+def relative_advantages(advantages: np.ndarray, values: np.ndarray, floor: float) -> np.ndarray:
+    """``--relative``: each advantage over its critic's value, the value floored at ``floor``
+    (a vehicle's expected reward; both in the reward's unit)."""
+    return advantages / np.maximum(values, floor)
 
 
 def train_teacher(args: Args, env_kwargs: dict[str, Any]) -> tuple[Any, list[dict[str, float]]]:
@@ -306,13 +320,17 @@ def train_teacher(args: Args, env_kwargs: dict[str, Any]) -> tuple[Any, list[dic
     )
     curve: list[dict[str, float]] = []
     t0 = time.perf_counter()
+    floor = RELATIVE_FLOOR / bound_of(env_kwargs)  # in the reward's unit, Table II's bound
 
     class Progress(BaseCallback):
         def _on_step(self) -> bool:
             return True
 
         def _on_rollout_end(self) -> None:
-            r = model.rollout_buffer.rewards
+            buf = model.rollout_buffer
+            if args.relative:  # SB3 has computed the advantages (r - V at gamma 0) by now
+                buf.advantages = relative_advantages(buf.advantages, buf.values, floor)
+            r = buf.rewards
             std = np.exp(model.policy.log_std.detach().numpy())
             curve.append(
                 {
@@ -419,6 +437,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "observation": list(PARAMS),
             "hyperparams": PPO_KWARGS,
             "policy_kwargs": POLICY_KWARGS,
+            "relative_advantages": ({"floor": RELATIVE_FLOOR} if args.relative else None),
             "strokes": {
                 "amplitude": [AMP_CENTRE, AMP_HALF, AMP_MIN],
                 "rate": [RATE_CENTRE, RATE_HALF, RATE_MIN],
