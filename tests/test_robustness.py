@@ -245,3 +245,40 @@ def test_collocation_refines_the_bound_where_it_finds_a_faster_gait():
     (six,) = res["table"]
     assert six["reset_seed"] == 6 and six["forward"]
     assert six["bound_collocation"] > 1.1 * six["bound_stroke"]
+
+
+def test_the_command_measures_on_a_task_and_refuses_an_agent_of_another(tmp_path, capsys):
+    """``--task``: the task's vehicles (its spread and floor); an agent trained on another
+    task is a one-line error naming both, unless ``--any-task``."""
+    need("stable_baselines3")
+    from roller_racer import cli
+
+    random_agent = ROOT / "training" / "agents" / "ppo" / "RollerRacerRandom-v0_1"
+    short = ["--vehicles", "2", "--seconds", "20", "--tail", "10"]
+    res = rb.main(
+        [
+            str(random_agent),
+            "--task",
+            "RollerRacerRandom-v0",
+            *short,
+            "--spread",
+            "0.3",
+            "--out",
+            str(tmp_path / "a"),
+        ]
+    )
+    assert (res["spread"], res["min_bound"]) == (0.1, 0.1)  # the task's, not --spread's
+    argv = ["robustness", str(AGENT), "--task", "RollerRacerRandom-v0", *short]
+    assert cli.main([*argv, "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "trained on RollerRacer-v0, not RollerRacerRandom-v0" in err and "\n" not in err
+    assert cli.main([*argv, "--any-task", "--out", str(tmp_path / "c")]) == 0
+    assert json.loads((tmp_path / "c" / "robustness.json").read_text())["spread"] == 0.1
+    capsys.readouterr()
+    nominal = ["robustness", str(random_agent), "--task", "RollerRacer-v1", *short]
+    assert cli.main(nominal) == 2
+    assert "trained on RollerRacerRandom-v0, not RollerRacer-v1" in capsys.readouterr().err
+    assert cli.main(["robustness", str(AGENT), "--any-task"]) == 2
+    assert "--any-task goes with --task" in capsys.readouterr().err
+    assert cli.main(["robustness", str(AGENT), "--task", "RollerRacer-v9"]) == 2
+    assert "--task must be one of" in capsys.readouterr().err

@@ -97,6 +97,31 @@ class Args:
     """where to write robustness.json and robustness.png (default: <agent>/robustness_<spread>)"""
     torch_threads: int = 1
     """torch threads (small MLPs run fastest on one)"""
+    task: str | None = None
+    """measure on a registered task's vehicles: its spread and its floor on the bound replace
+    --spread and --min-bound (RollerRacerRandom-v0: +-10%, 0.1 m/s); an agent trained on
+    another task is refused"""
+    any_task: bool = False
+    """with --task, measure an agent trained on another task all the same"""
+
+
+def task_measure(task: str, trained_on: str, any_task: bool = False) -> dict[str, float]:
+    """The spread and min_bound of a registered task's vehicles; a ValueError where the
+    task is unknown, or the agent was trained on another one (unless ``any_task``)."""
+    from roller_racer.tasks import TASKS
+
+    if task not in TASKS:
+        raise ValueError(f"--task must be one of {', '.join(TASKS)}, got {task!r}")
+    if trained_on != task and not any_task:
+        raise ValueError(
+            f"the agent was trained on {trained_on}, not {task} (--any-task measures it there "
+            "all the same)"
+        )
+    kw = TASKS[task].kwargs
+    return {
+        "spread": float(kw.get("domain_randomization") or 0.0),
+        "min_bound": float(kw.get("min_bound", 0.1)),
+    }
 
 
 def draw(
@@ -476,6 +501,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.vehicles < 1:
         raise UserError(f"--vehicles must be >= 1, got {args.vehicles}")
     folder = Path(args.agent)
+    if args.task is not None:
+        from roller_racer.agents import env_id_of
+
+        _, _, cfg = load_agent(folder, args.which)
+        try:
+            measure = task_measure(args.task, env_id_of(cfg), args.any_task)
+        except ValueError as e:
+            raise UserError(f"{folder}: {e}") from None
+        args.spread, args.min_bound = measure["spread"], measure["min_bound"]
+    elif args.any_task:
+        raise UserError("--any-task goes with --task")
     out = output_dir(args.out or folder / f"robustness_{args.spread:g}", "--out")
     print(
         f"Driving {folder} and the hand-made gaits on {args.vehicles} vehicles within "
