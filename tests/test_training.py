@@ -35,7 +35,7 @@ def run_script(name: str, argv: list[str]):
 
 @pytest.mark.parametrize("algo", ALGOS)
 def test_a_short_training_run_writes_a_run_that_loads(tmp_path, algo):
-    if algo in ("tqc", "crossq"):
+    if algo in ("tqc", "crossq", "ppo_lstm"):  # sb3-contrib's
         need("sb3_contrib")
     run = run_script(
         "train",
@@ -164,7 +164,7 @@ def test_a_committed_agents_recorded_steady_speed_is_what_it_does(agent):
     spread of the agent's steady speeds under rounding-level noise (``perturbed_speeds``);
     for a stable straight gait that spread is a point, and the check the 1% one."""
     recorded = json.loads((agent / "result.json").read_text())
-    if recorded["algo"] in ("tqc", "crossq"):
+    if recorded["algo"] in ("tqc", "crossq", "ppo_lstm"):
         need("sb3_contrib")
     m = recorded["measurement"]
     assert (m["seconds"], m["tail"], m["seed"]) == (300, 100, 0)
@@ -340,7 +340,7 @@ def test_a_committed_benchmark_record_is_what_its_best_model_does(agent, result)
     depends on the last bits of the policy's float32 outputs, which differ between CPUs."""
     rec = json.loads(result.read_text())
     a = agents.locate(agent)
-    if a.cfg["algo"] in ("tqc", "crossq"):
+    if a.cfg["algo"] in ("tqc", "crossq", "ppo_lstm"):
         need("sb3_contrib")
     env_kwargs = agents.measured_env_kwargs(a.cfg)
     vecnormalize = str(a.vecnormalize) if a.vecnormalize else None
