@@ -37,7 +37,7 @@ import os
 import platform
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -178,12 +178,18 @@ def machine() -> dict[str, Any]:
     return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version()}
 
 
-def time_to(history: list[dict[str, float]], bound: float) -> dict[str, dict[str, float] | None]:
+def time_to(
+    history: list[dict[str, Any]],
+    bound: float,
+    key: Callable[[dict[str, Any]], float] | None = None,
+) -> dict[str, dict[str, float] | None]:
     """The first evaluation at or above each threshold of the bound: its env steps and its
-    training seconds (wall time outside the evaluations); None where none reached it."""
+    training seconds (wall time outside the evaluations); None where none reached it.
+    ``key`` reads an evaluation's figure (default: its steady speed)."""
+    value = key or (lambda e: e["steady_speed"])
     out: dict[str, dict[str, float] | None] = {}
     for thr in THRESHOLDS:
-        hit = next((e for e in history if e["steady_speed"] >= thr * bound), None)
+        hit = next((e for e in history if value(e) >= thr * bound), None)
         out[f"{thr:.2f}"] = (
             None
             if hit is None
@@ -298,10 +304,13 @@ def run_one(
     return path
 
 
-def load_results(results: Path) -> dict[str, list[dict[str, Any]]]:
-    """The finished runs, by entry (in GRID's order), each list by seed."""
+def load_results(
+    results: Path, grid: dict[str, Any] | None = None
+) -> dict[str, list[dict[str, Any]]]:
+    """The finished runs, by entry (in the order of ``grid``, default GRID), each list by
+    seed."""
     out: dict[str, list[dict[str, Any]]] = {}
-    for entry in GRID:
+    for entry in GRID if grid is None else grid:
         files = sorted((results / entry).glob("seed_*.json"))
         runs = [json.loads(f.read_text()) for f in files]
         if runs:

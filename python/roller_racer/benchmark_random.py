@@ -155,33 +155,23 @@ def held_out_scores(
         gaits=False,
         **(HELD_OUT | {"spread": 0.0, "vehicles": 1}),
     )
+    return scores_record(res, table_ii)
+
+
+def scores_record(
+    res: dict[str, Any], table_ii: dict[str, Any], key: str = "agent"
+) -> dict[str, Any]:
+    """The held-out part of a result file from ``robustness.evaluate``'s results on the
+    held-out vehicles and on Table II: policy ``key``'s score on each forward vehicle, their
+    summary and the score on Table II."""
     rows = [r for r in res["table"] if r["forward"]]
     return {
-        "held_out": {k: v for k, v in HELD_OUT.items()} | {"no_forward": res["no_forward"]},
+        "held_out": dict(HELD_OUT) | {"no_forward": res["no_forward"]},
         "vehicles": [r["vehicle"] for r in rows],
-        "scores": [r["agent"]["score"] for r in rows],
-        "summary": res["summary"]["agent"],
-        "table_ii": table_ii["summary"]["agent"]["median"],
+        "scores": [r[key]["score"] for r in rows],
+        "summary": res["summary"][key],
+        "table_ii": table_ii["summary"][key]["median"],
     }
-
-
-def _time_to_selection(history: list[dict[str, Any]]) -> dict[str, Any]:
-    """The first evaluation whose median on the selection vehicles reached each threshold."""
-    from roller_racer.benchmark import THRESHOLDS
-
-    out: dict[str, Any] = {}
-    for thr in THRESHOLDS:
-        hit = next((e for e in history if e["robustness"]["median"] >= thr), None)
-        out[f"{thr:.2f}"] = (
-            None
-            if hit is None
-            else {"steps": int(hit["timesteps"]), "seconds": float(hit["train_seconds"])}
-        )
-    return out
-
-
-def _teacher_dir(runs_dir: str, seed: int) -> Path:
-    return Path(runs_dir) / "ppo_teacher_student" / f"seed_{seed}"
 
 
 def run_one(
@@ -192,7 +182,7 @@ def run_one(
     import torch
 
     from roller_racer import robustness, teacher
-    from roller_racer.benchmark import _write_json, machine
+    from roller_racer.benchmark import _write_json, machine, time_to
 
     torch.set_num_threads(1)
     kind, config, _, _, own = GRID[entry]
@@ -225,7 +215,8 @@ def run_one(
             "eval_seconds": m["timing"]["eval_seconds"],
             "selection": dict(_check_robustness(cfg["eval"]["robustness"]) or {})
             | {"stat": cfg["eval"]["select"], "best": m["best_score"]},
-            "time_to": _time_to_selection(history),
+            # the first evaluation whose median on the selection vehicles reached 0.95, 0.99
+            "time_to": time_to(history, 1.0, lambda e: e["robustness"]["median"]),
             "evaluations": history,
             "hyperparams": cfg.get("hyperparams"),
         }
@@ -245,7 +236,7 @@ def run_one(
     else:
         from stable_baselines3 import PPO
 
-        source = _teacher_dir(runs_dir, seed)
+        source = Path(runs_dir) / config / f"seed_{seed}"  # the teacher entry it varies
         if not (source / "training.json").is_file():
             raise UserError(f"{entry} seed {seed} varies {source}, which is not there yet")
         _, measured, source_cfg = robustness.load_agent(source)
@@ -313,17 +304,12 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
                 folder, gaits=False, **(HELD_OUT | {"spread": 0.0, "vehicles": 1})
             )
             key = "agent"
-        rows = [r for r in res["table"] if r["forward"]]
         data = {
             "env": TASK,
             "backend": "sb3",
             "reference": name,
             "source": source,
-            "held_out": dict(HELD_OUT) | {"no_forward": res["no_forward"]},
-            "vehicles": [r["vehicle"] for r in rows],
-            "scores": [r[key]["score"] for r in rows],
-            "summary": res["summary"][key],
-            "table_ii": nominal["summary"][key]["median"],
+            **scores_record(res, nominal, key),
             "machine": machine(),
             "score_seconds": time.perf_counter() - t0,
         }
@@ -340,12 +326,9 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
 
 def load_results(results: Path) -> dict[str, list[dict[str, Any]]]:
     """The finished runs, by entry (in GRID's order), each list by seed."""
-    out: dict[str, list[dict[str, Any]]] = {}
-    for entry in GRID:
-        runs = [json.loads(f.read_text()) for f in sorted((results / entry).glob("seed_*.json"))]
-        if runs:
-            out[entry] = sorted(runs, key=lambda r: r["seed"])
-    return out
+    from roller_racer import benchmark
+
+    return benchmark.load_results(results, GRID)
 
 
 def load_references(results: Path) -> list[dict[str, Any]]:
