@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roller_racer import RollerRacerVectorEnv, StrokeGait, _core, analysis
+from roller_racer import RollerRacerVectorEnv, StrokeGait, WaistedStrokeGait, _core, analysis
 from roller_racer import robustness as rb
 from roller_racer.params import RacerParams
 
@@ -61,6 +61,93 @@ def test_stroke_gait_batches_its_parameters():
 def test_stroke_gait_refuses_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         StrokeGait(**kwargs)
+
+
+def waisted_oracle(A: float, rate: float, waist: float, accel: float, top: float, t):
+    """An independent waisted stroke, from its rule alone: the upward stroke from rest at
+    phi = -A as segments of constant acceleration (speed up at ``accel`` until the
+    distance left to -``waist`` is what braking to ``rate`` takes, holding ``top`` if it is
+    reached; ``rate`` across the waist; the same backwards to rest at +A), each integrated
+    exactly in turn; (phi, phid) at times ``t`` (0 <= t <= the stroke's duration) and the
+    duration."""
+    outer = A - waist
+    # the peak p: p^2 / (2 accel) up and (p^2 - rate^2) / (2 accel) down cover the outer part
+    p = min(np.sqrt(accel * outer + rate**2 / 2), top)
+    hold = (outer - p**2 / (2 * accel) - (p**2 - rate**2) / (2 * accel)) / p
+    segs = [(p / accel, accel), (hold, 0.0), ((p - rate) / accel, -accel), (2 * waist / rate, 0.0)]
+    segs += [((p - rate) / accel, accel), (hold, 0.0), (p / accel, -accel)]
+    phi, phid = np.empty_like(t), np.empty_like(t)
+    x, v, t0 = -A, 0.0, 0.0
+    for k, (dur, acc) in enumerate(segs):
+        m = (t >= t0) & ((t <= t0 + dur) | (k == len(segs) - 1))
+        s = t[m] - t0
+        phi[m], phid[m] = x + v * s + 0.5 * acc * s**2, v + acc * s
+        x, v, t0 = x + v * dur + 0.5 * acc * dur**2, v + acc * dur, t0 + dur
+    return phi, phid, t0
+
+
+@pytest.mark.parametrize(
+    "A, rate, waist",
+    [(0.8, 2.813, 0.214), (0.8, 4.335, 0.105), (0.6, 5.0, 0.0), (0.8, 7.0, 0.3)],
+)
+def test_a_waisted_stroke_follows_its_rule_against_a_segment_oracle(A, rate, waist):
+    """The gait's phi and phid over its upward stroke against the rule integrated segment
+    by segment from -A (the gait evaluates each instant from the nearer end), and what the
+    shape must satisfy: phi within [-A, A] and reaching both ends, phid = rate across the
+    waist, the acceleration and rate limits, phid the derivative of phi, and a period of two
+    strokes."""
+    accel, top = 120.0, 10.0
+    g = WaistedStrokeGait(A, rate, waist, accel)
+    t = np.linspace(0.0, float(g.t_stroke), 1001)
+    phi, phid, duration = waisted_oracle(A, rate, waist, accel, top, t)
+    assert float(g.t_stroke) == pytest.approx(duration, rel=1e-12)
+    # the oracle's clock starts at -A; the gait's a quarter period later, at phi = 0
+    shift = 0.25 * float(g.T)
+    np.testing.assert_allclose(g.phi(t - shift), phi, atol=1e-12)
+    np.testing.assert_allclose(g.phid(t - shift), phid, atol=1e-9)
+    tt = np.linspace(0.0, 2 * float(g.T), 40001)
+    phi, phid = g.phi(tt), g.phid(tt)
+    assert phi.max() == pytest.approx(A, abs=1e-12) and phi.min() == pytest.approx(-A, abs=1e-12)
+    inside = np.abs(phi) < waist - 1e-6
+    np.testing.assert_allclose(np.abs(phid[inside]), rate, rtol=1e-12)
+    assert np.abs(phid).max() <= top + 1e-12
+    h = tt[1] - tt[0]
+    assert np.abs(np.diff(phid)).max() <= accel * h * (1 + 1e-9)
+    np.testing.assert_allclose(np.gradient(phi, tt)[1:-1], phid[1:-1], atol=accel * h)
+    np.testing.assert_allclose(g.phi(tt + float(g.T)), phi, atol=1e-12)
+
+
+def test_the_widest_waist_is_the_stroke_to_the_bit_and_a_narrower_one_is_faster_where_slow():
+    """At its widest waist the gait is StrokeGait's, bit for bit (the probe of the students
+    that drive it); on vehicle 6 at +-10%, whose best stroke is at the joint limit, the
+    waisted gait of collocation's shape is faster than the best stroke (both by the kernel's
+    periodic regime of the gait's samples; the best stroke by its closed form)."""
+    t = np.linspace(-1.0, 4.0, 2501)
+    for A, rate in ((0.8, 10.0), (0.8, 6.0), (0.5, 4.0)):
+        widest = float(WaistedStrokeGait.widest(np.array(A), np.array(rate), 120.0))
+        g, s = WaistedStrokeGait(A, rate, widest, 120.0), StrokeGait(A, rate, 120.0)
+        assert np.array_equal(g.phi(t), s.phi(t)) and np.array_equal(g.phid(t), s.phid(t))
+        assert g.T == s.T
+    p = rb.draw(0.1, 1, seed=6)[0]
+    best = analysis.optimal_stroke(p)
+    g = WaistedStrokeGait(0.8, 4.335, 0.105, 120.0)
+    ts = np.linspace(0.0, float(g.T), 4000, endpoint=False)
+    kx = analysis.gait_regime(ts, g.phi(ts), g.phid(ts), float(g.T), p)["kx"]
+    assert best["amplitude"] == 0.8 and kx > 1.15 * best["speed"]
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(amplitude=0.8, rate=6.0, waist=0.7), "waist"),
+        (dict(amplitude=0.8, rate=6.0, waist=-0.1), "waist"),
+        (dict(amplitude=0.1, rate=9.0, waist=0.0), "out of reach"),
+        (dict(amplitude=0.8, rate=np.array([6.0, 5.0]), waist=np.zeros(3)), "one shape"),
+    ],
+)
+def test_a_waisted_stroke_refuses_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        WaistedStrokeGait(accel=120.0, **kwargs)
 
 
 def test_vehicle_i_is_the_one_the_reset_with_seed_plus_i_draws():

@@ -16,7 +16,13 @@ from __future__ import annotations
 from roller_racer import dynamics
 from roller_racer._core import __version__
 from roller_racer.env import RollerRacerEnv, RollerRacerVectorEnv
-from roller_racer.gaits import BangBangFeedback, NSharpGait, SinusoidGait, StrokeGait
+from roller_racer.gaits import (
+    BangBangFeedback,
+    NSharpGait,
+    SinusoidGait,
+    StrokeGait,
+    WaistedStrokeGait,
+)
 from roller_racer.params import Limits, RacerParams
 from roller_racer.tasks import ENV_IDS, register_all
 
@@ -30,6 +36,7 @@ __all__ = [
     "RollerRacerVectorEnv",
     "SinusoidGait",
     "StrokeGait",
+    "WaistedStrokeGait",
     "__version__",
     "dynamics",
 ]

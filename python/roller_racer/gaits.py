@@ -229,6 +229,10 @@ class StrokeGait(_Tracking):
         else:
             self.gain = np.asarray(float(self._gain))
 
+    def stroke_args(self) -> tuple[np.ndarray, ...]:
+        """The arguments of ``set_strokes`` that give these strokes: amplitude, rate."""
+        return self.amplitude, self.peak
+
     def phi(self, t: np.ndarray | float) -> np.ndarray:
         """The gait's angle at time(s) t after the clock starts."""
         tau = np.mod(np.asarray(t, dtype=float) + 0.5 * self.t_stroke, self.T)
@@ -263,6 +267,136 @@ class StrokeGait(_Tracking):
 
     def __repr__(self) -> str:
         return f"StrokeGait(amplitude={self.amplitude}, peak={self.peak}, accel={self.accel})"
+
+
+class WaistedStrokeGait(StrokeGait):
+    """The stroke with a slow waist: phi swings from -A to +A and back; each stroke leaves
+    rest at the acceleration ``accel`` up to a peak (at most the drive's phid_max, cruising
+    there if it is reached), brakes to ``rate`` at phi = -``waist``, crosses the waist
+    |phi| < ``waist`` at ``rate``, and mirrors that to rest at +A. The peak is the highest
+    the stroke's outer part allows, sqrt(accel (A - waist) + rate^2 / 2).
+
+    On slow vehicles the fastest periodic gait (``analysis.optimal_gait``, collocation) has
+    this shape: fast at the ends, slow through the middle. The stroke is its widest waist,
+    A - rate^2 / (2 accel) (no peak above ``rate``): there the gait is ``StrokeGait``'s,
+    to the bit. ``waist`` is in [0, A - rate^2 / (2 accel)], env by env like the other two;
+    the gain is ``StrokeGait``'s.
+    """
+
+    def __init__(
+        self,
+        amplitude: float | np.ndarray,
+        rate: float | np.ndarray,
+        waist: float | np.ndarray,
+        accel: float,
+        dt: float = 0.02,
+        limits: Limits | dict[str, float] | None = None,
+        action_mode: str = "velocity",
+        gain: float | None = None,
+    ) -> None:
+        self._set_tracking(dt, limits, action_mode)
+        accel = check_real(
+            accel, "accel", 0.0, self.limits.phidd_max, True, " (the drive's phidd_max)"
+        )
+        if gain is not None:
+            gain = check_real(gain, "gain", 0.0, 1.0)
+        self.accel, self._gain = accel, gain
+        self.set_strokes(amplitude, rate, waist)
+
+    @staticmethod
+    def widest(amplitude: np.ndarray, rate: np.ndarray, accel: float) -> np.ndarray:
+        """The widest waist of each stroke (its cruise at ``rate``): A - rate^2 / (2 accel)."""
+        return np.maximum(amplitude - rate**2 / (2.0 * accel), 0.0)
+
+    def set_strokes(  # type: ignore[override]
+        self, amplitude: float | np.ndarray, rate: float | np.ndarray, waist: float | np.ndarray
+    ) -> None:
+        """Gives the gait its strokes (amplitude, rate, waist), env by env: amplitude in
+        (0, phi_max], rate in (0, phid_max] and low enough to be reached from rest within
+        the stroke (rate^2 <= 2 accel A), waist in [0, A - rate^2 / (2 accel)]."""
+        A = check_reals(amplitude, "amplitude", 0.0, self.limits.phi_max, True)
+        r = check_reals(rate, "rate", 0.0, self.limits.phid_max, True)
+        w = check_reals(waist, "waist", 0.0)
+        shapes = {x.shape for x in (A, r, w) if x.ndim}
+        if len(shapes) > 1:
+            raise ValueError(
+                f"amplitude, rate and waist must have one shape (one stroke per env), got "
+                f"{A.shape}, {r.shape} and {w.shape}"
+            )
+        if np.any(r**2 > 2.0 * self.accel * A * (1 + 1e-12)):
+            raise ValueError(
+                f"rate {r} is out of reach of a stroke of amplitude {A} at accel "
+                f"{self.accel} (rate^2 must be <= 2 accel A)"
+            )
+        widest = self.widest(A, r, self.accel)
+        if np.any(w > widest * (1 + 1e-12) + 1e-15):
+            raise ValueError(
+                f"waist {w} is wider than its stroke allows: at most A - rate^2 / (2 accel) "
+                f"= {widest}"
+            )
+        super().set_strokes(A, r)  # the stroke: timing where the waist is the widest
+        A, r, w = np.broadcast_arrays(A, r, np.minimum(w, widest))
+        self.rate, self.waist = r, w
+        a = self.accel
+        self.top = np.minimum(np.sqrt(a * (A - w) + 0.5 * r**2), self.limits.phid_max)
+        # a stroke where the waist is the widest or the peak is the rate (rate at phid_max)
+        self.stroke = (w >= widest) | (self.top <= r)
+        if self._gain is None:  # the joint limit ends only a stroke's overshoot
+            full = A >= self.limits.phi_max * (1 - 1e-9)
+            self.gain = np.where(self.stroke & full, 1.0, 0.1)
+        self.t1 = self.top / a
+        self.t3 = (self.top - r) / a
+        outer = A - w - self.top**2 / (2 * a) - (self.top**2 - r**2) / (2 * a)
+        self.tc = np.maximum(outer, 0.0) / self.top
+        half = self.t1 + self.tc + self.t3 + w / r
+        self.t_stroke = np.where(self.stroke, self.t_stroke, 2.0 * half)
+        self.T = 2.0 * self.t_stroke
+
+    def stroke_args(self) -> tuple[np.ndarray, ...]:
+        """The arguments of ``set_strokes`` that give these strokes: amplitude, rate, waist."""
+        return self.amplitude, self.rate, self.waist
+
+    def _waisted(self, t: np.ndarray | float, rate: bool) -> np.ndarray:
+        """phi (or phid) of the waisted strokes at time(s) t (the stroke's phase: phi = 0,
+        rising, at t = 0)."""
+        a, A = self.accel, self.amplitude
+        tau = np.mod(np.asarray(t, dtype=float) + 0.5 * self.t_stroke, self.T)
+        second = tau >= self.t_stroke
+        tau = np.where(second, tau - self.t_stroke, tau)
+        mirror = tau > 0.5 * self.t_stroke
+        s = np.where(mirror, self.t_stroke - tau, tau)  # time from the nearer end
+        p, r, t1, tc = self.top, self.rate, self.t1, self.tc
+        d1 = p**2 / (2 * a)
+        d2 = d1 + p * tc
+        d3 = d2 + (p**2 - r**2) / (2 * a)
+        u = s - t1 - tc  # into the brake
+        v = u - self.t3  # into the waist
+        dist = np.where(
+            s <= t1,
+            0.5 * a * s**2,
+            np.where(
+                s <= t1 + tc,
+                d1 + p * (s - t1),
+                np.where(v <= 0, d2 + p * u - 0.5 * a * u**2, d3 + r * v),
+            ),
+        )
+        if rate:
+            speed = np.where(s <= t1, a * s, np.where(s <= t1 + tc, p, np.maximum(p - a * u, r)))
+            return np.where(second, -speed, speed)
+        dist = np.where(mirror, 2.0 * A - dist, dist)
+        return np.where(second, A - dist, dist - A)
+
+    def phi(self, t: np.ndarray | float) -> np.ndarray:
+        return np.where(self.stroke, super().phi(t), self._waisted(t, False))
+
+    def phid(self, t: np.ndarray | float) -> np.ndarray:
+        return np.where(self.stroke, super().phid(t), self._waisted(t, True))
+
+    def __repr__(self) -> str:
+        return (
+            f"WaistedStrokeGait(amplitude={self.amplitude}, rate={self.rate}, "
+            f"waist={self.waist}, accel={self.accel})"
+        )
 
 
 class BangBangFeedback:
