@@ -160,6 +160,18 @@ def test_an_identifier_survives_its_file_and_a_wrong_one_is_refused(tmp_path):
         Identifier.load(tmp_path / "bad.npz")
     with pytest.raises(ValueError, match=r"shape \(n, 300\)"):
         ident(np.zeros((2, 299)))
+    # a waisted stroke's identifier (three outputs) too; four are no stroke
+    for k, ok in ((3, True), (4, False)):
+        w = [(g.normal(size=(300, k)).astype(np.float32), np.zeros(k, np.float32))]
+        wide = Identifier(w, np.zeros(300), np.ones(300), np.arange(k) + 1.0, np.ones(k))
+        wide.save(tmp_path / f"k{k}.npz")
+        if ok:
+            back = Identifier.load(tmp_path / f"k{k}.npz")
+            assert back.n_outputs == 3 and back.snap.shape == (3,)
+            np.testing.assert_array_equal(back(x), wide(x))
+        else:
+            with pytest.raises(ValueError, match="not an identifier"):
+                Identifier.load(tmp_path / f"k{k}.npz")
 
 
 @pytest.mark.parametrize(

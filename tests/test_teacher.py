@@ -11,7 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roller_racer import RollerRacerVectorEnv, adaptive, analysis, robustness, teacher
+from roller_racer import (
+    RollerRacerVectorEnv,
+    WaistedStrokeGait,
+    adaptive,
+    analysis,
+    robustness,
+    teacher,
+)
 from roller_racer.params import RacerParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,6 +44,67 @@ def test_an_action_names_a_stroke_within_the_drives_limits():
     # Table II's best stroke (the full stroke at the rate limit) is within reach
     assert teacher.AMP_CENTRE + teacher.AMP_HALF >= LIMITS.phi_max
     assert teacher.RATE_CENTRE + teacher.RATE_HALF >= LIMITS.phid_max
+
+
+def test_a_three_number_action_names_a_waisted_stroke_within_its_limits():
+    """``--waist``: the amplitude as before, the waist's rate over its own range (down to
+    the floor beyond it, and within reach of the amplitude), the waist's share of the
+    widest waist (-1: none; 1: the widest, the stroke)."""
+    act = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [-1.0, -1.0, -1.0], [9.0, -9.0, 9.0]])
+    amp, rate, waist = teacher.strokes(act, LIMITS)
+    a = LIMITS.phidd_max
+    assert amp[0] == pytest.approx(teacher.AMP_CENTRE)
+    assert rate[0] == pytest.approx(teacher.WAIST_RATE_CENTRE)
+    # half the widest waist: A - rate^2 / (2 accel), the stroke's cruise
+    assert waist[0] == pytest.approx(0.5 * (amp[0] - rate[0] ** 2 / (2 * a)))
+    assert amp[1] == LIMITS.phi_max and rate[1] == LIMITS.phid_max
+    assert waist[1] == pytest.approx(LIMITS.phi_max - LIMITS.phid_max**2 / (2 * a))
+    # the smallest amplitude's reach caps the rate: sqrt(2 accel A)
+    assert amp[2] == pytest.approx(teacher.AMP_CENTRE - teacher.AMP_HALF)
+    assert rate[2] == pytest.approx(
+        min(teacher.WAIST_RATE_CENTRE - teacher.WAIST_RATE_HALF, np.sqrt(2 * a * amp[2]))
+    )
+    assert waist[2] == 0.0
+    assert amp[3] == LIMITS.phi_max and rate[3] == teacher.RATE_MIN
+    assert waist[3] == pytest.approx(LIMITS.phi_max - teacher.RATE_MIN**2 / (2 * a))
+    # the slow vehicles' best gaits (2.8-5.5 rad/s across the waist) are within the range
+    assert teacher.WAIST_RATE_CENTRE - teacher.WAIST_RATE_HALF <= 2.8
+    # every action gives a gait the drive can follow
+    g = np.random.default_rng(0).uniform(-2, 2, (200, 3))
+    teacher.gait_of(teacher.strokes(g, LIMITS), 0.02, LIMITS, "velocity")
+
+
+def test_a_waisted_student_probes_with_the_stroke_and_switches_to_its_waisted_stroke():
+    """A student of three outputs: the probe is the full stroke at the rate limit, bit for
+    bit the stroke student's, and after it each env drives ``strokes`` of its estimate."""
+    m = adaptive.WINDOW * 6
+
+    def ident(y):
+        k = len(y)
+        w = [(np.zeros((m, k), np.float32), np.zeros(k, np.float32))]
+        return adaptive.Identifier(w, np.zeros(m), np.ones(m), np.array(y), np.ones(k))
+
+    three, two = ident([0.9, -0.5, -0.4]), ident([0.9, -0.5])
+    env = RollerRacerVectorEnv(2, domain_randomization=0.1, max_episode_steps=None)
+    runs = []
+    for student in (teacher.StudentStroke(three, env.dt, env.limits),
+                    teacher.StudentStroke(two, env.dt, env.limits)):  # fmt: skip
+        obs, _ = env.reset(seed=3)
+        state, acts = None, []
+        for _ in range(adaptive.PROBE_STEPS + 100):
+            a, state = student.predict(obs, state)
+            acts.append(a)
+            obs, *_ = env.step(a)
+        runs.append((np.array(acts), state, student))
+    (a3, s3, p3), (a2, _, _) = runs
+    probe = adaptive.PROBE_STEPS
+    assert np.array_equal(a3[:probe], a2[:probe])
+    assert s3.switched.all()
+    want = teacher.strokes(np.array([[0.9, -0.5, -0.4]]), env.limits)
+    got = p3.strokes(s3)
+    for name, w in zip(("amplitude", "rate", "waist"), want, strict=True):
+        np.testing.assert_allclose(got[name], w[0], rtol=1e-12)
+    assert got["waist"][0] < WaistedStrokeGait.widest(want[0], want[1], 120.0)[0]
 
 
 def test_the_teachers_observation_is_each_parameters_relative_offset_over_the_spread():

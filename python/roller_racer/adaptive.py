@@ -71,14 +71,23 @@ class Identifier:
     x_std: np.ndarray
     y_mean: np.ndarray
     y_std: np.ndarray
-    snap: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    snap: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        if self.snap.size == 0:  # no snap: zero for each output
+            self.snap = np.zeros(self.n_outputs)
 
     @property
     def n_inputs(self) -> int:
         return int(self.x_mean.shape[0])
 
+    @property
+    def n_outputs(self) -> int:
+        """2 (amplitude, rate), or 3 for a waisted stroke's (amplitude, rate, waist)."""
+        return int(self.y_mean.shape[0])
+
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """(n, n_inputs) windows -> (n, 2): amplitude and rate."""
+        """(n, n_inputs) windows -> (n, n_outputs): amplitude and rate (and waist)."""
         x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.n_inputs:
             raise ValueError(f"windows must have shape (n, {self.n_inputs}), got {x.shape}")
@@ -101,22 +110,25 @@ class Identifier:
             with np.load(path, allow_pickle=False) as z:
                 layers = sum(1 for k in z.files if k.startswith("w"))
                 weights = [(z[f"w{i}"], z[f"b{i}"]) for i in range(layers)]
-                snap = z["snap"] if "snap" in z.files else np.zeros(2)
+                outputs = weights[-1][0].shape[1] if layers else 2
+                snap = z["snap"] if "snap" in z.files else np.zeros(outputs)
                 ident = cls(weights, z["x_mean"], z["x_std"], z["y_mean"], z["y_std"], snap)
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
             raise ValueError(f"{path}: not an identifier file ({type(e).__name__}: {e})") from None
         shapes = [ident.n_inputs] + [w.shape[1] for w, _ in weights]
         if (
             not layers
-            or weights[-1][0].shape[1] != 2
+            or weights[-1][0].shape[1] not in (2, 3)
+            or ident.y_mean.shape != (weights[-1][0].shape[1],)
             or any(
                 w.shape != (m, k) or b.shape != (k,)
                 for (w, b), m, k in zip(weights, shapes[:-1], shapes[1:], strict=True)
             )
         ):
             raise ValueError(f"{path}: not an identifier (layer shapes {shapes})")
-        if ident.snap.shape != (2,) or not np.all((ident.snap >= 0) & np.isfinite(ident.snap)):
-            raise ValueError(f"{path}: snap must be 2 finite values >= 0, got {ident.snap}")
+        k = ident.n_outputs
+        if ident.snap.shape != (k,) or not np.all((ident.snap >= 0) & np.isfinite(ident.snap)):
+            raise ValueError(f"{path}: snap must be {k} finite values >= 0, got {ident.snap}")
         return ident
 
 
@@ -157,18 +169,23 @@ class AdaptiveStroke:
         self.limits, self.dt, self.action_mode = lim, probe.dt, action_mode  # checked by it
         if identifier is not None and identifier.n_inputs % WINDOW:
             raise ValueError(f"the identifier takes {identifier.n_inputs} inputs, not k x {WINDOW}")
+        self.n_out = identifier.n_outputs if identifier is not None else 2
 
     def _probe(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         return np.full(n, self.limits.phi_max), np.full(n, self.limits.phid_max)
 
     def _fresh(self, n: int, obs_dim: int) -> _State:
         A, rate = self._probe(n)
-        gait = StrokeGait(A, rate, self.limits.phidd_max, self.dt, self.limits, self.action_mode)
         z = np.zeros(n)
         return _State(
-            gait, z.copy(), np.zeros(n, int), np.zeros((n, WINDOW, obs_dim)),
-            np.zeros((n, 2)), z.copy(), np.zeros(n, bool), obs_dim,
+            self.gait(A, rate), z.copy(), np.zeros(n, int), np.zeros((n, WINDOW, obs_dim)),
+            np.zeros((n, self.n_out)), z.copy(), np.zeros(n, bool), obs_dim,
         )  # fmt: skip
+
+    def gait(self, amplitude: np.ndarray, rate: np.ndarray) -> StrokeGait:
+        """The gait of a batch, first driving the strokes (amplitude, rate): the probe's."""
+        lim = self.limits
+        return StrokeGait(amplitude, rate, lim.phidd_max, self.dt, lim, self.action_mode)
 
     def predict(
         self,
@@ -196,9 +213,8 @@ class AdaptiveStroke:
                 new = self._fresh(n, d)
                 for name in ("t", "k", "window", "estimate_sum", "estimates", "switched"):
                     getattr(state, name)[rows] = getattr(new, name)[rows]
-                A = np.where(rows, new.gait.amplitude, state.gait.amplitude)
-                peak = np.where(rows, new.gait.peak, state.gait.peak)
-                state.gait.set_strokes(A, peak)
+                pairs = zip(new.gait.stroke_args(), state.gait.stroke_args(), strict=True)
+                state.gait.set_strokes(*(np.where(rows, a, b) for a, b in pairs))
         s = state
         s.window[:, :-1] = s.window[:, 1:]
         s.window[:, -1] = obs2
@@ -218,11 +234,12 @@ class AdaptiveStroke:
         if switch.any():
             assert self.identifier is not None  # there are estimates
             est = s.estimate_sum[switch] / s.estimates[switch, None]
-            A, peak = np.array(s.gait.amplitude, float), np.array(s.gait.peak, float)
+            cols = [np.array(np.broadcast_to(a, (n,)), float) for a in s.gait.stroke_args()]
             stroke = self.stroke(est)
-            A[switch], peak[switch] = stroke[:, 0], stroke[:, 1]
+            for j, col in enumerate(cols):
+                col[switch] = stroke[:, j]
             phase = t_next - np.floor(t_next / T) * T  # past the boundary: phi = 0, rising
-            s.gait.set_strokes(A, peak)
+            s.gait.set_strokes(*cols)
             t_next = np.where(switch, phase, t_next)
             s.switched |= switch
         s.t = t_next
@@ -240,11 +257,10 @@ class AdaptiveStroke:
     def strokes(self, state: _State) -> dict[str, np.ndarray]:
         """Each env's stroke now: amplitude, rate, and whether it is its own (switched)."""
         n = state.t.shape[0]
-        return {
-            "amplitude": np.broadcast_to(state.gait.amplitude, (n,)).copy(),
-            "rate": np.broadcast_to(state.gait.peak, (n,)).copy(),
-            "switched": state.switched.copy(),
-        }
+        names = ("amplitude", "rate", "waist")
+        args = state.gait.stroke_args()
+        out = {k: np.broadcast_to(a, (n,)).copy() for k, a in zip(names, args, strict=False)}
+        return out | {"switched": state.switched.copy()}
 
 
 def probe(
@@ -315,7 +331,7 @@ def fit(
     lr: float = 1e-3,
     batch_size: int = 512,
 ) -> Identifier:
-    """Least-squares regression of the normalised targets ``y`` (n, 2) on the normalised
+    """Least-squares regression of the normalised targets ``y`` (n, 2 or 3) on the normalised
     inputs ``x`` (n, m) by an MLP with tanh hidden layers (torch, Adam)."""
     import torch as th
 

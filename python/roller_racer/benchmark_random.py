@@ -80,6 +80,9 @@ GRID: dict[str, tuple[str, str, int, int, str]] = {
     # the teacher's advantages over its critic's expected reward (teacher --relative): each
     # vehicle weighs by its relative gain, as in the score, not by its gain in m/s
     "teacher_relative": ("teacher", "", 3, 0, "--relative"),
+    # the waisted stroke as the action (teacher --waist): the shape of the slow vehicles'
+    # fastest gaits, of which the stroke is one
+    "teacher_waist": ("teacher", "", 5, 0, "--waist"),
     # the teacher driven from rest with each vehicle's parameters (privileged)
     "teacher_from_rest": ("ablation", "ppo_teacher_student", 5, 0, ""),
     # the student fitted to the clipped strokes instead of the teacher's unclipped actions

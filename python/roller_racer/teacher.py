@@ -26,6 +26,12 @@ stroke is at a limit well beyond it, so a small regression error does not pull i
 inside the limit, where the speed is steep in the amplitude. The measured policy
 (``StudentStroke``) is ``adaptive.AdaptiveStroke`` with the student: it sees the env's
 observations only, no parameters, no bound.
+
+**``--waist``**: the action is a waisted stroke (``WaistedStrokeGait``, three numbers: the
+amplitude, the rate across the waist, the waist's width), the shape collocation finds for
+the slow vehicles' fastest gaits (fast at the ends, slow through the middle), of which the
+stroke is the widest waist. The student then regresses three numbers; its probe is the
+same full stroke.
 """
 
 from __future__ import annotations
@@ -43,7 +49,7 @@ import yaml
 
 from roller_racer import RollerRacerVectorEnv, adaptive
 from roller_racer.benchmark import bound_of
-from roller_racer.gaits import StrokeGait
+from roller_racer.gaits import StrokeGait, WaistedStrokeGait
 from roller_racer.params import Limits, RacerParams
 from roller_racer.tasks import EPISODE_SECONDS, SCORE_FROM, TASKS
 
@@ -57,14 +63,37 @@ ALGO = adaptive.ALGOS[1]
 AMP_CENTRE, AMP_HALF = 0.55, 0.25
 RATE_CENTRE, RATE_HALF = 7.0, 3.0
 AMP_MIN, RATE_MIN = 0.2, 2.0
+#: ``--waist``: an action in [-1, 1]^3 names a waisted stroke (``WaistedStrokeGait``): the
+#: amplitude as above, the waist's rate within 2-10 rad/s (centre, half-range; the slow
+#: vehicles' best gaits cross the waist at 2.8-5.5 rad/s), and the waist's width as a share
+#: (-1: none, 1: the widest, which is the stroke) of the widest the stroke allows
+WAIST_RATE_CENTRE, WAIST_RATE_HALF = 6.0, 4.0
 
 
-def strokes(actions: np.ndarray, limits: Limits) -> tuple[np.ndarray, np.ndarray]:
-    """The strokes (amplitude, rate) of actions (n, 2), within the drive's limits."""
-    a = np.asarray(actions, dtype=np.float64).reshape(-1, 2)
+def strokes(actions: np.ndarray, limits: Limits) -> tuple[np.ndarray, ...]:
+    """The strokes of actions (n, 2): (amplitude, rate), or of actions (n, 3): the waisted
+    strokes (amplitude, rate, waist), within the drive's limits (a waisted stroke's rate is
+    also within reach of its amplitude: rate^2 <= 2 phidd_max A)."""
+    a = np.asarray(actions, dtype=np.float64)
+    a = a.reshape(-1, a.shape[-1] if a.ndim and a.shape[-1] == 3 else 2)
     amp = np.clip(AMP_CENTRE + AMP_HALF * a[:, 0], AMP_MIN, limits.phi_max)
-    rate = np.clip(RATE_CENTRE + RATE_HALF * a[:, 1], RATE_MIN, limits.phid_max)
-    return amp, rate
+    if a.shape[1] == 2:
+        rate = np.clip(RATE_CENTRE + RATE_HALF * a[:, 1], RATE_MIN, limits.phid_max)
+        return amp, rate
+    rate = np.clip(WAIST_RATE_CENTRE + WAIST_RATE_HALF * a[:, 1], RATE_MIN, limits.phid_max)
+    rate = np.minimum(rate, np.sqrt(2.0 * limits.phidd_max * amp))
+    share = np.clip(0.5 + 0.5 * a[:, 2], 0.0, 1.0)
+    return amp, rate, share * WaistedStrokeGait.widest(amp, rate, limits.phidd_max)
+
+
+def gait_of(
+    stroke: tuple[np.ndarray, ...], dt: float, limits: Limits, action_mode: str
+) -> StrokeGait:
+    """The gait driving ``strokes``'s strokes: ``StrokeGait``, or ``WaistedStrokeGait``."""
+    if len(stroke) == 2:
+        return StrokeGait(stroke[0], stroke[1], limits.phidd_max, dt, limits, action_mode)
+    amp, rate, waist = stroke
+    return WaistedStrokeGait(amp, rate, waist, limits.phidd_max, dt, limits, action_mode)
 
 
 def privileged(params: list[dict[str, float]], spread: float) -> np.ndarray:
@@ -82,11 +111,13 @@ def drive(
     rate: np.ndarray,
     steps: int,
     scored: int,
+    waist: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Drives each env's stroke for ``steps`` steps from its reset state (``obs``, the
-    reset's observations); the mean reward over the last ``scored`` steps, per env."""
-    lim = env.limits
-    gait = StrokeGait(amp, rate, lim.phidd_max, env.dt, lim, env.action_mode)
+    """Drives each env's stroke (waisted, with ``waist``) for ``steps`` steps from its
+    reset state (``obs``, the reset's observations); the mean reward over the last
+    ``scored`` steps, per env."""
+    stroke = (amp, rate) if waist is None else (amp, rate, waist)
+    gait = gait_of(stroke, env.dt, env.limits, env.action_mode)
     t = np.zeros(env.num_envs)
     total = np.zeros(env.num_envs)
     for k in range(steps):
@@ -106,12 +137,13 @@ def make_bandit(
     episode_seconds: float = EPISODE_SECONDS,
     score_from: float = SCORE_FROM,
     env_kwargs: dict[str, Any] | None = None,
+    waist: bool = False,
 ) -> Any:
     """The teacher's env as an SB3 VecEnv: each step is one episode of the task per env,
-    driving the stroke the action names on a vehicle drawn within ``spread`` (reset seed
-    ``seed``, then the stream); the observation is the next vehicle's privileged
-    parameters, the reward the mean forward speed over the scored part over Table II's
-    bound."""
+    driving the stroke the action names (``waist``: the waisted stroke) on a vehicle drawn
+    within ``spread`` (reset seed ``seed``, then the stream); the observation is the next
+    vehicle's privileged parameters, the reward the mean forward speed over the scored part
+    over Table II's bound."""
     from stable_baselines3.common.vec_env import VecEnv
 
     class _Bandit(VecEnv):
@@ -125,7 +157,7 @@ def make_bandit(
             self.scored = self.steps - int(round(score_from / self.env.dt))
             self.scale = bound_of(kw)  # Table II's bound: the reward's unit
             obs_space = gym.spaces.Box(-2.0, 2.0, (len(PARAMS),), np.float32)
-            act_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+            act_space = gym.spaces.Box(-1.0, 1.0, (3 if waist else 2,), np.float32)
             self.render_mode = None
             super().__init__(num_envs, obs_space, act_space)
             self._actions: np.ndarray | None = None
@@ -147,8 +179,8 @@ def make_bandit(
 
         def step_wait(self) -> Any:
             assert self._actions is not None
-            amp, rate = strokes(self._actions, self.env.limits)
-            speed = drive(self.env, self._reset_obs, amp, rate, self.steps, self.scored)
+            amp, rate, *w = strokes(self._actions, self.env.limits)
+            speed = drive(self.env, self._reset_obs, amp, rate, self.steps, self.scored, *w[:1])
             infos = [
                 {"terminal_observation": o, "speed": s}
                 for o, s in zip(self._obs, speed, strict=True)
@@ -177,11 +209,20 @@ def make_bandit(
 
 class StudentStroke(adaptive.AdaptiveStroke):
     """``AdaptiveStroke`` whose identifier (the student) estimates the teacher's action,
-    unclipped: the stroke it drives is ``strokes`` of the mean estimate."""
+    unclipped: the stroke it drives is ``strokes`` of the mean estimate (a waisted stroke
+    where the teacher's are: an identifier of three outputs)."""
+
+    def gait(self, amplitude: np.ndarray, rate: np.ndarray) -> StrokeGait:
+        if self.n_out == 2:
+            return super().gait(amplitude, rate)
+        lim = self.limits
+        widest = WaistedStrokeGait.widest(amplitude, rate, lim.phidd_max)
+        return WaistedStrokeGait(
+            amplitude, rate, widest, lim.phidd_max, self.dt, lim, self.action_mode
+        )
 
     def stroke(self, estimate: np.ndarray) -> np.ndarray:
-        amp, rate = strokes(estimate, self.limits)
-        return np.stack([amp, rate], axis=1)
+        return np.stack(strokes(estimate, self.limits), axis=1)
 
 
 def teacher_actions(model: Any, x: np.ndarray) -> np.ndarray:
@@ -212,9 +253,9 @@ def from_rest(
     """An ablation: the teacher itself, handed each vehicle's parameters (privileged, not a
     deployable policy), its stroke driven from rest on the vehicles of ``params``."""
     lim = adaptive.policy_limits(env_kwargs)
-    amp, rate = strokes(teacher_actions(model, privileged(params, spread)), lim)
+    stroke = strokes(teacher_actions(model, privileged(params, spread)), lim)
     dt = RollerRacerVectorEnv(1, **env_kwargs).dt
-    return StrokeGait(amp, rate, lim.phidd_max, dt, lim, env_kwargs.get("action_mode", "position"))
+    return gait_of(stroke, dt, lim, env_kwargs.get("action_mode", "position"))
 
 
 def clipped_student(folder: Path, model: Any | None = None) -> adaptive.AdaptiveStroke:
@@ -229,6 +270,8 @@ def clipped_student(folder: Path, model: Any | None = None) -> adaptive.Adaptive
     cfg = yaml.safe_load((folder / "config.yaml").read_text())
     env_kwargs = dict(cfg["env"])
     model = model or PPO.load(folder / "teacher.zip", device="cpu")
+    if model.action_space.shape != (2,):
+        raise ValueError(f"{folder}: the clipped student is an ablation of the stroke teacher")
     lim = adaptive.policy_limits(env_kwargs)
     ident_cfg = cfg["identifier"]
     spread = cfg["teacher"]["spread"]
@@ -295,6 +338,10 @@ class Args:
     """weigh each episode's advantage by the inverse of the teacher's critic's expected
     reward for its vehicle (floored at RELATIVE_FLOOR m/s): every vehicle then counts by its
     relative gain, as in the task's score, instead of by its gain in m/s"""
+    waist: bool = False
+    """the action is a waisted stroke (``WaistedStrokeGait``: amplitude, the waist's rate,
+    the waist's width), of which the stroke is one: the shape of the fastest gaits of the
+    slow vehicles, which no stroke reaches"""
 
 
 #: the floor (m/s) of the expected speed ``--relative`` divides the advantages by
@@ -313,7 +360,11 @@ def train_teacher(args: Args, env_kwargs: dict[str, Any]) -> tuple[Any, list[dic
     from stable_baselines3.common.callbacks import BaseCallback
 
     env = make_bandit(
-        args.num_envs, args.spread, TEACHER_SEEDS + 1000 * args.seed, env_kwargs=env_kwargs
+        args.num_envs,
+        args.spread,
+        TEACHER_SEEDS + 1000 * args.seed,
+        env_kwargs=env_kwargs,
+        waist=args.waist,
     )
     model = PPO(
         "MlpPolicy", env, seed=args.seed, policy_kwargs=POLICY_KWARGS, verbose=0, **PPO_KWARGS
@@ -340,6 +391,7 @@ def train_teacher(args: Args, env_kwargs: dict[str, Any]) -> tuple[Any, list[dic
                     "std_amplitude": float(std[0]),
                     "std_rate": float(std[1]),
                 }
+                | ({"std_waist": float(std[2])} if args.waist else {})
             )
             if len(curve) % 10 == 0 or self.num_timesteps >= args.teacher_episodes:
                 c = curve[-1]
@@ -407,6 +459,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     got = np.stack(strokes(est, lim), axis=1)
     want = np.stack(strokes(y[test_rows], lim), axis=1)
     err = np.abs(got - want)
+    waist_error = (
+        {
+            "waist_error_median": float(np.median(err[:, 2])),
+            "waist_error_p90": float(np.quantile(err[:, 2], 0.9)),
+        }
+        if args.waist
+        else {}
+    )
     report = {
         "env": ENV_ID,
         "seed": args.seed,
@@ -419,6 +479,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "amplitude_error_p90": float(np.quantile(err[:, 0], 0.9)),
         "rate_error_median": float(np.median(err[:, 1])),
         "rate_error_p90": float(np.quantile(err[:, 1], 0.9)),
+        **waist_error,
         "seconds": round(time.perf_counter() - t0, 1),
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -438,10 +499,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "hyperparams": PPO_KWARGS,
             "policy_kwargs": POLICY_KWARGS,
             "relative_advantages": ({"floor": RELATIVE_FLOOR} if args.relative else None),
-            "strokes": {
-                "amplitude": [AMP_CENTRE, AMP_HALF, AMP_MIN],
-                "rate": [RATE_CENTRE, RATE_HALF, RATE_MIN],
-            },
+            "strokes": (
+                {
+                    "gait": "waisted",
+                    "amplitude": [AMP_CENTRE, AMP_HALF, AMP_MIN],
+                    "rate": [WAIST_RATE_CENTRE, WAIST_RATE_HALF, RATE_MIN],
+                    "waist_share": [0.5, 0.5],
+                }
+                if args.waist
+                else {
+                    "amplitude": [AMP_CENTRE, AMP_HALF, AMP_MIN],
+                    "rate": [RATE_CENTRE, RATE_HALF, RATE_MIN],
+                }
+            ),
         },
         "identifier": {
             "vehicles": args.student_vehicles,
