@@ -25,6 +25,12 @@ ROOT = Path(__file__).resolve().parents[1]
 AGENTS = sorted(
     (ROOT / "training" / "agents" / "ppo_teacher_student").glob("RollerRacerRandom-v0_*")
 )
+WAIST_AGENTS = sorted(
+    (ROOT / "training" / "agents" / "ppo_teacher_waist").glob("RollerRacerRandom-v0_*")
+)
+#: each reported vehicle's collocation optimum (CasADi and IPOPT, training/experiments/
+#: collocation.py): an oracle apart from the kernel's stroke and the env
+COLLOCATION = ROOT / "training" / "experiments" / "RollerRacerRandom-v0" / "collocation_bounds.json"
 LIMITS = RollerRacerVectorEnv(1).limits
 
 
@@ -191,10 +197,13 @@ def test_the_command_refuses_bad_arguments_in_one_line(tmp_path, capsys):
 
 
 def test_a_student_agent_loads_as_its_policy_and_names_its_task():
-    assert [p.name for p in AGENTS] == [f"RollerRacerRandom-v0_{i}" for i in (1, 2, 3)]
-    for folder in AGENTS:
+    names = [f"RollerRacerRandom-v0_{i}" for i in (1, 2, 3)]
+    assert [p.name for p in AGENTS] == names and [p.name for p in WAIST_AGENTS] == names
+    for folder in AGENTS + WAIST_AGENTS:
         policy, cfg, env_kwargs = adaptive.load(folder)
         assert isinstance(policy, teacher.StudentStroke)
+        waisted = cfg["teacher"]["strokes"].get("gait") == "waisted"
+        assert waisted == (folder in WAIST_AGENTS) and policy.n_out == (3 if waisted else 2)
         assert cfg["env_id"] == "RollerRacerRandom-v0" and "domain_randomization" not in env_kwargs
         # the student's vehicles are none of the reported ones (reset seeds 0..63)
         assert cfg["identifier"]["seed"] >= 64
@@ -208,5 +217,27 @@ def test_each_committed_student_meets_the_targets_on_vehicles_it_never_saw(folde
     res = robustness.evaluate({"agent": policy}, 0.1, 24, env_kwargs=env_kwargs, gaits=False)
     s = res["summary"]["agent"]
     assert s["median"] >= 0.98 and s["p10"] >= 0.95, s
+    nominal = robustness.evaluate({"agent": policy}, 0.0, 1, env_kwargs=env_kwargs, gaits=False)
+    assert nominal["summary"]["agent"]["median"] >= 0.99, nominal["summary"]
+
+
+@pytest.mark.parametrize("folder", WAIST_AGENTS, ids=lambda p: p.name)
+def test_each_committed_waisted_student_meets_the_targets_and_reaches_past_the_stroke(folder):
+    """The targets as above, and issue #27 item 3's point: on the slow vehicles among the
+    24 (reset seeds 6 and 20, whose fastest gaits are no stroke) the waisted student scores
+    >= 0.9 of the collocation optimum, where a stroke reaches at most 0.83 and 0.44 of it."""
+    import json
+
+    policy, cfg, env_kwargs = adaptive.load(folder)
+    res = robustness.evaluate({"agent": policy}, 0.1, 24, env_kwargs=env_kwargs, gaits=False)
+    s = res["summary"]["agent"]
+    assert s["median"] >= 0.98 and s["p10"] >= 0.95, s
+    colloc = json.loads(COLLOCATION.read_text())["vehicles"]
+    for row in res["table"]:
+        if row["reset_seed"] in (6, 20):
+            c = colloc[str(row["reset_seed"])]
+            assert c["stroke"] == pytest.approx(row["bound_stroke"], rel=1e-12)
+            assert c["collocation"] > 1.2 * c["stroke"]
+            assert row["agent"]["speed"] >= 0.9 * c["collocation"], (row["reset_seed"], c)
     nominal = robustness.evaluate({"agent": policy}, 0.0, 1, env_kwargs=env_kwargs, gaits=False)
     assert nominal["summary"]["agent"]["median"] >= 0.99, nominal["summary"]

@@ -197,6 +197,18 @@ class StrokeGait(_Tracking):
         action_mode: str = "velocity",
         gain: float | None = None,
     ) -> None:
+        self._set_stroke_drive(dt, limits, action_mode, accel, gain)
+        self.set_strokes(amplitude, rate)
+
+    def _set_stroke_drive(
+        self,
+        dt: float,
+        limits: Limits | dict[str, float] | None,
+        action_mode: str,
+        accel: float,
+        gain: float | None,
+    ) -> None:
+        """Checks and sets the tracking, the strokes' acceleration and the gain."""
         self._set_tracking(dt, limits, action_mode)
         accel = check_real(
             accel, "accel", 0.0, self.limits.phidd_max, True, " (the drive's phidd_max)"
@@ -204,7 +216,6 @@ class StrokeGait(_Tracking):
         if gain is not None:
             gain = check_real(gain, "gain", 0.0, 1.0)
         self.accel, self._gain = accel, gain
-        self.set_strokes(amplitude, rate)
 
     def set_strokes(self, amplitude: float | np.ndarray, rate: float | np.ndarray) -> None:
         """Gives the gait the strokes (amplitude, rate), env by env: its timing and, with
@@ -294,13 +305,7 @@ class WaistedStrokeGait(StrokeGait):
         action_mode: str = "velocity",
         gain: float | None = None,
     ) -> None:
-        self._set_tracking(dt, limits, action_mode)
-        accel = check_real(
-            accel, "accel", 0.0, self.limits.phidd_max, True, " (the drive's phidd_max)"
-        )
-        if gain is not None:
-            gain = check_real(gain, "gain", 0.0, 1.0)
-        self.accel, self._gain = accel, gain
+        self._set_stroke_drive(dt, limits, action_mode, accel, gain)
         self.set_strokes(amplitude, rate, waist)
 
     @staticmethod
