@@ -114,7 +114,7 @@ define wheel_suite
 		print('testing', roller_racer.__file__, 'gymnasium', gymnasium.__version__, \
 		'numpy', numpy.__version__)"
 	ROLLER_RACER_REQUIRE_POSTGRES=1 ROLLER_RACER_REQUIRE_EXTRAS=$(2) \
-		$(1)/bin/python -m pytest -q -p no:cacheprovider $(4)
+		$(1)/bin/python -m pytest -q -p no:cacheprovider --durations=15 $(4)
 endef
 
 # the newest versions, every extra but rllib
