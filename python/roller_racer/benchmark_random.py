@@ -448,7 +448,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     ax.axhline(TARGETS["p10"], color="C0", lw=0.8, ls="--")
     ax.axhline(TARGETS["median"], color="C1", lw=0.8, ls=":")
     ax.set_xticks(range(len(data)), list(data), rotation=30, ha="right", fontsize=8)
-    ax.set_ylabel("score of each run on the held-out vehicles (below -0.1: at -0.1)")
+    ax.set_ylabel("each run's score on the held-out vehicles\n(below -0.1: at -0.1)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(figs / "runs.png", dpi=110)
