@@ -354,6 +354,10 @@ class WaistedStrokeGait(StrokeGait):
         outer = A - w - self.top**2 / (2 * a) - (self.top**2 - r**2) / (2 * a)
         self.tc = np.maximum(outer, 0.0) / self.top
         half = self.t1 + self.tc + self.t3 + w / r
+        # the distance from -A where the hold, the brake and the waist begin
+        self.d1 = self.top**2 / (2 * a)
+        self.d2 = self.d1 + self.top * self.tc
+        self.d3 = self.d2 + (self.top**2 - r**2) / (2 * a)
         self.t_stroke = np.where(self.stroke, self.t_stroke, 2.0 * half)
         self.T = 2.0 * self.t_stroke
 
@@ -371,9 +375,7 @@ class WaistedStrokeGait(StrokeGait):
         mirror = tau > 0.5 * self.t_stroke
         s = np.where(mirror, self.t_stroke - tau, tau)  # time from the nearer end
         p, r, t1, tc = self.top, self.rate, self.t1, self.tc
-        d1 = p**2 / (2 * a)
-        d2 = d1 + p * tc
-        d3 = d2 + (p**2 - r**2) / (2 * a)
+        d1, d2, d3 = self.d1, self.d2, self.d3
         u = s - t1 - tc  # into the brake
         v = u - self.t3  # into the waist
         dist = np.where(
@@ -392,9 +394,17 @@ class WaistedStrokeGait(StrokeGait):
         return np.where(second, A - dist, dist - A)
 
     def phi(self, t: np.ndarray | float) -> np.ndarray:
+        if self.stroke.all():  # the probe: every env drives a stroke
+            return super().phi(t)
+        if not self.stroke.any():
+            return self._waisted(t, False)
         return np.where(self.stroke, super().phi(t), self._waisted(t, False))
 
     def phid(self, t: np.ndarray | float) -> np.ndarray:
+        if self.stroke.all():
+            return super().phid(t)
+        if not self.stroke.any():
+            return self._waisted(t, True)
         return np.where(self.stroke, super().phid(t), self._waisted(t, True))
 
     def __repr__(self) -> str:

@@ -68,6 +68,7 @@ AMP_MIN, RATE_MIN = 0.2, 2.0
 #: vehicles' best gaits cross the waist at 2.8-5.5 rad/s), and the waist's width as a share
 #: (-1: none, 1: the widest, which is the stroke) of the widest the stroke allows
 WAIST_RATE_CENTRE, WAIST_RATE_HALF = 6.0, 4.0
+WAIST_SHARE_CENTRE, WAIST_SHARE_HALF = 0.5, 0.5
 
 
 def strokes(actions: np.ndarray, limits: Limits) -> tuple[np.ndarray, ...]:
@@ -82,7 +83,7 @@ def strokes(actions: np.ndarray, limits: Limits) -> tuple[np.ndarray, ...]:
         return amp, rate
     rate = np.clip(WAIST_RATE_CENTRE + WAIST_RATE_HALF * a[:, 1], RATE_MIN, limits.phid_max)
     rate = np.minimum(rate, np.sqrt(2.0 * limits.phidd_max * amp))
-    share = np.clip(0.5 + 0.5 * a[:, 2], 0.0, 1.0)
+    share = np.clip(WAIST_SHARE_CENTRE + WAIST_SHARE_HALF * a[:, 2], 0.0, 1.0)
     return amp, rate, share * WaistedStrokeGait.widest(amp, rate, limits.phidd_max)
 
 
@@ -179,8 +180,8 @@ def make_bandit(
 
         def step_wait(self) -> Any:
             assert self._actions is not None
-            amp, rate, *w = strokes(self._actions, self.env.limits)
-            speed = drive(self.env, self._reset_obs, amp, rate, self.steps, self.scored, *w[:1])
+            amp, rate, *waist = strokes(self._actions, self.env.limits)  # waist: 0 or 1
+            speed = drive(self.env, self._reset_obs, amp, rate, self.steps, self.scored, *waist)
             infos = [
                 {"terminal_observation": o, "speed": s}
                 for o, s in zip(self._obs, speed, strict=True)
@@ -504,7 +505,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     "gait": "waisted",
                     "amplitude": [AMP_CENTRE, AMP_HALF, AMP_MIN],
                     "rate": [WAIST_RATE_CENTRE, WAIST_RATE_HALF, RATE_MIN],
-                    "waist_share": [0.5, 0.5],
+                    "waist_share": [WAIST_SHARE_CENTRE, WAIST_SHARE_HALF],
                 }
                 if args.waist
                 else {
