@@ -194,7 +194,7 @@ def test_the_render_trace_is_allocated_only_with_a_render_mode(mode, expect):
         RollerRacerVecEnv(n, render_mode=mode),
     ):
         envs = getattr(env, "num_envs", 1)
-        assert env._renderer._trace.nbytes == envs * expect
+        assert env._batch.renderer._trace.nbytes == envs * expect
 
 
 # --- 5. threads and pickling -------------------------------------------------------------

@@ -7,6 +7,9 @@ import numpy.typing as npt
 
 __all__ = [
     "INFO_FIELDS",
+    "LIMIT_NAMES",
+    "OBS_FIELDS",
+    "PARAM_NAMES",
     "BatchCore",
     "__version__",
     "_panic",
@@ -15,6 +18,7 @@ __all__ = [
     "default_env_config",
     "default_limits",
     "default_params",
+    "env_keywords",
     "kx_curve",
     "optimal_stroke",
     "optimize_family",
@@ -27,10 +31,14 @@ __all__ = [
 
 __version__: str
 INFO_FIELDS: tuple[str, ...]
+OBS_FIELDS: tuple[str, ...]
+LIMIT_NAMES: tuple[str, ...]
+PARAM_NAMES: tuple[str, ...]
 
 def default_params() -> dict[str, float]: ...
 def default_env_config() -> dict[str, Any]: ...
 def default_limits() -> dict[str, float]: ...
+def env_keywords() -> list[tuple[str, str, Any, bool]]: ...
 def validate(params: dict[str, float], limits: dict[str, float] | None = None) -> None: ...
 def v1_dot(
     phi: float,
@@ -107,10 +115,10 @@ class BatchCore:
         ctrl_cost_weight: float | None = None,
         reset_noise_scale: float | None = None,
         phase_clock: float | None = None,
-        max_episode_steps: int | None = None,
         domain_randomization: dict[str, float] | None = None,
         score_from: float | None = None,
         min_bound: float | None = None,
+        max_episode_steps: int | None = None,
         autoreset_mode: str | None = None,
     ) -> BatchCore: ...
     @property

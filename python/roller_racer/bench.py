@@ -179,7 +179,7 @@ def run(batches=(1, 64, 1024, 4096), min_seconds: float = 1.0) -> list[dict[str,
             k[0] += 1
 
         py = _rate(py_step, n, min_seconds)
-        core = env._core
+        core = env._batch.core
         steps = max(10, int(min_seconds * 4e6 / n))
         kernel = {}
         for threads in (1, 2):

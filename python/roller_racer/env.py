@@ -1,16 +1,19 @@
 """The Roller Racer as a Gymnasium env and as a native Gymnasium vector env.
 
-Both classes drive the same Rust kernel (``roller_racer._core.BatchCore``); the single env is
-a batch of one. Everything that moves is computed in Rust; this file holds the Gymnasium
+Both classes, and SB3's ``RollerRacerVecEnv`` (``roller_racer.sb3``), are faces of one private
+``_Batch``: the Rust kernel (``roller_racer._core.BatchCore``) with what every face shares
+(checks, spaces, renderer, seeding, state, pickling, the info rows by name); the single env
+is a batch of one. Everything that moves is computed in Rust; this file holds the Gymnasium
 contract: spaces, seeding, autoreset, info dicts, rendering and pickling.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import threading
-from collections.abc import Callable
-from typing import Any, SupportsFloat, TypeVar
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, NamedTuple, SupportsFloat, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -24,29 +27,32 @@ from roller_racer.render import TraceRenderer
 
 #: Names of the info fields the kernel writes, in its row order.
 INFO_FIELDS: tuple[str, ...] = tuple(_core.INFO_FIELDS)
+
+
+class Keyword(NamedTuple):
+    """One constructor keyword of the kernel's table (``_core.env_keywords()``)."""
+
+    #: the keyword
+    name: str
+    #: "params", "limits", "spread", "name", "float", "optional float", "int" or
+    #: "optional int"
+    kind: str
+    #: a name's accepted values, an int's (min, max), or None
+    choices: Any
+    #: whether it says how a batch ends and restarts episodes (max_episode_steps and
+    #: autoreset_mode: the env classes take them from Gymnasium's conventions)
+    episodes: bool
+
+
+#: The env's keywords, in order, from the kernel's table: the one home of their names and
+#: kinds (crates/roller-racer/src/batch/keywords.rs).
+KEYWORDS: dict[str, Keyword] = {k[0]: Keyword(*k) for k in _core.env_keywords()}
 #: The env's defaults, from the kernel (its EnvConfig::default()): one home for each number.
 _DEFAULTS: dict[str, Any] = _core.default_env_config()
-#: The constructor keywords every env class shares, with their defaults.
+#: The constructor keywords every env class shares, with their defaults (params, limits and
+#: domain_randomization None: Table II, the default limits, none).
 ENV_DEFAULTS: dict[str, Any] = {
-    "params": None,
-    "limits": None,
-    **{
-        k: _DEFAULTS[k]
-        for k in (
-            "dynamics",
-            "dt",
-            "substeps",
-            "action_mode",
-            "reward_axis",
-            "heading_tau",
-            "ctrl_cost_weight",
-            "reset_noise_scale",
-            "phase_clock",
-        )
-    },
-    "domain_randomization": None,
-    "score_from": None,
-    "min_bound": None,
+    name: _DEFAULTS.get(name) for name, k in KEYWORDS.items() if not k.episodes
 }
 # the kernel's info rows, by name (the kernel owns their order)
 _X, _Y, _FWD, _CTRL, _FAIL, _BOUND, _SCORE = (
@@ -79,7 +85,7 @@ def serialised(method: _F) -> _F:
 
     @functools.wraps(method)
     def locked(self: Any, *args: Any, **kwargs: Any) -> Any:
-        with self._lock:
+        with self._batch.lock:
             return method(self, *args, **kwargs)
 
     return locked  # type: ignore[return-value]
@@ -108,64 +114,63 @@ def _check_options(options: Any, accepted: tuple[str, ...], where: str) -> dict[
     return options
 
 
-def _core_kwargs(
-    params: RacerParams | dict[str, float] | None,
-    limits: Limits | dict[str, float] | None,
-    dynamics: str,
-    dt: float,
-    substeps: int,
-    action_mode: str,
-    reward_axis: str,
-    heading_tau: float,
-    ctrl_cost_weight: float,
-    reset_noise_scale: float,
-    phase_clock: float | None,
-    domain_randomization: float | dict[str, float] | None,
-    score_from: float | None,
-    min_bound: float | None,
-) -> dict[str, Any]:
-    """Checks the Python-side types of the constructor keywords and builds the kernel's."""
-    for name, value in (
-        ("dynamics", dynamics),
-        ("action_mode", action_mode),
-        ("reward_axis", reward_axis),
-    ):
-        if not isinstance(value, str):
-            raise ValueError(f"{name} must be a string, got {value!r}")
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
-    p = coerce_params(params)
-    if domain_randomization is None:
-        spread = None
-    elif isinstance(domain_randomization, dict):
-        unknown = set(domain_randomization) - set(p.as_dict())
+def _spread(value: float | dict[str, float] | None, name: str) -> dict[str, float] | None:
+    """A relative spread per parameter: one for all, or a dict naming some of them."""
+    if value is None:
+        return None
+    names = _core.PARAM_NAMES
+    if isinstance(value, dict):
+        unknown = set(value) - set(names)
         if unknown:
             raise ValueError(
-                f"domain_randomization names unknown parameter(s) {sorted(unknown)}; "
-                f"expected {', '.join(p.as_dict())}"
+                f"{name} names unknown parameter(s) {sorted(unknown)}; expected {', '.join(names)}"
             )
-        spread = {
-            k: _as_float(v, f"domain_randomization[{k!r}]") for k, v in domain_randomization.items()
-        }
-    else:
-        s = _as_float(domain_randomization, "domain_randomization (a spread or a dict of them)")
-        spread = {k: s for k in p.as_dict()}
-    return dict(
-        params=p.as_dict(),
-        limits=coerce_limits(limits).as_dict(),
-        dynamics=dynamics,
-        dt=_as_float(dt, "dt"),
-        substeps=int(substeps),
-        action_mode=action_mode,
-        reward_axis=reward_axis,
-        heading_tau=_as_float(heading_tau, "heading_tau"),
-        ctrl_cost_weight=_as_float(ctrl_cost_weight, "ctrl_cost_weight"),
-        reset_noise_scale=_as_float(reset_noise_scale, "reset_noise_scale"),
-        phase_clock=None if phase_clock is None else _as_float(phase_clock, "phase_clock"),
-        domain_randomization=spread,
-        score_from=None if score_from is None else _as_float(score_from, "score_from"),
-        min_bound=None if min_bound is None else _as_float(min_bound, "min_bound"),
-    )
+        return {k: _as_float(v, f"{name}[{k!r}]") for k, v in value.items()}
+    s = _as_float(value, f"{name} (a spread or a dict of them)")
+    return {k: s for k in names}
+
+
+def _name(value: Any, name: str) -> str:
+    if not isinstance(value, str):
+        raise ValueError(f"{name} must be a string, got {value!r}")
+    return value
+
+
+def _int(value: Any, name: str, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+    return int(value)
+
+
+def _core_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Checks the Python-side types of the constructor keywords ``cfg`` (those of
+    ``ENV_DEFAULTS``), by their kinds in the kernel's table, and builds the kernel's."""
+    out: dict[str, Any] = {}
+    for name, value in cfg.items():
+        kind = KEYWORDS[name].kind
+        if kind == "params":
+            out[name] = coerce_params(value).as_dict()
+        elif kind == "limits":
+            out[name] = coerce_limits(value).as_dict()
+        elif kind == "spread":
+            out[name] = _spread(value, name)
+        elif kind == "name":
+            out[name] = _name(value, name)
+        elif kind == "int":
+            out[name] = _int(value, name, KEYWORDS[name].choices[0])
+        elif kind == "float" or (kind == "optional float" and value is not None):
+            out[name] = _as_float(value, name)
+        elif kind == "optional float":
+            out[name] = None
+        else:  # pragma: no cover - a kind this file does not know yet
+            raise TypeError(f"keyword {name!r} of kind {kind!r} has no Python conversion")
+    return out
+
+
+def _arguments(local: dict[str, Any], *others: str) -> dict[str, Any]:
+    """A constructor's arguments by name, from its ``locals()``: every env keyword and
+    ``others`` (for pickling: ``__setstate__`` calls the constructor with them again)."""
+    return {k: local[k] for k in (*ENV_DEFAULTS, *others)}
 
 
 def _configure(env: Any, cfg: dict[str, Any]) -> dict[str, Any]:
@@ -174,14 +179,12 @@ def _configure(env: Any, cfg: dict[str, Any]) -> dict[str, Any]:
     render_mode = cfg.get("render_mode")
     if render_mode not in (None, "rgb_array"):
         raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-    kw = _core_kwargs(**{k: v for k, v in cfg.items() if k != "render_mode"})
+    kw = _core_kwargs({k: v for k, v in cfg.items() if k != "render_mode"})
     env.params = coerce_params(cfg["params"])
     env.limits = coerce_limits(cfg["limits"])
     env.dt = float(cfg["dt"])
     env.action_mode = cfg["action_mode"]
     env.phase_clock = cfg["phase_clock"]
-    # whether the info carries each vehicle's bound (and, with score_from, the score)
-    env._measures_bound = cfg["score_from"] is not None or cfg["min_bound"] is not None
     env.render_mode = render_mode
     # one frame per env step: recorded videos play in real time (a bad dt is refused by the
     # kernel right after this, with a ValueError naming it)
@@ -220,6 +223,156 @@ def _as_actions(action: Any, shape: tuple[int, ...], what: str = "action") -> np
     if a.shape != shape:
         raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
     return np.ascontiguousarray(a)
+
+
+class _Batch:
+    """The kernel behind every env class: one ``BatchCore`` and what the three faces
+    (``RollerRacerEnv``, ``RollerRacerVectorEnv`` and SB3's ``RollerRacerVecEnv``) share:
+    the keywords' checks and the attributes they set on the face, the spaces, the renderer,
+    seeding that a refused reset undoes, the exact state, pickling, and the info rows by
+    name. A face keeps only its API's conventions: its buffers, its autoreset and the shape
+    of its info."""
+
+    def __init__(
+        self,
+        face: Any,
+        cfg: dict[str, Any],
+        num_envs: int,
+        seed: int,
+        *,
+        max_episode_steps: int | None,
+        autoreset_mode: str,
+    ) -> None:
+        kw = _configure(face, cfg)
+        self.lock = threading.RLock()
+        self.num_envs = num_envs
+        # whether the info carries each vehicle's bound (and, with score_from, the score)
+        self.measures_bound = cfg["score_from"] is not None or cfg["min_bound"] is not None
+        self.core = _core.BatchCore(
+            num_envs, seed, max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode, **kw
+        )
+        self.observation_space, self.action_space = _spaces(face.limits, face.phase_clock)
+        self.renderer = TraceRenderer(num_envs, enabled=face.render_mode is not None)
+        self._all_true = np.ones(num_envs, dtype=bool)
+        self._all_true.flags.writeable = False
+
+    @property
+    def obs_dim(self) -> int:
+        return int(self.core.obs_dim)
+
+    def info_buffer(self) -> np.ndarray:
+        """A zeroed info buffer: one row per field of ``INFO_FIELDS``, one column per env."""
+        return np.zeros((self.core.info_dim, self.num_envs))
+
+    # ---- seeding, reset and state
+
+    def seed_each(self, seeds: Sequence[int | None]) -> None:
+        """Seeds env i with ``seeds[i]`` where it is not None; every seed is checked first,
+        so a bad one changes nothing."""
+        checked = [None if s is None else _check_seed(s, f"seed[{i}]") for i, s in enumerate(seeds)]
+        for i, s in enumerate(checked):
+            if s is not None:
+                self.core.seed_env(i, s)
+
+    @contextlib.contextmanager
+    def undone_if_refused(self, face: Any, seeded: bool) -> Iterator[None]:
+        """A block (seeding, then a reset) that a ValueError undoes: the kernel's state and
+        the face's ``np_random`` are restored, so a refused reset leaves the env as it was,
+        seed included."""
+        before = (self.core.get_state(), face._np_random) if seeded else None
+        try:
+            yield
+        except ValueError:
+            if before is not None:
+                self.core.set_state(before[0])
+                face._np_random = before[1]
+            raise
+
+    def positions(self, info: np.ndarray) -> np.ndarray:
+        """P of each env, (n, 2), from an info buffer (for the renderer)."""
+        return info[[_X, _Y]].T
+
+    def getstate(self) -> dict[str, Any]:
+        """The exact kernel state, its kernel and the renderer's traces, for pickling."""
+        return {
+            "core": self.core.get_state(),
+            "kernel": self.core.kernel,
+            "renderer": self.renderer,
+        }
+
+    def setstate(self, state: dict[str, Any]) -> None:
+        self.core.set_state(state["core"])
+        self.core.kernel = state.get("kernel", "auto")
+        self.renderer = state["renderer"]
+
+    # ---- the info, by the kernel's row names
+
+    def info_dicts(self, info: np.ndarray) -> list[dict[str, Any]]:
+        """One info dict per env, of Python floats (``speed`` is ``reward_forward`` under the
+        name Gymnasium's MuJoCo envs use): the single env's and SB3's."""
+        infos: list[dict[str, Any]] = [
+            {
+                "x": x,
+                "y": y,
+                "speed": fwd,
+                "reward_forward": fwd,
+                "reward_ctrl": ctrl,
+                "numerical_failure": fail != 0.0,
+            }
+            for x, y, fwd, ctrl, fail in info[[_X, _Y, _FWD, _CTRL, _FAIL]].T.tolist()
+        ]
+        if self.measures_bound:  # the vehicle's bound, and the score where there is one
+            for d, bound, score in zip(
+                infos, info[_BOUND].tolist(), info[_SCORE].tolist(), strict=True
+            ):
+                d["bound"] = bound
+                if np.isfinite(score):
+                    d["score"] = score
+        return infos
+
+    def info_arrays(
+        self,
+        info: np.ndarray,
+        terminated: np.ndarray,
+        mask: np.ndarray | None = None,
+        copy: bool = False,
+    ) -> dict[str, Any]:
+        """The vector env's info dict of one step: read-only arrays (the rows of the kernel's
+        info buffer, fresh every step, or copies), with Gymnasium's ``_key`` masks (one
+        shared read-only mask). An episode terminates only on a numerical failure, so
+        ``numerical_failure`` is a copy of ``terminated``."""
+        rows = info.copy() if copy else info
+        x, y, speed, ctrl, failure = rows[_X], rows[_Y], rows[_FWD], rows[_CTRL], terminated.copy()
+        for a in (x, y, speed, ctrl, failure):
+            a.flags.writeable = False
+        if mask is None:
+            m = self._all_true
+        else:
+            m = mask.copy()
+            m.flags.writeable = False
+        extra: dict[str, Any] = {}
+        if self.measures_bound:
+            bound, score = rows[_BOUND], rows[_SCORE]
+            scored = np.isfinite(score) if mask is None else np.isfinite(score) & mask
+            bound.flags.writeable = False
+            extra.update(bound=bound, _bound=m)
+            if scored.any():
+                score.flags.writeable = scored.flags.writeable = False
+                extra.update(score=score, _score=scored)
+        return {
+            "x": x,
+            "y": y,
+            "speed": speed,
+            "reward_forward": speed,
+            "reward_ctrl": ctrl,
+            "numerical_failure": failure,
+            "_x": m,
+            "_y": m,
+            "_speed": m,
+            "_reward_forward": m,
+            "_reward_ctrl": m,
+            "_numerical_failure": m,
+        } | extra
 
 
 class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -335,7 +488,6 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     dt: float
     action_mode: str
     phase_clock: float | None
-    _measures_bound: bool
 
     def __init__(
         self,
@@ -355,36 +507,22 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         min_bound: float | None = None,
         render_mode: str | None = None,
     ) -> None:
-        self._init_kwargs = dict(
-            params=params,
-            limits=limits,
-            dynamics=dynamics,
-            dt=dt,
-            substeps=substeps,
-            action_mode=action_mode,
-            reward_axis=reward_axis,
-            heading_tau=heading_tau,
-            ctrl_cost_weight=ctrl_cost_weight,
-            reset_noise_scale=reset_noise_scale,
-            phase_clock=phase_clock,
-            domain_randomization=domain_randomization,
-            score_from=score_from,
-            min_bound=min_bound,
-            render_mode=render_mode,
+        self._init_kwargs = _arguments(locals(), "render_mode")
+        self._batch = _Batch(
+            self,
+            self._init_kwargs,
+            1,
+            _fresh_seed(),
+            max_episode_steps=None,
+            autoreset_mode="disabled",
         )
-        self._lock = threading.RLock()
-        kw = _configure(self, self._init_kwargs)
-        self._core = _core.BatchCore(
-            1, _fresh_seed(), max_episode_steps=None, autoreset_mode="disabled", **kw
-        )
-        self.observation_space, self.action_space = _spaces(self.limits, phase_clock)
-        od = self._core.obs_dim
-        self._obs = np.zeros((1, od), dtype=np.float32)
+        self.observation_space = self._batch.observation_space
+        self.action_space = self._batch.action_space
+        self._obs = np.zeros((1, self._batch.obs_dim), dtype=np.float32)
         self._rew = np.zeros(1)
         self._term = np.zeros(1, dtype=bool)
         self._trunc = np.zeros(1, dtype=bool)
-        self._info = np.zeros((self._core.info_dim, 1))  # one row per field
-        self._renderer = TraceRenderer(1, enabled=render_mode is not None)
+        self._info = self._batch.info_buffer()
 
     @serialised
     def reset(
@@ -392,92 +530,63 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         _check_options(options, (), "RollerRacerEnv.reset")
         s = None if seed is None else _check_seed(seed)
-        before = None if s is None else (self._core.get_state(), self._np_random)
-        super().reset(seed=s)
-        if s is not None:
-            self._core.seed(s)
-        try:
-            self._core.reset(self._obs, self._info)
-        except ValueError:
-            if before is not None:  # a refused reset leaves the env as it was, seed included
-                self._core.set_state(before[0])
-                self._np_random = before[1]
-            raise
-        self._renderer.reset(self._info[[_X, _Y]].T)
-        return self._obs[0].copy(), self._info_dict()
+        core = self._batch.core
+        with self._batch.undone_if_refused(self, seeded=s is not None):
+            super().reset(seed=s)
+            if s is not None:
+                core.seed(s)
+            core.reset(self._obs, self._info)
+        self._batch.renderer.reset(self._batch.positions(self._info))
+        return self._obs[0].copy(), self._batch.info_dicts(self._info)[0]
 
     @serialised
     def step(
         self, action: np.ndarray
     ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         a = _as_actions(action, (1,))
-        self._core.step(a, self._obs, self._rew, self._term, self._trunc, self._info)
+        self._batch.core.step(a, self._obs, self._rew, self._term, self._trunc, self._info)
         if self.render_mode is not None:
-            self._renderer.record(self._info[[_X, _Y]].T)
+            self._batch.renderer.record(self._batch.positions(self._info))
         return (
             self._obs[0].copy(),
             float(self._rew[0]),
             bool(self._term[0]),
             bool(self._trunc[0]),
-            self._info_dict(),
+            self._batch.info_dicts(self._info)[0],
         )
-
-    def _info_dict(self) -> dict[str, Any]:
-        col = self._info[:, 0]
-        info: dict[str, Any] = {
-            "x": float(col[_X]),
-            "y": float(col[_Y]),
-            "speed": float(col[_FWD]),
-            "reward_forward": float(col[_FWD]),
-            "reward_ctrl": float(col[_CTRL]),
-            "numerical_failure": bool(col[_FAIL]),
-        }
-        if self._measures_bound:
-            info["bound"] = float(col[_BOUND])
-            if np.isfinite(col[_SCORE]):
-                info["score"] = float(col[_SCORE])
-        return info
 
     @serialised
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'.")
             return None
-        return self._renderer.frame(self._core, 0)
+        return self._batch.renderer.frame(self._batch.core, 0)
 
     @serialised
     def state_dict(self) -> dict[str, float]:
         """The continuous state in float64: p (momentum), phi, phid, psi, x, y, the reward
         axis (axis_x, axis_y), the step count and whether a reset is pending."""
-        return self._core.env_state(0)
+        return self._batch.core.env_state(0)
 
     @serialised
     def get_state(self) -> bytes:
         """The exact kernel state (dynamics, random stream, parameters) as bytes."""
-        return self._core.get_state()
+        return self._batch.core.get_state()
 
     @serialised
     def set_state(self, state: bytes) -> None:
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
-        self._core.set_state(state)
-        self._core.observe(self._obs)
+        self._batch.core.set_state(state)
+        self._batch.core.observe(self._obs)
 
     @serialised
     def __getstate__(self) -> dict[str, Any]:
-        return {
-            "kwargs": self._init_kwargs,
-            "core": self._core.get_state(),
-            "kernel": self._core.kernel,
-            "renderer": self._renderer,
-            "np_random": self._np_random,
-        }
+        return {"kwargs": self._init_kwargs, "np_random": self._np_random, **self._batch.getstate()}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(**state["kwargs"])  # type: ignore[misc]
-        self._core.set_state(state["core"])
-        self._core.kernel = state.get("kernel", "auto")
-        self._core.observe(self._obs)
-        self._renderer = state["renderer"]
+        self._batch.setstate(state)
+        self._batch.core.observe(self._obs)
         self._np_random = state["np_random"]
 
 
@@ -530,7 +639,6 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     dt: float
     action_mode: str
     phase_clock: float | None
-    _measures_bound: bool
 
     def __init__(
         self,
@@ -553,25 +661,8 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         max_episode_steps: int | None = _DEFAULTS["max_episode_steps"],
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
     ) -> None:
-        self._init_kwargs = dict(
-            num_envs=num_envs,
-            params=params,
-            limits=limits,
-            dynamics=dynamics,
-            dt=dt,
-            substeps=substeps,
-            action_mode=action_mode,
-            reward_axis=reward_axis,
-            heading_tau=heading_tau,
-            ctrl_cost_weight=ctrl_cost_weight,
-            reset_noise_scale=reset_noise_scale,
-            phase_clock=phase_clock,
-            domain_randomization=domain_randomization,
-            score_from=score_from,
-            min_bound=min_bound,
-            render_mode=render_mode,
-            max_episode_steps=max_episode_steps,
-            autoreset_mode=autoreset_mode,
+        self._init_kwargs = _arguments(
+            locals(), "num_envs", "render_mode", "max_episode_steps", "autoreset_mode"
         )
         self.num_envs = _check_num_envs(num_envs)
         mode = _AUTORESET.get(autoreset_mode)  # type: ignore[call-overload]
@@ -593,24 +684,21 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             for k, v in self._init_kwargs.items()
             if k not in ("num_envs", "max_episode_steps", "autoreset_mode")
         }
-        self._lock = threading.RLock()
-        kw = _configure(self, env_cfg)
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
-        self._core = _core.BatchCore(
+        self._batch = _Batch(
+            self,
+            env_cfg,
             self.num_envs,
             _fresh_seed(),
             max_episode_steps=None if max_episode_steps is None else int(max_episode_steps),
             autoreset_mode="next_step" if mode == AutoresetMode.NEXT_STEP else "same_step",
-            **kw,
         )
-        self.single_observation_space, self.single_action_space = _spaces(self.limits, phase_clock)
+        self.single_observation_space = self._batch.observation_space
+        self.single_action_space = self._batch.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._od = self._core.obs_dim
-        self._renderer = TraceRenderer(self.num_envs, enabled=self.render_mode is not None)
-        self._all_true = np.ones(self.num_envs, dtype=bool)
-        self._all_true.flags.writeable = False
+        self._od = self._batch.obs_dim
 
     @serialised
     def reset(
@@ -623,36 +711,24 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             mask = np.ascontiguousarray(options["reset_mask"])
             if mask.dtype != np.bool_ or mask.shape != (n,):
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
-        before = None if seed is None else (self._core.get_state(), self._np_random)
-        if isinstance(seed, (list, tuple)):
-            if len(seed) != n:
-                raise ValueError(
-                    f"a list of seeds must have num_envs = {n} entries, got {len(seed)}"
-                )
-            checked = [
-                None if s is None else _check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)
-            ]
-            for i, s in enumerate(checked):
-                if s is not None:
-                    self._core.seed_env(i, s)
-            super().reset(seed=None)
-        elif seed is not None:
-            s = _check_seed(seed)
-            super().reset(seed=s)
-            self._core.seed(s)
+        if isinstance(seed, (list, tuple)) and len(seed) != n:
+            raise ValueError(f"a list of seeds must have num_envs = {n} entries, got {len(seed)}")
+        core = self._batch.core
         obs = np.empty((n, self._od), dtype=np.float32)
-        info = np.zeros((self._core.info_dim, n))  # one row per field
-        if mask is not None:
-            self._core.observe(obs)
-        try:
-            self._core.reset(obs, info, mask)
-        except ValueError:
-            if before is not None:  # a refused reset leaves the env as it was, seed included
-                self._core.set_state(before[0])
-                self._np_random = before[1]
-            raise
-        self._renderer.reset(info[[_X, _Y]].T, mask)
-        return obs, self._info_dict(info, np.zeros(n, dtype=bool))
+        info = self._batch.info_buffer()
+        with self._batch.undone_if_refused(self, seeded=seed is not None):
+            if isinstance(seed, (list, tuple)):
+                self._batch.seed_each(seed)
+                super().reset(seed=None)
+            elif seed is not None:
+                s = _check_seed(seed)
+                super().reset(seed=s)
+                core.seed(s)
+            if mask is not None:
+                core.observe(obs)
+            core.reset(obs, info, mask)
+        self._batch.renderer.reset(self._batch.positions(info), mask)
+        return obs, self._batch.info_arrays(info, np.zeros(n, dtype=bool))
 
     @serialised
     def step(
@@ -664,26 +740,27 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         rew = np.empty(n)
         term = np.empty(n, dtype=bool)
         trunc = np.empty(n, dtype=bool)
-        info = np.empty((self._core.info_dim, n))  # one row per field
+        info = np.empty((self._batch.core.info_dim, n))  # one row per field
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         final = np.empty_like(obs) if same_step else None
-        self._core.step(a, obs, rew, term, trunc, info, final)
+        self._batch.core.step(a, obs, rew, term, trunc, info, final)
+        renderer = self._batch.renderer
         if self.render_mode is not None:
-            self._renderer.record(info[[_X, _Y]].T)
+            renderer.record(self._batch.positions(info))
         if not same_step:
-            return obs, rew, term, trunc, self._info_dict(info, term)
+            return obs, rew, term, trunc, self._batch.info_arrays(info, term)
         done = term | trunc
         if np.count_nonzero(done) == 0:  # (faster than done.any() on small arrays)
-            return obs, rew, term, trunc, self._info_dict(info, term)
+            return obs, rew, term, trunc, self._batch.info_arrays(info, term)
         if self.render_mode is not None:
-            self._renderer.reset(np.zeros((n, 2)), done)
+            renderer.reset(np.zeros((n, 2)), done)
         # SAME_STEP: the ending envs' info is that of their reset; the last step's goes
         # to final_info, the last observation to final_obs, as Gymnasium's SyncVectorEnv.
-        final_info = self._info_dict(info, term, mask=done, copy=True)
+        final_info = self._batch.info_arrays(info, term, mask=done, copy=True)
         info[:, done] = 0.0
         info[_SCORE, done] = np.nan  # a fresh episode has no score yet
-        info[_BOUND, done] = self._core.bounds()[done]  # the new vehicles' (NaN unmeasured)
-        infos = self._info_dict(info, np.zeros(n, dtype=bool))
+        info[_BOUND, done] = self._batch.core.bounds()[done]  # the new vehicles' (NaN unmeasured)
+        infos = self._batch.info_arrays(info, np.zeros(n, dtype=bool))
         final_obs = np.full(n, None, dtype=object)
         for i in np.flatnonzero(done):
             final_obs[i] = final[i].copy()  # type: ignore[index]
@@ -695,90 +772,38 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         )
         return obs, rew, term, trunc, infos
 
-    def _info_dict(
-        self,
-        info: np.ndarray,
-        terminated: np.ndarray,
-        mask: np.ndarray | None = None,
-        copy: bool = False,
-    ) -> dict[str, Any]:
-        """The info dict of one step: read-only arrays (the rows of the kernel's info buffer,
-        fresh every step, or copies), with Gymnasium's ``_key`` masks (one shared read-only
-        mask). An episode terminates only on a numerical failure, so ``numerical_failure``
-        is a copy of ``terminated``."""
-        rows = info.copy() if copy else info
-        x, y, speed, ctrl, failure = rows[_X], rows[_Y], rows[_FWD], rows[_CTRL], terminated.copy()
-        for a in (x, y, speed, ctrl, failure):
-            a.flags.writeable = False
-        if mask is None:
-            m = self._all_true
-        else:
-            m = mask.copy()
-            m.flags.writeable = False
-        extra: dict[str, Any] = {}
-        if self._measures_bound:
-            bound, score = rows[_BOUND], rows[_SCORE]
-            scored = np.isfinite(score) if mask is None else np.isfinite(score) & mask
-            bound.flags.writeable = False
-            extra.update(bound=bound, _bound=m)
-            if scored.any():
-                score.flags.writeable = scored.flags.writeable = False
-                extra.update(score=score, _score=scored)
-        return {
-            "x": x,
-            "y": y,
-            "speed": speed,
-            "reward_forward": speed,
-            "reward_ctrl": ctrl,
-            "numerical_failure": failure,
-            "_x": m,
-            "_y": m,
-            "_speed": m,
-            "_reward_forward": m,
-            "_reward_ctrl": m,
-            "_numerical_failure": m,
-        } | extra
-
     @serialised
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'.")
             return None
-        return tuple(self._renderer.frame(self._core, i) for i in range(self.num_envs))
+        return tuple(self._batch.renderer.frame(self._batch.core, i) for i in range(self.num_envs))
 
     @serialised
     def state_dict(self, index: int) -> dict[str, float]:
         """The float64 state of env ``index`` (see ``RollerRacerEnv.state_dict``)."""
-        return self._core.env_state(index)
+        return self._batch.core.env_state(index)
 
     @serialised
     def get_state(self) -> bytes:
         """The exact kernel state of all envs as bytes."""
-        return self._core.get_state()
+        return self._batch.core.get_state()
 
     @serialised
     def set_state(self, state: bytes) -> None:
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
-        self._core.set_state(state)
+        self._batch.core.set_state(state)
 
     @serialised
     def env_params(self, index: int) -> dict[str, float]:
         """The parameters env ``index`` runs with now (per env under domain randomization)."""
-        return self._core.env_params(index)
+        return self._batch.core.env_params(index)
 
     @serialised
     def __getstate__(self) -> dict[str, Any]:
-        return {
-            "kwargs": self._init_kwargs,
-            "core": self._core.get_state(),
-            "kernel": self._core.kernel,
-            "renderer": self._renderer,
-            "np_random": self._np_random,
-        }
+        return {"kwargs": self._init_kwargs, "np_random": self._np_random, **self._batch.getstate()}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(**state["kwargs"])  # type: ignore[misc]
-        self._core.set_state(state["core"])
-        self._core.kernel = state.get("kernel", "auto")
-        self._renderer = state["renderer"]
+        self._batch.setstate(state)
         self._np_random = state["np_random"]

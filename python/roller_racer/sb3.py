@@ -8,8 +8,6 @@ so nothing is stepped twice and the terminal observation is the true last one.
 from __future__ import annotations
 
 import dataclasses
-import math
-import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Sequence
@@ -29,28 +27,18 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvWrapper,
 )
 
-from roller_racer import _core
 from roller_racer.env import (
-    _BOUND,
-    _CTRL,
-    _FAIL,
-    _FWD,
-    _SCORE,
-    _X,
-    _Y,
     ENV_DEFAULTS,
     RollerRacerEnv,
     _as_actions,
+    _Batch,
     _check_num_envs,
     _check_options,
     _check_seed,
-    _configure,
     _fresh_seed,
-    _spaces,
     serialised,
 )
 from roller_racer.params import Limits, RacerParams, check_real
-from roller_racer.render import TraceRenderer
 from roller_racer.tasks import ENV_IDS, REGISTERED
 
 
@@ -72,7 +60,6 @@ class RollerRacerVecEnv(VecEnv):
     dt: float
     action_mode: str
     phase_clock: float | None
-    _measures_bound: bool
 
     def __init__(
         self,
@@ -97,20 +84,18 @@ class RollerRacerVecEnv(VecEnv):
         if unknown:
             raise ValueError(f"unknown env keyword(s) {sorted(unknown)}")
         cfg = {**defaults, **spec.kwargs, **env_kwargs}
-        self._lock = threading.RLock()
-        kw = _configure(self, {**cfg, "render_mode": render_mode})
-        self.env_kwargs = cfg
-        self.max_episode_steps = steps
         first_seed = _fresh_seed() if seed is None else _check_seed(seed)
-        self._core = _core.BatchCore(
+        self._batch = _Batch(
+            self,
+            {**cfg, "render_mode": render_mode},
             n,
             first_seed,
             max_episode_steps=steps,
             autoreset_mode="same_step",
-            **kw,
         )
-        obs_space, act_space = _spaces(self.limits, self.phase_clock)
-        super().__init__(n, obs_space, act_space)
+        self.env_kwargs = cfg
+        self.max_episode_steps = steps
+        super().__init__(n, self._batch.observation_space, self._batch.action_space)
         # SB3's VecEnv sets its own metadata; VecVideoRecorder reads render_fps from it
         self.metadata["render_fps"] = 1.0 / self.dt
         # like an env made by gym.make: the registered spec with this adapter's keywords
@@ -120,15 +105,14 @@ class RollerRacerVecEnv(VecEnv):
             kwargs={**cfg, "render_mode": render_mode},
             max_episode_steps=steps,
         )
-        od = self._core.obs_dim
+        od = self._batch.obs_dim
         self._obs = np.zeros((n, od), dtype=np.float32)
         self._final = np.zeros((n, od), dtype=np.float32)
         self._rew = np.zeros(n)
         self._term = np.zeros(n, dtype=bool)
         self._trunc = np.zeros(n, dtype=bool)
-        self._info = np.zeros((self._core.info_dim, n))  # one row per field
+        self._info = self._batch.info_buffer()
         self._actions: np.ndarray | None = None
-        self._renderer = TraceRenderer(n, enabled=render_mode is not None)
 
     @serialised
     def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
@@ -142,13 +126,11 @@ class RollerRacerVecEnv(VecEnv):
     def reset(self) -> VecEnvObs:
         for o in self._options:  # set through VecEnv's own attribute, they are checked here
             _check_options(o, (), "RollerRacerVecEnv.reset")
-        for i, s in enumerate(self._seeds):
-            if s is not None:
-                self._core.seed_env(i, _check_seed(s, f"seed[{i}]"))
+        self._batch.seed_each(self._seeds)
         self._reset_seeds()
         self._reset_options()
-        self._core.reset(self._obs, self._info)
-        self._renderer.reset(self._info[[_X, _Y]].T)
+        self._batch.core.reset(self._obs, self._info)
+        self._batch.renderer.reset(self._batch.positions(self._info))
         return self._obs.copy()
 
     @serialised
@@ -169,34 +151,16 @@ class RollerRacerVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
-        self._core.step(
+        self._batch.core.step(
             self._actions, self._obs, self._rew, self._term, self._trunc, self._info, self._final
         )
         self._actions = None
         dones = self._term | self._trunc
         if self.render_mode is not None:
-            self._renderer.record(self._info[[_X, _Y]].T)
+            self._batch.renderer.record(self._batch.positions(self._info))
             if dones.any():
-                self._renderer.reset(np.zeros((self.num_envs, 2)), dones)
-        # one list of Python floats per env from one call, then the dicts SB3 expects
-        infos: list[dict[str, Any]] = [
-            {
-                "x": x,
-                "y": y,
-                "speed": fwd,
-                "reward_forward": fwd,
-                "reward_ctrl": ctrl,
-                "numerical_failure": fail != 0.0,
-            }
-            for x, y, fwd, ctrl, fail in self._info[[_X, _Y, _FWD, _CTRL, _FAIL]].T.tolist()
-        ]
-        if self._measures_bound:  # the vehicle's bound, and the score where there is one
-            for info, bound, score in zip(
-                infos, self._info[_BOUND].tolist(), self._info[_SCORE].tolist(), strict=True
-            ):
-                info["bound"] = bound
-                if math.isfinite(score):
-                    info["score"] = score
+                self._batch.renderer.reset(np.zeros((self.num_envs, 2)), dones)
+        infos = self._batch.info_dicts(self._info)
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = self._final[i].copy()
             infos[i]["TimeLimit.truncated"] = bool(self._trunc[i] and not self._term[i])
@@ -208,12 +172,12 @@ class RollerRacerVecEnv(VecEnv):
     @serialised
     def __getstate__(self) -> dict[str, Any]:
         # everything but the native core, which travels as its exact state
-        state = {k: v for k, v in self.__dict__.items() if k not in ("_core", "_lock")}
-        state["_core"] = (self._core.get_state(), self._core.kernel)
+        state = {k: v for k, v in self.__dict__.items() if k != "_batch"}
+        state["_batch"] = self._batch.getstate()
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        core, kernel = state.pop("_core")
+        batch = state.pop("_batch")
         self.__init__(  # type: ignore[misc]
             state["num_envs"],
             seed=0,
@@ -223,14 +187,13 @@ class RollerRacerVecEnv(VecEnv):
             **state["env_kwargs"],
         )
         self.__dict__.update(state)
-        self._core.set_state(core)
-        self._core.kernel = kernel
+        self._batch.setstate(batch)
 
     @serialised
     def get_images(self) -> Sequence[np.ndarray | None]:
         if self.render_mode != "rgb_array":
             return [None] * self.num_envs
-        return [self._renderer.frame(self._core, i) for i in range(self.num_envs)]
+        return [self._batch.renderer.frame(self._batch.core, i) for i in range(self.num_envs)]
 
     @serialised
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
@@ -269,18 +232,18 @@ class RollerRacerVecEnv(VecEnv):
             raise TypeError(f"index must be an int, got {type(index).__name__}")
         if not 0 <= index < self.num_envs:
             raise ValueError(f"index must be in [0, {self.num_envs}), got {index}")
-        return self._core.env_params(int(index))
+        return self._batch.core.env_params(int(index))
 
     @serialised
     def get_state(self) -> bytes:
         """The exact kernel state of all envs as bytes."""
-        return self._core.get_state()
+        return self._batch.core.get_state()
 
     @serialised
     def set_state(self, state: bytes) -> None:
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
-        self._core.set_state(state)
-        self._core.observe(self._obs)
+        self._batch.core.set_state(state)
+        self._batch.core.observe(self._obs)
 
 
 # the wrappers gym.make and make_vec_env put around an env; any other one (the zoo's
@@ -385,7 +348,7 @@ class BoundRewardScale(VecEnvWrapper):
             isinstance(e.unwrapped, RollerRacerEnv) for e in base.envs
         ):  # make_vec_env's default, as rl-zoo3's enjoy builds it
             singles: list[Any] = [e.unwrapped for e in base.envs]
-            self._vehicle = lambda i: singles[i]._core.env_params(0)
+            self._vehicle = lambda i: singles[i]._batch.core.env_params(0)
             cfg, limits = singles[0]._init_kwargs, singles[0].limits
         else:
             raise TypeError(

@@ -49,6 +49,10 @@ pub struct FamilyGait {
 /// Largest sharpness accepted (C_N and the binomials stay well conditioned far beyond).
 pub const MAX_SHARPNESS: u32 = 64;
 
+/// The largest sharpness N that [`optimize_family`] searches unless told otherwise (the
+/// optimum of Table II is at N = 2; k_x barely moves past N = 8).
+pub const DEFAULT_MAX_SHARPNESS: u32 = 8;
+
 impl FamilyGait {
     /// Validates and builds the gait.
     pub fn new(alpha: f64, n: u32, period: f64, phi0: f64) -> Result<Self> {

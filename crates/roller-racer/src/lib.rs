@@ -32,12 +32,12 @@ pub mod stroke;
 
 pub use actuator::{braking_rate, command_rate_lanes, drive_rate, ActionMode};
 pub use batch::{
-    info, ActionScalar, AutoReset, Batch, EnvConfig, EnvState, Kernel, RewardAxis, StepOutput,
-    MAX_SUBSTEPS, OBS_BASE,
+    info, keyword, ActionScalar, AutoReset, Batch, EnvConfig, EnvState, Kernel, Keyword, Kind,
+    RewardAxis, StepOutput, Value, KEYWORDS, MAX_SUBSTEPS, OBS_BASE, OBS_NAMES,
 };
 pub use dynamics::{Model, PhiTerms};
 pub use error::{Error, Result};
 pub use integrator::{largest_stable_step, rk4_substep, KinState, Trig, RK4_REAL_STABILITY};
 pub use named::Named;
-pub use params::{Dynamics, Limits, Params, PARAM_NAMES, S1_MARGIN};
+pub use params::{Dynamics, Limits, Params, LIMIT_NAMES, PARAM_NAMES, S1_MARGIN};
 pub use render::{render_frame, View};

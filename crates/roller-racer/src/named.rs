@@ -12,6 +12,8 @@ pub trait Named: Copy + PartialEq + 'static {
     const FIELD: &'static str;
     /// Every value with its name, in the order an error message lists them.
     const NAMES: &'static [(&'static str, Self)];
+    /// The names alone, in the same order.
+    const LABELS: &'static [&'static str];
 
     /// The value's name.
     fn name(self) -> &'static str {
@@ -49,6 +51,7 @@ macro_rules! named {
         impl Named for $t {
             const FIELD: &'static str = $field;
             const NAMES: &'static [(&'static str, Self)] = &[$(($name, $v)),+];
+            const LABELS: &'static [&'static str] = &[$($name),+];
         }
         impl std::str::FromStr for $t {
             type Err = Error;
@@ -108,6 +111,8 @@ mod tests {
     use super::*;
 
     fn round_trips<T: Named + std::fmt::Debug>() {
+        let labels: Vec<&str> = T::NAMES.iter().map(|(n, _)| *n).collect();
+        assert_eq!(labels, T::LABELS);
         for (n, v) in T::NAMES {
             assert_eq!(T::from_name(n).unwrap(), *v);
             assert_eq!(v.name(), *n);

@@ -136,6 +136,10 @@ pub struct Limits {
     pub phidd_max: f64,
 }
 
+/// The limits' names, in the order of [`Limits::to_array`] (the keys of the `limits`
+/// keyword's dict).
+pub const LIMIT_NAMES: [&str; 3] = ["phi_max", "phid_max", "phidd_max"];
+
 impl Default for Limits {
     fn default() -> Self {
         Self {
@@ -151,6 +155,20 @@ impl Default for Limits {
 pub const S1_MARGIN: f64 = 0.05;
 
 impl Limits {
+    /// The limits in the order of [`LIMIT_NAMES`].
+    pub fn to_array(&self) -> [f64; 3] {
+        [self.phi_max, self.phid_max, self.phidd_max]
+    }
+
+    /// The limits from an array in the order of [`LIMIT_NAMES`].
+    pub fn from_array(v: [f64; 3]) -> Self {
+        Self {
+            phi_max: v[0],
+            phid_max: v[1],
+            phidd_max: v[2],
+        }
+    }
+
     /// Checks the limits on their own and against the geometry of `params`.
     pub fn validate(&self, params: &Params) -> Result<()> {
         check(

@@ -30,6 +30,12 @@ pub struct StrokeGait {
     breaks: Vec<f64>,
 }
 
+/// The most intervals [`StrokeGait::samples`] meshes a period with (10^7: 320 MB of samples).
+pub const MAX_SAMPLE_INTERVALS: usize = 10_000_000;
+
+/// Samples of a gait at the nodes of a mesh: (t, phi, phid, phidd).
+pub type StrokeSamples = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+
 impl StrokeGait {
     /// The stroke over [-amplitude, amplitude] with cruise rate `rate` and acceleration
     /// `accel` (all > 0 and finite). The rate reached is min(rate, sqrt(2 amplitude accel)).
@@ -103,6 +109,24 @@ impl StrokeGait {
         } else {
             -sign * self.accel
         }
+    }
+
+    /// One period on a uniform mesh of `intervals` intervals (1 to [`MAX_SAMPLE_INTERVALS`]):
+    /// (t, phi, phid, phidd) at the intervals + 1 nodes (t[0] = 0, t[-1] = T).
+    pub fn samples(&self, intervals: usize) -> Result<StrokeSamples> {
+        check(
+            (1..=MAX_SAMPLE_INTERVALS).contains(&intervals),
+            "intervals",
+            intervals as f64,
+            &format!("must be an integer in [1, {MAX_SAMPLE_INTERVALS}]"),
+        )?;
+        let period = self.period();
+        let t: Vec<f64> = (0..=intervals)
+            .map(|i| period * i as f64 / intervals as f64)
+            .collect();
+        let (phi, phid) = t.iter().map(|&x| self.phi_phid(x)).unzip();
+        let phidd = t.iter().map(|&x| self.phidd(x)).collect();
+        Ok((t, phi, phid, phidd))
     }
 
     /// The mean of phid^2 over the period ((rad/s)^2), in closed form.

@@ -139,6 +139,19 @@ pub const MAX_SUBSTEPS: u32 = 10_000;
 /// a phase clock of period T, [sin(2 pi t / T), cos(2 pi t / T)].
 pub const OBS_BASE: usize = 6;
 
+/// The observation's components, by name: the first [`OBS_BASE`] always, the last two with
+/// a phase clock.
+pub const OBS_NAMES: [&str; OBS_BASE + 2] = [
+    "phi",
+    "phid",
+    "v1",
+    "omega",
+    "sin_psi",
+    "cos_psi",
+    "sin_clock",
+    "cos_clock",
+];
+
 /// Info layout: field-major, one row of n values (one per env) per field, so that each
 /// field is a contiguous array over the batch (`info[field * n + env]`).
 pub mod info {

@@ -9,12 +9,13 @@
 //! own random stream seeded from its own seed, so results never depend on the batch size,
 //! the thread count or the kernel.
 //!
-//! Files: [`config`] (what defines an env), [`columns`] (the state and its views),
+//! Files: [`config`] (what defines an env), [`keywords`] (its constructor keywords), [`columns`] (the state and its views),
 //! [`step`] (one env step), [`threads`] (sharing a step), [`snapshot`] (the exact state as
 //! bytes).
 
 mod columns;
 mod config;
+mod keywords;
 mod snapshot;
 mod step;
 mod threads;
@@ -28,7 +29,10 @@ use crate::error::{check, Error, Result, Shown};
 use crate::integrator::Trig;
 
 use columns::{info_rows, row, write_info, Columns, Outs};
-pub use config::{info, AutoReset, EnvConfig, Kernel, RewardAxis, MAX_SUBSTEPS, OBS_BASE};
+pub use config::{
+    info, AutoReset, EnvConfig, Kernel, RewardAxis, MAX_SUBSTEPS, OBS_BASE, OBS_NAMES,
+};
+pub use keywords::{keyword, Keyword, Kind, Value, KEYWORDS};
 use snapshot::validate_env_state;
 use step::{obs_row, reset_env, reset_info, state_in_f32_range, write_obs};
 use threads::run;
