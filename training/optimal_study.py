@@ -4,7 +4,8 @@ policies trained at two control-cost weights placed on it.
 
     python training/optimal_study.py [--out docs]
 
-Writes <out>/optimal.md, <out>/optimal/*.png and <out>/optimal/study.json. Every bound is
+Writes <out>/optimal/*.png and <out>/optimal/study.json, and fills the tables of
+<out>/optimal.md (its marked sections; the prose around them is written by people). Every bound is
 solved by collocation (``analysis.optimal_gait``, CasADi) and set beside the kernel's closed
 form (``analysis.optimal_stroke``) and the family (5) optimum under the same limits.
 """
@@ -29,6 +30,7 @@ from roller_racer import Limits, analysis  # noqa: E402
 from roller_racer.cli import parse_dataclass  # noqa: E402
 from roller_racer.optimal import OptimalGait  # noqa: E402
 from roller_racer.sb3 import load_policy  # noqa: E402
+from roller_racer.sections import fill_page  # noqa: E402
 
 FACTORS = (0.5, 0.625, 0.75, 0.875, 1.0, 1.25, 1.5, 1.75, 2.0)
 #: phi_max is swept only up to 1.2 rad: beyond about 1 rad the heading swings so far that
@@ -312,177 +314,158 @@ def elasticity(rows: list[dict[str, Any]]) -> float:
     return float(np.log(hi["bound"] / lo["bound"]) / np.log(hi["value"] / lo["value"]))
 
 
-def findings(st: dict[str, Any]) -> list[str]:
-    """The study's conclusions, read off its numbers."""
-    out = []
-    el = {name: elasticity(rows) for name, rows in st["limits"].items()}
-    order = sorted(el, key=lambda k: -el[k])
-    out.append(
-        "- Which limit to buy: the bound's elasticity at the default is "
-        + ", ".join(f"{k} {el[k]:.2f}" for k in order)
-        + f" (a 1% larger {order[0]} gives {el[order[0]]:.2f}% more speed)."
+def _table(header: list[str], align: str, rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def tables(st: dict[str, Any], args: Args) -> dict[str, str]:
+    """The page's tables, by the name of their marked section in docs/optimal.md (the prose
+    around them is written by people)."""
+    d = st["default"]
+    fam = d["family_optimum"]
+    out: dict[str, str] = {}
+    out["optimal-default"] = _table(
+        ["quantity", "value"],
+        ["---", "---:"],
+        [
+            ["machine", f"{st['machine']}, 2 cores"],
+            ["k_x of the bound, collocation (m/s)", f"**{d['speed']:.4f}**"],
+            [
+                "collocation",
+                f"{d['mesh']} intervals, {len(d['starts'])} starts, {d['solve_seconds']:.0f} s",
+            ],
+            ["period T (s)", f"{d['period']:.4f}"],
+            ["binding", ", ".join(d["binding"])],
+            ["closed form, `analysis.optimal_stroke` (m/s)", f"{d['closed_form_speed']:.6f}"],
+            [
+                "family (5) optimum",
+                f"N = {fam['N']}, alpha = {fam['alpha']:.3f}, T = {fam['T']:.3f} s",
+            ],
+            [
+                "its k_x (m/s), of the bound",
+                f"{d['family_optimum_speed']:.4f}, {d['family_optimum_speed'] / d['speed']:.3f}",
+            ],
+            [
+                "tracked through the env, last 100 s of 300 s (m/s)",
+                f"{d['tracked_steady_speed']:.4f}",
+            ],
+        ],
     )
-    for name, rows in st["limits"].items():
-        i = next((k for k, r in enumerate(rows) if name not in r["binding"]), None)
-        if i:
-            r, prev = rows[i], rows[i - 1]
-            out.append(
-                f"- {name} stops binding between {prev['value']:.4g} and {r['value']:.4g}: from "
-                f"there the bound stays at {r['bound']:.4f} m/s, set by the other limits "
-                f"({', '.join(r['binding'])})."
-            )
+    rows = []
+    for name, sweep in st["limits"].items():
+        i = next((k for k, r in enumerate(sweep) if name not in r["binding"]), None)
+        free = (
+            [f"{sweep[i - 1]['value']:.4g}-{sweep[i]['value']:.4g}", f"{sweep[i]['bound']:.4f}"]
+            if i
+            else ["binds throughout", ""]
+        )
+        rows.append([name, f"{elasticity(sweep):.2f}", *free])
+    rows.sort(key=lambda r: -float(r[1]))
+    out["optimal-elasticity"] = _table(
+        ["limit", "elasticity d ln k_x / d ln limit", "stops binding between", "bound beyond"],
+        ["---", "---:", "---:", "---:"],
+        rows,
+    )
     rel = [
         (r["bound"] - r["closed_form"]) / r["closed_form"]
-        for rows in st["limits"].values()
-        for r in rows
+        for sweep in st["limits"].values()
+        for r in sweep
     ]
-    out.append(
-        "- At every limit setting of the sweep the optimum is a stroke gait: the collocation "
-        + (
-            "never exceeds the closed form"
-            if max(rel) <= 0
-            else f"exceeds the closed form by at most {max(rel):.1e} relative"
-        )
-        + f" and falls below it by at most {-min(rel):.1e} (the error of its "
-        f"{st['limits_mesh']}-interval "
-        "mesh, whose switch times fall between nodes)."
+    out["optimal-collocation-against-closed-form"] = _table(
+        ["sweep mesh", "largest excess over the closed form", "largest shortfall"],
+        ["---:", "---:", "---:"],
+        [[f"{st['limits_mesh']} intervals", f"{max(max(rel), 0.0):.1e}", f"{-min(rel):.1e}"]],
     )
-    full = st["front"][0]
-    past = [
-        r
-        for r in st["front"]
-        if r["reward_rate"] > full["speed"] - r["weight"] * full["ctrl_cost"] + 1e-3
-    ]
-    if past:
-        r = past[0]
-        prev = st["front"][st["front"].index(r) - 1]
-        out.append(
-            "- With a control cost the full stroke at the limits (bang-bang) stays optimal up to "
-            f"a ctrl_cost_weight between {prev['weight']:g} and {r['weight']:g} (at "
-            f"{r['weight']:g}: speed {r['speed']:.3f} m/s, reward rate {r['reward_rate']:.3f}). "
-            "Past it the optimum is not a stroke gait either: it beats the best stroke gait "
-            + ", ".join(
-                f"at w = {x['weight']:g} by {x['reward_rate'] - x['stroke_reward_rate']:.3f}"
-                for x in st["front"]
-                if x["reward_rate"] > x["stroke_reward_rate"] + 1e-3
-            )
-            + "."
-        )
-    for a in st["agents"]:
-        if abs(a["heading_turned"]) > np.pi:
-            out.append(
-                f"- PPO at w = {a['weight']:g} drives in circles (its heading turns "
-                f"{a['heading_turned']:.1f} rad in 100 s): {a['path_length_speed']:.2f} m/s along "
-                f"its path but {a['steady_speed']:.3f} m/s of net progress. The reward's axis "
-                '(`reward_axis="mean_heading"`, an average of the heading over '
-                "`heading_tau` = 1 s) follows a turning heading, so a curving gait earns reward "
-                f"({a['reward_rate']:.3f} per step) without going anywhere. The bound is over "
-                "straight gaits (the heading returns over a period), so it is no ceiling on the "
-                'env\'s reward for such a gait. `reward_axis="fixed"` closes the loophole by '
-                "construction (progress along a fixed axis averages to zero on a circle); a "
-                "longer `heading_tau` narrows it."
-            )
-        elif a["steady_speed"] < 0.01:
-            out.append(
-                f"- PPO at w = {a['weight']:g} stands still (reward rate {a['reward_rate']:.3f}): "
-                "phi = 0 is a local optimum of the reward, and in 600k steps exploration did not "
-                "leave it, although the bound's gait earns "
-                + next(f"{r['reward_rate']:.3f}" for r in st["front"] if r["weight"] == a["weight"])
-                + " per step."
-            )
+    parts = []
+    for name, sweep in st["limits"].items():
+        parts += [
+            f"**{name}** (elasticity d ln k_x / d ln {name} at the default: "
+            f"{elasticity(sweep):.2f})",
+            "",
+            _table(
+                [
+                    name,
+                    "bound (m/s)",
+                    "T (s)",
+                    "binds",
+                    "best stroke, closed form (m/s)",
+                    "family (5) optimum (m/s)",
+                ],
+                ["---:", "---:", "---:", "---", "---:", "---:"],
+                [
+                    [
+                        f"{r['value']:.4g}",
+                        f"{r['bound']:.4f}",
+                        f"{r['period']:.3f}",
+                        ", ".join(r["binding"]),
+                        f"{r['closed_form']:.4f}",
+                        f"{r['family_optimum']:.4f}",
+                    ]
+                    for r in sweep
+                ],
+            ),
+            "",
+        ]
+    out["optimal-limits"] = "\n".join(parts)
+    out["optimal-front"] = _table(
+        [
+            "w",
+            "speed (m/s)",
+            "mean a^2",
+            "reward rate",
+            "best stroke's reward rate",
+            "max phid",
+            "binds",
+        ],
+        ["---:", "---:", "---:", "---:", "---:", "---:", "---"],
+        [
+            [
+                f"{r['weight']:g}",
+                f"{r['speed']:.4f}",
+                f"{r['ctrl_cost']:.4f}",
+                f"{r['reward_rate']:.4f}",
+                f"{r['stroke_reward_rate']:.4f}",
+                f"{r['max_phid']:.2f}",
+                ", ".join(r["binding"]) or "none",
+            ]
+            for r in st["front"]
+        ],
+    )
+    bound_at = {r["weight"]: r["reward_rate"] for r in st["front"]}
+    out["optimal-agents"] = _table(
+        [
+            "agent",
+            "w",
+            "steady speed (m/s)",
+            "speed along its path (m/s)",
+            "heading turned in 100 s (rad)",
+            "mean a^2",
+            "reward rate",
+            "bound's reward rate",
+        ],
+        ["---", "---:", "---:", "---:", "---:", "---:", "---:", "---:"],
+        [
+            [
+                f"`{a['agent']}`",
+                f"{a['weight']:g}",
+                f"{a['steady_speed']:.3f}",
+                f"{a['path_length_speed']:.3f}",
+                f"{a['heading_turned']:.1f}",
+                f"{a['mean_action_sq']:.3f}",
+                f"{a['reward_rate']:.3f}",
+                f"{bound_at.get(a['weight'], float('nan')):.4f}",
+            ]
+            for a in st["agents"]
+        ],
+    )
     return out
 
 
 def write_page(path: Path, st: dict[str, Any], args: Args) -> None:
-    d = st["default"]
-    lines = [
-        "# The optimal-control bound",
-        "",
-        "Generated by `python training/optimal_study.py` (CasADi + IPOPT collocation; the kernel's "
-        f"closed form beside it), on {st['machine']}, 2 cores.",
-        "",
-        "## At the default limits",
-        "",
-        f"The fastest periodic gait the drive can make is the full stroke: phi from -phi_max to "
-        f"+phi_max and back, accelerating at phidd_max, cruising at phid_max, braking at "
-        f"phidd_max to rest at the far limit (bang-off-bang phidd). k_x = **{d['speed']:.4f} m/s** "
-        f"(collocation, {d['mesh']} intervals, solved in {d['solve_seconds']:.0f} s from "
-        f"{len(d['starts'])} starts), T = {d['period']:.4f} s; binding: "
-        f"{', '.join(d['binding'])}. The closed form (`analysis.optimal_stroke`) gives "
-        f"{d['closed_form_speed']:.6f} m/s; the family (5) optimum "
-        f"(N = {d['family_optimum']['N']}, "
-        f"alpha = {d['family_optimum']['alpha']:.3f}, T = {d['family_optimum']['T']:.3f} s) "
-        f"{d['family_optimum_speed']:.4f} m/s = {d['family_optimum_speed'] / d['speed']:.3f} of "
-        f"the bound. Tracked through the env (`OptimalGait.policy()`, 300 s, speed over the "
-        f"last 100 s) the gait runs at {d['tracked_steady_speed']:.4f} m/s.",
-        "",
-        "![the bound's gait](optimal/gait.png)",
-        "",
-        "## Findings",
-        "",
-        *findings(st),
-        "",
-        "## Which limit is worth buying",
-        "",
-        "Each limit scaled with the others at their defaults (collocation on "
-        f"{args.mesh} intervals, warm-started along the sweep):",
-        "",
-    ]
-    for name, rows in st["limits"].items():
-        lines += [
-            f"**{name}** (elasticity d ln k_x / d ln {name} at the default: "
-            f"{elasticity(rows):.2f})",
-            "",
-            f"| {name} | bound (m/s) | T (s) | binds | best stroke, closed form (m/s) | "
-            "family (5) optimum (m/s) |",
-            "|---:|---:|---:|---|---:|---:|",
-        ]
-        lines += [
-            f"| {r['value']:.4g} | {r['bound']:.4f} | {r['period']:.3f} | "
-            f"{', '.join(r['binding'])} | {r['closed_form']:.4f} | {r['family_optimum']:.4f} |"
-            for r in rows
-        ]
-        lines += [""]
-    lines += [
-        "![the bound against each limit](optimal/limits.png)",
-        "",
-        "## Speed against control cost",
-        "",
-        "With `ctrl_cost_weight` w the objective is the env's mean reward per step on a "
-        "straight periodic gait, k_x - w mean(a^2), with a = phid / phid_max (the action of a "
-        "policy that commands the rate it gets).",
-        "",
-        "| w | speed (m/s) | mean a^2 | reward rate | best stroke's reward rate | max phid | "
-        "binds |",
-        "|---:|---:|---:|---:|---:|---:|---|",
-    ]
-    lines += [
-        f"| {r['weight']:g} | {r['speed']:.4f} | {r['ctrl_cost']:.4f} | {r['reward_rate']:.4f} | "
-        f"{r['stroke_reward_rate']:.4f} | {r['max_phid']:.2f} | "
-        f"{', '.join(r['binding']) or 'none'} |"
-        for r in st["front"]
-    ]
-    lines += [
-        "",
-        "![the front](optimal/front.png)",
-        "",
-        "PPO trained with a control cost (`roller-racer train --algo ppo --set "
-        "env.ctrl_cost_weight=W,eval.select=reward_rate`, 600k steps, seed 0), measured in its "
-        "own env over the last 100 s of 300 s:",
-        "",
-        "| agent | w | steady speed (m/s) | speed along its path (m/s) | heading turned in 100 s "
-        "(rad) | mean a^2 | reward rate | bound's reward rate |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    bound_at = {r["weight"]: r["reward_rate"] for r in st["front"]}
-    lines += [
-        f"| `{a['agent']}` | {a['weight']:g} | {a['steady_speed']:.3f} | "
-        f"{a['path_length_speed']:.3f} | {a['heading_turned']:.1f} | {a['mean_action_sq']:.3f} "
-        f"| {a['reward_rate']:.3f} | {bound_at.get(a['weight'], float('nan')):.4f} |"
-        for a in st["agents"]
-    ]
-    lines += [""]
-    path.write_text("\n".join(lines))
+    """Fills the tables of ``path`` (docs/optimal.md), whose prose people write."""
+    fill_page(path, tables(st, args))
 
 
 if __name__ == "__main__":

@@ -5,7 +5,9 @@ optimum there; and why the nominal agent stalls where bang-bang does not.
 
     python training/robustness_study.py [--out docs] [--vehicles 64]
 
-Writes <out>/robustness.md, <out>/robustness/*.png and <out>/robustness/spread_*.json.
+Writes <out>/robustness/*.png, <out>/robustness/spread_*.json and study.json, and fills the
+tables of <out>/robustness.md (its marked sections; the prose around them is written by
+people). ``--page-only`` rewrites the tables from those files.
 """
 
 from __future__ import annotations
@@ -25,24 +27,29 @@ import numpy as np  # noqa: E402
 from roller_racer import BangBangFeedback, RollerRacerEnv, analysis  # noqa: E402
 from roller_racer import robustness as rb  # noqa: E402
 from roller_racer.cli import parse_dataclass  # noqa: E402
+from roller_racer.sections import fill_page  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SPREADS = (0.05, 0.1, 0.2)
 AMPLITUDES = (0.4, 0.5, 0.6, 0.7, 0.8)
+
+
 #: The heading of the page's hand-written part, which a new run of the study keeps.
-KEPT = "## Robust policies"
-
-
 @dataclass
 class Args:
     out: str = "docs"
     """where robustness.md and robustness/ go"""
     vehicles: int = 64
     """vehicles per spread"""
-    agents: str = "nominal=training/agents/ppo/RollerRacer-v0_1"
+    agents: str = (
+        "nominal=training/agents/ppo/RollerRacer-v0_1,"
+        "robust10=training/agents/robust10/ppo/RollerRacer-v0_1"
+    )
     """the agents, comma-separated name=folder"""
     collocation: int = 64
     """forward vehicles at +-10% (the first ones) whose bound is checked by collocation"""
+    page_only: bool = False
+    """only rewrite robustness.md's tables from robustness/*.json"""
 
 
 def _policy(folder: Path) -> tuple[Any, dict[str, Any]]:
@@ -100,6 +107,9 @@ def stall(folder: Path, seed: int = 2, spread: float = 0.1) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_dataclass(Args, argv, __doc__, command="robustness_study")
+    if args.page_only:
+        page_only(args)
+        return
     out = Path(args.out)
     figs = out / "robustness"
     figs.mkdir(parents=True, exist_ok=True)
@@ -214,184 +224,119 @@ def _table(res: dict[str, Any]) -> list[str]:
     return lines
 
 
-def write_page(
-    path: Path, res: dict[float, Any], study: dict[str, Any], named: dict[str, str], args: Args
-) -> None:
-    L = [
-        "# Robustness: the vehicle is not exactly Table II",
-        "",
-        "Written by `python training/robustness_study.py` (the figures are from its last run;",
-        f"{args.vehicles} vehicles per spread, reset seeds 0..{args.vehicles - 1}). Each Table II",
-        "parameter is drawn within the spread (the env's `domain_randomization`; vehicle i is",
-        "the one `reset(seed=i)` draws), every policy is driven from rest for 300 s on all of",
-        "them at once (one `RollerRacerVectorEnv`, no time limit), and each vehicle's speed is",
-        "divided by that vehicle's own bound. The same measurement for any agent:",
-        "",
-        "    roller-racer robustness training/agents/ppo/RollerRacer-v0_1 --vehicles 64",
-        "",
-        "and `roller-racer compare` adds it to every agent's report (32 vehicles at +-10%), the",
-        "benchmark to every run (docs/benchmark.md).",
-        "",
-        "Agents: " + ", ".join(f"`{n}` = `{p}`" for n, p in named.items()) + ".",
-        "",
-        "## How the speed is measured, and what it is divided by",
-        "",
-        "- **Speed:** the forward progress over the last 100 s: the net displacement of P",
-        "  projected on the mean heading of platform 1 over those 100 s (the plain mean of the",
-        "  continuous psi, the centre of its swing), over 100 s. It is signed: backwards counts",
-        "  as negative, as in the env's reward. A path that curves is a chord: an arc that turns",
-        "  by theta over the tail scores sinc(theta/2) of its path speed, and a circle scores",
-        "  nothing. This is what the bound maximises: k_x is the displacement along the mean of",
-        "  psi over a period whose heading returns.",
-        "- **The bound:** each vehicle's best stroke (phi from -A to +A and back at the",
-        "  acceleration limit, cruising at a rate; the kernel searches A and the rate), by the",
-        "  kernel's closed form, `analysis.optimal_stroke`: 0.13 s per vehicle, two at a time.",
-        "- **No forward gait:** on some vehicles every stroke drives the vehicle backwards. Where",
-        "  the best forward stroke is slower than 0.1 m/s the vehicle is listed and left out of",
-        "  the statistics (it would divide by zero): "
-        + "; ".join(f"+-{s:.0%}: {len(res[s]['no_forward'])} of {res[s]['vehicles']}" for s in res)
-        + ".",
-        "- **The heading's swing:** on one vehicle in 64 at +-10% platform 1 swings by +-210",
-        "  degrees each stroke. The env's reward axis, a moving average of the heading *vector*,",
-        "  then points against the centre of the swing: the reward pays as forward (+5.55 m/s)",
-        "  the full stroke that the bound, and this measure, count as backward (-5.55 m/s).",
-        "",
+def tables(
+    res: dict[float, Any], study: dict[str, Any], named: dict[str, str], args: Args
+) -> dict[str, str]:
+    """The page's tables, by the name of their marked section in docs/robustness.md (the
+    prose around them is written by people)."""
+    out: dict[str, list[str]] = {}
+    out["robustness-agents"] = [
+        "| agent | folder |",
+        "|---|---|",
+        *(f"| `{n}` | `{p}` |" for n, p in named.items()),
+    ]
+    out["robustness-no-forward"] = [
+        "| spread | vehicles | without a forward stroke (reset seeds) |",
+        "|---:|---:|---|",
+        *(
+            f"| +-{s:.0%} | {res[s]['vehicles']} | {len(res[s]['no_forward'])} "
+            f"({', '.join(str(v) for v in res[s]['no_forward']) or 'none'}) |"
+            for s in res
+        ),
     ]
     if study["collocation"]:
         cs = study["collocation"]
         ratio = np.array([c["collocation"] / c["stroke"] for c in cs])
         better = [c for c in cs if c["collocation"] > c["stroke"] * 1.005]
-        L += [
-            "### Is the best stroke the bound? Collocation on every forward vehicle at +-10%",
-            "",
-            "`analysis.optimal_gait` (direct multiple shooting over every periodic gait, CasADi",
-            f"and IPOPT) on the {len(cs)} vehicles with a forward stroke, "
-            f"{sum(c['seconds'] for c in cs) / 60:.0f} minutes: collocation over the best stroke "
-            f"is {np.median(ratio):.4f} in the median and at most {ratio.max():.3f}; it is more "
-            f"than 0.5% faster on {len(better)} of them:",
+        out["robustness-collocation"] = [
+            "| vehicles solved | minutes | collocation / best stroke, median | largest |"
+            " more than 0.5% faster on |",
+            "|---:|---:|---:|---:|---:|",
+            f"| {len(cs)} | {sum(c['seconds'] for c in cs) / 60:.0f} | {np.median(ratio):.4f} | "
+            f"{ratio.max():.3f} | {len(better)} |",
             "",
             "| vehicle | best stroke (m/s) | its amplitude, rate | collocation (m/s) |"
             " its period (s) | binds |",
             "|---:|---:|---:|---:|---:|---|",
-        ]
-        for c in better:
-            L.append(
+            *(
                 f"| {c['vehicle']} | {c['stroke']:.4f} | {c['amplitude']:.3f}, {c['rate']:.2f} | "
                 f"{c['collocation']:.4f} | {c['period']:.3f} | {', '.join(c['binding'])} |"
-            )
-        L += [
-            "",
-            "The closed form is the bound on the fast vehicles; on slow ones, where the best",
-            "stroke is at the joint limit, collocation finds gaits of another shape and a",
-            "longer period. Against the larger of the two bounds the scores at +-10% become:",
-            "",
-            *_table({"summary": study["rescored"]}),
-            "",
-            "`roller-racer robustness --collocation` divides by that larger bound. Vehicles",
-            "without a forward stroke are left out before collocation; on two of them",
-            "(reset seeds 2 and 10) collocation finds slow forward gaits, 0.066 and 0.177 m/s,",
-            "at the longest period it allows (5 s).",
-            "",
+                for c in better
+            ),
         ]
+        out["robustness-collocation-rescored"] = _table({"summary": study["rescored"]})
     for spread in SPREADS:
         r = res[spread]
-        L += [
-            f"## +-{spread:.0%}",
-            "",
-            f"{r['vehicles'] - len(r['no_forward'])} vehicles with a forward stroke; the bound "
-            f"ranges over {r['bound_summary']['min']:.2f}..{r['bound_summary']['max']:.2f} m/s "
-            f"(median {r['bound_summary']['median']:.2f}).",
+        b = r["bound_summary"]
+        out[f"robustness-spread-{spread:g}"] = [
+            "| vehicles with a forward stroke | bound, min (m/s) | median | max |",
+            "|---:|---:|---:|---:|",
+            f"| {r['vehicles'] - len(r['no_forward'])} of {r['vehicles']} | {b['min']:.2f} | "
+            f"{b['median']:.2f} | {b['max']:.2f} |",
             "",
             *_table(r),
             "",
             f"![+-{spread:.0%}](robustness/spread_{spread:g}.png)",
-            "",
         ]
-    L += [
-        "`own_stroke` is each vehicle's bound gait tracked through the env (`StrokeGait`): a",
-        "check of the measurement, and proof that the bound is reachable through the env's",
-        "50 Hz rate commands. `nominal_stroke` is Table II's best stroke (the full stroke at",
-        "the rate limit) on every vehicle; `bang_bang_0.7` the feedback gait reversing at",
-        "0.7 rad, whose braking drive makes it the same full stroke.",
-        "",
-        "## Why no fixed gait is robust",
-        "",
-        "The best stroke's amplitude moves from vehicle to vehicle, and k_x is steep in it:",
-        "",
-        "![the best stroke over the vehicles](robustness/best_stroke.png)",
-        "",
-        "Fixed strokes on every vehicle at +-10% (the kernel's k_x of the exact stroke over",
-        "each vehicle's bound):",
-        "",
+    out["robustness-fixed-strokes"] = [
         "| amplitude (rad) | median | 10th percentile | worst |",
         "|---:|---:|---:|---:|",
-    ]
-    for A, s in study["fixed_strokes"].items():
-        L.append(f"| {float(A):.1f} | {s['median']:.3f} | {s['p10']:.3f} | {s['worst']:.3f} |")
-    L += [
-        "",
-        "No amplitude keeps the 10th percentile above 0.35: a policy that reaches the targets",
-        "has to find each vehicle's stroke while it drives.",
-        "",
+        *(
+            f"| {float(A):.1f} | {s['median']:.3f} | {s['p10']:.3f} | {s['worst']:.3f} |"
+            for A, s in study["fixed_strokes"].items()
+        ),
     ]
     st = study["stall"]
     if st:
         names = st["names"]
-        L += [
-            f"## Why the nominal agent stalls (+-{st['spread']:.0%}, reset seed {st['seed']})",
-            "",
-            f"- On this vehicle every stroke drives it backwards: the full stroke's k_x is "
-            f"{st['kx_full_stroke']:.2f} m/s. Bang-bang 'moves' at 2.36 m/s by the unsigned",
-            "  displacement, but backwards (its mean v1 over the tail is "
-            f"{st['bang_bang_mean_v1']:.2f} m/s); the reward counts that as negative.",
-            f"- The agent sits at a joint limit {st['pinned_fraction']:.0%} of the time: a fixed "
-            "point of the deterministic policy.",
-            "- Pinned, the vehicle turns (phi != 0 is a curvature). The reward axis, a moving",
-            "  average of the heading, lags the turning heading, so sin(psi - axis) and",
-            "  cos(psi - axis) leave the range the policy was trained in. There its action",
-            "  pushes into the limit, which keeps it turning: the loop closes.",
+        out["robustness-stall"] = [
+            "| vehicle (+-10%, reset seed) | full stroke's k_x (m/s) | bang-bang's mean v1 over"
+            " the tail (m/s) | time at a joint limit |",
+            "|---:|---:|---:|---:|",
+            f"| {st['seed']} | {st['kx_full_stroke']:.2f} | {st['bang_bang_mean_v1']:.2f} | "
+            f"{st['pinned_fraction']:.0%} |",
             "",
             "| t (s) | " + " | ".join(names) + " | action |",
             "|---:|" + "---:|" * (len(names) + 1),
             "| training mean | " + " | ".join(f"{m:.3f}" for m in st["train_mean"]) + " | |",
             "| training std | " + " | ".join(f"{m:.3f}" for m in st["train_std"]) + " | |",
-        ]
-        for s in st["samples"]:
-            L.append(
+            *(
                 f"| {s['t']:.0f} | "
                 + " | ".join(
                     f"{o:.3f} ({z:+.1f} sd)" for o, z in zip(s["obs"], s["normalised"], strict=True)
                 )
                 + f" | {s['action']:.2f} |"
-            )
-        L += [
-            "",
-            "The action with one observation set to its training mean (the others as observed):",
-            "",
+                for s in st["samples"]
+            ),
+        ]
+        out["robustness-stall-released"] = [
             "| t (s) | " + " | ".join(names) + " |",
             "|---:|" + "---:|" * len(names),
-        ]
-        for s in st["samples"]:
-            L.append(
+            *(
                 f"| {s['t']:.0f} | "
                 + " | ".join(f"{s['action_if_mean'][n]:.2f}" for n in names)
                 + " |"
-            )
-        L += [
-            "",
-            "Only the heading observation releases it: with sin(psi - axis) at its training",
-            "mean the action reverses. The stall is the policy's, outside its training range;",
-            "the vehicle itself offers no forward gait faster than the 0.07 m/s collocation",
-            "finds, so the best a policy can do there is nearly nothing.",
-            "",
+                for s in st["samples"]
+            ),
         ]
-    # the hand-written section on the robust policies (from its heading on) is kept
-    kept = ""
-    if path.is_file():
-        old = path.read_text()
-        at = old.find(KEPT)
-        kept = old[at:] if at >= 0 else ""
-    path.write_text("\n".join(L) + "\n" + kept)
+    return {name: "\n".join(lines) for name, lines in out.items()}
+
+
+def write_page(
+    path: Path, res: dict[float, Any], study: dict[str, Any], named: dict[str, str], args: Args
+) -> None:
+    """Fills the tables of ``path`` (docs/robustness.md), whose prose people write."""
+    fill_page(path, tables(res, study, named, args))
+
+
+def page_only(args: Args) -> None:
+    """Rewrites the page's tables from the last run's result files."""
+    out = Path(args.out)
+    figs = out / "robustness"
+    res = {s: json.loads((figs / f"spread_{s:g}.json").read_text()) for s in SPREADS}
+    study = json.loads((figs / "study.json").read_text())
+    named = dict(item.split("=", 1) for item in args.agents.split(",") if item.strip())
+    write_page(out / "robustness.md", res, study, named, args)
 
 
 if __name__ == "__main__":
