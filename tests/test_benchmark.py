@@ -103,6 +103,15 @@ def test_the_bound_is_the_best_stroke_of_the_envs_own_limits(limits):
     assert benchmark.bound_of(kwargs) == pytest.approx(corner, rel=1e-7)
 
 
+def _machines(text: str) -> dict[str, set[str]]:
+    """The report's machine table: each machine with the entries measured on it."""
+    rows = [r for r in text.splitlines() if r.startswith("| ") and " cores | " in r]
+    return {
+        machine: set(entries.split(", "))
+        for machine, entries in (r.strip("| ").split(" | ") for r in rows)
+    }
+
+
 def test_a_small_grid_resumes_commits_and_reports(tmp_path):
     subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
     for k, v in (("user.email", "t@t"), ("user.name", "t")):
@@ -156,22 +165,22 @@ def test_a_small_grid_resumes_commits_and_reports(tmp_path):
         assert all(after[f] == before[f] for f in files[1:])
         # one machine is named once; runs from two are grouped by machine, entry by entry
         here = benchmark.machine()
-        assert f"Machine: {here['cpu']}, {here['cores']} cores;" in report.read_text()
+        mine = f"{here['cpu']}, {here['cores']} cores"
+        assert _machines(report.read_text()) == {mine: {"ppo", "a2c"}}
         moved = json.loads(files[0].read_text())
         moved["machine"]["cpu"] = "Another CPU"
         files[0].write_text(json.dumps(moved))
         benchmark.main([*argv, "--report-only"])
         text = report.read_text()
-        assert "Machine: " not in text and "Machines (wall times compare within one): " in text
-        # the hand-written section survives a new report, in its place before the runs
-        kept = f"{benchmark.KEPT}\n\nNotes a person wrote.\n\n- one\n- two\n"
+        other = f"Another CPU, {moved['machine']['cores']} cores"
+        assert _machines(text) == {mine: {"ppo", "a2c"}, other: {"a2c"}}
+        # what a person wrote outside the marked sections survives a new report, in its place
+        kept = "## What mattered\n\nNotes a person wrote.\n\n- one\n- two\n"
         report.write_text(text.replace("## Runs", kept + "\n## Runs"))
         benchmark.main([*argv, "--report-only"])
         new = report.read_text()
-        assert new.count(benchmark.KEPT) == 1 and kept + "\n## Runs" in new
+        assert new.count("## What mattered") == 1 and kept + "\n## Runs" in new
         assert new.replace(kept + "\n", "") == text
-        assert f"Another CPU, {moved['machine']['cores']} cores (a2c)" in text
-        assert f"{here['cpu']}, {here['cores']} cores (" in text
     finally:
         os.chdir(cwd)
 

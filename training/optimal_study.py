@@ -314,7 +314,7 @@ def elasticity(rows: list[dict[str, Any]]) -> float:
     return float(np.log(hi["bound"] / lo["bound"]) / np.log(hi["value"] / lo["value"]))
 
 
-def _table(header: list[str], align: str, rows: list[list[str]]) -> str:
+def _table(header: list[str], align: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)

@@ -18,9 +18,11 @@ at a time, one per core: their wall times are then those of a shared machine, as
 says).
 
 The report (``--report`` path, default docs/benchmark.md, with plots in docs/benchmark/)
-aggregates with rliable: the IQM with a 95% stratified-bootstrap interval, the median, the
-minimum and the fraction of seeds above 0.95; performance profiles; IQM sample-efficiency
-curves over env steps and over training seconds; medians of the time to 0.95 and 0.99.
+fills the page's marked sections with tables and plots; the prose around them is written by
+people and kept. It aggregates with rliable: the IQM with a 95% stratified-bootstrap
+interval, the median, the minimum and the fraction of seeds above 0.95; performance
+profiles; IQM sample-efficiency curves over env steps and over training seconds; medians of
+the time to 0.95 and 0.99.
 Each run's best model is also driven on ``--robustness-vehicles`` vehicles (32) within
 +-``ROBUSTNESS["spread"]`` (10%) of Table II (``roller_racer.robustness``, each vehicle against its
 own bound): the report's robustness column is the median over the seeds of each run's
@@ -46,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from roller_racer.cli import UserError, output_dir, output_file, parse_dataclass
+from roller_racer.sections import fill_page
 
 #: crossq.yaml's actor and BatchRenorm settings before they were changed: CrossQ's defaults
 CROSSQ_V3 = "hyperparams.policy_delay=3,policy_kwargs.renorm_warmup_steps=100000"
@@ -160,9 +163,24 @@ GRID: dict[str, tuple[Any, ...]] = {
 EVAL_SEED_OFFSET = 1_000_000
 THRESHOLDS = (0.95, 0.99)
 RESULTS = Path("training/benchmark")
-#: The heading of the report's hand-written part (what mattered and why), which a new report
-#: keeps as it is, between the plots and the table of runs.
-KEPT = "## What mattered"
+#: A new report's page: its marked sections, for a person to write the prose around (the
+#: report fills the sections of an existing page and leaves the rest as it is).
+PAGE = """# Benchmark: SB3 algorithms against the optimal-control bound
+
+<!-- benchmark-setup -->
+<!-- /benchmark-setup -->
+
+<!-- benchmark-table -->
+<!-- /benchmark-table -->
+
+<!-- benchmark-plots -->
+<!-- /benchmark-plots -->
+
+## Runs
+
+<!-- benchmark-runs -->
+<!-- /benchmark-runs -->
+"""
 
 
 def machine() -> dict[str, Any]:
@@ -412,21 +430,9 @@ def _curves(runs: list[dict[str, Any]], key: str, grid: np.ndarray) -> np.ndarra
     return out
 
 
-def _kept(report: Path) -> list[str]:
-    """The lines of the old report's hand-written section (from ``KEPT`` to the next heading
-    of its level), none where it has none."""
-    if not report.is_file():
-        return []
-    old = report.read_text().split("\n")
-    if KEPT not in old:
-        return []
-    start = old.index(KEPT)
-    end = next((i for i in range(start + 1, len(old)) if old[i].startswith("## ")), len(old))
-    return old[start:end]
-
-
 def write_report(results: Path, report: Path) -> dict[str, Any]:
-    """docs/benchmark.md and its plots from the result files."""
+    """The tables and plots of docs/benchmark.md from the result files, into its marked
+    sections (the prose around them is written by people; a new page is ``PAGE``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -491,27 +497,22 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     for e, runs in data.items():
         for m in sorted({f"{r['machine']['cpu']}, {r['machine']['cores']} cores" for r in runs}):
             by_machine.setdefault(m, []).append(e)
-    if len(by_machine) == 1:
-        machines = f"Machine: {next(iter(by_machine))}"
-    else:
-        machines = "Machines (wall times compare within one): " + "; ".join(
-            f"{m} ({', '.join(es)})" for m, es in by_machine.items()
-        )
     jobs = sorted({r.get("jobs", 1) for runs in data.values() for r in runs})
 
     def fmt(v: float | None, spec: str) -> str:
         return "not reached" if v is None else format(v, spec)
 
-    lines = [
-        "# Benchmark: SB3 algorithms against the optimal-control bound",
+    setup = [
+        "| the bound (m/s) | runs at a time | IQM's 95% interval |",
+        "|---:|---:|---|",
+        f"| {bound:.4f} | {', '.join(map(str, jobs))} | rliable, stratified bootstrap, "
+        "2000 resamples |",
         "",
-        "Written by `roller-racer benchmark` from the result files in `training/benchmark/`",
-        "(one per algorithm and seed). Score = the deterministic policy's steady speed in the",
-        f"default env / the optimal-control bound ({bound:.4f} m/s); each run's score is that of",
-        "its best evaluation. Evaluation seeds are apart from the training seeds.",
-        f"{machines}; runs at a time: {', '.join(map(str, jobs))}.",
-        "IQM and its 95% interval: rliable (stratified bootstrap, 2000 resamples).",
-        "",
+        "| machine (wall times compare within one) | entries |",
+        "|---|---|",
+        *(f"| {m} | {', '.join(es)} |" for m, es in by_machine.items()),
+    ]
+    table = [
         "| algorithm | seeds | budget (steps) | IQM score [95% CI] | median | min | best |"
         " seeds >= 0.95 | median time to 0.95 (s; steps) | median time to 0.99 (s; steps) |"
         " robustness: median; 10th percentile | median best reward rate / bound |",
@@ -520,7 +521,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     for e, s in summary.items():
         t95, t99 = s["median_seconds_to"]["0.95"], s["median_seconds_to"]["0.99"]
         n95, n99 = s["median_steps_to"]["0.95"], s["median_steps_to"]["0.99"]
-        lines.append(
+        table.append(
             f"| {e} | {s['seeds']} | {s['budget']:,} | {s['iqm']:.3f} "
             f"[{s['ci'][0]:.3f}, {s['ci'][1]:.3f}] | {s['median']:.3f} | {s['min']:.3f} | "
             f"{s['max']:.3f} | {100 * s['above_0.95']:.0f}% | {fmt(t95, '.0f')}; "
@@ -532,28 +533,15 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
             )
             + f" {s['reward_median']:.3f} |"
         )
-    lines += [
+    name = figs.name
+    plots = [
+        f"![performance profiles]({name}/profiles.png)",
         "",
-        "Times to a threshold are medians over the seeds that reached it, shown where more",
-        "than half did; training seconds exclude the evaluations.",
-        f"Robustness: each run's best model on {ROBUSTNESS['vehicles']} vehicles within "
-        f"+-{ROBUSTNESS['spread']:.0%} of Table II, scored against each vehicle's own bound "
-        "(`roller-racer robustness`, docs/robustness.md); the column gives the medians over "
-        "the seeds of each run's median and 10th percentile.",
-        "Reward rate: the mean reward per step over the same tail, the env's own objective",
-        "(the speed along a 1 s moving average of the heading). It pays a slowly circling",
-        "full stroke as much as the straight one, or more; the score, the chord over the",
-        "tail, does not. A run with a high reward rate and a low score circles.",
+        f"![IQM score over env steps]({name}/steps.png)",
         "",
-        "![performance profiles](benchmark/profiles.png)",
-        "",
-        "![IQM score over env steps](benchmark/steps.png)",
-        "",
-        "![IQM score over training seconds](benchmark/seconds.png)",
-        "",
-        *_kept(report),
-        "## Runs",
-        "",
+        f"![IQM score over training seconds]({name}/seconds.png)",
+    ]
+    runs_table = [
         "| algorithm | seed | best score | final score | best reward rate / bound |"
         " training s | steps to 0.95 | steps to 0.99 |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
@@ -561,13 +549,23 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     for e, runs in data.items():
         for r in runs:
             t = r["time_to"]
-            lines.append(
+            runs_table.append(
                 f"| {e} | {r['seed']} | {r['best_score']:.4f} | {r['final_score']:.4f} | "
                 f"{reward_score(r):.4f} | {r['train_seconds']:.0f} | "
                 f"{fmt(t['0.95'] and t['0.95']['steps'], ',.0f')} | "
                 f"{fmt(t['0.99'] and t['0.99']['steps'], ',.0f')} |"
             )
-    report.write_text("\n".join(lines) + "\n")
+    if not report.is_file():
+        report.write_text(PAGE)
+    fill_page(
+        report,
+        {
+            "benchmark-setup": "\n".join(setup),
+            "benchmark-table": "\n".join(table),
+            "benchmark-plots": "\n".join(plots),
+            "benchmark-runs": "\n".join(runs_table),
+        },
+    )
     print(f"wrote {report} and {figs}/*.png")
     return summary
 

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from roller_racer.cli import UserError
+from roller_racer.sections import fill
 
 #: the task of this grid
 TASK = "RollerRacerRandom-v0"
@@ -516,7 +517,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         ("benchmark-random-plots", plots),
         ("benchmark-random-runs", runs_table),
     ):
-        text = fill_section(text, mark, "\n".join(body))
+        text = fill(text, mark, "\n".join(body), append=True)
     report.write_text(text)
     print(f"wrote {report} and {figs}/*.png")
     return summary
@@ -524,17 +525,6 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
 
 def _machine_text(r: dict[str, Any]) -> str:
     return f"{r['machine']['cpu']}, {r['machine']['cores']} cores"
-
-
-def fill_section(text: str, mark: str, body: str) -> str:
-    """``text`` with its marked section (``<!-- mark -->`` ... ``<!-- /mark -->``) replaced
-    by ``body``; a text without the section gets it at its end."""
-    import re
-
-    section = f"<!-- {mark} -->\n{body}\n<!-- /{mark} -->"
-    pattern = re.compile(rf"<!-- {re.escape(mark)} -->\n.*?<!-- /{re.escape(mark)} -->", re.S)
-    new, n = pattern.subn(lambda _: section, text)
-    return new if n else text.rstrip("\n") + "\n\n" + section + "\n"
 
 
 def plan(entries: list[str], seeds: list[int] | None, results: Path) -> list[tuple[str, int]]:

@@ -12,8 +12,9 @@ bounds (``<!-- teacher-collocation -->``), from the committed result files.
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
+
+from roller_racer.sections import fill_page
 
 ROOT = Path(__file__).resolve().parents[2]
 TASK = ROOT / "training" / "experiments" / "RollerRacerRandom-v0"
@@ -118,11 +119,7 @@ def collocation() -> str:
 
 
 def fill(doc: Path, mark: str, body: str) -> None:
-    pattern = re.compile(rf"<!-- {mark} -->\n.*?<!-- /{mark} -->", re.S)
-    text = doc.read_text()
-    new, n = pattern.subn(lambda _: f"<!-- {mark} -->\n{body}\n<!-- /{mark} -->", text)
-    assert n == 1, f"{doc}: no {mark} section"
-    doc.write_text(new)
+    fill_page(doc, {mark: body})
 
 
 def main() -> None:
