@@ -21,6 +21,8 @@ import roller_racer
 from roller_racer import RollerRacerEnv, RollerRacerVectorEnv, _core
 from roller_racer.env import _AUTORESET, ENV_DEFAULTS, KEYWORDS
 
+from extras import need
+
 TABLE = _core.env_keywords()
 NAMES = [k[0] for k in TABLE]
 ENV_NAMES = [k[0] for k in TABLE if not k[3]]
@@ -69,7 +71,9 @@ def test_the_env_classes_take_every_keyword_in_order_with_the_tables_defaults():
 
 
 def test_the_sb3_vecenv_accepts_every_keyword_and_refuses_others():
-    sb3 = pytest.importorskip("roller_racer.sb3")
+    need("stable_baselines3")
+    from roller_racer import sb3
+
     for name in ENV_NAMES:
         venv = sb3.RollerRacerVecEnv(2, seed=0, **{name: ENV_DEFAULTS[name]})
         assert venv.env_kwargs[name] == ENV_DEFAULTS[name]

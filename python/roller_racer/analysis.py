@@ -20,6 +20,7 @@ from roller_racer.params import (
     coerce_limits,
     coerce_params,
 )
+from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS
 
 ParamsLike = RacerParams | dict[str, float] | None
 
@@ -185,7 +186,7 @@ class Policy(Protocol):
 
 def rollout(
     policy: Policy,
-    seconds: float = 300.0,
+    seconds: float = EPISODE_SECONDS,
     env_kwargs: dict[str, Any] | None = None,
     seed: int = 0,
 ) -> dict[str, np.ndarray]:
@@ -230,8 +231,8 @@ def rollout(
 
 def steady_speed(
     policy: Policy,
-    seconds: float = 300.0,
-    tail: float = 100.0,
+    seconds: float = EPISODE_SECONDS,
+    tail: float = TAIL_SECONDS,
     env_kwargs: dict[str, Any] | None = None,
     seed: int = 0,
 ) -> float:

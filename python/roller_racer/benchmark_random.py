@@ -50,6 +50,7 @@ import numpy as np
 
 from roller_racer.cli import UserError
 from roller_racer.sections import fill
+from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS
 
 #: the task of this grid
 TASK = "RollerRacerRandom-v0"
@@ -94,8 +95,8 @@ HELD_OUT: dict[str, Any] = {
     "spread": 0.1,
     "vehicles": 64,
     "seed": 0,
-    "seconds": 300.0,
-    "tail": 100.0,
+    "seconds": EPISODE_SECONDS,
+    "tail": TAIL_SECONDS,
     "min_bound": 0.1,
 }
 #: issue #27's targets for a run: median, 10th percentile, Table II

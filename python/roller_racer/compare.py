@@ -42,6 +42,7 @@ from roller_racer import (  # noqa: E402
 from roller_racer.cli import UserError, output_dir, parse_dataclass  # noqa: E402
 from roller_racer.gaits import TabulatedGait  # noqa: E402
 from roller_racer.sb3 import load_policy  # noqa: E402
+from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS  # noqa: E402
 
 
 @dataclass
@@ -51,9 +52,9 @@ class Args:
     committed agent's (training/agents/ppo/RollerRacer-v0_1)"""
     which: str = "best"
     """best (the model the run kept by its eval.select: steady speed by default) or final"""
-    seconds: float = 300.0
+    seconds: float = EPISODE_SECONDS
     """length of each measured run (s)"""
-    tail: float = 100.0
+    tail: float = TAIL_SECONDS
     """the steady speed is the displacement over the last `tail` seconds over `tail`"""
     seed: int = 0
     """seed of the measured env"""

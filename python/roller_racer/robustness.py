@@ -60,6 +60,7 @@ import numpy as np
 from roller_racer import BangBangFeedback, RollerRacerVectorEnv, analysis
 from roller_racer.gaits import StrokeGait
 from roller_racer.params import check_real
+from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS
 
 #: The hand-made gaits driven beside the policy, in the order they are reported.
 GAITS = ("bang_bang_0.7", "nominal_stroke", "own_stroke")
@@ -78,9 +79,9 @@ class Args:
     """how many vehicles are drawn"""
     seed: int = 0
     """vehicle i is drawn by the reset with seed + i"""
-    seconds: float = 300.0
+    seconds: float = EPISODE_SECONDS
     """length of each run from rest (s)"""
-    tail: float = 100.0
+    tail: float = TAIL_SECONDS
     """the speed is the forward progress over the last `tail` seconds over `tail`"""
     min_bound: float = 0.1
     """vehicles whose best forward stroke is slower than this (m/s) are left out of the scores"""
@@ -173,8 +174,8 @@ def drive(
     vehicles: int,
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
-    seconds: float = 300.0,
-    tail: float = 100.0,
+    seconds: float = EPISODE_SECONDS,
+    tail: float = TAIL_SECONDS,
 ) -> dict[str, np.ndarray]:
     """Runs ``policy`` (batched, SB3's ``predict``) from rest on every vehicle for
     ``seconds``; returns per vehicle the forward progress speed over the last ``tail``
@@ -272,8 +273,8 @@ def evaluate(
     vehicles: int,
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
-    seconds: float = 300.0,
-    tail: float = 100.0,
+    seconds: float = EPISODE_SECONDS,
+    tail: float = TAIL_SECONDS,
     min_bound: float = 0.1,
     gaits: bool = True,
     collocation: bool = False,

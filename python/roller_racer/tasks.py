@@ -29,9 +29,12 @@ from typing import Any
 #: ``max_episode_steps`` meaning "the registered task's episode length"
 REGISTERED = "registered"
 
-#: the scored tasks' episode length (s) and the start of the scored part (s)
+#: the measurement protocol, one home for every measure of a policy's speed (the scored
+#: tasks' score, `roller-racer robustness`, `compare`, the benchmarks): an episode of
+#: EPISODE_SECONDS from rest, scored over its last TAIL_SECONDS, from SCORE_FROM on (s)
 EPISODE_SECONDS = 300.0
-SCORE_FROM = 200.0
+TAIL_SECONDS = 100.0
+SCORE_FROM = EPISODE_SECONDS - TAIL_SECONDS
 #: the slowest bound (m/s) a drawn vehicle may have
 MIN_BOUND = 0.1
 #: the env step of every task (s): the env's default
