@@ -5,8 +5,8 @@ the gaits, the analysis and the bound, the renderer, the policies and the tasks.
 everything else in the package: training, comparison, the benchmarks, the robustness study,
 the adaptive stroke and the teacher, tuning, RLlib, the zoo hook and the command line. No
 library module may import a lab module, not even inside a function, and importing the
-library must load none. The lab's own modules still import one another in a circle. This
-file does not test that circle; docs/layout.md says what is left.
+library must load none. No module of the package, library or lab, takes part in an import
+circle.
 """
 
 from __future__ import annotations
@@ -70,6 +70,7 @@ def test_every_module_of_the_package_is_either_library_or_lab():
         "bench",
         "benchmark",
         "benchmark_random",
+        "grid",
         "cli",
         "compare",
         "reproduce",
@@ -104,10 +105,11 @@ def test_importing_the_library_loads_no_lab_module():
     assert loaded >= LIBRARY - {"__init__"}
 
 
-def test_the_library_has_no_import_circle():
-    graph = {m: _imports(PACKAGE / f"{m}.py") & LIBRARY - {m} for m in LIBRARY}
-    # the package's __init__ imports the library's modules; a library module that imported a
-    # name from the package would close a circle that only the import order resolves
+def test_the_package_has_no_import_circle():
+    """Not even through a function-local import: every module of the package, library and
+    lab, sits above the modules it imports."""
+    modules = {p.stem for p in PACKAGE.glob("*.py")}
+    graph = {m: _imports(PACKAGE / f"{m}.py") - {m} for m in modules}
     seen: dict[str, int] = {}
 
     def visit(m: str, path: list[str]) -> None:

@@ -40,8 +40,8 @@ import numpy as np
 import yaml
 
 from roller_racer import RollerRacerVectorEnv, analysis
-from roller_racer.gaits import StrokeGait
-from roller_racer.params import coerce_limits
+from roller_racer.gaits import StrokeGait, WaistedStrokeGait
+from roller_racer.params import Limits, coerce_limits
 
 #: the probe's length (env steps: 15 s at the default dt)
 PROBE_STEPS = 750
@@ -263,6 +263,65 @@ class AdaptiveStroke:
         return out | {"switched": state.switched.copy()}
 
 
+#: The teacher's (roller_racer.teacher) action, and its student's estimate of it, as a
+#: stroke. The strokes an action in [-1, 1]^2 maps to: amplitude centre and half-range (rad),
+#: rate centre and half-range (rad/s); beyond [-1, 1] the stroke is clipped to the
+#: drive's limits and to the floors AMP_MIN, RATE_MIN
+AMP_CENTRE, AMP_HALF = 0.55, 0.25
+RATE_CENTRE, RATE_HALF = 7.0, 3.0
+AMP_MIN, RATE_MIN = 0.2, 2.0
+#: ``--waist``: an action in [-1, 1]^3 names a waisted stroke (``WaistedStrokeGait``): the
+#: amplitude as above, the waist's rate within 2-10 rad/s (centre, half-range; the slow
+#: vehicles' best gaits cross the waist at 2.8-5.5 rad/s), and the waist's width as a share
+#: (-1: none, 1: the widest, which is the stroke) of the widest the stroke allows
+WAIST_RATE_CENTRE, WAIST_RATE_HALF = 6.0, 4.0
+WAIST_SHARE_CENTRE, WAIST_SHARE_HALF = 0.5, 0.5
+
+
+def strokes(actions: np.ndarray, limits: Limits) -> tuple[np.ndarray, ...]:
+    """The strokes of actions (n, 2): (amplitude, rate), or of actions (n, 3): the waisted
+    strokes (amplitude, rate, waist), within the drive's limits (a waisted stroke's rate is
+    also within reach of its amplitude: rate^2 <= 2 phidd_max A)."""
+    a = np.asarray(actions, dtype=np.float64)
+    a = a.reshape(-1, a.shape[-1] if a.ndim and a.shape[-1] == 3 else 2)
+    amp = np.clip(AMP_CENTRE + AMP_HALF * a[:, 0], AMP_MIN, limits.phi_max)
+    if a.shape[1] == 2:
+        rate = np.clip(RATE_CENTRE + RATE_HALF * a[:, 1], RATE_MIN, limits.phid_max)
+        return amp, rate
+    rate = np.clip(WAIST_RATE_CENTRE + WAIST_RATE_HALF * a[:, 1], RATE_MIN, limits.phid_max)
+    rate = np.minimum(rate, np.sqrt(2.0 * limits.phidd_max * amp))
+    share = np.clip(WAIST_SHARE_CENTRE + WAIST_SHARE_HALF * a[:, 2], 0.0, 1.0)
+    return amp, rate, share * WaistedStrokeGait.widest(amp, rate, limits.phidd_max)
+
+
+def gait_of(
+    stroke: tuple[np.ndarray, ...], dt: float, limits: Limits, action_mode: str
+) -> StrokeGait:
+    """The gait driving ``strokes``'s strokes: ``StrokeGait``, or ``WaistedStrokeGait``."""
+    if len(stroke) == 2:
+        return StrokeGait(stroke[0], stroke[1], limits.phidd_max, dt, limits, action_mode)
+    amp, rate, waist = stroke
+    return WaistedStrokeGait(amp, rate, waist, limits.phidd_max, dt, limits, action_mode)
+
+
+class StudentStroke(AdaptiveStroke):
+    """``AdaptiveStroke`` whose identifier (the student) estimates the teacher's action,
+    unclipped: the stroke it drives is ``strokes`` of the mean estimate (a waisted stroke
+    where the teacher's are: an identifier of three outputs)."""
+
+    def gait(self, amplitude: np.ndarray, rate: np.ndarray) -> StrokeGait:
+        if self.n_out == 2:
+            return super().gait(amplitude, rate)
+        lim = self.limits
+        widest = WaistedStrokeGait.widest(amplitude, rate, lim.phidd_max)
+        return WaistedStrokeGait(
+            amplitude, rate, widest, lim.phidd_max, self.dt, lim, self.action_mode
+        )
+
+    def stroke(self, estimate: np.ndarray) -> np.ndarray:
+        return np.stack(strokes(estimate, self.limits), axis=1)
+
+
 def probe(
     spread: float,
     vehicles: int,
@@ -303,11 +362,9 @@ def probe_windows(
     env_kwargs: dict[str, Any] | None = None,
 ) -> tuple[np.ndarray, list[dict[str, float]], list[dict[str, Any]]]:
     """``probe``'s windows and parameters, with each vehicle's best stroke (the same order)."""
-    from roller_racer import robustness
-
     windows, params = probe(spread, vehicles, seed, env_kwargs)
     kw = {k: v for k, v in (env_kwargs or {}).items() if k != "domain_randomization"}
-    return windows, params, robustness.bounds(params, kw)
+    return windows, params, analysis.best_strokes(params, kw)
 
 
 def check_student_args(spread: float, holdout: float, epochs: int) -> None:
@@ -451,11 +508,7 @@ def load(folder: Path) -> tuple[AdaptiveStroke, dict[str, Any], dict[str, Any]]:
         raise UserError(f"{folder}: the agent's env: {e}") from None
     if ident.n_inputs != WINDOW * int(np.prod(env.single_observation_space.shape or (0,))):
         raise UserError(f"{path} reads {ident.n_inputs} inputs; its env observes another size")
-    cls = AdaptiveStroke
-    if cfg.get("algo") == ALGOS[1]:
-        from roller_racer.teacher import StudentStroke
-
-        cls = StudentStroke
+    cls = StudentStroke if cfg.get("algo") == ALGOS[1] else AdaptiveStroke
     return cls(ident, env.dt, env.limits, env.action_mode), cfg, env_kwargs
 
 

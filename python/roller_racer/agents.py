@@ -21,6 +21,7 @@ the same steady-speed evaluation. Nothing here imports rl_zoo3.
 
 from __future__ import annotations
 
+import importlib
 import json
 import shutil
 from dataclasses import dataclass
@@ -36,6 +37,8 @@ from roller_racer.tasks import ENV_IDS, TASKS
 ENV_ID = ENV_IDS[0]
 #: The zoo callback that evaluates the steady speed, as ``roller-racer train`` does.
 EVAL_CALLBACK = "roller_racer.train.SteadySpeedEval"
+#: the on-policy algorithms (their policies are actor-critic policies)
+ON_POLICY = ("ppo", "a2c", "ppo_lstm")
 CONFIGS = Path(__file__).resolve().parent / "configs"
 
 
@@ -101,6 +104,33 @@ def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
     return entry
 
 
+def policy_of(cfg: dict[str, Any]) -> Any:
+    """``policy``: SB3's ``"MlpPolicy"`` (the default), or the import path of a policy class,
+    ``package.module.Class`` (rl-zoo3's form), e.g.
+    ``roller_racer.policies.MirrorActorCriticPolicy``."""
+    name = cfg.get("policy", "MlpPolicy")
+    if not isinstance(name, str) or not name:
+        raise UserError(f"policy must be MlpPolicy or module.Class, got {name!r}")
+    if "." not in name:
+        return name
+    from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+
+    module, _, attr = name.rpartition(".")
+    try:
+        cls = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError, ValueError) as e:  # ValueError: ".Class"
+        raise UserError(f"policy {name!r}: {e}") from None
+    if not isinstance(cls, type) or not issubclass(cls, BasePolicy):
+        raise UserError(f"policy {name!r} is not an SB3 policy class")
+    on_policy = cfg.get("algo") in ON_POLICY
+    if issubclass(cls, ActorCriticPolicy) != on_policy:
+        raise UserError(
+            f"policy {name!r} is {'not ' if on_policy else ''}an actor-critic policy "
+            f"(for {', '.join(ON_POLICY)}), and the algo is {cfg.get('algo')}"
+        )
+    return cls
+
+
 def zoo_file(cfg: dict[str, Any], source: str) -> str:
     """A zoo hyper-parameter file (YAML, keyed by the env id) of one config; a UserError for
     a config the zoo would train otherwise than ``roller-racer train``: a mirror policy on
@@ -109,8 +139,6 @@ def zoo_file(cfg: dict[str, Any], source: str) -> str:
     policy = str(cfg.get("policy", "MlpPolicy"))
     normalize = cfg.get("normalize") or {}
     if "." in policy and normalize and normalize.get("norm_obs", True):
-        from roller_racer.train import policy_of
-
         if getattr(policy_of(cfg), "mirrors_observations", False):
             raise UserError(
                 f"policy {policy} with normalize.norm_obs: rl-zoo3 would normalise its "

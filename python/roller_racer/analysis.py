@@ -259,3 +259,27 @@ def _n(N: Any) -> int:
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 0:
         raise ValueError(f"N must be an int >= 0, got {N!r}")
     return int(N)
+
+
+def best_strokes(
+    params: list[dict[str, float]], env_kwargs: dict[str, Any] | None = None
+) -> list[dict[str, Any]]:
+    """Each vehicle's best stroke (``optimal_stroke``: speed, amplitude, rate, T, ...) under
+    the limits and dynamics of ``env_kwargs``; the kernel releases the GIL, so two run at a
+    time."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    kw = env_kwargs or {}
+    limits, dynamics = kw.get("limits"), kw.get("dynamics", "derived")
+    with ThreadPoolExecutor(2) as pool:
+        return list(pool.map(lambda p: optimal_stroke(p, limits, 0.0, dynamics), params))
+
+
+def bound_of(env_kwargs: dict[str, Any]) -> float:
+    """The optimal-control bound's k_x of an env configuration: the kernel's closed form
+    (the best stroke gait; the collocation over every gait agrees with it, docs/optimal.md)."""
+    from roller_racer.env import RollerRacerEnv
+
+    env = RollerRacerEnv(**env_kwargs)
+    s = optimal_stroke(env.params, env.limits, 0.0, env_kwargs.get("dynamics", "derived"))
+    return float(s["speed"])

@@ -33,13 +33,9 @@ Needs the ``train`` and ``benchmark`` extras.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
-import platform
-import subprocess
 import time
-from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,7 +43,12 @@ from typing import Any
 
 import numpy as np
 
+from roller_racer.analysis import bound_of
 from roller_racer.cli import UserError, output_dir, output_file, parse_dataclass
+from roller_racer.grid import bootstrap_seed as _bootstrap_seed
+from roller_racer.grid import commit as _commit
+from roller_racer.grid import iqm, machine, time_to
+from roller_racer.grid import write_json as _write_json
 from roller_racer.sections import fill_page
 
 #: crossq.yaml's actor and BatchRenorm settings before they were changed: CrossQ's defaults
@@ -161,7 +162,6 @@ GRID: dict[str, tuple[Any, ...]] = {
 }
 #: The evaluation env of training seed s is seeded with EVAL_SEED_OFFSET + s.
 EVAL_SEED_OFFSET = 1_000_000
-THRESHOLDS = (0.95, 0.99)
 RESULTS = Path("training/benchmark")
 #: A new report's page: its marked sections, for a person to write the prose around (the
 #: report fills the sections of an existing page and leaves the rest as it is).
@@ -183,39 +183,6 @@ PAGE = """# Benchmark: SB3 algorithms against the optimal-control bound
 """
 
 
-def machine() -> dict[str, Any]:
-    """The machine a run was measured on."""
-    model = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version()}
-
-
-def time_to(
-    history: list[dict[str, Any]],
-    bound: float,
-    key: Callable[[dict[str, Any]], float] | None = None,
-) -> dict[str, dict[str, float] | None]:
-    """The first evaluation at or above each threshold of the bound: its env steps and its
-    training seconds (wall time outside the evaluations); None where none reached it.
-    ``key`` reads an evaluation's figure (default: its steady speed)."""
-    value = key or (lambda e: e["steady_speed"])
-    out: dict[str, dict[str, float] | None] = {}
-    for thr in THRESHOLDS:
-        hit = next((e for e in history if value(e) >= thr * bound), None)
-        out[f"{thr:.2f}"] = (
-            None
-            if hit is None
-            else {"steps": int(hit["timesteps"]), "seconds": float(hit["train_seconds"])}
-        )
-    return out
-
-
 def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:
     """The training config of a grid entry for one seed (``overrides`` as train's --set)."""
     from roller_racer import agents
@@ -229,17 +196,6 @@ def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[st
     cfg = load_config(TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=own))
     cfg["config_file"] = f"roller_racer/configs/{config}"  # the package's, wherever it is
     return cfg
-
-
-def bound_of(env_kwargs: dict[str, Any]) -> float:
-    """The optimal-control bound's k_x of an env configuration: the kernel's closed form
-    (the best stroke gait; the collocation over every gait agrees with it, docs/optimal.md)."""
-    from roller_racer import analysis
-    from roller_racer.env import RollerRacerEnv
-
-    env = RollerRacerEnv(**env_kwargs)
-    s = analysis.optimal_stroke(env.params, env.limits, 0.0, env_kwargs.get("dynamics", "derived"))
-    return float(s["speed"])
 
 
 #: The robustness figures of every run: vehicles within +-spread, measured as the command does.
@@ -259,13 +215,6 @@ def robustness_of(run_dir: Path, vehicles: int = ROBUSTNESS["vehicles"]) -> dict
     return {k: res[k] for k in ("spread", "vehicles", "seed", "min_bound", "no_forward")} | {
         "summary": res["summary"]["agent"]
     }
-
-
-def _write_json(path: Path, data: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    tmp.replace(path)  # a file is there only once it is whole
 
 
 def run_one(
@@ -322,39 +271,12 @@ def run_one(
     return path
 
 
-def load_results(
-    results: Path, grid: dict[str, Any] | None = None
-) -> dict[str, list[dict[str, Any]]]:
+def load_results(results: Path, grid: Any = None) -> dict[str, list[dict[str, Any]]]:
     """The finished runs, by entry (in the order of ``grid``, default GRID), each list by
     seed."""
-    out: dict[str, list[dict[str, Any]]] = {}
-    for entry in GRID if grid is None else grid:
-        files = sorted((results / entry).glob("seed_*.json"))
-        runs = [json.loads(f.read_text()) for f in files]
-        if runs:
-            out[entry] = sorted(runs, key=lambda r: r["seed"])
-    return out
+    from roller_racer import grid as g
 
-
-def iqm(x: np.ndarray) -> float:
-    """rliable's interquartile mean of scores (n_runs, n_tasks)."""
-    from rliable import metrics
-
-    return float(metrics.aggregate_iqm(x))
-
-
-@contextlib.contextmanager
-def _bootstrap_seed(seed: int = 0) -> Iterator[None]:
-    """numpy's global random state seeded for a block, and put back after it. rliable's
-    StratifiedBootstrap draws its resamples with ``np.random.choice`` (its
-    ``update_indices``) and never reads a ``random_state`` it is given, so without this an
-    interval depends on whatever drew from the global state before."""
-    state = np.random.get_state()  # noqa: NPY002 (the legacy global state rliable draws from)
-    np.random.seed(seed)  # noqa: NPY002
-    try:
-        yield
-    finally:
-        np.random.set_state(state)  # noqa: NPY002
+    return g.load_results(results, GRID if grid is None else grid)
 
 
 def summarise(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
@@ -568,26 +490,6 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     )
     print(f"wrote {report} and {figs}/*.png")
     return summary
-
-
-def _commit(path: Path, message: str, tries: int = 10) -> None:
-    """Commits one result file (only it). Another git command holding the index's lock at
-    that moment is waited for: the grid runs for hours beside other work in the clone."""
-    for k in range(tries):
-        add = subprocess.run(["git", "add", str(path)], capture_output=True, text=True)
-        done = add.returncode == 0 and (
-            subprocess.run(
-                ["git", "commit", "-q", "-m", message, "--", str(path)],
-                capture_output=True,
-                text=True,
-            ).returncode
-            == 0
-        )
-        if done:
-            return
-        if k == tries - 1:
-            raise UserError(f"could not commit {path}: {add.stderr.strip()}")
-        time.sleep(3.0)
 
 
 def _seeds(text: str) -> list[int]:

@@ -187,7 +187,8 @@ def run_one(
     import torch
 
     from roller_racer import robustness, teacher
-    from roller_racer.benchmark import _write_json, machine, time_to
+    from roller_racer.grid import machine, time_to
+    from roller_racer.grid import write_json as _write_json
 
     torch.set_num_threads(1)
     kind, config, _, _, own = GRID[entry]
@@ -283,7 +284,8 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
     import torch
 
     from roller_racer import robustness
-    from roller_racer.benchmark import _write_json, machine
+    from roller_racer.grid import machine
+    from roller_racer.grid import write_json as _write_json
 
     torch.set_num_threads(1)
     written = []
@@ -331,9 +333,9 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
 
 def load_results(results: Path) -> dict[str, list[dict[str, Any]]]:
     """The finished runs, by entry (in GRID's order), each list by seed."""
-    from roller_racer import benchmark
+    from roller_racer import grid
 
-    return benchmark.load_results(results, GRID)
+    return grid.load_results(results, GRID)
 
 
 def load_references(results: Path) -> list[dict[str, Any]]:
@@ -369,7 +371,8 @@ def summarise(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
     """The aggregate figures of one entry's runs."""
     from rliable import library as rly
 
-    from roller_racer.benchmark import _bootstrap_seed, iqm
+    from roller_racer.grid import bootstrap_seed as _bootstrap_seed
+    from roller_racer.grid import iqm
 
     x = _matrix(runs)
     with _bootstrap_seed():
@@ -402,7 +405,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     import matplotlib.pyplot as plt
     from rliable import library as rly
 
-    from roller_racer.benchmark import _bootstrap_seed
+    from roller_racer.grid import bootstrap_seed as _bootstrap_seed
 
     data = load_results(results)
     refs = load_references(results)
@@ -564,7 +567,7 @@ def run_grid(
     with ``commit`` commits each result file as it comes."""
     from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 
-    from roller_racer.benchmark import _commit
+    from roller_racer.grid import commit as _commit
 
     pending = plan(entries, seeds, results)
     n = len(pending)

@@ -50,7 +50,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -143,12 +142,8 @@ def _envs(spread: float, vehicles: int, env_kwargs: dict[str, Any] | None) -> Ro
 def bounds(
     params: list[dict[str, float]], env_kwargs: dict[str, Any] | None = None
 ) -> list[dict[str, Any]]:
-    """Each vehicle's best stroke (``analysis.optimal_stroke``: speed, amplitude, rate, T,
-    ...) under the env's limits; the kernel releases the GIL, so two run at a time."""
-    kw = env_kwargs or {}
-    limits, dynamics = kw.get("limits"), kw.get("dynamics", "derived")
-    with ThreadPoolExecutor(2) as pool:
-        return list(pool.map(lambda p: analysis.optimal_stroke(p, limits, 0.0, dynamics), params))
+    """Each vehicle's best stroke (``analysis.best_strokes``)."""
+    return analysis.best_strokes(params, env_kwargs)
 
 
 def collocation_bounds(

@@ -48,53 +48,29 @@ import numpy as np
 import yaml
 
 from roller_racer import RollerRacerVectorEnv, adaptive
-from roller_racer.benchmark import bound_of
-from roller_racer.gaits import StrokeGait, WaistedStrokeGait
-from roller_racer.params import Limits, RacerParams
+from roller_racer.adaptive import (  # the student's stroke: the teacher's action mapped
+    AMP_CENTRE,
+    AMP_HALF,
+    AMP_MIN,
+    RATE_CENTRE,
+    RATE_HALF,
+    RATE_MIN,
+    WAIST_RATE_CENTRE,
+    WAIST_RATE_HALF,
+    WAIST_SHARE_CENTRE,
+    WAIST_SHARE_HALF,
+    gait_of,
+    strokes,
+)
+from roller_racer.analysis import bound_of
+from roller_racer.gaits import StrokeGait
+from roller_racer.params import RacerParams
 from roller_racer.tasks import EPISODE_SECONDS, SCORE_FROM, TASKS
 
 #: the parameters the teacher observes, in this order (every field of RacerParams)
 PARAMS = tuple(f.name for f in dataclasses.fields(RacerParams))
 #: the algo name of a student agent's config.yaml
 ALGO = adaptive.ALGOS[1]
-#: the strokes an action in [-1, 1]^2 maps to: amplitude centre and half-range (rad),
-#: rate centre and half-range (rad/s); beyond [-1, 1] the stroke is clipped to the
-#: drive's limits and to the floors AMP_MIN, RATE_MIN
-AMP_CENTRE, AMP_HALF = 0.55, 0.25
-RATE_CENTRE, RATE_HALF = 7.0, 3.0
-AMP_MIN, RATE_MIN = 0.2, 2.0
-#: ``--waist``: an action in [-1, 1]^3 names a waisted stroke (``WaistedStrokeGait``): the
-#: amplitude as above, the waist's rate within 2-10 rad/s (centre, half-range; the slow
-#: vehicles' best gaits cross the waist at 2.8-5.5 rad/s), and the waist's width as a share
-#: (-1: none, 1: the widest, which is the stroke) of the widest the stroke allows
-WAIST_RATE_CENTRE, WAIST_RATE_HALF = 6.0, 4.0
-WAIST_SHARE_CENTRE, WAIST_SHARE_HALF = 0.5, 0.5
-
-
-def strokes(actions: np.ndarray, limits: Limits) -> tuple[np.ndarray, ...]:
-    """The strokes of actions (n, 2): (amplitude, rate), or of actions (n, 3): the waisted
-    strokes (amplitude, rate, waist), within the drive's limits (a waisted stroke's rate is
-    also within reach of its amplitude: rate^2 <= 2 phidd_max A)."""
-    a = np.asarray(actions, dtype=np.float64)
-    a = a.reshape(-1, a.shape[-1] if a.ndim and a.shape[-1] == 3 else 2)
-    amp = np.clip(AMP_CENTRE + AMP_HALF * a[:, 0], AMP_MIN, limits.phi_max)
-    if a.shape[1] == 2:
-        rate = np.clip(RATE_CENTRE + RATE_HALF * a[:, 1], RATE_MIN, limits.phid_max)
-        return amp, rate
-    rate = np.clip(WAIST_RATE_CENTRE + WAIST_RATE_HALF * a[:, 1], RATE_MIN, limits.phid_max)
-    rate = np.minimum(rate, np.sqrt(2.0 * limits.phidd_max * amp))
-    share = np.clip(WAIST_SHARE_CENTRE + WAIST_SHARE_HALF * a[:, 2], 0.0, 1.0)
-    return amp, rate, share * WaistedStrokeGait.widest(amp, rate, limits.phidd_max)
-
-
-def gait_of(
-    stroke: tuple[np.ndarray, ...], dt: float, limits: Limits, action_mode: str
-) -> StrokeGait:
-    """The gait driving ``strokes``'s strokes: ``StrokeGait``, or ``WaistedStrokeGait``."""
-    if len(stroke) == 2:
-        return StrokeGait(stroke[0], stroke[1], limits.phidd_max, dt, limits, action_mode)
-    amp, rate, waist = stroke
-    return WaistedStrokeGait(amp, rate, waist, limits.phidd_max, dt, limits, action_mode)
 
 
 def privileged(params: list[dict[str, float]], spread: float) -> np.ndarray:
@@ -206,24 +182,6 @@ def make_bandit(
             return [False] * self.num_envs
 
     return _Bandit()
-
-
-class StudentStroke(adaptive.AdaptiveStroke):
-    """``AdaptiveStroke`` whose identifier (the student) estimates the teacher's action,
-    unclipped: the stroke it drives is ``strokes`` of the mean estimate (a waisted stroke
-    where the teacher's are: an identifier of three outputs)."""
-
-    def gait(self, amplitude: np.ndarray, rate: np.ndarray) -> StrokeGait:
-        if self.n_out == 2:
-            return super().gait(amplitude, rate)
-        lim = self.limits
-        widest = WaistedStrokeGait.widest(amplitude, rate, lim.phidd_max)
-        return WaistedStrokeGait(
-            amplitude, rate, widest, lim.phidd_max, self.dt, lim, self.action_mode
-        )
-
-    def stroke(self, estimate: np.ndarray) -> np.ndarray:
-        return np.stack(strokes(estimate, self.limits), axis=1)
 
 
 def teacher_actions(model: Any, x: np.ndarray) -> np.ndarray:

@@ -13,7 +13,6 @@ metrics.json (the evaluation history, the wall time and the env's share of it).
 
 from __future__ import annotations
 
-import importlib
 import json
 import tempfile
 import time
@@ -26,10 +25,15 @@ import numpy as np
 import torch
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
-from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, VecNormalize
 
-from roller_racer.agents import check_tables, env_id_of, episode_steps_of, read_yaml
+from roller_racer.agents import (
+    check_tables,
+    env_id_of,
+    episode_steps_of,
+    policy_of,
+    read_yaml,
+)
 from roller_racer.analysis import rollout, tail_speed
 from roller_racer.cli import UserError, output_dir, parse_dataclass
 from roller_racer.params import check_real
@@ -47,7 +51,6 @@ from roller_racer.sb3 import (
 CONFIGS = Path(__file__).resolve().parent / "configs"
 
 #: the algorithms whose policies are SB3 actor-critic policies
-ON_POLICY = ("ppo", "a2c", "ppo_lstm")
 
 # hyper-parameters that take a schedule: a number, or rl-zoo3's "lin_<initial>"
 SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
@@ -380,31 +383,6 @@ def stacked(venv: VecNormalize, cfg: dict[str, Any]) -> VecEnv:
     then stacked; ``NormalizedPolicy`` stacks them the same way when it drives the model)."""
     k = _check_frame_stack(cfg.get("frame_stack"))
     return venv if k == 1 else VecFrameStack(venv, k)
-
-
-def policy_of(cfg: dict[str, Any]) -> Any:
-    """``policy``: SB3's ``"MlpPolicy"`` (the default), or the import path of a policy class,
-    ``package.module.Class`` (rl-zoo3's form), e.g.
-    ``roller_racer.policies.MirrorActorCriticPolicy``."""
-    name = cfg.get("policy", "MlpPolicy")
-    if not isinstance(name, str) or not name:
-        raise UserError(f"policy must be MlpPolicy or module.Class, got {name!r}")
-    if "." not in name:
-        return name
-    module, _, attr = name.rpartition(".")
-    try:
-        cls = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError, ValueError) as e:  # ValueError: ".Class"
-        raise UserError(f"policy {name!r}: {e}") from None
-    if not isinstance(cls, type) or not issubclass(cls, BasePolicy):
-        raise UserError(f"policy {name!r} is not an SB3 policy class")
-    on_policy = cfg.get("algo") in ON_POLICY
-    if issubclass(cls, ActorCriticPolicy) != on_policy:
-        raise UserError(
-            f"policy {name!r} is {'not ' if on_policy else ''}an actor-critic policy "
-            f"(for {', '.join(ON_POLICY)}), and the algo is {cfg.get('algo')}"
-        )
-    return cls
 
 
 def mirrored_statistics(cfg: dict[str, Any], venv: VecNormalize) -> None:

@@ -1,0 +1,117 @@
+"""What the two benchmark grids share (``roller_racer.benchmark`` on the nominal task and
+``roller_racer.benchmark_random`` on RollerRacerRandom-v0): the machine a run was measured
+on, the time to a threshold, result files written whole and committed one by one, and
+rliable's IQM with a seeded bootstrap."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import subprocess
+import time
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from roller_racer.cli import UserError
+
+#: the fractions of the bound whose first crossing a run records
+THRESHOLDS = (0.95, 0.99)
+
+
+def machine() -> dict[str, Any]:
+    """The machine a run was measured on."""
+    model = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version()}
+
+
+def time_to(
+    history: list[dict[str, Any]],
+    bound: float,
+    key: Callable[[dict[str, Any]], float] | None = None,
+) -> dict[str, dict[str, float] | None]:
+    """The first evaluation at or above each threshold of the bound: its env steps and its
+    training seconds (wall time outside the evaluations); None where none reached it.
+    ``key`` reads an evaluation's figure (default: its steady speed)."""
+    value = key or (lambda e: e["steady_speed"])
+    out: dict[str, dict[str, float] | None] = {}
+    for thr in THRESHOLDS:
+        hit = next((e for e in history if value(e) >= thr * bound), None)
+        out[f"{thr:.2f}"] = (
+            None
+            if hit is None
+            else {"steps": int(hit["timesteps"]), "seconds": float(hit["train_seconds"])}
+        )
+    return out
+
+
+def write_json(path: Path, data: dict[str, Any]) -> None:
+    """Writes ``data`` to ``path`` as JSON, whole or not at all."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    tmp.replace(path)  # a file is there only once it is whole
+
+
+def load_results(results: Path, grid: Iterable[str]) -> dict[str, list[dict[str, Any]]]:
+    """The finished runs under ``results``, by entry (in the order of ``grid``), each list by
+    seed."""
+    out: dict[str, list[dict[str, Any]]] = {}
+    for entry in grid:
+        files = sorted((results / entry).glob("seed_*.json"))
+        runs = [json.loads(f.read_text()) for f in files]
+        if runs:
+            out[entry] = sorted(runs, key=lambda r: r["seed"])
+    return out
+
+
+def iqm(x: np.ndarray) -> float:
+    """rliable's interquartile mean of scores (n_runs, n_tasks)."""
+    from rliable import metrics
+
+    return float(metrics.aggregate_iqm(x))
+
+
+@contextlib.contextmanager
+def bootstrap_seed(seed: int = 0) -> Iterator[None]:
+    """numpy's global random state seeded for a block, and put back after it. rliable's
+    StratifiedBootstrap draws its resamples with ``np.random.choice`` (its
+    ``update_indices``) and never reads a ``random_state`` it is given, so without this an
+    interval depends on whatever drew from the global state before."""
+    state = np.random.get_state()  # noqa: NPY002 (the legacy global state rliable draws from)
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        yield
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
+def commit(path: Path, message: str, tries: int = 10) -> None:
+    """Commits one result file (only it). Another git command holding the index's lock at
+    that moment is waited for: the grid runs for hours beside other work in the clone."""
+    for k in range(tries):
+        add = subprocess.run(["git", "add", str(path)], capture_output=True, text=True)
+        done = add.returncode == 0 and (
+            subprocess.run(
+                ["git", "commit", "-q", "-m", message, "--", str(path)],
+                capture_output=True,
+                text=True,
+            ).returncode
+            == 0
+        )
+        if done:
+            return
+        if k == tries - 1:
+            raise UserError(f"could not commit {path}: {add.stderr.strip()}")
+        time.sleep(3.0)
