@@ -45,6 +45,7 @@ import numpy as np
 
 from roller_racer.analysis import bound_of
 from roller_racer.cli import UserError, output_dir, output_file, parse_dataclass
+from roller_racer.grid import THRESHOLDS as THRESHOLDS  # (in grid, imported from here too)
 from roller_racer.grid import bootstrap_seed as _bootstrap_seed
 from roller_racer.grid import commit as _commit
 from roller_racer.grid import iqm, machine, time_to

@@ -48,7 +48,10 @@ import numpy as np
 import yaml
 
 from roller_racer import RollerRacerVectorEnv, adaptive
-from roller_racer.adaptive import (  # the student's stroke: the teacher's action mapped
+
+# the student's stroke and the ranges of the teacher's action live in adaptive; they import
+# from here too
+from roller_racer.adaptive import (
     AMP_CENTRE,
     AMP_HALF,
     AMP_MIN,
@@ -62,6 +65,7 @@ from roller_racer.adaptive import (  # the student's stroke: the teacher's actio
     gait_of,
     strokes,
 )
+from roller_racer.adaptive import StudentStroke as StudentStroke
 from roller_racer.analysis import bound_of
 from roller_racer.gaits import StrokeGait
 from roller_racer.params import RacerParams

@@ -27,6 +27,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, VecNormalize
 
+from roller_racer.agents import ON_POLICY as ON_POLICY  # (in agents, imported from here too)
 from roller_racer.agents import (
     check_tables,
     env_id_of,
