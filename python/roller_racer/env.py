@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import math
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, NamedTuple, SupportsFloat, TypeVar
@@ -326,7 +327,7 @@ class _Batch:
                 infos, info[_BOUND].tolist(), info[_SCORE].tolist(), strict=True
             ):
                 d["bound"] = bound
-                if np.isfinite(score):
+                if math.isfinite(score):  # a Python float: math's test, not numpy's
                     d["score"] = score
         return infos
 
