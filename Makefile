@@ -13,9 +13,16 @@ UV := $(VENV)/bin/uv
 DEPS := $(VENV)/.deps-installed
 export PYO3_PYTHON := $(abspath $(PY))
 export VIRTUAL_ENV := $(abspath $(VENV))
+# Python caches the bytecode of what it imports (__pycache__) unless PYTHONDONTWRITEBYTECODE
+# is set, as it is on machines like this one. Then every process compiles the ~3000 modules
+# that torch, SB3 and gymnasium bring again (5 s a process on the EPYC), and the suites start
+# many: the CLI's, the benchmark's and Optuna's workers, Ray's. uv installs
+# no bytecode of its own (its --compile-bytecode would compile all 14k files of each
+# environment), so the cache is what the first import writes.
+unexport PYTHONDONTWRITEBYTECODE
 
-.PHONY: test demo build rust-test py-test stubtest lint bench clean-venv dist wheel-test floor-test \
-	rllib-test floor-rllib-test postgres
+.PHONY: test demo build rust-test py-test stubtest lint rust-lint py-lint bench clean-venv dist \
+	wheel-test floor-test rllib-test newest-lane older-lane postgres
 
 # The wheel is tested in environments of its own (reused by later runs; the wheel itself is
 # reinstalled every time): the newest versions uv resolves, and the floors of pyproject.toml.
@@ -27,14 +34,17 @@ RLLIB_VENV := .venv-rllib
 EXTRAS := train,optimal,dev,zoo,tune,benchmark
 FLOOR_EXTRAS := train,optimal,dev
 
-# The Python suite runs once per set of versions, against the installed wheel: the newest
-# versions beside the floors and then RLlib's, side by side, one per core (each is a
-# single-threaded pytest; their PostgreSQL servers take free ports; the floors take 7 minutes,
-# RLlib's 2.5, the newest versions 10). Each suite's output comes whole when it ends (-O). The
-# development environment holds the same newest versions as .venv-wheel, so its own pytest run
-# (make py-test, for working on the source tree) is not repeated here; its stubs are checked.
-test: lint rust-test stubtest
-	$(MAKE) --no-print-directory -j2 -O wheel-test floor-rllib-test
+# The Python suite runs once per set of versions, against the installed wheel. First what is
+# quick or what the rest needs, one step at a time: the formatting, the Python linters, the
+# wheel built from the sdist. Then two lanes side by side, one per core (each pytest is
+# single-threaded; their PostgreSQL servers take free ports): the newest versions' suite,
+# which checks the wheel's stubs first, and beside it clippy, cargo test, the floors' suite and
+# RLlib's. Each lane's output comes whole when it ends (-O). The development environment holds
+# the same newest versions as .venv-wheel, so its own pytest run (make py-test, for working on
+# the source tree) is not part of make test, and make test builds no extension in place.
+test: py-lint dist postgres
+	cargo fmt --all -- --check
+	$(MAKE) --no-print-directory -j2 -O newest-lane older-lane
 
 # The tune tests start their own PostgreSQL server (Debian's postgresql package, installed here
 # where it is missing) and fail rather than skip without it.
@@ -56,16 +66,19 @@ $(PY):
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet "uv>=0.9,<1"
 
-# First install: the package in editable mode with its train, optimal, dev, zoo, tune and benchmark extras (uv
-# resolves them from pyproject.toml); this pulls PyTorch with SB3 (a minute or two, about 6 GB).
+# First install: the dependencies of the package and of its train, optimal, dev, zoo, tune and
+# benchmark extras, as uv resolves them from pyproject.toml; this pulls PyTorch with SB3 (a
+# minute or two, about 6 GB). The package itself comes with the first build.
+comma := ,
 $(DEPS): pyproject.toml | $(PY)
-	$(UV) pip install --quiet --python $(PY) "maturin>=1.9.4,<2"
-	$(VENV)/bin/maturin develop --uv --release --extras $(EXTRAS)
+	$(UV) pip install --quiet --python $(PY) "maturin>=1.9.4,<2" -r pyproject.toml \
+		$(foreach e,$(subst $(comma), ,$(EXTRAS)),--extra $(e))
 	touch $(DEPS)
 
-# Rebuild the extension in place, in release mode (cargo rebuilds only what changed).
+# Build the extension in place, in release mode (cargo rebuilds only what changed), and
+# install the package in editable mode (its dependencies are there already).
 build: $(DEPS)
-	$(VENV)/bin/maturin develop --release --skip-install
+	$(VENV)/bin/maturin develop --uv --release
 	@# a version-specific extension left by a build before the abi3 one would shadow it
 	rm -f python/roller_racer/_core.cpython-*.so
 
@@ -79,9 +92,13 @@ stubtest: build
 py-test: stubtest postgres
 	ROLLER_RACER_REQUIRE_POSTGRES=1 ROLLER_RACER_REQUIRE_EXTRAS=$(EXTRAS) $(PY) -m pytest -q tests
 
-lint: $(DEPS)
+lint: rust-lint py-lint
+
+rust-lint: $(DEPS)
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets --release -- -D warnings
+
+py-lint: $(DEPS)
 	$(VENV)/bin/ruff check python tests training
 	$(VENV)/bin/ruff format --check python tests training
 	$(PY) -m mypy
@@ -104,7 +121,8 @@ dist: $(DEPS)
 # The test suite against the installed wheel, not the source tree (the check makes sure).
 # A test that needs one of the extras the environment installs fails without it instead of
 # skipping (ROLLER_RACER_REQUIRE_EXTRAS, tests/extras.py).
-# $(1): the environment, $(2): its extras, $(3): pinned versions, $(4): the tests
+# $(1): the environment, $(2): its extras, $(3): pinned versions, $(4): the tests, $(5): if not
+# empty, check the installed wheel's stubs first
 define wheel_suite
 	test -x $(1)/bin/python || $(UV) venv --quiet --python python3 $(1)
 	$(UV) pip install --quiet --python $(1)/bin/python "$$(ls dist/*.whl)[$(2)]" pytest $(3)
@@ -113,6 +131,7 @@ define wheel_suite
 		assert 'site-packages' in roller_racer.__file__, roller_racer.__file__; \
 		print('testing', roller_racer.__file__, 'gymnasium', gymnasium.__version__, \
 		'numpy', numpy.__version__)"
+	$(if $(5),cd tests && ../$(1)/bin/python -m mypy.stubtest roller_racer._core)
 	ROLLER_RACER_REQUIRE_POSTGRES=1 ROLLER_RACER_REQUIRE_EXTRAS=$(2) \
 		$(1)/bin/python -m pytest -q -p no:cacheprovider --durations=15 $(4)
 endef
@@ -130,8 +149,14 @@ RLLIB_TESTS := tests/test_rllib.py tests/test_env.py
 rllib-test: dist
 	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
 
-# make test's second lane: the floors, then RLlib's suite (on the same dist)
-floor-rllib-test: floor-test
+# make test's two lanes, on the wheel make test has built (each suite's own target would
+# build it again)
+newest-lane:
+	$(call wheel_suite,$(WHEEL_VENV),$(EXTRAS),,tests,stubs)
+older-lane:
+	cargo clippy --workspace --all-targets --release -- -D warnings
+	cargo test --workspace --release
+	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
 
 bench: build
