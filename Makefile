@@ -121,6 +121,9 @@ dist: $(DEPS)
 # The test suite against the installed wheel, not the source tree (the check makes sure).
 # A test that needs one of the extras the environment installs fails without it instead of
 # skipping (ROLLER_RACER_REQUIRE_EXTRAS, tests/extras.py).
+# Each suite's PyTorch runs one thread (OMP_NUM_THREADS): two suites side by side with two
+# threads each on two cores spin against each other (the four equivariance tests of
+# test_policies, run twice at once: 58 s with torch's default threads, 12 s with one).
 # $(1): the environment, $(2): its extras, $(3): pinned versions, $(4): the tests, $(5): if not
 # empty, check the installed wheel's stubs first
 define wheel_suite
@@ -132,7 +135,7 @@ define wheel_suite
 		print('testing', roller_racer.__file__, 'gymnasium', gymnasium.__version__, \
 		'numpy', numpy.__version__)"
 	$(if $(5),cd tests && ../$(1)/bin/python -m mypy.stubtest roller_racer._core)
-	ROLLER_RACER_REQUIRE_POSTGRES=1 ROLLER_RACER_REQUIRE_EXTRAS=$(2) \
+	ROLLER_RACER_REQUIRE_POSTGRES=1 ROLLER_RACER_REQUIRE_EXTRAS=$(2) OMP_NUM_THREADS=1 \
 		$(1)/bin/python -m pytest -q -p no:cacheprovider --durations=15 $(4)
 endef
 
