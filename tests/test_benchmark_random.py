@@ -15,7 +15,7 @@ from extras import need  # noqa: E402, I001
 need("rliable")
 need("sb3_contrib")
 
-from roller_racer import analysis, benchmark, robustness  # noqa: E402
+from roller_racer import agents, analysis, benchmark, robustness  # noqa: E402
 from roller_racer import benchmark_random as br  # noqa: E402
 
 
@@ -102,7 +102,7 @@ def test_an_sb3_run_is_selected_on_some_vehicles_and_scored_on_others(tmp_path, 
     assert r["vehicles"] == forward and r["held_out"]["no_forward"] == [
         i for i in range(12) if i not in forward
     ]
-    policy, kw, _ = robustness.load_agent(tmp_path / "runs" / "ppo" / "seed_0", "best")
+    policy, kw = agents.load(tmp_path / "runs" / "ppo" / "seed_0", "best")[:2]
     speed = robustness.drive(policy, 0.1, 12, 0, kw, 20.0, 10.0)["speed"]
     np.testing.assert_allclose(r["scores"], speed[forward] / bounds[forward], rtol=1e-9)
     assert r["summary"]["median"] == pytest.approx(np.median(r["scores"]))
@@ -236,7 +236,7 @@ def test_a_committed_agent_of_the_random_task_scores_what_its_run_recorded(agent
     assert agents.env_id_of(a.cfg) == br.TASK
     recorded = json.loads((RESULTS / a.cfg["algo"] / f"seed_{a.cfg['seed']}.json").read_text())
     assert (recorded["env"], recorded["backend"]) == (br.TASK, "sb3")
-    policy, kw, _ = robustness.load_agent(agent)
+    policy, kw = agents.load(agent)[:2]
     n = 8
     params = robustness.draw(0.1, n, 0, kw)
     bound = np.array([analysis.optimal_stroke(p, None, 0.0)["speed"] for p in params])

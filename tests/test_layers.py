@@ -67,7 +67,7 @@ def test_every_module_of_the_package_is_either_library_or_lab():
     assert lab == {
         "adaptive",
         "agents",
-        "bench",
+        "throughput",
         "benchmark",
         "benchmark_random",
         "grid",

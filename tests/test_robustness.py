@@ -285,7 +285,9 @@ def test_replicas_repeat_the_run_without_noise_and_range_its_statistics_with_it(
     (the robust agent's strokes do not saturate, so its observations reach its actions), and
     each statistic's range is the one the test computes from the per-vehicle scores."""
     need("stable_baselines3")
-    policy, env_kwargs, _ = rb.load_agent(ROBUST)
+    from roller_racer import agents
+
+    policy, env_kwargs = agents.load(ROBUST)[:2]
     kw = dict(spread=0.1, vehicles=6, env_kwargs=env_kwargs, seconds=40, tail=10, gaits=False)
     quiet = rb.evaluate({"agent": policy}, replicas=2, noise=0.0, **kw)
     rows = [r["agent"] for r in quiet["table"] if r["forward"]]

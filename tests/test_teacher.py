@@ -15,6 +15,7 @@ from roller_racer import (
     RollerRacerVectorEnv,
     WaistedStrokeGait,
     adaptive,
+    agents,
     analysis,
     robustness,
     teacher,
@@ -200,7 +201,7 @@ def test_a_student_agent_loads_as_its_policy_and_names_its_task():
     names = [f"RollerRacerRandom-v0_{i}" for i in (1, 2, 3)]
     assert [p.name for p in AGENTS] == names and [p.name for p in WAIST_AGENTS] == names
     for folder in AGENTS + WAIST_AGENTS:
-        policy, cfg, env_kwargs = adaptive.load(folder)
+        policy, env_kwargs, cfg = agents.load(folder)[:3]
         assert isinstance(policy, teacher.StudentStroke)
         waisted = cfg["teacher"]["strokes"].get("gait") == "waisted"
         assert waisted == (folder in WAIST_AGENTS) and policy.n_out == (3 if waisted else 2)
@@ -213,7 +214,7 @@ def test_a_student_agent_loads_as_its_policy_and_names_its_task():
 def test_each_committed_student_meets_the_targets_on_vehicles_it_never_saw(folder):
     """Issue #27's targets at +-10% (median >= 0.98, 10th percentile >= 0.95 of each
     vehicle's own bound) on 24 of the reported vehicles, and >= 0.99 on Table II."""
-    policy, cfg, env_kwargs = adaptive.load(folder)
+    policy, env_kwargs, cfg = agents.load(folder)[:3]
     res = robustness.evaluate({"agent": policy}, 0.1, 24, env_kwargs=env_kwargs, gaits=False)
     s = res["summary"]["agent"]
     assert s["median"] >= 0.98 and s["p10"] >= 0.95, s
@@ -228,7 +229,7 @@ def test_each_committed_waisted_student_meets_the_targets_and_reaches_past_the_s
     >= 0.9 of the collocation optimum, where a stroke reaches at most 0.83 and 0.44 of it."""
     import json
 
-    policy, cfg, env_kwargs = adaptive.load(folder)
+    policy, env_kwargs, cfg = agents.load(folder)[:3]
     res = robustness.evaluate({"agent": policy}, 0.1, 24, env_kwargs=env_kwargs, gaits=False)
     s = res["summary"]["agent"]
     assert s["median"] >= 0.98 and s["p10"] >= 0.95, s

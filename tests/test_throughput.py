@@ -1,15 +1,16 @@
-"""The benchmark's NumPy step does the kernel's work (so the comparison is fair), and
-`roller-racer bench` prints its table."""
+"""The throughput benchmark's NumPy step does the kernel's work (so the comparison is fair),
+and `roller-racer throughput` (or `bench`) prints its table."""
 
 from __future__ import annotations
 
 import json
 
 import numpy as np
+import pytest
 
 from roller_racer import RollerRacerVectorEnv
-from roller_racer.bench import NumpyRacer
 from roller_racer.cli import main
+from roller_racer.throughput import NumpyRacer
 
 
 def test_numpy_benchmark_step_matches_the_kernel():
@@ -34,9 +35,10 @@ def test_numpy_benchmark_step_matches_the_kernel():
         assert abs(ref.x[i] - s["x"]) < 1e-10 and abs(ref.phi[i] - s["phi"]) < 1e-12
 
 
-def test_bench_command_prints_the_table(tmp_path, capsys):
-    out = tmp_path / "bench.json"
-    assert main(["bench", "--seconds", "0.02", "--json", str(out)]) == 0
+@pytest.mark.parametrize("command", ["throughput", "bench"])
+def test_the_throughput_command_prints_the_table(command, tmp_path, capsys):
+    out = tmp_path / "throughput.json"
+    assert main([command, "--seconds", "0.02", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "| 4096 |" in text
     data = json.loads(out.read_text())

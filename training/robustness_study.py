@@ -24,7 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from roller_racer import BangBangFeedback, RollerRacerEnv, analysis  # noqa: E402
+from roller_racer import BangBangFeedback, RollerRacerEnv, agents, analysis  # noqa: E402
 from roller_racer import robustness as rb  # noqa: E402
 from roller_racer.cli import parse_dataclass  # noqa: E402
 from roller_racer.sections import fill_page  # noqa: E402
@@ -53,7 +53,7 @@ class Args:
 
 
 def _policy(folder: Path) -> tuple[Any, dict[str, Any]]:
-    policy, kw, _ = rb.load_agent(folder, "best")
+    policy, kw = agents.load(folder, "best")[:2]
     return policy, kw
 
 

@@ -478,40 +478,6 @@ def policy_limits(env_kwargs: dict[str, Any]) -> Any:
 ALGOS = (ALGO, "ppo_teacher_student")
 
 
-def is_agent(folder: Path) -> bool:
-    """Whether ``folder`` holds an adaptive agent (its config.yaml's algo is in ALGOS)."""
-    p = folder / "config.yaml"
-    if not p.is_file():
-        return False
-    from roller_racer import agents
-
-    return agents.read_yaml(p).get("algo") in ALGOS  # a bad file: a UserError naming it
-
-
-def load(folder: Path) -> tuple[AdaptiveStroke, dict[str, Any], dict[str, Any]]:
-    """An adaptive agent's policy, its config and the env keywords it is measured in."""
-    from roller_racer import agents
-    from roller_racer.cli import UserError
-
-    cfg = agents.check_tables(agents.read_yaml(folder / "config.yaml"), folder / "config.yaml")
-    path = folder / "identifier.npz"
-    if not path.is_file():
-        raise UserError(f"{folder}: an adaptive agent without its identifier.npz")
-    try:
-        ident = Identifier.load(path)
-    except (ValueError, KeyError, OSError) as e:
-        raise UserError(str(e) if str(path) in str(e) else f"{path}: {e}") from None
-    env_kwargs = agents.measured_env_kwargs(cfg)
-    try:
-        env = RollerRacerVectorEnv(1, **env_kwargs)
-    except (TypeError, ValueError) as e:
-        raise UserError(f"{folder}: the agent's env: {e}") from None
-    if ident.n_inputs != WINDOW * int(np.prod(env.single_observation_space.shape or (0,))):
-        raise UserError(f"{path} reads {ident.n_inputs} inputs; its env observes another size")
-    cls = StudentStroke if cfg.get("algo") == ALGOS[1] else AdaptiveStroke
-    return cls(ident, env.dt, env.limits, env.action_mode), cfg, env_kwargs
-
-
 @dataclass
 class Args:
     out: str

@@ -3,7 +3,7 @@
     roller-racer zoo-config --algo ppo                 (the zoo entry of configs/ppo.yaml)
     roller-racer zoo-config --config my.yaml --out hyperparams/ppo.yml
 
-A folder holds an agent in one of three layouts, and ``locate`` reads all of them:
+A folder holds an SB3 agent in one of three layouts, and ``locate`` reads all of them:
 
 - a run of ``roller-racer train``: ``config.yaml``, ``model.zip`` and ``best_model.zip``
   with their ``vecnormalize.pkl`` and ``best_vecnormalize.pkl``;
@@ -12,6 +12,10 @@ A folder holds an agent in one of three layouts, and ``locate`` reads all of the
   (and ``best_model.zip``) with ``<env id>/{config.yml, args.yml, vecnormalize.pkl}``;
 - a committed agent (``training/agents``, written by ``roller-racer compare --export``):
   the zoo's layout plus this project's ``config.yaml`` and ``result.json``.
+
+or an adaptive agent (``roller_racer.adaptive``, and the student of ``roller_racer.teacher``):
+``config.yaml`` and ``identifier.npz``. ``load`` is the one loader of all four: every command
+that drives an agent (compare, robustness, the benchmarks, teacher) reads it through ``load``.
 
 The zoo's entry of a config (``zoo_hyperparams``) carries the same algorithm settings, env
 keywords (the episode length as ``max_episode_steps``), normalisation (the zoo gives
@@ -26,8 +30,9 @@ import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+import numpy as np
 import yaml
 
 from roller_racer.cli import UserError, output_file, parse_dataclass
@@ -329,6 +334,76 @@ def locate(folder: Path, which: str = "best") -> Agent:
                 folder, cfg, check_model_file(folder / m), vn if vn.is_file() else None, "run"
             )
     raise UserError(f"no model.zip or best_model.zip in {folder}")
+
+
+class Loaded(NamedTuple):
+    """An agent ready to drive."""
+
+    #: ``predict(obs, state=None, episode_start=None, deterministic=False)``, as SB3's models
+    policy: Any
+    #: the env keywords it is measured in (``measured_env_kwargs``)
+    env_kwargs: dict[str, Any]
+    #: its config (the ``roller-racer train`` format, at least ``algo`` and ``env``)
+    cfg: dict[str, Any]
+    #: the file the policy came from: an SB3 model, or an adaptive agent's identifier.npz
+    model: Path
+    #: the SB3 agent's VecNormalize statistics, if it has them
+    vecnormalize: Path | None
+    #: the SB3 agent as ``locate`` found it; None for an adaptive agent
+    agent: Agent | None
+
+
+def is_adaptive(folder: Path) -> bool:
+    """Whether ``folder`` holds an adaptive agent: its config.yaml's algo is one of
+    ``roller_racer.adaptive.ALGOS`` (a bad file is a UserError naming it)."""
+    from roller_racer.adaptive import ALGOS
+
+    p = folder / "config.yaml"
+    return p.is_file() and read_yaml(p).get("algo") in ALGOS
+
+
+def load(folder: Path, which: str = "best") -> Loaded:
+    """The agent in ``folder`` as a policy: an adaptive one (``is_adaptive``), or an SB3
+    one in any of ``locate``'s layouts (``which``: ``best`` or ``final``) with its
+    VecNormalize statistics. Anything wrong with the folder is a UserError naming it."""
+    if is_adaptive(folder):
+        return _load_adaptive(folder)
+    from roller_racer import RollerRacerEnv
+    from roller_racer.sb3 import load_policy
+
+    agent = locate(folder, which)
+    env_kwargs = measured_env_kwargs(agent.cfg)
+    try:
+        RollerRacerEnv(**env_kwargs)  # its keywords, checked before its files are unpickled
+    except (TypeError, ValueError) as e:
+        raise UserError(f"{folder}: the agent's env: {e}") from None
+    vn = str(agent.vecnormalize) if agent.vecnormalize else None
+    policy = load_policy(str(agent.model), vn, agent.cfg["algo"], env_kwargs)
+    return Loaded(policy, env_kwargs, agent.cfg, agent.model, agent.vecnormalize, agent)
+
+
+def _load_adaptive(folder: Path) -> Loaded:
+    from roller_racer import RollerRacerVectorEnv
+    from roller_racer.adaptive import ALGOS, WINDOW, AdaptiveStroke, Identifier, StudentStroke
+
+    cfg = check_tables(read_yaml(folder / "config.yaml"), folder / "config.yaml")
+    path = folder / "identifier.npz"
+    if not path.is_file():
+        raise UserError(f"{folder}: an adaptive agent without its identifier.npz")
+    try:
+        ident = Identifier.load(path)
+    except (ValueError, KeyError, OSError) as e:
+        raise UserError(str(e) if str(path) in str(e) else f"{path}: {e}") from None
+    env_kwargs = measured_env_kwargs(cfg)
+    try:
+        env = RollerRacerVectorEnv(1, **env_kwargs)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"{folder}: the agent's env: {e}") from None
+    if ident.n_inputs != WINDOW * int(np.prod(env.single_observation_space.shape or (0,))):
+        raise UserError(f"{path} reads {ident.n_inputs} inputs; its env observes another size")
+    cls = StudentStroke if cfg.get("algo") == ALGOS[1] else AdaptiveStroke
+    policy = cls(ident, env.dt, env.limits, env.action_mode)
+    return Loaded(policy, env_kwargs, cfg, path, None, None)
 
 
 def config_from_zoo(stats: Path) -> dict[str, Any]:

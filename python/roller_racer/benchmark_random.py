@@ -186,7 +186,7 @@ def run_one(
     held-out vehicles and writes its result file; returns the path."""
     import torch
 
-    from roller_racer import robustness, teacher
+    from roller_racer import agents, robustness, teacher
     from roller_racer.grid import machine, time_to
     from roller_racer.grid import write_json as _write_json
 
@@ -226,7 +226,7 @@ def run_one(
             "evaluations": history,
             "hyperparams": cfg.get("hyperparams"),
         }
-        policy, measured, _ = robustness.load_agent(run_dir, "best")
+        policy, measured = agents.load(run_dir, "best")[:2]
     elif kind == "teacher":
         if not (run_dir / "training.json").is_file():  # a finished agent is scored as it is
             teacher.main([str(run_dir), "--seed", str(seed), *own.split()])
@@ -238,14 +238,14 @@ def run_one(
             "train_seconds": report["seconds"],
             "time_to": None,
         }
-        policy, measured, _ = robustness.load_agent(run_dir)
+        policy, measured = agents.load(run_dir)[:2]
     else:
         from stable_baselines3 import PPO
 
         source = Path(runs_dir) / config / f"seed_{seed}"  # the teacher entry it varies
         if not (source / "training.json").is_file():
             raise UserError(f"{entry} seed {seed} varies {source}, which is not there yet")
-        _, measured, source_cfg = robustness.load_agent(source)
+        _, measured, source_cfg = agents.load(source)[:3]
         spread = source_cfg["teacher"]["spread"]  # the scale of the teacher's inputs
         model = PPO.load(source / "teacher.zip", device="cpu")
         t0 = time.perf_counter()

@@ -1,5 +1,6 @@
-"""The ``roller-racer`` command: demo, optimum, bench, soak, and train, compare, reproduce,
-tune, zoo-config, robustness, adaptive, teacher, benchmark, rllib."""
+"""The ``roller-racer`` command: demo, optimum, throughput (or bench: the env's speed), soak,
+and train, compare, reproduce, tune, zoo-config, robustness, adaptive, teacher, benchmark (the
+RL benchmark: learning over many seeds), rllib."""
 
 from __future__ import annotations
 
@@ -265,13 +266,13 @@ def _optimum(args: argparse.Namespace) -> int:
     return 0
 
 
-def _bench(args: argparse.Namespace) -> int:
+def _throughput(args: argparse.Namespace) -> int:
     """Prints the throughput table (kernel, Python API, NumPy) and optionally its JSON."""
-    from roller_racer import bench
+    from roller_racer import throughput
 
     if args.json is not None:
         output_file(args.json, "--json")
-    bench.main(args.json, args.seconds)
+    throughput.main(args.json, args.seconds)
     return 0
 
 
@@ -408,10 +409,13 @@ def main(argv: list[str] | None = None) -> int:
         "--no-collocation", action="store_true", help="only the closed forms (no CasADi)"
     )
     opt.set_defaults(func=_optimum)
-    bench = sub.add_parser("bench", help="env-steps/s: kernel, Python API and NumPy")
-    bench.add_argument("--json", default=None, help="also write the figures to this file")
-    bench.add_argument("--seconds", type=positive, default=1.0, help="time per measurement")
-    bench.set_defaults(func=_bench)
+    # the env's speed; "benchmark" is the RL benchmark (learning, over seeds)
+    speed = sub.add_parser(
+        "throughput", aliases=["bench"], help="env-steps/s: kernel, Python API and NumPy"
+    )
+    speed.add_argument("--json", default=None, help="also write the figures to this file")
+    speed.add_argument("--seconds", type=positive, default=1.0, help="time per measurement")
+    speed.set_defaults(func=_throughput)
     soak = sub.add_parser("soak", help="a long bounded run measuring resident memory")
     soak.add_argument("--steps", type=positive, default=1e8)
     soak.add_argument("--num-envs", type=count, default=4096)

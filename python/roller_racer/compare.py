@@ -34,14 +34,12 @@ from roller_racer import (  # noqa: E402
     BangBangFeedback,
     NSharpGait,
     RollerRacerEnv,
-    adaptive,
     agents,
     analysis,
     robustness,
 )
 from roller_racer.cli import UserError, output_dir, parse_dataclass  # noqa: E402
 from roller_racer.gaits import TabulatedGait  # noqa: E402
-from roller_racer.sb3 import load_policy  # noqa: E402
 from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS  # noqa: E402
 
 
@@ -104,35 +102,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     out = output_dir(args.out, "--out") if args.out else run_dir
     if args.export:
         output_dir(args.export, "--export")
-    agent: agents.Agent | None = None
-    if adaptive.is_agent(run_dir):  # an identifier and the stroke gait (roller_racer.adaptive)
-        if args.export:
-            raise UserError(
-                f"{run_dir} is an adaptive agent (roller_racer.adaptive): --export writes "
-                "SB3 agents; copy its folder instead"
-            )
-        adaptive_policy, cfg, env_kwargs = adaptive.load(run_dir)
-        model_path, vn_path = run_dir / "identifier.npz", None
-    else:
-        agent = agents.locate(run_dir, args.which)
-        cfg = agent.cfg
-        env_kwargs = agents.measured_env_kwargs(cfg)
-        model_path, vn_path = agent.model, agent.vecnormalize
+    if args.export and agents.is_adaptive(run_dir):
+        raise UserError(
+            f"{run_dir} is an adaptive agent (roller_racer.adaptive): --export writes "
+            "SB3 agents; copy its folder instead"
+        )
     if not 0 <= args.robustness_spread < 1:
         raise UserError(f"--robustness-spread must be in [0, 1), got {args.robustness_spread}")
-    try:
-        env = RollerRacerEnv(**env_kwargs)
-    except (TypeError, ValueError) as e:
-        raise UserError(f"{run_dir}: the agent's env: {e}") from None
+    loaded = agents.load(run_dir, args.which)
+    learned, env_kwargs, cfg, model_path = loaded[:4]
+    env = RollerRacerEnv(**env_kwargs)  # agents.load has checked its keywords
     out.mkdir(parents=True, exist_ok=True)
     dt = env.dt
-    learned = (
-        adaptive_policy
-        if agent is None
-        else load_policy(
-            str(model_path), str(vn_path) if vn_path else None, cfg["algo"], env_kwargs
-        )
-    )
     t0 = time.perf_counter()
 
     def measure(policy: Any) -> tuple[float, dict[str, np.ndarray]]:
@@ -201,8 +182,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     (out / "results.json").write_text(json.dumps(results, indent=2))
     np.savez_compressed(out / "learned.npz", **cast(dict[str, Any], learned_run))
     write_report(out / "report.md", results)
-    if args.export and agent is not None:
-        agents.export(Path(args.export), agent, agent_result(results, run_dir))
+    if args.export and loaded.agent is not None:
+        agents.export(Path(args.export), loaded.agent, agent_result(results, run_dir))
     print(
         f"Learned steady speed {learned_speed:.3f} m/s = {results['ratio_to_bound']:.4f} x the "
         f"optimal-control bound ({results['bound']:.4f} m/s) = "

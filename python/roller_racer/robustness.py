@@ -461,28 +461,15 @@ def plot(path: Path, res: dict[str, Any]) -> None:
     plt.close(fig)
 
 
-def load_agent(folder: Path, which: str = "best") -> tuple[Any, dict[str, Any], dict[str, Any]]:
-    """An agent (any layout ``agents.locate`` reads) as a policy, with the env keywords it is
-    measured in (``agents.measured_env_kwargs``) and its config."""
-    from roller_racer import adaptive, agents
-    from roller_racer.sb3 import load_policy
-
-    if adaptive.is_agent(folder):  # an identifier and the stroke gait (roller_racer.adaptive)
-        policy, cfg, env_kwargs = adaptive.load(folder)
-        return policy, env_kwargs, cfg
-    agent = agents.locate(folder, which)
-    env_kwargs = agents.measured_env_kwargs(agent.cfg)
-    vn = str(agent.vecnormalize) if agent.vecnormalize else None
-    return load_policy(str(agent.model), vn, agent.cfg["algo"], env_kwargs), env_kwargs, agent.cfg
-
-
 def evaluate_agent(
     folder: Path, which: str = "best", **kwargs: Any
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Runs ``evaluate`` on an agent (named ``agent``) in its own env; returns (result, the
     agent's config)."""
-    policy, env_kwargs, cfg = load_agent(folder, which)
-    return evaluate({"agent": policy}, env_kwargs=env_kwargs, **kwargs), cfg
+    from roller_racer import agents
+
+    a = agents.load(folder, which)
+    return evaluate({"agent": a.policy}, env_kwargs=a.env_kwargs, **kwargs), a.cfg
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -498,11 +485,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise UserError(f"--vehicles must be >= 1, got {args.vehicles}")
     folder = Path(args.agent)
     if args.task is not None:
-        from roller_racer.agents import env_id_of
+        from roller_racer import agents
 
-        _, _, cfg = load_agent(folder, args.which)
+        cfg = agents.load(folder, args.which).cfg
         try:
-            measure = task_measure(args.task, env_id_of(cfg), args.any_task)
+            measure = task_measure(args.task, agents.env_id_of(cfg), args.any_task)
         except ValueError as e:
             raise UserError(f"{folder}: {e}") from None
         args.spread, args.min_bound = measure["spread"], measure["min_bound"]

@@ -47,7 +47,7 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
-from roller_racer import RollerRacerVectorEnv, adaptive
+from roller_racer import RollerRacerVectorEnv, adaptive, agents
 
 # the student's stroke and the ranges of the teacher's action live in adaptive; they import
 # from here too
@@ -254,7 +254,7 @@ def clipped_student(folder: Path, model: Any | None = None) -> adaptive.Adaptive
     with tempfile.TemporaryDirectory() as tmp:
         ident.save(Path(tmp) / "identifier.npz")
         (Path(tmp) / "config.yaml").write_text(yaml.safe_dump(cfg | {"algo": adaptive.ALGO}))
-        policy, _, _ = adaptive.load(Path(tmp))
+        policy = agents.load(Path(tmp)).policy
     return policy
 
 

@@ -1,5 +1,6 @@
-"""``roller-racer bench``: env-steps per second of the native vector env, in the kernel alone
-and through the Python API, beside a plain NumPy implementation of the same step, in one run.
+"""``roller-racer throughput`` (or ``bench``): env-steps per second of the native vector env,
+in the kernel alone and through the Python API, beside a plain NumPy implementation of the
+same step, in one run.
 
 The NumPy step is written for this benchmark only: the same drive (braking clip, slew), the
 same RK4 in momentum form with the same substeps, the same reward and observation, vectorised

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from roller_racer import adaptive, analysis, robustness
+from roller_racer import agents, analysis, robustness
 
 ROOT = Path(__file__).resolve().parents[2]
 AGENTS = ROOT / "training" / "agents"
@@ -64,7 +64,7 @@ def measure(family: str, env_kwargs: dict[str, Any] | None = None) -> dict[str, 
         return None
     policies: dict[str, analysis.Policy] = {}
     for folder in folders:
-        policy, _, env_kwargs = adaptive.load(folder)
+        policy, env_kwargs = agents.load(folder)[:2]
         policies[f"seed{int(folder.name.rsplit('_', 1)[1]) - 1}"] = policy
     assert env_kwargs is not None
     rows = collocation_bounds(env_kwargs)["vehicles"]
