@@ -156,9 +156,10 @@ rllib-test: dist
 # build it again)
 newest-lane:
 	$(call wheel_suite,$(WHEEL_VENV),$(EXTRAS),,tests,stubs)
+# (cargo is not given the jobserver of make -j2: it would warn that it cannot open it)
 older-lane:
-	cargo clippy --workspace --all-targets --release -- -D warnings
-	cargo test --workspace --release
+	MAKEFLAGS= cargo clippy --workspace --all-targets --release -- -D warnings
+	MAKEFLAGS= cargo test --workspace --release
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
 

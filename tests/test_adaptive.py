@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roller_racer import RollerRacerVectorEnv, analysis, robustness
+from roller_racer import RollerRacerVectorEnv, agents, analysis, robustness
 from roller_racer.adaptive import (
     EVERY,
     FIRST_ESTIMATE,
@@ -19,7 +19,6 @@ from roller_racer.adaptive import (
     AdaptiveStroke,
     Identifier,
     fit,
-    load,
     probe,
     probe_windows,
     targets,
@@ -188,7 +187,7 @@ def test_the_committed_adaptive_agent_meets_the_targets_on_vehicles_it_never_saw
     """Issue #17's targets at +-10% (median >= 0.98, 10th percentile >= 0.95 of each
     vehicle's own bound) on 24 of the reported vehicles (reset seeds 0.., apart from its
     training vehicles 1000..), and >= 0.99 of the bound on Table II."""
-    policy, cfg, env_kwargs = load(AGENT)
+    policy, env_kwargs, cfg = agents.load(AGENT)[:3]
     assert cfg["identifier"]["seed"] >= 64  # the reported vehicles are not training ones
     res = robustness.evaluate({"agent": policy}, 0.1, 24, env_kwargs=env_kwargs, gaits=False)
     s = res["summary"]["agent"]
