@@ -56,7 +56,8 @@ postgres:
 			apt-get install -y -qq --no-install-recommends postgresql >/dev/null; fi
 
 # Trains PPO on the default config for 200k of its 400k steps (every seed of the benchmark
-# reached 0.99 of the bound by then) and writes runs/demo/report.md (1.5 minutes here).
+# reached 0.99 of the bound by then) and writes runs/demo/report.md (3 minutes here after a
+# clean clone's make test, the extension's build included).
 demo: build
 	rm -rf runs/demo
 	$(VENV)/bin/roller-racer train --algo ppo --run-name demo --total-timesteps 200000
