@@ -112,6 +112,21 @@ def _machines(text: str) -> dict[str, set[str]]:
     }
 
 
+def test_the_iqm_of_each_column_is_rliables_iqm_of_that_column_alone():
+    """The curves' bootstrap takes the IQM of every column in one pass
+    (``grid.iqm_columns``); rliable's ``aggregate_iqm`` of each column alone is the oracle,
+    for 1 to 12 runs, with ties and with the cut falling between equal scores."""
+    from rliable import metrics
+
+    from roller_racer.grid import iqm_columns
+
+    rng = np.random.default_rng(3)
+    for n in range(1, 13):
+        for x in (rng.normal(size=(n, 7)), rng.integers(0, 3, size=(n, 7)).astype(float)):
+            want = [metrics.aggregate_iqm(x[:, [j]]) for j in range(x.shape[1])]
+            np.testing.assert_allclose(iqm_columns(x), want, rtol=1e-12, atol=1e-15)
+
+
 def test_a_small_grid_resumes_commits_and_reports(tmp_path):
     subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
     for k, v in (("user.email", "t@t"), ("user.name", "t")):

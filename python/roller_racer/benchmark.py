@@ -48,7 +48,7 @@ from roller_racer.cli import UserError, output_dir, output_file, parse_dataclass
 from roller_racer.grid import THRESHOLDS as THRESHOLDS  # (in grid, imported from here too)
 from roller_racer.grid import bootstrap_seed as _bootstrap_seed
 from roller_racer.grid import commit as _commit
-from roller_racer.grid import iqm, machine, time_to
+from roller_racer.grid import iqm, iqm_columns, machine, time_to
 from roller_racer.grid import write_json as _write_json
 from roller_racer.sections import fill_page
 
@@ -401,7 +401,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
             with _bootstrap_seed():
                 est, ci = rly.get_interval_estimates(
                     {e: curves},
-                    lambda s: np.array([iqm(s[:, [j]]) for j in range(s.shape[1])]),
+                    iqm_columns,
                     reps=300,
                 )
             ax.plot(grid, est[e], label=e)

@@ -83,6 +83,16 @@ def iqm(x: np.ndarray) -> float:
     return float(metrics.aggregate_iqm(x))
 
 
+def iqm_columns(x: np.ndarray) -> np.ndarray:
+    """The IQM of each column of scores (n_runs, n_points) in one pass: what ``iqm`` gives
+    of each column alone (rliable's ``aggregate_iqm``, scipy's ``trim_mean`` with 25% cut
+    from each end), without its overhead per call, which is most of the time of a bootstrap
+    of a curve (reps x points calls: 192k for the small grid of test_benchmark)."""
+    n = x.shape[0]
+    cut = int(0.25 * n)
+    return np.asarray(np.sort(x, axis=0)[cut : n - cut].mean(axis=0))
+
+
 @contextlib.contextmanager
 def bootstrap_seed(seed: int = 0) -> Iterator[None]:
     """numpy's global random state seeded for a block, and put back after it. rliable's
