@@ -1,4 +1,4 @@
-"""The adaptive stroke (``roller_racer.adaptive``): its probe is the full stroke, its windows
+"""The adaptive stroke (``roller_racer.lab.adaptive``): its probe is the full stroke, its windows
 are the last observations, its switch is to the stroke it estimated, at a period boundary;
 the identifier learns the best stroke (the kernel's closed form is the oracle); and the
 committed agent meets issue #17's targets on vehicles it was not trained on."""
@@ -10,8 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roller_racer import RollerRacerVectorEnv, agents, analysis, robustness
-from roller_racer.adaptive import (
+from roller_racer import RollerRacerVectorEnv, analysis
+from roller_racer.gaits import StrokeGait
+from roller_racer.lab import agents, robustness
+from roller_racer.lab.adaptive import (
     EVERY,
     FIRST_ESTIMATE,
     PROBE_STEPS,
@@ -23,7 +25,6 @@ from roller_racer.adaptive import (
     probe_windows,
     targets,
 )
-from roller_racer.gaits import StrokeGait
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENT = ROOT / "training" / "agents" / "robust10_adaptive"
@@ -197,7 +198,7 @@ def test_the_committed_adaptive_agent_meets_the_targets_on_vehicles_it_never_saw
 
 
 def test_an_adaptive_agent_without_its_identifier_is_a_user_error(tmp_path):
-    from roller_racer.cli import UserError
+    from roller_racer.lab.cli import UserError
 
     (tmp_path / "config.yaml").write_text((AGENT / "config.yaml").read_text())
     with pytest.raises(UserError, match="identifier.npz"):

@@ -14,7 +14,7 @@ from extras import need  # noqa: E402, I001
 need("rliable")
 need("sb3_contrib")
 
-from roller_racer import benchmark  # noqa: E402
+from roller_racer.lab import benchmark  # noqa: E402
 
 from numpy_oracle import periodic_kx, stroke  # noqa: E402
 
@@ -118,7 +118,7 @@ def test_the_iqm_of_each_column_is_rliables_iqm_of_that_column_alone():
     for 1 to 12 runs, with ties and with the cut falling between equal scores."""
     from rliable import metrics
 
-    from roller_racer.grid import iqm_columns
+    from roller_racer.lab.grid import iqm_columns
 
     rng = np.random.default_rng(3)
     for n in range(1, 13):
@@ -201,7 +201,7 @@ def test_a_small_grid_resumes_commits_and_reports(tmp_path):
 
 
 def test_bad_grid_arguments_are_user_errors(capsys):
-    from roller_racer import cli
+    from roller_racer.lab import cli
 
     assert cli.main(["benchmark", "--algos", "dqn"]) == 2
     assert "unknown dqn" in capsys.readouterr().err

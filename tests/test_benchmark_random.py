@@ -15,8 +15,9 @@ from extras import need  # noqa: E402, I001
 need("rliable")
 need("sb3_contrib")
 
-from roller_racer import agents, analysis, benchmark, robustness  # noqa: E402
-from roller_racer import benchmark_random as br  # noqa: E402
+from roller_racer import analysis  # noqa: E402
+from roller_racer.lab import agents, benchmark, robustness  # noqa: E402
+from roller_racer.lab import benchmark_random as br  # noqa: E402
 
 
 def fake_run(entry: str, seed: int, scores: list[float], table_ii: float = 1.0) -> dict:
@@ -112,7 +113,7 @@ def test_the_teacher_entry_and_its_ablations_score_a_seeds_agent(tmp_path, monke
     """A small teacher in the teacher entry's run folder is scored as it is (not trained
     again); its ablations read it; the teacher from rest drives each vehicle's stroke of its
     own parameters, so on Table II it drives the teacher's stroke for Table II."""
-    from roller_racer import teacher
+    from roller_racer.lab import teacher
 
     monkeypatch.setitem(br.HELD_OUT, "vehicles", 8)
     monkeypatch.setitem(br.HELD_OUT, "seconds", 20.0)
@@ -164,7 +165,7 @@ def test_the_report_fills_its_marked_sections_and_keeps_the_prose(tmp_path):
 
 
 def test_bad_task_arguments_are_user_errors(capsys):
-    from roller_racer import cli
+    from roller_racer.lab import cli
 
     assert cli.main(["benchmark", "--task", "RollerRacer-v9"]) == 2
     assert "--task must be one of" in capsys.readouterr().err
@@ -230,7 +231,7 @@ def test_a_committed_agent_of_the_random_task_scores_what_its_run_recorded(agent
     recorded one, within 1% of the range of the agent's scores under rounding-level noise on
     its observations (where a path wanders, that range is what another CPU's last bits
     can make of it; for a stable gait it is a point)."""
-    from roller_racer import agents
+    from roller_racer.lab import agents
 
     a = agents.locate(agent)
     assert agents.env_id_of(a.cfg) == br.TASK

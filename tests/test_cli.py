@@ -7,8 +7,9 @@ import re
 import numpy as np
 import pytest
 
-from roller_racer import analysis, cli
-from roller_racer.cli import main
+from roller_racer import analysis
+from roller_racer.lab import cli
+from roller_racer.lab.cli import main
 
 from extras import required_extras
 

@@ -31,9 +31,9 @@ from roller_racer import (
     _core,
     analysis,
 )
-from roller_racer.cli import main as cli_main
 from roller_racer.env import ENV_DEFAULTS
 from roller_racer.gaits import TabulatedGait
+from roller_racer.lab.cli import main as cli_main
 from roller_racer.sb3 import RollerRacerVecEnv
 
 from extras import need
@@ -759,7 +759,7 @@ def test_a_zoo_file_cannot_run_code_through_yaml_tags(tmp_path):
     error naming the file, and the function is not called."""
     import collections
 
-    from roller_racer import agents
+    from roller_racer.lab import agents
 
     stats = tmp_path / "RollerRacer-v0"
     stats.mkdir()
@@ -902,7 +902,7 @@ def test_gaits_beyond_the_drives_limits_are_refused():
 
 
 def test_the_wrappers_refuse_bad_numbers():
-    from roller_racer.robustness import ObservationNoise
+    from roller_racer.lab.robustness import ObservationNoise
     from roller_racer.sb3 import BoundRewardScale
 
     gait = NSharpGait(0.5, 2)
@@ -920,7 +920,7 @@ def test_the_wrappers_refuse_bad_numbers():
 
 def test_the_zoos_evaluation_callback_checks_its_numbers():
     """rl-zoo3 builds SteadySpeedEval from its hyper-parameter file's callback entry."""
-    from roller_racer.train import SteadySpeedEval
+    from roller_racer.lab.train import SteadySpeedEval
 
     for kw, name in (
         ({"every": 0}, "every"),
@@ -1179,13 +1179,13 @@ def test_an_action_buffer_that_aliases_an_output_says_so():
 
 
 def test_loading_the_committed_n_step_agents_through_the_zoo_warns_of_nothing():
-    """rl-zoo3's enjoy loads with SB3's own ``load``: ``roller_racer.zoo`` (its
+    """rl-zoo3's enjoy loads with SB3's own ``load``: ``roller_racer.lab.zoo`` (its
     --gym-packages module) keeps SB3's warning about the saved n-step buffer from the user.
     The committed SAC, TD3 and TQC agents train with n-step returns."""
     need("rl_zoo3")
     need("sb3_contrib")
     root = Path(__file__).resolve().parents[1] / "training" / "agents"
-    code = "import roller_racer.zoo\nfrom sb3_contrib import TQC\n"
+    code = "import roller_racer.lab.zoo\nfrom sb3_contrib import TQC\n"
     code += "from stable_baselines3 import SAC, TD3\n"
     for algo in ("sac", "td3", "tqc"):
         model = root / algo / "RollerRacer-v0_1" / "RollerRacer-v0.zip"

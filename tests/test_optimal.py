@@ -136,7 +136,7 @@ def test_bad_arguments_are_refused() -> None:
 
 
 def test_compare_falls_back_to_the_closed_form_without_casadi(monkeypatch) -> None:
-    from roller_racer import compare
+    from roller_racer.lab import compare
     from roller_racer.params import Limits
 
     def no_casadi(*args, **kwargs):

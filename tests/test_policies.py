@@ -268,7 +268,7 @@ def test_train_normalises_a_mirror_policys_observations_symmetrically(tmp_path):
     """``roller-racer train`` with the mirror policy and VecNormalize's observations: the
     saved statistics are mirrored ones, and the trained agent, as ``compare`` and
     ``robustness`` load it, drives -a where it drives a (and the plain MlpPolicy does not)."""
-    from roller_racer import train
+    from roller_racer.lab import train
     from roller_racer.sb3 import load_policy
 
     argv = ["--algo", "ppo", "--total-timesteps", "2048", "--num-envs", "2", "--seed", "3"]
@@ -295,8 +295,8 @@ def test_the_zoo_file_of_a_mirror_policy_on_normalised_observations_is_refused(t
     rather than write a file that trains another policy; raw observations are fine."""
     import yaml
 
-    from roller_racer import agents
-    from roller_racer.cli import UserError
+    from roller_racer.lab import agents
+    from roller_racer.lab.cli import UserError
 
     cfg = yaml.safe_load((agents.CONFIGS / "ppo.yaml").read_text())
     cfg["policy"] = "roller_racer.policies.MirrorActorCriticPolicy"

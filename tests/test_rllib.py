@@ -20,7 +20,7 @@ from extras import need  # noqa: E402, I001
 ray = need("ray")
 need("ray.rllib")
 
-from roller_racer import rllib  # noqa: E402
+from roller_racer.lab import rllib  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RAY = str(Path(sys.executable).parent / "ray")
@@ -94,7 +94,14 @@ def test_the_rllib_command_on_a_cluster_started_by_ray_start(tmp_path):
     out = subprocess.run(start, capture_output=True, text=True, timeout=180, env=env)
     assert out.returncode == 0, out.stdout + out.stderr
     try:
-        cmd = [sys.executable, "-m", "roller_racer.cli", "rllib", "--address", f"127.0.0.1:{port}"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "roller_racer.lab.cli",
+            "rllib",
+            "--address",
+            f"127.0.0.1:{port}",
+        ]
         cmd += ["--iterations", "2", "--num-envs-per-env-runner", "4", "--eval-seconds", "70"]
         cmd += ["--out", str(tmp_path)]
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)

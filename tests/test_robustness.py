@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from roller_racer import RollerRacerVectorEnv, StrokeGait, WaistedStrokeGait, _core, analysis
-from roller_racer import robustness as rb
+from roller_racer.lab import robustness as rb
 from roller_racer.params import RacerParams
 
 from extras import need
@@ -285,7 +285,7 @@ def test_replicas_repeat_the_run_without_noise_and_range_its_statistics_with_it(
     (the robust agent's strokes do not saturate, so its observations reach its actions), and
     each statistic's range is the one the test computes from the per-vehicle scores."""
     need("stable_baselines3")
-    from roller_racer import agents
+    from roller_racer.lab import agents
 
     policy, env_kwargs = agents.load(ROBUST)[:2]
     kw = dict(spread=0.1, vehicles=6, env_kwargs=env_kwargs, seconds=40, tail=10, gaits=False)
@@ -313,7 +313,7 @@ def test_replicas_repeat_the_run_without_noise_and_range_its_statistics_with_it(
 
 
 def test_the_command_refuses_a_bad_spread(capsys):
-    from roller_racer.cli import main
+    from roller_racer.lab.cli import main
 
     assert main(["robustness", str(AGENT), "--spread", "1.5"]) == 2
     assert "spread" in capsys.readouterr().err
@@ -340,7 +340,7 @@ def test_the_command_measures_on_a_task_and_refuses_an_agent_of_another(tmp_path
     """``--task``: the task's vehicles (its spread and floor); an agent trained on another
     task is a one-line error naming both, unless ``--any-task``."""
     need("stable_baselines3")
-    from roller_racer import cli
+    from roller_racer.lab import cli
 
     random_agent = ROOT / "training" / "agents" / "ppo" / "RollerRacerRandom-v0_1"
     short = ["--vehicles", "2", "--seconds", "20", "--tail", "10"]

@@ -1,4 +1,4 @@
-"""The teacher and its student (``roller_racer.teacher``): the action's strokes, the
+"""The teacher and its student (``roller_racer.lab.teacher``): the action's strokes, the
 teacher's observation, its env (one episode of the task per step, paid the env's reward),
 the student's policy and its loading, and the committed agents against issue #27's targets
 on vehicles none of them was trained or selected on."""
@@ -11,15 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roller_racer import (
-    RollerRacerVectorEnv,
-    WaistedStrokeGait,
-    adaptive,
-    agents,
-    analysis,
-    robustness,
-    teacher,
-)
+from roller_racer import RollerRacerVectorEnv, WaistedStrokeGait, analysis
+from roller_racer.lab import adaptive, agents, robustness, teacher
 from roller_racer.params import RacerParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -184,7 +177,7 @@ def test_the_student_drives_the_stroke_of_the_teachers_action():
 
 
 def test_the_command_refuses_bad_arguments_in_one_line(tmp_path, capsys):
-    from roller_racer import cli
+    from roller_racer.lab import cli
 
     for flags, what in (
         (["--spread", "2"], "--spread"),

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from roller_racer import RollerRacerVectorEnv
-from roller_racer.cli import main
-from roller_racer.throughput import NumpyRacer
+from roller_racer.lab.cli import main
+from roller_racer.lab.throughput import NumpyRacer
 
 
 def test_numpy_benchmark_step_matches_the_kernel():

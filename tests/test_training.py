@@ -13,7 +13,8 @@ import pytest
 import yaml
 from stable_baselines3.common.vec_env import VecNormalize
 
-from roller_racer import agents, analysis
+from roller_racer import analysis
+from roller_racer.lab import agents
 from roller_racer.sb3 import (
     ALGOS,
     NormalizedPolicy,
@@ -86,7 +87,7 @@ def test_robustness_selection_keeps_the_model_with_the_best_score_on_vehicles(tm
     """A randomised run with each reward over its vehicle's bound, evaluated on vehicles and
     selected by their mean score: every evaluation records its vehicles' summary, the kept
     model is the one with the largest mean, and it is the model that scores so."""
-    from roller_racer import robustness
+    from roller_racer.lab import robustness
 
     run = run_script(
         "train",
@@ -224,8 +225,8 @@ def test_the_zoos_evaluation_callback_drives_the_nominal_vehicle_of_a_randomised
     keeps them but the randomisation, as ``train`` does."""
     from stable_baselines3 import PPO
 
+    from roller_racer.lab.train import SteadySpeedEval
     from roller_racer.sb3 import RollerRacerVecEnv
-    from roller_racer.train import SteadySpeedEval
 
     venv = RollerRacerVecEnv(2, seed=0, domain_randomization=0.1, heading_tau=20.0)
     cb = SteadySpeedEval(every=10, seconds=2, tail=1)
@@ -236,8 +237,8 @@ def test_the_zoos_evaluation_callback_drives_the_nominal_vehicle_of_a_randomised
 
 def test_the_algorithm_comes_from_the_config_when_no_algo_is_given(tmp_path):
     """``train --config F`` runs the algorithm F names; --algo, if given, must agree."""
-    from roller_racer.cli import UserError
-    from roller_racer.train import Args, load_config
+    from roller_racer.lab.cli import UserError
+    from roller_racer.lab.train import Args, load_config
 
     td3 = tmp_path / "td3.yaml"
     td3.write_text((ROOT / "python/roller_racer/configs/td3.yaml").read_text())
@@ -260,7 +261,7 @@ def test_a_frame_stacked_policy_acts_as_sb3s_vecframestack_drives_it(tmp_path):
     VecFrameStack zeroes the stack."""
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
-    from roller_racer.agents import zoo_hyperparams
+    from roller_racer.lab.agents import zoo_hyperparams
 
     run = run_script(
         "train",
@@ -380,8 +381,8 @@ def test_a_config_trains_on_the_task_it_names(tmp_path):
     """``env_id`` picks the registered task: its keywords (here a vehicle drawn at every
     reset) under the config's own ``env`` table, its episode length unless the config sets
     one; the run records the task. An unknown id is refused naming the key."""
-    from roller_racer.cli import UserError
-    from roller_racer.train import Args, load_config
+    from roller_racer.lab.cli import UserError
+    from roller_racer.lab.train import Args, load_config
 
     cfg = tmp_path / "random.yaml"
     cfg.write_text(
@@ -398,7 +399,7 @@ def test_a_config_trains_on_the_task_it_names(tmp_path):
     assert metrics["env"] == "RollerRacerRandom-v0"
     assert metrics["env_kwargs"] == {"heading_tau": 20.0}
     # the environment it trained in: the task's keywords under the config's
-    from roller_racer import agents
+    from roller_racer.lab import agents
 
     loaded = load_config(Args(config=str(cfg)))
     assert agents.env_id_of(loaded) == "RollerRacerRandom-v0"
@@ -416,8 +417,8 @@ def test_an_agent_of_another_task_is_exported_under_its_own_id(tmp_path):
     """The zoo layout of an agent trained on RollerRacerRandom-v0 names that task (its model,
     statistics folder and args.yml, as rl-zoo3 names them), reads back as the same agent,
     and a folder whose config names another task than its zoo files is refused saying so."""
-    from roller_racer import agents
-    from roller_racer.cli import UserError
+    from roller_racer.lab import agents
+    from roller_racer.lab.cli import UserError
 
     run = run_script(
         "train",

@@ -18,9 +18,9 @@ from extras import need  # noqa: E402, I001
 optuna = need("optuna")
 need("psycopg")
 
-from roller_racer import tune  # noqa: E402
-from roller_racer.train import Args as TrainArgs  # noqa: E402
-from roller_racer.train import load_config  # noqa: E402
+from roller_racer.lab import tune  # noqa: E402
+from roller_racer.lab.train import Args as TrainArgs  # noqa: E402
+from roller_racer.lab.train import load_config  # noqa: E402
 
 import pg  # noqa: E402
 
@@ -39,7 +39,7 @@ def worker(storage: str, runs: Path, *flags: str) -> list[str]:
     return [
         sys.executable,
         "-m",
-        "roller_racer.cli",
+        "roller_racer.lab.cli",
         "tune",
         "--algo",
         "ppo",
@@ -100,7 +100,7 @@ def test_a_trial_behind_the_pruner_stops_at_its_evaluation(tmp_path):
 
 
 def test_bad_storage_and_algorithm_are_user_errors(tmp_path, capsys):
-    from roller_racer import cli
+    from roller_racer.lab import cli
 
     assert cli.main(["tune", "--algo", "a2c"]) == 2
     assert "--algo must be one of" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""rl-zoo3: the hyper-parameter files, the native VecEnv hook (``roller_racer.zoo``), the
+"""rl-zoo3: the hyper-parameter files, the native VecEnv hook (``roller_racer.lab.zoo``), the
 committed agents in the zoo's layout. Needs the ``zoo`` extra."""
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor  # noqa: E402
 
 import roller_racer  # noqa: E402, F401
-from roller_racer import agents, zoo  # noqa: E402, F401  (the import sets the zoo's hook)
+from roller_racer.lab import agents, zoo  # noqa: E402, F401  (the import sets the zoo's hook)
 from roller_racer.sb3 import RollerRacerVecEnv, load_policy, native_vec_env  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,7 +135,7 @@ def run_zoo_train(
     from rl_zoo3.train import train
 
     argv = ["rl_zoo3.train", "--algo", "ppo", "--env", "RollerRacer-v0"]
-    argv += ["--gym-packages", "roller_racer.zoo" if native else "roller_racer"]
+    argv += ["--gym-packages", "roller_racer.lab.zoo" if native else "roller_racer"]
     argv += ["--conf-file", str(HYPERPARAMS / "ppo.yml"), "-n", "2048", "--seed", str(seed)]
     argv += ["--eval-freq", "-1", "--save-freq", "-1", "-f", str(folder), "--num-threads", "1"]
     argv += ["--hyperparams", "n_envs:2", *hyperparams, "--log-interval", "-2"]
@@ -156,7 +156,7 @@ def weights(path: Path) -> dict[str, torch.Tensor]:
 
 
 def test_the_zoo_trains_the_same_weights_as_roller_racer_train(tmp_path, monkeypatch):
-    from roller_racer import train
+    from roller_racer.lab import train
 
     ours = train.main(
         [
@@ -200,7 +200,7 @@ def test_a_linear_schedule_trains_as_the_zoos_lin_schedule(tmp_path, monkeypatch
     """``lin_<initial>`` in a config (``--set``) is the zoo's own notation: our run and the
     zoo's, which builds its schedules itself (``SimpleLinearSchedule``), train the same
     weights; and the schedule changes them (against the constant rates)."""
-    from roller_racer import train
+    from roller_racer.lab import train
 
     def ours(name: str, overrides: str | None) -> dict[str, torch.Tensor]:
         argv = ["--algo", "ppo", "--total-timesteps", "2048", "--num-envs", "2", "--seed", "3"]
@@ -221,7 +221,7 @@ def test_the_zoo_trains_the_mirror_policy_as_roller_racer_train(tmp_path, monkey
     """``policy: roller_racer.policies.MirrorActorCriticPolicy`` (the zoo file's form, which
     the zoo imports itself) with raw observations: the same weights as our run, and they are
     not those of SB3's MlpPolicy."""
-    from roller_racer import train
+    from roller_racer.lab import train
     from roller_racer.policies import MirrorActorCriticPolicy
 
     argv = ["--algo", "ppo", "--total-timesteps", "2048", "--num-envs", "2", "--seed", "3"]
@@ -245,10 +245,10 @@ def test_the_zoo_trains_the_mirror_policy_as_roller_racer_train(tmp_path, monkey
 
 
 def test_the_command_line_zoo_uses_the_native_vec_env(tmp_path):
-    """``python -m rl_zoo3.train --gym-packages roller_racer.zoo``: the hook is set by the
+    """``python -m rl_zoo3.train --gym-packages roller_racer.lab.zoo``: the hook is set by the
     import the zoo does; the run's monitor file is the VecMonitor's single one."""
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "RollerRacer-v0"]
-    cmd += ["--gym-packages", "roller_racer.zoo", "--conf-file", str(HYPERPARAMS / "ppo.yml")]
+    cmd += ["--gym-packages", "roller_racer.lab.zoo", "--conf-file", str(HYPERPARAMS / "ppo.yml")]
     cmd += ["-n", "1024", "--eval-freq", "-1", "--save-freq", "-1", "-f", str(tmp_path)]
     cmd += ["--hyperparams", "n_envs:4", "--env-kwargs", "max_episode_steps:100"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
@@ -285,7 +285,7 @@ def test_the_zoos_enjoy_and_record_video_load_the_committed_agent(tmp_path):
     out = subprocess.run(enjoy, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "ppo/RollerRacer-v0_1/RollerRacer-v0.zip" in out.stdout
-    video = [sys.executable, "-m", "roller_racer.zoo", "record_video", "--algo", "ppo"]
+    video = [sys.executable, "-m", "roller_racer.lab.zoo", "record_video", "--algo", "ppo"]
     video += ["--env", "RollerRacer-v0", "-f", str(AGENTS), "-n", "50", "-o", str(tmp_path / "v")]
     out = subprocess.run(video, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -325,7 +325,13 @@ def test_the_zoo_trains_on_the_random_task_with_its_shipped_file(tmp_path):
     entry = yaml.safe_load(path.read_text())["RollerRacerRandom-v0"]
     assert entry["env_kwargs"]["max_episode_steps"] == cfg["max_episode_steps"]
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env"]
-    cmd += ["RollerRacerRandom-v0", "--gym-packages", "roller_racer.zoo", "--conf-file", str(path)]
+    cmd += [
+        "RollerRacerRandom-v0",
+        "--gym-packages",
+        "roller_racer.lab.zoo",
+        "--conf-file",
+        str(path),
+    ]
     cmd += ["-n", "512", "--eval-freq", "-1", "--save-freq", "-1", "-f", str(tmp_path)]
     cmd += ["--hyperparams", "n_envs:2", "n_steps:128", "batch_size:64", "callback:[]"]
     cmd += ["--env-kwargs", "max_episode_steps:100"]

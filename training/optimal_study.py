@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 from roller_racer import Limits, analysis  # noqa: E402
-from roller_racer.cli import parse_dataclass  # noqa: E402
+from roller_racer.lab.cli import parse_dataclass  # noqa: E402
 from roller_racer.optimal import OptimalGait  # noqa: E402
 from roller_racer.sb3 import load_policy  # noqa: E402
 from roller_racer.sections import fill_page  # noqa: E402

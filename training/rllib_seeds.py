@@ -18,8 +18,8 @@ from pathlib import Path
 import ray
 from ray import tune
 
-from roller_racer.cli import parse_dataclass
-from roller_racer.rllib import ppo_config
+from roller_racer.lab.cli import parse_dataclass
+from roller_racer.lab.rllib import ppo_config
 
 
 @dataclass

@@ -24,9 +24,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from roller_racer import BangBangFeedback, RollerRacerEnv, agents, analysis  # noqa: E402
-from roller_racer import robustness as rb  # noqa: E402
-from roller_racer.cli import parse_dataclass  # noqa: E402
+from roller_racer import BangBangFeedback, RollerRacerEnv, analysis  # noqa: E402
+from roller_racer.lab import agents  # noqa: E402
+from roller_racer.lab import robustness as rb  # noqa: E402
+from roller_racer.lab.cli import parse_dataclass  # noqa: E402
 from roller_racer.sections import fill_page  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

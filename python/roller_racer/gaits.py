@@ -168,7 +168,7 @@ class StrokeGait(_Tracking):
     peaking at sqrt(2 A accel) when the stroke is too short to reach it).
 
     ``amplitude`` and ``rate`` may be arrays with one entry per env of a batch, so that each
-    env tracks its own stroke (each vehicle's best one, in ``roller_racer.robustness``).
+    env tracks its own stroke (each vehicle's best one, in ``roller_racer.lab.robustness``).
     The clock starts at the middle of an upward stroke (phi = 0, where the env's reset puts
     the joint). ``predict`` has SB3's signature; the returned state is the time of each env.
 

@@ -253,7 +253,7 @@ _KNOWN = (Monitor, TimeLimit, OrderEnforcing, PassiveEnvChecker)
 
 def native_vec_env(env_fns: Sequence[Callable[[], gym.Env]], **vec_env_kwargs: Any) -> VecEnv:
     """A VecEnv of the envs ``env_fns`` make, for SB3's ``make_vec_env(...,
-    vec_env_cls=native_vec_env)`` (and rl-zoo3's hook, ``roller_racer.zoo``): one
+    vec_env_cls=native_vec_env)`` (and rl-zoo3's hook, ``roller_racer.lab.zoo``): one
     ``RollerRacerVecEnv`` under a VecMonitor where they are RollerRacer envs (the first is
     built to read its keywords, time limit and Monitor file, then closed), else the
     DummyVecEnv ``make_vec_env`` would have built."""
@@ -513,7 +513,7 @@ def algorithm_class(algo: str) -> type[BaseAlgorithm]:
 #: NStepReplayBuffer class makes ``n_steps`` be ignored. That is not so: the saved buffer
 #: keywords carry n_steps and gamma, and the loaded model has its n-step setting (tested).
 #: The warning is about SB3's own save format, not anything the user did, so the project's
-#: loaders (``load_policy``, and rl-zoo3's through ``roller_racer.zoo``) leave it out.
+#: loaders (``load_policy``, and rl-zoo3's through ``roller_racer.lab.zoo``) leave it out.
 NSTEP_LOAD_WARNING = (
     r"`n_steps=\d+` is ignored because a custom `replay_buffer_class` \(`NStepReplayBuffer`\)"
 )

@@ -5,7 +5,7 @@
 # training episodes (the task's own are 300 s, scored over the last 100 s; docs/tasks.md).
 # Run: roller-racer train --config training/configs/ppo_random.yaml
 #  or: python -m rl_zoo3.train --algo ppo --env RollerRacerRandom-v0 \
-#        --gym-packages roller_racer.zoo --conf-file training/hyperparams/ppo_random.yml
+#        --gym-packages roller_racer.lab.zoo --conf-file training/hyperparams/ppo_random.yml
 algo: ppo
 env_id: RollerRacerRandom-v0
 total_timesteps: 600000

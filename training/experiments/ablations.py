@@ -19,7 +19,8 @@ from pathlib import Path
 import torch
 from stable_baselines3 import PPO
 
-from roller_racer import analysis, robustness, teacher
+from roller_racer import analysis
+from roller_racer.lab import robustness, teacher
 
 ROOT = Path(__file__).resolve().parents[2]
 AGENT = ROOT / "training" / "agents" / "ppo_teacher_student" / "RollerRacerRandom-v0_1"

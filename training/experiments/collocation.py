@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from roller_racer import agents, analysis, robustness
+from roller_racer import analysis
+from roller_racer.lab import agents, robustness
 
 ROOT = Path(__file__).resolve().parents[2]
 AGENTS = ROOT / "training" / "agents"

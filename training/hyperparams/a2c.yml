@@ -1,6 +1,6 @@
 # rl-zoo3 hyper-parameters of roller_racer/configs/a2c.yaml for a2c on RollerRacer-v0, written by
 # `roller-racer zoo-config`. Train with:
-#   python -m rl_zoo3.train --algo a2c --env RollerRacer-v0 --gym-packages roller_racer.zoo --conf-file <this file>
+#   python -m rl_zoo3.train --algo a2c --env RollerRacer-v0 --gym-packages roller_racer.lab.zoo --conf-file <this file>
 # (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)
 RollerRacer-v0:
   n_timesteps: 600000
@@ -25,7 +25,7 @@ RollerRacer-v0:
   vf_coef: 0.5
   max_grad_norm: 0.5
   callback:
-  - roller_racer.train.SteadySpeedEval:
+  - roller_racer.lab.train.SteadySpeedEval:
       every: 25000
       seconds: 200.0
       tail: 60.0

@@ -1,6 +1,6 @@
 # rl-zoo3 hyper-parameters of training/configs/ppo_random.yaml for ppo on RollerRacerRandom-v0, written by
 # `roller-racer zoo-config`. Train with:
-#   python -m rl_zoo3.train --algo ppo --env RollerRacerRandom-v0 --gym-packages roller_racer.zoo --conf-file <this file>
+#   python -m rl_zoo3.train --algo ppo --env RollerRacerRandom-v0 --gym-packages roller_racer.lab.zoo --conf-file <this file>
 # (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)
 RollerRacerRandom-v0:
   n_timesteps: 600000
@@ -30,7 +30,7 @@ RollerRacerRandom-v0:
   - roller_racer.sb3.BoundRewardScale:
       floor: 0.3
   callback:
-  - roller_racer.train.SteadySpeedEval:
+  - roller_racer.lab.train.SteadySpeedEval:
       every: 25000
       seconds: 200.0
       tail: 60.0

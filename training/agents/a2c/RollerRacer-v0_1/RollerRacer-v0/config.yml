@@ -21,7 +21,7 @@ ent_coef: 0.0
 vf_coef: 0.5
 max_grad_norm: 0.5
 callback:
-- roller_racer.train.SteadySpeedEval:
+- roller_racer.lab.train.SteadySpeedEval:
     every: 25000
     seconds: 200.0
     tail: 60.0

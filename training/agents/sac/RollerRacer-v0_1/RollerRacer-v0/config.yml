@@ -25,7 +25,7 @@ gradient_steps: 32
 ent_coef: auto
 n_steps: 16
 callback:
-- roller_racer.train.SteadySpeedEval:
+- roller_racer.lab.train.SteadySpeedEval:
     every: 10000
     seconds: 200.0
     tail: 60.0

@@ -29,7 +29,7 @@ vec_env_wrapper:
 - roller_racer.sb3.BoundRewardScale:
     floor: 0.3
 callback:
-- roller_racer.train.SteadySpeedEval:
+- roller_racer.lab.train.SteadySpeedEval:
     every: 20000
     seconds: 200.0
     tail: 60.0

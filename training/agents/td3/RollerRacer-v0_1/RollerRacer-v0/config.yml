@@ -23,7 +23,7 @@ train_freq: 64
 gradient_steps: 32
 n_steps: 16
 callback:
-- roller_racer.train.SteadySpeedEval:
+- roller_racer.lab.train.SteadySpeedEval:
     every: 10000
     seconds: 200.0
     tail: 60.0

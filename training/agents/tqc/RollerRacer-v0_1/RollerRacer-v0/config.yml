@@ -24,7 +24,7 @@ ent_coef: auto
 n_steps: 16
 top_quantiles_to_drop_per_net: 2
 callback:
-- roller_racer.train.SteadySpeedEval:
+- roller_racer.lab.train.SteadySpeedEval:
     every: 10000
     seconds: 200.0
     tail: 60.0

@@ -22,7 +22,7 @@ learning_rate: 0.0003
 clip_range: 0.2
 ent_coef: 0.0
 callback:
-- roller_racer.train.SteadySpeedEval:
+- roller_racer.lab.train.SteadySpeedEval:
     every: 50000
     seconds: 200.0
     tail: 60.0

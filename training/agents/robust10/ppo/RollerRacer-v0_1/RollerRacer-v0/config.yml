@@ -24,7 +24,7 @@ clip_range: 0.2
 ent_coef: 0.0
 use_sde: true
 callback:
-- roller_racer.train.SteadySpeedEval:
+- roller_racer.lab.train.SteadySpeedEval:
     every: 50000
     seconds: 200.0
     tail: 60.0

@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from roller_racer.cli import UserError
+from roller_racer.lab.cli import UserError
 from roller_racer.sections import fill
 from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS
 
@@ -118,9 +118,9 @@ REFERENCES: dict[str, str] = {
 
 def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:
     """The training config of an sb3 entry for one seed (``overrides`` as train's --set)."""
-    from roller_racer import agents
-    from roller_racer.train import Args as TrainArgs
-    from roller_racer.train import load_config
+    from roller_racer.lab import agents
+    from roller_racer.lab.train import Args as TrainArgs
+    from roller_racer.lab.train import load_config
 
     kind, config, _, every, own = GRID[entry]
     if kind != "sb3":
@@ -137,7 +137,7 @@ def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[st
 
 def check_entries(entries: list[str], overrides: str | None) -> None:
     """Every sb3 entry's config loads and builds (a UserError otherwise), before any run."""
-    from roller_racer.train import _check_config
+    from roller_racer.lab.train import _check_config
 
     for e in entries:
         if GRID[e][0] == "sb3":
@@ -151,7 +151,7 @@ def held_out_scores(
 ) -> dict[str, Any]:
     """A policy's scores on the held-out vehicles and on Table II (``robustness.evaluate``;
     ``nominal``: the policy to drive on Table II, default ``policy``)."""
-    from roller_racer import robustness
+    from roller_racer.lab import robustness
 
     res = robustness.evaluate({"agent": policy}, env_kwargs=env_kwargs, gaits=False, **HELD_OUT)
     table_ii = robustness.evaluate(
@@ -186,9 +186,9 @@ def run_one(
     held-out vehicles and writes its result file; returns the path."""
     import torch
 
-    from roller_racer import agents, robustness, teacher
-    from roller_racer.grid import machine, time_to
-    from roller_racer.grid import write_json as _write_json
+    from roller_racer.lab import agents, robustness, teacher
+    from roller_racer.lab.grid import machine, time_to
+    from roller_racer.lab.grid import write_json as _write_json
 
     torch.set_num_threads(1)
     kind, config, _, _, own = GRID[entry]
@@ -205,7 +205,7 @@ def run_one(
         "run_dir": str(run_dir),
     }
     if kind == "sb3":
-        from roller_racer.train import _check_config, _check_robustness, train
+        from roller_racer.lab.train import _check_config, _check_robustness, train
 
         cfg = entry_config(entry, seed, overrides)
         env_kwargs = _check_config(cfg)
@@ -283,9 +283,9 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
     not there, as outside the repository, is left out); returns the files written."""
     import torch
 
-    from roller_racer import robustness
-    from roller_racer.grid import machine
-    from roller_racer.grid import write_json as _write_json
+    from roller_racer.lab import robustness
+    from roller_racer.lab.grid import machine
+    from roller_racer.lab.grid import write_json as _write_json
 
     torch.set_num_threads(1)
     written = []
@@ -333,7 +333,7 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
 
 def load_results(results: Path) -> dict[str, list[dict[str, Any]]]:
     """The finished runs, by entry (in GRID's order), each list by seed."""
-    from roller_racer import grid
+    from roller_racer.lab import grid
 
     return grid.load_results(results, GRID)
 
@@ -371,8 +371,8 @@ def summarise(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
     """The aggregate figures of one entry's runs."""
     from rliable import library as rly
 
-    from roller_racer.grid import bootstrap_seed as _bootstrap_seed
-    from roller_racer.grid import iqm
+    from roller_racer.lab.grid import bootstrap_seed as _bootstrap_seed
+    from roller_racer.lab.grid import iqm
 
     x = _matrix(runs)
     with _bootstrap_seed():
@@ -405,7 +405,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     import matplotlib.pyplot as plt
     from rliable import library as rly
 
-    from roller_racer.grid import bootstrap_seed as _bootstrap_seed
+    from roller_racer.lab.grid import bootstrap_seed as _bootstrap_seed
 
     data = load_results(results)
     refs = load_references(results)
@@ -567,7 +567,7 @@ def run_grid(
     with ``commit`` commits each result file as it comes."""
     from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 
-    from roller_racer.grid import commit as _commit
+    from roller_racer.lab.grid import commit as _commit
 
     pending = plan(entries, seeds, results)
     n = len(pending)

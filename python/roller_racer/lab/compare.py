@@ -7,7 +7,7 @@ seconds of a `seconds`-long run), detects the period of its gait, and measures t
 baselines in the same env with the same measurement: the best family (5) gait under the
 env's limits (free period, and T = 1 s), the best sinusoids, and a bang-bang feedback gait
 (best threshold by a scan); then drives it on vehicles drawn around Table II and scores it
-against each vehicle's bound (``roller_racer.robustness``). Writes <run>/report.md,
+against each vehicle's bound (``roller_racer.lab.robustness``). Writes <run>/report.md,
 <run>/results.json, the learned policy's rollout (<run>/learned.npz: t, x, y, phi, phid, v1,
 psi, action, reward over the steps), PNG plots of the gaits, the trajectories of P, the
 speed over time and the robustness, and an animated GIF of the learned gait.
@@ -30,16 +30,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from roller_racer import (  # noqa: E402
-    BangBangFeedback,
-    NSharpGait,
-    RollerRacerEnv,
-    agents,
-    analysis,
-    robustness,
-)
-from roller_racer.cli import UserError, output_dir, parse_dataclass  # noqa: E402
+from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, analysis
 from roller_racer.gaits import TabulatedGait  # noqa: E402
+from roller_racer.lab import agents, robustness
+from roller_racer.lab.cli import UserError, output_dir, parse_dataclass  # noqa: E402
 from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS  # noqa: E402
 
 
@@ -104,7 +98,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         output_dir(args.export, "--export")
     if args.export and agents.is_adaptive(run_dir):
         raise UserError(
-            f"{run_dir} is an adaptive agent (roller_racer.adaptive): --export writes "
+            f"{run_dir} is an adaptive agent (roller_racer.lab.adaptive): --export writes "
             "SB3 agents; copy its folder instead"
         )
     if not 0 <= args.robustness_spread < 1:

@@ -39,11 +39,11 @@ from typing import Any
 import optuna
 import yaml
 
-from roller_racer import agents
-from roller_racer.cli import UserError, output_dir, output_file, parse_dataclass
-from roller_racer.train import Args as TrainArgs
-from roller_racer.train import SteadySpeedEval, _check_config, load_config
-from roller_racer.train import train as train_run
+from roller_racer.lab import agents
+from roller_racer.lab.cli import UserError, output_dir, output_file, parse_dataclass
+from roller_racer.lab.train import Args as TrainArgs
+from roller_racer.lab.train import SteadySpeedEval, _check_config, load_config
+from roller_racer.lab.train import train as train_run
 
 
 def _ppo(trial: optuna.Trial, cfg: dict[str, Any]) -> None:

@@ -1,5 +1,5 @@
-"""What the two benchmark grids share (``roller_racer.benchmark`` on the nominal task and
-``roller_racer.benchmark_random`` on RollerRacerRandom-v0): the machine a run was measured
+"""What the two benchmark grids share (``roller_racer.lab.benchmark`` on the nominal task and
+``roller_racer.lab.benchmark_random`` on RollerRacerRandom-v0): the machine a run was measured
 on, the time to a threshold, result files written whole and committed one by one, and
 rliable's IQM with a seeded bootstrap."""
 
@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from roller_racer.cli import UserError
+from roller_racer.lab.cli import UserError
 
 #: the fractions of the bound whose first crossing a run records
 THRESHOLDS = (0.95, 0.99)

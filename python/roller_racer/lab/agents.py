@@ -13,9 +13,10 @@ A folder holds an SB3 agent in one of three layouts, and ``locate`` reads all of
 - a committed agent (``training/agents``, written by ``roller-racer compare --export``):
   the zoo's layout plus this project's ``config.yaml`` and ``result.json``.
 
-or an adaptive agent (``roller_racer.adaptive``, and the student of ``roller_racer.teacher``):
-``config.yaml`` and ``identifier.npz``. ``load`` is the one loader of all four: every command
-that drives an agent (compare, robustness, the benchmarks, teacher) reads it through ``load``.
+or an adaptive agent (``roller_racer.lab.adaptive``, and the student of
+``roller_racer.lab.teacher``): ``config.yaml`` and ``identifier.npz``. ``load`` is the one
+loader of all four: every command that drives an agent (compare, robustness, the benchmarks,
+teacher) reads it through ``load``.
 
 The zoo's entry of a config (``zoo_hyperparams``) carries the same algorithm settings, env
 keywords (the episode length as ``max_episode_steps``), normalisation (the zoo gives
@@ -35,16 +36,16 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
-from roller_racer.cli import UserError, output_file, parse_dataclass
+from roller_racer.lab.cli import UserError, output_file, parse_dataclass
 from roller_racer.tasks import ENV_IDS, TASKS
 
 #: the task a config trains on when it names none
 ENV_ID = ENV_IDS[0]
 #: The zoo callback that evaluates the steady speed, as ``roller-racer train`` does.
-EVAL_CALLBACK = "roller_racer.train.SteadySpeedEval"
+EVAL_CALLBACK = "roller_racer.lab.train.SteadySpeedEval"
 #: the on-policy algorithms (their policies are actor-critic policies)
 ON_POLICY = ("ppo", "a2c", "ppo_lstm")
-CONFIGS = Path(__file__).resolve().parent / "configs"
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"  # the package's, beside the library
 
 
 def env_id_of(cfg: dict[str, Any]) -> str:
@@ -155,7 +156,7 @@ def zoo_file(cfg: dict[str, Any], source: str) -> str:
         f"# rl-zoo3 hyper-parameters of {source} for {cfg['algo']} on {env_id}, written by\n"
         f"# `roller-racer zoo-config`. Train with:\n"
         f"#   python -m rl_zoo3.train --algo {cfg['algo']} --env {env_id} "
-        f"--gym-packages roller_racer.zoo --conf-file <this file>\n"
+        f"--gym-packages roller_racer.lab.zoo --conf-file <this file>\n"
         "# (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)\n"
     )
     return header + yaml.safe_dump({env_id: zoo_hyperparams(cfg)}, sort_keys=False)
@@ -355,8 +356,8 @@ class Loaded(NamedTuple):
 
 def is_adaptive(folder: Path) -> bool:
     """Whether ``folder`` holds an adaptive agent: its config.yaml's algo is one of
-    ``roller_racer.adaptive.ALGOS`` (a bad file is a UserError naming it)."""
-    from roller_racer.adaptive import ALGOS
+    ``roller_racer.lab.adaptive.ALGOS`` (a bad file is a UserError naming it)."""
+    from roller_racer.lab.adaptive import ALGOS
 
     p = folder / "config.yaml"
     return p.is_file() and read_yaml(p).get("algo") in ALGOS
@@ -384,7 +385,7 @@ def load(folder: Path, which: str = "best") -> Loaded:
 
 def _load_adaptive(folder: Path) -> Loaded:
     from roller_racer import RollerRacerVectorEnv
-    from roller_racer.adaptive import ALGOS, WINDOW, AdaptiveStroke, Identifier, StudentStroke
+    from roller_racer.lab.adaptive import ALGOS, WINDOW, AdaptiveStroke, Identifier, StudentStroke
 
     cfg = check_tables(read_yaml(folder / "config.yaml"), folder / "config.yaml")
     path = folder / "identifier.npz"

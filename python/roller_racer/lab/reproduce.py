@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from roller_racer import analysis  # noqa: E402
-from roller_racer.cli import output_dir, parse_dataclass  # noqa: E402
+from roller_racer.lab.cli import output_dir, parse_dataclass  # noqa: E402
 
 #: The paper's Section IV: (N, alpha, measured speed in m/s), T = 1.
 EXPERIMENTS = [(5, 0.3, 0.13), (5, 0.5, 0.35), (1, 0.27, 0.077)]

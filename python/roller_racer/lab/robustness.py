@@ -466,14 +466,14 @@ def evaluate_agent(
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Runs ``evaluate`` on an agent (named ``agent``) in its own env; returns (result, the
     agent's config)."""
-    from roller_racer import agents
+    from roller_racer.lab import agents
 
     a = agents.load(folder, which)
     return evaluate({"agent": a.policy}, env_kwargs=a.env_kwargs, **kwargs), a.cfg
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    from roller_racer.cli import UserError, output_dir, parse_dataclass
+    from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
 
     args = parse_dataclass(Args, argv, __doc__)
     import torch
@@ -485,7 +485,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise UserError(f"--vehicles must be >= 1, got {args.vehicles}")
     folder = Path(args.agent)
     if args.task is not None:
-        from roller_racer import agents
+        from roller_racer.lab import agents
 
         cfg = agents.load(folder, args.which).cfg
         try:

@@ -27,19 +27,19 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, VecNormalize
 
-from roller_racer.agents import ON_POLICY as ON_POLICY  # (in agents, imported from here too)
-from roller_racer.agents import (
+from roller_racer.analysis import rollout, tail_speed
+from roller_racer.lab.agents import ON_POLICY as ON_POLICY  # (in agents, imported from here too)
+from roller_racer.lab.agents import (
     check_tables,
     env_id_of,
     episode_steps_of,
     policy_of,
     read_yaml,
 )
-from roller_racer.analysis import rollout, tail_speed
-from roller_racer.cli import UserError, output_dir, parse_dataclass
+from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
+from roller_racer.lab.robustness import STATS as ROBUSTNESS_STATS
+from roller_racer.lab.robustness import evaluate as robustness_evaluate
 from roller_racer.params import check_real
-from roller_racer.robustness import STATS as ROBUSTNESS_STATS
-from roller_racer.robustness import evaluate as robustness_evaluate
 from roller_racer.sb3 import (
     ALGOS,
     BoundRewardScale,
@@ -49,7 +49,7 @@ from roller_racer.sb3 import (
     algorithm_class,
 )
 
-CONFIGS = Path(__file__).resolve().parent / "configs"
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"  # the package's, beside the library
 
 #: the algorithms whose policies are SB3 actor-critic policies
 

@@ -281,7 +281,7 @@ def main(json_out: str | None = None, min_seconds: float = 1.0) -> list[dict[str
         print(
             "\nSB3 VecEnvs from make_vec_env (rl-zoo3's envs), env-steps per second:"
             " DummyVecEnv of Monitor-wrapped envs (the zoo's default) and native_vec_env"
-            " (--gym-packages roller_racer.zoo)"
+            " (--gym-packages roller_racer.lab.zoo)"
         )
         print("| batch | DummyVecEnv | native_vec_env | speed-up |")
         print("|---:|---:|---:|---:|")

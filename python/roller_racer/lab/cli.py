@@ -109,7 +109,7 @@ def parse_dataclass(
     except (OSError, TypeError, IndexError):
         pass
     hints = typing.get_type_hints(cls)
-    command = command or cls.__module__.rpartition(".")[2]  # roller_racer.train -> "train"
+    command = command or cls.__module__.rpartition(".")[2]  # roller_racer.lab.train -> "train"
     parser = Parser(
         prog=f"roller-racer {command}",
         description=doc,
@@ -268,7 +268,7 @@ def _optimum(args: argparse.Namespace) -> int:
 
 def _throughput(args: argparse.Namespace) -> int:
     """Prints the throughput table (kernel, Python API, NumPy) and optionally its JSON."""
-    from roller_racer import throughput
+    from roller_racer.lab import throughput
 
     if args.json is not None:
         output_file(args.json, "--json")
@@ -321,18 +321,18 @@ def _soak(args: argparse.Namespace) -> int:
 
 # the commands that run a module's main, with the module and the extra it needs
 _SCRIPTS = {
-    "train": ("train", "train", "train a policy with stable-baselines3 (roller_racer.train)"),
+    "train": ("train", "train", "train a policy with stable-baselines3 (roller_racer.lab.train)"),
     "compare": (
         "compare",
         "train",
-        "report a trained run against the bounds (roller_racer.compare)",
+        "report a trained run against the bounds (roller_racer.lab.compare)",
     ),
     "reproduce": (
         "reproduce",
         "train",
-        "the paper's Fig. 3 and experiment table (roller_racer.reproduce)",
+        "the paper's Fig. 3 and experiment table (roller_racer.lab.reproduce)",
     ),
-    "tune": ("tune", "tune", "hyper-parameter search with Optuna (roller_racer.tune)"),
+    "tune": ("tune", "tune", "hyper-parameter search with Optuna (roller_racer.lab.tune)"),
     "zoo-config": ("agents", "train", "a training config as an rl-zoo3 hyper-parameter file"),
     "robustness": (
         "robustness",
@@ -350,7 +350,11 @@ _SCRIPTS = {
         "train a PPO teacher on the vehicle's parameters and its student on observations",
     ),
     "benchmark": ("benchmark", "benchmark", "every algorithm over many seeds, against the bound"),
-    "rllib": ("rllib", "rllib", "PPO with Ray RLlib on the native vector env (roller_racer.rllib)"),
+    "rllib": (
+        "rllib",
+        "rllib",
+        "PPO with Ray RLlib on the native vector env (roller_racer.lab.rllib)",
+    ),
 }
 
 

@@ -1,6 +1,6 @@
-"""rl-zoo3 on the native VecEnv, opt-in: ``--gym-packages roller_racer.zoo``.
+"""rl-zoo3 on the native VecEnv, opt-in: ``--gym-packages roller_racer.lab.zoo``.
 
-    python -m rl_zoo3.train --algo ppo --env RollerRacer-v0 --gym-packages roller_racer.zoo \\
+    python -m rl_zoo3.train --algo ppo --env RollerRacer-v0 --gym-packages roller_racer.lab.zoo \\
         --conf-file training/hyperparams/ppo.yml
 
 The zoo builds its envs with SB3's ``make_vec_env``: a list of factories of single envs,
@@ -18,7 +18,7 @@ DummyVecEnv unchanged.
 Without this module (``--gym-packages roller_racer``) the zoo trains on its DummyVecEnv of
 single envs: the same trajectories, stepped one env at a time.
 
-``python -m roller_racer.zoo record_video --algo ppo --env RollerRacer-v0 -f training/agents``
+``python -m roller_racer.lab.zoo record_video --algo ppo --env RollerRacer-v0 -f training/agents``
 runs a zoo script with the env registered (``record_video`` has no ``--gym-packages``).
 """
 
@@ -39,18 +39,20 @@ ExperimentManager.default_vec_env_cls = staticmethod(native_vec_env)  # type: ig
 warnings.filterwarnings("ignore", message=NSTEP_LOAD_WARNING)
 
 
-#: The zoo's scripts that ``python -m roller_racer.zoo <script>`` runs.
+#: The zoo's scripts that ``python -m roller_racer.lab.zoo <script>`` runs.
 SCRIPTS = ("train", "enjoy", "record_video", "record_training")
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m roller_racer.zoo <script> [its flags]``: one of the zoo's scripts with
+    """``python -m roller_racer.lab.zoo <script> [its flags]``: one of the zoo's scripts with
     RollerRacer-v0 registered and the native VecEnv hook set. ``record_video`` has no
     ``--gym-packages`` flag (and takes no ``module:id`` env), so this is how it finds the env.
     """
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] not in SCRIPTS:
-        sys.exit(f"usage: python -m roller_racer.zoo {{{','.join(SCRIPTS)}}} [flags of the script]")
+        sys.exit(
+            f"usage: python -m roller_racer.lab.zoo {{{','.join(SCRIPTS)}}} [flags of the script]"
+        )
     sys.argv = [f"rl_zoo3.{argv[0]}", *argv[1:]]
     runpy.run_module(f"rl_zoo3.{argv[0]}", run_name="__main__", alter_sys=True)
 

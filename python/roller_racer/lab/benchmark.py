@@ -3,7 +3,7 @@
     roller-racer benchmark                              (the whole grid, resuming)
     roller-racer benchmark --algos ppo,sac --seeds 0-4 --commit
     roller-racer benchmark --report-only                (docs/benchmark.md from the results)
-    roller-racer benchmark --task RollerRacerRandom-v0  (roller_racer.benchmark_random's grid)
+    roller-racer benchmark --task RollerRacerRandom-v0  (roller_racer.lab.benchmark_random's grid)
 
 Each run trains one entry of ``GRID`` (an algorithm with its config of ``configs/``) with
 one seed at the config's budget, evaluating the deterministic policy's steady speed in the
@@ -24,8 +24,8 @@ interval, the median, the minimum and the fraction of seeds above 0.95; performa
 profiles; IQM sample-efficiency curves over env steps and over training seconds; medians of
 the time to 0.95 and 0.99.
 Each run's best model is also driven on ``--robustness-vehicles`` vehicles (32) within
-+-``ROBUSTNESS["spread"]`` (10%) of Table II (``roller_racer.robustness``, each vehicle against its
-own bound): the report's robustness column is the median over the seeds of each run's
++-``ROBUSTNESS["spread"]`` (10%) of Table II (``roller_racer.lab.robustness``, each vehicle
+against its own bound): the report's robustness column is the median over the seeds of each run's
 median score and 10th percentile. ``--robustness-only`` adds these figures to finished runs
 that lack them (their models must still be in ``--runs-dir``).
 Needs the ``train`` and ``benchmark`` extras.
@@ -44,12 +44,12 @@ from typing import Any
 import numpy as np
 
 from roller_racer.analysis import bound_of
-from roller_racer.cli import UserError, output_dir, output_file, parse_dataclass
-from roller_racer.grid import THRESHOLDS as THRESHOLDS  # (in grid, imported from here too)
-from roller_racer.grid import bootstrap_seed as _bootstrap_seed
-from roller_racer.grid import commit as _commit
-from roller_racer.grid import iqm, iqm_columns, machine, time_to
-from roller_racer.grid import write_json as _write_json
+from roller_racer.lab.cli import UserError, output_dir, output_file, parse_dataclass
+from roller_racer.lab.grid import THRESHOLDS as THRESHOLDS  # (in grid, imported from here too)
+from roller_racer.lab.grid import bootstrap_seed as _bootstrap_seed
+from roller_racer.lab.grid import commit as _commit
+from roller_racer.lab.grid import iqm, iqm_columns, machine, time_to
+from roller_racer.lab.grid import write_json as _write_json
 from roller_racer.sections import fill_page
 
 #: crossq.yaml's actor and BatchRenorm settings before they were changed: CrossQ's defaults
@@ -186,9 +186,9 @@ PAGE = """# Benchmark: SB3 algorithms against the optimal-control bound
 
 def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:
     """The training config of a grid entry for one seed (``overrides`` as train's --set)."""
-    from roller_racer import agents
-    from roller_racer.train import Args as TrainArgs
-    from roller_racer.train import load_config
+    from roller_racer.lab import agents
+    from roller_racer.lab.train import Args as TrainArgs
+    from roller_racer.lab.train import load_config
 
     config, _, every, *own_overrides = GRID[entry]
     cfg_path = agents.CONFIGS / config
@@ -204,9 +204,9 @@ ROBUSTNESS: dict[str, Any] = {"spread": 0.1, "vehicles": 32}
 
 
 def robustness_of(run_dir: Path, vehicles: int = ROBUSTNESS["vehicles"]) -> dict[str, Any] | None:
-    """The robustness figures of a run's best model (``roller_racer.robustness``), on
+    """The robustness figures of a run's best model (``roller_racer.lab.robustness``), on
     ``vehicles`` vehicles (none: None)."""
-    from roller_racer import robustness
+    from roller_racer.lab import robustness
 
     if vehicles < 1:
         return None
@@ -229,7 +229,7 @@ def run_one(
     """Trains one (entry, seed) of the grid and writes its result file; returns the path."""
     import torch
 
-    from roller_racer.train import _check_config, train
+    from roller_racer.lab.train import _check_config, train
 
     torch.set_num_threads(1)
     config = GRID[entry][0]
@@ -275,7 +275,7 @@ def run_one(
 def load_results(results: Path, grid: Any = None) -> dict[str, list[dict[str, Any]]]:
     """The finished runs, by entry (in the order of ``grid``, default GRID), each list by
     seed."""
-    from roller_racer import grid as g
+    from roller_racer.lab import grid as g
 
     return g.load_results(results, GRID if grid is None else grid)
 
@@ -514,7 +514,7 @@ def _seeds(text: str) -> list[int]:
 class Args:
     task: str = "RollerRacer-v0"
     """the task: RollerRacer-v0 (this module's grid) or RollerRacerRandom-v0
-    (``roller_racer.benchmark_random``'s: scored on held-out vehicles)"""
+    (``roller_racer.lab.benchmark_random``'s: scored on held-out vehicles)"""
     algos: str | None = None
     """comma-separated entries of the task's grid (default: all of them)"""
     seeds: str | None = None
@@ -566,7 +566,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         output_dir(results, "--results")
         output_dir(args.runs_dir, "--runs-dir")
     output_file(args.report, "--report")
-    from roller_racer.train import _check_config
+    from roller_racer.lab.train import _check_config
 
     for e in entries:  # every config loads, before any run starts
         _check_config(entry_config(e, 0, args.set))
@@ -614,8 +614,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def _main_task(args: Args) -> dict[str, Any]:
-    """The benchmark on RollerRacerRandom-v0 (``roller_racer.benchmark_random``)."""
-    from roller_racer import benchmark_random as br
+    """The benchmark on RollerRacerRandom-v0 (``roller_racer.lab.benchmark_random``)."""
+    from roller_racer.lab import benchmark_random as br
 
     if args.robustness_only or args.robustness_vehicles != ROBUSTNESS["vehicles"]:
         raise UserError(

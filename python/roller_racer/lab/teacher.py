@@ -47,11 +47,16 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
-from roller_racer import RollerRacerVectorEnv, adaptive, agents
+from roller_racer import RollerRacerVectorEnv
+from roller_racer.analysis import bound_of
+from roller_racer.gaits import StrokeGait
+
+# the student's stroke and the ranges of the teacher's action live in adaptive; they import
+from roller_racer.lab import adaptive, agents
 
 # the student's stroke and the ranges of the teacher's action live in adaptive; they import
 # from here too
-from roller_racer.adaptive import (
+from roller_racer.lab.adaptive import (
     AMP_CENTRE,
     AMP_HALF,
     AMP_MIN,
@@ -65,9 +70,7 @@ from roller_racer.adaptive import (
     gait_of,
     strokes,
 )
-from roller_racer.adaptive import StudentStroke as StudentStroke
-from roller_racer.analysis import bound_of
-from roller_racer.gaits import StrokeGait
+from roller_racer.lab.adaptive import StudentStroke as StudentStroke
 from roller_racer.params import RacerParams
 from roller_racer.tasks import EPISODE_SECONDS, SCORE_FROM, TASKS
 
@@ -370,7 +373,7 @@ def train_teacher(args: Args, env_kwargs: dict[str, Any]) -> tuple[Any, list[dic
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    from roller_racer.cli import UserError, output_dir, parse_dataclass
+    from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
 
     args = parse_dataclass(Args, argv, __doc__)
     import torch

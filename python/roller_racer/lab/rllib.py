@@ -36,7 +36,7 @@ from ray.rllib.callbacks.callbacks import RLlibCallback
 from ray.rllib.connectors.env_to_module import MeanStdFilter
 
 from roller_racer.analysis import tail_speed
-from roller_racer.cli import UserError, output_dir, parse_dataclass
+from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
 
 #: The env id for RLlib: with its module, so that every env runner imports the package.
 ENV = "roller_racer:RollerRacer-v0"

@@ -263,7 +263,7 @@ class AdaptiveStroke:
         return out | {"switched": state.switched.copy()}
 
 
-#: The teacher's (roller_racer.teacher) action, and its student's estimate of it, as a
+#: The teacher's (roller_racer.lab.teacher) action, and its student's estimate of it, as a
 #: stroke. The strokes an action in [-1, 1]^2 maps to: amplitude centre and half-range (rad),
 #: rate centre and half-range (rad/s); beyond [-1, 1] the stroke is clipped to the
 #: drive's limits and to the floors AMP_MIN, RATE_MIN
@@ -369,7 +369,7 @@ def probe_windows(
 
 def check_student_args(spread: float, holdout: float, epochs: int) -> None:
     """The checks every identifier's command makes of its shared flags (a UserError)."""
-    from roller_racer.cli import UserError
+    from roller_racer.lab.cli import UserError
 
     if not 0 < spread < 1:
         raise UserError(f"--spread must be in (0, 1), got {spread}")
@@ -474,7 +474,7 @@ def policy_limits(env_kwargs: dict[str, Any]) -> Any:
 
 
 #: the algo names of agents that drive a stroke their identifier reads: this module's and
-#: the student of ``roller_racer.teacher``
+#: the student of ``roller_racer.lab.teacher``
 ALGOS = (ALGO, "ppo_teacher_student")
 
 
@@ -497,7 +497,7 @@ class Args:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    from roller_racer.cli import UserError, output_dir, parse_dataclass
+    from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
 
     args = parse_dataclass(Args, argv, __doc__)
     import torch
