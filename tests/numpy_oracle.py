@@ -131,21 +131,24 @@ class Oracle:
         heading_tau=1.0,
         axis="mean_heading",
     ):
-        """One env step from state dict st (p, phi, phid, psi, x, y, axis_x, axis_y)."""
+        """One env step from state dict st (p, phi, phid, psi, x, y, axis_x, axis_y, and
+        phi_offset if the hinge has one: the drive works in its own angle, phi - phi_offset,
+        the dynamics in phi)."""
         a = min(max(action, -1.0), 1.0)
         p_mom, phi, u, psi, x, y = st["p"], st["phi"], st["phid"], st["psi"], st["x"], st["y"]
         ax, ay = st["axis_x"], st["axis_y"]
+        off = st.get("phi_offset", 0.0)
         if mode == "velocity":
             u_cmd = a * self.phid_max
         else:
-            u_cmd = (a * self.phi_max - phi) / dt
+            u_cmd = (a * self.phi_max - (phi - off)) / dt
         u_cmd = min(max(u_cmd, -self.phid_max), self.phid_max)
         h = dt / substeps
         dv = self.phidd_max * h
         x0, y0 = x, y
         for _ in range(substeps):
-            up = self.braking_rate(self.phi_max - phi, h)
-            down = self.braking_rate(self.phi_max + phi, h)
+            up = self.braking_rate(self.phi_max - (phi - off), h)
+            down = self.braking_rate(self.phi_max + (phi - off), h)
             target = min(max(u_cmd, -down), up)
             u = u + min(max(target - u, -dv), dv)
             y0s = np.array([p_mom, phi, psi, x, y])
@@ -165,7 +168,8 @@ class Oracle:
             nx, ny = ax + w * (math.cos(psi) - ax), ay + w * (math.sin(psi) - ay)
             norm = math.hypot(nx, ny)
             ax, ay = nx / norm, ny / norm
-        return dict(p=p_mom, phi=phi, phid=u, psi=psi, x=x, y=y, axis_x=ax, axis_y=ay), reward
+        out = dict(p=p_mom, phi=phi, phid=u, psi=psi, x=x, y=y, axis_x=ax, axis_y=ay)
+        return out | ({"phi_offset": off} if "phi_offset" in st else {}), reward
 
 
 def reduced_rhs(phi, phid, phidd, params: dict | None = None, dynamics: str = "derived"):

@@ -224,22 +224,38 @@ def test_info_keys_and_reward_terms():
 # --- the kernel against an independent NumPy step ------------------------------------
 
 
+@pytest.mark.parametrize("offset", [0.0, 0.04])
 @pytest.mark.parametrize("dynamics", ["derived", "printed"])
 @pytest.mark.parametrize("mode", ["velocity", "position"])
-def test_kernel_step_matches_an_independent_numpy_step(dynamics, mode):
-    env = RollerRacerEnv(dynamics=dynamics, action_mode=mode, reset_noise_scale=0.3)
+def test_kernel_step_matches_an_independent_numpy_step(dynamics, mode, offset):
+    # with an offset, one drawn per episode within 0.02 of it: the drive (its limits and
+    # position mode) works in the drive's angle, the dynamics in the true one
+    spread = 0.02 if offset else 0.0
+    env = RollerRacerEnv(
+        dynamics=dynamics,
+        action_mode=mode,
+        reset_noise_scale=0.3,
+        phi_offset=offset,
+        phi_offset_spread=spread,
+    )
     oracle = Oracle(TABLE_II, dynamics)
     env.reset(seed=2)
+    drawn = env.state_dict()["phi_offset"]
+    assert abs(drawn - offset) <= spread and (drawn != offset) == bool(spread)
     rng = np.random.default_rng(0)
+    at_limit = 0
     for k in range(120):
         st = env.state_dict()
         a = float(rng.uniform(-1.3, 1.3)) if k % 3 else float(np.sign(rng.normal()))
         expect, expect_r = oracle.step(st, a, mode=mode)
-        _, r, *_ = env.step(np.array([a], dtype=np.float64))
+        obs, r, *_ = env.step(np.array([a], dtype=np.float64))
         got = env.state_dict()
         for key, v in expect.items():
             assert got[key] == pytest.approx(v, abs=1e-12, rel=1e-12), (k, key)
         assert r == pytest.approx(expect_r, abs=1e-12)
+        assert obs[0] == np.float32(got["phi"] - drawn)
+        at_limit += abs(got["phi"] - drawn) > 0.8 - 1e-9
+    assert at_limit > 0  # the drive's limit, moved by the offset, was reached
 
 
 def test_dynamics_v1_dot_matches_the_spec_formula():

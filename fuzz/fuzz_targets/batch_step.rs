@@ -33,6 +33,9 @@ fuzz_target!(|data: &[u8]| {
             1 => AutoReset::NextStep,
             _ => AutoReset::SameStep,
         },
+        // the hinge's offset, within +-0.1 rad (a spread of half of it when it is odd)
+        phi_offset: (head[39] as f64 - 127.5) / 1275.0,
+        phi_offset_spread: if head[39] & 1 == 1 { (head[39] as f64 - 127.5).abs() / 2550.0 } else { 0.0 },
         ..EnvConfig::default()
     };
     // up to 11 envs: lane groups of 4 and remainders

@@ -400,7 +400,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
 
     | Num | Observation | Min | Max | Unit |
     |---|---|---|---|---|
-    | 0 | phi, the hinge angle | -phi_max | phi_max | rad |
+    | 0 | phi, the hinge angle as the drive reads it | -phi_max | phi_max | rad |
     | 1 | phid, the hinge rate | -phid_max | phid_max | rad/s |
     | 2 | v1, speed of P along platform 1 | -inf | inf | m/s |
     | 3 | omega, turning rate of platform 1 | -inf | inf | rad/s |
@@ -441,6 +441,14 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     forward stroke is slower than it is drawn again from the same random stream (vehicles
     fast enough keep their first draw).
 
+    With `phi_offset`, the hinge's zero is off from the drive's (the prototype's imperfection,
+    docs/prototype.md): the hinge's true angle is the drive's angle plus the offset. The
+    drive's limits, its position mode and the observation's phi are the drive's angle; the
+    dynamics move with the true one, and `state_dict()`'s `phi` is the true angle beside the
+    episode's `phi_offset`. With `phi_offset_spread`, each reset draws the episode's offset
+    uniformly within that half-width of `phi_offset`, before the reset noise (which is on
+    the drive's angle).
+
     ## Episode End
 
     No termination by the task. Truncation after 1000 steps (20 s) through the registered
@@ -466,6 +474,8 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `domain_randomization` | `None` | relative spread drawn at each reset (float, or dict) |
     | `score_from` | `None` | time (s) from which each episode's `score` is measured |
     | `min_bound` | `None` | vehicles with a slower best stroke (m/s) are drawn again |
+    | `phi_offset` | `0.0` | the hinge's true angle less the drive's (rad, within +-0.1) |
+    | `phi_offset_spread` | `0.0` | half-width (rad) of each episode's offset, drawn at reset |
     | `render_mode` | `None` | `"rgb_array"`: a top-down frame drawn by the kernel |
 
     ```python
@@ -506,6 +516,8 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         domain_randomization: float | dict[str, float] | None = None,
         score_from: float | None = None,
         min_bound: float | None = None,
+        phi_offset: float = _DEFAULTS["phi_offset"],
+        phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
         render_mode: str | None = None,
     ) -> None:
         self._init_kwargs = _arguments(locals(), "render_mode")
@@ -565,8 +577,9 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @serialised
     def state_dict(self) -> dict[str, float]:
-        """The continuous state in float64: p (momentum), phi, phid, psi, x, y, the reward
-        axis (axis_x, axis_y), the step count and whether a reset is pending."""
+        """The continuous state in float64: p (momentum), phi (the hinge's true angle), phid,
+        psi, x, y, the reward axis (axis_x, axis_y), the step count, whether a reset is
+        pending, and the episode's `phi_offset` (phi less the drive's angle)."""
         return self._batch.core.env_state(0)
 
     @serialised
@@ -658,6 +671,8 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         domain_randomization: float | dict[str, float] | None = None,
         score_from: float | None = None,
         min_bound: float | None = None,
+        phi_offset: float = _DEFAULTS["phi_offset"],
+        phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
         render_mode: str | None = None,
         max_episode_steps: int | None = _DEFAULTS["max_episode_steps"],
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,

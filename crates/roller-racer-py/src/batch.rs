@@ -362,6 +362,8 @@ impl BatchCore {
         d.set_item("axis_y", s.axis_y)?;
         d.set_item("steps", s.steps)?;
         d.set_item("needs_reset", s.needs_reset)?;
+        let offset = guard(|| self.inner.phi_offset(index).map_err(kerr))?;
+        d.set_item("phi_offset", offset)?;
         Ok(d)
     }
 

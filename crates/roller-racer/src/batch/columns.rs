@@ -48,14 +48,20 @@ pub(super) mod row {
     pub const Y0: usize = 14;
     /// The sum of psi over the steps since the scored part began (rad).
     pub const PSI_SUM: usize = 15;
+    /// The hinge's offset (rad): its true angle [`PHI`] minus the drive's angle, which the
+    /// drive's limits and the observation use (`phi_offset`, drawn at each reset within
+    /// `phi_offset_spread`).
+    pub const OFFSET: usize = 16;
     /// Number of rows.
-    pub const DIM: usize = 16;
-    /// An env at rest at the origin, heading and axis along x.
+    pub const DIM: usize = 17;
+    /// An env at rest at the origin, heading and axis along x, without an offset.
     pub const AT_REST: [f64; DIM] = [
-        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
+        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0,
     ];
-    /// The rows of the score's measurement (kept when a state is set through `EnvState`).
-    pub const SCORING: [usize; 4] = [BOUND, X0, Y0, PSI_SUM];
+    /// The rows an episode holds apart from the numerics: what its reset drew (the bound,
+    /// the offset) and the score's measurement. A step's numerics leave them, and setting a
+    /// state through `EnvState` keeps them.
+    pub const EPISODE: [usize; 5] = [BOUND, X0, Y0, PSI_SUM, OFFSET];
 }
 
 /// The state of n envs.

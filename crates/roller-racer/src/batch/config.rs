@@ -104,6 +104,12 @@ pub struct EnvConfig {
     /// The slowest bound (m/s) a vehicle may have, if any: under domain randomization a
     /// vehicle whose best forward stroke is slower is drawn again (from the same stream).
     pub min_bound: Option<f64>,
+    /// The hinge's offset (rad): its true angle minus the drive's angle. The drive's limits,
+    /// its position mode and the observation use the drive's angle; the dynamics the true one.
+    pub phi_offset: f64,
+    /// Half-width (rad) of a uniform draw of each episode's offset around `phi_offset`, at
+    /// each reset (none at 0).
+    pub phi_offset_spread: f64,
     /// Autoreset behaviour.
     pub autoreset: AutoReset,
 }
@@ -126,6 +132,8 @@ impl Default for EnvConfig {
             domain_randomization: None,
             score_from: None,
             min_bound: None,
+            phi_offset: 0.0,
+            phi_offset_spread: 0.0,
             autoreset: AutoReset::NextStep,
         }
     }
@@ -134,6 +142,10 @@ impl Default for EnvConfig {
 /// The most RK4 substeps per env step: a count beyond it is a step that takes seconds (2^31
 /// substeps ran for minutes with the GIL released, uninterruptible).
 pub const MAX_SUBSTEPS: u32 = 10_000;
+
+/// The largest |phi_offset| and phi_offset_spread (rad): a hinge whose zero is off by more
+/// than about 6 degrees is a mounting error, not an imperfection.
+pub const MAX_PHI_OFFSET: f64 = 0.1;
 
 /// Observation layout: [phi, phid, v1, omega, sin(psi - axis), cos(psi - axis)] and, with
 /// a phase clock of period T, [sin(2 pi t / T), cos(2 pi t / T)].
@@ -193,6 +205,35 @@ impl EnvConfig {
         self.params.validate()?;
         self.limits.validate(&self.params)?;
         check(
+            self.phi_offset.is_finite() && self.phi_offset.abs() <= MAX_PHI_OFFSET,
+            "phi_offset",
+            self.phi_offset,
+            &format!("must be finite, within +-{MAX_PHI_OFFSET} rad"),
+        )?;
+        check(
+            self.phi_offset_spread.is_finite()
+                && (0.0..=MAX_PHI_OFFSET).contains(&self.phi_offset_spread),
+            "phi_offset_spread",
+            self.phi_offset_spread,
+            &format!("must be finite, in [0, {MAX_PHI_OFFSET}] rad"),
+        )?;
+        if self.offset_reach() > 0.0 {
+            // the hinge's true angle reaches the drive's limit plus the offset's reach: the
+            // geometry must hold there too
+            self.hinge_limits().validate(&self.params).map_err(|e| {
+                crate::Error::InvalidParameter {
+                    field: "phi_offset",
+                    value: self.phi_offset,
+                    requirement: format!(
+                        "the hinge's true angle reaches phi_max + |phi_offset| + \
+                         phi_offset_spread = {} rad, where the vehicle must still be \
+                         admissible: {e}",
+                        Shown(self.hinge_limits().phi_max)
+                    ),
+                }
+            })?;
+        }
+        check(
             self.dt.is_finite() && self.dt > 0.0,
             "dt",
             self.dt,
@@ -210,7 +251,7 @@ impl EnvConfig {
         let h = self.dt / self.substeps as f64;
         let h_max = largest_stable_step(
             &Model::new_unchecked(&self.params, self.dynamics),
-            &self.limits,
+            &self.hinge_limits(),
         );
         if h > h_max {
             let need = (self.dt / h_max).ceil();
@@ -292,6 +333,20 @@ impl EnvConfig {
         Ok(())
     }
 
+    /// The largest |offset| an episode can draw: |phi_offset| + phi_offset_spread (rad).
+    pub fn offset_reach(&self) -> f64 {
+        self.phi_offset.abs() + self.phi_offset_spread
+    }
+
+    /// The limits of the hinge's true angle: the drive's, with the range widened by the
+    /// offset's reach (the same limits without an offset).
+    pub fn hinge_limits(&self) -> Limits {
+        Limits {
+            phi_max: self.limits.phi_max + self.offset_reach(),
+            ..self.limits
+        }
+    }
+
     /// The step count from which the score is measured, if any.
     pub fn score_from_steps(&self) -> Option<u64> {
         self.score_from.map(|t| (t / self.dt).round() as u64)
@@ -334,6 +389,8 @@ impl EnvConfig {
         }
         h.f64(self.score_from.unwrap_or(-1.0));
         h.f64(self.min_bound.unwrap_or(-1.0));
+        h.f64(self.phi_offset);
+        h.f64(self.phi_offset_spread);
         h.finish()
     }
 }

@@ -257,6 +257,8 @@ pub const KEYWORDS: &[Keyword] = &[
     kw!("domain_randomization", domain_randomization, Spread, false),
     kw!("score_from", score_from, OptionalFloat, false),
     kw!("min_bound", min_bound, OptionalFloat, false),
+    kw!("phi_offset", phi_offset, Float, false),
+    kw!("phi_offset_spread", phi_offset_spread, Float, false),
     kw!("max_episode_steps", max_episode_steps, optional int, 1, u64::MAX, true),
     kw!("autoreset_mode", autoreset, named AutoReset, true),
 ];

@@ -42,7 +42,8 @@ use threads::run;
 pub struct EnvState {
     /// Momentum p = v1 - beta(phi) phid.
     pub p: f64,
-    /// Joint angle (rad).
+    /// Joint angle (rad): the hinge's true angle (the drive's angle plus the episode's
+    /// offset, [`Batch::phi_offset`]).
     pub phi: f64,
     /// Current joint rate held by the drive (rad/s).
     pub u: f64,
@@ -212,6 +213,17 @@ impl Batch {
             kernel: Kernel::Auto,
             state: Columns::new(num_envs, model)?,
         };
+        if cfg.phi_offset != 0.0 {
+            // at rest with the drive at its zero: the hinge is at the offset
+            let mut envs = b.state.view();
+            for i in 0..num_envs {
+                let mut v = envs.values_at(i);
+                v[row::PHI] = cfg.phi_offset;
+                v[row::OFFSET] = cfg.phi_offset;
+                (v[row::SPHI], v[row::CPHI]) = cfg.phi_offset.sin_cos();
+                envs.set_values(i, v);
+            }
+        }
         b.seed(seed);
         Ok(b)
     }
@@ -432,6 +444,13 @@ impl Batch {
             .collect()
     }
 
+    /// The hinge's offset in env i's episode (rad): its true angle ([`EnvState::phi`]) less
+    /// the drive's angle, which the observation reports.
+    pub fn phi_offset(&self, i: usize) -> Result<f64> {
+        self.index(i)?;
+        Ok(self.state.values_at(i)[row::OFFSET])
+    }
+
     /// The state of env i.
     pub fn env_state(&self, i: usize) -> Result<EnvState> {
         self.index(i)?;
@@ -444,16 +463,18 @@ impl Batch {
     }
 
     /// Overwrites the state of env i after checking it (finite, within the drive limits,
-    /// a unit axis).
+    /// a unit axis). What the env's episode drew (its bound and offset) and the score's
+    /// measurement stay.
     pub fn set_env_state(&mut self, i: usize, s: &EnvState) -> Result<()> {
         self.index(i)?;
-        validate_env_state(&self.ctx.cfg, s).map_err(Error::InvalidState)?;
+        let offset = self.state.values_at(i)[row::OFFSET];
+        validate_env_state(&self.ctx.cfg, s, offset).map_err(Error::InvalidState)?;
         let ctx = self.ctx;
         let mut envs = self.state.view();
         let saved = envs.save(i);
         let mut v = s.rows();
         let now = envs.values_at(i);
-        for r in row::SCORING {
+        for r in row::EPISODE {
             v[r] = now[r]; // the vehicle's bound and the score's measurement stay
         }
         envs.set_values(i, v);

@@ -96,8 +96,9 @@ impl Batch {
                 return Err(bad(format!("env {i}: bad reset flag {flag}")));
             }
             let s = EnvState::from_rows(f, steps, flag == 1);
-            validate_env_state(&self.ctx.cfg, &s).map_err(|m| bad(format!("env {i}: {m}")))?;
-            validate_scoring(&self.ctx.cfg, &f).map_err(|m| bad(format!("env {i}: {m}")))?;
+            validate_episode(&self.ctx.cfg, &f).map_err(|m| bad(format!("env {i}: {m}")))?;
+            validate_env_state(&self.ctx.cfg, &s, f[row::OFFSET])
+                .map_err(|m| bad(format!("env {i}: {m}")))?;
             let seed: [u8; 32] = r.take(32).try_into().expect("32 bytes");
             let stream = r.u64();
             let word_pos = u128::from_le_bytes(r.take(16).try_into().expect("16 bytes"));
@@ -113,13 +114,19 @@ impl Batch {
             }
             params
                 .validate()
-                .and_then(|_| self.ctx.cfg.limits.validate(&params))
+                .and_then(|_| self.ctx.cfg.hinge_limits().validate(&params))
                 .map_err(|e| bad(format!("env {i}: {e}")))?;
             if let Some(spread) = &self.ctx.cfg.domain_randomization {
                 check_within_spread(&self.ctx.cfg.params, spread, &params)
                     .map_err(|m| bad(format!("env {i}: {m}")))?;
             }
             next.state.models[i] = Model::new_unchecked(&params, self.ctx.cfg.dynamics);
+            // the episode's rows first: set_env_state keeps them
+            let mut episode = next.state.values_at(i);
+            for r in row::EPISODE {
+                episode[r] = f[r];
+            }
+            next.state.view().set_values(i, episode);
             next.set_env_state(i, &s)?;
             let trig = [f[row::SPHI], f[row::CPHI], f[row::SPSI], f[row::CPSI]];
             check_trig(trig).map_err(|m| bad(format!("env {i}: {m}")))?;
@@ -141,9 +148,14 @@ impl Batch {
 }
 
 /// Checks a state as a fresh configuration would produce one: every value finite and within
-/// float32's range (as a step's are), the joint within the drive's limits, a unit axis, a
-/// step count the truncation has not passed.
-pub(super) fn validate_env_state(cfg: &EnvConfig, s: &EnvState) -> std::result::Result<(), String> {
+/// float32's range (as a step's are), the joint within the drive's limits (the drive's
+/// angle: the true one less the env's `offset`), a unit axis, a step count the truncation
+/// has not passed.
+pub(super) fn validate_env_state(
+    cfg: &EnvConfig,
+    s: &EnvState,
+    offset: f64,
+) -> std::result::Result<(), String> {
     let named = [
         ("p", s.p),
         ("phi", s.phi),
@@ -171,12 +183,22 @@ pub(super) fn validate_env_state(cfg: &EnvConfig, s: &EnvState) -> std::result::
             ));
         }
     }
-    if s.phi.abs() > cfg.limits.phi_max {
-        return Err(format!(
-            "|phi| = {} exceeds phi_max = {}",
-            s.phi.abs(),
-            cfg.limits.phi_max
-        ));
+    // the range the step clamps the true angle to: the drive's, moved by the offset
+    let (lo, hi) = (-cfg.limits.phi_max + offset, cfg.limits.phi_max + offset);
+    if !(lo..=hi).contains(&s.phi) {
+        return Err(if offset == 0.0 {
+            format!(
+                "|phi| = {} exceeds phi_max = {}",
+                s.phi.abs(),
+                cfg.limits.phi_max
+            )
+        } else {
+            format!(
+                "phi = {} is outside the drive's limits moved by the env's offset {offset}: \
+                 [{lo}, {hi}]",
+                s.phi
+            )
+        });
     }
     if s.u.abs() > cfg.limits.phid_max {
         return Err(format!(
@@ -192,14 +214,17 @@ pub(super) fn validate_env_state(cfg: &EnvConfig, s: &EnvState) -> std::result::
     Ok(())
 }
 
-/// The rows of the score's measurement: finite and within float32's range, and a bound the
-/// configuration could have drawn (none where bounds are not measured, at least `min_bound`).
-fn validate_scoring(cfg: &EnvConfig, f: &[f64; row::DIM]) -> std::result::Result<(), String> {
+/// The rows an episode holds apart from the numerics: finite and within float32's range, a
+/// bound the configuration could have drawn (none where bounds are not measured, at least
+/// `min_bound`), and an offset it could have drawn (within `phi_offset_spread` of
+/// `phi_offset`, with a rounding allowance of a few ulps).
+fn validate_episode(cfg: &EnvConfig, f: &[f64; row::DIM]) -> std::result::Result<(), String> {
     let named = [
         ("bound", f[row::BOUND]),
         ("the score's x0", f[row::X0]),
         ("the score's y0", f[row::Y0]),
         ("the score's sum of psi", f[row::PSI_SUM]),
+        ("phi_offset", f[row::OFFSET]),
     ];
     for (name, v) in named {
         if !(v.is_finite() && v.abs() <= F32_MAX) {
@@ -218,6 +243,18 @@ fn validate_scoring(cfg: &EnvConfig, f: &[f64; row::DIM]) -> std::result::Result
         if b < m {
             return Err(format!("bound = {b} is below min_bound = {m}"));
         }
+    }
+    let (off, c, s) = (f[row::OFFSET], cfg.phi_offset, cfg.phi_offset_spread);
+    let slack = if s > 0.0 {
+        4.0 * f64::EPSILON * (c.abs() + s)
+    } else {
+        0.0
+    };
+    if !(off >= c - s - slack && off <= c + s + slack) {
+        return Err(format!(
+            "the env's offset {off} rad is not one this configuration draws (phi_offset = \
+             {c}, phi_offset_spread = {s})"
+        ));
     }
     Ok(())
 }
@@ -266,7 +303,7 @@ fn check_trig(t: [f64; 4]) -> std::result::Result<(), String> {
 }
 
 const MAGIC: &[u8; 4] = b"RRST";
-const STATE_VERSION: u32 = 3;
+const STATE_VERSION: u32 = 4;
 const HEADER_BYTES: usize = 4 + 4 + 8 + 8;
 const RECORD_BYTES: usize = row::DIM * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8;
 

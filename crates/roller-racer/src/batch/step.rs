@@ -100,6 +100,7 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
         // `min_bound`, the vehicle has a forward stroke at least that fast; with moderate
         // spreads the first draw nearly always is. After 64 draws: the base vehicle.
         let h = cfg.dt / cfg.substeps as f64;
+        let hinge = cfg.hinge_limits(); // the true angle's range (the drive's, with an offset)
         let base = cfg.params.to_array();
         let sp = spread.to_array();
         let mut drawn = None;
@@ -109,11 +110,11 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
                 *x *= 1.0 + uniform(rng, s);
             }
             let cand = Params::from_array(v);
-            if cand.validate().is_err() || cfg.limits.validate(&cand).is_err() {
+            if cand.validate().is_err() || hinge.validate(&cand).is_err() {
                 continue;
             }
             let model = Model::new_unchecked(&cand, cfg.dynamics);
-            let stable = largest_stable_step(&model, &cfg.limits) >= h; // false for NaN
+            let stable = largest_stable_step(&model, &hinge) >= h; // false for NaN
             if !stable {
                 continue;
             }
@@ -132,13 +133,22 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
         (params, bound) = drawn.unwrap_or((cfg.params, ctx.bound));
         l.models[i] = Model::new_unchecked(&params, cfg.dynamics);
     }
+    // the episode's offset (drawn only with a spread, so that without one the stream is
+    // the same as without the option)
+    let offset = if cfg.phi_offset_spread > 0.0 {
+        cfg.phi_offset + uniform(rng, cfg.phi_offset_spread)
+    } else {
+        cfg.phi_offset
+    };
     let s = cfg.reset_noise_scale;
-    let phi = uniform(rng, s).clamp(-cfg.limits.phi_max, cfg.limits.phi_max);
+    // the noise is on the drive's angle, within its limits; the hinge's is off by the offset
+    let phi = uniform(rng, s).clamp(-cfg.limits.phi_max, cfg.limits.phi_max) + offset;
     let v1 = uniform(rng, s);
     let psi = uniform(rng, s);
     let mut v = [0.0; row::DIM]; // at the origin, at rest
     v[row::P] = v1; // at rest the rate is 0, so p = v1
     v[row::PHI] = phi;
+    v[row::OFFSET] = offset;
     v[row::PSI] = psi;
     (v[row::SPHI], v[row::CPHI]) = phi.sin_cos();
     (v[row::SPSI], v[row::CPSI]) = psi.sin_cos();
@@ -248,12 +258,14 @@ pub(super) fn obs_row(ctx: &Ctx, model: &Model, v: [f64; row::DIM], steps: u64, 
     };
     let t = model.terms_sc(tr.sphi, tr.cphi);
     let (ax, ay) = (v[row::AX], v[row::AY]);
-    let vals = obs_values(&t, v[row::P], v[row::PHI], v[row::U], &tr, ax, ay);
+    let phi = v[row::PHI] - v[row::OFFSET]; // the drive's angle
+    let vals = obs_values(&t, v[row::P], phi, v[row::U], &tr, ax, ay);
     write_obs_row(ctx, vals, steps, out);
 }
 
 /// The observation's values but the phase clock: [phi, phid, v1, omega, sin, cos of the
-/// heading relative to the axis], from the angle terms at phi.
+/// heading relative to the axis], from the angle terms at the hinge's true angle; `phi` is
+/// the drive's angle (the true one less the offset), the one the drive's sensor reads.
 #[inline(always)]
 fn obs_values<T: Real>(t: &PhiTerms<T>, p: T, phi: T, u: T, tr: &Trig<T>, ax: T, ay: T) -> [T; 6] {
     let v1 = p + t.beta * u;
@@ -327,11 +339,17 @@ fn step_at<T: Real, A: ActionScalar>(
     let action = T::from_fn(|j| actions[i0 + j].to_f64());
     let mut s = start;
     let mut u = T::load(l.rows[row::U], i0);
-    let u_cmd = command_rate_lanes(cfg.action_mode, action, s.phi, lim, cfg.dt);
+    // The drive works in its own angle, the hinge's true angle less the offset. (Without an
+    // offset, phi - 0 and phi_max + 0 are phi and phi_max to the bit.)
+    let offset = T::load(l.rows[row::OFFSET], i0);
+    let u_cmd = command_rate_lanes(cfg.action_mode, action, s.phi - offset, lim, cfg.dt);
     let mut terms = k.terms_sc(tr.sphi, tr.cphi);
-    let (lo, hi) = (T::splat(-lim.phi_max), T::splat(lim.phi_max));
+    let (lo, hi) = (
+        T::splat(-lim.phi_max) + offset,
+        T::splat(lim.phi_max) + offset,
+    );
     for _ in 0..cfg.substeps {
-        u = ctx.drive.rate_lanes(u, u_cmd, s.phi);
+        u = ctx.drive.rate_lanes(u, u_cmd, s.phi - offset);
         rk4_substep_trig(&k, &mut s, &mut tr, &mut terms, u, ctx.h);
         // The braking clip keeps phi inside the range exactly; this only removes rounding.
         s.phi = s.phi.clamp_to(lo, hi);
@@ -354,7 +372,7 @@ fn step_at<T: Real, A: ActionScalar>(
     };
     let a = action.clamp_to(T::splat(-1.0), T::splat(1.0));
     let ctrl = a * cfg.ctrl_cost_weight * a;
-    let vals = obs_values(&terms, s.p, s.phi, u, &tr, ax, ay);
+    let vals = obs_values(&terms, s.p, s.phi - offset, u, &tr, ax, ay);
     let n = T::LANES;
     // A step is committed only if every value it keeps or returns is within float32's
     // range (the observation is float32, and SB3 casts the reward to it): one test of the
@@ -452,7 +470,7 @@ fn step_at<T: Real, A: ActionScalar>(
         v[row::CPHI] = tr.cphi;
         v[row::SPSI] = tr.spsi;
         v[row::CPSI] = tr.cpsi;
-        for r in row::SCORING {
+        for r in row::EPISODE {
             v[r] = T::load(l.rows[r], i0); // not changed by the numerics
         }
         v
