@@ -367,6 +367,28 @@ def test_a_state_with_a_recomputed_checksum_is_still_validated_field_by_field(
     assert env.get_state() == state
 
 
+@pytest.mark.parametrize("value, match", [(1.5, "outside"), (nan, "outside"), (-inf, "outside")])
+def test_a_state_with_a_bad_action_on_its_way_to_the_drive_is_refused(value, match):
+    """With action_delay = 3 each record ends with the 3 actions on their way to the drive,
+    each within [-1, 1] (the drive clips what it takes)."""
+    delay = 3
+    env = RollerRacerVectorEnv(num_envs=2, action_delay=delay)
+    env.reset(seed=4)
+    for _ in range(5):
+        env.step(np.full((2, 1), 0.7, np.float32))
+    state = env.get_state()
+    record = RECORD + 8 * delay
+    assert len(state) == HEADER + 2 * record + 8
+    queue_at = HEADER + record + RECORD  # env 1's first queued action
+    assert struct.unpack_from("<d", state, queue_at)[0] == pytest.approx(0.7)
+    body = bytearray(state[:-8])
+    struct.pack_into("<d", body, queue_at + 8, value)
+    bad = bytes(body) + struct.pack("<Q", _fnv(bytes(body)))
+    with pytest.raises(ValueError, match=match):
+        env.set_state(bad)
+    assert env.get_state() == state
+
+
 # --- 7. messages: every refusal names the argument ---------------------------------------
 
 HOSTILE = [

@@ -449,6 +449,10 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     uniformly within that half-width of `phi_offset`, before the reset noise (which is on
     the drive's angle).
 
+    With `action_delay=d`, the drive receives at each step the action issued d steps before
+    (latency); an episode's first d steps drive with action 0. The control cost is charged
+    on the action issued at the step.
+
     ## Episode End
 
     No termination by the task. Truncation after 1000 steps (20 s) through the registered
@@ -476,6 +480,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `min_bound` | `None` | vehicles with a slower best stroke (m/s) are drawn again |
     | `phi_offset` | `0.0` | the hinge's true angle less the drive's (rad, within +-0.1) |
     | `phi_offset_spread` | `0.0` | half-width (rad) of each episode's offset, drawn at reset |
+    | `action_delay` | `0` | control steps (0-16) between an action and the drive |
     | `render_mode` | `None` | `"rgb_array"`: a top-down frame drawn by the kernel |
 
     ```python
@@ -518,6 +523,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         min_bound: float | None = None,
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
+        action_delay: int = _DEFAULTS["action_delay"],
         render_mode: str | None = None,
     ) -> None:
         self._init_kwargs = _arguments(locals(), "render_mode")
@@ -673,6 +679,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         min_bound: float | None = None,
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
+        action_delay: int = _DEFAULTS["action_delay"],
         render_mode: str | None = None,
         max_episode_steps: int | None = _DEFAULTS["max_episode_steps"],
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,

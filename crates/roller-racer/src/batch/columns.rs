@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::dynamics::Model;
 use crate::error::{Error, Result};
 
-use super::config::info;
+use super::config::{info, MAX_ACTION_DELAY};
 
 /// The rows of the state buffer (also the order of a snapshot's record).
 pub(super) mod row {
@@ -79,6 +79,10 @@ pub(super) struct Columns {
     pub steps: Vec<u64>,
     pub needs_reset: Vec<bool>,
     pub rngs: Vec<ChaCha8Rng>,
+    /// The actions on their way to the drive (`action_delay` per env, env-major): env i's
+    /// slot `k % delay` holds the action issued at its step k - delay.
+    delay: usize,
+    delayed: Vec<f64>,
 }
 
 /// A vector of `len` copies of `v` for a batch of `num_envs` envs, or an error naming the
@@ -94,8 +98,9 @@ fn try_filled<T: Clone>(num_envs: usize, len: usize, v: T) -> Result<Vec<T>> {
 }
 
 impl Columns {
-    /// n envs at rest at the origin, each with `model` and an unseeded stream.
-    pub fn new(n: usize, model: Model) -> Result<Self> {
+    /// n envs at rest at the origin, each with `model`, an unseeded stream and `delay` zero
+    /// actions on their way to the drive.
+    pub fn new(n: usize, model: Model, delay: usize) -> Result<Self> {
         const LINE: usize = 8; // f64 per 64-byte cache line
         let too_large = Error::TooLarge {
             what: "num_envs",
@@ -116,12 +121,27 @@ impl Columns {
             steps: try_filled(n, n, 0)?,
             needs_reset: try_filled(n, n, false)?,
             rngs: try_filled(n, n, ChaCha8Rng::seed_from_u64(0))?,
+            delay,
+            delayed: try_filled(
+                n,
+                n.checked_mul(delay).ok_or(Error::TooLarge {
+                    what: "num_envs",
+                    count: n,
+                })?,
+                0.0,
+            )?,
         })
     }
 
     /// Every field of env i, in the order of [`row`].
     pub fn values_at(&self, i: usize) -> [f64; row::DIM] {
         std::array::from_fn(|r| self.values[r * self.stride + i])
+    }
+
+    /// Env i's actions on their way to the drive, by slot (`d` is the delay).
+    pub fn delayed_of(&self, i: usize, d: usize) -> Vec<f64> {
+        debug_assert_eq!(d, self.delay);
+        self.delayed[i * d..(i + 1) * d].to_vec()
     }
 
     /// A mutable view of every env.
@@ -134,6 +154,8 @@ impl Columns {
             steps: &mut self.steps,
             needs_reset: &mut self.needs_reset,
             rngs: &mut self.rngs,
+            delay: self.delay,
+            delayed: &mut self.delayed,
         }
     }
 }
@@ -145,9 +167,18 @@ pub(super) struct EnvRange<'a> {
     pub steps: &'a mut [u64],
     pub needs_reset: &'a mut [bool],
     pub rngs: &'a mut [ChaCha8Rng],
+    /// Actions on their way to the drive per env (see [`Columns`]).
+    pub delay: usize,
+    pub delayed: &'a mut [f64],
 }
 
 impl<'a> EnvRange<'a> {
+    /// Env i's actions on their way to the drive (empty without a delay).
+    #[inline(always)]
+    pub fn queue(&mut self, i: usize) -> &mut [f64] {
+        &mut self.delayed[i * self.delay..(i + 1) * self.delay]
+    }
+
     pub fn len(&self) -> usize {
         self.steps.len()
     }
@@ -174,6 +205,12 @@ impl<'a> EnvRange<'a> {
             steps: self.steps[i],
             needs_reset: self.needs_reset[i],
             rng: self.rngs[i].clone(),
+            delayed: {
+                let mut q = [0.0; MAX_ACTION_DELAY as usize];
+                q[..self.delay]
+                    .copy_from_slice(&self.delayed[i * self.delay..(i + 1) * self.delay]);
+                q
+            },
         }
     }
 
@@ -184,6 +221,8 @@ impl<'a> EnvRange<'a> {
         self.steps[i] = s.steps;
         self.needs_reset[i] = s.needs_reset;
         self.rngs[i] = s.rng;
+        let d = self.delay;
+        self.queue(i).copy_from_slice(&s.delayed[..d]);
     }
 
     /// The carried [sin phi, cos phi, sin psi, cos psi] rows.
@@ -204,6 +243,7 @@ impl<'a> EnvRange<'a> {
         let (s1, s2) = self.steps.split_at_mut(mid);
         let (n1, n2) = self.needs_reset.split_at_mut(mid);
         let (g1, g2) = self.rngs.split_at_mut(mid);
+        let (q1, q2) = self.delayed.split_at_mut(mid * self.delay);
         (
             EnvRange {
                 rows: first,
@@ -211,6 +251,8 @@ impl<'a> EnvRange<'a> {
                 steps: s1,
                 needs_reset: n1,
                 rngs: g1,
+                delay: self.delay,
+                delayed: q1,
             },
             EnvRange {
                 rows: second,
@@ -218,6 +260,8 @@ impl<'a> EnvRange<'a> {
                 steps: s2,
                 needs_reset: n2,
                 rngs: g2,
+                delay: self.delay,
+                delayed: q2,
             },
         )
     }
@@ -230,6 +274,7 @@ pub(super) struct SavedEnv {
     steps: u64,
     needs_reset: bool,
     rng: ChaCha8Rng,
+    delayed: [f64; MAX_ACTION_DELAY as usize],
 }
 
 /// Output views of a range of envs.

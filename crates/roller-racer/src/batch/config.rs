@@ -110,6 +110,9 @@ pub struct EnvConfig {
     /// Half-width (rad) of a uniform draw of each episode's offset around `phi_offset`, at
     /// each reset (none at 0).
     pub phi_offset_spread: f64,
+    /// Control steps between a command and the drive: the drive receives at each step the
+    /// action issued `action_delay` steps before (0 in an episode's first steps).
+    pub action_delay: u32,
     /// Autoreset behaviour.
     pub autoreset: AutoReset,
 }
@@ -134,6 +137,7 @@ impl Default for EnvConfig {
             min_bound: None,
             phi_offset: 0.0,
             phi_offset_spread: 0.0,
+            action_delay: 0,
             autoreset: AutoReset::NextStep,
         }
     }
@@ -146,6 +150,10 @@ pub const MAX_SUBSTEPS: u32 = 10_000;
 /// The largest |phi_offset| and phi_offset_spread (rad): a hinge whose zero is off by more
 /// than about 6 degrees is a mounting error, not an imperfection.
 pub const MAX_PHI_OFFSET: f64 = 0.1;
+
+/// The most control steps an action may take to reach the drive (at the default dt, 0.32 s:
+/// a servo's and a radio link's latency are a few of them).
+pub const MAX_ACTION_DELAY: u32 = 16;
 
 /// Observation layout: [phi, phid, v1, omega, sin(psi - axis), cos(psi - axis)] and, with
 /// a phase clock of period T, [sin(2 pi t / T), cos(2 pi t / T)].
@@ -216,6 +224,12 @@ impl EnvConfig {
             "phi_offset_spread",
             self.phi_offset_spread,
             &format!("must be finite, in [0, {MAX_PHI_OFFSET}] rad"),
+        )?;
+        check(
+            self.action_delay <= MAX_ACTION_DELAY,
+            "action_delay",
+            self.action_delay as f64,
+            &format!("must be in 0..={MAX_ACTION_DELAY} control steps"),
         )?;
         if self.offset_reach() > 0.0 {
             // the hinge's true angle reaches the drive's limit plus the offset's reach: the
@@ -391,6 +405,7 @@ impl EnvConfig {
         h.f64(self.min_bound.unwrap_or(-1.0));
         h.f64(self.phi_offset);
         h.f64(self.phi_offset_spread);
+        h.u64(self.action_delay as u64);
         h.finish()
     }
 }

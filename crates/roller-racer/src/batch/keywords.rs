@@ -13,7 +13,7 @@ use crate::error::{Error, Result};
 use crate::named::Named;
 use crate::params::{Dynamics, Limits, Params};
 
-use super::config::{AutoReset, EnvConfig, RewardAxis, MAX_SUBSTEPS};
+use super::config::{AutoReset, EnvConfig, RewardAxis, MAX_ACTION_DELAY, MAX_SUBSTEPS};
 
 /// What a keyword's value is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -259,6 +259,14 @@ pub const KEYWORDS: &[Keyword] = &[
     kw!("min_bound", min_bound, OptionalFloat, false),
     kw!("phi_offset", phi_offset, Float, false),
     kw!("phi_offset_spread", phi_offset_spread, Float, false),
+    kw!(
+        "action_delay",
+        action_delay,
+        int u32,
+        0,
+        MAX_ACTION_DELAY as u64,
+        false
+    ),
     kw!("max_episode_steps", max_episode_steps, optional int, 1, u64::MAX, true),
     kw!("autoreset_mode", autoreset, named AutoReset, true),
 ];

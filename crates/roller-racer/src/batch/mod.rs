@@ -30,7 +30,8 @@ use crate::integrator::Trig;
 
 use columns::{info_rows, row, write_info, Columns, Outs};
 pub use config::{
-    info, AutoReset, EnvConfig, Kernel, RewardAxis, MAX_SUBSTEPS, OBS_BASE, OBS_NAMES,
+    info, AutoReset, EnvConfig, Kernel, RewardAxis, MAX_ACTION_DELAY, MAX_PHI_OFFSET, MAX_SUBSTEPS,
+    OBS_BASE, OBS_NAMES,
 };
 pub use keywords::{keyword, Keyword, Kind, Value, KEYWORDS};
 use snapshot::validate_env_state;
@@ -211,7 +212,7 @@ impl Batch {
             n: num_envs,
             par_chunk: DEFAULT_PAR_CHUNK,
             kernel: Kernel::Auto,
-            state: Columns::new(num_envs, model)?,
+            state: Columns::new(num_envs, model, cfg.action_delay as usize)?,
         };
         if cfg.phi_offset != 0.0 {
             // at rest with the drive at its zero: the hinge is at the offset

@@ -16,7 +16,8 @@ impl Batch {
     /// The exact state of the whole batch (dynamic state, random streams, per-env
     /// parameters) as bytes, for [`Batch::set_state`] and pickling.
     pub fn get_state(&self) -> Vec<u8> {
-        let mut w = Vec::with_capacity(64 + self.n * RECORD_BYTES);
+        let record = record_bytes(&self.ctx.cfg);
+        let mut w = Vec::with_capacity(64 + self.n * record);
         w.extend_from_slice(MAGIC);
         w.extend_from_slice(&STATE_VERSION.to_le_bytes());
         w.extend_from_slice(&self.ctx.cfg.fingerprint().to_le_bytes());
@@ -35,6 +36,10 @@ impl Batch {
             for v in st.models[i].params.to_array() {
                 w.extend_from_slice(&v.to_le_bytes());
             }
+            let d = self.ctx.cfg.action_delay as usize;
+            for v in &st.delayed_of(i, d) {
+                w.extend_from_slice(&v.to_le_bytes());
+            }
         }
         let mut h = Fnv::new();
         h.bytes(&w);
@@ -46,7 +51,7 @@ impl Batch {
     /// checksum, configuration, batch size, every value) before anything changes.
     pub fn set_state(&mut self, bytes: &[u8]) -> Result<()> {
         let bad = |m: String| Error::InvalidState(m);
-        let expected = HEADER_BYTES + self.n * RECORD_BYTES + 8;
+        let expected = HEADER_BYTES + self.n * record_bytes(&self.ctx.cfg) + 8;
         if bytes.len() < HEADER_BYTES + 8 || &bytes[..4] != MAGIC {
             return Err(bad(
                 "not a roller-racer state (bad magic or too short)".into()
@@ -120,11 +125,23 @@ impl Batch {
                 check_within_spread(&self.ctx.cfg.params, spread, &params)
                     .map_err(|m| bad(format!("env {i}: {m}")))?;
             }
+            let d = self.ctx.cfg.action_delay as usize;
+            let mut queue = [0.0; super::MAX_ACTION_DELAY as usize];
+            for (k, v) in queue[..d].iter_mut().enumerate() {
+                *v = r.f64();
+                if !(-1.0..=1.0).contains(v) {
+                    return Err(bad(format!(
+                        "env {i}: the action on its way to the drive in slot {k} is {v}, \
+                         outside [-1, 1]"
+                    )));
+                }
+            }
+            next.state.view().queue(i).copy_from_slice(&queue[..d]);
             next.state.models[i] = Model::new_unchecked(&params, self.ctx.cfg.dynamics);
             // the episode's rows first: set_env_state keeps them
             let mut episode = next.state.values_at(i);
-            for r in row::EPISODE {
-                episode[r] = f[r];
+            for k in row::EPISODE {
+                episode[k] = f[k];
             }
             next.state.view().set_values(i, episode);
             next.set_env_state(i, &s)?;
@@ -306,6 +323,12 @@ const MAGIC: &[u8; 4] = b"RRST";
 const STATE_VERSION: u32 = 4;
 const HEADER_BYTES: usize = 4 + 4 + 8 + 8;
 const RECORD_BYTES: usize = row::DIM * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8;
+
+/// Bytes of one env's record: the rows, the step count and reset flag, the stream, the
+/// parameters, and the `action_delay` actions on their way to the drive.
+fn record_bytes(cfg: &EnvConfig) -> usize {
+    RECORD_BYTES + 8 * cfg.action_delay as usize
+}
 
 struct Reader<'a> {
     b: &'a [u8],

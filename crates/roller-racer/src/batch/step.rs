@@ -161,6 +161,25 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
     l.set_values(i, v);
     l.steps[i] = 0;
     l.needs_reset[i] = false;
+    l.queue(i).fill(0.0); // nothing is on its way to the drive yet
+}
+
+/// The actions the drive receives at this step, of the envs `i0..i0 + T::LANES`: the ones
+/// issued now, or with a delay the ones issued `delay` steps ago (each env's slot `k % delay`
+/// at its step k, which takes the action issued now in exchange). Each is clipped to
+/// [-1, 1], as the drive takes it.
+#[inline(always)]
+fn drive_actions<T: Real, A: ActionScalar>(l: &mut EnvRange<'_>, actions: &[A], i0: usize) -> T {
+    let d = l.delay;
+    if d == 0 {
+        return T::from_fn(|j| actions[i0 + j].to_f64());
+    }
+    T::from_fn(|j| {
+        let i = i0 + j;
+        let slot = (l.steps[i] % d as u64) as usize;
+        let now = actions[i].to_f64().clamp(-1.0, 1.0);
+        std::mem::replace(&mut l.queue(i)[slot], now)
+    })
 }
 
 /// Advances env i's score measurement by the step just committed (its step count already
@@ -336,7 +355,9 @@ fn step_at<T: Real, A: ActionScalar>(
     // carried from the last step; renormalized here, so the terms and the observation
     // that end this step see the same values the next step starts from
     let mut tr = trig_at::<T>(l.trig_rows(), i0).renormalized();
-    let action = T::from_fn(|j| actions[i0 + j].to_f64());
+    // what the policy issued now (its control cost) and what the drive receives
+    let issued = T::from_fn(|j| actions[i0 + j].to_f64());
+    let action = drive_actions::<T, A>(l, actions, i0);
     let mut s = start;
     let mut u = T::load(l.rows[row::U], i0);
     // The drive works in its own angle, the hinge's true angle less the offset. (Without an
@@ -370,7 +391,7 @@ fn step_at<T: Real, A: ActionScalar>(
         }
         RewardAxis::Fixed => (ax0, ay0),
     };
-    let a = action.clamp_to(T::splat(-1.0), T::splat(1.0));
+    let a = issued.clamp_to(T::splat(-1.0), T::splat(1.0));
     let ctrl = a * cfg.ctrl_cost_weight * a;
     let vals = obs_values(&terms, s.p, s.phi - offset, u, &tr, ax, ay);
     let n = T::LANES;
