@@ -63,6 +63,10 @@ def test_spaces_dtypes_and_shapes(phase_clock):
 def test_gymnasium_env_checker_passes():
     check_env(RollerRacerEnv())
     check_env(RollerRacerEnv(action_mode="position", phase_clock=1.0, render_mode="rgb_array"))
+    # the prototype's imperfections: the noisy observation stays within its (unbounded) space
+    check_env(
+        RollerRacerEnv(phi_offset=0.01, phi_offset_spread=0.01, obs_noise=0.01, action_delay=2)
+    )
 
 
 def test_registration_make_and_time_limit():

@@ -200,9 +200,12 @@ def _check_num_envs(num_envs: Any) -> int:
     return int(num_envs)
 
 
-def _spaces(limits: Limits, phase_clock: float | None) -> tuple[spaces.Box, spaces.Box]:
+def _spaces(
+    limits: Limits, phase_clock: float | None, obs_noise: float = 0.0
+) -> tuple[spaces.Box, spaces.Box]:
     inf = np.inf
-    high = [limits.phi_max, limits.phid_max, inf, inf, 1.0, 1.0]
+    # a sensor's Gaussian noise can carry any measured component past its range
+    high = [inf] * 6 if obs_noise > 0 else [limits.phi_max, limits.phid_max, inf, inf, 1.0, 1.0]
     if phase_clock is not None:
         high += [1.0, 1.0]
     high_arr = np.array(high, dtype=np.float32)
@@ -252,7 +255,9 @@ class _Batch:
         self.core = _core.BatchCore(
             num_envs, seed, max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode, **kw
         )
-        self.observation_space, self.action_space = _spaces(face.limits, face.phase_clock)
+        self.observation_space, self.action_space = _spaces(
+            face.limits, face.phase_clock, cfg["obs_noise"]
+        )
         self.renderer = TraceRenderer(num_envs, enabled=face.render_mode is not None)
         self._all_true = np.ones(num_envs, dtype=bool)
         self._all_true.flags.writeable = False
@@ -449,6 +454,12 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     uniformly within that half-width of `phi_offset`, before the reset noise (which is on
     the drive's angle).
 
+    With `obs_noise`, every observation (at reset and at each step) carries Gaussian noise of
+    that standard deviation on each of its six measured components, in their own units, from
+    the env's random stream; the phase clock is the policy's own and has none. The
+    observation space is then unbounded. The state keeps the last observation's noise, so
+    `set_state` restores the observation as it was returned.
+
     With `action_delay=d`, the drive receives at each step the action issued d steps before
     (latency); an episode's first d steps drive with action 0. The control cost is charged
     on the action issued at the step.
@@ -480,6 +491,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `min_bound` | `None` | vehicles with a slower best stroke (m/s) are drawn again |
     | `phi_offset` | `0.0` | the hinge's true angle less the drive's (rad, within +-0.1) |
     | `phi_offset_spread` | `0.0` | half-width (rad) of each episode's offset, drawn at reset |
+    | `obs_noise` | `0.0` | std of Gaussian noise on the six measured components (0-1) |
     | `action_delay` | `0` | control steps (0-16) between an action and the drive |
     | `render_mode` | `None` | `"rgb_array"`: a top-down frame drawn by the kernel |
 
@@ -523,6 +535,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         min_bound: float | None = None,
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
+        obs_noise: float = _DEFAULTS["obs_noise"],
         action_delay: int = _DEFAULTS["action_delay"],
         render_mode: str | None = None,
     ) -> None:
@@ -679,6 +692,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         min_bound: float | None = None,
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
+        obs_noise: float = _DEFAULTS["obs_noise"],
         action_delay: int = _DEFAULTS["action_delay"],
         render_mode: str | None = None,
         max_episode_steps: int | None = _DEFAULTS["max_episode_steps"],

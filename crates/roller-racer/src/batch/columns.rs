@@ -52,16 +52,33 @@ pub(super) mod row {
     /// drive's limits and the observation use (`phi_offset`, drawn at each reset within
     /// `phi_offset_spread`).
     pub const OFFSET: usize = 16;
+    /// The sensor noise in the last observation, one row per measured component (with
+    /// `obs_noise`; 0 without): the observation is the state's values plus these.
+    pub const NOISE: usize = 17;
     /// Number of rows.
-    pub const DIM: usize = 17;
-    /// An env at rest at the origin, heading and axis along x, without an offset.
-    pub const AT_REST: [f64; DIM] = [
-        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-    ];
+    pub const DIM: usize = NOISE + super::super::OBS_BASE;
+    /// An env at rest at the origin, heading and axis along x, without an offset or noise.
+    pub const AT_REST: [f64; DIM] = {
+        let mut v = [0.0; DIM];
+        (v[AX], v[CPHI], v[CPSI]) = (1.0, 1.0, 1.0);
+        v
+    };
     /// The rows an episode holds apart from the numerics: what its reset drew (the bound,
-    /// the offset) and the score's measurement. A step's numerics leave them, and setting a
-    /// state through `EnvState` keeps them.
-    pub const EPISODE: [usize; 5] = [BOUND, X0, Y0, PSI_SUM, OFFSET];
+    /// the offset), the score's measurement and the last observation's noise. A step's
+    /// numerics leave them, and setting a state through `EnvState` keeps them.
+    pub const EPISODE: [usize; 11] = [
+        BOUND,
+        X0,
+        Y0,
+        PSI_SUM,
+        OFFSET,
+        NOISE,
+        NOISE + 1,
+        NOISE + 2,
+        NOISE + 3,
+        NOISE + 4,
+        NOISE + 5,
+    ];
 }
 
 /// The state of n envs.

@@ -110,6 +110,9 @@ pub struct EnvConfig {
     /// Half-width (rad) of a uniform draw of each episode's offset around `phi_offset`, at
     /// each reset (none at 0).
     pub phi_offset_spread: f64,
+    /// The standard deviation of Gaussian noise added to each measured component of every
+    /// observation (the six but the phase clock, in their own units), from the env's stream.
+    pub obs_noise: f64,
     /// Control steps between a command and the drive: the drive receives at each step the
     /// action issued `action_delay` steps before (0 in an episode's first steps).
     pub action_delay: u32,
@@ -137,6 +140,7 @@ impl Default for EnvConfig {
             min_bound: None,
             phi_offset: 0.0,
             phi_offset_spread: 0.0,
+            obs_noise: 0.0,
             action_delay: 0,
             autoreset: AutoReset::NextStep,
         }
@@ -150,6 +154,10 @@ pub const MAX_SUBSTEPS: u32 = 10_000;
 /// The largest |phi_offset| and phi_offset_spread (rad): a hinge whose zero is off by more
 /// than about 6 degrees is a mounting error, not an imperfection.
 pub const MAX_PHI_OFFSET: f64 = 0.1;
+
+/// The largest `obs_noise` (a standard deviation in each component's units): beyond it the
+/// observation of the hinge's angle says nothing about its range.
+pub const MAX_OBS_NOISE: f64 = 1.0;
 
 /// The most control steps an action may take to reach the drive (at the default dt, 0.32 s:
 /// a servo's and a radio link's latency are a few of them).
@@ -224,6 +232,12 @@ impl EnvConfig {
             "phi_offset_spread",
             self.phi_offset_spread,
             &format!("must be finite, in [0, {MAX_PHI_OFFSET}] rad"),
+        )?;
+        check(
+            self.obs_noise.is_finite() && (0.0..=MAX_OBS_NOISE).contains(&self.obs_noise),
+            "obs_noise",
+            self.obs_noise,
+            &format!("must be finite, in [0, {MAX_OBS_NOISE}] (a standard deviation)"),
         )?;
         check(
             self.action_delay <= MAX_ACTION_DELAY,
@@ -405,6 +419,7 @@ impl EnvConfig {
         h.f64(self.min_bound.unwrap_or(-1.0));
         h.f64(self.phi_offset);
         h.f64(self.phi_offset_spread);
+        h.f64(self.obs_noise);
         h.u64(self.action_delay as u64);
         h.finish()
     }

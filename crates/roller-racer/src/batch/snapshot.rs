@@ -261,6 +261,18 @@ fn validate_episode(cfg: &EnvConfig, f: &[f64; row::DIM]) -> std::result::Result
             return Err(format!("bound = {b} is below min_bound = {m}"));
         }
     }
+    // the last observation's noise: none without obs_noise; a Box-Muller draw is within
+    // sqrt(-2 ln 2^-53) = 8.6 standard deviations
+    for k in 0..super::OBS_BASE {
+        let z = f[row::NOISE + k];
+        if z.is_nan() || z.abs() > 9.0 * cfg.obs_noise {
+            return Err(format!(
+                "the last observation's noise in component {k} is {z}, not a draw of \
+                 obs_noise = {}",
+                cfg.obs_noise
+            ));
+        }
+    }
     let (off, c, s) = (f[row::OFFSET], cfg.phi_offset, cfg.phi_offset_spread);
     let slack = if s > 0.0 {
         4.0 * f64::EPSILON * (c.abs() + s)

@@ -13,7 +13,7 @@ use crate::stroke::optimal_stroke;
 
 use super::columns::{row, write_info, EnvRange, Outs};
 use super::config::{info, AutoReset, RewardAxis};
-use super::{ActionScalar, Ctx, Kernel};
+use super::{ActionScalar, Ctx, Kernel, OBS_BASE};
 
 /// Steps one piece of a batch with the kernel asked for.
 pub(super) fn run_piece<A: ActionScalar>(
@@ -79,6 +79,41 @@ unsafe fn step_range_avx2<A: ActionScalar>(
 #[inline]
 fn uniform(rng: &mut ChaCha8Rng, half_width: f64) -> f64 {
     half_width * (2.0 * rng.random::<f64>() - 1.0)
+}
+
+/// Six standard normal draws from `rng` (Box-Muller on three pairs of uniforms).
+#[inline]
+fn standard_normals(rng: &mut ChaCha8Rng) -> [f64; OBS_BASE] {
+    let mut z = [0.0; OBS_BASE];
+    for pair in z.chunks_exact_mut(2) {
+        let u1 = 1.0 - rng.random::<f64>(); // in (0, 1]: its log is finite
+        let u2 = rng.random::<f64>();
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+        (pair[0], pair[1]) = (r * c, r * s);
+    }
+    z
+}
+
+/// With `obs_noise`, draws the sensor noise of env i's next observation from its stream and
+/// keeps it in its rows (so that observing the env again reads the same values); returns it.
+#[inline(always)]
+fn draw_noise(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) -> [f64; OBS_BASE] {
+    let z = standard_normals(&mut l.rngs[i]).map(|z| z * ctx.cfg.obs_noise);
+    for (k, v) in z.iter().enumerate() {
+        l.rows[row::NOISE + k][i] = *v;
+    }
+    z
+}
+
+/// The observation's six measured values plus their noise, where there is noise.
+#[inline(always)]
+fn noisy(ctx: &Ctx, vals: [f64; OBS_BASE], noise: [f64; OBS_BASE]) -> [f64; OBS_BASE] {
+    if ctx.cfg.obs_noise > 0.0 {
+        std::array::from_fn(|k| vals[k] + noise[k])
+    } else {
+        vals
+    }
 }
 
 /// The bound of a vehicle: its best stroke's speed (the closed form), or None where it has
@@ -149,6 +184,13 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
     v[row::P] = v1; // at rest the rate is 0, so p = v1
     v[row::PHI] = phi;
     v[row::OFFSET] = offset;
+    if cfg.obs_noise > 0.0 {
+        // the first observation's sensor noise, after the state's
+        let z = standard_normals(rng);
+        for (k, z) in z.into_iter().enumerate() {
+            v[row::NOISE + k] = z * cfg.obs_noise;
+        }
+    }
     v[row::PSI] = psi;
     (v[row::SPHI], v[row::CPHI]) = phi.sin_cos();
     (v[row::SPSI], v[row::CPSI]) = psi.sin_cos();
@@ -279,7 +321,8 @@ pub(super) fn obs_row(ctx: &Ctx, model: &Model, v: [f64; row::DIM], steps: u64, 
     let (ax, ay) = (v[row::AX], v[row::AY]);
     let phi = v[row::PHI] - v[row::OFFSET]; // the drive's angle
     let vals = obs_values(&t, v[row::P], phi, v[row::U], &tr, ax, ay);
-    write_obs_row(ctx, vals, steps, out);
+    let noise = std::array::from_fn(|k| v[row::NOISE + k]);
+    write_obs_row(ctx, noisy(ctx, vals, noise), steps, out);
 }
 
 /// The observation's values but the phase clock: [phi, phid, v1, omega, sin, cos of the
@@ -462,9 +505,12 @@ fn step_at<T: Real, A: ActionScalar>(
                 o.info[info::SCORE][i] = score_step(ctx, l, i);
             }
             let od = ctx.obs_dim;
-            let row = [
+            let mut row = [
                 obs[0][j], obs[1][j], obs[2][j], obs[3][j], obs[4][j], obs[5][j],
             ];
+            if cfg.obs_noise > 0.0 {
+                row = noisy(ctx, row, draw_noise(ctx, l, i));
+            }
             write_obs_row(ctx, row, l.steps[i], &mut o.obs[i * od..(i + 1) * od]);
             o.terminated[i] = false;
             let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
@@ -539,7 +585,7 @@ pub(super) fn in_f32_range(values: impl Iterator<Item = f64>) -> bool {
 
 /// Whether env i's state and its observation are within float32's range.
 pub(super) fn state_in_f32_range(ctx: &Ctx, l: &EnvRange<'_>, i: usize) -> bool {
-    let mut obs = [0f32; super::OBS_BASE + 2];
+    let mut obs = [0f32; OBS_BASE + 2];
     write_obs(ctx, l, i, &mut obs[..ctx.obs_dim]);
     in_f32_range(l.values_at(i).into_iter()) && obs.iter().all(|v| v.is_finite())
 }
@@ -578,7 +624,11 @@ fn finish_env(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize, e: &E
     l.steps[i] += 1;
     let (reward, terminated, failure) = if finite {
         l.set_values(i, e.values);
-        write_obs_row(ctx, e.obs, l.steps[i], obs);
+        let mut row = e.obs;
+        if cfg.obs_noise > 0.0 {
+            row = noisy(ctx, row, draw_noise(ctx, l, i));
+        }
+        write_obs_row(ctx, row, l.steps[i], obs);
         (e.forward - e.ctrl, false, false)
     } else {
         // Never continue from a non-finite state: keep the last finite one, end the episode.
