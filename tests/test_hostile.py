@@ -316,11 +316,11 @@ def _fnv(data: bytes) -> int:
 
 # the record's rows: p, phi, phid, psi, x, y, the axis (2), the carried sin/cos of phi and
 # psi (4), the score's bound, x0, y0 and sum of psi, the hinge's offset, and the last
-# observation's noise (6)
-HEADER, ROWS = 24, 23
+# observation's noise (6), the play's gap and the hinge's rate
+HEADER, ROWS = 24, 25
 RECORD = ROWS * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8
 ROW = {"p": 0, "phi": 1, "phid": 2, "psi": 3, "x": 4, "y": 5, "bound": 12, "psi_sum": 15}
-ROW["offset"], ROW["noise"] = 16, 17
+ROW["offset"], ROW["noise"], ROW["gap"], ROW["uh"] = 16, 17, 23, 24
 PARAMS_AT = ROWS * 8 + 8 + 1 + 32 + 8 + 16
 
 
@@ -345,6 +345,9 @@ TAMPER = [
     (ROW["offset"] * 8, "d", nan, "phi_offset"),
     (ROW["noise"] * 8, "d", 0.01, "noise"),
     ((ROW["noise"] + 5) * 8, "d", -1e-9, "noise"),
+    (ROW["gap"] * 8, "d", 1e-6, "gap"),
+    (ROW["uh"] * 8, "d", 10.5, "hinge's rate"),
+    (ROW["uh"] * 8, "d", nan, "hinge's rate"),
     (ROWS * 8, "Q", 1001, "max_episode_steps"),
     (ROWS * 8, "Q", 2**64 - 1, "max_episode_steps"),
     (ROWS * 8 + 8, "B", 2, "reset flag"),

@@ -22,7 +22,9 @@ def actions(k: int, n: int) -> np.ndarray:
 def test_single_env_passes_sb3_env_checker():
     sb3_check_env(RollerRacerEnv(), warn=True)
     sb3_check_env(RollerRacerEnv(phase_clock=1.0, action_mode="position"), warn=True)
-    sb3_check_env(RollerRacerEnv(phi_offset=0.01, obs_noise=0.01, action_delay=2), warn=True)
+    sb3_check_env(
+        RollerRacerEnv(phi_offset=0.01, backlash=0.02, obs_noise=0.01, action_delay=2), warn=True
+    )
 
 
 def test_terminal_observation_is_the_true_last_observation():

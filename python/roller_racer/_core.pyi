@@ -120,6 +120,7 @@ class BatchCore:
         min_bound: float | None = None,
         phi_offset: float | None = None,
         phi_offset_spread: float | None = None,
+        backlash: float | None = None,
         obs_noise: float | None = None,
         action_delay: int | None = None,
         max_episode_steps: int | None = None,

@@ -454,6 +454,12 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     uniformly within that half-width of `phi_offset`, before the reset noise (which is on
     the drive's angle).
 
+    With `backlash=b`, there is play between the drive and the hinge: the hinge holds its
+    angle while the drive crosses the play, then follows it within b (a play operator, at
+    every substep). The observation's phi and phid are the drive's; v1 and omega move with
+    the hinge's own rate, and when the drive takes the hinge along v1 jumps with the rate
+    (the momentum form's impulsive limit, docs/dynamics.md §5).
+
     With `obs_noise`, every observation (at reset and at each step) carries Gaussian noise of
     that standard deviation on each of its six measured components, in their own units, from
     the env's random stream; the phase clock is the policy's own and has none. The
@@ -491,6 +497,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `min_bound` | `None` | vehicles with a slower best stroke (m/s) are drawn again |
     | `phi_offset` | `0.0` | the hinge's true angle less the drive's (rad, within +-0.1) |
     | `phi_offset_spread` | `0.0` | half-width (rad) of each episode's offset, drawn at reset |
+    | `backlash` | `0.0` | play (rad, 0-0.1) the drive crosses before it moves the hinge |
     | `obs_noise` | `0.0` | std of Gaussian noise on the six measured components (0-1) |
     | `action_delay` | `0` | control steps (0-16) between an action and the drive |
     | `render_mode` | `None` | `"rgb_array"`: a top-down frame drawn by the kernel |
@@ -535,6 +542,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         min_bound: float | None = None,
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
+        backlash: float = _DEFAULTS["backlash"],
         obs_noise: float = _DEFAULTS["obs_noise"],
         action_delay: int = _DEFAULTS["action_delay"],
         render_mode: str | None = None,
@@ -692,6 +700,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         min_bound: float | None = None,
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
+        backlash: float = _DEFAULTS["backlash"],
         obs_noise: float = _DEFAULTS["obs_noise"],
         action_delay: int = _DEFAULTS["action_delay"],
         render_mode: str | None = None,

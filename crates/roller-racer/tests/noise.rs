@@ -136,6 +136,7 @@ fn the_noise_is_deterministic_and_part_of_the_exact_state() {
         max_episode_steps: Some(70),
         action_delay: 2,
         phi_offset: 0.01,
+        backlash: 0.03, // every option of the prototype at once
         ..cfg(0.05)
     };
     let run = |kernel: Kernel, chunk: usize| {

@@ -55,8 +55,14 @@ pub(super) mod row {
     /// The sensor noise in the last observation, one row per measured component (with
     /// `obs_noise`; 0 without): the observation is the state's values plus these.
     pub const NOISE: usize = 17;
+    /// With `backlash`, the play's state: the drive's angle less the hinge's (both in the
+    /// drive's frame), within +-backlash (0 without).
+    pub const GAP: usize = NOISE + super::super::OBS_BASE;
+    /// With `backlash`, the hinge's own rate over the last substep (rad/s): the drive's while
+    /// it takes the hinge along, 0 while it crosses the play (without backlash it is [`U`]).
+    pub const UH: usize = GAP + 1;
     /// Number of rows.
-    pub const DIM: usize = NOISE + super::super::OBS_BASE;
+    pub const DIM: usize = UH + 1;
     /// An env at rest at the origin, heading and axis along x, without an offset or noise.
     pub const AT_REST: [f64; DIM] = {
         let mut v = [0.0; DIM];

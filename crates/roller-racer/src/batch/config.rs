@@ -110,6 +110,10 @@ pub struct EnvConfig {
     /// Half-width (rad) of a uniform draw of each episode's offset around `phi_offset`, at
     /// each reset (none at 0).
     pub phi_offset_spread: f64,
+    /// Play between the drive and the hinge (rad): the hinge holds its angle while the drive
+    /// crosses the play, then follows it (a play operator of this half-width, applied at
+    /// every substep).
+    pub backlash: f64,
     /// The standard deviation of Gaussian noise added to each measured component of every
     /// observation (the six but the phase clock, in their own units), from the env's stream.
     pub obs_noise: f64,
@@ -140,6 +144,7 @@ impl Default for EnvConfig {
             min_bound: None,
             phi_offset: 0.0,
             phi_offset_spread: 0.0,
+            backlash: 0.0,
             obs_noise: 0.0,
             action_delay: 0,
             autoreset: AutoReset::NextStep,
@@ -154,6 +159,9 @@ pub const MAX_SUBSTEPS: u32 = 10_000;
 /// The largest |phi_offset| and phi_offset_spread (rad): a hinge whose zero is off by more
 /// than about 6 degrees is a mounting error, not an imperfection.
 pub const MAX_PHI_OFFSET: f64 = 0.1;
+
+/// The largest `backlash` (rad): a play of more than about 6 degrees is a loose joint.
+pub const MAX_BACKLASH: f64 = 0.1;
 
 /// The largest `obs_noise` (a standard deviation in each component's units): beyond it the
 /// observation of the hinge's angle says nothing about its range.
@@ -234,6 +242,12 @@ impl EnvConfig {
             &format!("must be finite, in [0, {MAX_PHI_OFFSET}] rad"),
         )?;
         check(
+            self.backlash.is_finite() && (0.0..=MAX_BACKLASH).contains(&self.backlash),
+            "backlash",
+            self.backlash,
+            &format!("must be finite, in [0, {MAX_BACKLASH}] rad (the play's half-width)"),
+        )?;
+        check(
             self.obs_noise.is_finite() && (0.0..=MAX_OBS_NOISE).contains(&self.obs_noise),
             "obs_noise",
             self.obs_noise,
@@ -245,17 +259,23 @@ impl EnvConfig {
             self.action_delay as f64,
             &format!("must be in 0..={MAX_ACTION_DELAY} control steps"),
         )?;
-        if self.offset_reach() > 0.0 {
-            // the hinge's true angle reaches the drive's limit plus the offset's reach: the
-            // geometry must hold there too
+        if self.offset_reach() + self.backlash > 0.0 {
+            // the hinge's true angle reaches the drive's limit plus the offset's reach and
+            // the play: the geometry must hold there too
             self.hinge_limits().validate(&self.params).map_err(|e| {
+                // named after the option that widens the range (the offset where there is one)
+                let (field, value) = if self.offset_reach() > 0.0 {
+                    ("phi_offset", self.phi_offset)
+                } else {
+                    ("backlash", self.backlash)
+                };
                 crate::Error::InvalidParameter {
-                    field: "phi_offset",
-                    value: self.phi_offset,
+                    field,
+                    value,
                     requirement: format!(
                         "the hinge's true angle reaches phi_max + |phi_offset| + \
-                         phi_offset_spread = {} rad, where the vehicle must still be \
-                         admissible: {e}",
+                         phi_offset_spread + backlash = {} rad, where the vehicle must \
+                         still be admissible: {e}",
                         Shown(self.hinge_limits().phi_max)
                     ),
                 }
@@ -367,10 +387,10 @@ impl EnvConfig {
     }
 
     /// The limits of the hinge's true angle: the drive's, with the range widened by the
-    /// offset's reach (the same limits without an offset).
+    /// offset's reach and the play (the same limits without either).
     pub fn hinge_limits(&self) -> Limits {
         Limits {
-            phi_max: self.limits.phi_max + self.offset_reach(),
+            phi_max: self.limits.phi_max + self.offset_reach() + self.backlash,
             ..self.limits
         }
     }
@@ -419,6 +439,7 @@ impl EnvConfig {
         h.f64(self.min_bound.unwrap_or(-1.0));
         h.f64(self.phi_offset);
         h.f64(self.phi_offset_spread);
+        h.f64(self.backlash);
         h.f64(self.obs_noise);
         h.u64(self.action_delay as u64);
         h.finish()

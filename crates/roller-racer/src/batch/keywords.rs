@@ -259,6 +259,7 @@ pub const KEYWORDS: &[Keyword] = &[
     kw!("min_bound", min_bound, OptionalFloat, false),
     kw!("phi_offset", phi_offset, Float, false),
     kw!("phi_offset_spread", phi_offset_spread, Float, false),
+    kw!("backlash", backlash, Float, false),
     kw!("obs_noise", obs_noise, Float, false),
     kw!(
         "action_delay",

@@ -30,7 +30,7 @@ use crate::integrator::Trig;
 
 use columns::{info_rows, row, write_info, Columns, Outs};
 pub use config::{
-    info, AutoReset, EnvConfig, Kernel, RewardAxis, MAX_ACTION_DELAY, MAX_OBS_NOISE,
+    info, AutoReset, EnvConfig, Kernel, RewardAxis, MAX_ACTION_DELAY, MAX_BACKLASH, MAX_OBS_NOISE,
     MAX_PHI_OFFSET, MAX_SUBSTEPS, OBS_BASE, OBS_NAMES,
 };
 pub use keywords::{keyword, Keyword, Kind, Value, KEYWORDS};
@@ -46,7 +46,8 @@ pub struct EnvState {
     /// Joint angle (rad): the hinge's true angle (the drive's angle plus the episode's
     /// offset, [`Batch::phi_offset`]).
     pub phi: f64,
-    /// Current joint rate held by the drive (rad/s).
+    /// Current joint rate held by the drive (rad/s): with `backlash`, the drive's rate, which
+    /// the hinge follows only once the drive has crossed the play.
     pub u: f64,
     /// Heading of platform 1 (rad).
     pub psi: f64,
@@ -79,6 +80,8 @@ impl EnvState {
         v[row::AY] = self.axis_y;
         (v[row::SPHI], v[row::CPHI]) = self.phi.sin_cos();
         (v[row::SPSI], v[row::CPSI]) = self.psi.sin_cos();
+        // with backlash: the drive at the hinge's angle, taking it along at its rate
+        v[row::UH] = self.u;
         v
     }
 

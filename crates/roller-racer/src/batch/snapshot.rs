@@ -261,6 +261,23 @@ fn validate_episode(cfg: &EnvConfig, f: &[f64; row::DIM]) -> std::result::Result
             return Err(format!("bound = {b} is below min_bound = {m}"));
         }
     }
+    // the play: the gap within +-backlash (a few ulps of rounding), the hinge's rate no
+    // faster than the drive can go
+    let (gap, uh) = (f[row::GAP], f[row::UH]);
+    let b = cfg.backlash;
+    let slack = if b > 0.0 { 1e-9 * b + 1e-12 } else { 0.0 };
+    if gap.is_nan() || gap.abs() > b + slack {
+        return Err(format!(
+            "the play's gap {gap} rad is outside +-backlash = {b}"
+        ));
+    }
+    let fastest = cfg.limits.phid_max * (1.0 + 1e-9);
+    if uh.is_nan() || uh.abs() > fastest {
+        return Err(format!(
+            "the hinge's rate {uh} rad/s is beyond phid_max = {}",
+            cfg.limits.phid_max
+        ));
+    }
     // the last observation's noise: none without obs_noise; a Box-Muller draw is within
     // sqrt(-2 ln 2^-53) = 8.6 standard deviations
     for k in 0..super::OBS_BASE {

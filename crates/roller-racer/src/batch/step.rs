@@ -319,19 +319,36 @@ pub(super) fn obs_row(ctx: &Ctx, model: &Model, v: [f64; row::DIM], steps: u64, 
     };
     let t = model.terms_sc(tr.sphi, tr.cphi);
     let (ax, ay) = (v[row::AX], v[row::AY]);
-    let phi = v[row::PHI] - v[row::OFFSET]; // the drive's angle
-    let vals = obs_values(&t, v[row::P], phi, v[row::U], &tr, ax, ay);
+    let (phi, uh) = if ctx.cfg.backlash > 0.0 {
+        // the drive's angle is the hinge's (in the drive's frame) plus the play's gap; v1 and
+        // omega move with the hinge's own rate
+        (v[row::PHI] - v[row::OFFSET] + v[row::GAP], v[row::UH])
+    } else {
+        (v[row::PHI] - v[row::OFFSET], v[row::U])
+    };
+    let vals = obs_values(&t, v[row::P], phi, v[row::U], uh, &tr, ax, ay);
     let noise = std::array::from_fn(|k| v[row::NOISE + k]);
     write_obs_row(ctx, noisy(ctx, vals, noise), steps, out);
 }
 
 /// The observation's values but the phase clock: [phi, phid, v1, omega, sin, cos of the
-/// heading relative to the axis], from the angle terms at the hinge's true angle; `phi` is
-/// the drive's angle (the true one less the offset), the one the drive's sensor reads.
+/// heading relative to the axis], from the angle terms at the hinge's true angle; `phi` and
+/// `u` are the drive's angle and rate (the true angle less the offset, and the play's gap),
+/// the ones the drive's sensor reads; `uh` is the hinge's own rate (`u` without backlash).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn obs_values<T: Real>(t: &PhiTerms<T>, p: T, phi: T, u: T, tr: &Trig<T>, ax: T, ay: T) -> [T; 6] {
-    let v1 = p + t.beta * u;
-    let omega = t.omega(u, v1);
+fn obs_values<T: Real>(
+    t: &PhiTerms<T>,
+    p: T,
+    phi: T,
+    u: T,
+    uh: T,
+    tr: &Trig<T>,
+    ax: T,
+    ay: T,
+) -> [T; 6] {
+    let v1 = p + t.beta * uh;
+    let omega = t.omega(uh, v1);
     let (sp, cp) = (tr.spsi, tr.cpsi);
     [
         phi,
@@ -406,17 +423,41 @@ fn step_at<T: Real, A: ActionScalar>(
     // The drive works in its own angle, the hinge's true angle less the offset. (Without an
     // offset, phi - 0 and phi_max + 0 are phi and phi_max to the bit.)
     let offset = T::load(l.rows[row::OFFSET], i0);
-    let u_cmd = command_rate_lanes(cfg.action_mode, action, s.phi - offset, lim, cfg.dt);
+    let mut u_cmd = command_rate_lanes(cfg.action_mode, action, s.phi - offset, lim, cfg.dt);
     let mut terms = k.terms_sc(tr.sphi, tr.cphi);
-    let (lo, hi) = (
-        T::splat(-lim.phi_max) + offset,
-        T::splat(lim.phi_max) + offset,
-    );
-    for _ in 0..cfg.substeps {
-        u = ctx.drive.rate_lanes(u, u_cmd, s.phi - offset);
-        rk4_substep_trig(&k, &mut s, &mut tr, &mut terms, u, ctx.h);
-        // The braking clip keeps phi inside the range exactly; this only removes rounding.
-        s.phi = s.phi.clamp_to(lo, hi);
+    // with backlash: the play's gap (the drive's angle less the hinge's) and the hinge's rate
+    let (mut gap, mut uh) = (T::splat(0.0), u);
+    if cfg.backlash == 0.0 {
+        let (lo, hi) = (
+            T::splat(-lim.phi_max) + offset,
+            T::splat(lim.phi_max) + offset,
+        );
+        for _ in 0..cfg.substeps {
+            u = ctx.drive.rate_lanes(u, u_cmd, s.phi - offset);
+            rk4_substep_trig(&k, &mut s, &mut tr, &mut terms, u, ctx.h);
+            // The braking clip keeps phi inside the range exactly; this only removes rounding.
+            s.phi = s.phi.clamp_to(lo, hi);
+        }
+        uh = u;
+    } else {
+        // The play operator at every substep: the drive moves by its rate; the hinge (in the
+        // drive's frame) moves only as far as it must to stay within +-backlash of it, at the
+        // constant rate that gets it there over the substep; p carries across the change of
+        // the hinge's rate, so v1 jumps by beta times it (the impulsive limit).
+        let b = T::splat(cfg.backlash);
+        let (dlo, dhi) = (T::splat(-lim.phi_max), T::splat(lim.phi_max));
+        let mut drive = s.phi - offset + T::load(l.rows[row::GAP], i0);
+        u_cmd = command_rate_lanes(cfg.action_mode, action, drive, lim, cfg.dt);
+        for _ in 0..cfg.substeps {
+            u = ctx.drive.rate_lanes(u, u_cmd, drive);
+            drive = (drive + u * ctx.h).clamp_to(dlo, dhi);
+            let hinge = s.phi - offset;
+            let to = hinge.clamp_to(drive - b, drive + b);
+            uh = (to - hinge) / ctx.h;
+            rk4_substep_trig(&k, &mut s, &mut tr, &mut terms, uh, ctx.h);
+            s.phi = s.phi.clamp_to(dlo - b + offset, dhi + b + offset);
+        }
+        gap = drive - (s.phi - offset);
     }
     let (ax0, ay0) = (T::load(l.rows[row::AX], i0), T::load(l.rows[row::AY], i0));
     let forward = ((s.x - start.x) * ax0 + (s.y - start.y) * ay0) / cfg.dt;
@@ -436,7 +477,12 @@ fn step_at<T: Real, A: ActionScalar>(
     };
     let a = issued.clamp_to(T::splat(-1.0), T::splat(1.0));
     let ctrl = a * cfg.ctrl_cost_weight * a;
-    let vals = obs_values(&terms, s.p, s.phi - offset, u, &tr, ax, ay);
+    let seen = if cfg.backlash > 0.0 {
+        s.phi - offset + gap
+    } else {
+        s.phi - offset
+    };
+    let vals = obs_values(&terms, s.p, seen, u, uh, &tr, ax, ay);
     let n = T::LANES;
     // A step is committed only if every value it keeps or returns is within float32's
     // range (the observation is float32, and SB3 casts the reward to it): one test of the
@@ -457,7 +503,9 @@ fn step_at<T: Real, A: ActionScalar>(
         + tr.spsi.abs()
         + tr.cpsi.abs()
         + vals[2].abs()
-        + vals[3].abs();
+        + vals[3].abs()
+        + gap.abs()
+        + uh.abs();
     let all_finite = (T::splat(F32_MAX) - total).all_ge(0.0);
     // the lanes' values as arrays, for the per-env writes
     let obs = [
@@ -483,6 +531,10 @@ fn step_at<T: Real, A: ActionScalar>(
         tr.cphi.store(r[row::CPHI], i0);
         tr.spsi.store(r[row::SPSI], i0);
         tr.cpsi.store(r[row::CPSI], i0);
+        if cfg.backlash > 0.0 {
+            gap.store(r[row::GAP], i0);
+            uh.store(r[row::UH], i0);
+        }
         (forward - ctrl).store(o.reward, i0);
         s.x.store(o.info[info::X], i0);
         s.y.store(o.info[info::Y], i0);
@@ -537,6 +589,14 @@ fn step_at<T: Real, A: ActionScalar>(
         v[row::CPHI] = tr.cphi;
         v[row::SPSI] = tr.spsi;
         v[row::CPSI] = tr.cpsi;
+        if cfg.backlash > 0.0 {
+            v[row::GAP] = gap;
+            v[row::UH] = uh;
+        } else {
+            // not stepped without backlash: as they were (the common case leaves them too)
+            v[row::GAP] = T::load(l.rows[row::GAP], i0);
+            v[row::UH] = T::load(l.rows[row::UH], i0);
+        }
         for r in row::EPISODE {
             v[r] = T::load(l.rows[r], i0); // not changed by the numerics
         }
