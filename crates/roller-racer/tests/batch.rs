@@ -1,47 +1,11 @@
 //! The batch core: determinism, autoreset, rewards, state round trips and validation.
 
 use roller_racer::{
-    info, AutoReset, Batch, EnvConfig, EnvState, Error, Limits, Params, RewardAxis, StepOutput,
-    PARAM_NAMES,
+    info, AutoReset, Batch, EnvConfig, EnvState, Error, Limits, Params, RewardAxis, PARAM_NAMES,
 };
 
-struct Bufs {
-    obs: Vec<f32>,
-    r: Vec<f64>,
-    te: Vec<bool>,
-    tr: Vec<bool>,
-    inf: Vec<f64>,
-    fin: Vec<f32>,
-}
-
-impl Bufs {
-    fn new(b: &Batch) -> Self {
-        let n = b.num_envs();
-        Self {
-            obs: vec![0.0; n * b.obs_dim()],
-            r: vec![0.0; n],
-            te: vec![false; n],
-            tr: vec![false; n],
-            inf: vec![0.0; n * info::DIM],
-            fin: vec![f32::NAN; n * b.obs_dim()],
-        }
-    }
-    fn step<A: roller_racer::ActionScalar>(&mut self, b: &mut Batch, a: &[A]) -> Result<(), Error> {
-        let same = b.config().autoreset == AutoReset::SameStep;
-        let out = StepOutput {
-            obs: &mut self.obs,
-            reward: &mut self.r,
-            terminated: &mut self.te,
-            truncated: &mut self.tr,
-            info: &mut self.inf,
-            final_obs: if same { Some(&mut self.fin) } else { None },
-        };
-        b.step(a, out)
-    }
-    fn reset(&mut self, b: &mut Batch) {
-        b.reset(None, &mut self.obs, &mut self.inf).unwrap();
-    }
-}
+mod common;
+use common::Bufs;
 
 /// A deterministic, env- and time-dependent action pattern.
 fn action(env: usize, k: usize) -> f32 {

@@ -1,41 +1,10 @@
 //! The braking drive (docs/dynamics.md §6, §8): joint limit, slew limit, impulsive jumps.
 
 use proptest::prelude::*;
-use roller_racer::{
-    info, ActionMode, AutoReset, Batch, Dynamics, EnvConfig, Limits, Model, Params, StepOutput,
-};
+use roller_racer::{ActionMode, AutoReset, Batch, Dynamics, EnvConfig, Limits, Model, Params};
 
-struct Bufs {
-    obs: Vec<f32>,
-    r: Vec<f64>,
-    te: Vec<bool>,
-    tr: Vec<bool>,
-    inf: Vec<f64>,
-}
-
-impl Bufs {
-    fn new(b: &Batch) -> Self {
-        let n = b.num_envs();
-        Self {
-            obs: vec![0.0; n * b.obs_dim()],
-            r: vec![0.0; n],
-            te: vec![false; n],
-            tr: vec![false; n],
-            inf: vec![0.0; n * info::DIM],
-        }
-    }
-    fn step(&mut self, b: &mut Batch, a: &[f64]) {
-        let out = StepOutput {
-            obs: &mut self.obs,
-            reward: &mut self.r,
-            terminated: &mut self.te,
-            truncated: &mut self.tr,
-            info: &mut self.inf,
-            final_obs: None,
-        };
-        b.step(a, out).unwrap();
-    }
-}
+mod common;
+use common::Bufs;
 
 /// A batch whose env step is a single substep, so every substep can be observed.
 fn one_substep_batch(dt: f64, mode: ActionMode, limits: Limits) -> Batch {
@@ -73,7 +42,7 @@ proptest! {
         for &a in &actions {
             // hold each action a few substeps so that the drive reaches the limits
             for _ in 0..5 {
-                bufs.step(&mut b, &[a]);
+                bufs.run(&mut b, &[a]);
                 let s = b.env_state(0).unwrap();
                 prop_assert!(s.phi.abs() <= phi_max, "phi {} beyond {}", s.phi, phi_max);
                 prop_assert!((s.u - prev.u).abs() <= dv * (1.0 + 1e-12), "rate jump {}", s.u - prev.u);
@@ -101,7 +70,7 @@ fn full_rate_toward_the_limit_comes_to_rest_at_phi_max() {
         let mut bufs = Bufs::new(&b);
         b.reset(None, &mut bufs.obs, &mut bufs.inf).unwrap();
         for _ in 0..200 {
-            bufs.step(&mut b, &[a]);
+            bufs.run(&mut b, &[a]);
         }
         let s = b.env_state(0).unwrap();
         let target = 0.8 * f64::signum(a);
@@ -186,7 +155,7 @@ fn the_batch_applies_the_jump_through_the_momentum() {
     // so the observed v1 right after the change is p + beta(phi) u.
     let mut b = one_substep_batch(0.005, ActionMode::Velocity, Limits::default());
     let mut bufs = Bufs::new(&b);
-    bufs.step(&mut b, &[1.0]);
+    bufs.run(&mut b, &[1.0]);
     let s = b.env_state(0).unwrap();
     let model = *b.model(0).unwrap();
     let v1_obs = bufs.obs[2] as f64;

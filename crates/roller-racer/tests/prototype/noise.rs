@@ -4,42 +4,9 @@
 //! is the true one): the residuals' moments, their independence, the clock left alone; and
 //! the exact state, which keeps the last observation's noise.
 
-use roller_racer::{info, Batch, EnvConfig, Error, Kernel, StepOutput, MAX_OBS_NOISE};
+use roller_racer::{Batch, EnvConfig, Error, Kernel, MAX_OBS_NOISE};
 
-struct Bufs {
-    obs: Vec<f32>,
-    r: Vec<f64>,
-    te: Vec<bool>,
-    tr: Vec<bool>,
-    inf: Vec<f64>,
-}
-
-impl Bufs {
-    fn new(b: &Batch) -> Self {
-        let n = b.num_envs();
-        Self {
-            obs: vec![0.0; n * b.obs_dim()],
-            r: vec![0.0; n],
-            te: vec![false; n],
-            tr: vec![false; n],
-            inf: vec![0.0; n * info::DIM],
-        }
-    }
-    fn step(&mut self, b: &mut Batch, a: &[f64]) {
-        let out = StepOutput {
-            obs: &mut self.obs,
-            reward: &mut self.r,
-            terminated: &mut self.te,
-            truncated: &mut self.tr,
-            info: &mut self.inf,
-            final_obs: None,
-        };
-        b.step(a, out).unwrap();
-    }
-    fn reset(&mut self, b: &mut Batch) {
-        b.reset(None, &mut self.obs, &mut self.inf).unwrap();
-    }
-}
+use crate::common::Bufs;
 
 fn action(env: usize, k: usize) -> f64 {
     (k as f64 * 0.13 + env as f64 * 0.7).sin() * 1.2
@@ -82,8 +49,8 @@ fn the_noise_is_gaussian_independent_and_leaves_the_state_alone() {
     record(&bn, &bc);
     for k in 0..steps {
         let a: Vec<f64> = (0..n).map(|i| action(i, k)).collect();
-        bn.step(&mut noisy, &a);
-        bc.step(&mut clean, &a);
+        bn.run(&mut noisy, &a);
+        bc.run(&mut clean, &a);
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert!(
             bits(&bn.r) == bits(&bc.r) && bits(&bn.inf) == bits(&bc.inf),
@@ -148,7 +115,7 @@ fn the_noise_is_deterministic_and_part_of_the_exact_state() {
         let mut bits: Vec<u32> = bufs.obs.iter().map(|v| v.to_bits()).collect();
         for k in 0..200 {
             let a: Vec<f64> = (0..13).map(|i| action(i, k)).collect();
-            bufs.step(&mut b, &a);
+            bufs.run(&mut b, &a);
             bits.extend(bufs.obs.iter().map(|v| v.to_bits()));
         }
         bits
@@ -164,7 +131,7 @@ fn the_noise_is_deterministic_and_part_of_the_exact_state() {
     ba.reset(&mut a);
     for k in 0..90 {
         let acts: Vec<f64> = (0..4).map(|i| action(i, k)).collect();
-        ba.step(&mut a, &acts);
+        ba.run(&mut a, &acts);
     }
     let mut again = vec![0f32; ba.obs.len()];
     a.observe(&mut again).unwrap();
@@ -177,8 +144,8 @@ fn the_noise_is_deterministic_and_part_of_the_exact_state() {
     assert_eq!(bb.obs, ba.obs);
     for k in 90..200 {
         let acts: Vec<f64> = (0..4).map(|i| action(i, k)).collect();
-        ba.step(&mut a, &acts);
-        bb.step(&mut b, &acts);
+        ba.run(&mut a, &acts);
+        bb.run(&mut b, &acts);
         assert_eq!(ba.obs, bb.obs, "step {k}");
     }
 }

@@ -3,51 +3,9 @@
 //! the actions a_0, a_1, ... moves exactly as an env without one fed d zeros and then
 //! a_0, a_1, ... (clipped as the drive takes them).
 
-use roller_racer::{
-    info, ActionMode, AutoReset, Batch, EnvConfig, Error, Kernel, StepOutput, MAX_ACTION_DELAY,
-};
+use roller_racer::{ActionMode, AutoReset, Batch, EnvConfig, Error, Kernel, MAX_ACTION_DELAY};
 
-struct Bufs {
-    obs: Vec<f32>,
-    r: Vec<f64>,
-    te: Vec<bool>,
-    tr: Vec<bool>,
-    inf: Vec<f64>,
-    fin: Vec<f32>,
-}
-
-impl Bufs {
-    fn new(b: &Batch) -> Self {
-        let n = b.num_envs();
-        Self {
-            obs: vec![0.0; n * b.obs_dim()],
-            r: vec![0.0; n],
-            te: vec![false; n],
-            tr: vec![false; n],
-            inf: vec![0.0; n * info::DIM],
-            fin: vec![0.0; n * b.obs_dim()],
-        }
-    }
-    fn step(&mut self, b: &mut Batch, a: &[f64]) {
-        let same = b.config().autoreset == AutoReset::SameStep;
-        let out = StepOutput {
-            obs: &mut self.obs,
-            reward: &mut self.r,
-            terminated: &mut self.te,
-            truncated: &mut self.tr,
-            info: &mut self.inf,
-            final_obs: if same { Some(&mut self.fin) } else { None },
-        };
-        b.step(a, out).unwrap();
-    }
-    fn reset(&mut self, b: &mut Batch) {
-        b.reset(None, &mut self.obs, &mut self.inf).unwrap();
-    }
-}
-
-fn bits(v: &[f64]) -> Vec<u64> {
-    v.iter().map(|x| x.to_bits()).collect()
-}
+use crate::common::{bits, Bufs};
 
 /// Actions beyond [-1, 1] too: the drive clips them when it takes them.
 fn action(env: usize, k: usize) -> f64 {
@@ -88,8 +46,8 @@ fn a_delayed_drive_moves_as_a_prompt_one_fed_the_same_actions_later() {
                         }
                     })
                     .collect();
-                bl.step(&mut late, &issued);
-                bp.step(&mut prompt, &arriving);
+                bl.run(&mut late, &issued);
+                bp.run(&mut prompt, &arriving);
                 assert!(bl.obs == bp.obs, "{mode:?} d {d}: step {k}");
                 // bits: the unmeasured bound and score are NaN
                 assert!(bits(&bl.r) == bits(&bp.r), "{mode:?} d {d}: step {k}");
@@ -135,8 +93,8 @@ fn each_episode_starts_with_nothing_on_its_way_and_pays_for_what_it_issues() {
             } else {
                 history[history.len() - d as usize]
             };
-            bl.step(&mut late, &[a]);
-            bp.step(&mut prompt, &[arriving]);
+            bl.run(&mut late, &[a]);
+            bp.run(&mut prompt, &[arriving]);
             // the same motion; the reward differs only by the control costs of the two actions
             assert_eq!(bl.obs, bp.obs, "{autoreset:?} step {k}");
             if pending_reset {
@@ -187,7 +145,7 @@ fn the_queue_is_part_of_the_exact_state_and_every_kernel_agrees() {
         let mut bits: Vec<u64> = vec![];
         for k in 0..250 {
             let a: Vec<f64> = (0..13).map(|i| action(i, k)).collect();
-            bufs.step(&mut b, &a);
+            bufs.run(&mut b, &a);
             bits.extend(bufs.obs.iter().map(|v| v.to_bits() as u64));
             bits.extend(bufs.r.iter().chain(&bufs.inf).map(|v| v.to_bits()));
         }
@@ -205,7 +163,7 @@ fn the_queue_is_part_of_the_exact_state_and_every_kernel_agrees() {
     ba.reset(&mut a);
     for k in 0..40 {
         let acts: Vec<f64> = (0..3).map(|i| action(i, k)).collect();
-        ba.step(&mut a, &acts);
+        ba.run(&mut a, &acts);
     }
     let saved = a.get_state();
     let mut b = Batch::new(base, 3, 0).unwrap();
@@ -214,8 +172,8 @@ fn the_queue_is_part_of_the_exact_state_and_every_kernel_agrees() {
     let mut bb = Bufs::new(&b);
     for k in 40..200 {
         let acts: Vec<f64> = (0..3).map(|i| action(i, k)).collect();
-        ba.step(&mut a, &acts);
-        bb.step(&mut b, &acts);
+        ba.run(&mut a, &acts);
+        bb.run(&mut b, &acts);
         assert_eq!(ba.obs, bb.obs, "step {k}");
     }
     // a batch without the delay takes none of it: another configuration

@@ -5,44 +5,10 @@
 //! spread's draws are uniform, deterministic and part of the exact state.
 
 use roller_racer::{
-    info, ActionMode, AutoReset, Batch, EnvConfig, EnvState, Error, Kernel, Limits, Params,
-    StepOutput,
+    ActionMode, AutoReset, Batch, EnvConfig, EnvState, Error, Kernel, Limits, Params,
 };
 
-struct Bufs {
-    obs: Vec<f32>,
-    r: Vec<f64>,
-    te: Vec<bool>,
-    tr: Vec<bool>,
-    inf: Vec<f64>,
-}
-
-impl Bufs {
-    fn new(b: &Batch) -> Self {
-        let n = b.num_envs();
-        Self {
-            obs: vec![0.0; n * b.obs_dim()],
-            r: vec![0.0; n],
-            te: vec![false; n],
-            tr: vec![false; n],
-            inf: vec![0.0; n * info::DIM],
-        }
-    }
-    fn step(&mut self, b: &mut Batch, a: &[f64]) {
-        let out = StepOutput {
-            obs: &mut self.obs,
-            reward: &mut self.r,
-            terminated: &mut self.te,
-            truncated: &mut self.tr,
-            info: &mut self.inf,
-            final_obs: None,
-        };
-        b.step(a, out).unwrap();
-    }
-    fn reset(&mut self, b: &mut Batch) {
-        b.reset(None, &mut self.obs, &mut self.inf).unwrap();
-    }
-}
+use crate::common::Bufs;
 
 fn action(env: usize, k: usize) -> f64 {
     ((k as f64 * 0.11 + env as f64 * 0.9).sin() * 1.4).clamp(-1.0, 1.0)
@@ -80,7 +46,7 @@ fn the_drive_is_the_same_machine_with_or_without_an_offset() {
                 let a: Vec<f64> = (0..6)
                     .map(|i| if i == 0 { 1.5 } else { action(i, k) })
                     .collect();
-                bufs.step(&mut b, &a);
+                bufs.run(&mut b, &a);
                 rows.push(bufs.obs.clone());
                 states.push((0..6).map(|i| b.env_state(i).unwrap()).collect::<Vec<_>>());
             }
@@ -156,7 +122,7 @@ fn the_dynamics_see_the_true_angle_only() {
         b.set_env_state(0, &start).unwrap();
         let mut out = vec![];
         for _ in 0..500 {
-            bufs.step(&mut b, &[action]);
+            bufs.run(&mut b, &[action]);
             let s = b.env_state(0).unwrap();
             out.push((s, bufs.obs.clone(), bufs.r[0]));
         }
@@ -287,7 +253,7 @@ fn the_offsets_are_part_of_the_exact_state() {
     ba.reset(&mut a);
     for k in 0..130 {
         let acts: Vec<f64> = (0..7).map(|i| action(i, k)).collect();
-        ba.step(&mut a, &acts);
+        ba.run(&mut a, &acts);
     }
     let saved = a.get_state();
     let mut b = Batch::new(cfg, 7, 0).unwrap();
@@ -297,8 +263,8 @@ fn the_offsets_are_part_of_the_exact_state() {
     let mut bb = Bufs::new(&b);
     for k in 130..400 {
         let acts: Vec<f64> = (0..7).map(|i| action(i, k)).collect();
-        ba.step(&mut a, &acts);
-        bb.step(&mut b, &acts);
+        ba.run(&mut a, &acts);
+        bb.run(&mut b, &acts);
         assert_eq!(ba.obs, bb.obs, "step {k}");
         assert_eq!(ba.r, bb.r, "step {k}");
     }
@@ -349,7 +315,7 @@ fn every_kernel_and_thread_count_gives_the_same_bits_with_an_offset() {
                         }
                     })
                     .collect();
-                bufs.step(&mut b, &a);
+                bufs.run(&mut b, &a);
                 bits.extend(bufs.obs.iter().map(|v| v.to_bits() as u64));
                 bits.extend(bufs.r.iter().chain(&bufs.inf).map(|v| v.to_bits()));
             }

@@ -4,42 +4,9 @@
 //! twin's joint angle is the drive's angle), and against the momentum form's impulsive
 //! limit when the drive takes the hinge along.
 
-use roller_racer::{info, ActionMode, Batch, EnvConfig, Error, Limits, StepOutput, MAX_BACKLASH};
+use roller_racer::{ActionMode, Batch, EnvConfig, Error, Limits, MAX_BACKLASH};
 
-struct Bufs {
-    obs: Vec<f32>,
-    r: Vec<f64>,
-    te: Vec<bool>,
-    tr: Vec<bool>,
-    inf: Vec<f64>,
-}
-
-impl Bufs {
-    fn new(b: &Batch) -> Self {
-        let n = b.num_envs();
-        Self {
-            obs: vec![0.0; n * b.obs_dim()],
-            r: vec![0.0; n],
-            te: vec![false; n],
-            tr: vec![false; n],
-            inf: vec![0.0; n * info::DIM],
-        }
-    }
-    fn step(&mut self, b: &mut Batch, a: &[f64]) {
-        let out = StepOutput {
-            obs: &mut self.obs,
-            reward: &mut self.r,
-            terminated: &mut self.te,
-            truncated: &mut self.tr,
-            info: &mut self.inf,
-            final_obs: None,
-        };
-        b.step(a, out).unwrap();
-    }
-    fn reset(&mut self, b: &mut Batch) {
-        b.reset(None, &mut self.obs, &mut self.inf).unwrap();
-    }
-}
+use crate::common::Bufs;
 
 /// Reversals every few steps, some against the limit: the drive crosses the play often.
 fn action(env: usize, k: usize) -> f64 {
@@ -74,8 +41,8 @@ fn the_hinge_follows_the_drive_through_a_play_operator() {
                 .map(|i| loose.env_state(i).unwrap().phi - 0.01)
                 .collect();
             let a: Vec<f64> = (0..n).map(|i| action(i, k)).collect();
-            bl.step(&mut loose, &a);
-            bt.step(&mut twin, &a);
+            bl.run(&mut loose, &a);
+            bt.run(&mut twin, &a);
             for (i, &was) in before.iter().enumerate() {
                 let drive = twin.env_state(i).unwrap().phi; // the drive's angle
                 let hinge = loose.env_state(i).unwrap().phi - 0.01;
@@ -129,8 +96,8 @@ fn the_play_changes_the_motion() {
     bl.reset(&mut loose);
     bt.reset(&mut tight);
     for k in 0..2000 {
-        bl.step(&mut loose, &[action(0, k)]);
-        bt.step(&mut tight, &[action(0, k)]);
+        bl.run(&mut loose, &[action(0, k)]);
+        bt.run(&mut tight, &[action(0, k)]);
     }
     let (a, c) = (loose.env_state(0).unwrap(), tight.env_state(0).unwrap());
     assert!((a.x - c.x).hypot(a.y - c.y) > 0.01, "{a:?} {c:?}");

@@ -1,0 +1,60 @@
+//! What the integration tests share: a batch's caller-owned output buffers.
+
+#![allow(dead_code)] // each test file uses its part of it
+
+use roller_racer::{info, ActionScalar, AutoReset, Batch, Error, StepOutput};
+
+/// The buffers of one batch: row-major observations, rewards, the flags, field-major info
+/// and, with SameStep autoreset, the last observations of the envs that ended (NaN until
+/// one does).
+pub struct Bufs {
+    pub obs: Vec<f32>,
+    pub r: Vec<f64>,
+    pub te: Vec<bool>,
+    pub tr: Vec<bool>,
+    pub inf: Vec<f64>,
+    pub fin: Vec<f32>,
+}
+
+impl Bufs {
+    pub fn new(b: &Batch) -> Self {
+        let n = b.num_envs();
+        Self {
+            obs: vec![0.0; n * b.obs_dim()],
+            r: vec![0.0; n],
+            te: vec![false; n],
+            tr: vec![false; n],
+            inf: vec![0.0; n * info::DIM],
+            fin: vec![f32::NAN; n * b.obs_dim()],
+        }
+    }
+
+    /// One step of `b` with `a`, its outputs into these buffers.
+    pub fn step<A: ActionScalar>(&mut self, b: &mut Batch, a: &[A]) -> Result<(), Error> {
+        let same = b.config().autoreset == AutoReset::SameStep;
+        let out = StepOutput {
+            obs: &mut self.obs,
+            reward: &mut self.r,
+            terminated: &mut self.te,
+            truncated: &mut self.tr,
+            info: &mut self.inf,
+            final_obs: if same { Some(&mut self.fin) } else { None },
+        };
+        b.step(a, out)
+    }
+
+    /// [`Bufs::step`] where the step cannot be refused.
+    pub fn run<A: ActionScalar>(&mut self, b: &mut Batch, a: &[A]) {
+        self.step(b, a).unwrap();
+    }
+
+    /// Resets every env of `b`.
+    pub fn reset(&mut self, b: &mut Batch) {
+        b.reset(None, &mut self.obs, &mut self.inf).unwrap();
+    }
+}
+
+/// The bits of each value (NaN equals NaN).
+pub fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
