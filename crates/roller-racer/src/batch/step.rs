@@ -423,7 +423,13 @@ fn step_at<T: Real, A: ActionScalar>(
     // The drive works in its own angle, the hinge's true angle less the offset. (Without an
     // offset, phi - 0 and phi_max + 0 are phi and phi_max to the bit.)
     let offset = T::load(l.rows[row::OFFSET], i0);
-    let mut u_cmd = command_rate_lanes(cfg.action_mode, action, s.phi - offset, lim, cfg.dt);
+    // the drive's angle at the start: with backlash, the hinge's plus the play's gap
+    let drive0 = if cfg.backlash == 0.0 {
+        s.phi - offset
+    } else {
+        s.phi - offset + T::load(l.rows[row::GAP], i0)
+    };
+    let u_cmd = command_rate_lanes(cfg.action_mode, action, drive0, lim, cfg.dt);
     let mut terms = k.terms_sc(tr.sphi, tr.cphi);
     // with backlash: the play's gap (the drive's angle less the hinge's) and the hinge's rate
     let (mut gap, mut uh) = (T::splat(0.0), u);
@@ -446,8 +452,7 @@ fn step_at<T: Real, A: ActionScalar>(
         // the hinge's rate, so v1 jumps by beta times it (the impulsive limit).
         let b = T::splat(cfg.backlash);
         let (dlo, dhi) = (T::splat(-lim.phi_max), T::splat(lim.phi_max));
-        let mut drive = s.phi - offset + T::load(l.rows[row::GAP], i0);
-        u_cmd = command_rate_lanes(cfg.action_mode, action, drive, lim, cfg.dt);
+        let mut drive = drive0;
         for _ in 0..cfg.substeps {
             u = ctx.drive.rate_lanes(u, u_cmd, drive);
             drive = (drive + u * ctx.h).clamp_to(dlo, dhi);

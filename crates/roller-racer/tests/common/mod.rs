@@ -2,7 +2,7 @@
 
 #![allow(dead_code)] // each test file uses its part of it
 
-use roller_racer::{info, ActionScalar, AutoReset, Batch, Error, StepOutput};
+use roller_racer::{info, ActionScalar, AutoReset, Batch, EnvConfig, Error, Kernel, StepOutput};
 
 /// The buffers of one batch: row-major observations, rewards, the flags, field-major info
 /// and, with SameStep autoreset, the last observations of the envs that ended (NaN until
@@ -57,4 +57,40 @@ impl Bufs {
 /// The bits of each value (NaN equals NaN).
 pub fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Steps `n` envs of `cfg` (seeded with `seed`) from a reset for `steps` steps of
+/// `action(env, step)` with every kernel, and with the helper threads sharing the batch in
+/// pieces of one env, and asserts they all give the scalar kernel's bits: the observations
+/// (the reset's too), rewards and info of every step and the state's bytes at the end.
+pub fn assert_kernels_agree(
+    cfg: EnvConfig,
+    n: usize,
+    seed: u64,
+    steps: usize,
+    action: impl Fn(usize, usize) -> f64,
+    what: &str,
+) {
+    let run = |kernel: Kernel, chunk: usize| {
+        let mut b = Batch::new(cfg, n, seed).unwrap();
+        b.kernel = kernel;
+        b.par_chunk = chunk;
+        let mut bufs = Bufs::new(&b);
+        bufs.reset(&mut b);
+        let mut out: Vec<u64> = bufs.obs.iter().map(|v| v.to_bits() as u64).collect();
+        for k in 0..steps {
+            let a: Vec<f64> = (0..n).map(|i| action(i, k)).collect();
+            bufs.run(&mut b, &a);
+            out.extend(bufs.obs.iter().map(|v| v.to_bits() as u64));
+            out.extend(bits(&bufs.r));
+            out.extend(bits(&bufs.inf));
+        }
+        out.extend(b.get_state().iter().map(|&x| x as u64));
+        out
+    };
+    let reference = run(Kernel::Scalar, 1 << 20);
+    for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Auto] {
+        assert!(run(kernel, 1 << 20) == reference, "{what}: {kernel:?}");
+    }
+    assert!(run(Kernel::Auto, 1) == reference, "{what}: threads");
 }

@@ -3,9 +3,9 @@
 //! the actions a_0, a_1, ... moves exactly as an env without one fed d zeros and then
 //! a_0, a_1, ... (clipped as the drive takes them).
 
-use roller_racer::{ActionMode, AutoReset, Batch, EnvConfig, Error, Kernel, MAX_ACTION_DELAY};
+use roller_racer::{ActionMode, AutoReset, Batch, EnvConfig, Error, MAX_ACTION_DELAY};
 
-use crate::common::{bits, Bufs};
+use crate::common::{assert_kernels_agree, bits, Bufs};
 
 /// Actions beyond [-1, 1] too: the drive clips them when it takes them.
 fn action(env: usize, k: usize) -> f64 {
@@ -136,27 +136,7 @@ fn the_queue_is_part_of_the_exact_state_and_every_kernel_agrees() {
         phi_offset_spread: 0.02,
         ..cfg(5, ActionMode::Position)
     };
-    let run = |kernel: Kernel, chunk: usize| {
-        let mut b = Batch::new(base, 13, 3).unwrap();
-        b.kernel = kernel;
-        b.par_chunk = chunk;
-        let mut bufs = Bufs::new(&b);
-        bufs.reset(&mut b);
-        let mut bits: Vec<u64> = vec![];
-        for k in 0..250 {
-            let a: Vec<f64> = (0..13).map(|i| action(i, k)).collect();
-            bufs.run(&mut b, &a);
-            bits.extend(bufs.obs.iter().map(|v| v.to_bits() as u64));
-            bits.extend(bufs.r.iter().chain(&bufs.inf).map(|v| v.to_bits()));
-        }
-        bits.extend(b.get_state().iter().map(|&x| x as u64));
-        bits
-    };
-    let reference = run(Kernel::Scalar, 1 << 20);
-    for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Auto] {
-        assert!(run(kernel, 1 << 20) == reference, "{kernel:?}");
-    }
-    assert!(run(Kernel::Auto, 1) == reference, "threads");
+    assert_kernels_agree(base, 13, 3, 250, action, "delay");
 
     let mut a = Batch::new(base, 3, 11).unwrap();
     let mut ba = Bufs::new(&a);

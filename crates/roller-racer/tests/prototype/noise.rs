@@ -4,9 +4,9 @@
 //! is the true one): the residuals' moments, their independence, the clock left alone; and
 //! the exact state, which keeps the last observation's noise.
 
-use roller_racer::{Batch, EnvConfig, Error, Kernel, MAX_OBS_NOISE};
+use roller_racer::{Batch, EnvConfig, Error, MAX_OBS_NOISE};
 
-use crate::common::Bufs;
+use crate::common::{assert_kernels_agree, Bufs};
 
 fn action(env: usize, k: usize) -> f64 {
     (k as f64 * 0.13 + env as f64 * 0.7).sin() * 1.2
@@ -106,25 +106,7 @@ fn the_noise_is_deterministic_and_part_of_the_exact_state() {
         backlash: 0.03, // every option of the prototype at once
         ..cfg(0.05)
     };
-    let run = |kernel: Kernel, chunk: usize| {
-        let mut b = Batch::new(base, 13, 3).unwrap();
-        b.kernel = kernel;
-        b.par_chunk = chunk;
-        let mut bufs = Bufs::new(&b);
-        bufs.reset(&mut b);
-        let mut bits: Vec<u32> = bufs.obs.iter().map(|v| v.to_bits()).collect();
-        for k in 0..200 {
-            let a: Vec<f64> = (0..13).map(|i| action(i, k)).collect();
-            bufs.run(&mut b, &a);
-            bits.extend(bufs.obs.iter().map(|v| v.to_bits()));
-        }
-        bits
-    };
-    let reference = run(Kernel::Scalar, 1 << 20);
-    for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Auto] {
-        assert!(run(kernel, 1 << 20) == reference, "{kernel:?}");
-    }
-    assert!(run(Kernel::Auto, 1) == reference, "threads");
+    assert_kernels_agree(base, 13, 3, 200, action, "noise");
 
     let mut a = Batch::new(base, 4, 1).unwrap();
     let mut ba = Bufs::new(&a);

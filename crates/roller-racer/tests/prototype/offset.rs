@@ -4,11 +4,9 @@
 //! the same machine with or without an offset; the dynamics see only the true angle; a
 //! spread's draws are uniform, deterministic and part of the exact state.
 
-use roller_racer::{
-    ActionMode, AutoReset, Batch, EnvConfig, EnvState, Error, Kernel, Limits, Params,
-};
+use roller_racer::{ActionMode, AutoReset, Batch, EnvConfig, EnvState, Error, Limits, Params};
 
-use crate::common::Bufs;
+use crate::common::{assert_kernels_agree, Bufs};
 
 fn action(env: usize, k: usize) -> f64 {
     ((k as f64 * 0.11 + env as f64 * 0.9).sin() * 1.4).clamp(-1.0, 1.0)
@@ -298,35 +296,14 @@ fn every_kernel_and_thread_count_gives_the_same_bits_with_an_offset() {
             reset_noise_scale: 0.6,
             ..offset_cfg(0.02)
         };
-        let run = |kernel: Kernel, chunk: usize| {
-            let mut b = Batch::new(cfg, 13, 5).unwrap();
-            b.kernel = kernel;
-            b.par_chunk = chunk;
-            let mut bufs = Bufs::new(&b);
-            bufs.reset(&mut b);
-            let mut bits: Vec<u64> = vec![];
-            for k in 0..300 {
-                let a: Vec<f64> = (0..13)
-                    .map(|i| {
-                        if (k / 25 + i) % 3 == 0 {
-                            1.3
-                        } else {
-                            action(i, k)
-                        }
-                    })
-                    .collect();
-                bufs.run(&mut b, &a);
-                bits.extend(bufs.obs.iter().map(|v| v.to_bits() as u64));
-                bits.extend(bufs.r.iter().chain(&bufs.inf).map(|v| v.to_bits()));
+        let pattern = |i: usize, k: usize| {
+            if (k / 25 + i) % 3 == 0 {
+                1.3
+            } else {
+                action(i, k)
             }
-            bits.extend(b.get_state().iter().map(|&x| x as u64));
-            bits
         };
-        let reference = run(Kernel::Scalar, 1 << 20);
-        for kernel in [Kernel::Portable, Kernel::Avx2, Kernel::Auto] {
-            assert!(run(kernel, 1 << 20) == reference, "{mode:?}: {kernel:?}");
-        }
-        assert!(run(Kernel::Auto, 1) == reference, "{mode:?}: threads");
+        assert_kernels_agree(cfg, 13, 5, 300, pattern, &format!("{mode:?}"));
     }
 }
 
