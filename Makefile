@@ -22,7 +22,7 @@ export VIRTUAL_ENV := $(abspath $(VENV))
 unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: test demo build rust-test py-test stubtest lint rust-lint py-lint bench clean-venv dist \
-	wheel-test floor-test rllib-test newest-lane older-lane postgres
+	wheel-test floor-test rllib-test newest-lane older-lane rust-checks linted-dist postgres
 
 # The wheel is tested in environments of its own (reused by later runs; the wheel itself is
 # reinstalled every time): the newest versions uv resolves, and the floors of pyproject.toml.
@@ -34,16 +34,16 @@ RLLIB_VENV := .venv-rllib
 EXTRAS := train,optimal,dev,zoo,tune,benchmark
 FLOOR_EXTRAS := train,optimal,dev
 
-# The Python suite runs once per set of versions, against the installed wheel. First what is
-# quick or what the rest needs, one step at a time: the formatting, the Python linters, the
-# wheel built from the sdist. Then two lanes side by side, one per core (each pytest is
-# single-threaded; their PostgreSQL servers take free ports): the newest versions' suite,
-# which checks the wheel's stubs first, and beside it clippy, cargo test, the floors' suite and
-# RLlib's. Each lane's output comes whole when it ends (-O). The development environment holds
-# the same newest versions as .venv-wheel, so its own pytest run (make py-test, for working on
-# the source tree) is not part of make test, and make test builds no extension in place.
-test: py-lint dist postgres
-	cargo fmt --all -- --check
+# The Python suite runs once per set of versions, against the installed wheel. Two lanes run
+# side by side, one per core (each pytest is single-threaded; their PostgreSQL servers take
+# free ports). The first: the Python linters, the wheel (built from the sdist), then the
+# newest versions' suite, which checks the wheel's stubs first. The second: cargo fmt, clippy
+# and cargo test, which need no wheel and so run beside the first lane's set-up, then the
+# floors' suite and RLlib's. Each lane's output comes whole when it ends (-O). The development
+# environment holds the same newest versions as .venv-wheel, so its own pytest run (make
+# py-test, for working on the source tree) is not part of make test, and make test builds no
+# extension in place.
+test: $(DEPS)
 	$(MAKE) --no-print-directory -j2 -O newest-lane older-lane
 
 # The tune tests start their own PostgreSQL server (Debian's postgresql package, installed here
@@ -83,8 +83,11 @@ build: $(DEPS)
 	@# a version-specific extension left by a build before the abi3 one would shadow it
 	rm -f python/roller_racer/_core.cpython-*.so
 
+# The core's tests (the bindings crate has none: the Python suites test it), in the
+# test-release profile of Cargo.toml: release's optimisation without its link-time one
+CARGO_TEST := cargo test -p roller-racer --profile test-release
 rust-test: $(DEPS)
-	cargo test --workspace --release
+	$(CARGO_TEST)
 
 stubtest: build
 	$(PY) -m mypy.stubtest roller_racer._core
@@ -154,15 +157,20 @@ rllib-test: dist
 	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
 
 # make test's two lanes, on the wheel make test has built (each suite's own target would
-# build it again)
-newest-lane:
+# build it again). The wheel waits for the linters (a lint error stops make test before the
+# long part), and the Rust checks run beside both.
+linted-dist: py-lint
+	$(MAKE) --no-print-directory dist
+newest-lane: linted-dist postgres
 	$(call wheel_suite,$(WHEEL_VENV),$(EXTRAS),,tests,stubs)
-# (cargo is not given the jobserver of make -j2: it would warn that it cannot open it)
-older-lane:
-	MAKEFLAGS= cargo clippy --workspace --all-targets --release -- -D warnings
-	MAKEFLAGS= cargo test --workspace --release
+older-lane: rust-checks linted-dist
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
+# (cargo is not given the jobserver of make -j2: it would warn that it cannot open it)
+rust-checks: $(DEPS)
+	cargo fmt --all -- --check
+	MAKEFLAGS= cargo clippy --workspace --all-targets --release -- -D warnings
+	MAKEFLAGS= $(CARGO_TEST)
 
 bench: build
 	cargo bench -p roller-racer --bench batch_step

@@ -242,7 +242,7 @@ macro_rules! kw {
 
 /// Every constructor keyword of an env, in the order of the Python envs' signatures (those
 /// of `episodes` last).
-pub const KEYWORDS: &[Keyword] = &[
+pub static KEYWORDS: &[Keyword] = &[
     kw!("params", params, Params, false),
     kw!("limits", limits, Limits, false),
     kw!("dynamics", dynamics, named Dynamics, false),

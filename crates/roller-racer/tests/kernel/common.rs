@@ -1,6 +1,6 @@
 //! What the integration tests share: a batch's caller-owned output buffers.
 
-#![allow(dead_code)] // each test file uses its part of it
+#![allow(dead_code)] // each module uses its part of it
 
 use roller_racer::{info, ActionScalar, AutoReset, Batch, EnvConfig, Error, Kernel, StepOutput};
 

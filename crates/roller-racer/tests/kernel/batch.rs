@@ -4,8 +4,7 @@ use roller_racer::{
     info, AutoReset, Batch, EnvConfig, EnvState, Error, Limits, Params, RewardAxis, PARAM_NAMES,
 };
 
-mod common;
-use common::Bufs;
+use crate::common::Bufs;
 
 /// A deterministic, env- and time-dependent action pattern.
 fn action(env: usize, k: usize) -> f32 {

@@ -3,8 +3,7 @@
 use proptest::prelude::*;
 use roller_racer::{ActionMode, AutoReset, Batch, Dynamics, EnvConfig, Limits, Model, Params};
 
-mod common;
-use common::Bufs;
+use crate::common::Bufs;
 
 /// A batch whose env step is a single substep, so every substep can be observed.
 fn one_substep_batch(dt: f64, mode: ActionMode, limits: Limits) -> Batch {
