@@ -69,33 +69,40 @@ def test_reproduce_writes_the_figure_and_the_table(tmp_path, capsys):
     assert f"{analysis.periodic_speed(0.3, 5):.3f}" in table[2]
 
 
-def test_train_compare_reproduce_work_in_an_empty_directory(tmp_path):
-    """The console script outside a checkout: the shipped configs, no training/ folder."""
+def test_train_compare_reproduce_work_in_an_empty_directory(tmp_path, monkeypatch):
+    """Outside a checkout: the shipped configs, no training/ folder. The first command is the
+    console script itself; the others run in this process, in the same empty directory
+    (each console script would import torch again)."""
     import json
     import subprocess
     import sys
     from pathlib import Path
 
     exe = Path(sys.executable).parent / "roller-racer"
-
-    def run(*args: str) -> str:
-        r = subprocess.run(
-            [str(exe), *args], cwd=tmp_path, capture_output=True, text=True, timeout=600
-        )
-        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-        return r.stdout
-
-    run(
-        "train",
-        "--algo",
-        "ppo",
-        "--total-timesteps",
-        "1024",
-        "--num-envs",
-        "2",
-        "--run-name",
-        "tiny",
+    r = subprocess.run(
+        [
+            str(exe),
+            "train",
+            "--algo",
+            "ppo",
+            "--total-timesteps",
+            "1024",
+            "--num-envs",
+            "2",
+            "--run-name",
+            "tiny",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    monkeypatch.chdir(tmp_path)
+
+    def run(*args: str) -> None:
+        assert cli.main(list(args)) == 0, args
+
     run_dir = tmp_path / "runs" / "tiny"
     cfg = (run_dir / "config.yaml").read_text()
     assert "config_file: roller_racer/configs/ppo.yaml" in cfg
