@@ -42,12 +42,32 @@ class Tally:
 
 
 def test_the_tasks_are_registered_with_their_episode_and_keywords():
-    assert roller_racer.ENV_IDS == ("RollerRacer-v0", "RollerRacer-v1", "RollerRacerRandom-v0")
-    v0, v1, rnd = (gym.spec(i) for i in roller_racer.ENV_IDS)
+    assert roller_racer.ENV_IDS == (
+        "RollerRacer-v0",
+        "RollerRacer-v1",
+        "RollerRacerRandom-v0",
+        "RollerRacerPrototype-v0",
+    )
+    v0, v1, rnd, proto = (gym.spec(i) for i in roller_racer.ENV_IDS)
     assert v0.max_episode_steps == 1000 and v0.kwargs == {}  # unchanged
     assert v1.max_episode_steps == rnd.max_episode_steps == 15000  # 300 s of 0.02 s
+    assert proto.max_episode_steps == 15000
     assert v1.kwargs == {"score_from": 200.0}
     assert rnd.kwargs == {"domain_randomization": 0.1, "score_from": 200.0, "min_bound": 0.1}
+    # issue #28: the offset within +-0.02 rad per episode, Table II within +-5%, the
+    # imperfections at docs/prototype.md's values, scored along the start heading over the
+    # nominal bound
+    assert proto.kwargs == {
+        "domain_randomization": 0.05,
+        "phi_offset_spread": 0.02,
+        "backlash": 0.01,
+        "obs_noise": 0.01,
+        "action_delay": 1,
+        "score_from": 200.0,
+        "score_axis": "start_heading",
+        "score_bound": "nominal",
+        "min_bound": 0.1,
+    }
     for env_id in roller_racer.ENV_IDS:
         env = gym.make(env_id)
         assert isinstance(env.unwrapped, RollerRacerEnv)
@@ -56,7 +76,9 @@ def test_the_tasks_are_registered_with_their_episode_and_keywords():
 
 
 @pytest.mark.filterwarnings("ignore:.*infinity")
-@pytest.mark.parametrize("env_id", ["RollerRacer-v1", "RollerRacerRandom-v0"])
+@pytest.mark.parametrize(
+    "env_id", ["RollerRacer-v1", "RollerRacerRandom-v0", "RollerRacerPrototype-v0"]
+)
 def test_gymnasium_and_sb3_checkers_pass_on_the_scored_tasks(env_id):
     check_env(gym.make(env_id).unwrapped)
     need("stable_baselines3")
@@ -180,6 +202,50 @@ def test_the_sb3_vec_env_builds_the_task_and_reports_its_score_at_the_end():
         assert infos[i]["bound"] == rinfo["bound"][i]
 
 
+def test_the_start_heading_score_is_the_progress_along_the_reset_heading_over_the_nominal_bound():
+    """``score_axis="start_heading"``, ``score_bound="nominal"`` (the prototype task's): the
+    displacement over the scored part projected on the heading psi each env had at its
+    reset, per second, over the bound of the configured (nominal) vehicle, not the drawn
+    one's. The same env with ``score_axis="mean_heading"`` projects on the mean heading."""
+    n, k0, steps = 3, 100, 1600
+    kw = dict(
+        domain_randomization=0.05,
+        phi_offset_spread=0.1,  # the widest offsets: the paths turn
+        score_from=k0 * 0.02,
+        max_episode_steps=steps,
+        score_axis="start_heading",
+        score_bound="nominal",
+    )
+    envs = RollerRacerVectorEnv(n, **kw)
+    mean = RollerRacerVectorEnv(n, **{**kw, "score_axis": "mean_heading"})
+    _, info = envs.reset(seed=9)
+    mean.reset(seed=9)
+    psi0 = np.array([envs.state_dict(i)["psi"] for i in range(n)])
+    nominal = analysis.optimal_stroke()["speed"]  # Table II's best stroke
+    own = [analysis.optimal_stroke(envs.env_params(i))["speed"] for i in range(n)]
+    assert info["bound"].tolist() == own and nominal not in own  # info: the vehicle's own
+    xy0, psi_sum = None, np.zeros(n)
+    for k in range(1, steps + 1):
+        a = np.stack([bang_bang(k + 5 * i) for i in range(n)])
+        _, _, _, trunc, info = envs.step(a)
+        _, _, _, _, minfo = mean.step(a)
+        xy = np.stack([info["x"], info["y"]], axis=1)
+        if k == k0:
+            xy0 = xy
+        elif k > k0:
+            psi_sum += [envs.state_dict(i)["psi"] for i in range(n)]
+    assert trunc.all()
+    d = xy - xy0
+    secs = (steps - k0) * 0.02
+    want = (d[:, 0] * np.cos(psi0) + d[:, 1] * np.sin(psi0)) / secs / nominal
+    np.testing.assert_allclose(info["score"], want, rtol=1e-12, atol=1e-15)
+    h = psi_sum / (steps - k0)
+    along_mean = (d[:, 0] * np.cos(h) + d[:, 1] * np.sin(h)) / secs / nominal
+    np.testing.assert_allclose(minfo["score"], along_mean, rtol=1e-12, atol=1e-15)
+    # the offsets turned the paths: their mean headings are off the start ones (0.10-1.11 rad)
+    assert np.all(np.abs(h - psi0) > 0.05)
+
+
 def test_a_state_taken_in_the_scored_part_continues_identically():
     envs = RollerRacerVectorEnv(2, max_episode_steps=60, score_from=0.6)
     envs.reset(seed=1)
@@ -206,6 +272,9 @@ def test_a_state_taken_in_the_scored_part_continues_identically():
         ({"min_bound": 0.0}, "min_bound"),
         ({"min_bound": 2.5}, "min_bound"),  # above Table II's own bound, 2.476 m/s
         ({"min_bound": float("nan")}, "min_bound"),
+        ({"score_axis": "x"}, "score_axis"),
+        ({"score_bound": "own"}, "score_bound"),
+        ({"score_axis": 1}, "score_axis"),
     ],
 )
 def test_bad_task_keywords_are_refused_and_named(kwargs, named):

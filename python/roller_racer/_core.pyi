@@ -118,6 +118,8 @@ class BatchCore:
         domain_randomization: dict[str, float] | None = None,
         score_from: float | None = None,
         min_bound: float | None = None,
+        score_axis: str | None = None,
+        score_bound: str | None = None,
         phi_offset: float | None = None,
         phi_offset_spread: float | None = None,
         backlash: float | None = None,

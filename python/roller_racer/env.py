@@ -428,7 +428,11 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     vehicle's best stroke gait (m/s, the kernel's closed form), and from step `score_from /
     dt + 1` on `score`: the forward progress since `score_from` (the displacement of P
     projected on the mean heading psi over that part, per second) over `bound`. At the
-    episode's end `score` is the episode's score (docs/tasks.md).
+    episode's end `score` is the episode's score (docs/tasks.md). With
+    `score_axis="start_heading"` the progress is projected on the heading the episode
+    started with, a fixed direction, so that a vehicle drifting onto a circle scores only
+    what it covers along it; with `score_bound="nominal"` it is divided by the bound of the
+    configured `params` (the vehicle randomized ones are drawn around) instead of `bound`.
 
     ## Tasks
 
@@ -495,6 +499,8 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `domain_randomization` | `None` | relative spread drawn at each reset (float, or dict) |
     | `score_from` | `None` | time (s) from which each episode's `score` is measured |
     | `min_bound` | `None` | vehicles with a slower best stroke (m/s) are drawn again |
+    | `score_axis` | `"mean_heading"` | the score's direction: mean heading, or `"start_heading"` |
+    | `score_bound` | `"vehicle"` | the score's yardstick: the vehicle's bound, or `"nominal"` |
     | `phi_offset` | `0.0` | the hinge's true angle less the drive's (rad, within +-0.1) |
     | `phi_offset_spread` | `0.0` | half-width (rad) of each episode's offset, drawn at reset |
     | `backlash` | `0.0` | play (rad, 0-0.1) the drive crosses before it moves the hinge |
@@ -540,6 +546,8 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         domain_randomization: float | dict[str, float] | None = None,
         score_from: float | None = None,
         min_bound: float | None = None,
+        score_axis: str = _DEFAULTS["score_axis"],
+        score_bound: str = _DEFAULTS["score_bound"],
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
         backlash: float = _DEFAULTS["backlash"],
@@ -698,6 +706,8 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         domain_randomization: float | dict[str, float] | None = None,
         score_from: float | None = None,
         min_bound: float | None = None,
+        score_axis: str = _DEFAULTS["score_axis"],
+        score_bound: str = _DEFAULTS["score_bound"],
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
         backlash: float = _DEFAULTS["backlash"],

@@ -8,6 +8,13 @@ with ``vectorization_mode="vector_entry_point"``, SB3's ``make_vec_env``, rl-zoo
 - ``RollerRacerRandom-v0``: every Table II parameter drawn within +-10% at each reset
   (``domain_randomization=0.1``), 300 s episodes, scored; a vehicle whose best forward
   stroke is slower than 0.1 m/s is drawn again (``min_bound``).
+- ``RollerRacerPrototype-v0``: the paper's prototype as section IV describes it: the hinge's
+  zero off by an offset drawn within +-0.02 rad at each reset, play at the joint, sensor
+  noise and a command one control step late (``PROTOTYPE``, docs/prototype.md), on a vehicle
+  drawn within +-5% of Table II; 300 s episodes, scored along the heading the episode
+  started with, over the nominal vehicle's bound (``score_axis="start_heading"``,
+  ``score_bound="nominal"``): a vehicle the offset turns onto a circle scores only what it
+  covers along a straight line.
 
 **The score** of a scored task's episode is its ``info["score"]`` at the episode's end: the
 forward progress over the episode's last 100 s (from ``score_from`` = 200 s to 300 s) — the
@@ -37,6 +44,14 @@ TAIL_SECONDS = 100.0
 SCORE_FROM = EPISODE_SECONDS - TAIL_SECONDS
 #: the slowest bound (m/s) a drawn vehicle may have
 MIN_BOUND = 0.1
+#: the prototype's imperfections at the values the prototype task uses (docs/prototype.md
+#: says where each comes from): the offset is drawn per episode, around 0
+PROTOTYPE: dict[str, Any] = {
+    "phi_offset_spread": 0.02,
+    "backlash": 0.01,
+    "obs_noise": 0.01,
+    "action_delay": 1,
+}
 #: the env step of every task (s): the env's default
 _DT = 0.02
 
@@ -62,6 +77,17 @@ TASKS: dict[str, Task] = {
     "RollerRacer-v1": Task(dict(_SCORED), _STEPS),
     "RollerRacerRandom-v0": Task(
         {"domain_randomization": 0.1, **_SCORED, "min_bound": MIN_BOUND}, _STEPS
+    ),
+    "RollerRacerPrototype-v0": Task(
+        {
+            "domain_randomization": 0.05,
+            **PROTOTYPE,
+            **_SCORED,
+            "score_axis": "start_heading",
+            "score_bound": "nominal",
+            "min_bound": MIN_BOUND,
+        },
+        _STEPS,
     ),
 }
 #: the registered ids, the nominal one first

@@ -2,7 +2,7 @@
 //! its parser, its names and the error message that lists them.
 
 use crate::actuator::ActionMode;
-use crate::batch::{AutoReset, Kernel, RewardAxis};
+use crate::batch::{AutoReset, Kernel, RewardAxis, ScoreAxis, ScoreBound};
 use crate::error::{Error, Result};
 use crate::params::Dynamics;
 
@@ -87,6 +87,22 @@ named!(
     ]
 );
 named!(
+    ScoreAxis,
+    "score_axis",
+    [
+        ("mean_heading", ScoreAxis::MeanHeading),
+        ("start_heading", ScoreAxis::StartHeading)
+    ]
+);
+named!(
+    ScoreBound,
+    "score_bound",
+    [
+        ("vehicle", ScoreBound::Vehicle),
+        ("nominal", ScoreBound::Nominal)
+    ]
+);
+named!(
     AutoReset,
     "autoreset_mode",
     [
@@ -129,6 +145,8 @@ mod tests {
         round_trips::<Dynamics>();
         round_trips::<ActionMode>();
         round_trips::<RewardAxis>();
+        round_trips::<ScoreAxis>();
+        round_trips::<ScoreBound>();
         round_trips::<AutoReset>();
         round_trips::<Kernel>();
     }

@@ -46,8 +46,10 @@ pub(super) mod row {
     pub const X0: usize = 13;
     /// Hinge y when the scored part began (m).
     pub const Y0: usize = 14;
-    /// The sum of psi over the steps since the scored part began (rad).
-    pub const PSI_SUM: usize = 15;
+    /// The score's heading (rad): with `score_axis="mean_heading"` the sum of psi over the
+    /// steps since the scored part began (the mean is this over their number), with
+    /// `"start_heading"` the heading the episode started with.
+    pub const SCORE_PSI: usize = 15;
     /// The hinge's offset (rad): its true angle [`PHI`] minus the drive's angle, which the
     /// drive's limits and the observation use (`phi_offset`, drawn at each reset within
     /// `phi_offset_spread`).
@@ -76,7 +78,7 @@ pub(super) mod row {
         BOUND,
         X0,
         Y0,
-        PSI_SUM,
+        SCORE_PSI,
         OFFSET,
         NOISE,
         NOISE + 1,

@@ -19,6 +19,29 @@ pub enum RewardAxis {
     Fixed,
 }
 
+/// The direction along which a scored episode's progress is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ScoreAxis {
+    /// The mean of the heading psi over the scored part: a straight line in any direction
+    /// scores its speed (the measure of `roller-racer robustness`).
+    #[default]
+    MeanHeading,
+    /// The heading psi the episode started with, at its reset: a fixed direction, so that a
+    /// vehicle that drifts onto a circle scores only what it covers along it.
+    StartHeading,
+}
+
+/// The speed a scored episode's progress is divided by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ScoreBound {
+    /// The episode's own vehicle's bound (the `bound` of its info).
+    #[default]
+    Vehicle,
+    /// The bound of the configured parameters (`params`, around which a randomized vehicle
+    /// is drawn): the same yardstick for every episode.
+    Nominal,
+}
+
 /// What happens to an env whose episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum AutoReset {
@@ -104,6 +127,10 @@ pub struct EnvConfig {
     /// The slowest bound (m/s) a vehicle may have, if any: under domain randomization a
     /// vehicle whose best forward stroke is slower is drawn again (from the same stream).
     pub min_bound: Option<f64>,
+    /// The direction along which the score measures progress.
+    pub score_axis: ScoreAxis,
+    /// The speed the score divides the progress by.
+    pub score_bound: ScoreBound,
     /// The hinge's offset (rad): its true angle minus the drive's angle. The drive's limits,
     /// its position mode and the observation use the drive's angle; the dynamics the true one.
     pub phi_offset: f64,
@@ -142,6 +169,8 @@ impl Default for EnvConfig {
             domain_randomization: None,
             score_from: None,
             min_bound: None,
+            score_axis: ScoreAxis::MeanHeading,
+            score_bound: ScoreBound::Vehicle,
             phi_offset: 0.0,
             phi_offset_spread: 0.0,
             backlash: 0.0,
@@ -437,6 +466,8 @@ impl EnvConfig {
         }
         h.f64(self.score_from.unwrap_or(-1.0));
         h.f64(self.min_bound.unwrap_or(-1.0));
+        h.u64(self.score_axis as u64);
+        h.u64(self.score_bound as u64);
         h.f64(self.phi_offset);
         h.f64(self.phi_offset_spread);
         h.f64(self.backlash);

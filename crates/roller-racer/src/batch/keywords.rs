@@ -13,7 +13,9 @@ use crate::error::{Error, Result};
 use crate::named::Named;
 use crate::params::{Dynamics, Limits, Params};
 
-use super::config::{AutoReset, EnvConfig, RewardAxis, MAX_ACTION_DELAY, MAX_SUBSTEPS};
+use super::config::{
+    AutoReset, EnvConfig, RewardAxis, ScoreAxis, ScoreBound, MAX_ACTION_DELAY, MAX_SUBSTEPS,
+};
 
 /// What a keyword's value is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -257,6 +259,8 @@ pub const KEYWORDS: &[Keyword] = &[
     kw!("domain_randomization", domain_randomization, Spread, false),
     kw!("score_from", score_from, OptionalFloat, false),
     kw!("min_bound", min_bound, OptionalFloat, false),
+    kw!("score_axis", score_axis, named ScoreAxis, false),
+    kw!("score_bound", score_bound, named ScoreBound, false),
     kw!("phi_offset", phi_offset, Float, false),
     kw!("phi_offset_spread", phi_offset_spread, Float, false),
     kw!("backlash", backlash, Float, false),

@@ -30,8 +30,8 @@ use crate::integrator::Trig;
 
 use columns::{info_rows, row, write_info, Columns, Outs};
 pub use config::{
-    info, AutoReset, EnvConfig, Kernel, RewardAxis, MAX_ACTION_DELAY, MAX_BACKLASH, MAX_OBS_NOISE,
-    MAX_PHI_OFFSET, MAX_SUBSTEPS, OBS_BASE, OBS_NAMES,
+    info, AutoReset, EnvConfig, Kernel, RewardAxis, ScoreAxis, ScoreBound, MAX_ACTION_DELAY,
+    MAX_BACKLASH, MAX_OBS_NOISE, MAX_PHI_OFFSET, MAX_SUBSTEPS, OBS_BASE, OBS_NAMES,
 };
 pub use keywords::{keyword, Keyword, Kind, Value, KEYWORDS};
 use snapshot::validate_env_state;

@@ -240,7 +240,7 @@ fn validate_episode(cfg: &EnvConfig, f: &[f64; row::DIM]) -> std::result::Result
         ("bound", f[row::BOUND]),
         ("the score's x0", f[row::X0]),
         ("the score's y0", f[row::Y0]),
-        ("the score's sum of psi", f[row::PSI_SUM]),
+        ("the score's heading", f[row::SCORE_PSI]),
         ("phi_offset", f[row::OFFSET]),
     ];
     for (name, v) in named {

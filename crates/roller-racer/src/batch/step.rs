@@ -12,7 +12,7 @@ use crate::simd::{Real, V};
 use crate::stroke::optimal_stroke;
 
 use super::columns::{row, write_info, EnvRange, Outs};
-use super::config::{info, AutoReset, RewardAxis};
+use super::config::{info, AutoReset, RewardAxis, ScoreAxis, ScoreBound};
 use super::{ActionScalar, Ctx, Kernel, OBS_BASE};
 
 /// Steps one piece of a batch with the kernel asked for.
@@ -198,7 +198,11 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
         RewardAxis::MeanHeading => (psi.cos(), psi.sin()),
         RewardAxis::Fixed => (1.0, 0.0),
     };
-    // the score's x0, y0 (the origin) and sum of psi start at 0
+    // the score's x0, y0 (the origin) and sum of psi start at 0; its fixed axis is the
+    // heading the episode starts with
+    if cfg.score_axis == ScoreAxis::StartHeading {
+        v[row::SCORE_PSI] = psi;
+    }
     v[row::BOUND] = bound;
     l.set_values(i, v);
     l.steps[i] = 0;
@@ -226,9 +230,9 @@ fn drive_actions<T: Real, A: ActionScalar>(l: &mut EnvRange<'_>, actions: &[A], 
 
 /// Advances env i's score measurement by the step just committed (its step count already
 /// counted) and returns its score: the forward progress since step `score_from` — the
-/// displacement of P projected on the mean of psi over that part — per second, over the
-/// bound (the measure of `roller-racer robustness`); NaN before that step, without a
-/// score, and where the bound is not positive.
+/// displacement of P projected on the score's axis (the mean of psi over that part, or the
+/// heading at reset) — per second, over the bound (the vehicle's or the configured one's);
+/// NaN before that step, without a score, and where the bound is not positive.
 #[inline(always)]
 pub(super) fn score_step(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) -> f64 {
     let Some(k0) = ctx.score_from else {
@@ -236,30 +240,51 @@ pub(super) fn score_step(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) -> f64 {
     };
     let k = l.steps[i];
     let r = &mut l.rows;
+    let mean = ctx.cfg.score_axis == ScoreAxis::MeanHeading;
     if k <= k0 {
         if k == k0 {
             r[row::X0][i] = r[row::X][i];
             r[row::Y0][i] = r[row::Y][i];
-            r[row::PSI_SUM][i] = 0.0;
+            if mean {
+                r[row::SCORE_PSI][i] = 0.0;
+            }
         }
         return f64::NAN;
     }
-    r[row::PSI_SUM][i] += r[row::PSI][i];
-    let m = (k - k0) as f64;
+    if mean {
+        r[row::SCORE_PSI][i] += r[row::PSI][i];
+    }
     progress_over_bound(
         ctx,
         [r[row::X][i], r[row::Y][i]],
         [r[row::X0][i], r[row::Y0][i]],
-        r[row::PSI_SUM][i] / m,
-        m,
+        r[row::SCORE_PSI][i],
+        k - k0,
         r[row::BOUND][i],
     )
 }
 
-/// The forward progress from `from` to `to` along the heading `h` over `m` steps, per
-/// second, over `bound` (NaN where the bound is not positive).
+/// The forward progress from `from` to `to` over `m` steps, per second, along the score's
+/// axis (from `score_psi`, the row [`row::SCORE_PSI`]), over the score's bound (the
+/// vehicle's, `bound`, or the configured one's); NaN where that bound is not positive.
 #[inline(always)]
-fn progress_over_bound(ctx: &Ctx, to: [f64; 2], from: [f64; 2], h: f64, m: f64, bound: f64) -> f64 {
+fn progress_over_bound(
+    ctx: &Ctx,
+    to: [f64; 2],
+    from: [f64; 2],
+    score_psi: f64,
+    m: u64,
+    bound: f64,
+) -> f64 {
+    let m = m as f64;
+    let h = match ctx.cfg.score_axis {
+        ScoreAxis::MeanHeading => score_psi / m,
+        ScoreAxis::StartHeading => score_psi,
+    };
+    let bound = match ctx.cfg.score_bound {
+        ScoreBound::Vehicle => bound,
+        ScoreBound::Nominal => ctx.bound,
+    };
     if bound > 0.0 {
         let (s, c) = h.sin_cos();
         let d = (to[0] - from[0]) * c + (to[1] - from[1]) * s;
@@ -274,9 +299,8 @@ fn progress_over_bound(ctx: &Ctx, to: [f64; 2], from: [f64; 2], h: f64, m: f64, 
 pub(super) fn score_of(ctx: &Ctx, v: &[f64; row::DIM], k: u64) -> f64 {
     match ctx.score_from {
         Some(k0) if k > k0 => {
-            let m = (k - k0) as f64;
             let (to, from) = ([v[row::X], v[row::Y]], [v[row::X0], v[row::Y0]]);
-            progress_over_bound(ctx, to, from, v[row::PSI_SUM] / m, m, v[row::BOUND])
+            progress_over_bound(ctx, to, from, v[row::SCORE_PSI], k - k0, v[row::BOUND])
         }
         _ => f64::NAN,
     }
