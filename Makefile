@@ -168,14 +168,14 @@ rllib-test: dist
 # newest versions' suite is the longest, so it runs in two parts, one in each lane, in the
 # environment newest-env installs once: NEWEST_LATE runs after RLlib's suite, so that the
 # lanes end about together. Every test still runs once per set of versions.
-NEWEST_LATE := tests/test_optimal.py
+NEWEST_LATE := tests/test_optimal.py tests/test_tune.py
 linted-dist: py-lint
 	$(MAKE) --no-print-directory dist
 newest-env: linted-dist
 	$(call wheel_install,$(WHEEL_VENV),$(EXTRAS),,stubs)
 newest-lane: newest-env postgres
 	$(call wheel_tests,$(WHEEL_VENV),$(EXTRAS),tests $(addprefix --ignore=,$(NEWEST_LATE)))
-older-lane: rust-checks linted-dist newest-env
+older-lane: rust-checks linted-dist newest-env postgres
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
 	$(call wheel_tests,$(WHEEL_VENV),$(EXTRAS),$(NEWEST_LATE))
