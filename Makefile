@@ -22,7 +22,7 @@ export VIRTUAL_ENV := $(abspath $(VENV))
 unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: test demo build rust-test py-test stubtest lint rust-lint py-lint bench clean-venv dist \
-	wheel-test floor-test rllib-test newest-lane older-lane rust-checks linted-dist newest-env postgres
+	wheel-test floor-test rllib-test newest-lane older-lane rust-checks linted-dist postgres
 
 # The wheel is tested in environments of its own (reused by later runs; the wheel itself is
 # reinstalled every time): the newest versions uv resolves, and the floors of pyproject.toml.
@@ -131,10 +131,6 @@ dist: $(DEPS)
 # $(1): the environment, $(2): its extras, $(3): pinned versions, $(4): the tests, $(5): if not
 # empty, check the installed wheel's stubs first
 define wheel_suite
-	$(call wheel_install,$(1),$(2),$(3),$(5))
-	$(call wheel_tests,$(1),$(2),$(4))
-endef
-define wheel_install
 	test -x $(1)/bin/python || $(UV) venv --quiet --python python3 $(1)
 	$(UV) pip install --quiet --python $(1)/bin/python "$$(ls dist/*.whl)[$(2)]" pytest $(3)
 	$(UV) pip install --quiet --python $(1)/bin/python --reinstall --no-deps dist/*.whl
@@ -142,11 +138,9 @@ define wheel_install
 		assert 'site-packages' in roller_racer.__file__, roller_racer.__file__; \
 		print('testing', roller_racer.__file__, 'gymnasium', gymnasium.__version__, \
 		'numpy', numpy.__version__)"
-	$(if $(4),cd tests && ../$(1)/bin/python -m mypy.stubtest roller_racer._core)
-endef
-define wheel_tests
+	$(if $(5),cd tests && ../$(1)/bin/python -m mypy.stubtest roller_racer._core)
 	ROLLER_RACER_REQUIRE_POSTGRES=1 ROLLER_RACER_REQUIRE_EXTRAS=$(2) OMP_NUM_THREADS=1 \
-		$(1)/bin/python -m pytest -q -p no:cacheprovider --durations=15 $(3)
+		$(1)/bin/python -m pytest -q -p no:cacheprovider --durations=15 $(4)
 endef
 
 # the newest versions, every extra but rllib
@@ -164,21 +158,14 @@ rllib-test: dist
 
 # make test's two lanes, on the wheel make test has built (each suite's own target would
 # build it again). The wheel waits for the linters (a lint error stops make test before the
-# long part); the Rust checks need no wheel and run beside the linters and its build. The
-# newest versions' suite is the longest, so it runs in two parts, one in each lane, in the
-# environment newest-env installs once: NEWEST_LATE runs after RLlib's suite, so that the
-# lanes end about together. Every test still runs once per set of versions.
-NEWEST_LATE := tests/test_optimal.py tests/test_tune.py
+# long part); the Rust checks need no wheel and run beside the linters and its build.
 linted-dist: py-lint
 	$(MAKE) --no-print-directory dist
-newest-env: linted-dist
-	$(call wheel_install,$(WHEEL_VENV),$(EXTRAS),,stubs)
-newest-lane: newest-env postgres
-	$(call wheel_tests,$(WHEEL_VENV),$(EXTRAS),tests $(addprefix --ignore=,$(NEWEST_LATE)))
-older-lane: rust-checks linted-dist newest-env postgres
+newest-lane: linted-dist postgres
+	$(call wheel_suite,$(WHEEL_VENV),$(EXTRAS),,tests,stubs)
+older-lane: rust-checks linted-dist
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
-	$(call wheel_tests,$(WHEEL_VENV),$(EXTRAS),$(NEWEST_LATE))
 # (cargo is not given the jobserver of make -j2: it would warn that it cannot open it)
 rust-checks: $(DEPS)
 	cargo fmt --all -- --check

@@ -143,6 +143,9 @@ def test_compare_falls_back_to_the_closed_form_without_casadi(monkeypatch) -> No
         raise ImportError("no casadi")
 
     monkeypatch.setattr(analysis, "optimal_gait", no_casadi)
+    # compare solves collocation once per configuration in a process: an earlier test's
+    # compare run may have cached the default vehicle's optimum
+    compare._optimal_gait.cache_clear()
     b = compare.optimal_bound(RacerParams(), Limits(), "derived")
     assert b["method"].startswith("closed form")
     assert b["kx_analytic"] == analysis.optimal_stroke()["speed"]
