@@ -166,11 +166,12 @@ newest-lane: linted-dist postgres
 older-lane: rust-checks linted-dist
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
-# (cargo is not given the jobserver of make -j2: it would warn that it cannot open it)
+# (cargo is not given the jobserver of make -j2: it would warn that it cannot open it; it runs
+# at a lower priority than the wheel's build, which the first lane waits for)
 rust-checks: $(DEPS)
 	cargo fmt --all -- --check
-	MAKEFLAGS= cargo clippy --workspace --all-targets --release -- -D warnings
-	MAKEFLAGS= $(CARGO_TEST)
+	MAKEFLAGS= nice -n 10 cargo clippy --workspace --all-targets --release -- -D warnings
+	MAKEFLAGS= nice -n 10 $(CARGO_TEST)
 
 bench: build
 	cargo bench -p roller-racer-bench --bench batch_step
