@@ -20,23 +20,25 @@ K0 = int(round(tasks.SCORE_FROM / 0.02))  # 10000: the scored part starts after 
 
 class Tally:
     """The score typed in from its definition (docs/tasks.md, `roller-racer robustness`):
-    the displacement of P from step K0 to the end, projected on the plain mean of psi over
-    steps K0 + 1 .. end, per second, over the vehicle's best stroke speed."""
+    the displacement of P from step k0 to the end, projected on the plain mean of psi over
+    steps k0 + 1 .. end (or, with ``start``, on each env's heading at reset), per second,
+    over the bound given."""
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, k0: int = K0, start: np.ndarray | None = None) -> None:
+        self.k0, self.start = k0, start
         self.xy0 = np.zeros((n, 2))
         self.psi_sum = np.zeros(n)
         self.samples = 0
 
     def mark(self, k: int, x: np.ndarray, y: np.ndarray, psi: np.ndarray) -> None:
-        if k == K0:
+        if k == self.k0:
             self.xy0 = np.stack([x, y], axis=1)
-        elif k > K0:
+        elif k > self.k0:
             self.psi_sum = self.psi_sum + psi
             self.samples += 1
 
-    def score(self, x: np.ndarray, y: np.ndarray, bound: np.ndarray) -> np.ndarray:
-        h = self.psi_sum / self.samples
+    def score(self, x: np.ndarray, y: np.ndarray, bound: np.ndarray | float) -> np.ndarray:
+        h = self.psi_sum / self.samples if self.start is None else self.start
         d = np.stack([x, y], axis=1) - self.xy0
         return (d[:, 0] * np.cos(h) + d[:, 1] * np.sin(h)) / (self.samples * 0.02) / bound
 
@@ -224,25 +226,21 @@ def test_the_start_heading_score_is_the_progress_along_the_reset_heading_over_th
     nominal = analysis.optimal_stroke()["speed"]  # Table II's best stroke
     own = [analysis.optimal_stroke(envs.env_params(i))["speed"] for i in range(n)]
     assert info["bound"].tolist() == own and nominal not in own  # info: the vehicle's own
-    xy0, psi_sum = None, np.zeros(n)
+    start, mean_tally = Tally(n, k0, start=psi0), Tally(n, k0)
     for k in range(1, steps + 1):
         a = np.stack([bang_bang(k + 5 * i) for i in range(n)])
         _, _, _, trunc, info = envs.step(a)
         _, _, _, _, minfo = mean.step(a)
-        xy = np.stack([info["x"], info["y"]], axis=1)
-        if k == k0:
-            xy0 = xy
-        elif k > k0:
-            psi_sum += [envs.state_dict(i)["psi"] for i in range(n)]
+        psi = np.array([envs.state_dict(i)["psi"] for i in range(n)])
+        for t in (start, mean_tally):
+            t.mark(k, info["x"], info["y"], psi)
     assert trunc.all()
-    d = xy - xy0
-    secs = (steps - k0) * 0.02
-    want = (d[:, 0] * np.cos(psi0) + d[:, 1] * np.sin(psi0)) / secs / nominal
+    want = start.score(info["x"], info["y"], nominal)
     np.testing.assert_allclose(info["score"], want, rtol=1e-12, atol=1e-15)
-    h = psi_sum / (steps - k0)
-    along_mean = (d[:, 0] * np.cos(h) + d[:, 1] * np.sin(h)) / secs / nominal
+    along_mean = mean_tally.score(info["x"], info["y"], nominal)
     np.testing.assert_allclose(minfo["score"], along_mean, rtol=1e-12, atol=1e-15)
     # the offsets turned the paths: their mean headings are off the start ones (0.10-1.11 rad)
+    h = mean_tally.psi_sum / mean_tally.samples
     assert np.all(np.abs(h - psi0) > 0.05)
 
 
