@@ -419,7 +419,9 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     - *forward*: ((P(t+dt) - P(t)) . e_axis) / dt, the speed of P along the reward axis (m/s).
       With `reward_axis="mean_heading"` e_axis is an exponential moving average of the
       heading (time constant `heading_tau`), taken at the start of the step; with `"fixed"`
-      it is world x.
+      it is world x; with `"start_heading"` it is the heading psi the episode started with
+      (the axis the prototype task scores along), and observations 4-5 are then the sine
+      and cosine of the heading turned since the reset.
     - *ctrl*: -`ctrl_cost_weight` * a^2.
 
     `info` carries `x`, `y` (position of P), `speed` (= `reward_forward`), `reward_forward`,
@@ -491,7 +493,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `dt` | `0.02` | env step (s) |
     | `substeps` | `4` | RK4 substeps per env step |
     | `action_mode` | `"velocity"` | rate a*phid_max, or `"position"`: target angle a*phi_max |
-    | `reward_axis` | `"mean_heading"` | average heading (`"mean_heading"`) or world x (`"fixed"`) |
+    | `reward_axis` | `"mean_heading"` | mean heading; world x (`"fixed"`); `"start_heading"` |
     | `heading_tau` | `1.0` | time constant of the mean-heading axis (s) |
     | `ctrl_cost_weight` | `1e-4` | weight of the control cost a^2 |
     | `reset_noise_scale` | `0.1` | half-width of the uniform reset noise on phi, v1, psi |

@@ -83,7 +83,8 @@ named!(
     "reward_axis",
     [
         ("mean_heading", RewardAxis::MeanHeading),
-        ("fixed", RewardAxis::Fixed)
+        ("fixed", RewardAxis::Fixed),
+        ("start_heading", RewardAxis::StartHeading)
     ]
 );
 named!(

@@ -17,6 +17,9 @@ pub enum RewardAxis {
     MeanHeading,
     /// World x.
     Fixed,
+    /// The heading psi the episode started with, at its reset: a fixed direction of the
+    /// episode's own (the observation's heading is then the heading turned since the reset).
+    StartHeading,
 }
 
 /// The direction along which a scored episode's progress is measured.

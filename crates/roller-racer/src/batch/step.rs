@@ -195,7 +195,7 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
     (v[row::SPHI], v[row::CPHI]) = phi.sin_cos();
     (v[row::SPSI], v[row::CPSI]) = psi.sin_cos();
     (v[row::AX], v[row::AY]) = match cfg.reward_axis {
-        RewardAxis::MeanHeading => (psi.cos(), psi.sin()),
+        RewardAxis::MeanHeading | RewardAxis::StartHeading => (psi.cos(), psi.sin()),
         RewardAxis::Fixed => (1.0, 0.0),
     };
     // the score's x0, y0 (the origin) and sum of psi start at 0; its fixed axis is the
@@ -502,7 +502,7 @@ fn step_at<T: Real, A: ActionScalar>(
                 T::gt_select(norm, tiny, ny / norm, ay0),
             )
         }
-        RewardAxis::Fixed => (ax0, ay0),
+        RewardAxis::Fixed | RewardAxis::StartHeading => (ax0, ay0),
     };
     let a = issued.clamp_to(T::splat(-1.0), T::splat(1.0));
     let ctrl = a * cfg.ctrl_cost_weight * a;

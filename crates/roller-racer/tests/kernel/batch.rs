@@ -174,7 +174,11 @@ fn same_step_autoreset_returns_the_reset_obs_and_keeps_the_last_one() {
 
 #[test]
 fn reward_is_progress_along_the_axis_minus_control_cost() {
-    for axis in [RewardAxis::Fixed, RewardAxis::MeanHeading] {
+    for axis in [
+        RewardAxis::Fixed,
+        RewardAxis::MeanHeading,
+        RewardAxis::StartHeading,
+    ] {
         let cfg = EnvConfig {
             reward_axis: axis,
             ctrl_cost_weight: 0.01,
@@ -183,6 +187,8 @@ fn reward_is_progress_along_the_axis_minus_control_cost() {
         let mut b = Batch::new(cfg, 1, 5).unwrap();
         let mut bufs = Bufs::new(&b);
         bufs.reset(&mut b);
+        let psi0 = b.env_state(0).unwrap().psi; // the reset's heading, drawn with its noise
+        assert!(psi0 != 0.0);
         for k in 0..200 {
             let before = b.env_state(0).unwrap();
             let a = action(0, k);
@@ -207,6 +213,13 @@ fn reward_is_progress_along_the_axis_minus_control_cost() {
                     (after.axis_x - nx / norm).abs() < 1e-14
                         && (after.axis_y - ny / norm).abs() < 1e-14
                 );
+            } else if axis == RewardAxis::StartHeading {
+                // the heading of the reset, wherever the vehicle turns since
+                assert_eq!((after.axis_x, after.axis_y), (psi0.cos(), psi0.sin()));
+                let turned = after.psi - psi0;
+                let o = &bufs.obs;
+                assert!((o[4] as f64 - turned.sin()).abs() < 1e-6);
+                assert!((o[5] as f64 - turned.cos()).abs() < 1e-6);
             } else {
                 assert_eq!((after.axis_x, after.axis_y), (1.0, 0.0));
             }

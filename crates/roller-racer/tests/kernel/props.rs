@@ -15,7 +15,7 @@ fn config() -> impl Strategy<Value = EnvConfig> {
         0.002f64..0.05,
         1u32..8,
         any::<bool>(),
-        any::<bool>(),
+        0u8..3,
         any::<bool>(),
         prop::option::of(0.2f64..3.0),
         prop::option::of(1u64..50),
@@ -29,7 +29,7 @@ fn config() -> impl Strategy<Value = EnvConfig> {
                 dt,
                 substeps,
                 pos,
-                fixed,
+                axis,
                 printed,
                 clock,
                 max_steps,
@@ -58,11 +58,11 @@ fn config() -> impl Strategy<Value = EnvConfig> {
                     } else {
                         ActionMode::Velocity
                     },
-                    reward_axis: if fixed {
-                        RewardAxis::Fixed
-                    } else {
-                        RewardAxis::MeanHeading
-                    },
+                    reward_axis: [
+                        RewardAxis::Fixed,
+                        RewardAxis::MeanHeading,
+                        RewardAxis::StartHeading,
+                    ][axis as usize],
                     phase_clock: clock,
                     max_episode_steps: max_steps,
                     autoreset: AutoReset::SameStep,
