@@ -576,6 +576,23 @@ CLI_ERRORS = [
     ["train", "--set", "reward_per_bound.floor=x"],
     ["train", "--set", "reward_per_bound.nosuch=1"],
     ["train", "--set", "reward_per_bound=3"],
+    ["train", "--set", "eval.select=task.median"],  # without eval.task
+    ["train", "--set", "eval.task.episodes=2"],  # RollerRacer-v0 has no score
+    [
+        "train",
+        "--set",
+        "env_id=RollerRacerPrototype-v0,eval.task.episodes=0",
+    ],
+    [
+        "train",
+        "--set",
+        "env_id=RollerRacerPrototype-v0,eval.task.episodes=2,eval.task.nosuch=1",
+    ],
+    [
+        "train",
+        "--set",
+        "env_id=RollerRacerPrototype-v0,eval.task.episodes=2,eval.task.seed=-1",
+    ],
     ["train", "--set", "frame_stack=0"],
     ["train", "--set", "frame_stack=x"],
     ["train", "--set", "frame_stack=true"],

@@ -279,3 +279,81 @@ def test_bad_task_keywords_are_refused_and_named(kwargs, named):
     for make in (RollerRacerEnv, RollerRacerVectorEnv):
         with pytest.raises(ValueError, match=named):
             make(**kwargs)
+
+
+def test_along_the_start_heading_the_reward_sums_to_the_score():
+    """``reward_axis="start_heading"`` rewards the progress along the heading of the reset,
+    the axis ``score_axis="start_heading"`` scores along: the forward rewards of the scored
+    part are the steps' displacements along that one axis, so their mean over the nominal
+    bound telescopes to the score. The observation's heading is the heading turned since
+    the reset."""
+    n, k0, steps = 3, 50, 400
+    kw = dict(
+        domain_randomization=0.05,
+        phi_offset_spread=0.1,  # the paths turn
+        score_from=k0 * 0.02,
+        max_episode_steps=steps,
+        score_axis="start_heading",
+        score_bound="nominal",
+        reward_axis="start_heading",
+    )
+    envs = RollerRacerVectorEnv(n, **kw)
+    obs, _ = envs.reset(seed=4)
+    psi0 = np.array([envs.state_dict(i)["psi"] for i in range(n)])
+    np.testing.assert_array_equal(obs[:, 4:6], np.tile([0.0, 1.0], (n, 1)))
+    forward = np.zeros(n)
+    for k in range(1, steps + 1):
+        obs, _, _, _, info = envs.step(np.stack([bang_bang(k + 7 * i) for i in range(n)]))
+        if k > k0:
+            forward += info["reward_forward"]
+        psi = np.array([envs.state_dict(i)["psi"] for i in range(n)])
+        np.testing.assert_allclose(obs[:, 4], np.sin(psi - psi0), atol=1e-6)
+        np.testing.assert_allclose(obs[:, 5], np.cos(psi - psi0), atol=1e-6)
+    nominal = analysis.optimal_stroke()["speed"]
+    np.testing.assert_allclose(info["score"], forward / (steps - k0) / nominal, rtol=1e-9)
+    assert np.all(np.abs(psi - psi0) > 0.05)  # they turned: the axis did not follow
+
+
+def test_task_scores_are_the_tasks_own_scores_of_the_same_episodes(monkeypatch):
+    """``task_scores`` drives a policy on a scored task's episodes (reset seeds seed..) with
+    the task's keywords over the policy's, and returns each episode's score at its end and
+    the heading turned over the scored part per minute: both against a tally of the same
+    episodes in an env built here, on a short task of the prototype's keywords."""
+    from roller_racer.lab.task_score import task_kwargs, task_scores
+
+    n, k0, steps, seed = 3, 100, 1600, 7
+    short = tasks.Task(
+        dict(tasks.TASKS["RollerRacerPrototype-v0"].kwargs, score_from=k0 * 0.02), steps
+    )
+    monkeypatch.setitem(tasks.TASKS, "Short-v0", short)
+    stroke = analysis.optimal_stroke()
+    gait = StrokeGait(stroke["amplitude"], stroke["rate"], stroke["accel"])
+    # the policy's own keywords stay where the task sets none; the task's win where it does
+    mine = {"action_mode": "velocity", "heading_tau": 5.0, "backlash": 0.0}
+    kw = task_kwargs("Short-v0", mine)
+    assert kw["heading_tau"] == 5.0 and kw["backlash"] == tasks.PROTOTYPE["backlash"]
+    res = task_scores(gait, "Short-v0", episodes=n, seed=seed, env_kwargs=mine)
+
+    envs = RollerRacerVectorEnv(n, max_episode_steps=steps, **kw)
+    obs, info = envs.reset(seed=seed)
+    psi0 = np.array([envs.state_dict(i)["psi"] for i in range(n)])
+    tally, state = Tally(n, k0, start=psi0), None
+    psis = []
+    for k in range(1, steps + 1):
+        action, state = gait.predict(obs, state=state, deterministic=True)
+        obs, _, _, trunc, info = envs.step(np.asarray(action, dtype=np.float32))
+        psi = np.array([envs.state_dict(i)["psi"] for i in range(n)])
+        tally.mark(k, info["x"], info["y"], psi)
+        psis.append(psi)
+    assert trunc.all()
+    nominal = stroke["speed"]
+    np.testing.assert_allclose(res["score"], tally.score(info["x"], info["y"], nominal), 1e-12)
+    # 500 steps (10 s) after step k0, and the last 500; their middles are 1000 steps apart
+    first, last = np.mean(psis[k0 : k0 + 500], axis=0), np.mean(psis[-500:], axis=0)
+    np.testing.assert_allclose(res["drift"], (last - first) / (1000 * 0.02 / 60), rtol=1e-9)
+    np.testing.assert_array_equal(res["bound"], info["bound"])
+    assert np.all(np.abs(res["drift"]) > 0.1)  # the offsets turn the open-loop stroke
+    with pytest.raises(ValueError, match="no score"):
+        task_scores(gait, "RollerRacer-v0")
+    with pytest.raises(ValueError, match="episodes"):
+        task_scores(gait, "Short-v0", episodes=0)

@@ -342,3 +342,27 @@ def test_the_zoo_trains_on_the_random_task_with_its_shipped_file(tmp_path):
     assert len(lines) == 2 * (256 // 100)  # whole 100-step episodes of each env's 256 steps
     args = agents.read_yaml(run / "RollerRacerRandom-v0" / "args.yml", zoo=True)
     assert dict(args)["env"] == "RollerRacerRandom-v0"
+
+
+def test_the_prototype_tasks_shipped_files_are_its_benchmark_entry():
+    """``training/configs/ppo_prototype.yaml`` is the config of the prototype benchmark's
+    ppo entry (the committed agent is its seed 0), and ``training/hyperparams/
+    ppo_prototype.yml`` is ``roller-racer zoo-config`` of it, whose evaluation callback
+    scores the task's own episodes."""
+    from roller_racer.lab import benchmark_prototype
+
+    config = ROOT / "training" / "configs" / "ppo_prototype.yaml"
+    cfg = yaml.safe_load(config.read_text())
+    path = HYPERPARAMS / "ppo_prototype.yml"
+    assert path.read_text() == agents.zoo_file(cfg, "training/configs/ppo_prototype.yaml")
+    entry = benchmark_prototype.entry_config("ppo", 0)
+    for key in ("algo", "env_id", "total_timesteps", "num_envs", "max_episode_steps"):
+        assert cfg[key] == entry[key], key
+    for key in ("reward_per_bound", "normalize", "policy_kwargs", "hyperparams"):
+        assert cfg[key] == entry[key], key
+    assert agents.env_kwargs_of(cfg) == agents.env_kwargs_of(entry)
+    for key in ("every", "task", "select"):
+        assert cfg["eval"][key] == entry["eval"][key], key
+    shipped = yaml.safe_load(path.read_text())["RollerRacerPrototype-v0"]
+    callback = shipped["callback"][0][agents.EVAL_CALLBACK]
+    assert callback["task"] == {"id": "RollerRacerPrototype-v0", "episodes": 16}

@@ -106,6 +106,8 @@ def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
     }
     if ev.get("robustness") is not None:
         callback["robustness"] = dict(ev["robustness"])
+    if ev.get("task") is not None:  # the zoo's callback is given the task's id itself
+        callback["task"] = {"id": env_id_of(cfg)} | dict(ev["task"])
     entry["callback"] = [{EVAL_CALLBACK: callback}]
     return entry
 

@@ -513,8 +513,10 @@ def _seeds(text: str) -> list[int]:
 @dataclass
 class Args:
     task: str = "RollerRacer-v0"
-    """the task: RollerRacer-v0 (this module's grid) or RollerRacerRandom-v0
-    (``roller_racer.lab.benchmark_random``'s: scored on held-out vehicles)"""
+    """the task: RollerRacer-v0 (this module's grid), RollerRacerRandom-v0
+    (``roller_racer.lab.benchmark_random``'s: scored on held-out vehicles) or
+    RollerRacerPrototype-v0 (``roller_racer.lab.benchmark_prototype``'s: scored on held-out
+    episodes)"""
     algos: str | None = None
     """comma-separated entries of the task's grid (default: all of them)"""
     seeds: str | None = None
@@ -527,7 +529,8 @@ class Args:
     runs_dir: str | None = None
     """where the runs (models, logs) go (default: runs/benchmark, runs/benchmark/<task>)"""
     report: str | None = None
-    """the report written at the end (default: docs/benchmark.md; docs/benchmark-random.md)"""
+    """the report written at the end (default: docs/benchmark.md; docs/benchmark-random.md,
+    docs/benchmark-prototype.md)"""
     report_only: bool = False
     """only write the report from the result files"""
     commit: bool = False
@@ -540,11 +543,11 @@ class Args:
     """only add the robustness figures to finished runs that lack them (models in runs_dir;
     RollerRacer-v0 only)"""
     references: bool = True
-    """measure the reference rows that have no result file (RollerRacerRandom-v0)"""
+    """measure the reference rows that have no result file (the other two tasks)"""
 
 
 #: the tasks the benchmark runs on
-TASKS = ("RollerRacer-v0", "RollerRacerRandom-v0")
+TASKS = ("RollerRacer-v0", "RollerRacerRandom-v0", "RollerRacerPrototype-v0")
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -614,8 +617,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def _main_task(args: Args) -> dict[str, Any]:
-    """The benchmark on RollerRacerRandom-v0 (``roller_racer.lab.benchmark_random``)."""
-    from roller_racer.lab import benchmark_random as br
+    """The benchmark on RollerRacerRandom-v0 (``roller_racer.lab.benchmark_random``) or on
+    RollerRacerPrototype-v0 (``roller_racer.lab.benchmark_prototype``)."""
+    from roller_racer.lab import benchmark_prototype, benchmark_random
+
+    br: Any = benchmark_random if args.task == TASKS[1] else benchmark_prototype
 
     if args.robustness_only or args.robustness_vehicles != ROBUSTNESS["vehicles"]:
         raise UserError(

@@ -7,8 +7,10 @@
 Hyper-parameters come from the package's configs/<algo>.yaml (package data, shipped in the
 wheel) or from --config; flags override a few of them. Needs the ``train`` extra.
 Everything of a run goes to runs/<run_name>/: the config, TensorBoard logs, checkpoints,
-the final and the best model (by steady speed) with their VecNormalize statistics, and
-metrics.json (the evaluation history, the wall time and the env's share of it).
+the final and the best model (by steady speed, or by ``eval.select``: a statistic of the
+scores on randomised vehicles, ``eval.robustness``, or on a scored task's own episodes,
+``eval.task``) with their VecNormalize statistics, and metrics.json (the evaluation
+history, the wall time and the env's share of it).
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ from roller_racer.lab.agents import (
 from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
 from roller_racer.lab.robustness import STATS as ROBUSTNESS_STATS
 from roller_racer.lab.robustness import evaluate as robustness_evaluate
+from roller_racer.lab.task_score import SELECT_SEED, task_scores
+from roller_racer.lab.task_score import summary as task_summary
 from roller_racer.params import check_real
 from roller_racer.sb3 import (
     ALGOS,
@@ -48,6 +52,7 @@ from roller_racer.sb3 import (
     TimedVecEnv,
     algorithm_class,
 )
+from roller_racer.tasks import TASKS
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"  # the package's, beside the library
 
@@ -217,12 +222,14 @@ class SteadySpeedEval(BaseCallback):
         select: str = "steady_speed",
         on_evaluation: Callable[[SteadySpeedEval], bool] | None = None,
         robustness: dict[str, Any] | None = None,
+        task: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
         self.on_evaluation = on_evaluation
         self.stopped = False
         self.robustness = _check_robustness(robustness)
-        _check_select(select, self.robustness)
+        self.task = _check_task_eval(task)
+        _check_select(select, self.robustness, self.task)
         self.select = select
         self.run_dir, self.env_kwargs = run_dir, env_kwargs
         # the zoo builds this callback from its hyper-parameter file: checked here as
@@ -298,8 +305,22 @@ class SteadySpeedEval(BaseCallback):
             entry["robustness"] = rob["summary"]["agent"]
             for k, v in entry["robustness"].items():
                 self.logger.record(f"eval/robustness_{k}", v)
-        if self.select.startswith("robustness."):
-            score = entry["robustness"][self.select.partition(".")[2]]
+        if self.task is not None:
+            t_task = time.perf_counter()
+            res = task_scores(
+                policy,
+                self.task["id"],
+                self.task["episodes"],
+                self.task["seed"],
+                self.env_kwargs or {},
+            )
+            self.eval_seconds += time.perf_counter() - t_task
+            entry["task"] = task_summary(res)
+            for k, v in entry["task"].items():
+                self.logger.record(f"eval/task_{k}", v)
+        if self.select.startswith(("robustness.", "task.")):
+            kind, _, stat = self.select.partition(".")
+            score = entry[kind][stat]
         else:
             score = entry[self.select]
         if score > self.best:
@@ -312,6 +333,12 @@ class SteadySpeedEval(BaseCallback):
         if "robustness" in entry:
             r = entry["robustness"]
             rob_text = f"  robustness median {r['median']:.3f} p10 {r['p10']:.3f}"
+        if "task" in entry:
+            r = entry["task"]
+            rob_text += (
+                f"  task median {r['median']:.3f} p10 {r['p10']:.3f} "
+                f"drift {r['drift_median']:.2f} rad/min"
+            )
         print(
             f"[eval] {self.num_timesteps:>8d} steps  steady speed {speed:.3f} m/s  "
             f"reward rate {reward_rate:.3f}{rob_text}  (best {self.select} {self.best:.3f})  "
@@ -348,12 +375,51 @@ def _check_robustness(rob: Any) -> dict[str, Any] | None:
     return {"spread": float(spread), "vehicles": n, "seed": seed}
 
 
-def _check_select(select: Any, rob: dict[str, Any] | None) -> None:
-    choices = ["steady_speed", "reward_rate"] + [f"robustness.{k}" for k in ROBUSTNESS_STATS]
+def _check_task_eval(task: Any) -> dict[str, Any] | None:
+    """``eval.task``: None, or a mapping of ``id`` (a scored task), ``episodes`` >= 1 and
+    optionally ``seed`` (the first episode's reset seed, default ``SELECT_SEED``). In a
+    config, ``id`` is the config's own task and is not written."""
+    if task is None:
+        return None
+    if not isinstance(task, dict) or not {"id", "episodes"} <= set(task) <= {
+        "id",
+        "episodes",
+        "seed",
+    }:
+        raise UserError(f"eval.task must be a mapping of episodes and seed, got {task!r}")
+    env_id, n, seed = task["id"], task["episodes"], task.get("seed", SELECT_SEED)
+    if env_id not in TASKS or not TASKS[env_id].scored:
+        scored = [t for t, v in TASKS.items() if v.scored]
+        raise UserError(f"eval.task needs a scored task ({', '.join(scored)}), got {env_id!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise UserError(f"eval.task.episodes must be an integer >= 1, got {n!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise UserError(f"eval.task.seed must be an integer >= 0, got {seed!r}")
+    return {"id": env_id, "episodes": n, "seed": seed}
+
+
+def _check_select(
+    select: Any, rob: dict[str, Any] | None, task: dict[str, Any] | None = None
+) -> None:
+    choices = ["steady_speed", "reward_rate"] + [
+        f"{kind}.{k}" for kind in ("robustness", "task") for k in ROBUSTNESS_STATS
+    ]
     if select not in choices:
         raise UserError(f"eval.select must be one of {', '.join(choices)}, got {select!r}")
     if select.startswith("robustness.") and rob is None:
         raise UserError(f"eval.select {select} needs eval.robustness (spread and vehicles)")
+    if select.startswith("task.") and task is None:
+        raise UserError(f"eval.select {select} needs eval.task (episodes)")
+
+
+def _task_eval(cfg: dict[str, Any]) -> dict[str, Any] | None:
+    """A config's ``eval.task`` with its task's id (the config's ``env_id``), or None."""
+    task = (cfg.get("eval") or {}).get("task")
+    if task is None:
+        return None
+    if not isinstance(task, dict) or "id" in task:
+        raise UserError(f"eval.task must be a mapping of episodes and seed, got {task!r}")
+    return _check_task_eval({"id": env_id_of(cfg)} | task)
 
 
 def _check_reward_per_bound(v: Any) -> dict[str, Any] | None:
@@ -433,7 +499,9 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise UserError(f"{key} must be an integer >= 1, got {v!r}")
     ev = cfg.get("eval") or {}
-    _check_select(ev.get("select", "steady_speed"), _check_robustness(ev.get("robustness")))
+    _check_select(
+        ev.get("select", "steady_speed"), _check_robustness(ev.get("robustness")), _task_eval(cfg)
+    )
     _check_reward_per_bound(cfg.get("reward_per_bound"))
     _check_frame_stack(cfg.get("frame_stack"))
     for key in ("every", "seconds", "tail"):
@@ -522,6 +590,7 @@ def train(
         select=str(ev.get("select", "steady_speed")),
         on_evaluation=on_evaluation,
         robustness=ev.get("robustness"),
+        task=_task_eval(cfg),
     )
     every = max(1, int(cfg.get("checkpoint_every", 100_000)) // cfg["num_envs"])
     checkpoints = CheckpointCallback(

@@ -1,0 +1,99 @@
+"""A policy on a scored task's own episodes, scored as the task scores them.
+
+``roller-racer robustness`` has a measure of its own (the progress along the mean heading
+over the tail, over each vehicle's own bound). A task's score can be another one: on
+``RollerRacerPrototype-v0`` it is the progress along the heading the episode started with,
+over the nominal vehicle's bound (docs/prototype.md). ``task_scores`` drives a policy on the
+registered task itself, with every keyword of the task, and reads each episode's
+``info["score"]`` at its end: what a user of the task would get. Episode i is the one the
+task's env gives after ``reset(seed=seed + i)``, so two policies meet the same vehicles,
+offsets and noise.
+
+Beside the score it reports how straight each episode stays: the drift of the heading over
+the scored part, per minute (rad/min). Platform 1's heading swings with every stroke (by tenths
+of a radian, every half second), so the heading at two instants would say more about the
+stroke's phase than about the drift: the drift is the mean heading over the scored part's
+last ``WINDOW`` seconds less its mean over the first ``WINDOW`` seconds, over the time
+between the two windows' middles.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from roller_racer import RollerRacerVectorEnv, analysis
+from roller_racer.tasks import TASKS
+
+#: the first reset seed of the episodes a training run selects its model on: apart from the
+#: reported episodes (reset seeds 0, 1, ...)
+SELECT_SEED = 100_000
+#: the windows (s) the heading is averaged over at each end of the scored part
+WINDOW = 10.0
+
+
+def task_kwargs(task: str, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The env keywords a policy is scored with on ``task``: the policy's own (its
+    observation and action settings) with every keyword of the task over them."""
+    if task not in TASKS:
+        raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
+    if not TASKS[task].scored:
+        raise ValueError(f"{task} has no score (no score_from)")
+    return dict(env_kwargs or {}) | TASKS[task].kwargs
+
+
+def task_scores(
+    policy: analysis.Policy,
+    task: str,
+    episodes: int = 64,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+) -> dict[str, np.ndarray]:
+    """Runs ``policy`` (batched, SB3's ``predict``, deterministic) on ``episodes`` episodes
+    of the scored ``task`` at once, from reset seeds ``seed``, ``seed + 1``, ...; returns per
+    episode ``score`` (its ``info["score"]`` at the end), ``drift`` (the mean heading's turn
+    over the scored part, rad per minute; the module's docs) and ``bound`` (the vehicle's
+    own, m/s)."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    kw = task_kwargs(task, env_kwargs)
+    steps = TASKS[task].max_episode_steps
+    # no time limit: the episode's last step is the task's, and nothing resets after it
+    env = RollerRacerVectorEnv(episodes, max_episode_steps=None, **kw)
+    begin = int(round(float(kw["score_from"]) / env.dt))
+    width = int(round(WINDOW / env.dt))
+    if not 0 < 2 * width <= steps - begin:
+        raise ValueError(f"{task}'s scored part is shorter than two windows of {WINDOW} s")
+    obs, info = env.reset(seed=seed)
+
+    def psi() -> np.ndarray:
+        return np.array([env.state_dict(i)["psi"] for i in range(episodes)])
+
+    first, last = np.zeros(episodes), np.zeros(episodes)  # sums of psi over the windows
+    state, start = None, np.ones(episodes, dtype=bool)
+    for k in range(1, steps + 1):
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.zeros(episodes, dtype=bool)
+        obs, _, terminated, _, info = env.step(np.asarray(action, dtype=np.float32))
+        if terminated.any():
+            raise RuntimeError(
+                f"numerical failure in episode(s) {np.flatnonzero(terminated).tolist()}"
+            )
+        if begin < k <= begin + width:
+            first += psi()
+        elif k > steps - width:
+            last += psi()
+    minutes = (steps - begin - width) * env.dt / 60.0  # between the windows' middles
+    return {
+        "score": np.asarray(info["score"], dtype=float),
+        "drift": (last - first) / width / minutes,
+        "bound": np.asarray(info["bound"], dtype=float),
+    }
+
+
+def summary(res: dict[str, np.ndarray]) -> dict[str, float]:
+    """The scores' statistics (``robustness.summary``) and the median of |drift| (rad/min)."""
+    from roller_racer.lab.robustness import summary as stats
+
+    return stats(res["score"]) | {"drift_median": float(np.median(np.abs(res["drift"])))}
