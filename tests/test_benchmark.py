@@ -127,7 +127,10 @@ def test_the_iqm_of_each_column_is_rliables_iqm_of_that_column_alone():
             np.testing.assert_allclose(iqm_columns(x), want, rtol=1e-12, atol=1e-15)
 
 
-def test_a_small_grid_resumes_commits_and_reports(tmp_path):
+def test_a_small_grid_resumes_commits_and_reports(tmp_path, monkeypatch):
+    # each run's robustness figures over 20 s, not 300 s: the runs are forked, so they see it
+    monkeypatch.setitem(benchmark.ROBUSTNESS, "seconds", 20.0)
+    monkeypatch.setitem(benchmark.ROBUSTNESS, "tail", 10.0)
     subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
     for k, v in (("user.email", "t@t"), ("user.name", "t")):
         subprocess.run(["git", "-C", str(tmp_path), "config", k, v], check=True)

@@ -51,6 +51,7 @@ from roller_racer.lab.grid import commit as _commit
 from roller_racer.lab.grid import iqm, iqm_columns, machine, time_to
 from roller_racer.lab.grid import write_json as _write_json
 from roller_racer.sections import fill_page
+from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS
 
 #: crossq.yaml's actor and BatchRenorm settings before they were changed: CrossQ's defaults
 CROSSQ_V3 = "hyperparams.policy_delay=3,policy_kwargs.renorm_warmup_steps=100000"
@@ -200,7 +201,12 @@ def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[st
 
 
 #: The robustness figures of every run: vehicles within +-spread, measured as the command does.
-ROBUSTNESS: dict[str, Any] = {"spread": 0.1, "vehicles": 32}
+ROBUSTNESS: dict[str, Any] = {
+    "spread": 0.1,
+    "vehicles": 32,
+    "seconds": EPISODE_SECONDS,
+    "tail": TAIL_SECONDS,
+}
 
 
 def robustness_of(run_dir: Path, vehicles: int = ROBUSTNESS["vehicles"]) -> dict[str, Any] | None:
@@ -211,7 +217,13 @@ def robustness_of(run_dir: Path, vehicles: int = ROBUSTNESS["vehicles"]) -> dict
     if vehicles < 1:
         return None
     res, _ = robustness.evaluate_agent(
-        run_dir, "best", gaits=False, spread=ROBUSTNESS["spread"], vehicles=vehicles
+        run_dir,
+        "best",
+        gaits=False,
+        spread=ROBUSTNESS["spread"],
+        vehicles=vehicles,
+        seconds=ROBUSTNESS["seconds"],
+        tail=ROBUSTNESS["tail"],
     )
     return {k: res[k] for k in ("spread", "vehicles", "seed", "min_bound", "no_forward")} | {
         "summary": res["summary"]["agent"]
