@@ -630,6 +630,7 @@ CLI_ERRORS = [
     ["compare", str(ADAPTIVE), "--export", "out"],
     # a real agent: the thread count is what is wrong
     ["compare", str(AGENT), "--torch-threads", "0"],
+    ["compare", str(AGENT), "--task-episodes", "-1"],
     ["robustness", str(AGENT), "--replicas", "-1"],
     ["robustness", str(AGENT), "--noise", "nan"],
     ["robustness", str(AGENT), "--noise", "-1"],

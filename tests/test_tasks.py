@@ -321,7 +321,7 @@ def test_task_scores_are_the_tasks_own_scores_of_the_same_episodes(monkeypatch):
     episodes in an env built here, on a short task of the prototype's keywords."""
     from roller_racer.lab.task_score import task_kwargs, task_scores
 
-    n, k0, steps, seed = 3, 100, 1600, 7
+    n, k0, steps, seed = 3, 100, 400, 7
     short = tasks.Task(
         dict(tasks.TASKS["RollerRacerPrototype-v0"].kwargs, score_from=k0 * 0.02), steps
     )
@@ -332,7 +332,7 @@ def test_task_scores_are_the_tasks_own_scores_of_the_same_episodes(monkeypatch):
     mine = {"action_mode": "velocity", "heading_tau": 5.0, "backlash": 0.0}
     kw = task_kwargs("Short-v0", mine)
     assert kw["heading_tau"] == 5.0 and kw["backlash"] == tasks.PROTOTYPE["backlash"]
-    res = task_scores(gait, "Short-v0", episodes=n, seed=seed, env_kwargs=mine)
+    res = task_scores(gait, "Short-v0", episodes=n, seed=seed, env_kwargs=mine, window=1.0)
 
     envs = RollerRacerVectorEnv(n, max_episode_steps=steps, **kw)
     obs, info = envs.reset(seed=seed)
@@ -348,12 +348,14 @@ def test_task_scores_are_the_tasks_own_scores_of_the_same_episodes(monkeypatch):
     assert trunc.all()
     nominal = stroke["speed"]
     np.testing.assert_allclose(res["score"], tally.score(info["x"], info["y"], nominal), 1e-12)
-    # 500 steps (10 s) after step k0, and the last 500; their middles are 1000 steps apart
-    first, last = np.mean(psis[k0 : k0 + 500], axis=0), np.mean(psis[-500:], axis=0)
-    np.testing.assert_allclose(res["drift"], (last - first) / (1000 * 0.02 / 60), rtol=1e-9)
+    # 50 steps (1 s) after step k0, and the last 50; their middles are 250 steps apart
+    first, last = np.mean(psis[k0 : k0 + 50], axis=0), np.mean(psis[-50:], axis=0)
+    np.testing.assert_allclose(res["drift"], (last - first) / (250 * 0.02 / 60), rtol=1e-9)
     np.testing.assert_array_equal(res["bound"], info["bound"])
     assert np.all(np.abs(res["drift"]) > 0.1)  # the offsets turn the open-loop stroke
     with pytest.raises(ValueError, match="no score"):
         task_scores(gait, "RollerRacer-v0")
     with pytest.raises(ValueError, match="episodes"):
         task_scores(gait, "Short-v0", episodes=0)
+    with pytest.raises(ValueError, match="window"):
+        task_scores(gait, "Short-v0", episodes=1, window=3.5)  # longer than half of 6 s

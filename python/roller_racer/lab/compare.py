@@ -7,7 +7,8 @@ seconds of a `seconds`-long run), detects the period of its gait, and measures t
 baselines in the same env with the same measurement: the best family (5) gait under the
 env's limits (free period, and T = 1 s), the best sinusoids, and a bang-bang feedback gait
 (best threshold by a scan); then drives it on vehicles drawn around Table II and scores it
-against each vehicle's bound (``roller_racer.lab.robustness``). Writes <run>/report.md,
+against each vehicle's bound (``roller_racer.lab.robustness``), and an agent of a scored task
+on its task's own episodes (``roller_racer.lab.task_score``). Writes <run>/report.md,
 <run>/results.json, the learned policy's rollout (<run>/learned.npz: t, x, y, phi, phid, v1,
 psi, action, reward over the steps), PNG plots of the gaits, the trajectories of P, the
 speed over time and the robustness, and an animated GIF of the learned gait.
@@ -34,7 +35,9 @@ from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, analysis
 from roller_racer.gaits import TabulatedGait  # noqa: E402
 from roller_racer.lab import agents, robustness
 from roller_racer.lab.cli import UserError, output_dir, parse_dataclass  # noqa: E402
-from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS  # noqa: E402
+from roller_racer.lab.task_score import summary as task_summary
+from roller_racer.lab.task_score import task_scores
+from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS, TASKS  # noqa: E402
 
 
 @dataclass
@@ -58,6 +61,10 @@ class Args:
     """also drive the agent on vehicles within +-this of Table II (roller-racer robustness)"""
     robustness_vehicles: int = 32
     """how many vehicles for the robustness figures (0: none)"""
+    task_episodes: int = 64
+    """an agent of a scored task (RollerRacer-v1, RollerRacerRandom-v0,
+    RollerRacerPrototype-v0): its task's score on this many episodes (reset seeds 0..; 0:
+    none)"""
     export: str | None = None
     """write the agent to this folder in rl-zoo3's layout, with its config.yaml and a
     result.json (training/agents/<algo>/RollerRacer-v0_<id> for the committed agents)"""
@@ -101,6 +108,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             f"{run_dir} is an adaptive agent (roller_racer.lab.adaptive): --export writes "
             "SB3 agents; copy its folder instead"
         )
+    if args.task_episodes < 0:
+        raise UserError(f"--task-episodes must be >= 0, got {args.task_episodes}")
     if not 0 <= args.robustness_spread < 1:
         raise UserError(f"--robustness-spread must be in [0, 1), got {args.robustness_spread}")
     loaded = agents.load(run_dir, args.which)
@@ -167,6 +176,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         }
         robustness.plot(out / "robustness.png", rob)
         (out / "robustness.json").write_text(json.dumps(rob, indent=1))
+    task = agents.env_id_of(cfg)
+    if args.task_episodes > 0 and TASKS[task].scored:
+        print(f"  {task}: {args.task_episodes} episodes ...", flush=True)
+        res = task_scores(learned, task, args.task_episodes, 0, env_kwargs)
+        results["task"] = {
+            "id": task,
+            "episodes": args.task_episodes,
+            "seed": 0,
+            "summary": task_summary(res),
+            "scores": res["score"].tolist(),
+            "drifts": res["drift"].tolist(),
+        }
     results["measure_seconds"] = time.perf_counter() - t0
 
     plot_gaits(out / "gait.png", runs, baselines, dt, period, args)
@@ -325,6 +346,9 @@ def agent_result(res: dict[str, Any], run_dir: Path) -> dict[str, Any]:
         "ratio_to_bound": res["ratio_to_bound"],
         "bang_bang_steady_speed": b["bang_bang"]["steady_speed"],
         "robustness": res.get("robustness"),
+        "task": {k: v for k, v in res["task"].items() if k in ("id", "episodes", "seed", "summary")}
+        if "task" in res
+        else None,
         "training": res.get("training"),
         "source_run": str(run_dir),
     }
@@ -534,6 +558,17 @@ def write_report(path: Path, res: dict[str, Any]) -> None:
             for n, x in r["summary"].items()
         ]
         lines += ["", "![robustness](robustness.png)"]
+    if "task" in res:
+        t, x = res["task"], res["task"]["summary"]
+        lines += [
+            "",
+            f"## On {t['episodes']} episodes of {t['id']}",
+            "",
+            f"The task's own score (`info[\"score\"]` at each episode's end; reset seeds "
+            f"{t['seed']}..): median {x['median']:.3f}, 10th percentile {x['p10']:.3f}, worst "
+            f"{x['worst']:.3f}, mean {x['mean']:.3f}; the mean heading's drift over the scored "
+            f"part, median {x['drift_median']:.3f} rad/min.",
+        ]
     lines += [
         "",
         "![gaits](gait.png)",

@@ -49,12 +49,14 @@ def task_scores(
     episodes: int = 64,
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
+    window: float | None = None,
 ) -> dict[str, np.ndarray]:
     """Runs ``policy`` (batched, SB3's ``predict``, deterministic) on ``episodes`` episodes
     of the scored ``task`` at once, from reset seeds ``seed``, ``seed + 1``, ...; returns per
     episode ``score`` (its ``info["score"]`` at the end), ``drift`` (the mean heading's turn
     over the scored part, rad per minute; the module's docs) and ``bound`` (the vehicle's
-    own, m/s)."""
+    own, m/s). ``window`` (s, default ``WINDOW``): the length of the two averages of the
+    drift."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     kw = task_kwargs(task, env_kwargs)
@@ -62,9 +64,13 @@ def task_scores(
     # no time limit: the episode's last step is the task's, and nothing resets after it
     env = RollerRacerVectorEnv(episodes, max_episode_steps=None, **kw)
     begin = int(round(float(kw["score_from"]) / env.dt))
-    width = int(round(WINDOW / env.dt))
+    window = WINDOW if window is None else window
+    width = int(round(window / env.dt))
     if not 0 < 2 * width <= steps - begin:
-        raise ValueError(f"{task}'s scored part is shorter than two windows of {WINDOW} s")
+        raise ValueError(
+            f"window must be a whole number of steps, at most half of {task}'s scored part, "
+            f"got {window!r}"
+        )
     obs, info = env.reset(seed=seed)
 
     def psi() -> np.ndarray:
