@@ -206,6 +206,12 @@ class SteadySpeedEval(BaseCallback):
     worst, cvar10 or mean) keeps the best model by that statistic of the scores: for
     training on randomised vehicles, where the nominal vehicle's speed says little.
 
+    With ``task`` (a dict of ``id``, a scored task, ``episodes`` and optionally ``seed``,
+    default ``task_score.SELECT_SEED``) every evaluation also scores the policy on that many
+    of the task's own episodes, as the task scores them (``task_score.task_scores``), and
+    ``select="task.<stat>"`` keeps the best model by that statistic: for a task whose score
+    is not the robustness measure, as the prototype's (along the start heading).
+
     Also a callback of rl-zoo3's hyper-parameter files (``callback:``), with only ``every``,
     ``seconds`` and ``tail``: the env keywords are then the training env's and, without a
     ``run_dir``, the evaluations are logged (``eval/steady_speed``) but no model is saved.

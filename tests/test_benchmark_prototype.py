@@ -1,0 +1,110 @@
+"""roller-racer benchmark --task RollerRacerPrototype-v0: a run selected on some episodes and
+scored on others (against a tally of the task's score typed in here), its report, and the
+committed agent against its run's record. Needs the benchmark extra (rliable)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from extras import need  # noqa: E402, I001
+
+need("rliable")
+
+from roller_racer import RollerRacerVectorEnv, analysis, tasks  # noqa: E402
+from roller_racer.lab import agents, task_score  # noqa: E402
+from roller_racer.lab import benchmark_prototype as bp  # noqa: E402
+
+AGENTS = Path(__file__).resolve().parents[1] / "training" / "agents"
+RESULTS = Path(__file__).resolve().parents[1] / bp.RESULTS
+NOMINAL = analysis.optimal_stroke()["speed"]  # the task divides by Table II's bound
+
+
+def tally(
+    policy, kw: dict, seeds: list[int], steps: int, k0: int, noise: float = 0.0, clean: int = 0
+):
+    """The task's score typed in from docs/prototype.md: the displacement of P from step k0
+    to the end, projected on the heading psi of the reset, per second, over Table II's bound;
+    episodes of reset seeds ``seeds`` in one vector env, the observations of all but the
+    first ``clean`` with relative noise ``noise``."""
+    n = len(seeds)
+    env = RollerRacerVectorEnv(n, max_episode_steps=None, **kw)
+    obs, _ = env.reset(seed=seeds)
+    psi0 = np.array([env.state_dict(i)["psi"] for i in range(n)])
+    rng = np.random.default_rng(0)
+    state, start = None, np.ones(n, dtype=bool)
+    for k in range(1, steps + 1):
+        scale = 1 + noise * rng.standard_normal(obs.shape)
+        scale[:clean] = 1.0
+        o = obs * scale
+        act, state = policy.predict(
+            o.astype(np.float32), state=state, episode_start=start, deterministic=True
+        )
+        start[:] = False
+        obs, _, terminated, _, info = env.step(np.asarray(act, dtype=np.float32))
+        assert not terminated.any()
+        if k == k0:
+            x0, y0 = info["x"].copy(), info["y"].copy()
+    d = (info["x"] - x0) * np.cos(psi0) + (info["y"] - y0) * np.sin(psi0)
+    return d / ((steps - k0) * env.dt) / NOMINAL
+
+
+def test_a_run_is_selected_on_some_episodes_and_scored_on_others(tmp_path, monkeypatch):
+    """A short PPO run of the grid, on the task's keywords with 8 s episodes scored from 2 s:
+    its evaluations score the selection episodes (reset seeds 100000..), its result holds
+    the scores of the kept model on the reported episodes (0..2), which are the tally's;
+    the report's tables carry the run."""
+    short = tasks.Task(dict(tasks.TASKS[bp.TASK].kwargs, score_from=2.0), 400)
+    monkeypatch.setitem(tasks.TASKS, bp.TASK, short)
+    monkeypatch.setattr(task_score, "WINDOW", 1.0)
+    monkeypatch.setitem(bp.HELD_OUT, "episodes", 3)
+    small = "total_timesteps=1024,num_envs=2,eval.every=512,eval.seconds=4,eval.tail=2,"
+    small += "eval.task.episodes=2,"
+    small += "hyperparams.n_steps=256,hyperparams.batch_size=64,max_episode_steps=400"
+    path = bp.run_one("ppo", 0, str(tmp_path / "results"), str(tmp_path / "runs"), small)
+    r = json.loads(path.read_text())
+    assert path == tmp_path / "results" / "ppo" / "seed_0.json"
+    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (bp.TASK, "sb3", "ppo", 1024)
+    assert r["selection"]["stat"] == "task.mean"
+    assert [e["task"]["n"] for e in r["evaluations"]] == [2, 2]
+    assert r["held_out"] == {"episodes": 3, "seed": 0} and len(r["scores"]) == 3
+    policy, kw = agents.load(tmp_path / "runs" / "ppo" / "seed_0", "best")[:2]
+    assert kw["reward_axis"] == "start_heading"
+    want = tally(policy, task_score.task_kwargs(bp.TASK, kw), [0, 1, 2], 400, 100, clean=3)
+    np.testing.assert_allclose(r["scores"], want, rtol=1e-9)
+    assert r["summary"]["median"] == pytest.approx(np.median(r["scores"]))
+
+    report = tmp_path / "report.md"
+    summary = bp.write_report(tmp_path / "results", report)
+    assert summary["ppo"]["seeds"] == 1
+    assert summary["ppo"]["iqm"] == pytest.approx(np.mean(r["scores"]))  # 3 scores: none cut
+    text = report.read_text()
+    for mark in ("table", "references", "plots", "runs"):
+        assert f"<!-- benchmark-prototype-{mark} -->" in text
+    assert "| ppo | 0 |" in text and (tmp_path / "report" / "scores.png").is_file()
+
+
+def test_the_committed_agent_scores_what_its_run_recorded():
+    """The committed agent of RollerRacerPrototype-v0 is its benchmark run's kept model (its
+    config's seed names the result file): on the first six reported episodes, driven the
+    full 300 s, each score (the tally's) is the recorded one, within 1% of the range the
+    agent's scores take under rounding-level noise on its observations (where a path
+    wanders, that range is what another CPU's last bits can make of it)."""
+    agent = AGENTS / "ppo" / f"{bp.TASK}_1"
+    a = agents.locate(agent)
+    assert agents.env_id_of(a.cfg) == bp.TASK
+    recorded = json.loads((RESULTS / "ppo" / f"seed_{a.cfg['seed']}.json").read_text())
+    assert (recorded["env"], recorded["backend"]) == (bp.TASK, "sb3")
+    policy, kw = agents.load(agent)[:2]
+    n, copies = 6, 3
+    steps = tasks.TASKS[bp.TASK].max_episode_steps
+    k0 = int(round(tasks.SCORE_FROM / 0.02))
+    kwargs = task_score.task_kwargs(bp.TASK, kw)
+    scores = tally(policy, kwargs, list(range(n)) * copies, steps, k0, 1e-6, clean=n)
+    scores = scores.reshape(copies, n)
+    for i, s in enumerate(recorded["scores"][:n]):
+        lo, hi = scores[:, i].min(), scores[:, i].max()
+        assert lo - 0.01 * abs(lo) <= s <= hi + 0.01 * abs(hi), (i, s, lo, hi)
