@@ -288,6 +288,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         )
     ax.axhline(TARGET, color="k", lw=0.8, ls=":")
     ax.set_xscale("symlog", linthresh=0.1)
+    ax.set_xlim(left=0.0)
     ax.set_xlabel("|heading drift| over the last 100 s (rad/min)")
     ax.set_ylabel("score (progress along the start heading / nominal bound)")
     ax.legend(fontsize=7)
