@@ -125,3 +125,57 @@ def test_the_tune_seed_sweep_example_runs_one_trial_per_seed(tmp_path):
     rows = json.loads(run.stdout.strip().splitlines()[-1])
     assert [r["seed"] for r in rows] == [0, 1]
     assert all(r["env_steps"] == 512 * 4 and np.isfinite(r["steady_speed"]) for r in rows)
+
+
+def test_each_change_of_the_ablation_sets_what_it_names():
+    """``ppo_config(changes=...)``: each of the six changes sets SB3's value of what it names
+    and leaves the rest of the shipped config as it is; an unknown one is refused."""
+    base = rllib.ppo_config()
+    assert (base.use_kl_loss, base.grad_clip, base.vf_loss_coeff, base.clip_param) == (
+        True,
+        None,
+        1.0,
+        0.3,
+    )
+    assert base.env == rllib.ENV and not base.model_config.get("free_log_std", False)
+    want = {
+        "no_kl": ("use_kl_loss", False),
+        "grad_clip": ("grad_clip", 0.5),
+        "vf_coeff": ("vf_loss_coeff", 0.5),
+        "clip_0.2": ("clip_param", 0.2),
+    }
+    for change, (attr, value) in want.items():
+        c = rllib.ppo_config(changes=(change,))
+        assert getattr(c, attr) == value, change
+        for other, (a, _) in want.items():
+            if other != change:
+                assert getattr(c, a) == getattr(base, a), (change, other)
+        assert c.env == rllib.ENV and c.train_batch_size_per_learner == 8192
+    assert rllib.ppo_config(changes=("free_log_std",)).model_config["free_log_std"] is True
+    assert rllib.ppo_config(changes=("normalize_reward",)).env == rllib.ENV_NORMALIZED
+    assert set(rllib.CHANGES) == set(want) | {"free_log_std", "normalize_reward"}
+    with pytest.raises(ValueError, match="unknown change"):
+        rllib.ppo_config(changes=("nosuch",))
+
+
+def test_the_normalised_reward_env_steps_the_same_vehicles_and_scales_every_reward_alike():
+    """The env of ``normalize_reward`` is the native vector env under Gymnasium's
+    ``NormalizeReward``: its vehicles move as the plain env's do, and at each step every
+    env's reward is the plain one over one positive factor shared by all envs."""
+    import gymnasium as gym
+
+    import roller_racer
+
+    n = 4
+    norm = gym.make_vec(rllib.ENV_NORMALIZED, num_envs=n, vectorization_mode="vector_entry_point")
+    plain = roller_racer.RollerRacerVectorEnv(n)
+    norm.reset(seed=3), plain.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        _, r_norm, *_, i_norm = norm.step(a)
+        _, r_plain, *_, i_plain = plain.step(a)
+        np.testing.assert_array_equal(i_norm["x"], i_plain["x"])
+        ratio = r_plain / r_norm
+        assert np.all(ratio > 0) and np.allclose(ratio, ratio[0], rtol=1e-5)
+    assert abs(ratio[0] - 1.0) > 0.1  # it did normalise

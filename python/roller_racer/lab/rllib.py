@@ -40,6 +40,20 @@ from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
 
 #: The env id for RLlib: with its module, so that every env runner imports the package.
 ENV = "roller_racer:RollerRacer-v0"
+#: The same env with its rewards normalised (``rllib_env``), for the change
+#: ``normalize_reward``; the module prefix registers it in every env runner.
+ENV_NORMALIZED = "roller_racer.lab.rllib_env:RollerRacerNormalizedReward-v0"
+#: What RLlib's PPO does otherwise than SB3's (issue #30), each a change ``ppo_config`` can
+#: make to the shipped config, for the ablation of ``training/rllib_ablation.py``.
+CHANGES: dict[str, str] = {
+    "normalize_reward": "rewards over the running spread of the discounted return (SB3's "
+    "VecNormalize; Gymnasium's vector NormalizeReward, gamma 0.999)",
+    "no_kl": "no KL loss (RLlib: use_kl_loss with kl_coeff 0.2; SB3 has none)",
+    "free_log_std": "the log-std a free parameter per action (SB3's), not a network output",
+    "grad_clip": "gradients clipped to a global norm of 0.5 (SB3's max_grad_norm)",
+    "vf_coeff": "a value-loss weight of 0.5 (SB3's vf_coef; RLlib: 1)",
+    "clip_0.2": "a clip range of 0.2 (SB3's; RLlib: 0.3)",
+}
 
 
 class SteadySpeed(RLlibCallback):
@@ -72,14 +86,34 @@ def ppo_config(
     seed: int = 0,
     env_config: dict[str, Any] | None = None,
     eval_seconds: float = 200.0,
+    changes: tuple[str, ...] = (),
 ) -> PPOConfig:
-    """RLlib's PPO on RollerRacer-v0 with the native vector env in every env runner."""
+    """RLlib's PPO on RollerRacer-v0 with the native vector env in every env runner, with
+    ``changes`` (names of ``CHANGES``) made to it."""
+    unknown = [c for c in changes if c not in CHANGES]
+    if unknown:
+        raise ValueError(
+            f"unknown change(s) {', '.join(unknown)}; the changes: {', '.join(CHANGES)}"
+        )
     env_config = {"max_episode_steps": max_episode_steps, **(env_config or {})}
     rollout = 512 * num_envs_per_env_runner * max(1, num_env_runners)
     eval_steps = int(round(eval_seconds / float(env_config.get("dt", 0.02))))
+    training: dict[str, Any] = {}
+    if "no_kl" in changes:
+        training["use_kl_loss"] = False
+    if "grad_clip" in changes:
+        training |= {"grad_clip": 0.5, "grad_clip_by": "global_norm"}
+    if "vf_coeff" in changes:
+        training["vf_loss_coeff"] = 0.5
+    if "clip_0.2" in changes:
+        training["clip_param"] = 0.2
+    model: dict[str, Any] = {"fcnet_hiddens": [64, 64]}
+    if "free_log_std" in changes:
+        model["free_log_std"] = True
+    env = ENV_NORMALIZED if "normalize_reward" in changes else ENV
     return (
         PPOConfig()
-        .environment(ENV, env_config=env_config)
+        .environment(env, env_config=env_config)
         .env_runners(
             num_env_runners=num_env_runners,
             num_envs_per_env_runner=num_envs_per_env_runner,
@@ -96,8 +130,9 @@ def ppo_config(
             lambda_=0.98,
             lr=3e-4,
             vf_clip_param=1e6,  # the returns are not clipped (SB3 does not clip them)
+            **training,
         )
-        .rl_module(model_config={"fcnet_hiddens": [64, 64]})
+        .rl_module(model_config=model)
         .evaluation(
             evaluation_num_env_runners=0,
             evaluation_duration=1,
@@ -138,6 +173,9 @@ class Args:
     """CPUs of the local Ray (default: all)"""
     out: str = "runs/rllib"
     """where metrics.json and the checkpoint go (out/<seed>)"""
+    changes: str | None = None
+    """comma-separated changes to the shipped config, each a way RLlib's PPO differs from
+    SB3's: normalize_reward, no_kl, free_log_std, grad_clip, vf_coeff, clip_0.2"""
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -146,6 +184,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__, command="rllib")
     if args.iterations < 1:
         raise UserError(f"--iterations must be >= 1, got {args.iterations}")
+    changes = tuple(c.strip() for c in (args.changes or "").split(",") if c.strip())
+    unknown = [c for c in changes if c not in CHANGES]
+    if unknown:
+        raise UserError(
+            f"--changes: unknown {', '.join(unknown)} (the changes: {', '.join(CHANGES)})"
+        )
     output_dir(Path(args.out) / str(args.seed), "--out")
     if args.address:
         ray.init(address=args.address, log_to_driver=False)
@@ -157,6 +201,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             args.num_envs_per_env_runner,
             seed=args.seed,
             eval_seconds=args.eval_seconds,
+            changes=changes,
         )
         algo = config.build_algo()
         history = []
@@ -189,6 +234,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "num_env_runners": args.num_env_runners,
             "num_envs_per_env_runner": args.num_envs_per_env_runner,
             "seed": args.seed,
+            "changes": list(changes),
             "train_seconds": train_seconds,
             "env_steps": history[-1]["env_steps"],
             "env_steps_per_second": history[-1]["env_steps"] / train_seconds,

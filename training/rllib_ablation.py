@@ -1,0 +1,115 @@
+"""Which of RLlib's differences from SB3's PPO keep it from the bound (issue #30, item 1).
+
+Each variant is `roller-racer rllib` with some of ``rllib.CHANGES`` made to the shipped
+config: all of them together, and each one alone; every variant runs 1.5M env steps (183
+iterations of 16 envs x 512 steps) on 1 env runner, seed by seed. Resumable: a run whose
+result file is there is not run again, and ``--commit`` commits each result file as it is
+written. The table goes into docs/scale-out.md's section ``rllib-ablation``.
+
+    python training/rllib_ablation.py --seeds 0,1 --commit      (in the rllib environment)
+    python training/rllib_ablation.py --report-only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "training" / "experiments" / "rllib"
+PAGE = ROOT / "docs" / "scale-out.md"
+ITERATIONS = 183  # 183 x 8192 = 1.5M env steps
+
+
+def variants() -> dict[str, tuple[str, ...]]:
+    from roller_racer.lab.rllib import CHANGES
+
+    out: dict[str, tuple[str, ...]] = {"all": tuple(CHANGES)}
+    out |= {c: (c,) for c in CHANGES}
+    return out | {"shipped": ()}
+
+
+def run(variant: str, changes: tuple[str, ...], seed: int, runs: Path) -> dict[str, Any]:
+    from roller_racer import analysis
+    from roller_racer.lab import rllib
+    from roller_racer.lab.grid import machine
+
+    bound = analysis.optimal_stroke()["speed"]  # Table II's best stroke, the bound (m/s)
+
+    argv = ["--iterations", str(ITERATIONS), "--seed", str(seed), "--num-cpus", "2"]
+    argv += ["--out", str(runs / variant)]
+    if changes:
+        argv += ["--changes", ",".join(changes)]
+    m = rllib.main(argv)
+    return {
+        "env": rllib.ENV_NORMALIZED if "normalize_reward" in changes else rllib.ENV,
+        "backend": "rllib",
+        "variant": variant,
+        "changes": list(changes),
+        "seed": seed,
+        "iterations": ITERATIONS,
+        "env_steps": m["env_steps"],
+        "train_seconds": m["train_seconds"],
+        "steady_speed": m["steady_speed"],
+        "bound": bound,
+        "of_bound": m["steady_speed"] / bound,
+        "machine": machine(),
+    }
+
+
+def report() -> None:
+    from roller_racer.sections import fill_page
+
+    rows = [
+        "| variant | changes | seeds | steady speed (m/s), each seed | of the bound (median) |"
+        " env steps | training s (median) |",
+        "|---|---|---:|---|---:|---:|---:|",
+    ]
+    for variant, changes in variants().items():
+        files = sorted((RESULTS / variant).glob("seed_*.json"))
+        if not files:
+            continue
+        rs = [json.loads(f.read_text()) for f in files]
+        speeds = ", ".join(f"{r['steady_speed']:.3f}" for r in rs)
+        rows.append(
+            f"| {variant} | {', '.join(changes) or '-'} | {len(rs)} | {speeds} | "
+            f"{np.median([r['of_bound'] for r in rs]):.3f} | {rs[0]['env_steps']:,} | "
+            f"{np.median([r['train_seconds'] for r in rs]):.0f} |"
+        )
+    fill_page(PAGE, {"rllib-ablation": "\n".join(rows)})
+    print(f"wrote {PAGE}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--variants", default=None, help="comma-separated (default: all)")
+    ap.add_argument("--runs", default="runs/rllib-ablation")
+    ap.add_argument("--commit", action="store_true")
+    ap.add_argument("--report-only", action="store_true")
+    args = ap.parse_args(argv)
+    if not args.report_only:
+        from roller_racer.lab.grid import commit, write_json
+
+        chosen = variants()
+        if args.variants:
+            chosen = {v: chosen[v] for v in args.variants.split(",")}
+        for seed in [int(s) for s in args.seeds.split(",")]:
+            for variant, changes in chosen.items():
+                path = RESULTS / variant / f"seed_{seed}.json"
+                if path.is_file():
+                    continue
+                result = run(variant, changes, seed, Path(args.runs))
+                write_json(path, result)
+                print(f"[ablation] {variant} seed {seed}: {result['of_bound']:.3f}", flush=True)
+                if args.commit:
+                    commit(path, f"rllib ablation: {variant} seed {seed}")
+    report()
+
+
+if __name__ == "__main__":
+    main()
