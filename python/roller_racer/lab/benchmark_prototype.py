@@ -153,10 +153,6 @@ def run_one(entry: str, seed: int, results: str, runs_dir: str, overrides: str |
     return path
 
 
-def _slug(name: str) -> str:
-    return "".join(c if c.isalnum() else "_" for c in name).strip("_").lower()
-
-
 def nominal_stroke() -> tuple[Any, dict[str, Any]]:
     """Table II's best stroke as a policy, and the env keywords it is driven with."""
     from roller_racer import analysis
@@ -172,13 +168,13 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
     import torch
 
     from roller_racer.lab import agents
-    from roller_racer.lab.grid import machine
+    from roller_racer.lab.grid import machine, reference_path
     from roller_racer.lab.grid import write_json as _write_json
 
     torch.set_num_threads(1)
     written = []
     for name, source in REFERENCES.items():
-        path = results / "references" / f"{_slug(name)}.json"
+        path = reference_path(results, name)
         if path.is_file():
             continue
         if source == "nominal_stroke":
@@ -219,14 +215,9 @@ def load_results(results: Path) -> dict[str, list[dict[str, Any]]]:
 
 def load_references(results: Path) -> list[dict[str, Any]]:
     """The measured reference rows, in REFERENCES' order."""
-    import json
+    from roller_racer.lab import grid
 
-    out = []
-    for name in REFERENCES:
-        p = results / "references" / f"{_slug(name)}.json"
-        if p.is_file():
-            out.append(json.loads(p.read_text()))
-    return out
+    return grid.load_references(results, REFERENCES)
 
 
 def summarise(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:

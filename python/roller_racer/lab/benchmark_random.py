@@ -274,23 +274,19 @@ def run_one(
     return path
 
 
-def _slug(name: str) -> str:
-    return "".join(c if c.isalnum() else "_" for c in name).strip("_").lower()
-
-
 def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
     """Measures the reference rows that have no result file yet (an agent's folder that is
     not there, as outside the repository, is left out); returns the files written."""
     import torch
 
     from roller_racer.lab import robustness
-    from roller_racer.lab.grid import machine
+    from roller_racer.lab.grid import machine, reference_path
     from roller_racer.lab.grid import write_json as _write_json
 
     torch.set_num_threads(1)
     written = []
     for name, source in REFERENCES.items():
-        path = results / "references" / f"{_slug(name)}.json"
+        path = reference_path(results, name)
         if path.is_file():
             continue
         t0 = time.perf_counter()
@@ -340,12 +336,9 @@ def load_results(results: Path) -> dict[str, list[dict[str, Any]]]:
 
 def load_references(results: Path) -> list[dict[str, Any]]:
     """The measured reference rows, in REFERENCES' order."""
-    out = []
-    for name in REFERENCES:
-        path = results / "references" / f"{_slug(name)}.json"
-        if path.is_file():
-            out.append(json.loads(path.read_text()))
-    return out
+    from roller_racer.lab import grid
+
+    return grid.load_references(results, REFERENCES)
 
 
 def meets(run: dict[str, Any]) -> bool:

@@ -76,6 +76,22 @@ def load_results(results: Path, grid: Iterable[str]) -> dict[str, list[dict[str,
     return out
 
 
+def reference_path(results: Path, name: str) -> Path:
+    """The result file of the reference row ``name`` under ``results``."""
+    slug = "".join(c if c.isalnum() else "_" for c in name).strip("_").lower()
+    return results / "references" / f"{slug}.json"
+
+
+def load_references(results: Path, names: Iterable[str]) -> list[dict[str, Any]]:
+    """The measured reference rows of ``names`` under ``results``, in that order."""
+    out = []
+    for name in names:
+        path = reference_path(results, name)
+        if path.is_file():
+            out.append(json.loads(path.read_text()))
+    return out
+
+
 def iqm(x: np.ndarray) -> float:
     """rliable's interquartile mean of scores (n_runs, n_tasks)."""
     from rliable import metrics
