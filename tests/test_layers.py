@@ -44,6 +44,8 @@ LIBRARY = {
     "sections",
     "tasks",
 }
+#: lab modules that were born in the lab (after the split), so they have no old name
+BORN_IN_LAB = {"benchmark_prototype", "rllib_env", "task_score"}
 
 
 def _modules() -> dict[str, Path]:
@@ -112,8 +114,10 @@ def test_every_module_of_the_package_is_either_library_or_lab():
     top = {p.stem for p in PACKAGE.glob("*.py")}
     assert top == LIBRARY, f"a module outside the lab that is not in LIBRARY: {top ^ LIBRARY}"
     lab = {m for m in MODULES if m.startswith("lab")}
-    # the lab as the issue lists it: if a module is added, say which side it is on
-    assert lab == {"lab"} | {f"lab.{m}" for m in roller_racer.MOVED_TO_LAB}
+    # the lab as the issue lists it, and the modules added since: if a module is added, say
+    # which side it is on
+    assert not BORN_IN_LAB & roller_racer.MOVED_TO_LAB
+    assert lab == {"lab"} | {f"lab.{m}" for m in roller_racer.MOVED_TO_LAB | BORN_IN_LAB}
 
 
 def test_no_library_module_imports_the_lab_even_inside_a_function():
