@@ -48,7 +48,7 @@ def test_the_steady_speed_callback_measures_the_tail_displacement():
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
 
@@ -58,10 +58,18 @@ def test_ppo_trains_with_the_native_vector_env_in_an_env_runner(local_ray):
     algo = config.build_algo()
     try:
         remote = algo.env_runner_group.foreach_env_runner(
-            lambda r: (type(r.env.unwrapped).__name__, r.env.num_envs, r.env.unwrapped.spec.id),
+            lambda r: (
+                type(r.env).__name__,
+                type(r.env.unwrapped).__name__,
+                r.env.num_envs,
+                r.env.unwrapped.spec.id,
+            ),
             local_env_runner=False,
         )
-        assert remote == [("RollerRacerVectorEnv", 4, "RollerRacer-v0")]
+        # the shipped config: the native vector env under Gymnasium's NormalizeReward
+        assert remote == [
+            ("NormalizeReward", "RollerRacerVectorEnv", 4, "RollerRacerNormalizedReward-v0")
+        ]
         before = {k: v.copy() for k, v in algo.get_module().get_state().items()}
         steps = []
         for _ in range(2):
@@ -73,6 +81,10 @@ def test_ppo_trains_with_the_native_vector_env_in_an_env_runner(local_ray):
         speed = rllib.evaluate(algo)
         # a speed was logged (the callback measured the episode: test above); NaN if none
         assert np.isfinite(speed)
+        # the evaluation episode is eval_seconds long (70 s / 0.02 s), not a training
+        # episode (5000 steps): RLlib had run it on the training runner's env
+        r = algo.evaluate()["env_runners"]
+        assert r["episode_len_mean"] == 3500 and r["num_episodes"] == 1
     finally:
         algo.stop()
 
@@ -130,7 +142,9 @@ def test_the_tune_seed_sweep_example_runs_one_trial_per_seed(tmp_path):
 def test_each_change_of_the_ablation_sets_what_it_names():
     """``ppo_config(changes=...)``: each of the six changes sets SB3's value of what it names
     and leaves the rest of the shipped config as it is; an unknown one is refused."""
-    base = rllib.ppo_config()
+    base = rllib.ppo_config(changes=())
+    assert rllib.ppo_config().env == rllib.ENV_NORMALIZED  # the shipped config: SHIPPED
+    assert rllib.SHIPPED == ("normalize_reward",)
     assert (base.use_kl_loss, base.grad_clip, base.vf_loss_coeff, base.clip_param) == (
         True,
         None,
@@ -138,6 +152,8 @@ def test_each_change_of_the_ablation_sets_what_it_names():
         0.3,
     )
     assert base.env == rllib.ENV and not base.model_config.get("free_log_std", False)
+    # separate policy and value networks, as SB3's: RLlib's PPOConfig has them already
+    assert base.model_config["vf_share_layers"] is False
     want = {
         "no_kl": ("use_kl_loss", False),
         "grad_clip": ("grad_clip", 0.5),

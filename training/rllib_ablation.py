@@ -26,11 +26,13 @@ ITERATIONS = 183  # 183 x 8192 = 1.5M env steps
 
 
 def variants() -> dict[str, tuple[str, ...]]:
+    """The six changes issue #30 names together, each change alone, and none (RLlib's PPO
+    as it is, the config shipped before the ablation)."""
     from roller_racer.lab.rllib import CHANGES
 
-    out: dict[str, tuple[str, ...]] = {"all": tuple(CHANGES)}
+    out: dict[str, tuple[str, ...]] = {"issue_six": tuple(CHANGES)}
     out |= {c: (c,) for c in CHANGES}
-    return out | {"shipped": ()}
+    return out | {"none": ()}
 
 
 def run(variant: str, changes: tuple[str, ...], seed: int, runs: Path) -> dict[str, Any]:
@@ -42,8 +44,7 @@ def run(variant: str, changes: tuple[str, ...], seed: int, runs: Path) -> dict[s
 
     argv = ["--iterations", str(ITERATIONS), "--seed", str(seed), "--num-cpus", "2"]
     argv += ["--out", str(runs / variant)]
-    if changes:
-        argv += ["--changes", ",".join(changes)]
+    argv += ["--changes", ",".join(changes) or "none"]
     m = rllib.main(argv)
     return {
         "env": rllib.ENV_NORMALIZED if "normalize_reward" in changes else rllib.ENV,
@@ -57,8 +58,46 @@ def run(variant: str, changes: tuple[str, ...], seed: int, runs: Path) -> dict[s
         "steady_speed": m["steady_speed"],
         "bound": bound,
         "of_bound": m["steady_speed"] / bound,
+        "evaluation": EVALUATION,
+        "checkpoint": str(runs / variant / str(seed) / "checkpoint"),
         "machine": machine(),
     }
+
+
+#: the evaluation of every result: one episode of 200 s from rest, the speed over its last 60 s
+EVALUATION = {"seconds": 200.0, "tail": 60.0}
+
+
+def remeasure(path: Path) -> dict[str, Any] | None:
+    """A result measured before the evaluation was fixed (RLlib had ignored the evaluation
+    config: the speed was over [40, 100] s of a 100 s episode) measured again from its run's
+    checkpoint with the fixed ``rllib.evaluate``; the first figure is kept beside it. None
+    where its checkpoint is not on this machine."""
+    import ray
+
+    from roller_racer.lab import rllib
+
+    r = json.loads(path.read_text())
+    ck = Path(r.get("checkpoint") or "/nonexistent")
+    if not ck.is_dir():
+        found = sorted(Path("runs").glob(f"rllib-ablation*/{r['variant']}/{r['seed']}/checkpoint"))
+        if r["variant"] == "issue_six":  # (its runs' directory was named "all")
+            found += sorted(Path("runs").glob(f"rllib-ablation*/all/{r['seed']}/checkpoint"))
+        if not found:
+            return None
+        ck = found[0]
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        algo = rllib.ppo_config(seed=r["seed"], changes=tuple(r["changes"])).build_algo()
+        algo.restore_from_path(str(ck.resolve()))
+        speed = rllib.evaluate(algo)
+        algo.stop()
+    finally:
+        ray.shutdown()
+    first = {"steady_speed": r["steady_speed"], "of_bound": r["of_bound"], "episode_seconds": 100.0}
+    r |= {"steady_speed": speed, "of_bound": speed / r["bound"], "evaluation": EVALUATION}
+    r |= {"checkpoint": str(ck), "first_measurement": first}
+    return r
 
 
 def report() -> None:
@@ -91,8 +130,26 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--runs", default="runs/rllib-ablation")
     ap.add_argument("--commit", action="store_true")
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument(
+        "--remeasure", action="store_true", help="measure the results of before the fix again"
+    )
     args = ap.parse_args(argv)
-    if not args.report_only:
+    if args.remeasure:
+        from roller_racer.lab.grid import commit, write_json
+
+        for path in sorted(RESULTS.glob("*/seed_*.json")):
+            if "evaluation" in json.loads(path.read_text()):
+                continue
+            r = remeasure(path)
+            if r is None:
+                print(f"[ablation] {path}: no checkpoint here, left as it is", flush=True)
+                continue
+            write_json(path, r)
+            first = r["first_measurement"]["of_bound"]
+            print(f"[ablation] {path}: {first:.3f} -> {r['of_bound']:.3f}", flush=True)
+            if args.commit:
+                commit(path, f"rllib ablation: {r['variant']} seed {r['seed']} measured again")
+    elif not args.report_only:
         from roller_racer.lab.grid import commit, write_json
 
         chosen = variants()

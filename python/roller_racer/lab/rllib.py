@@ -1,6 +1,6 @@
 """Ray RLlib (the new API stack) on the native vector env.
 
-    roller-racer rllib --iterations 75                      (a local Ray: ray.init())
+    roller-racer rllib                                      (a local Ray of its own)
     ray start --head --num-cpus 2 && roller-racer rllib --address auto
     python training/rllib_seeds.py --seeds 0 1 2            (a Ray Tune seed sweep)
 
@@ -56,6 +56,14 @@ CHANGES: dict[str, str] = {
 }
 
 
+#: the changes the shipped config makes (``roller-racer rllib`` with no ``--changes``): the
+#: ablation of ``training/rllib_ablation.py`` found the reward's scale to be what mattered
+SHIPPED: tuple[str, ...] = ("normalize_reward",)
+
+#: an evaluation interval, in iterations, that no run reaches
+NEVER = 2**31 - 1
+
+
 class SteadySpeed(RLlibCallback):
     """Logs ``steady_speed``: an episode's net displacement of P over its last ``tail``
     seconds, over that time; episodes shorter than the tail log nothing."""
@@ -86,10 +94,11 @@ def ppo_config(
     seed: int = 0,
     env_config: dict[str, Any] | None = None,
     eval_seconds: float = 200.0,
-    changes: tuple[str, ...] = (),
+    changes: tuple[str, ...] | None = None,
 ) -> PPOConfig:
     """RLlib's PPO on RollerRacer-v0 with the native vector env in every env runner, with
-    ``changes`` (names of ``CHANGES``) made to it."""
+    ``changes`` (names of ``CHANGES``; default ``SHIPPED``) made to RLlib's defaults."""
+    changes = SHIPPED if changes is None else changes
     unknown = [c for c in changes if c not in CHANGES]
     if unknown:
         raise ValueError(
@@ -134,6 +143,11 @@ def ppo_config(
         )
         .rl_module(model_config=model)
         .evaluation(
+            # RLlib builds the evaluation runner (the driver's own, with evaluation_config)
+            # only where an interval is set: without one, evaluate() drove the training
+            # runner's env (100 s episodes) and the speed was over [40, 100] s, not the last
+            # 60 s of eval_seconds. NEVER does not come: the evaluations are evaluate()'s.
+            evaluation_interval=NEVER,
             evaluation_num_env_runners=0,
             evaluation_duration=1,
             evaluation_duration_unit="episodes",
@@ -149,16 +163,22 @@ def ppo_config(
 
 
 def evaluate(algo: Any) -> float:
-    """The deterministic policy's steady speed: one evaluation episode from rest."""
+    """The deterministic policy's steady speed: one evaluation episode from rest, of the
+    config's evaluation length (checked: RLlib drops an evaluation config it has no
+    evaluation runner for, without a word)."""
     result = algo.evaluate()
     runners = result.get("env_runners", result)
+    want = algo.evaluation_config.env_config["max_episode_steps"]
+    got = runners.get("episode_len_mean")
+    if got != want:
+        raise RuntimeError(f"the evaluation episode ran {got} steps, not the configured {want}")
     return float(runners.get("steady_speed", float("nan")))
 
 
 @dataclass
 class Args:
-    iterations: int = 75
-    """training iterations (one rollout of 512 steps per env each)"""
+    iterations: int = 183
+    """training iterations (one rollout of 512 steps per env each; 183: 1.5M env steps)"""
     num_env_runners: int = 1
     """env runner processes"""
     num_envs_per_env_runner: int = 16
@@ -173,9 +193,10 @@ class Args:
     """CPUs of the local Ray (default: all)"""
     out: str = "runs/rllib"
     """where metrics.json and the checkpoint go (out/<seed>)"""
-    changes: str | None = None
-    """comma-separated changes to the shipped config, each a way RLlib's PPO differs from
-    SB3's: normalize_reward, no_kl, free_log_std, grad_clip, vf_coeff, clip_0.2"""
+    changes: str = ",".join(SHIPPED)
+    """comma-separated changes to RLlib's PPO, each a way it differs from SB3's:
+    normalize_reward, no_kl, free_log_std, grad_clip, vf_coeff, clip_0.2; none:
+    RLlib's PPO as it is (the ablation's baseline)"""
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -184,7 +205,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__, command="rllib")
     if args.iterations < 1:
         raise UserError(f"--iterations must be >= 1, got {args.iterations}")
-    changes = tuple(c.strip() for c in (args.changes or "").split(",") if c.strip())
+    given = [c.strip() for c in args.changes.split(",") if c.strip()]
+    changes = () if given == ["none"] else tuple(given)
     unknown = [c for c in changes if c not in CHANGES]
     if unknown:
         raise UserError(
@@ -194,7 +216,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.address:
         ray.init(address=args.address, log_to_driver=False)
     else:
-        ray.init(num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
+        # a Ray of its own, even where a cluster runs on this machine (ray.init() would join it)
+        ray.init(
+            address="local", num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False
+        )
     try:
         config = ppo_config(
             args.num_env_runners,
