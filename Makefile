@@ -151,10 +151,12 @@ wheel-test: dist postgres
 floor-test: dist
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 
-# RLlib's tests and the env's, on the gymnasium Ray pins
-RLLIB_TESTS := tests/test_rllib.py tests/test_env.py
+# RLlib's tests, the Ray cluster's and the env's, on the gymnasium Ray pins; the environment
+# that has Ray has what a benchmark run and a tuning worker need too (one cluster runs all)
+RLLIB_TESTS := tests/test_rllib.py tests/test_ray_cluster.py tests/test_env.py
+RAY_EXTRAS := rllib,train,benchmark,tune
 rllib-test: dist
-	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
+	$(call wheel_suite,$(RLLIB_VENV),$(RAY_EXTRAS),,$(RLLIB_TESTS))
 
 # make test's two lanes, on the wheel make test has built (each suite's own target would
 # build it again). The wheel waits for the linters (a lint error stops make test before the
@@ -165,7 +167,7 @@ newest-lane: linted-dist postgres
 	$(call wheel_suite,$(WHEEL_VENV),$(EXTRAS),,tests,stubs)
 older-lane: rust-checks linted-dist
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
-	$(call wheel_suite,$(RLLIB_VENV),rllib,,$(RLLIB_TESTS))
+	$(call wheel_suite,$(RLLIB_VENV),$(RAY_EXTRAS),,$(RLLIB_TESTS))
 # (cargo is not given the jobserver of make -j2: it would warn that it cannot open it; it runs
 # at a lower priority than the wheel's build, which the first lane waits for)
 rust-checks: $(DEPS)

@@ -36,7 +36,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,7 +47,7 @@ from roller_racer.lab.cli import UserError, output_dir, output_file, parse_datac
 from roller_racer.lab.grid import THRESHOLDS as THRESHOLDS  # (in grid, imported from here too)
 from roller_racer.lab.grid import bootstrap_seed as _bootstrap_seed
 from roller_racer.lab.grid import commit as _commit
-from roller_racer.lab.grid import iqm, iqm_columns, machine, time_to
+from roller_racer.lab.grid import iqm, iqm_columns, machine, run_grid, time_to
 from roller_racer.lab.grid import write_json as _write_json
 from roller_racer.sections import fill_page
 from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS
@@ -535,6 +534,10 @@ class Args:
     """seeds like 0-4 or 0,2,5 (default: each entry's own count from 0)"""
     jobs: int = 1
     """runs at a time (one core each)"""
+    ray_address: str | None = None
+    """a Ray cluster (ADDRESS as `ray start` printed it, or auto): each run a Ray task with one
+    CPU, as many at once as the cluster has CPUs (--jobs is then the cluster's); this
+    process writes and commits the result files as they come"""
     results: str | None = None
     """where the result files go (<results>/<entry>/seed_<s>.json; default:
     training/benchmark, and training/benchmark/<task> for another task)"""
@@ -612,18 +615,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             print(f"{e}: {len(done)} of {len(seeds)} seeds done", flush=True)
         os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(args.jobs)
         t0 = time.perf_counter()
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            futures = [
-                pool.submit(
-                    run_one, e, s, str(results), args.runs_dir, args.set, args.robustness_vehicles
-                )
-                for e, s in todo
-            ]
-            for (e, s), f in zip(todo, futures, strict=True):
-                path = f.result()
-                print(f"[benchmark] {e} seed {s} done -> {path}", flush=True)
-                if args.commit:
-                    _commit(path, f"benchmark: {e} seed {s}")
+
+        def finished(e: str, s: int, path: Path) -> None:
+            print(f"[benchmark] {e} seed {s} done -> {path}", flush=True)
+            if args.commit:
+                _commit(path, f"benchmark: {e} seed {s}")
+
+        # (forked: nothing has run in this process yet, and a run sees what a test patched)
+        rest = (args.runs_dir, args.set, args.robustness_vehicles)
+        run_grid(todo, run_one, rest, results, args.jobs, finished, args.ray_address)
         print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
     return write_report(results, Path(args.report))
 
@@ -660,5 +660,7 @@ def _main_task(args: Args) -> dict[str, Any]:
             for path in br.measure_references(results):
                 if args.commit:
                     _commit(path, f"benchmark {args.task}: reference {path.stem}")
-        br.run_grid(entries, chosen, results, runs_dir, args.set, args.commit, args.jobs)
+        br.run_grid(
+            entries, chosen, results, runs_dir, args.set, args.commit, args.jobs, args.ray_address
+        )
     return br.write_report(results, report)

@@ -365,13 +365,12 @@ def run_grid(
     overrides: str | None,
     commit: bool,
     jobs: int,
+    ray_address: str | None = None,
 ) -> None:
     """Runs the runs of ``entries`` (each its own seeds, or ``seeds``) that have no result
-    file, seed by seed, ``jobs`` at a time; with ``commit`` commits each result file as it
-    comes."""
-    from concurrent.futures import ProcessPoolExecutor
-
-    from roller_racer.lab.grid import commit as _commit
+    file, seed by seed, ``jobs`` at a time or on the Ray cluster at ``ray_address``
+    (``grid.run_grid``); with ``commit`` commits each result file as it comes."""
+    from roller_racer.lab import grid
 
     todo: list[tuple[str, int]] = []
     for e in entries:
@@ -382,13 +381,21 @@ def run_grid(
     todo.sort(key=lambda es: es[1])  # seed by seed: a grid cut off covers every entry
     os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(jobs)
     t0 = time.perf_counter()
+
+    def finished(e: str, s: int, path: Path) -> None:
+        print(f"[benchmark] {TASK} {e} seed {s} done -> {path}", flush=True)
+        if commit:
+            grid.commit(path, f"benchmark {TASK}: {e} seed {s}")
+
     # spawned, not forked: the parent has measured the references by then (torch's threads)
-    spawn = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool:
-        futures = [pool.submit(run_one, e, s, str(results), runs_dir, overrides) for e, s in todo]
-        for (e, s), f in zip(todo, futures, strict=True):
-            path = f.result()
-            print(f"[benchmark] {TASK} {e} seed {s} done -> {path}", flush=True)
-            if commit:
-                _commit(path, f"benchmark {TASK}: {e} seed {s}")
+    grid.run_grid(
+        todo,
+        run_one,
+        (runs_dir, overrides),
+        results,
+        jobs,
+        finished,
+        ray_address,
+        mp_context=multiprocessing.get_context("spawn"),
+    )
     print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)

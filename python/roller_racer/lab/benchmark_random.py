@@ -555,32 +555,33 @@ def run_grid(
     overrides: str | None,
     commit: bool,
     jobs: int,
+    ray_address: str | None = None,
 ) -> None:
-    """Runs ``plan``'s runs, ``jobs`` at a time (``can_start`` holds an ablation back), and
-    with ``commit`` commits each result file as it comes."""
-    from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-
-    from roller_racer.lab.grid import commit as _commit
+    """Runs ``plan``'s runs, ``jobs`` at a time or on the Ray cluster at ``ray_address``
+    (``grid.run_grid``; ``can_start`` holds an ablation back), and with ``commit`` commits
+    each result file as it comes."""
+    from roller_racer.lab import grid
 
     pending = plan(entries, seeds, results)
-    n = len(pending)
     os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(jobs)
     t0 = time.perf_counter()
+
+    def done(e: str, s: int, path: Path) -> None:
+        print(f"[benchmark] {TASK} {e} seed {s} done -> {path}", flush=True)
+        if commit:
+            grid.commit(path, f"benchmark {TASK}: {e} seed {s}")
+
     # spawned, not forked: the parent has measured the references by then, and a child
     # forked from a process whose torch and kernel threads ran hangs on their locks
-    spawn = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool:
-        running: dict[Future[Path], tuple[str, int]] = {}
-        while pending or running:
-            for e, s in list(pending):
-                if len(running) < jobs and can_start(e, s, pending, list(running.values())):
-                    pending.remove((e, s))
-                    running[pool.submit(run_one, e, s, str(results), runs_dir, overrides)] = (e, s)
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for f in finished:
-                e, s = running.pop(f)
-                path = f.result()
-                print(f"[benchmark] {TASK} {e} seed {s} done -> {path}", flush=True)
-                if commit:
-                    _commit(path, f"benchmark {TASK}: {e} seed {s}")
-    print(f"{n} runs in {time.perf_counter() - t0:.0f} s", flush=True)
+    grid.run_grid(
+        pending,
+        run_one,
+        (runs_dir, overrides),
+        results,
+        jobs,
+        done,
+        ray_address,
+        can_start,
+        multiprocessing.get_context("spawn"),
+    )
+    print(f"{len(pending)} runs in {time.perf_counter() - t0:.0f} s", flush=True)

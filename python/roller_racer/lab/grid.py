@@ -1,6 +1,7 @@
-"""What the two benchmark grids share (``roller_racer.lab.benchmark`` on the nominal task and
-``roller_racer.lab.benchmark_random`` on RollerRacerRandom-v0): the machine a run was measured
-on, the time to a threshold, result files written whole and committed one by one, and
+"""What the benchmark grids share (``roller_racer.lab.benchmark`` on the nominal task,
+``benchmark_random`` on RollerRacerRandom-v0, ``benchmark_prototype`` on the prototype): the
+machine a run was measured on, the time to a threshold, result files written whole and
+committed one by one, the runs' scheduling (local processes or Ray tasks, ``run_grid``), and
 rliable's IQM with a seeded bootstrap."""
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import os
 import platform
 import subprocess
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -141,3 +142,111 @@ def commit(path: Path, message: str, tries: int = 10) -> None:
         if k == tries - 1:
             raise UserError(f"could not commit {path}: {add.stderr.strip()}")
         time.sleep(3.0)
+
+
+#: a run of a grid: (entry, seed)
+Run = tuple[str, int]
+#: how many times Ray starts a run again whose worker or node died (not a run that raised)
+RAY_RETRIES = 3
+
+
+def _ray_run(run_one: Callable[..., Path], entry: str, seed: int, rest: Sequence[Any]) -> dict:
+    """One run of a grid as a Ray task: ``run_one(entry, seed, <a scratch dir>, *rest)``
+    trains it on this node, and its result comes back to the driver, which writes it (the
+    node's disk may not be the driver's). The result's ``machine`` names the node. A run
+    that Ray starts again after its node died starts over: its run directory (under
+    ``rest[0]``) is emptied first. The run directory's ``node.json`` names the node."""
+    import shutil
+    import tempfile
+
+    import ray
+
+    node = ray.get_runtime_context().get_node_id()
+    cpus = next((n["Resources"].get("CPU", 1) for n in ray.nodes() if n["NodeID"] == node), 1)
+    os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(int(cpus))  # the runs at once on this node
+    run_dir = Path(rest[0]) / entry / f"seed_{seed}"
+    shutil.rmtree(run_dir, ignore_errors=True)
+    here = {"node": node, "node_ip": ray.util.get_node_ip_address()}
+    write_json(run_dir / "node.json", here)  # where the run's models are
+    with tempfile.TemporaryDirectory() as scratch:
+        data = json.loads(Path(run_one(entry, seed, scratch, *rest)).read_text())
+    data["machine"] = {**data["machine"], **here}
+    return data
+
+
+def run_grid(
+    todo: list[Run],
+    run_one: Callable[..., Path],
+    rest: Sequence[Any],
+    results: Path,
+    jobs: int,
+    done: Callable[[str, int, Path], None],
+    ray_address: str | None = None,
+    can_start: Callable[[str, int, list[Run], list[Run]], bool] | None = None,
+    mp_context: Any = None,
+) -> None:
+    """Runs ``todo``, each as ``run_one(entry, seed, results, *rest)`` (which writes
+    ``results/<entry>/seed_<seed>.json`` and returns its path), and calls ``done(entry,
+    seed, path)`` as each one finishes, in the order they finish. ``can_start(entry, seed,
+    pending, running)`` may hold a run back until others are through.
+
+    Without ``ray_address`` the runs are local processes, ``jobs`` at a time (``mp_context``:
+    the pool's). With it they are Ray tasks on that cluster (one CPU each, as many at once
+    as it has CPUs; a run whose node died is retried, ``RAY_RETRIES`` times): the driver
+    writes each result file as it comes back, so that a grid on a cluster resumes as a local
+    one does, and no file is written twice. The runs' directories (``rest[0]``) are on the
+    node that ran them, under the same path."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
+    from concurrent.futures import wait as wait_futures
+
+    pending = list(todo)
+    running: dict[Any, Run] = {}
+    if ray_address is None:
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp_context)
+
+        def submit(e: str, s: int) -> Any:
+            return pool.submit(run_one, e, s, str(results), *rest)
+
+        def finished() -> list[Any]:
+            return list(wait_futures(running, return_when=FIRST_COMPLETED)[0])
+
+        def path_of(handle: Any, e: str, s: int) -> Path:
+            return Path(handle.result())
+
+        slots = jobs
+    else:
+        import ray
+
+        ray.init(address=ray_address, log_to_driver=False)
+        # the run directories by their full path: a Ray worker's working directory is not ours
+        rest = (str(Path(rest[0]).resolve()), *rest[1:])
+        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)(_ray_run)
+
+        def submit(e: str, s: int) -> Any:
+            return task.remote(run_one, e, s, list(rest))
+
+        def finished() -> list[Any]:
+            return list(ray.wait(list(running), num_returns=1)[0])
+
+        def path_of(handle: Any, e: str, s: int) -> Path:
+            path = results / e / f"seed_{s}.json"
+            write_json(path, ray.get(handle))
+            return path
+
+        slots = len(todo)
+    try:
+        while pending or running:
+            for e, s in list(pending):
+                if len(running) < slots and (
+                    can_start is None or can_start(e, s, pending, list(running.values()))
+                ):
+                    pending.remove((e, s))
+                    running[submit(e, s)] = (e, s)
+            for handle in finished():
+                e, s = running.pop(handle)
+                done(e, s, path_of(handle, e, s))
+    finally:
+        if ray_address is None:
+            pool.shutdown(cancel_futures=True)
+        else:
+            ray.shutdown()
