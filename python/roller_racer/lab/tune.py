@@ -3,6 +3,7 @@
     roller-racer tune --algo sac --n-trials 20 --total-timesteps 200000
     roller-racer tune --algo ppo --storage postgresql://user@host/db --study-name ppo-a
     roller-racer tune --algo ppo --n-trials 0 --export-config best.yaml --export-zoo best.yml
+    roller-racer tune --algo ppo --storage postgresql://... --ray-address HOST:6379 --workers 4
 
 Each trial is a ``roller-racer train`` run of the algorithm's config (or --config, with
 --set applied) with the hyper-parameters TPE samples from the algorithm's search space
@@ -21,6 +22,13 @@ after two missed heartbeats, and the study goes on without it. Workers that star
 on an empty database take turns creating Optuna's tables (a PostgreSQL advisory lock):
 left alone, PostgreSQL lets two ``CREATE TABLE`` of the same table both start, and the
 second fails with a duplicate key.
+
+With ``--ray-address`` the workers are Ray tasks on that cluster (``--workers`` of them, one
+CPU each, wherever the cluster has one), each the worker above with the same arguments, on
+a PostgreSQL storage that every node reaches; this process waits for them and exports. A
+trial records the Ray node that ran it (``node``). A worker whose node died is started
+again by Ray (``RAY_RETRIES`` times); the trial it had in hand is failed by the heartbeat,
+as for any dead worker.
 """
 
 from __future__ import annotations
@@ -115,6 +123,11 @@ class Args:
     """write the best trial's config here (for roller-racer train --config)"""
     export_zoo: str | None = None
     """write the best trial's config as an rl-zoo3 hyper-parameter file here"""
+    ray_address: str | None = None
+    """a Ray cluster (ADDRESS as `ray start` printed it, or auto): run --workers workers there
+    as Ray tasks, on the shared --storage postgresql://..."""
+    workers: int = 2
+    """workers to run on the Ray cluster (--ray-address), each running --n-trials trials"""
 
 
 def storage_url(args: Args, study: str) -> str:
@@ -217,6 +230,7 @@ class Objective:
             raise optuna.TrialPruned(f"refused: {e}") from None
         trial.set_user_attr("config", cfg)
         trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
+        trial.set_user_attr("node", _ray_node())
         run_dir = Path(self.args.runs_dir) / self.study / f"trial_{trial.number}"
         trial.set_user_attr("run_dir", str(run_dir))
         warmup = cfg["total_timesteps"] // 3
@@ -267,10 +281,80 @@ def export(study: optuna.Study, args: Args) -> dict[str, Any] | None:
     return cfg
 
 
+def _ray_node() -> str | None:
+    """The id of the Ray node this process runs on, if it is a Ray worker."""
+    try:
+        import ray
+    except ImportError:
+        return None
+    return ray.get_runtime_context().get_node_id() if ray.is_initialized() else None
+
+
+#: how many times Ray starts a worker again whose node died
+RAY_RETRIES = 3
+
+
+def _ray_worker(args: Args) -> dict[str, Any]:
+    """One worker as a Ray task: ``run(args)`` on this node; what it ran."""
+    study = run(args)
+    node = _ray_node()
+    mine = [t.number for t in study.trials if t.user_attrs.get("node") == node]
+    return {"node": node, "trials": mine}
+
+
+def on_ray(args: Args) -> list[dict[str, Any]]:
+    """Runs ``args.workers`` workers as Ray tasks on the cluster at ``args.ray_address``,
+    each ``run`` of ``args`` without the Ray flags and the exports; returns what each ran."""
+    import dataclasses
+
+    import ray
+
+    if not (args.storage or "").startswith(("postgresql://", "postgres://")):
+        raise UserError(
+            "--ray-address: the workers share one study through a server all nodes reach: "
+            "give --storage postgresql://..."
+        )
+    if args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    worker = dataclasses.replace(
+        args,
+        ray_address=None,
+        export_config=None,
+        export_zoo=None,
+        # by its full path: a Ray worker's working directory is not this one's
+        runs_dir=str(Path(args.runs_dir).resolve()),
+    )
+    ray.init(address=args.ray_address, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)
+        done = ray.get([task(_ray_worker).remote(worker) for _ in range(args.workers)])
+    finally:
+        ray.shutdown()
+    for d in done:
+        print(f"worker on node {d['node']}: trials {d['trials']}", flush=True)
+    return done
+
+
 def main(argv: list[str] | None = None) -> optuna.Study:
     args = parse_dataclass(Args, argv, __doc__)
     if args.algo not in SPACES:
         raise UserError(f"--algo must be one of {', '.join(SPACES)}, got {args.algo!r}")
+    if args.ray_address:
+        import dataclasses
+
+        if args.n_trials > 0:  # a bad config is an error here, before the cluster is asked
+            base_config(args)
+        exports = (("--export-config", args.export_config), ("--export-zoo", args.export_zoo))
+        for flag, path in exports:
+            if path:
+                output_file(path, flag)
+        on_ray(args)
+        return run(dataclasses.replace(args, ray_address=None, n_trials=0))
+    return run(args)
+
+
+def run(args: Args) -> optuna.Study:
+    """A worker of ``args``: its trials, then the exports."""
     base = base_config(args) if args.n_trials > 0 else {}
     output_dir(args.runs_dir, "--runs-dir")
     for flag, path in (("--export-config", args.export_config), ("--export-zoo", args.export_zoo)):
