@@ -155,7 +155,7 @@ floor-test: dist
 # that has Ray has what a benchmark run and a tuning worker need too (one cluster runs all)
 RLLIB_TESTS := tests/test_rllib.py tests/test_ray_cluster.py tests/test_env.py
 RAY_EXTRAS := rllib,train,benchmark,tune
-rllib-test: dist
+rllib-test: dist postgres
 	$(call wheel_suite,$(RLLIB_VENV),$(RAY_EXTRAS),,$(RLLIB_TESTS))
 
 # make test's two lanes, on the wheel make test has built (each suite's own target would
@@ -165,7 +165,7 @@ linted-dist: py-lint
 	$(MAKE) --no-print-directory dist
 newest-lane: linted-dist postgres
 	$(call wheel_suite,$(WHEEL_VENV),$(EXTRAS),,tests,stubs)
-older-lane: rust-checks linted-dist
+older-lane: rust-checks linted-dist postgres
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 	$(call wheel_suite,$(RLLIB_VENV),$(RAY_EXTRAS),,$(RLLIB_TESTS))
 # (cargo is not given the jobserver of make -j2: it would warn that it cannot open it; it runs
