@@ -33,14 +33,18 @@ def test_the_steady_speed_callback_measures_the_tail_displacement():
     s = t + t**2 / 200
     infos = [{"x": float(si * np.cos(0.5)), "y": float(si * np.sin(0.5))} for si in s]
     logged = {}
-    episode = SimpleNamespace(get_infos=lambda: infos)
+    rewards = [0.001 * i for i in range(n + 1)]  # the reward of step i: i / 1000
+    episode = SimpleNamespace(get_infos=lambda: infos, get_rewards=lambda: rewards)
     env = SimpleNamespace(unwrapped=SimpleNamespace(dt=dt))
     logger = SimpleNamespace(log_value=lambda k, v: logged.setdefault(k, v))
     rllib.SteadySpeed().on_episode_end(episode=episode, metrics_logger=logger, env=env)
     T = n * dt
     expected = ((T - (T - 60)) + (T**2 - (T - 60) ** 2) / 200) / 60
     assert logged["steady_speed"] == pytest.approx(expected, rel=1e-9)
-    short = SimpleNamespace(get_infos=lambda: infos[:3000])  # 60 s: not longer than the tail
+    # the mean of the last 3000 rewards, i = n - 2999 .. n: their middle value / 1000
+    assert logged["reward_rate"] == pytest.approx((n - 1499.5) / 1000, rel=1e-12)
+    # 60 s: not longer than the tail
+    short = SimpleNamespace(get_infos=lambda: infos[:3000], get_rewards=lambda: rewards[:3000])
     logged.clear()
     rllib.SteadySpeed().on_episode_end(episode=short, metrics_logger=logger, env=env)
     assert logged == {}
@@ -195,3 +199,41 @@ def test_the_normalised_reward_env_steps_the_same_vehicles_and_scales_every_rewa
         ratio = r_plain / r_norm
         assert np.all(ratio > 0) and np.allclose(ratio, ratio[0], rtol=1e-5)
     assert abs(ratio[0] - 1.0) > 0.1  # it did normalise
+
+
+def test_the_benchmarks_rllib_entry_writes_a_result_the_report_reads(tmp_path, monkeypatch):
+    """``benchmark.run_one_rllib`` on two iterations, evaluated after each: the result file
+    has the SB3 entries' fields, its scores are the steady speeds over the default env's
+    bound (the family (5) optimum's closed form, ``analysis.optimal_stroke``, independent of
+    the benchmark's ``bound_of``), and the report has the entry's row."""
+    need("rliable")
+    from roller_racer import analysis
+    from roller_racer.lab import benchmark
+
+    if ray.is_initialized():
+        ray.shutdown()
+    monkeypatch.setattr(rllib.Args, "iterations", 2)
+    monkeypatch.setitem(benchmark.GRID, "rllib-ppo", (benchmark.RLLIB, 5, 8192))
+    results = tmp_path / "results"
+    path = benchmark.run_one_rllib("rllib-ppo", 0, str(results), str(tmp_path / "runs"))
+    r = json.loads(path.read_text())
+    assert (r["env"], r["backend"], r["budget"], r["changes"]) == (
+        "RollerRacer-v0",
+        "rllib",
+        2 * 8192,
+        ["normalize_reward"],
+    )
+    evs = r["evaluations"]
+    assert [e["timesteps"] for e in evs] == [8192, 16384]
+    bound = analysis.optimal_stroke()["speed"]
+    for e in evs:
+        assert e["score"] == pytest.approx(e["steady_speed"] / bound, rel=1e-9)
+        assert 0 < e["train_seconds"] < e["wall_seconds"] and np.isfinite(e["reward_rate"])
+    assert r["best_steady_speed"] == max(e["steady_speed"] for e in evs)
+    assert r["final_steady_speed"] == evs[-1]["steady_speed"]
+    assert evs[0]["train_seconds"] < evs[1]["train_seconds"] == r["train_seconds"]
+    for name in ("best", "final"):
+        assert (tmp_path / "runs" / "rllib-ppo" / "seed_0" / name).is_dir()
+    summary = benchmark.write_report(results, tmp_path / "benchmark.md")
+    assert summary["rllib-ppo"]["seeds"] == 1
+    assert "| rllib-ppo | 1 | 16,384 |" in (tmp_path / "benchmark.md").read_text()

@@ -70,6 +70,9 @@ GRID: dict[str, tuple[Any, ...]] = {
         25_000,
         "num_envs=16,hyperparams.n_steps=512,hyperparams.use_sde=false,total_timesteps=600000",
     ),
+    # Ray RLlib's PPO (issue #30): roller_racer.lab.rllib's shipped config and budget (ppo-v1's
+    # settings with rewards normalised, 1.5M env steps), evaluated every 6 iterations
+    "rllib-ppo": ("rllib", 5, 6 * 8192),
     "a2c": ("a2c.yaml", 5, 25_000),
     # a2c.yaml with its observations normalised by VecNormalize (issue #16's first setting)
     "a2c-v2": ("a2c.yaml", 5, 25_000, A2C_V2),
@@ -161,6 +164,9 @@ GRID: dict[str, tuple[Any, ...]] = {
         CROSSQ_V4 + ",hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
     ),
 }
+#: The config column of an RLlib entry (``run_one_rllib``): RLlib's PPO as
+#: ``roller_racer.lab.rllib`` ships it.
+RLLIB = "rllib"
 #: The evaluation env of training seed s is seeded with EVAL_SEED_OFFSET + s.
 EVAL_SEED_OFFSET = 1_000_000
 RESULTS = Path("training/benchmark")
@@ -187,6 +193,9 @@ PAGE = """# Benchmark: SB3 algorithms against the optimal-control bound
 def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:
     """The training config of a grid entry for one seed (``overrides`` as train's --set)."""
     from roller_racer.lab import agents
+
+    if GRID[entry][0] == RLLIB:
+        return rllib_entry_config(entry, overrides)
     from roller_racer.lab.train import Args as TrainArgs
     from roller_racer.lab.train import load_config
 
@@ -206,6 +215,86 @@ ROBUSTNESS: dict[str, Any] = {
     "seconds": EPISODE_SECONDS,
     "tail": TAIL_SECONDS,
 }
+
+
+def rllib_entry_config(entry: str, overrides: str | None = None) -> dict[str, Any]:
+    """An RLlib entry's settings: the shipped config of ``roller_racer.lab.rllib`` and its
+    budget, evaluated as ``train`` evaluates (200 s from rest, the last 60 s). Refuses what it
+    cannot run: ``--set`` (the config is RLlib's, not a train config) and a missing extra."""
+    if overrides:
+        raise UserError(f"--set applies to SB3's configs, not to {entry} (RLlib's PPO)")
+    try:
+        from roller_racer.lab import rllib
+    except ImportError as e:
+        raise UserError(f"{entry} needs the rllib extra (ray[rllib]): {e}") from None
+    every = GRID[entry][2]
+    batch = 512 * 16  # a rollout: 16 envs x 512 steps
+    return {
+        "algo": "ppo",
+        "backend": "rllib",
+        "total_timesteps": rllib.Args.iterations * batch,
+        "iterations": rllib.Args.iterations,
+        "changes": list(rllib.SHIPPED),
+        "eval": {"every": every, "every_iterations": every // batch, "seconds": 200.0},
+        "config_file": "roller_racer.lab.rllib.ppo_config",
+    }
+
+
+def run_one_rllib(entry: str, seed: int, results: str, runs_dir: str) -> Path:
+    """Trains one seed of an RLlib entry on a local Ray of its own (two CPUs: the learner
+    here, one env runner) and writes its result file as ``run_one`` does; the models of the
+    best evaluation and of the end are RLlib checkpoints in the run directory."""
+    import ray
+
+    from roller_racer.lab import rllib
+
+    cfg = rllib_entry_config(entry)
+    kx = bound_of({})  # the default env's bound, which the evaluation drives
+    run_dir = Path(runs_dir) / entry / f"seed_{seed}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        config = rllib.ppo_config(seed=seed, eval_seconds=cfg["eval"]["seconds"])
+        algo = config.build_algo()
+        m = rllib.train_evaluated(
+            algo, cfg["iterations"], cfg["eval"]["every_iterations"], run_dir / "best"
+        )
+        algo.save(str((run_dir / "final").resolve()))
+        algo.stop()
+    finally:
+        ray.shutdown()
+    history = [{**e, "score": e["steady_speed"] / kx} for e in m["evaluations"]]
+    training = {k: config.to_dict()[k] for k in ("gamma", "lambda", "lr", "clip_param")}
+    result = {
+        "env": "RollerRacer-v0",
+        "backend": "rllib",
+        "entry": entry,
+        "algo": "ppo",
+        "config": RLLIB,
+        "changes": cfg["changes"],
+        "overrides": None,
+        "entry_overrides": None,
+        "seed": seed,
+        "eval_seed": None,  # RLlib's own: the evaluation runner's env, seeded from `seed`
+        "budget": int(cfg["total_timesteps"]),
+        "bound": kx,
+        "final_steady_speed": m["final_steady_speed"],
+        "final_score": m["final_steady_speed"] / kx,
+        "best_steady_speed": m["best_steady_speed"],
+        "best_score": m["best_steady_speed"] / kx,
+        "time_to": time_to(history, kx),
+        "train_seconds": m["train_seconds"],
+        "eval_seconds": m["eval_seconds"],
+        "evaluations": history,
+        "machine": machine(),
+        "jobs": int(os.environ.get("ROLLER_RACER_BENCHMARK_JOBS", "1")),
+        "run_dir": str(run_dir),
+        "hyperparams": training,
+        "robustness": None,  # (the robustness drive takes SB3 policies)
+    }
+    path = Path(results) / entry / f"seed_{seed}.json"
+    _write_json(path, result)  # a file is there only once the run has finished
+    return path
 
 
 def robustness_of(run_dir: Path, vehicles: int = ROBUSTNESS["vehicles"]) -> dict[str, Any] | None:
@@ -238,6 +327,8 @@ def run_one(
     robustness_vehicles: int = ROBUSTNESS["vehicles"],
 ) -> Path:
     """Trains one (entry, seed) of the grid and writes its result file; returns the path."""
+    if GRID[entry][0] == RLLIB:
+        return run_one_rllib(entry, seed, results, runs_dir)
     import torch
 
     from roller_racer.lab.train import _check_config, train
@@ -255,6 +346,8 @@ def run_one(
         for e in m["evaluations"][:-1]  # the last is the final evaluation of the last model
     ]
     result = {
+        "env": "RollerRacer-v0",
+        "backend": "sb3",
         "entry": entry,
         "algo": algo,
         "config": config,
@@ -578,6 +671,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     unknown = [e for e in entries if e not in GRID]
     if unknown:
         raise UserError(f"--algos: unknown {', '.join(unknown)} (the grid: {', '.join(GRID)})")
+    if args.algos is None and not args.report_only:  # the whole grid: RLlib's where Ray is
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:
+            skipped = [e for e in entries if GRID[e][0] == RLLIB]
+            print(f"{', '.join(skipped)}: skipped (the rllib extra is not here)", flush=True)
+            entries = [e for e in entries if e not in skipped]
     chosen = _seeds(args.seeds) if args.seeds else None
     results = Path(args.results)
     if not args.report_only:  # the runs write their results, models and the report
@@ -586,8 +686,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     output_file(args.report, "--report")
     from roller_racer.lab.train import _check_config
 
+    rllib_entries = [e for e in entries if GRID[e][0] == RLLIB]
+    if rllib_entries and args.ray_address and not args.report_only:
+        raise UserError(
+            f"{', '.join(rllib_entries)}: an RLlib run starts a Ray of its own, not a task "
+            "on --ray-address; run it without the flag"
+        )
     for e in entries:  # every config loads, before any run starts
-        _check_config(entry_config(e, 0, args.set))
+        if e in rllib_entries:
+            rllib_entry_config(e, args.set)
+        else:
+            _check_config(entry_config(e, 0, args.set))
     if args.robustness_only:
         for e in entries:
             for done_file in sorted((results / e).glob("seed_*.json")):

@@ -66,7 +66,8 @@ NEVER = 2**31 - 1
 
 class SteadySpeed(RLlibCallback):
     """Logs ``steady_speed``: an episode's net displacement of P over its last ``tail``
-    seconds, over that time; episodes shorter than the tail log nothing."""
+    seconds, over that time, and ``reward_rate``: its mean reward per step over that tail;
+    episodes shorter than the tail log nothing."""
 
     tail = 60.0
 
@@ -83,8 +84,10 @@ class SteadySpeed(RLlibCallback):
             "x": np.array([i["x"] for i in infos]),
             "y": np.array([i["y"] for i in infos]),
         }
-        if metrics_logger is not None:  # the measurement of roller-racer train
+        if metrics_logger is not None:  # the measurements of roller-racer train
             metrics_logger.log_value("steady_speed", tail_speed(run, self.tail))
+            rewards = np.asarray(episode.get_rewards(), dtype=float)
+            metrics_logger.log_value("reward_rate", float(np.mean(rewards[-k:])))
 
 
 def ppo_config(
@@ -152,6 +155,7 @@ def ppo_config(
             evaluation_duration=1,
             evaluation_duration_unit="episodes",
             evaluation_config={
+                "env": ENV,  # the default env's rewards, whatever the training env's
                 "explore": False,
                 "num_envs_per_env_runner": 1,
                 "env_config": {**env_config, "max_episode_steps": eval_steps},
@@ -166,13 +170,65 @@ def evaluate(algo: Any) -> float:
     """The deterministic policy's steady speed: one evaluation episode from rest, of the
     config's evaluation length (checked: RLlib drops an evaluation config it has no
     evaluation runner for, without a word)."""
+    return evaluation(algo)["steady_speed"]
+
+
+def evaluation(algo: Any) -> dict[str, float]:
+    """``evaluate``'s episode: its steady speed and its reward rate (``SteadySpeed``)."""
     result = algo.evaluate()
     runners = result.get("env_runners", result)
     want = algo.evaluation_config.env_config["max_episode_steps"]
     got = runners.get("episode_len_mean")
     if got != want:
         raise RuntimeError(f"the evaluation episode ran {got} steps, not the configured {want}")
-    return float(runners.get("steady_speed", float("nan")))
+    return {k: float(runners.get(k, float("nan"))) for k in ("steady_speed", "reward_rate")}
+
+
+def train_evaluated(
+    algo: Any, iterations: int, eval_every: int, best_dir: Path | None = None
+) -> dict[str, Any]:
+    """Trains ``algo`` for ``iterations``, evaluating the deterministic policy every
+    ``eval_every`` iterations and after the last (``evaluation``), as ``roller-racer train``
+    does: each evaluation's env steps, steady speed, reward rate, wall time and training
+    seconds (wall time outside the evaluations). With ``best_dir`` the algorithm is saved
+    there at each new best steady speed."""
+    evaluations: list[dict[str, Any]] = []
+    best = -np.inf
+    t0 = time.perf_counter()
+    eval_seconds = 0.0
+    steps = 0
+    for i in range(iterations):
+        r = algo.train()
+        steps = int(r["env_runners"]["num_env_steps_sampled_lifetime"])
+        if (i + 1) % eval_every and i + 1 < iterations:
+            continue
+        te = time.perf_counter()
+        ev = evaluation(algo)
+        wall = time.perf_counter()
+        row = {
+            "timesteps": steps,
+            **ev,
+            "wall_seconds": wall - t0,
+            "train_seconds": te - t0 - eval_seconds,
+        }
+        evaluations.append(row)
+        if best_dir is not None and ev["steady_speed"] > best:
+            algo.save(str(best_dir.resolve()))
+        best = max(best, ev["steady_speed"])
+        eval_seconds += time.perf_counter() - te
+        print(
+            f"[rllib] {i + 1:>4d} iterations, {steps:>9d} env steps: steady speed "
+            f"{ev['steady_speed']:.3f} m/s (train {row['train_seconds']:.0f} s)",
+            flush=True,
+        )
+    return {
+        "evaluations": evaluations,
+        "env_steps": steps,
+        "train_seconds": evaluations[-1]["train_seconds"],
+        "eval_seconds": eval_seconds,
+        "best_steady_speed": float(best),
+        "final_steady_speed": evaluations[-1]["steady_speed"],
+    }
 
 
 @dataclass
