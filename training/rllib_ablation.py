@@ -1,12 +1,15 @@
 """Which of RLlib's differences from SB3's PPO keep it from the bound (issue #30, item 1).
 
-Each variant is `roller-racer rllib` with some of ``rllib.CHANGES`` made to the shipped
-config: all of them together, and each one alone; every variant runs 1.5M env steps (183
-iterations of 16 envs x 512 steps) on 1 env runner, seed by seed. Resumable: a run whose
-result file is there is not run again, and ``--commit`` commits each result file as it is
-written. The table goes into docs/scale-out.md's section ``rllib-ablation``.
+Each variant is `roller-racer rllib` with some of ``rllib.CHANGES`` made to RLlib's PPO: the
+six together (``issue_six``), each one alone, and none (RLlib's PPO as it is, the config
+shipped before the ablation); every variant runs 1.5M env steps (183 iterations of 16 envs x
+512 steps) on 1 env runner, seed by seed. Resumable: a run whose result file is there is not
+run again, and ``--commit`` commits each result file as it is written. ``--remeasure``
+measures the results of before the evaluation's fix again from their checkpoints. The table
+goes into docs/scale-out.md's section ``rllib-ablation``.
 
     python training/rllib_ablation.py --seeds 0,1 --commit      (in the rllib environment)
+    python training/rllib_ablation.py --remeasure --commit
     python training/rllib_ablation.py --report-only
 """
 
@@ -100,13 +103,19 @@ def remeasure(path: Path) -> dict[str, Any] | None:
     return r
 
 
+def _first(r: dict[str, Any]) -> str:
+    """The figure a result had before it was measured again ("-" where it was not)."""
+    first = r.get("first_measurement")
+    return f"{first['of_bound']:.3f}" if first else "-"
+
+
 def report() -> None:
     from roller_racer.sections import fill_page
 
     rows = [
         "| variant | changes | seeds | steady speed (m/s), each seed | of the bound (median) |"
-        " env steps | training s (median) |",
-        "|---|---|---:|---|---:|---:|---:|",
+        " env steps | training s (median) | first figure, of the bound (100 s episode) |",
+        "|---|---|---:|---|---:|---:|---:|---|",
     ]
     for variant, changes in variants().items():
         files = sorted((RESULTS / variant).glob("seed_*.json"))
@@ -117,7 +126,9 @@ def report() -> None:
         rows.append(
             f"| {variant} | {', '.join(changes) or '-'} | {len(rs)} | {speeds} | "
             f"{np.median([r['of_bound'] for r in rs]):.3f} | {rs[0]['env_steps']:,} | "
-            f"{np.median([r['train_seconds'] for r in rs]):.0f} |"
+            f"{np.median([r['train_seconds'] for r in rs]):.0f} | "
+            + (", ".join(_first(r) for r in rs))
+            + " |"
         )
     fill_page(PAGE, {"rllib-ablation": "\n".join(rows)})
     print(f"wrote {PAGE}")
