@@ -13,11 +13,14 @@ registered only in a process that imported ``roller_racer`` (the driver), not in
 The config (``ppo_config``) follows the earlier ``configs/ppo.yaml`` (the benchmark's
 ppo-v1, without gSDE): 16 envs per runner, 100 s episodes, rollouts of 512 steps per env, 10
 epochs of minibatches of 256, gamma 0.999, GAE lambda 0.98, learning rate 3e-4, a [64, 64]
-network; observations are normalised by RLlib's MeanStdFilter connector (RLlib has no reward
-normalisation). ``evaluate`` drives the deterministic policy in an evaluation runner for
-``seconds`` from rest and reports the steady speed, measured as ``roller-racer train``
-measures it (the net displacement of P over the last ``tail`` seconds), through an RLlib
-callback (``SteadySpeed``).
+network; observations are normalised by RLlib's MeanStdFilter connector, and rewards (which
+RLlib leaves as they are) by Gymnasium's vector NormalizeReward (``SHIPPED``; the ablation
+of docs/scale-out.md found that to be what RLlib lacked). 183 iterations: 1.5M env steps.
+``evaluate`` drives the deterministic policy in the evaluation runner (the driver's own, on
+the default env) for ``eval_seconds`` from rest and reports the steady speed, measured as
+``roller-racer train`` measures it (the net displacement of P over the last ``tail``
+seconds), through an RLlib callback (``SteadySpeed``); ``train_evaluated`` evaluates every
+few iterations, for the benchmark's ``rllib-ppo`` entry.
 
 Needs the ``rllib`` extra (``ray[rllib]``, which pins gymnasium 1.2.2).
 """
