@@ -876,6 +876,34 @@ def test_the_tune_commands_outputs_are_checked_before_the_study_opens(tmp_path):
         _one_line_error(args, "cannot write there")
 
 
+# --- 10b. the cluster flags: a one-line error before any run, not Ray's minutes of waiting ---
+
+CLUSTER_REFUSALS = [
+    (["benchmark", "--algos", "ppo", "--seeds", "0", "--ray-address", "nohost"], "HOST:PORT"),
+    (["benchmark", "--algos", "ppo", "--seeds", "0", "--ray-address", "h:x"], "HOST:PORT"),
+    # nothing listens on port 1: "no Ray head answers" (or, without Ray, "needs Ray")
+    (["benchmark", "--algos", "ppo", "--seeds", "0", "--ray-address", "127.0.0.1:1"], "Ray"),
+    (["benchmark", "--algos", "rllib-ppo", "--set", "total_timesteps=64"], "rllib-ppo"),
+    (["tune", "--n-trials", "1", "--ray-address", "127.0.0.1:1"], "--storage postgresql"),
+    (
+        ["tune", "--ray-address", "127.0.0.1:1", "--workers", "0"]
+        + ["--storage", "postgresql://x@127.0.0.1:1/db"],
+        "--workers",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("args", "name"), CLUSTER_REFUSALS, ids=[" ".join(a)[:60] for a, _ in CLUSTER_REFUSALS]
+)
+def test_a_bad_cluster_argument_is_a_one_line_error(tmp_path, monkeypatch, args, name):
+    if args[0] == "tune":
+        need("optuna")
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(args, name)
+    assert list(tmp_path.iterdir()) == []  # nothing was written
+
+
 # --- 11. a library's refusal of an argument is the command's one-line error --------------
 
 LIBRARY_REFUSALS = [

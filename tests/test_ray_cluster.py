@@ -102,6 +102,16 @@ print(json.dumps([n["NodeID"] for n in ray.nodes() if n["Alive"]]))
 """
 
 
+def test_an_address_where_no_head_listens_is_a_one_line_error_at_once():
+    """``ray.init`` waits minutes on an address where nothing listens; the check refuses it
+    with the reason (a refused connection), without Ray."""
+    from roller_racer.lab.cli import UserError
+    from roller_racer.lab.grid import check_ray_address
+
+    with pytest.raises(UserError, match="no Ray head answers there .*refused"):
+        check_ray_address(f"127.0.0.1:{_free_port()}")
+
+
 @pytest.fixture(scope="module")
 def cluster() -> Iterator[tuple[Cluster, str, str]]:
     c = Cluster()

@@ -686,6 +686,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     output_file(args.report, "--report")
     from roller_racer.lab.train import _check_config
 
+    if args.ray_address and not args.report_only:
+        from roller_racer.lab.grid import check_ray_address
+
+        check_ray_address(args.ray_address)
     rllib_entries = [e for e in entries if GRID[e][0] == RLLIB]
     if rllib_entries and args.ray_address and not args.report_only:
         raise UserError(
@@ -744,6 +748,10 @@ def _main_task(args: Args) -> dict[str, Any]:
 
     br: Any = benchmark_random if args.task == TASKS[1] else benchmark_prototype
 
+    if args.ray_address and not args.report_only:
+        from roller_racer.lab.grid import check_ray_address
+
+        check_ray_address(args.ray_address)
     if args.robustness_only or args.robustness_vehicles != ROBUSTNESS["vehicles"]:
         raise UserError(
             f"--robustness-only and --robustness-vehicles are RollerRacer-v0's: {args.task} "

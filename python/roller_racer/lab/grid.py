@@ -150,6 +150,32 @@ Run = tuple[str, int]
 RAY_RETRIES = 3
 
 
+def check_ray_address(address: str, flag: str = "--ray-address") -> None:
+    """A one-line error for an address where no Ray head listens: ``ray.init`` would wait
+    minutes before it fails. ``auto`` (the cluster ``ray start`` left its address for) is
+    Ray's to resolve, and it fails at once where there is none."""
+    import socket
+
+    if address == "auto":
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        raise UserError(
+            f"{flag}: expected HOST:PORT (as `ray start --head` prints it) or auto, got {address!r}"
+        )
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise UserError(f"{flag} needs Ray: install the rllib extra (ray[rllib])")
+    try:
+        socket.create_connection((host, int(port)), timeout=5.0).close()
+    except OSError as e:
+        raise UserError(
+            f"{flag} {address}: no Ray head answers there ({e.strerror or e}); start one with "
+            "`ray start --head`"
+        ) from None
+
+
 def _ray_run(run_one: Callable[..., Path], entry: str, seed: int, rest: Sequence[Any]) -> dict:
     """One run of a grid as a Ray task: ``run_one(entry, seed, <a scratch dir>, *rest)``
     trains it on this node, and its result comes back to the driver, which writes it (the

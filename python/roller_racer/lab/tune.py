@@ -302,12 +302,9 @@ def _ray_worker(args: Args) -> dict[str, Any]:
     return {"node": node, "trials": mine}
 
 
-def on_ray(args: Args) -> list[dict[str, Any]]:
-    """Runs ``args.workers`` workers as Ray tasks on the cluster at ``args.ray_address``,
-    each ``run`` of ``args`` without the Ray flags and the exports; returns what each ran."""
-    import dataclasses
-
-    import ray
+def check_cluster_args(args: Args) -> None:
+    """What ``--ray-address`` needs: a storage every node reaches, workers, a Ray head."""
+    from roller_racer.lab.grid import check_ray_address
 
     if not (args.storage or "").startswith(("postgresql://", "postgres://")):
         raise UserError(
@@ -316,6 +313,17 @@ def on_ray(args: Args) -> list[dict[str, Any]]:
         )
     if args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
+    check_ray_address(args.ray_address or "")
+
+
+def on_ray(args: Args) -> list[dict[str, Any]]:
+    """Runs ``args.workers`` workers as Ray tasks on the cluster at ``args.ray_address``,
+    each ``run`` of ``args`` without the Ray flags and the exports; returns what each ran."""
+    import dataclasses
+
+    import ray
+
+    check_cluster_args(args)
     worker = dataclasses.replace(
         args,
         ray_address=None,
@@ -342,6 +350,7 @@ def main(argv: list[str] | None = None) -> optuna.Study:
     if args.ray_address:
         import dataclasses
 
+        check_cluster_args(args)
         if args.n_trials > 0:  # a bad config is an error here, before the cluster is asked
             base_config(args)
         exports = (("--export-config", args.export_config), ("--export-zoo", args.export_zoo))
