@@ -240,6 +240,23 @@ def rllib_entry_config(entry: str, overrides: str | None = None) -> dict[str, An
     }
 
 
+def _measured(m: dict[str, Any], kx: float, history: list[dict[str, Any]]) -> dict[str, Any]:
+    """A run's figures against the bound ``kx``: the final and best steady speeds and
+    scores, the time to each threshold, its evaluations, where and beside how many runs."""
+    return {
+        "bound": kx,
+        "final_steady_speed": m["final_steady_speed"],
+        "final_score": m["final_steady_speed"] / kx,
+        "best_steady_speed": m["best_steady_speed"],
+        "best_score": m["best_steady_speed"] / kx,
+        "time_to": time_to(history, kx),
+        "train_seconds": m["train_seconds"],
+        "evaluations": history,
+        "machine": machine(),
+        "jobs": int(os.environ.get("ROLLER_RACER_BENCHMARK_JOBS", "1")),
+    }
+
+
 def run_one_rllib(entry: str, seed: int, results: str, runs_dir: str) -> Path:
     """Trains one seed of an RLlib entry on a local Ray of its own (two CPUs: the learner
     here, one env runner) and writes its result file as ``run_one`` does; the models of the
@@ -277,17 +294,8 @@ def run_one_rllib(entry: str, seed: int, results: str, runs_dir: str) -> Path:
         "seed": seed,
         "eval_seed": None,  # RLlib's own: the evaluation runner's env, seeded from `seed`
         "budget": int(cfg["total_timesteps"]),
-        "bound": kx,
-        "final_steady_speed": m["final_steady_speed"],
-        "final_score": m["final_steady_speed"] / kx,
-        "best_steady_speed": m["best_steady_speed"],
-        "best_score": m["best_steady_speed"] / kx,
-        "time_to": time_to(history, kx),
-        "train_seconds": m["train_seconds"],
+        **_measured(m, kx, history),
         "eval_seconds": m["eval_seconds"],
-        "evaluations": history,
-        "machine": machine(),
-        "jobs": int(os.environ.get("ROLLER_RACER_BENCHMARK_JOBS", "1")),
         "run_dir": str(run_dir),
         "hyperparams": training,
         "robustness": None,  # (the robustness drive takes SB3 policies)
@@ -356,17 +364,8 @@ def run_one(
         "seed": seed,
         "eval_seed": EVAL_SEED_OFFSET + seed,
         "budget": int(cfg["total_timesteps"]),
-        "bound": kx,
-        "final_steady_speed": m["final_steady_speed"],
-        "final_score": m["final_steady_speed"] / kx,
-        "best_steady_speed": m["best_steady_speed"],
-        "best_score": m["best_steady_speed"] / kx,
-        "time_to": time_to(history, kx),
-        "train_seconds": m["train_seconds"],
+        **_measured(m, kx, history),
         "eval_seconds": m["timing"]["eval_seconds"],
-        "evaluations": history,
-        "machine": machine(),
-        "jobs": int(os.environ.get("ROLLER_RACER_BENCHMARK_JOBS", "1")),
         "run_dir": str(run_dir),
         "hyperparams": cfg.get("hyperparams"),
         "robustness": robustness_of(run_dir, robustness_vehicles),

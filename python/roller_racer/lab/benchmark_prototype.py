@@ -29,7 +29,6 @@ best stroke) are measured once on the same episodes, into ``<results>/references
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import time
 from pathlib import Path
@@ -379,23 +378,5 @@ def run_grid(
         todo += [(e, s) for s in mine if s not in done]
         print(f"{e}: {len(done)} of {len(mine)} seeds done", flush=True)
     todo.sort(key=lambda es: es[1])  # seed by seed: a grid cut off covers every entry
-    os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(jobs)
-    t0 = time.perf_counter()
-
-    def finished(e: str, s: int, path: Path) -> None:
-        print(f"[benchmark] {TASK} {e} seed {s} done -> {path}", flush=True)
-        if commit:
-            grid.commit(path, f"benchmark {TASK}: {e} seed {s}")
-
-    # spawned, not forked: the parent has measured the references by then (torch's threads)
-    grid.run_grid(
-        todo,
-        run_one,
-        (runs_dir, overrides),
-        results,
-        jobs,
-        finished,
-        ray_address,
-        mp_context=multiprocessing.get_context("spawn"),
-    )
-    print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
+    rest = (runs_dir, overrides)
+    grid.run_task_grid(TASK, todo, run_one, rest, results, jobs, commit, ray_address)

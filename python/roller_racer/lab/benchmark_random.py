@@ -40,7 +40,6 @@ strokes) are measured once on the same vehicles, into ``<results>/references/``.
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import time
 from pathlib import Path
@@ -563,25 +562,5 @@ def run_grid(
     from roller_racer.lab import grid
 
     pending = plan(entries, seeds, results)
-    os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(jobs)
-    t0 = time.perf_counter()
-
-    def done(e: str, s: int, path: Path) -> None:
-        print(f"[benchmark] {TASK} {e} seed {s} done -> {path}", flush=True)
-        if commit:
-            grid.commit(path, f"benchmark {TASK}: {e} seed {s}")
-
-    # spawned, not forked: the parent has measured the references by then, and a child
-    # forked from a process whose torch and kernel threads ran hangs on their locks
-    grid.run_grid(
-        pending,
-        run_one,
-        (runs_dir, overrides),
-        results,
-        jobs,
-        done,
-        ray_address,
-        can_start,
-        multiprocessing.get_context("spawn"),
-    )
-    print(f"{len(pending)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
+    rest = (runs_dir, overrides)
+    grid.run_task_grid(TASK, pending, run_one, rest, results, jobs, commit, ray_address, can_start)

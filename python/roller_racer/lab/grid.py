@@ -276,3 +276,33 @@ def run_grid(
             pool.shutdown(cancel_futures=True)
         else:
             ray.shutdown()
+
+
+def run_task_grid(
+    task: str,
+    todo: list[Run],
+    run_one: Callable[..., Path],
+    rest: Sequence[Any],
+    results: Path,
+    jobs: int,
+    commit_each: bool,
+    ray_address: str | None = None,
+    can_start: Callable[[str, int, list[Run], list[Run]], bool] | None = None,
+) -> None:
+    """``run_grid`` for the benchmark of a scored task: each run reported as it finishes
+    and, with ``commit_each``, its result file committed. Local runs are spawned, not
+    forked: the parent has measured the references by then, and a child forked from a
+    process whose torch and kernel threads ran hangs on their locks."""
+    import multiprocessing
+
+    os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(jobs)
+    t0 = time.perf_counter()
+
+    def done(e: str, s: int, path: Path) -> None:
+        print(f"[benchmark] {task} {e} seed {s} done -> {path}", flush=True)
+        if commit_each:
+            commit(path, f"benchmark {task}: {e} seed {s}")
+
+    spawn = multiprocessing.get_context("spawn")
+    run_grid(todo, run_one, rest, results, jobs, done, ray_address, can_start, spawn)
+    print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
