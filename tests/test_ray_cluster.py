@@ -12,10 +12,12 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from extras import need  # noqa: E402, I001
@@ -27,6 +29,8 @@ RAY = str(Path(sys.executable).parent / "ray")
 ENV = dict(
     os.environ,
     RAY_USAGE_STATS_ENABLED="0",
+    # a node registers within 60 s by default: on two cores beside the other lane, not always
+    RAY_raylet_start_wait_time_s="180",
     PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
 )
 #: PPO runs of a few seconds: 2048 steps, evaluations of 20 s
@@ -47,16 +51,19 @@ class Cluster:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
 
     def _start(self, args: list[str], before: set[str]) -> str:
+        log = tempfile.TemporaryFile(mode="w+")  # what ray start says, for a failure
         proc = subprocess.Popen(
             [RAY, "start", "--num-cpus", "1", "--block", *args],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
             start_new_session=True,  # its own group: the node's processes are killed with it
             env=ENV,
         )
         deadline = time.monotonic() + 180
         while time.monotonic() < deadline:
-            assert proc.poll() is None, f"ray start {args} exited with {proc.returncode}"
+            if proc.poll() is not None:
+                log.seek(0)
+                raise AssertionError(f"ray start {args} exited ({proc.returncode}):\n{log.read()}")
             new = set(self._alive()) - before
             if new:
                 (node,) = new
@@ -172,6 +179,21 @@ def test_the_grid_spreads_its_runs_over_both_nodes(tmp_path, cluster):
     assert sorted(nodes.values()) == sorted([head, worker])
     for s, node in nodes.items():  # the run directory says where its models are
         assert json.loads((tmp_path / f"runs/ppo/seed_{s}/node.json").read_text())["node"] == node
+
+
+def test_the_rllib_command_on_the_cluster(tmp_path, cluster):
+    """``roller-racer rllib --address``: RLlib's PPO with its env runner on the cluster."""
+    need("ray.rllib")
+    c, head, worker = cluster
+    cmd = [sys.executable, "-m", "roller_racer.lab.cli", "rllib", "--address", c.address]
+    cmd += ["--iterations", "2", "--num-envs-per-env-runner", "4", "--eval-seconds", "70"]
+    cmd += ["--out", str(tmp_path)]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=ENV)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    m = json.loads((tmp_path / "0" / "metrics.json").read_text())
+    assert m["env_steps"] == 2 * 512 * 4 and m["env_steps_per_second"] > 0
+    assert np.isfinite(m["steady_speed"])
+    assert (tmp_path / "0" / "checkpoint").is_dir()
 
 
 def test_tune_workers_on_both_nodes_share_one_postgresql_study(tmp_path, cluster):

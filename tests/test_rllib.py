@@ -1,12 +1,11 @@
 """Ray RLlib (new API stack): PPO with the native vector env in env runner processes, on a
-local Ray and on a cluster started by ``ray start --head``; the Tune seed sweep example.
+local Ray (on a cluster started by ``ray start``: test_ray_cluster); the Tune seed sweep
+example; the ablation's changes; the benchmark's RLlib entry.
 Needs the ``rllib`` extra (``make test`` runs this file in .venv-rllib, gymnasium 1.2.2)."""
 
 from __future__ import annotations
 
 import json
-import os
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -23,7 +22,6 @@ need("ray.rllib")
 from roller_racer.lab import rllib  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-RAY = str(Path(sys.executable).parent / "ray")
 
 
 def test_the_steady_speed_callback_measures_the_tail_displacement():
@@ -91,43 +89,6 @@ def test_ppo_trains_with_the_native_vector_env_in_an_env_runner(local_ray):
         assert r["episode_len_mean"] == 3500 and r["num_episodes"] == 1
     finally:
         algo.stop()
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def test_the_rllib_command_on_a_cluster_started_by_ray_start(tmp_path):
-    if ray.is_initialized():
-        ray.shutdown()
-    port = _free_port()
-    start = [RAY, "start", "--head", "--num-cpus", "2", "--port", str(port)]
-    start += ["--include-dashboard", "false", "--disable-usage-stats"]
-    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    out = subprocess.run(start, capture_output=True, text=True, timeout=180, env=env)
-    assert out.returncode == 0, out.stdout + out.stderr
-    try:
-        cmd = [
-            sys.executable,
-            "-m",
-            "roller_racer.lab.cli",
-            "rllib",
-            "--address",
-            f"127.0.0.1:{port}",
-        ]
-        cmd += ["--iterations", "2", "--num-envs-per-env-runner", "4", "--eval-seconds", "70"]
-        cmd += ["--out", str(tmp_path)]
-        run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
-        assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
-        m = json.loads((tmp_path / "0" / "metrics.json").read_text())
-        assert m["env_steps"] == 2 * 512 * 4 and m["env_steps_per_second"] > 0
-        assert np.isfinite(m["steady_speed"])
-        assert (tmp_path / "0" / "checkpoint").is_dir()
-    finally:
-        subprocess.run([RAY, "stop", "--force"], capture_output=True, timeout=120, env=env)
 
 
 def test_the_tune_seed_sweep_example_runs_one_trial_per_seed(tmp_path):
