@@ -34,7 +34,7 @@ def test_the_steady_speed_callback_measures_the_tail_displacement():
     rewards = [0.001 * i for i in range(n + 1)]  # the reward of step i: i / 1000
     episode = SimpleNamespace(get_infos=lambda: infos, get_rewards=lambda: rewards)
     env = SimpleNamespace(unwrapped=SimpleNamespace(dt=dt))
-    logger = SimpleNamespace(log_value=lambda k, v: logged.setdefault(k, v))
+    logger = SimpleNamespace(log_value=lambda k, v, **kw: logged.setdefault(k, v))
     rllib.SteadySpeed().on_episode_end(episode=episode, metrics_logger=logger, env=env)
     T = n * dt
     expected = ((T - (T - 60)) + (T**2 - (T - 60) ** 2) / 200) / 60
@@ -198,3 +198,23 @@ def test_the_benchmarks_rllib_entry_writes_a_result_the_report_reads(tmp_path, m
     summary = benchmark.write_report(results, tmp_path / "benchmark.md")
     assert summary["rllib-ppo"]["seeds"] == 1
     assert "| rllib-ppo | 1 | 16,384 |" in (tmp_path / "benchmark.md").read_text()
+
+
+def test_each_evaluation_reports_its_own_episode_not_an_average_over_the_run():
+    """Through RLlib's own MetricsLogger, reduced after each evaluation as RLlib reduces it:
+    the second evaluation reports its own episode's speed (RLlib's default for a logged
+    value is an exponential average over all of them, which kept a run's periodic
+    evaluations near its first: 0.27 of the bound where the policy made 1.00)."""
+    from ray.rllib.utils.metrics.metrics_logger import MetricsLogger
+
+    dt, n = 0.02, 4000
+    env = SimpleNamespace(unwrapped=SimpleNamespace(dt=dt))
+    logger = MetricsLogger()
+    seen = []
+    for speed in (0.5, 2.0):  # two episodes at constant speeds along x
+        infos = [{"x": speed * i * dt, "y": 0.0} for i in range(n + 1)]
+        rewards = [speed] * n
+        episode = SimpleNamespace(get_infos=lambda i=infos: i, get_rewards=lambda r=rewards: r)
+        rllib.SteadySpeed().on_episode_end(episode=episode, metrics_logger=logger, env=env)
+        seen.append(logger.reduce()["steady_speed"])
+    assert [float(np.asarray(v)) for v in seen] == pytest.approx([0.5, 2.0], rel=1e-12)

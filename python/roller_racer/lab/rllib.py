@@ -88,9 +88,15 @@ class SteadySpeed(RLlibCallback):
             "y": np.array([i["y"] for i in infos]),
         }
         if metrics_logger is not None:  # the measurements of roller-racer train
-            metrics_logger.log_value("steady_speed", tail_speed(run, self.tail))
+            # window=1: this episode's figure. RLlib's default is an exponential average
+            # over every value ever logged (coefficient 0.01): the second evaluation of a run
+            # reported 0.99 of the first and 0.01 of its own.
             rewards = np.asarray(episode.get_rewards(), dtype=float)
-            metrics_logger.log_value("reward_rate", float(np.mean(rewards[-k:])))
+            for key, value in (
+                ("steady_speed", tail_speed(run, self.tail)),
+                ("reward_rate", float(np.mean(rewards[-k:]))),
+            ):
+                metrics_logger.log_value(key, value, reduce="mean", window=1)
 
 
 def ppo_config(
