@@ -43,7 +43,8 @@ class Args:
 def main(argv: list[str] | None = None) -> list[dict[str, float]]:
     args = parse_dataclass(Args, argv, __doc__, command="rllib-seeds")
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    ray.init(address=args.address, log_to_driver=False)
+    # default: a Ray of its own; ray.init() would join any cluster running on the machine
+    ray.init(address=args.address or "local", log_to_driver=False)
     try:
         config = ppo_config(
             args.num_env_runners, args.num_envs_per_env_runner, eval_seconds=args.eval_seconds
