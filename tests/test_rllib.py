@@ -62,15 +62,23 @@ def test_ppo_trains_with_the_native_vector_env_in_an_env_runner(local_ray):
         remote = algo.env_runner_group.foreach_env_runner(
             lambda r: (
                 type(r.env).__name__,
+                type(r.env.env).__name__,
                 type(r.env.unwrapped).__name__,
                 r.env.num_envs,
                 r.env.unwrapped.spec.id,
             ),
             local_env_runner=False,
         )
-        # the shipped config: the native vector env under Gymnasium's NormalizeReward
+        # the shipped config: the native vector env under Gymnasium's NormalizeReward (and
+        # RLlib's own DictInfoToList around it)
         assert remote == [
-            ("NormalizeReward", "RollerRacerVectorEnv", 4, "RollerRacerNormalizedReward-v0")
+            (
+                "DictInfoToList",
+                "NormalizeReward",
+                "RollerRacerVectorEnv",
+                4,
+                "RollerRacerNormalizedReward-v0",
+            )
         ]
         before = {k: v.copy() for k, v in algo.get_module().get_state().items()}
         steps = []
