@@ -27,7 +27,7 @@ With ``--ray-address`` the workers are Ray tasks on that cluster (``--workers`` 
 CPU each, wherever the cluster has one), each the worker above with the same arguments, on
 a PostgreSQL storage that every node reaches; this process waits for them and exports. A
 trial records the Ray node that ran it (``node``). A worker whose node died is started
-again by Ray (``RAY_RETRIES`` times); the trial it had in hand is failed by the heartbeat,
+again by Ray (``grid.RAY_RETRIES`` times); the trial it had in hand is failed by the heartbeat,
 as for any dead worker.
 """
 
@@ -290,10 +290,6 @@ def _ray_node() -> str | None:
     return ray.get_runtime_context().get_node_id() if ray.is_initialized() else None
 
 
-#: how many times Ray starts a worker again whose node died
-RAY_RETRIES = 3
-
-
 def _ray_worker(args: Args) -> dict[str, Any]:
     """One worker as a Ray task: ``run(args)`` on this node; what it ran."""
     study = run(args)
@@ -323,7 +319,6 @@ def on_ray(args: Args) -> list[dict[str, Any]]:
 
     import ray
 
-    check_cluster_args(args)
     worker = dataclasses.replace(
         args,
         ray_address=None,
@@ -334,6 +329,8 @@ def on_ray(args: Args) -> list[dict[str, Any]]:
     )
     ray.init(address=args.ray_address, log_to_driver=False)
     try:
+        from roller_racer.lab.grid import RAY_RETRIES  # (the grid's: the same failures)
+
         task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)
         done = ray.get([task(_ray_worker).remote(worker) for _ in range(args.workers)])
     finally:
