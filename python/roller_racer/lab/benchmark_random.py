@@ -98,6 +98,8 @@ HELD_OUT: dict[str, Any] = {
     "tail": TAIL_SECONDS,
     "min_bound": 0.1,
 }
+#: HELD_OUT on the Table II vehicle alone
+TABLE_II_ONLY: dict[str, Any] = {**HELD_OUT, "spread": 0.0, "vehicles": 1}
 #: issue #27's targets for a run: median, 10th percentile, Table II
 TARGETS = {"median": 0.98, "p10": 0.95, "table_ii": 0.99}
 #: Reference rows: name -> the agent's folder (repo-relative), or a hand-made gait of
@@ -157,7 +159,7 @@ def held_out_scores(
         {"agent": policy if nominal is None else nominal},
         env_kwargs=env_kwargs,
         gaits=False,
-        **(HELD_OUT | {"spread": 0.0, "vehicles": 1}),
+        **TABLE_II_ONLY,
     )
     return scores_record(res, table_ii)
 
@@ -292,9 +294,7 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
         if source in robustness.GAITS:  # driven beside any policy: beside the adaptive stroke
             agent = root / REFERENCES["adaptive stroke (robust10_adaptive)"]
             res, _ = robustness.evaluate_agent(agent, gaits=True, **HELD_OUT)
-            nominal, _ = robustness.evaluate_agent(
-                agent, gaits=True, **(HELD_OUT | {"spread": 0.0, "vehicles": 1})
-            )
+            nominal, _ = robustness.evaluate_agent(agent, gaits=True, **TABLE_II_ONLY)
             key = source
         else:
             folder = root / source
@@ -302,9 +302,7 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
                 print(f"reference {name}: no {folder}, left out", flush=True)
                 continue
             res, _ = robustness.evaluate_agent(folder, gaits=False, **HELD_OUT)
-            nominal, _ = robustness.evaluate_agent(
-                folder, gaits=False, **(HELD_OUT | {"spread": 0.0, "vehicles": 1})
-            )
+            nominal, _ = robustness.evaluate_agent(folder, gaits=False, **TABLE_II_ONLY)
             key = "agent"
         data = {
             "env": TASK,
@@ -411,9 +409,10 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     taus = np.linspace(0.0, 1.05, 106)
     scores = {e: _matrix(runs) for e, runs in data.items()}
     with _bootstrap_seed():
-        prof, prof_ci = (
-            rly.create_performance_profile(scores, taus, reps=500) if scores else ({}, {})
-        )
+        prof: dict[str, Any] = {}
+        prof_ci: dict[str, Any] = {}
+        if scores:
+            prof, prof_ci = rly.create_performance_profile(scores, taus, reps=500)
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for e in scores:
         ax.plot(taus, prof[e], label=e)
