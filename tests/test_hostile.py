@@ -25,14 +25,17 @@ from roller_racer import (
     BangBangFeedback,
     NSharpGait,
     RollerRacerEnv,
+    RollerRacerGoalEnv,
+    RollerRacerGoalVectorEnv,
     RollerRacerVectorEnv,
     SinusoidGait,
     StrokeGait,
     _core,
     analysis,
 )
-from roller_racer.env import ENV_DEFAULTS
+from roller_racer.env import ENV_DEFAULTS, GOAL_DEFAULTS
 from roller_racer.gaits import TabulatedGait
+from roller_racer.goal_env import GOAL_ENV_DEFAULTS
 from roller_racer.lab.cli import main as cli_main
 from roller_racer.sb3 import RollerRacerVecEnv
 
@@ -48,6 +51,7 @@ HUGE = [2**40, 2**44, 2**48, 2**52, 2**56, 2**60, 2**62, 2**63 - 1, 2**63, 2**64
 MAKERS = {
     "core": lambda n: _core.BatchCore(n, 0),
     "vector": lambda n: RollerRacerVectorEnv(num_envs=n),
+    "goal_vector": lambda n: RollerRacerGoalVectorEnv(num_envs=n),
     "sb3": lambda n: RollerRacerVecEnv(n),
 }
 
@@ -316,11 +320,13 @@ def _fnv(data: bytes) -> int:
 
 # the record's rows: p, phi, phid, psi, x, y, the axis (2), the carried sin/cos of phi and
 # psi (4), the score's bound, x0, y0 and sum of psi, the hinge's offset, and the last
-# observation's noise (6), the play's gap and the hinge's rate
-HEADER, ROWS = 24, 25
+# observation's noise (6), the play's gap and the hinge's rate, and the goal (x, y and its
+# distance at the reset; 0 without a goal)
+HEADER, ROWS = 24, 28
 RECORD = ROWS * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8
 ROW = {"p": 0, "phi": 1, "phid": 2, "psi": 3, "x": 4, "y": 5, "bound": 12, "psi_sum": 15}
 ROW["offset"], ROW["noise"], ROW["gap"], ROW["uh"] = 16, 17, 23, 24
+ROW["goal_x"], ROW["goal_y"], ROW["goal_d0"] = 25, 26, 27
 PARAMS_AT = ROWS * 8 + 8 + 1 + 32 + 8 + 16
 
 
@@ -348,6 +354,8 @@ TAMPER = [
     (ROW["gap"] * 8, "d", 1e-6, "gap"),
     (ROW["uh"] * 8, "d", 10.5, "hinge's rate"),
     (ROW["uh"] * 8, "d", nan, "hinge's rate"),
+    (ROW["goal_x"] * 8, "d", 3.0, "no goal"),
+    (ROW["goal_d0"] * 8, "d", nan, "goal's distance"),
     (ROWS * 8, "Q", 1001, "max_episode_steps"),
     (ROWS * 8, "Q", 2**64 - 1, "max_episode_steps"),
     (ROWS * 8 + 8, "B", 2, "reset flag"),
@@ -370,6 +378,30 @@ def test_a_state_with_a_recomputed_checksum_is_still_validated_field_by_field(
     bad = _tampered(state, 1, offset, fmt, value)
     with pytest.raises(ValueError, match=match):
         env.set_state(bad)
+    assert env.get_state() == state
+
+
+@pytest.mark.parametrize(
+    "row, value, match",
+    [
+        ("goal_d0", 30.0, "not a goal"),  # beyond goal_max_distance
+        ("goal_d0", 4.0, "not a goal"),  # short of goal_min_distance
+        ("goal_x", 0.0, "not a goal"),  # no longer at its distance from the start
+        ("goal_y", inf, "float32"),
+    ],
+)
+def test_a_goal_state_with_a_goal_it_could_not_have_drawn_is_refused(row, value, match):
+    from roller_racer import RollerRacerGoalVectorEnv
+
+    env = RollerRacerGoalVectorEnv(num_envs=3)
+    env.reset(seed=1)
+    env.step(np.full((3, 1), 0.5, np.float32))
+    state = env.get_state()
+    env.set_state(state)
+    gx, gy, d0 = struct.unpack_from("<3d", state, HEADER + RECORD + ROW["goal_x"] * 8)
+    assert 5.0 <= d0 <= 20.0 and np.hypot(gx, gy) == pytest.approx(d0)  # the layout
+    with pytest.raises(ValueError, match=match):
+        env.set_state(_tampered(state, 1, ROW[row] * 8, "d", value))
     assert env.get_state() == state
 
 
@@ -485,6 +517,33 @@ def test_every_refusal_of_a_keyword_names_it(where, name):
             }[where]
         else:
             make = lambda v=value: CLASSES[where](**{name: v})  # noqa: E731
+        _refusal_or_env(make, name, value)
+
+
+GOAL_CLASSES = {
+    "goal": lambda **kw: RollerRacerGoalEnv(**kw),
+    "goal_vector": lambda **kw: RollerRacerGoalVectorEnv(num_envs=2, **kw),
+    # the core with a goal (the start frame it needs)
+    "core": lambda **kw: _core.BatchCore(2, 0, **{"reward_axis": "start_heading", **kw}),
+}
+GOAL_CASES = [
+    (where, name)
+    for name in [*GOAL_ENV_DEFAULTS, "render_mode", "num_envs", "max_episode_steps"]
+    for where in GOAL_CLASSES
+    if not (where == "goal" and name in ("num_envs", "max_episode_steps"))
+    and not (where == "core" and name not in GOAL_DEFAULTS)
+]
+
+
+@pytest.mark.parametrize(("where", "name"), GOAL_CASES)
+def test_every_refusal_of_a_goal_envs_keyword_names_it(where, name):
+    for value in HOSTILE:
+        if name == "num_envs":
+            make = lambda v=value: RollerRacerGoalVectorEnv(num_envs=v)  # noqa: E731
+        elif where == "core" and name != "goal_reward":
+            make = lambda v=value: GOAL_CLASSES["core"](goal_reward="dense", **{name: v})  # noqa: E731
+        else:
+            make = lambda v=value: GOAL_CLASSES[where](**{name: v})  # noqa: E731
         _refusal_or_env(make, name, value)
 
 

@@ -18,14 +18,22 @@ import numpy as np
 import pytest
 
 import roller_racer
-from roller_racer import RollerRacerEnv, RollerRacerVectorEnv, _core
-from roller_racer.env import _AUTORESET, ENV_DEFAULTS, KEYWORDS
+from roller_racer import (
+    RollerRacerEnv,
+    RollerRacerGoalEnv,
+    RollerRacerGoalVectorEnv,
+    RollerRacerVectorEnv,
+    _core,
+)
+from roller_racer.env import _AUTORESET, ENV_DEFAULTS, GOAL_DEFAULTS, KEYWORDS
+from roller_racer.goal_env import FIXED, GOAL_ENV_DEFAULTS
 
 from extras import need
 
 TABLE = _core.env_keywords()
 NAMES = [k[0] for k in TABLE]
-ENV_NAMES = [k[0] for k in TABLE if not k[3]]
+ENV_NAMES = [k[0] for k in TABLE if not (k[3] or k[4])]
+GOAL_NAMES = [k[0] for k in TABLE if k[4]]
 EPISODE_NAMES = [k[0] for k in TABLE if k[3]]
 CORE_DEFAULTS = _core.default_env_config()
 
@@ -33,9 +41,11 @@ CORE_DEFAULTS = _core.default_env_config()
 def test_the_table_is_what_the_python_side_reads():
     assert list(KEYWORDS) == NAMES
     assert list(ENV_DEFAULTS) == ENV_NAMES
+    assert list(GOAL_DEFAULTS) == GOAL_NAMES
+    assert GOAL_NAMES == ["goal_reward", "goal_min_distance", "goal_max_distance", "goal_radius"]
     assert EPISODE_NAMES == ["max_episode_steps", "autoreset_mode"]
     # the defaults of every single-valued keyword, and none for the dict-valued ones
-    for name, kind, _, _ in TABLE:
+    for name, kind, _, _, _ in TABLE:
         if kind in ("params", "limits", "spread"):
             assert name not in CORE_DEFAULTS
             assert ENV_DEFAULTS.get(name, "absent") is None
@@ -43,11 +53,12 @@ def test_the_table_is_what_the_python_side_reads():
             assert name in CORE_DEFAULTS, name
     # the named options' choices are the names the kernel accepts: each builds a core,
     # and a name outside them is refused naming the keyword and every choice
-    for name, kind, choices, _ in TABLE:
+    for name, kind, choices, _, goal in TABLE:
         if kind != "name":
             continue
-        for c in choices:
-            _core.BatchCore(1, 0, **{name: c})
+        for c in choices:  # (a goal's frame is the start heading's)
+            frame = {"reward_axis": "start_heading"} if goal else {}
+            _core.BatchCore(1, 0, **{name: c}, **frame)
         with pytest.raises(ValueError, match=name) as e:
             _core.BatchCore(1, 0, **{name: "nonsense"})
         assert all(repr(c).strip("'") in str(e.value) for c in choices), e.value
@@ -70,6 +81,24 @@ def test_the_env_classes_take_every_keyword_in_order_with_the_tables_defaults():
     assert vector["autoreset_mode"].default == _AUTORESET[CORE_DEFAULTS["autoreset_mode"]]
 
 
+def test_the_goal_env_classes_take_the_goal_keywords_in_order_with_their_defaults():
+    # the nominal env's keywords but those the goal task fixes, then the goal's
+    expected = [n for n in ENV_NAMES if n not in FIXED] + GOAL_NAMES
+    assert list(GOAL_ENV_DEFAULTS) == expected
+    assert set(FIXED) <= set(ENV_NAMES)
+    single = _parameters(RollerRacerGoalEnv.__init__)
+    assert list(single) == ["self", *expected, "render_mode"]
+    vector = _parameters(RollerRacerGoalVectorEnv.__init__)
+    assert list(vector) == ["self", "num_envs", *expected, "render_mode", *EPISODE_NAMES]
+    for name in expected:
+        # the table's defaults, but a goal env has a goal: dense by default
+        want = "dense" if name == "goal_reward" else {**ENV_DEFAULTS, **GOAL_DEFAULTS}[name]
+        assert GOAL_ENV_DEFAULTS[name] == want, name
+        for params in (single, vector):
+            assert params[name].default == want, name
+    assert GOAL_DEFAULTS["goal_reward"] == "none"  # the kernel's: no goal
+
+
 def test_the_sb3_vecenv_accepts_every_keyword_and_refuses_others():
     need("stable_baselines3")
     from roller_racer import sb3
@@ -90,7 +119,8 @@ def test_the_stub_lists_the_cores_keywords_in_order():
     assert [a.arg for a in new.args.args] == ["cls", "num_envs", "seed"]
     assert [a.arg for a in new.args.kwonlyargs] == NAMES
     # the module-level names the bindings export
-    for name in ("INFO_FIELDS", "OBS_FIELDS", "LIMIT_NAMES", "PARAM_NAMES", "env_keywords"):
+    names = ("INFO_FIELDS", "GOAL_INFO_FIELDS", "OBS_FIELDS", "LIMIT_NAMES", "PARAM_NAMES")
+    for name in (*names, "env_keywords"):
         assert hasattr(_core, name) and re.search(rf"\b{name}\b", stub), name
 
 
@@ -116,6 +146,13 @@ def test_the_docstring_table_lists_every_keyword_with_its_default():
         else:
             expected = ENV_DEFAULTS.get(name)  # render_mode: None
             assert ast.literal_eval(shown.strip("`")) == expected, (name, shown)
+
+
+def test_the_goal_docstring_table_lists_the_goal_keywords_with_their_defaults():
+    rows = dict(_docstring_arguments(RollerRacerGoalEnv))
+    assert list(rows) == GOAL_NAMES
+    for name, shown in rows.items():
+        assert ast.literal_eval(shown.strip("`")) == GOAL_ENV_DEFAULTS[name], (name, shown)
 
 
 def test_the_info_and_observation_names_are_the_kernels():

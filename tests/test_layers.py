@@ -36,6 +36,7 @@ LIBRARY = {
     "dynamics",
     "env",
     "gaits",
+    "goal_env",
     "optimal",
     "params",
     "policies",

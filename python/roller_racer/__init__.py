@@ -30,16 +30,20 @@ from roller_racer.gaits import (
     StrokeGait,
     WaistedStrokeGait,
 )
+from roller_racer.goal_env import RollerRacerGoalEnv, RollerRacerGoalVectorEnv
 from roller_racer.params import Limits, RacerParams
-from roller_racer.tasks import ENV_IDS, register_all
+from roller_racer.tasks import ENV_IDS, GOAL_ENV_IDS, register_all
 
 __all__ = [
     "ENV_IDS",
+    "GOAL_ENV_IDS",
     "BangBangFeedback",
     "Limits",
     "NSharpGait",
     "RacerParams",
     "RollerRacerEnv",
+    "RollerRacerGoalEnv",
+    "RollerRacerGoalVectorEnv",
     "RollerRacerVectorEnv",
     "SinusoidGait",
     "StrokeGait",

@@ -6,6 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "GOAL_INFO_FIELDS",
     "INFO_FIELDS",
     "LIMIT_NAMES",
     "OBS_FIELDS",
@@ -31,6 +32,7 @@ __all__ = [
 
 __version__: str
 INFO_FIELDS: tuple[str, ...]
+GOAL_INFO_FIELDS: tuple[str, ...]
 OBS_FIELDS: tuple[str, ...]
 LIMIT_NAMES: tuple[str, ...]
 PARAM_NAMES: tuple[str, ...]
@@ -38,7 +40,7 @@ PARAM_NAMES: tuple[str, ...]
 def default_params() -> dict[str, float]: ...
 def default_env_config() -> dict[str, Any]: ...
 def default_limits() -> dict[str, float]: ...
-def env_keywords() -> list[tuple[str, str, Any, bool]]: ...
+def env_keywords() -> list[tuple[str, str, Any, bool, bool]]: ...
 def validate(params: dict[str, float], limits: dict[str, float] | None = None) -> None: ...
 def v1_dot(
     phi: float,
@@ -125,6 +127,10 @@ class BatchCore:
         backlash: float | None = None,
         obs_noise: float | None = None,
         action_delay: int | None = None,
+        goal_reward: str | None = None,
+        goal_min_distance: float | None = None,
+        goal_max_distance: float | None = None,
+        goal_radius: float | None = None,
         max_episode_steps: int | None = None,
         autoreset_mode: str | None = None,
     ) -> BatchCore: ...
@@ -150,6 +156,7 @@ class BatchCore:
         info: npt.NDArray[np.float64],
         mask: npt.NDArray[np.bool_] | None = None,
     ) -> None: ...
+    def reset_info(self, info: npt.NDArray[np.float64], mask: npt.NDArray[np.bool_]) -> None: ...
     def observe(self, obs: npt.NDArray[np.float32]) -> None: ...
     def step(
         self,

@@ -28,6 +28,8 @@ from roller_racer.render import TraceRenderer
 
 #: Names of the info fields the kernel writes, in its row order.
 INFO_FIELDS: tuple[str, ...] = tuple(_core.INFO_FIELDS)
+#: Names of the goal's info fields, the rows after INFO_FIELDS' with a goal.
+GOAL_INFO_FIELDS: tuple[str, ...] = tuple(_core.GOAL_INFO_FIELDS)
 
 
 class Keyword(NamedTuple):
@@ -43,6 +45,9 @@ class Keyword(NamedTuple):
     #: whether it says how a batch ends and restarts episodes (max_episode_steps and
     #: autoreset_mode: the env classes take them from Gymnasium's conventions)
     episodes: bool
+    #: whether it belongs to the goal-reaching task (only the goal envs,
+    #: ``roller_racer.goal_env``, take it)
+    goal: bool
 
 
 #: The env's keywords, in order, from the kernel's table: the one home of their names and
@@ -53,8 +58,11 @@ _DEFAULTS: dict[str, Any] = _core.default_env_config()
 #: The constructor keywords every env class shares, with their defaults (params, limits and
 #: domain_randomization None: Table II, the default limits, none).
 ENV_DEFAULTS: dict[str, Any] = {
-    name: _DEFAULTS.get(name) for name, k in KEYWORDS.items() if not k.episodes
+    name: _DEFAULTS.get(name) for name, k in KEYWORDS.items() if not (k.episodes or k.goal)
 }
+#: The goal-reaching task's keywords with the kernel's defaults (goal_reward "none": no
+#: goal; the goal envs default to "dense").
+GOAL_DEFAULTS: dict[str, Any] = {name: _DEFAULTS[name] for name, k in KEYWORDS.items() if k.goal}
 # the kernel's info rows, by name (the kernel owns their order)
 _X, _Y, _FWD, _CTRL, _FAIL, _BOUND, _SCORE = (
     INFO_FIELDS.index(f)

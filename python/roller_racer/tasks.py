@@ -93,6 +93,17 @@ TASKS: dict[str, Task] = {
 #: the registered ids, the nominal one first
 ENV_IDS: tuple[str, ...] = tuple(TASKS)
 
+#: the goal-reaching episode's length (s): see GOAL_TASKS
+GOAL_EPISODE_SECONDS = 60.0
+#: the goal-reaching tasks (``roller_racer.goal_env``: a Dict observation, a goal per
+#: episode), by id. ``RollerRacerGoal-v0``: the nominal vehicle, goals 5 to 20 m away in any
+#: direction, reached within 0.5 m, the dense reward; GOAL_EPISODE_SECONDS episodes.
+GOAL_TASKS: dict[str, Task] = {
+    "RollerRacerGoal-v0": Task({}, int(round(GOAL_EPISODE_SECONDS / _DT))),
+}
+#: the goal-reaching tasks' ids
+GOAL_ENV_IDS: tuple[str, ...] = tuple(GOAL_TASKS)
+
 
 def register_all() -> None:
     """Registers every task with Gymnasium (once)."""
@@ -104,6 +115,15 @@ def register_all() -> None:
                 id=env_id,
                 entry_point="roller_racer.env:RollerRacerEnv",
                 vector_entry_point="roller_racer.env:RollerRacerVectorEnv",
+                max_episode_steps=task.max_episode_steps,
+                kwargs=dict(task.kwargs),
+            )
+    for env_id, task in GOAL_TASKS.items():
+        if env_id not in registry:
+            register(
+                id=env_id,
+                entry_point="roller_racer.goal_env:RollerRacerGoalEnv",
+                vector_entry_point="roller_racer.goal_env:RollerRacerGoalVectorEnv",
                 max_episode_steps=task.max_episode_steps,
                 kwargs=dict(task.kwargs),
             )

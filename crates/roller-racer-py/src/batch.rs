@@ -32,14 +32,13 @@ pub(crate) fn slice_mut<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
 }
 
 /// The info buffer must be (info_dim, n): field-major, one row per field.
-pub(crate) fn check_info_shape(shape: &[usize], n: usize) -> PyResult<()> {
-    if shape == [rr::info::DIM, n] {
+pub(crate) fn check_info_shape(shape: &[usize], dim: usize, n: usize) -> PyResult<()> {
+    if shape == [dim, n] {
         Ok(())
     } else {
         let got: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
         Err(PyValueError::new_err(format!(
-            "info must have shape ({}, {n}) (one row per field), got ({})",
-            rr::info::DIM,
+            "info must have shape ({dim}, {n}) (one row per field), got ({})",
             got.join(", ")
         )))
     }
@@ -111,10 +110,11 @@ impl BatchCore {
         self.inner.obs_dim()
     }
 
-    /// Number of info fields (rows of the info buffer).
+    /// Number of info fields (rows of the info buffer): those of INFO_FIELDS, and with a
+    /// goal those of GOAL_INFO_FIELDS after them.
     #[getter]
     fn info_dim(&self) -> usize {
-        rr::info::DIM
+        self.inner.info_dim()
     }
 
     /// The code that steps the envs: "auto" (AVX2 lanes where the CPU has AVX2, portable
@@ -181,7 +181,7 @@ impl BatchCore {
             _ => None,
         };
         let n = self.inner.num_envs();
-        check_info_shape(info.shape(), n)?;
+        check_info_shape(info.shape(), self.inner.info_dim(), n)?;
         check_shape("obs", obs.shape(), &[n, self.inner.obs_dim()])?;
         let obs = slice_mut(&mut obs, "obs")?;
         let info = slice_mut(&mut info, "info")?;
@@ -194,6 +194,22 @@ impl BatchCore {
         };
         let inner = &mut self.inner;
         detached(py, || inner.reset(mask, obs, info))
+    }
+
+    /// Writes into `info` (info_dim, n) float64 the info of each env where `mask` is true as
+    /// its reset wrote it, from its state now: the start of the episode a same-step
+    /// autoreset has just begun.
+    fn reset_info(&mut self, info: &Bound<'_, PyAny>, mask: &Bound<'_, PyAny>) -> PyResult<()> {
+        let info_2d = "a writable float64 array of shape (info_dim, num_envs)";
+        let mut info: PyReadwriteArray2<'_, f64> = array_arg(info, "info", info_2d)?;
+        let mask: PyReadonlyArray1<'_, bool> =
+            array_arg(mask, "mask", "a bool array of shape (num_envs,)")?;
+        let n = self.inner.num_envs();
+        check_info_shape(info.shape(), self.inner.info_dim(), n)?;
+        check_shape("mask", mask.shape(), &[n])?;
+        let info = slice_mut(&mut info, "info")?;
+        let mask = c_slice(&mask, "mask")?;
+        guard(|| self.inner.reset_info_of(mask, info).map_err(kerr))
     }
 
     /// Writes the current observation of every env into `obs`.
@@ -241,7 +257,7 @@ impl BatchCore {
             _ => None,
         };
         let (n, od) = (self.inner.num_envs(), self.inner.obs_dim());
-        check_info_shape(info.shape(), n)?;
+        check_info_shape(info.shape(), self.inner.info_dim(), n)?;
         check_shape("obs", obs.shape(), &[n, od])?;
         check_shape("reward", reward.shape(), &[n])?;
         check_shape("terminated", terminated.shape(), &[n])?;

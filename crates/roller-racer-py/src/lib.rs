@@ -43,6 +43,10 @@ mod _core {
             pyo3::types::PyTuple::new(m.py(), super::rr::info::NAMES)?,
         )?;
         m.add(
+            "GOAL_INFO_FIELDS",
+            pyo3::types::PyTuple::new(m.py(), super::rr::info::GOAL_NAMES)?,
+        )?;
+        m.add(
             "OBS_FIELDS",
             pyo3::types::PyTuple::new(m.py(), super::rr::OBS_NAMES)?,
         )?;

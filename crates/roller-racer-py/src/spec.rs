@@ -35,12 +35,13 @@ pub(crate) fn default_env_config(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> 
     Ok(d)
 }
 
-/// One row of `env_keywords()`: name, kind, choices, episodes.
-pub(crate) type KeywordRow = (&'static str, &'static str, Py<PyAny>, bool);
+/// One row of `env_keywords()`: name, kind, choices, episodes, goal.
+pub(crate) type KeywordRow = (&'static str, &'static str, Py<PyAny>, bool, bool);
 
-/// The core's keyword table: one `(name, kind, choices, episodes)` per keyword, in order
-/// (`kind` is "params", "limits", "spread", "name", "float", "optional float", "int" or
-/// "optional int"; `choices` are a name's accepted values, or an int's `(min, max)`).
+/// The core's keyword table: one `(name, kind, choices, episodes, goal)` per keyword, in
+/// order (`kind` is "params", "limits", "spread", "name", "float", "optional float", "int"
+/// or "optional int"; `choices` are a name's accepted values, or an int's `(min, max)`;
+/// `goal`: a keyword of the goal-reaching task, which only the goal envs take).
 #[pyfunction]
 pub(crate) fn env_keywords(py: Python<'_>) -> PyResult<Vec<KeywordRow>> {
     rr::KEYWORDS
@@ -53,7 +54,7 @@ pub(crate) fn env_keywords(py: Python<'_>) -> PyResult<Vec<KeywordRow>> {
                 }
                 _ => py.None(),
             };
-            Ok((k.name, k.kind.label(), choices, k.episodes))
+            Ok((k.name, k.kind.label(), choices, k.episodes, k.goal))
         })
         .collect()
 }

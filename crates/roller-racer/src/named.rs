@@ -2,7 +2,7 @@
 //! its parser, its names and the error message that lists them.
 
 use crate::actuator::ActionMode;
-use crate::batch::{AutoReset, Kernel, RewardAxis, ScoreAxis, ScoreBound};
+use crate::batch::{AutoReset, GoalReward, Kernel, RewardAxis, ScoreAxis, ScoreBound};
 use crate::error::{Error, Result};
 use crate::params::Dynamics;
 
@@ -104,6 +104,15 @@ named!(
     ]
 );
 named!(
+    GoalReward,
+    "goal_reward",
+    [
+        ("none", GoalReward::None),
+        ("dense", GoalReward::Dense),
+        ("sparse", GoalReward::Sparse),
+    ]
+);
+named!(
     AutoReset,
     "autoreset_mode",
     [
@@ -148,6 +157,7 @@ mod tests {
         round_trips::<RewardAxis>();
         round_trips::<ScoreAxis>();
         round_trips::<ScoreBound>();
+        round_trips::<GoalReward>();
         round_trips::<AutoReset>();
         round_trips::<Kernel>();
     }

@@ -63,8 +63,15 @@ pub(super) mod row {
     /// With `backlash`, the hinge's own rate over the last substep (rad/s): the drive's while
     /// it takes the hinge along, 0 while it crosses the play (without backlash it is [`U`]).
     pub const UH: usize = GAP + 1;
+    /// With a goal, the goal's x in the world (m), drawn at each reset (0 without); the
+    /// next two rows likewise.
+    pub const GX: usize = UH + 1;
+    /// The goal's y in the world (m).
+    pub const GY: usize = GX + 1;
+    /// The goal's distance from P at the reset (m): the time score's distance.
+    pub const GD0: usize = GY + 1;
     /// Number of rows.
-    pub const DIM: usize = UH + 1;
+    pub const DIM: usize = GD0 + 1;
     /// An env at rest at the origin, heading and axis along x, without an offset or noise.
     pub const AT_REST: [f64; DIM] = {
         let mut v = [0.0; DIM];
@@ -74,7 +81,7 @@ pub(super) mod row {
     /// The rows an episode holds apart from the numerics: what its reset drew (the bound,
     /// the offset), the score's measurement and the last observation's noise. A step's
     /// numerics leave them, and setting a state through `EnvState` keeps them.
-    pub const EPISODE: [usize; 11] = [
+    pub const EPISODE: [usize; 14] = [
         BOUND,
         X0,
         Y0,
@@ -86,6 +93,9 @@ pub(super) mod row {
         NOISE + 3,
         NOISE + 4,
         NOISE + 5,
+        GX,
+        GY,
+        GD0,
     ];
 }
 
@@ -312,16 +322,18 @@ pub(super) struct Outs<'a> {
     pub final_obs: Option<&'a mut [f32]>,
 }
 
-/// The info buffer's rows, one per field.
-pub(super) type InfoRows<'a> = [&'a mut [f64]; info::DIM];
+/// The info buffer's rows, one per field: [`info::ALL`] of them, those past the buffer's
+/// end (the goal's, in a buffer of [`info::DIM`] rows) empty.
+pub(super) type InfoRows<'a> = [&'a mut [f64]; info::ALL];
 
-/// A field-major info buffer of `info::DIM * n` values as its rows (n >= 1).
+/// A field-major info buffer of `info::DIM * n` or `info::ALL * n` values as its rows
+/// (n >= 1).
 pub(super) fn info_rows(info: &mut [f64], n: usize) -> InfoRows<'_> {
     let mut rows = info.chunks_exact_mut(n);
     std::array::from_fn(|_| rows.next().unwrap_or_default())
 }
 
-/// Writes env i's values of every info field.
+/// Writes env i's values of the info fields every env has (the first [`info::DIM`]).
 #[inline(always)]
 pub(super) fn write_info(rows: &mut InfoRows<'_>, i: usize, values: [f64; info::DIM]) {
     for (row, v) in rows.iter_mut().zip(values) {
@@ -329,7 +341,8 @@ pub(super) fn write_info(rows: &mut InfoRows<'_>, i: usize, values: [f64; info::
     }
 }
 
-/// Splits field-major rows at `mid`: the first halves and the second halves, each in order.
+/// Splits field-major rows at `mid`: the first halves and the second halves, each in order
+/// (an empty row, an info field the buffer does not have, into two empty ones).
 fn split_rows<'a, const K: usize>(
     rows: [&'a mut [f64]; K],
     mid: usize,
@@ -337,7 +350,11 @@ fn split_rows<'a, const K: usize>(
     let mut second: [&'a mut [f64]; K] = std::array::from_fn(|_| Default::default());
     let mut k = 0;
     let first = rows.map(|r| {
-        let (a, b) = r.split_at_mut(mid);
+        let (a, b) = if r.is_empty() {
+            (r, Default::default())
+        } else {
+            r.split_at_mut(mid)
+        };
         second[k] = b;
         k += 1;
         a

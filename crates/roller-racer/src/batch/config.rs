@@ -45,6 +45,21 @@ pub enum ScoreBound {
     Nominal,
 }
 
+/// The goal-reaching task's reward, or no goal (the nominal tasks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GoalReward {
+    /// No goal: the reward is the progress along the reward axis.
+    #[default]
+    None,
+    /// Each episode has a goal; the reward is the progress toward it, the decrease of P's
+    /// distance to the goal over the step per second (m/s), less the control cost.
+    Dense,
+    /// Each episode has a goal; the reward is -1 at every step that ends farther from it
+    /// than `goal_radius`, 0 at the one that reaches it (Gymnasium-Robotics' sparse reward:
+    /// no control cost, so that it is a function of the goals alone).
+    Sparse,
+}
+
 /// What happens to an env whose episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum AutoReset {
@@ -150,6 +165,15 @@ pub struct EnvConfig {
     /// Control steps between a command and the drive: the drive receives at each step the
     /// action issued `action_delay` steps before (0 in an episode's first steps).
     pub action_delay: u32,
+    /// The goal-reaching task: each episode draws a goal and ends on reaching it (none: the
+    /// nominal tasks, which have no goal).
+    pub goal_reward: GoalReward,
+    /// The nearest a goal is drawn from P at the reset (m).
+    pub goal_min_distance: f64,
+    /// The farthest a goal is drawn from P at the reset (m).
+    pub goal_max_distance: f64,
+    /// How near P must come to the goal to reach it (m).
+    pub goal_radius: f64,
     /// Autoreset behaviour.
     pub autoreset: AutoReset,
 }
@@ -179,6 +203,10 @@ impl Default for EnvConfig {
             backlash: 0.0,
             obs_noise: 0.0,
             action_delay: 0,
+            goal_reward: GoalReward::None,
+            goal_min_distance: 5.0,
+            goal_max_distance: 20.0,
+            goal_radius: 0.5,
             autoreset: AutoReset::NextStep,
         }
     }
@@ -202,6 +230,9 @@ pub const MAX_OBS_NOISE: f64 = 1.0;
 /// The most control steps an action may take to reach the drive (at the default dt, 0.32 s:
 /// a servo's and a radio link's latency are a few of them).
 pub const MAX_ACTION_DELAY: u32 = 16;
+
+/// The farthest a goal may be drawn (m): at the bound's speed, over an hour away.
+pub const MAX_GOAL_DISTANCE: f64 = 10_000.0;
 
 /// Observation layout: [phi, phid, v1, omega, sin(psi - axis), cos(psi - axis)] and, with
 /// a phase clock of period T, [sin(2 pi t / T), cos(2 pi t / T)].
@@ -241,8 +272,37 @@ pub mod info {
     /// NaN before `score_from`, without one, and where the bound is not positive. At the
     /// episode's end it is the episode's score.
     pub const SCORE: usize = 6;
-    /// Number of info fields.
+    /// Number of info fields every env has.
     pub const DIM: usize = 7;
+    /// The goal's x in the world (m); this and the rows after it only with a goal
+    /// ([`super::EnvConfig::has_goal`]), where the info buffer has [`ALL`] rows.
+    pub const GOAL_X: usize = 7;
+    /// The goal's y in the world (m).
+    pub const GOAL_Y: usize = 8;
+    /// P in the episode's start frame (the frame of platform 1 at the reset: origin at P's
+    /// start, x along the heading the episode started with), x (m): the achieved goal.
+    pub const ACHIEVED_X: usize = 9;
+    /// P in the start frame, y (m).
+    pub const ACHIEVED_Y: usize = 10;
+    /// P in the start frame at the start of the step, x (m): what the dense reward's
+    /// progress is measured from.
+    pub const BEFORE_X: usize = 11;
+    /// P in the start frame at the start of the step, y (m).
+    pub const BEFORE_Y: usize = 12;
+    /// The goal in the start frame, x (m): the desired goal.
+    pub const DESIRED_X: usize = 13;
+    /// The goal in the start frame, y (m).
+    pub const DESIRED_Y: usize = 14;
+    /// P's distance to the goal (m), from the start frame's coordinates.
+    pub const DISTANCE: usize = 15;
+    /// 1.0 where the step reached the goal (within `goal_radius`).
+    pub const SUCCESS: usize = 16;
+    /// At the episode's end, its time score: the distance to the goal at the reset over
+    /// the configured vehicle's bound, divided by the time taken to reach the goal (0 for
+    /// an episode that did not reach it); NaN before the end.
+    pub const TIME_SCORE: usize = 17;
+    /// Number of info fields with a goal.
+    pub const ALL: usize = 18;
     /// The fields' names, in row order (the keys of the Python envs' info dicts).
     pub const NAMES: [&str; DIM] = [
         "x",
@@ -252,6 +312,20 @@ pub mod info {
         "numerical_failure",
         "bound",
         "score",
+    ];
+    /// The goal's fields' names, in row order (rows [`DIM`]..[`ALL`]).
+    pub const GOAL_NAMES: [&str; ALL - DIM] = [
+        "goal_x",
+        "goal_y",
+        "achieved_x",
+        "achieved_y",
+        "before_x",
+        "before_y",
+        "desired_x",
+        "desired_y",
+        "distance",
+        "is_success",
+        "time_score",
     ];
 }
 
@@ -410,7 +484,60 @@ impl EnvConfig {
                 "must be finite and > 0 (m/s)",
             )?;
         }
+        check(
+            self.goal_radius.is_finite() && self.goal_radius > 0.0,
+            "goal_radius",
+            self.goal_radius,
+            "must be finite and > 0 (m)",
+        )?;
+        check(
+            self.goal_min_distance.is_finite() && self.goal_min_distance > self.goal_radius,
+            "goal_min_distance",
+            self.goal_min_distance,
+            &format!(
+                "must be finite and beyond goal_radius = {} m (a goal reached at the reset is \
+                 no task)",
+                Shown(self.goal_radius)
+            ),
+        )?;
+        check(
+            self.goal_max_distance.is_finite()
+                && self.goal_max_distance >= self.goal_min_distance
+                && self.goal_max_distance <= MAX_GOAL_DISTANCE,
+            "goal_max_distance",
+            self.goal_max_distance,
+            &format!(
+                "must be finite, in [goal_min_distance = {}, {MAX_GOAL_DISTANCE}] m",
+                Shown(self.goal_min_distance)
+            ),
+        )?;
+        if self.has_goal() && self.reward_axis != RewardAxis::StartHeading {
+            return Err(crate::Error::InvalidOption {
+                field: "reward_axis",
+                message: format!(
+                    "must be \"start_heading\" with a goal (goal_reward = {:?}), got {:?}: the \
+                     goal is in the episode's start frame, and the observation's heading must \
+                     be too",
+                    crate::Named::name(self.goal_reward),
+                    crate::Named::name(self.reward_axis)
+                ),
+            });
+        }
         Ok(())
+    }
+
+    /// Whether each episode has a goal (the goal-reaching task).
+    pub fn has_goal(&self) -> bool {
+        self.goal_reward != GoalReward::None
+    }
+
+    /// Rows of the info buffer: [`info::DIM`], or [`info::ALL`] with a goal.
+    pub fn info_dim(&self) -> usize {
+        if self.has_goal() {
+            info::ALL
+        } else {
+            info::DIM
+        }
     }
 
     /// The largest |offset| an episode can draw: |phi_offset| + phi_offset_spread (rad).
@@ -476,6 +603,10 @@ impl EnvConfig {
         h.f64(self.backlash);
         h.f64(self.obs_noise);
         h.u64(self.action_delay as u64);
+        h.u64(self.goal_reward as u64);
+        h.f64(self.goal_min_distance);
+        h.f64(self.goal_max_distance);
+        h.f64(self.goal_radius);
         h.finish()
     }
 }

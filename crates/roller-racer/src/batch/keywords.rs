@@ -14,7 +14,8 @@ use crate::named::Named;
 use crate::params::{Dynamics, Limits, Params};
 
 use super::config::{
-    AutoReset, EnvConfig, RewardAxis, ScoreAxis, ScoreBound, MAX_ACTION_DELAY, MAX_SUBSTEPS,
+    AutoReset, EnvConfig, GoalReward, RewardAxis, ScoreAxis, ScoreBound, MAX_ACTION_DELAY,
+    MAX_SUBSTEPS,
 };
 
 /// What a keyword's value is.
@@ -96,6 +97,9 @@ pub struct Keyword {
     /// (the Python envs take these two from Gymnasium's conventions: a single env from its
     /// `TimeLimit` wrapper and no autoreset, a vector env from its own arguments).
     pub episodes: bool,
+    /// Whether it belongs to the goal-reaching task (the goal envs take these; the nominal
+    /// envs do not).
+    pub goal: bool,
     get: fn(&EnvConfig) -> Value,
     set: fn(&mut EnvConfig, Value) -> Result<()>,
 }
@@ -106,6 +110,7 @@ impl std::fmt::Debug for Keyword {
             .field("name", &self.name)
             .field("kind", &self.kind)
             .field("episodes", &self.episodes)
+            .field("goal", &self.goal)
             .finish_non_exhaustive()
     }
 }
@@ -161,6 +166,11 @@ fn set_named<T: Named>(field: &mut T, name: &'static str, v: Value) -> Result<()
     }
 }
 
+/// A keyword of the goal-reaching task.
+const fn goal(k: Keyword) -> Keyword {
+    Keyword { goal: true, ..k }
+}
+
 macro_rules! kw {
     // a keyword whose value is the field's own type (the kind and the value's variant have
     // the same name)
@@ -169,6 +179,7 @@ macro_rules! kw {
             name: $name,
             kind: Kind::$kind,
             episodes: $episodes,
+            goal: false,
             get: |c| Value::$kind(c.$field),
             set: |c, v| match v {
                 Value::$kind(x) => {
@@ -185,6 +196,7 @@ macro_rules! kw {
             name: $name,
             kind: Kind::Name(<$t as Named>::LABELS),
             episodes: $episodes,
+            goal: false,
             get: |c| Value::Name(c.$field.name().to_string()),
             set: |c, v| set_named(&mut c.$field, $name, v),
         }
@@ -198,6 +210,7 @@ macro_rules! kw {
                 max: $max,
             },
             episodes: $episodes,
+            goal: false,
             get: |c| Value::Int(c.$field as u64),
             set: |c, v| match v {
                 Value::Int(x) if ($min..=$max).contains(&x) => {
@@ -223,6 +236,7 @@ macro_rules! kw {
                 max: $max,
             },
             episodes: $episodes,
+            goal: false,
             get: |c| Value::OptionalInt(c.$field),
             set: |c, v| match v {
                 Value::OptionalInt(x) if x.is_none_or(|x| ($min..=$max).contains(&x)) => {
@@ -273,6 +287,10 @@ pub static KEYWORDS: &[Keyword] = &[
         MAX_ACTION_DELAY as u64,
         false
     ),
+    goal(kw!("goal_reward", goal_reward, named GoalReward, false)),
+    goal(kw!("goal_min_distance", goal_min_distance, Float, false)),
+    goal(kw!("goal_max_distance", goal_max_distance, Float, false)),
+    goal(kw!("goal_radius", goal_radius, Float, false)),
     kw!("max_episode_steps", max_episode_steps, optional int, 1, u64::MAX, true),
     kw!("autoreset_mode", autoreset, named AutoReset, true),
 ];
@@ -318,6 +336,11 @@ mod tests {
         }
         let first_episodes = KEYWORDS.iter().position(|k| k.episodes).unwrap();
         assert!(KEYWORDS[first_episodes..].iter().all(|k| k.episodes));
+        // the goal's keywords together, just before the episodes' ones, none of both kinds
+        let first_goal = KEYWORDS.iter().position(|k| k.goal).unwrap();
+        assert!(KEYWORDS[first_goal..first_episodes].iter().all(|k| k.goal));
+        assert!(KEYWORDS[..first_goal].iter().all(|k| !k.goal));
+        assert!(KEYWORDS.iter().all(|k| !(k.goal && k.episodes)));
         assert!(keyword("nonsense").is_none());
     }
 

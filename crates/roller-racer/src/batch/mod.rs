@@ -30,12 +30,13 @@ use crate::integrator::Trig;
 
 use columns::{info_rows, row, write_info, Columns, Outs};
 pub use config::{
-    info, AutoReset, EnvConfig, Kernel, RewardAxis, ScoreAxis, ScoreBound, MAX_ACTION_DELAY,
-    MAX_BACKLASH, MAX_OBS_NOISE, MAX_PHI_OFFSET, MAX_SUBSTEPS, OBS_BASE, OBS_NAMES,
+    info, AutoReset, EnvConfig, GoalReward, Kernel, RewardAxis, ScoreAxis, ScoreBound,
+    MAX_ACTION_DELAY, MAX_BACKLASH, MAX_GOAL_DISTANCE, MAX_OBS_NOISE, MAX_PHI_OFFSET, MAX_SUBSTEPS,
+    OBS_BASE, OBS_NAMES,
 };
 pub use keywords::{keyword, Keyword, Kind, Value, KEYWORDS};
 use snapshot::validate_env_state;
-use step::{obs_row, reset_env, reset_info, state_in_f32_range, write_obs};
+use step::{obs_row, reset_env, reset_info, state_in_f32_range, write_goal_reset_info, write_obs};
 use threads::run;
 
 /// The full state of one env, as read by [`Batch::env_state`].
@@ -149,7 +150,8 @@ struct Ctx {
     /// The model of the configured parameters, which every env runs with when the
     /// parameters are not randomized.
     model: Model,
-    /// The bound of the configured parameters (m/s) where bounds are measured, else 0.
+    /// The bound of the configured parameters (m/s) where bounds are measured or there is a
+    /// goal (its time score's yardstick), else 0.
     bound: f64,
     /// The step count from which the score is measured, if any.
     score_from: Option<u64>,
@@ -182,7 +184,7 @@ impl Batch {
         check(num_envs >= 1, "num_envs", num_envs as f64, "must be >= 1")?;
         let model = Model::new(&cfg.params, cfg.dynamics)?;
         let h = cfg.dt / cfg.substeps as f64;
-        let bound = if cfg.measures_bound() {
+        let bound = if cfg.measures_bound() || cfg.has_goal() {
             let o = crate::stroke::optimal_stroke(&model, &cfg.limits, 0.0)?;
             if let Some(m) = cfg.min_bound {
                 check(
@@ -289,7 +291,7 @@ impl Batch {
         let (n, od) = (self.n, self.ctx.obs_dim);
         expect_len("mask", mask.map_or(n, |m| m.len()), n)?;
         expect_len("obs", obs.len(), n * od)?;
-        expect_len("info", info.len(), n * info::DIM)?;
+        expect_len("info", info.len(), n * self.info_dim())?;
         let ctx = self.ctx;
         let chosen: Vec<bool> = (0..n).map(|i| mask.is_none_or(|m| m[i])).collect();
         let mut envs = self.state.view();
@@ -328,6 +330,30 @@ impl Batch {
         for &(i, _) in &saved {
             write_obs(&ctx, &envs, i, &mut obs[i * od..(i + 1) * od]);
             write_info(&mut rows, i, reset_info(&ctx, &envs, i));
+            write_goal_reset_info(&ctx, &envs, &mut rows, i);
+        }
+        Ok(())
+    }
+
+    /// Rows of the info buffer of [`Batch::reset`] and [`Batch::step`]: [`info::DIM`], or
+    /// [`info::ALL`] with a goal.
+    pub fn info_dim(&self) -> usize {
+        self.ctx.cfg.info_dim()
+    }
+
+    /// Writes the info of each env where `mask` is true as its reset wrote it, from its
+    /// state now (the info of an episode's start, for an env that a same-step autoreset has
+    /// just reset); rows of other envs are left as they were.
+    pub fn reset_info_of(&mut self, mask: &[bool], info: &mut [f64]) -> Result<()> {
+        let n = self.n;
+        expect_len("mask", mask.len(), n)?;
+        expect_len("info", info.len(), n * self.info_dim())?;
+        let mut rows = info_rows(info, n);
+        let ctx = self.ctx;
+        let envs = self.state.view();
+        for i in (0..n).filter(|&i| mask[i]) {
+            write_info(&mut rows, i, reset_info(&ctx, &envs, i));
+            write_goal_reset_info(&ctx, &envs, &mut rows, i);
         }
         Ok(())
     }
@@ -352,7 +378,7 @@ impl Batch {
         expect_len("reward", out.reward.len(), n)?;
         expect_len("terminated", out.terminated.len(), n)?;
         expect_len("truncated", out.truncated.len(), n)?;
-        expect_len("info", out.info.len(), n * info::DIM)?;
+        expect_len("info", out.info.len(), n * self.info_dim())?;
         if let Some(f) = &out.final_obs {
             expect_len("final_obs", f.len(), n * od)?;
         }
@@ -396,7 +422,7 @@ impl Batch {
         )?;
         let mut b = self.clone();
         let od = self.ctx.obs_dim;
-        let (mut obs, mut inf) = (vec![0f32; n * od], vec![0.0; n * info::DIM]);
+        let (mut obs, mut inf) = (vec![0f32; n * od], vec![0.0; n * self.info_dim()]);
         let (mut r, mut te, mut tr) = (vec![0.0; n], vec![false; n], vec![false; n]);
         let mut fin = vec![0f32; n * od];
         let fwd: Vec<f32> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { 0.7 }).collect();

@@ -242,6 +242,9 @@ fn validate_episode(cfg: &EnvConfig, f: &[f64; row::DIM]) -> std::result::Result
         ("the score's y0", f[row::Y0]),
         ("the score's heading", f[row::SCORE_PSI]),
         ("phi_offset", f[row::OFFSET]),
+        ("the goal's x", f[row::GX]),
+        ("the goal's y", f[row::GY]),
+        ("the goal's distance", f[row::GD0]),
     ];
     for (name, v) in named {
         if !(v.is_finite() && v.abs() <= F32_MAX) {
@@ -287,6 +290,29 @@ fn validate_episode(cfg: &EnvConfig, f: &[f64; row::DIM]) -> std::result::Result
                 "the last observation's noise in component {k} is {z}, not a draw of \
                  obs_noise = {}",
                 cfg.obs_noise
+            ));
+        }
+    }
+    // the goal: none without one; with one, at a distance the configuration draws, that
+    // distance from the start (the origin)
+    let (gx, gy, d0) = (f[row::GX], f[row::GY], f[row::GD0]);
+    if !cfg.has_goal() {
+        if (gx, gy, d0) != (0.0, 0.0, 0.0) {
+            return Err(format!(
+                "the goal is ({gx}, {gy}) at {d0} m, but this configuration has no goal \
+                 (it holds 0)"
+            ));
+        }
+    } else {
+        let (lo, hi) = (cfg.goal_min_distance, cfg.goal_max_distance);
+        let slack = 4.0 * f64::EPSILON * hi;
+        let r = (gx * gx + gy * gy).sqrt();
+        let drawn = d0 >= lo - slack && d0 <= hi + slack && (r - d0).abs() <= slack;
+        if !drawn {
+            return Err(format!(
+                "the goal ({gx}, {gy}) at {d0} m is not a goal this configuration draws (at \
+                 that distance from the start, within [goal_min_distance, goal_max_distance] \
+                 = [{lo}, {hi}] m)"
             ));
         }
     }
@@ -349,7 +375,7 @@ fn check_trig(t: [f64; 4]) -> std::result::Result<(), String> {
 }
 
 const MAGIC: &[u8; 4] = b"RRST";
-const STATE_VERSION: u32 = 4;
+const STATE_VERSION: u32 = 5;
 const HEADER_BYTES: usize = 4 + 4 + 8 + 8;
 const RECORD_BYTES: usize = row::DIM * 8 + 8 + 1 + 32 + 8 + 16 + 12 * 8;
 

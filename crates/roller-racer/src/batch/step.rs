@@ -12,7 +12,7 @@ use crate::simd::{Real, V};
 use crate::stroke::optimal_stroke;
 
 use super::columns::{row, write_info, EnvRange, Outs};
-use super::config::{info, AutoReset, RewardAxis, ScoreAxis, ScoreBound};
+use super::config::{info, AutoReset, GoalReward, RewardAxis, ScoreAxis, ScoreBound};
 use super::{ActionScalar, Ctx, Kernel, OBS_BASE};
 
 /// Steps one piece of a batch with the kernel asked for.
@@ -191,6 +191,16 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
             v[row::NOISE + k] = z * cfg.obs_noise;
         }
     }
+    if cfg.has_goal() {
+        // the goal: its distance within [goal_min_distance, goal_max_distance] and its
+        // bearing from platform 1's heading, both uniform, drawn after everything else (so
+        // that without a goal the stream is as it was)
+        let (lo, hi) = (cfg.goal_min_distance, cfg.goal_max_distance);
+        let d0 = lo + (hi - lo) * rng.random::<f64>();
+        let bearing = std::f64::consts::TAU * rng.random::<f64>();
+        let (sg, cg) = (psi + bearing).sin_cos();
+        (v[row::GX], v[row::GY], v[row::GD0]) = (d0 * cg, d0 * sg, d0);
+    }
     v[row::PSI] = psi;
     (v[row::SPHI], v[row::CPHI]) = phi.sin_cos();
     (v[row::SPSI], v[row::CPSI]) = psi.sin_cos();
@@ -203,11 +213,136 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
     if cfg.score_axis == ScoreAxis::StartHeading {
         v[row::SCORE_PSI] = psi;
     }
-    v[row::BOUND] = bound;
+    // (the configured vehicle's bound is the goal's yardstick, but the row is the drawn
+    // vehicle's, and only where bounds are measured)
+    v[row::BOUND] = if cfg.measures_bound() { bound } else { 0.0 };
     l.set_values(i, v);
     l.steps[i] = 0;
     l.needs_reset[i] = false;
     l.queue(i).fill(0.0); // nothing is on its way to the drive yet
+}
+
+/// A point of the world in env i's start frame (the frame of platform 1 at the reset:
+/// origin at P's start, the origin of the world, and x along the heading the episode
+/// started with, the reward axis of `reward_axis="start_heading"`, which a goal requires).
+#[inline(always)]
+fn in_start_frame(l: &EnvRange<'_>, i: usize, x: f64, y: f64) -> [f64; 2] {
+    let (ax, ay) = (l.rows[row::AX][i], l.rows[row::AY][i]);
+    [x * ax + y * ay, y * ax - x * ay]
+}
+
+/// The distance between two points of the start frame, as the Python envs'
+/// `compute_reward` computes it (the same operations, so the same bits).
+#[inline(always)]
+fn distance(to: [f64; 2], from: [f64; 2]) -> f64 {
+    let (dx, dy) = (to[0] - from[0], to[1] - from[1]);
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// With a goal: env i's reward and goal rows of the info for the step just committed, which
+/// took P from `before` (world) to where it is now, with control cost `ctrl`; `failed`: the
+/// step was not finite (undone, the episode ends, reward 0), `truncated`: the episode ends
+/// by its time limit. Returns whether the step reached the goal.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn goal_step(
+    ctx: &Ctx,
+    l: &EnvRange<'_>,
+    o: &mut Outs<'_>,
+    i: usize,
+    before: [f64; 2],
+    ctrl: f64,
+    failed: bool,
+    truncated: bool,
+) -> bool {
+    let cfg = &ctx.cfg;
+    let r = &l.rows;
+    let achieved = in_start_frame(l, i, r[row::X][i], r[row::Y][i]);
+    let before = in_start_frame(l, i, before[0], before[1]);
+    let desired = in_start_frame(l, i, r[row::GX][i], r[row::GY][i]);
+    let d = distance(desired, achieved);
+    let reached = !failed && d <= cfg.goal_radius;
+    let reward = match cfg.goal_reward {
+        _ if failed => 0.0,
+        GoalReward::Dense => (distance(desired, before) - d) / cfg.dt - ctrl,
+        // (no control cost: the reward is the goals' alone, as HER relabels it)
+        GoalReward::Sparse | GoalReward::None => {
+            if d > cfg.goal_radius {
+                -1.0
+            } else {
+                0.0
+            }
+        }
+    };
+    let time_score = if reached {
+        time_score(ctx, r[row::GD0][i], l.steps[i])
+    } else if failed || truncated {
+        0.0
+    } else {
+        f64::NAN
+    };
+    o.reward[i] = reward;
+    let rows = [
+        r[row::GX][i],
+        r[row::GY][i],
+        achieved[0],
+        achieved[1],
+        before[0],
+        before[1],
+        desired[0],
+        desired[1],
+        d,
+        if reached { 1.0 } else { 0.0 },
+        time_score,
+    ];
+    for (k, v) in rows.into_iter().enumerate() {
+        o.info[info::DIM + k][i] = v;
+    }
+    reached
+}
+
+/// The time score of an episode that reached its goal, `d0` from its start, in `steps`
+/// steps: d0 over the configured vehicle's bound (the time the bound's speed would take on
+/// a straight line) divided by the time taken; NaN where the bound is not positive.
+#[inline(always)]
+fn time_score(ctx: &Ctx, d0: f64, steps: u64) -> f64 {
+    if ctx.bound > 0.0 {
+        (d0 / ctx.bound) / (steps as f64 * ctx.cfg.dt)
+    } else {
+        f64::NAN
+    }
+}
+
+/// With a goal: env i's goal rows of the info as its reset writes them, from its state now
+/// (no step yet: P is where it was before, the goal not reached, no time score).
+pub(super) fn write_goal_reset_info(
+    ctx: &Ctx,
+    l: &EnvRange<'_>,
+    rows: &mut super::columns::InfoRows<'_>,
+    i: usize,
+) {
+    if !ctx.cfg.has_goal() {
+        return;
+    }
+    let r = &l.rows;
+    let achieved = in_start_frame(l, i, r[row::X][i], r[row::Y][i]);
+    let desired = in_start_frame(l, i, r[row::GX][i], r[row::GY][i]);
+    let values = [
+        r[row::GX][i],
+        r[row::GY][i],
+        achieved[0],
+        achieved[1],
+        achieved[0],
+        achieved[1],
+        desired[0],
+        desired[1],
+        distance(desired, achieved),
+        0.0,
+        f64::NAN,
+    ];
+    for (k, v) in values.into_iter().enumerate() {
+        rows[info::DIM + k][i] = v;
+    }
 }
 
 /// The actions the drive receives at this step, of the envs `i0..i0 + T::LANES`: the ones
@@ -578,6 +713,9 @@ fn step_at<T: Real, A: ActionScalar>(
         if ctx.score_from.is_none() {
             T::splat(f64::NAN).store(o.info[info::SCORE], i0);
         }
+        // with a goal: where P started the step, and the control costs, per lane
+        let goal = cfg.has_goal();
+        let (sx, sy, ctrls) = (start.x.to_array(), start.y.to_array(), ctrl.to_array());
         #[allow(clippy::needless_range_loop)]
         for j in 0..n {
             let i = i0 + j;
@@ -593,10 +731,12 @@ fn step_at<T: Real, A: ActionScalar>(
                 row = noisy(ctx, row, draw_noise(ctx, l, i));
             }
             write_obs_row(ctx, row, l.steps[i], &mut o.obs[i * od..(i + 1) * od]);
-            o.terminated[i] = false;
             let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
+            let reached =
+                goal && goal_step(ctx, l, o, i, [sx[j], sy[j]], ctrls[j], false, truncated);
+            o.terminated[i] = reached;
             o.truncated[i] = truncated;
-            if truncated {
+            if reached || truncated {
                 end_episode(ctx, l, o, i);
             }
         }
@@ -698,11 +838,14 @@ fn finish_env(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize, e: &E
         reset_env(ctx, l, i);
         write_obs(ctx, l, i, obs);
         write_info(&mut o.info, i, reset_info(ctx, l, i));
+        write_goal_reset_info(ctx, l, &mut o.info, i);
         o.reward[i] = 0.0;
         o.terminated[i] = false;
         o.truncated[i] = false;
         return;
     }
+    let v0 = l.values_at(i);
+    let before = [v0[row::X], v0[row::Y]];
     let finite = in_f32_range(
         e.values
             .iter()
@@ -745,6 +888,8 @@ fn finish_env(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize, e: &E
     ];
     write_info(&mut o.info, i, row);
     o.reward[i] = reward;
+    let reached = ctx.cfg.has_goal() && goal_step(ctx, l, o, i, before, e.ctrl, !finite, truncated);
+    let terminated = terminated || reached;
     o.terminated[i] = terminated;
     o.truncated[i] = truncated;
     if terminated || truncated {

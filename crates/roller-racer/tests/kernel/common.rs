@@ -2,7 +2,7 @@
 
 #![allow(dead_code)] // each module uses its part of it
 
-use roller_racer::{info, ActionScalar, AutoReset, Batch, EnvConfig, Error, Kernel, StepOutput};
+use roller_racer::{ActionScalar, AutoReset, Batch, EnvConfig, Error, Kernel, StepOutput};
 
 /// The buffers of one batch: row-major observations, rewards, the flags, field-major info
 /// and, with SameStep autoreset, the last observations of the envs that ended (NaN until
@@ -24,7 +24,7 @@ impl Bufs {
             r: vec![0.0; n],
             te: vec![false; n],
             tr: vec![false; n],
-            inf: vec![0.0; n * info::DIM],
+            inf: vec![0.0; n * b.info_dim()],
             fin: vec![f32::NAN; n * b.obs_dim()],
         }
     }

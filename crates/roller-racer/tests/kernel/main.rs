@@ -8,6 +8,7 @@ mod common;
 
 mod batch;
 mod drive;
+mod goal;
 mod integrator;
 mod newton_euler;
 mod props;

@@ -1,0 +1,271 @@
+"""The goal-reaching env (RollerRacerGoal-v0): the Gymnasium goal-env contract, the rewards
+against computations of the test's own, both autoreset modes, seeds and state."""
+
+from __future__ import annotations
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+
+import roller_racer
+from roller_racer import RollerRacerGoalEnv, RollerRacerGoalVectorEnv
+from roller_racer.analysis import optimal_stroke
+
+from extras import need
+
+#: goals within a second or two of driving, so that episodes end on reaching them
+NEAR = {"goal_min_distance": 0.6, "goal_max_distance": 1.5}
+
+
+def swing(k: int, n: int) -> np.ndarray:
+    """A swing of the hinge, a different phase per env."""
+    return np.sin(0.25 * (k + 7 * np.arange(n)))[:, None].astype(np.float32)
+
+
+def test_the_gymnasium_checker_passes_and_the_spaces_are_the_goal_envs():
+    check_env(RollerRacerGoalEnv())
+    check_env(RollerRacerGoalEnv(goal_reward="sparse", phase_clock=1.0, **NEAR))
+    env = RollerRacerGoalEnv()
+    assert set(env.observation_space.spaces) == {"observation", "achieved_goal", "desired_goal"}
+    assert env.observation_space["observation"].shape == (6,)
+    assert env.observation_space["desired_goal"].shape == (2,)
+    obs, info = env.reset(seed=0)
+    assert obs in env.observation_space
+    np.testing.assert_array_equal(obs["achieved_goal"], [0.0, 0.0])  # P starts at the origin
+    # the desired goal is the world's goal turned into platform 1's frame at the reset
+    psi0 = env.state_dict()["psi"]
+    c, s = np.cos(psi0), np.sin(psi0)
+    gx, gy = info["goal"]
+    np.testing.assert_allclose(obs["desired_goal"], [gx * c + gy * s, gy * c - gx * s], atol=1e-12)
+    assert 5.0 <= np.hypot(gx, gy) <= 20.0
+    assert info["distance"] == pytest.approx(np.hypot(gx, gy), rel=1e-12)
+    assert not info["is_success"] and "time_score" not in info
+
+
+def test_make_and_make_vec_give_the_goal_envs_with_the_tasks_time_limit():
+    env = gym.make("RollerRacerGoal-v0")
+    assert isinstance(env.unwrapped, RollerRacerGoalEnv)
+    assert env.spec is not None and env.spec.max_episode_steps == 3000
+    envs = gym.make_vec("RollerRacerGoal-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    assert isinstance(envs, RollerRacerGoalVectorEnv)
+    assert envs._batch.core.info_dim == len(roller_racer.env.INFO_FIELDS) + 11
+    assert "RollerRacerGoal-v0" in roller_racer.GOAL_ENV_IDS
+    assert "RollerRacerGoal-v0" not in roller_racer.ENV_IDS  # (the Box tasks' ids)
+
+
+@pytest.mark.parametrize("reward", ["dense", "sparse"])
+def test_compute_reward_gives_the_step_rewards_to_the_bit(reward):
+    n = 32
+    envs = RollerRacerGoalVectorEnv(num_envs=n, goal_reward=reward)
+    obs, info = envs.reset(seed=3)
+    goal = info["goal"].copy()
+    xy = np.stack([info["x"], info["y"]], axis=1)
+    for k in range(300):
+        obs, r, term, trunc, info = envs.step(swing(k, n))
+        assert not (term | trunc).any()
+        again = envs.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        assert again.dtype == np.float64 and np.array_equal(again, r), k
+        # against the world: the distance to the goal there, with hypot
+        now = np.stack([info["x"], info["y"]], axis=1)
+        d = np.hypot(*(goal - now).T)
+        if reward == "dense":
+            expected = (np.hypot(*(goal - xy).T) - d) / envs.dt + info["reward_ctrl"]
+        else:
+            expected = np.full(n, -1.0)  # (no control cost)
+        np.testing.assert_allclose(r, expected, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(info["distance"], d, rtol=1e-12)
+        xy = now
+    # a sequence of info dicts (SB3's replay buffer) and relabelled goals: a goal where P
+    # ended is reached, and the dense reward is then the step's length over dt
+    infos = [{k: v[i] for k, v in info.items() if not k.startswith("_")} for i in range(n)]
+    relabelled = envs.compute_reward(obs["achieved_goal"], obs["achieved_goal"], infos)
+    if reward == "sparse":
+        np.testing.assert_array_equal(relabelled, 0.0)
+        # it needs no info, as SB3's buffer passes it by default (empty dicts)
+        np.testing.assert_array_equal(
+            envs.compute_reward(obs["achieved_goal"], obs["desired_goal"], [{}] * n), r
+        )
+    else:
+        step = np.hypot(*(obs["achieved_goal"] - info["achieved_goal_before"]).T)
+        np.testing.assert_allclose(relabelled, step / envs.dt + info["reward_ctrl"], rtol=1e-12)
+        assert (step > 0).all()
+        with pytest.raises(ValueError, match="copy_info_dict=True"):
+            envs.compute_reward(obs["achieved_goal"], obs["desired_goal"], [{}] * n)
+
+
+def test_the_vector_env_is_single_envs_with_the_same_seeds():
+    n = 3
+    envs = RollerRacerGoalVectorEnv(
+        num_envs=n, max_episode_steps=None, autoreset_mode=AutoresetMode.SAME_STEP, **NEAR
+    )
+    singles = [RollerRacerGoalEnv(**NEAR) for _ in range(n)]
+    obs, info = envs.reset(seed=40)
+    for i, e in enumerate(singles):
+        o, s_info = e.reset(seed=40 + i)
+        for key in o:
+            np.testing.assert_array_equal(obs[key][i], o[key])
+        np.testing.assert_array_equal(info["goal"][i], s_info["goal"])
+    ends = 0
+    for k in range(600):
+        a = swing(k, n)
+        obs, r, term, trunc, info = envs.step(a)
+        for i, e in enumerate(singles):
+            o, s_r, s_term, s_trunc, s_info = e.step(a[i])
+            assert r[i] == s_r and term[i] == s_term and not trunc[i] and not s_trunc
+            if s_term:  # reached: the vector env has begun the next episode, and so does e
+                ends += 1
+                for key in o:
+                    np.testing.assert_array_equal(info["final_obs"][i][key], o[key])
+                assert info["final_info"]["time_score"][i] == s_info["time_score"]
+                o, s_info = e.reset()
+            for key in o:
+                np.testing.assert_array_equal(obs[key][i], o[key])
+            np.testing.assert_array_equal(info["goal"][i], s_info["goal"])
+    assert ends >= 3, ends
+
+
+def _bound() -> float:
+    return float(optimal_stroke()["speed"])
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_reaching_the_goal_ends_the_episode_with_its_time_score(mode):
+    n = 16
+    envs = RollerRacerGoalVectorEnv(num_envs=n, autoreset_mode=mode, max_episode_steps=400, **NEAR)
+    obs, info = envs.reset(seed=8)
+    d0 = np.linalg.norm(obs["desired_goal"], axis=1)
+    steps = np.zeros(n, dtype=int)
+    pending = np.zeros(n, dtype=bool)  # NEXT_STEP: the env resets at this step
+    reached = 0
+    for k in range(800):
+        obs, r, term, trunc, info = envs.step(swing(k, n))
+        if mode == AutoresetMode.NEXT_STEP and pending.any():
+            # the reset step: reward 0, a new goal, P back at the start
+            assert (r[pending] == 0).all() and not (term | trunc)[pending].any()
+            np.testing.assert_array_equal(obs["achieved_goal"][pending], 0.0)
+            d0[pending] = np.linalg.norm(obs["desired_goal"][pending], axis=1)
+            steps[pending] = 0
+            steps[~pending] += 1
+        else:
+            steps += 1
+        ended = (term | trunc).any()
+        last = info["final_info"] if mode == AutoresetMode.SAME_STEP and ended else info
+        won = term & last["is_success"] if ended else term
+        for i in np.flatnonzero(won):
+            reached += 1
+            expected = d0[i] / _bound() / (steps[i] * envs.dt)
+            assert last["time_score"][i] == pytest.approx(expected, rel=1e-12)
+            assert last["_time_score"][i]
+            assert last["distance"][i] <= 0.5
+            if mode == AutoresetMode.SAME_STEP:
+                f = info["final_obs"][i]
+                assert np.hypot(*(f["desired_goal"] - f["achieved_goal"])) <= 0.5
+                np.testing.assert_array_equal(obs["achieved_goal"][i], 0.0)  # the reset's
+                assert not info["is_success"][i]
+                d0[i] = np.linalg.norm(obs["desired_goal"][i])
+                steps[i] = 0
+        for i in np.flatnonzero(trunc & ~won):
+            assert last["time_score"][i] == 0.0
+            if mode == AutoresetMode.SAME_STEP:
+                d0[i] = np.linalg.norm(obs["desired_goal"][i])
+                steps[i] = 0
+        pending = (term | trunc) if mode == AutoresetMode.NEXT_STEP else pending
+    assert reached >= 5, reached
+
+
+def test_the_state_round_trips_with_its_goal_and_pickles():
+    env = RollerRacerGoalEnv()
+    env.reset(seed=1)
+    for k in range(20):
+        env.step(swing(k, 1)[0])
+    saved = env.get_state()
+    twin = pickle.loads(pickle.dumps(env))
+    other = RollerRacerGoalEnv()
+    other.reset(seed=99)
+    other.set_state(saved)
+    for k in range(50):
+        a = swing(k, 1)[0]
+        o1, r1, *_, i1 = env.step(a)
+        o2, r2, *_, i2 = other.step(a)
+        o3, r3, *_, i3 = twin.step(a)
+        assert r1 == r2 == r3
+        for key in o1:
+            np.testing.assert_array_equal(o1[key], o2[key])
+            np.testing.assert_array_equal(o1[key], o3[key])
+        np.testing.assert_array_equal(i1["goal"], i2["goal"])
+    # a nominal env's state is another configuration's
+    nominal = roller_racer.RollerRacerEnv()
+    with pytest.raises(ValueError, match="state"):
+        other.set_state(nominal.get_state())
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"goal_reward": "none"}, "goal_reward"),
+        ({"goal_reward": "nonsense"}, "goal_reward"),
+        ({"goal_radius": -1.0}, "goal_radius"),
+        ({"goal_min_distance": 0.2}, "goal_min_distance"),
+        ({"goal_max_distance": 1.0}, "goal_max_distance"),
+        ({"goal_max_distance": float("nan")}, "goal_max_distance"),
+        ({"goal_radius": "wide"}, "goal_radius"),
+    ],
+)
+def test_bad_goal_options_raise_value_error_naming_them(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        RollerRacerGoalEnv(**kwargs)
+    with pytest.raises(ValueError, match=match):
+        RollerRacerGoalVectorEnv(num_envs=2, **kwargs)
+
+
+def test_a_bad_action_raises_and_leaves_the_state_as_it_was():
+    env = RollerRacerGoalEnv()
+    env.reset(seed=2)
+    before = env.get_state()
+    for bad in (np.array([np.nan], dtype=np.float32), np.zeros(2, dtype=np.float32), [1]):
+        with pytest.raises(ValueError):
+            env.step(bad)
+        assert env.get_state() == before
+    with pytest.raises(TypeError):
+        RollerRacerGoalEnv(reward_axis="fixed")  # fixed by the task: not a keyword
+
+
+@pytest.mark.parametrize("reward", ["sparse", "dense"])
+def test_sb3_checker_and_her_with_the_goal_env(reward):
+    need("stable_baselines3")
+    from stable_baselines3 import SAC, HerReplayBuffer
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    sb3_check_env(RollerRacerGoalEnv(goal_reward=reward), warn=True)
+    her = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
+    if reward == "dense":  # the progress needs the step's info
+        her["copy_info_dict"] = True
+    model = SAC(
+        "MultiInputPolicy",
+        gym.wrappers.TimeLimit(RollerRacerGoalEnv(goal_reward=reward, **NEAR), 100),
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs=her,
+        learning_starts=200,
+        batch_size=64,
+        seed=0,
+    )
+    model.learn(400)
+    sample = model.replay_buffer.sample(256)
+    r = sample.rewards.numpy()[:, 0]
+    if reward == "sparse":
+        # -1 or 0, and goals relabelled to where P went are reached
+        assert set(np.unique(r)) == {-1.0, 0.0}
+        return
+    # the progress toward each sample's goal (relabelled or not) from the step's start (its
+    # observation's achieved goal) to its end, plus a control cost in [-1e-4, 0]; float32
+    # tensors: a few 1e-5 m/s of rounding
+    g = sample.observations["desired_goal"].numpy().astype(np.float64)
+    start = sample.observations["achieved_goal"].numpy().astype(np.float64)
+    end = sample.next_observations["achieved_goal"].numpy().astype(np.float64)
+    progress = (np.hypot(*(g - start).T) - np.hypot(*(g - end).T)) / 0.02
+    assert (r <= progress + 2e-4).all() and (r >= progress - 1e-4 - 2e-4).all()
+    assert np.abs(progress).max() > 0.1  # the vehicle moved
