@@ -98,8 +98,13 @@ HELD_OUT: dict[str, Any] = {
     "tail": TAIL_SECONDS,
     "min_bound": 0.1,
 }
-#: HELD_OUT on the Table II vehicle alone
-TABLE_II_ONLY: dict[str, Any] = {**HELD_OUT, "spread": 0.0, "vehicles": 1}
+
+
+def table_ii_only() -> dict[str, Any]:
+    """HELD_OUT (as it is now: the tests shorten it) on the Table II vehicle alone."""
+    return {**HELD_OUT, "spread": 0.0, "vehicles": 1}
+
+
 #: issue #27's targets for a run: median, 10th percentile, Table II
 TARGETS = {"median": 0.98, "p10": 0.95, "table_ii": 0.99}
 #: Reference rows: name -> the agent's folder (repo-relative), or a hand-made gait of
@@ -159,7 +164,7 @@ def held_out_scores(
         {"agent": policy if nominal is None else nominal},
         env_kwargs=env_kwargs,
         gaits=False,
-        **TABLE_II_ONLY,
+        **table_ii_only(),
     )
     return scores_record(res, table_ii)
 
@@ -294,7 +299,7 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
         if source in robustness.GAITS:  # driven beside any policy: beside the adaptive stroke
             agent = root / REFERENCES["adaptive stroke (robust10_adaptive)"]
             res, _ = robustness.evaluate_agent(agent, gaits=True, **HELD_OUT)
-            nominal, _ = robustness.evaluate_agent(agent, gaits=True, **TABLE_II_ONLY)
+            nominal, _ = robustness.evaluate_agent(agent, gaits=True, **table_ii_only())
             key = source
         else:
             folder = root / source
@@ -302,7 +307,7 @@ def measure_references(results: Path, root: Path = Path(".")) -> list[Path]:
                 print(f"reference {name}: no {folder}, left out", flush=True)
                 continue
             res, _ = robustness.evaluate_agent(folder, gaits=False, **HELD_OUT)
-            nominal, _ = robustness.evaluate_agent(folder, gaits=False, **TABLE_II_ONLY)
+            nominal, _ = robustness.evaluate_agent(folder, gaits=False, **table_ii_only())
             key = "agent"
         data = {
             "env": TASK,
