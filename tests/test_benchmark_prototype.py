@@ -90,9 +90,11 @@ def test_a_run_is_selected_on_some_episodes_and_scored_on_others(tmp_path, monke
 def test_the_committed_agent_scores_what_its_run_recorded():
     """The committed agent of RollerRacerPrototype-v0 is its benchmark run's kept model (its
     config's seed names the result file): on the first six reported episodes, driven the
-    full 300 s, each score (the tally's) is the recorded one, within 1% of the range the
-    agent's scores take under rounding-level noise on its observations (where a path
-    wanders, that range is what another CPU's last bits can make of it)."""
+    full 300 s, each episode whose score (the tally's) is stable is the recorded one within
+    1%. Stable: the scores under rounding-level noise on the observations (three copies,
+    1e-6) agree within 1e-4. An episode whose path wanders under that noise is not
+    compared: another CPU's last bits move it farther than three copies show (see the
+    random task's test of its committed agents)."""
     agent = AGENTS / "ppo" / f"{bp.TASK}_1"
     a = agents.locate(agent)
     assert agents.env_id_of(a.cfg) == bp.TASK
@@ -105,6 +107,11 @@ def test_the_committed_agent_scores_what_its_run_recorded():
     kwargs = task_score.task_kwargs(bp.TASK, kw)
     scores = tally(policy, kwargs, list(range(n)) * copies, steps, k0, 1e-6, clean=n)
     scores = scores.reshape(copies, n)
+    stable = 0
     for i, s in enumerate(recorded["scores"][:n]):
         lo, hi = scores[:, i].min(), scores[:, i].max()
-        assert lo - 0.01 * abs(lo) <= s <= hi + 0.01 * abs(hi), (i, s, lo, hi)
+        if hi - lo > 1e-4:
+            continue  # wanders: what another CPU makes of it is not bounded by the copies
+        assert abs(s - lo) <= 0.01 * abs(lo) + 1e-12, (i, s, lo, hi)
+        stable += 1
+    assert stable >= 1
