@@ -25,16 +25,29 @@ THRESHOLDS = (0.95, 0.99)
 
 
 def machine() -> dict[str, Any]:
-    """The machine a run was measured on."""
+    """The machine a run was measured on: its CPU's name and, where /proc/cpuinfo tells,
+    its family and model and whether it has AVX-512 (a virtual CPU's name can be the same
+    for CPUs generations apart, as "AMD EPYC" was for a Zen 1 and a Zen 5 here), its cores
+    and Python."""
     model = platform.processor() or ""
+    fields: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
+            key, _, value = line.partition(":")
+            key = key.strip()
+            if key in ("model name", "cpu family", "model", "flags") and key not in fields:
+                fields[key] = value.strip()
+            if len(fields) == 4:
                 break
     except OSError:
         pass
-    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version()}
+    model = fields.get("model name", model)
+    out: dict[str, Any] = {"cpu": model, "cores": os.cpu_count()}
+    if "cpu family" in fields and "model" in fields:
+        out["cpu_id"] = f"family {fields['cpu family']} model {fields['model']}"
+    if "flags" in fields:
+        out["avx512"] = "avx512f" in fields["flags"].split()
+    return out | {"python": platform.python_version()}
 
 
 def time_to(
