@@ -269,3 +269,71 @@ def test_sb3_checker_and_her_with_the_goal_env(reward):
     progress = (np.hypot(*(g - start).T) - np.hypot(*(g - end).T)) / 0.02
     assert (r <= progress + 2e-4).all() and (r >= progress - 1e-4 - 2e-4).all()
     assert np.abs(progress).max() > 0.1  # the vehicle moved
+
+
+# --- the reference controller (issue #29, item 2) -----------------------------------------
+
+
+def _circle_radius(xy: np.ndarray) -> float:
+    """The radius of the least-squares circle through points (n, 2) (Kasa's fit)."""
+    x, y = xy[:, 0], xy[:, 1]
+    a = np.stack([x, y, np.ones_like(x)], axis=1)
+    c, *_ = np.linalg.lstsq(a, x**2 + y**2, rcond=None)
+    cx, cy = c[0] / 2, c[1] / 2
+    return float(np.sqrt(c[2] + cx**2 + cy**2))
+
+
+def test_the_reference_controllers_curvature_is_that_of_the_env():
+    """The slope the controller takes from the periodic regime (the analysis) against the
+    circle the env's own steps drive at a fixed offset."""
+    from roller_racer import GoalStroke, StrokeGait
+
+    ctl = GoalStroke.from_analysis()
+    offset = 0.05
+    s = ctl.stroke
+
+    class Offset(StrokeGait):  # the controller's stroke and tracking, about a fixed offset
+        def phi(self, t):
+            return super().phi(t) + offset
+
+    gait = Offset(float(s.amplitude), float(s.peak), s.accel, gain=float(s.gain))
+    env = roller_racer.RollerRacerEnv(reward_axis="fixed")
+    obs, _ = env.reset(seed=0)
+    st, xy = None, []
+    for k in range(int(80 / env.dt)):
+        a, st = gait.predict(obs, st)
+        obs, *_, info = env.step(a)
+        if k * env.dt >= 60:  # in the periodic regime: the last 20 s
+            xy.append((info["x"], info["y"]))
+    radius = _circle_radius(np.array(xy))
+    expected = 1.0 / abs(ctl.kappa * offset)
+    assert radius == pytest.approx(expected, rel=0.03), (radius, expected)
+    assert ctl.kappa < 0  # a positive offset turns the vehicle clockwise
+
+
+def test_the_reference_controller_reaches_goals_in_every_direction():
+    from roller_racer import GoalStroke
+
+    ctl = GoalStroke.from_analysis()
+    n = 48
+    envs = RollerRacerGoalVectorEnv(num_envs=n, max_episode_steps=3000)
+    obs, _ = envs.reset(seed=[200000 + i for i in range(n)])
+    bearing = np.degrees(np.arctan2(obs["desired_goal"][:, 1], obs["desired_goal"][:, 0]))
+    assert (np.abs(bearing) > 150).any()  # goals behind among them
+    st, done, won = None, np.zeros(n, bool), np.zeros(n, bool)
+    for _ in range(3000):
+        a, st = ctl.predict(obs, st)
+        obs, _, term, trunc, info = envs.step(a)
+        new = (term | trunc) & ~done
+        won[new] = info["is_success"][new]
+        done |= new
+        if done.all():
+            break
+    assert done.all() and won.mean() >= 0.95, won.mean()
+    # one observation alone, and a state that restarts with the episode
+    single = RollerRacerGoalEnv()
+    o, _ = single.reset(seed=1)
+    a, s1 = ctl.predict(o)
+    assert a.shape == (1,) and a.dtype == np.float32 and s1.shape == (7,)
+    _, s2 = ctl.predict(o, s1, episode_start=np.array([True]))
+    np.testing.assert_array_equal(s2, s1)

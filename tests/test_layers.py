@@ -43,6 +43,7 @@ LIBRARY = {
     "render",
     "sb3",
     "sections",
+    "steering",
     "tasks",
 }
 #: lab modules that were born in the lab (after the split), so they have no old name

@@ -32,12 +32,14 @@ from roller_racer.gaits import (
 )
 from roller_racer.goal_env import RollerRacerGoalEnv, RollerRacerGoalVectorEnv
 from roller_racer.params import Limits, RacerParams
+from roller_racer.steering import GoalStroke
 from roller_racer.tasks import ENV_IDS, GOAL_ENV_IDS, register_all
 
 __all__ = [
     "ENV_IDS",
     "GOAL_ENV_IDS",
     "BangBangFeedback",
+    "GoalStroke",
     "Limits",
     "NSharpGait",
     "RacerParams",
