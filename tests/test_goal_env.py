@@ -337,3 +337,89 @@ def test_the_reference_controller_reaches_goals_in_every_direction():
     assert a.shape == (1,) and a.dtype == np.float32 and s1.shape == (7,)
     _, s2 = ctl.predict(o, s1, episode_start=np.array([True]))
     np.testing.assert_array_equal(s2, s1)
+
+
+# --- the SB3 VecEnv of the goal task ---------------------------------------------------------
+
+
+def test_the_sb3_goal_vecenv_is_the_gymnasium_vector_env_with_sb3s_conventions():
+    need("stable_baselines3")
+    from roller_racer.sb3 import RollerRacerGoalVecEnv
+
+    n = 4
+    venv = RollerRacerGoalVecEnv(n, seed=60, max_episode_steps=200, **NEAR)
+    ref = RollerRacerGoalVectorEnv(
+        num_envs=n, max_episode_steps=200, autoreset_mode=AutoresetMode.SAME_STEP, **NEAR
+    )
+    obs = venv.reset()
+    r_obs, _ = ref.reset(seed=60)
+    ends = 0
+    for k in range(600):
+        a = swing(k, n)
+        obs, rew, dones, infos = venv.step(a)
+        r_obs, r_rew, term, trunc, r_info = ref.step(a)
+        for key in obs:
+            np.testing.assert_array_equal(obs[key], r_obs[key])
+        np.testing.assert_array_equal(rew, r_rew.astype(np.float32))
+        np.testing.assert_array_equal(dones, term | trunc)
+        # HER's path to the reward: env_method, index 0, the steps' info dicts
+        again = venv.env_method(
+            "compute_reward",
+            np.array(
+                [
+                    i["terminal_observation"]["achieved_goal"] if d else o
+                    for i, d, o in zip(infos, dones, obs["achieved_goal"], strict=True)
+                ]
+            ),
+            np.array(
+                [
+                    i["terminal_observation"]["desired_goal"] if d else o
+                    for i, d, o in zip(infos, dones, obs["desired_goal"], strict=True)
+                ]
+            ),
+            infos,
+            indices=[0],
+        )[0]
+        np.testing.assert_array_equal(again, r_rew)
+        for i in np.flatnonzero(dones):
+            ends += 1
+            final = infos[i]["terminal_observation"]
+            for key in final:
+                np.testing.assert_array_equal(final[key], r_info["final_obs"][i][key])
+            assert infos[i]["time_score"] == r_info["final_info"]["time_score"][i]
+            assert infos[i]["is_success"] == bool(term[i])
+            assert infos[i]["TimeLimit.truncated"] == bool(trunc[i] and not term[i])
+    assert ends >= 4, ends
+    twin = pickle.loads(pickle.dumps(venv))
+    a = swing(0, n)
+    o1, *_ = venv.step(a)
+    o2, *_ = twin.step(a)
+    for key in o1:
+        np.testing.assert_array_equal(o1[key], o2[key])
+
+
+def test_her_trains_on_the_sb3_goal_vecenv():
+    need("stable_baselines3")
+    from stable_baselines3 import SAC, HerReplayBuffer
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from roller_racer.sb3 import RollerRacerGoalVecEnv
+
+    venv = VecMonitor(
+        RollerRacerGoalVecEnv(4, seed=0, max_episode_steps=100, goal_reward="sparse", **NEAR),
+        info_keywords=("is_success", "time_score"),
+    )
+    model = SAC(
+        "MultiInputPolicy",
+        venv,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+        learning_starts=400,
+        batch_size=64,
+        seed=0,
+    )
+    model.learn(800)
+    r = model.replay_buffer.sample(256).rewards
+    assert set(np.unique(r)) == {-1.0, 0.0}
+    assert len(model.ep_info_buffer) > 0
+    assert {"is_success", "time_score"} <= set(model.ep_info_buffer[0])

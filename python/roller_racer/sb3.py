@@ -246,6 +246,225 @@ class RollerRacerVecEnv(VecEnv):
         self._batch.core.observe(self._obs)
 
 
+class RollerRacerGoalVecEnv(VecEnv):
+    """``num_envs`` goal-reaching Roller Racers (``RollerRacerGoal-v0``) as one SB3 VecEnv,
+    stepped by the kernel: Dict observations (``observation``, ``achieved_goal``,
+    ``desired_goal``) for SB3's ``MultiInputPolicy``, and ``compute_reward`` through
+    ``env_method`` for its ``HerReplayBuffer``.
+
+    Takes the keywords of ``RollerRacerGoalEnv``, ``max_episode_steps`` (default: the
+    task's, 3000) and ``seed`` (env i gets seed + i). Each info dict is the single goal
+    env's (``goal``, ``distance``, ``is_success``, ``achieved_goal_before``, ...); at an
+    episode's end it also has ``time_score`` (0 for an episode truncated short of its goal),
+    ``terminal_observation`` (a Dict) and ``TimeLimit.truncated``. ``VecMonitor(venv,
+    info_keywords=("is_success", "time_score"))`` logs both per episode.
+    """
+
+    metadata: dict[str, Any]
+    params: RacerParams
+    limits: Limits
+    dt: float
+    action_mode: str
+    phase_clock: float | None
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        seed: int | None = None,
+        max_episode_steps: int | None | str = REGISTERED,
+        render_mode: str | None = None,
+        **env_kwargs: Any,
+    ) -> None:
+        from roller_racer import goal_env
+        from roller_racer.tasks import GOAL_TASKS
+
+        n = _check_num_envs(num_envs)
+        task = GOAL_TASKS["RollerRacerGoal-v0"]
+        steps = task.max_episode_steps if max_episode_steps == REGISTERED else max_episode_steps
+        if isinstance(steps, str):
+            raise ValueError(
+                f"max_episode_steps must be an int >= 1, None or {REGISTERED!r}, got {steps!r}"
+            )
+        unknown = set(env_kwargs) - set(goal_env.GOAL_ENV_DEFAULTS)
+        if unknown:
+            raise ValueError(f"unknown env keyword(s) {sorted(unknown)}")
+        local = {**goal_env.GOAL_ENV_DEFAULTS, **task.kwargs, **env_kwargs}
+        local["render_mode"] = render_mode
+        args, cfg = goal_env._config(local, "render_mode")
+        first_seed = _fresh_seed() if seed is None else _check_seed(seed)
+        self._batch = _Batch(
+            self, cfg, n, first_seed, max_episode_steps=steps, autoreset_mode="same_step"
+        )
+        self._goal = goal_env
+        self.goal_reward, self.goal_radius = args["goal_reward"], float(args["goal_radius"])
+        self.env_kwargs = {k: v for k, v in args.items() if k != "render_mode"}
+        self.max_episode_steps = steps
+        obs_space, act_space = goal_env._spaces(self._batch)
+        super().__init__(n, obs_space, act_space)
+        self.metadata["render_fps"] = 1.0 / self.dt
+        od = self._batch.obs_dim
+        self._obs = np.zeros((n, od), dtype=np.float32)
+        self._final = np.zeros((n, od), dtype=np.float32)
+        self._rew = np.zeros(n)
+        self._term = np.zeros(n, dtype=bool)
+        self._trunc = np.zeros(n, dtype=bool)
+        self._info = self._batch.info_buffer()
+        self._actions: np.ndarray | None = None
+
+    def _dict_obs(self, obs: np.ndarray, info: np.ndarray) -> dict[str, np.ndarray]:
+        return {k: v.copy() for k, v in self._goal._observations(obs, info).items()}
+
+    def _infos(self, info: np.ndarray) -> list[dict[str, Any]]:
+        g = self._goal
+        rows = info.T
+        out = []
+        for r in rows:
+            d: dict[str, Any] = {
+                "x": float(r[g._X]),
+                "y": float(r[g._Y]),
+                "reward_ctrl": float(r[g._CTRL]),
+                "numerical_failure": bool(r[g._FAIL] != 0.0),
+                "goal": r[g._GOAL].copy(),
+                "distance": float(r[g._DIST]),
+                "is_success": bool(r[g._SUCCESS] != 0.0),
+                "achieved_goal_before": r[g._BEFORE].copy(),
+            }
+            if np.isfinite(r[g._TIME]):
+                d["time_score"] = float(r[g._TIME])
+            out.append(d)
+        return out
+
+    @serialised
+    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
+        """SB3's options for the next reset, checked now: this env takes no reset options."""
+        for o in options if isinstance(options, list) else [options]:
+            _check_options(o, (), "RollerRacerGoalVecEnv.reset")
+        super().set_options(options)
+
+    @serialised
+    def reset(self) -> VecEnvObs:
+        for o in self._options:
+            _check_options(o, (), "RollerRacerGoalVecEnv.reset")
+        self._batch.seed_each(self._seeds)
+        self._reset_seeds()
+        self._reset_options()
+        self._batch.core.reset(self._obs, self._info)
+        self._batch.renderer.reset(self._batch.positions(self._info))
+        return self._dict_obs(self._obs, self._info)
+
+    @serialised
+    def step(self, actions: np.ndarray) -> VecEnvStepReturn:
+        self.step_async(actions)
+        return self.step_wait()
+
+    @serialised
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions)
+        if a.shape == (self.num_envs,):
+            a = a.reshape(self.num_envs, 1)
+        self._actions = _as_actions(a, (self.num_envs, 1), "actions")
+
+    @serialised
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async()")
+        core = self._batch.core
+        core.step(
+            self._actions, self._obs, self._rew, self._term, self._trunc, self._info, self._final
+        )
+        self._actions = None
+        dones = self._term | self._trunc
+        if self.render_mode is not None:
+            self._batch.renderer.record(self._batch.positions(self._info))
+            if dones.any():
+                self._batch.renderer.reset(np.zeros((self.num_envs, 2)), dones)
+        infos = self._infos(self._info)  # the last step's, for the envs that ended too
+        if dones.any():
+            final = self._dict_obs(self._final, self._info)
+            core.reset_info(self._info, dones)  # the new episodes' goals, for the obs
+            for i in np.flatnonzero(dones):
+                infos[i]["terminal_observation"] = {k: v[i] for k, v in final.items()}
+                infos[i]["TimeLimit.truncated"] = bool(self._trunc[i] and not self._term[i])
+        return self._dict_obs(self._obs, self._info), self._rew.astype(np.float32), dones, infos
+
+    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> np.ndarray:
+        """As ``RollerRacerGoalEnv.compute_reward`` (HER calls it through ``env_method``)."""
+        return self._goal.goal_reward(
+            achieved_goal,
+            desired_goal,
+            info,
+            reward=self.goal_reward,
+            radius=self.goal_radius,
+            dt=self.dt,
+        )
+
+    def close(self) -> None:
+        pass
+
+    @serialised
+    def __getstate__(self) -> dict[str, Any]:
+        state = {k: v for k, v in self.__dict__.items() if k not in ("_batch", "_goal")}
+        state["_batch"] = self._batch.getstate()
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        batch = state.pop("_batch")
+        self.__init__(  # type: ignore[misc]
+            state["num_envs"],
+            seed=0,
+            max_episode_steps=state["max_episode_steps"],
+            render_mode=state["render_mode"],
+            **state["env_kwargs"],
+        )
+        self.__dict__.update(state)
+        self._batch.setstate(batch)
+
+    @serialised
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return [None] * self.num_envs
+        return [self._batch.renderer.frame(self._batch.core, i) for i in range(self.num_envs)]
+
+    @serialised
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    @serialised
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        if list(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise ValueError("the envs share one configuration: set_attr applies to all envs only")
+        setattr(self, attr_name, value)
+
+    @serialised
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        method = getattr(self, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    @serialised
+    def get_state(self) -> bytes:
+        """The exact kernel state of all envs, their goals included, as bytes."""
+        return self._batch.core.get_state()
+
+    @serialised
+    def set_state(self, state: bytes) -> None:
+        """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
+        self._batch.core.set_state(state)
+        self._batch.core.observe(self._obs)
+        self._batch.core.reset_info(self._info, np.ones(self.num_envs, dtype=bool))
+
+
 # the wrappers gym.make and make_vec_env put around an env; any other one (the zoo's
 # env_wrapper) cannot be applied to the envs of one native VecEnv
 _KNOWN = (Monitor, TimeLimit, OrderEnforcing, PassiveEnvChecker)
