@@ -649,7 +649,104 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._np_random = state["np_random"]
 
 
-class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
+def _vector_episodes(
+    num_envs: Any, max_episode_steps: Any, autoreset_mode: Any
+) -> tuple[int, AutoresetMode, int | None]:
+    """A vector env's episode arguments checked: num_envs, its autoreset mode (Gymnasium's
+    enum or its name) and max_episode_steps (an int >= 1 or None); a bad one is a
+    ValueError naming it."""
+    n = _check_num_envs(num_envs)
+    mode = _AUTORESET.get(autoreset_mode)
+    if mode is None:
+        raise ValueError(
+            "autoreset_mode must be AutoresetMode.NEXT_STEP or AutoresetMode.SAME_STEP "
+            f"(or 'next_step', 'same_step'), got {autoreset_mode!r}"
+        )
+    if max_episode_steps is not None and (
+        isinstance(max_episode_steps, bool)
+        or not isinstance(max_episode_steps, (int, np.integer))
+        or max_episode_steps < 1
+    ):
+        raise ValueError(
+            f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}"
+        )
+    return n, mode, None if max_episode_steps is None else int(max_episode_steps)
+
+
+class _VectorFace:
+    """What the kernel's vector envs (``RollerRacerVectorEnv``, the goal task's
+    ``RollerRacerGoalVectorEnv``) share past their spaces and steps: the checked reset
+    arguments, rendering, the exact state, the parameters and pickling."""
+
+    num_envs: int
+    render_mode: str | None
+    _batch: _Batch
+    _init_kwargs: dict[str, Any]
+    _np_random: Any
+
+    def _reset_args(self, seed: Any, options: Any, where: str) -> tuple[np.ndarray | None, Any]:
+        """The reset's mask (options["reset_mask"], or None) and seed, checked before the
+        seeds change anything."""
+        n = self.num_envs
+        options = _check_options(options, ("reset_mask",), where)
+        mask = None
+        if "reset_mask" in options:
+            mask = np.ascontiguousarray(options["reset_mask"])
+            if mask.dtype != np.bool_ or mask.shape != (n,):
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
+        if isinstance(seed, (list, tuple)) and len(seed) != n:
+            raise ValueError(f"a list of seeds must have num_envs = {n} entries, got {len(seed)}")
+        return mask, seed
+
+    def _seed(self, seed: Any, reset: Callable[..., Any]) -> None:
+        """Seeds the envs as a vector env's reset does: a list seeds env i with seed[i], an
+        int env i with seed + i (``reset``: Gymnasium's VectorEnv.reset, for np_random)."""
+        if isinstance(seed, (list, tuple)):
+            self._batch.seed_each(seed)
+            reset(seed=None)
+        elif seed is not None:
+            s = _check_seed(seed)
+            reset(seed=s)
+            self._batch.core.seed(s)
+
+    @serialised
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'.")
+            return None
+        return tuple(self._batch.renderer.frame(self._batch.core, i) for i in range(self.num_envs))
+
+    @serialised
+    def state_dict(self, index: int) -> dict[str, float]:
+        """The float64 state of env ``index`` (see ``RollerRacerEnv.state_dict``)."""
+        return self._batch.core.env_state(index)
+
+    @serialised
+    def get_state(self) -> bytes:
+        """The exact kernel state of all envs as bytes."""
+        return self._batch.core.get_state()
+
+    @serialised
+    def set_state(self, state: bytes) -> None:
+        """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
+        self._batch.core.set_state(state)
+
+    @serialised
+    def env_params(self, index: int) -> dict[str, float]:
+        """The parameters env ``index`` runs with now (per env under domain randomization)."""
+        return self._batch.core.env_params(index)
+
+    @serialised
+    def __getstate__(self) -> dict[str, Any]:
+        return {"kwargs": self._init_kwargs, "np_random": self._np_random, **self._batch.getstate()}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state["kwargs"])  # type: ignore[misc]
+        self._batch.setstate(state)
+        self._np_random = state["np_random"]
+
+
+class RollerRacerVectorEnv(_VectorFace, VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     """
     ## Description
 
@@ -730,21 +827,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._init_kwargs = _arguments(
             locals(), "num_envs", "render_mode", "max_episode_steps", "autoreset_mode"
         )
-        self.num_envs = _check_num_envs(num_envs)
-        mode = _AUTORESET.get(autoreset_mode)  # type: ignore[call-overload]
-        if mode is None:
-            raise ValueError(
-                "autoreset_mode must be AutoresetMode.NEXT_STEP or AutoresetMode.SAME_STEP "
-                f"(or 'next_step', 'same_step'), got {autoreset_mode!r}"
-            )
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ValueError(
-                f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}"
-            )
+        self.num_envs, mode, steps = _vector_episodes(num_envs, max_episode_steps, autoreset_mode)
         env_cfg = {
             k: v
             for k, v in self._init_kwargs.items()
@@ -757,7 +840,7 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             env_cfg,
             self.num_envs,
             _fresh_seed(),
-            max_episode_steps=None if max_episode_steps is None else int(max_episode_steps),
+            max_episode_steps=steps,
             autoreset_mode="next_step" if mode == AutoresetMode.NEXT_STEP else "same_step",
         )
         self.single_observation_space = self._batch.observation_space
@@ -771,25 +854,12 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         n = self.num_envs
-        options = _check_options(options, ("reset_mask",), "RollerRacerVectorEnv.reset")
-        mask = None  # checked before the seeds change anything
-        if "reset_mask" in options:
-            mask = np.ascontiguousarray(options["reset_mask"])
-            if mask.dtype != np.bool_ or mask.shape != (n,):
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
-        if isinstance(seed, (list, tuple)) and len(seed) != n:
-            raise ValueError(f"a list of seeds must have num_envs = {n} entries, got {len(seed)}")
+        mask, seed = self._reset_args(seed, options, "RollerRacerVectorEnv.reset")
         core = self._batch.core
         obs = np.empty((n, self._od), dtype=np.float32)
         info = self._batch.info_buffer()
         with self._batch.undone_if_refused(self, seeded=seed is not None):
-            if isinstance(seed, (list, tuple)):
-                self._batch.seed_each(seed)
-                super().reset(seed=None)
-            elif seed is not None:
-                s = _check_seed(seed)
-                super().reset(seed=s)
-                core.seed(s)
+            self._seed(seed, super().reset)
             if mask is not None:
                 core.observe(obs)
             core.reset(obs, info, mask)
@@ -837,39 +907,3 @@ class RollerRacerVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             _final_info=done.copy(),
         )
         return obs, rew, term, trunc, infos
-
-    @serialised
-    def render(self) -> tuple[np.ndarray, ...] | None:
-        if self.render_mode is None:
-            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'.")
-            return None
-        return tuple(self._batch.renderer.frame(self._batch.core, i) for i in range(self.num_envs))
-
-    @serialised
-    def state_dict(self, index: int) -> dict[str, float]:
-        """The float64 state of env ``index`` (see ``RollerRacerEnv.state_dict``)."""
-        return self._batch.core.env_state(index)
-
-    @serialised
-    def get_state(self) -> bytes:
-        """The exact kernel state of all envs as bytes."""
-        return self._batch.core.get_state()
-
-    @serialised
-    def set_state(self, state: bytes) -> None:
-        """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
-        self._batch.core.set_state(state)
-
-    @serialised
-    def env_params(self, index: int) -> dict[str, float]:
-        """The parameters env ``index`` runs with now (per env under domain randomization)."""
-        return self._batch.core.env_params(index)
-
-    @serialised
-    def __getstate__(self) -> dict[str, Any]:
-        return {"kwargs": self._init_kwargs, "np_random": self._np_random, **self._batch.getstate()}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(**state["kwargs"])  # type: ignore[misc]
-        self._batch.setstate(state)
-        self._np_random = state["np_random"]

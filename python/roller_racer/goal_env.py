@@ -21,7 +21,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from roller_racer.env import (
-    _AUTORESET,
     _DEFAULTS,
     ENV_DEFAULTS,
     GOAL_DEFAULTS,
@@ -29,10 +28,11 @@ from roller_racer.env import (
     INFO_FIELDS,
     _as_actions,
     _Batch,
-    _check_num_envs,
     _check_options,
     _check_seed,
     _fresh_seed,
+    _vector_episodes,
+    _VectorFace,
     serialised,
 )
 from roller_racer.params import Limits, RacerParams
@@ -389,7 +389,9 @@ class RollerRacerGoalEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._np_random = state["np_random"]
 
 
-class RollerRacerGoalVectorEnv(VectorEnv[dict[str, np.ndarray], np.ndarray, np.ndarray]):
+class RollerRacerGoalVectorEnv(
+    _VectorFace, VectorEnv[dict[str, np.ndarray], np.ndarray, np.ndarray]
+):
     """
     ## Description
 
@@ -466,21 +468,7 @@ class RollerRacerGoalVectorEnv(VectorEnv[dict[str, np.ndarray], np.ndarray, np.n
         self._init_kwargs, cfg = _config(
             locals(), "num_envs", "render_mode", "max_episode_steps", "autoreset_mode"
         )
-        self.num_envs = _check_num_envs(num_envs)
-        mode = _AUTORESET.get(autoreset_mode)  # type: ignore[call-overload]
-        if mode is None:
-            raise ValueError(
-                "autoreset_mode must be AutoresetMode.NEXT_STEP or AutoresetMode.SAME_STEP "
-                f"(or 'next_step', 'same_step'), got {autoreset_mode!r}"
-            )
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ValueError(
-                f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}"
-            )
+        self.num_envs, mode, steps = _vector_episodes(num_envs, max_episode_steps, autoreset_mode)
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self._batch = _Batch(
@@ -488,7 +476,7 @@ class RollerRacerGoalVectorEnv(VectorEnv[dict[str, np.ndarray], np.ndarray, np.n
             cfg,
             self.num_envs,
             _fresh_seed(),
-            max_episode_steps=None if max_episode_steps is None else int(max_episode_steps),
+            max_episode_steps=steps,
             autoreset_mode="next_step" if mode == AutoresetMode.NEXT_STEP else "same_step",
         )
         self.goal_reward, self.goal_radius = goal_reward, float(goal_radius)
@@ -533,25 +521,12 @@ class RollerRacerGoalVectorEnv(VectorEnv[dict[str, np.ndarray], np.ndarray, np.n
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         n = self.num_envs
-        options = _check_options(options, ("reset_mask",), "RollerRacerGoalVectorEnv.reset")
-        mask = None  # checked before the seeds change anything
-        if "reset_mask" in options:
-            mask = np.ascontiguousarray(options["reset_mask"])
-            if mask.dtype != np.bool_ or mask.shape != (n,):
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
-        if isinstance(seed, (list, tuple)) and len(seed) != n:
-            raise ValueError(f"a list of seeds must have num_envs = {n} entries, got {len(seed)}")
+        mask, seed = self._reset_args(seed, options, "RollerRacerGoalVectorEnv.reset")
         core = self._batch.core
         obs = np.empty((n, self._od), dtype=np.float32)
         info = self._batch.info_buffer()
         with self._batch.undone_if_refused(self, seeded=seed is not None):
-            if isinstance(seed, (list, tuple)):
-                self._batch.seed_each(seed)
-                super().reset(seed=None)
-            elif seed is not None:
-                s = _check_seed(seed)
-                super().reset(seed=s)
-                core.seed(s)
+            self._seed(seed, super().reset)
             if mask is not None:  # the other envs' rows as they are now
                 core.observe(obs)
                 core.reset_info(info, np.ones(n, dtype=bool))
@@ -610,42 +585,6 @@ class RollerRacerGoalVectorEnv(VectorEnv[dict[str, np.ndarray], np.ndarray, np.n
             radius=self.goal_radius,
             dt=self.dt,
         )
-
-    @serialised
-    def render(self) -> tuple[np.ndarray, ...] | None:
-        if self.render_mode is None:
-            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'.")
-            return None
-        return tuple(self._batch.renderer.frame(self._batch.core, i) for i in range(self.num_envs))
-
-    @serialised
-    def state_dict(self, index: int) -> dict[str, float]:
-        """The float64 state of env ``index`` (see ``RollerRacerEnv.state_dict``)."""
-        return self._batch.core.env_state(index)
-
-    @serialised
-    def get_state(self) -> bytes:
-        """The exact kernel state of all envs, their goals included, as bytes."""
-        return self._batch.core.get_state()
-
-    @serialised
-    def set_state(self, state: bytes) -> None:
-        """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
-        self._batch.core.set_state(state)
-
-    @serialised
-    def env_params(self, index: int) -> dict[str, float]:
-        """The parameters env ``index`` runs with now (per env under domain randomization)."""
-        return self._batch.core.env_params(index)
-
-    @serialised
-    def __getstate__(self) -> dict[str, Any]:
-        return {"kwargs": self._init_kwargs, "np_random": self._np_random, **self._batch.getstate()}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(**state["kwargs"])  # type: ignore[misc]
-        self._batch.setstate(state)
-        self._np_random = state["np_random"]
 
 
 __all__ = [

@@ -42,7 +42,88 @@ from roller_racer.params import Limits, RacerParams, check_real
 from roller_racer.tasks import ENV_IDS, REGISTERED
 
 
-class RollerRacerVecEnv(VecEnv):
+class _KernelVecEnv(VecEnv):
+    """What the kernel's SB3 VecEnvs (``RollerRacerVecEnv``, the goal task's
+    ``RollerRacerGoalVecEnv``) share: the checked reset options, the two halves of a step,
+    frames, and ``get_attr``/``set_attr``/``env_method`` on the adapter itself (all envs
+    share one configuration, so each answers once per requested index)."""
+
+    _batch: _Batch
+    _actions: np.ndarray | None
+
+    @serialised
+    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
+        """SB3's options for the next reset, checked now: these envs take no reset options,
+        so any key is refused (a ValueError naming it; the options set before stay)."""
+        for o in options if isinstance(options, list) else [options]:
+            _check_options(o, (), f"{type(self).__name__}.reset")
+        super().set_options(options)
+
+    def _check_reset_options(self) -> None:
+        """The options set through VecEnv's own attribute, checked at the reset."""
+        for o in self._options:
+            _check_options(o, (), f"{type(self).__name__}.reset")
+
+    @serialised
+    def step(self, actions: np.ndarray) -> VecEnvStepReturn:
+        # both halves under one hold of the lock: another thread's actions cannot come in
+        # between
+        self.step_async(actions)
+        return self.step_wait()
+
+    @serialised
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions)
+        if a.shape == (self.num_envs,):
+            a = a.reshape(self.num_envs, 1)
+        self._actions = _as_actions(a, (self.num_envs, 1), "actions")
+
+    def close(self) -> None:
+        pass
+
+    @serialised
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return [None] * self.num_envs
+        return [self._batch.renderer.frame(self._batch.core, i) for i in range(self.num_envs)]
+
+    @serialised
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    @serialised
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        if list(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise ValueError("the envs share one configuration: set_attr applies to all envs only")
+        setattr(self, attr_name, value)
+
+    @serialised
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        method = getattr(self, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        return super()._get_indices(indices)
+
+    @serialised
+    def get_state(self) -> bytes:
+        """The exact kernel state of all envs as bytes."""
+        return self._batch.core.get_state()
+
+
+class RollerRacerVecEnv(_KernelVecEnv):
     """``num_envs`` Roller Racers as one SB3 VecEnv, stepped by the Rust kernel.
 
     Takes the keywords of ``RollerRacerEnv`` plus ``env_id`` (the registered task whose
@@ -115,37 +196,14 @@ class RollerRacerVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
 
     @serialised
-    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
-        """SB3's options for the next reset, checked now: this env takes no reset options,
-        so any key is refused (a ValueError naming it; the options set before stay)."""
-        for o in options if isinstance(options, list) else [options]:
-            _check_options(o, (), "RollerRacerVecEnv.reset")
-        super().set_options(options)
-
-    @serialised
     def reset(self) -> VecEnvObs:
-        for o in self._options:  # set through VecEnv's own attribute, they are checked here
-            _check_options(o, (), "RollerRacerVecEnv.reset")
+        self._check_reset_options()
         self._batch.seed_each(self._seeds)
         self._reset_seeds()
         self._reset_options()
         self._batch.core.reset(self._obs, self._info)
         self._batch.renderer.reset(self._batch.positions(self._info))
         return self._obs.copy()
-
-    @serialised
-    def step(self, actions: np.ndarray) -> VecEnvStepReturn:
-        # both halves under one hold of the lock: another thread's actions cannot come in
-        # between
-        self.step_async(actions)
-        return self.step_wait()
-
-    @serialised
-    def step_async(self, actions: np.ndarray) -> None:
-        a = np.asarray(actions)
-        if a.shape == (self.num_envs,):
-            a = a.reshape(self.num_envs, 1)
-        self._actions = _as_actions(a, (self.num_envs, 1), "actions")
 
     @serialised
     def step_wait(self) -> VecEnvStepReturn:
@@ -165,9 +223,6 @@ class RollerRacerVecEnv(VecEnv):
             infos[i]["terminal_observation"] = self._final[i].copy()
             infos[i]["TimeLimit.truncated"] = bool(self._trunc[i] and not self._term[i])
         return self._obs.copy(), self._rew.astype(np.float32), dones, infos
-
-    def close(self) -> None:
-        pass
 
     @serialised
     def __getstate__(self) -> dict[str, Any]:
@@ -190,42 +245,6 @@ class RollerRacerVecEnv(VecEnv):
         self._batch.setstate(batch)
 
     @serialised
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        if self.render_mode != "rgb_array":
-            return [None] * self.num_envs
-        return [self._batch.renderer.frame(self._batch.core, i) for i in range(self.num_envs)]
-
-    @serialised
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        value = getattr(self, attr_name)
-        return [value for _ in self._get_indices(indices)]
-
-    @serialised
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        if list(self._get_indices(indices)) != list(range(self.num_envs)):
-            raise ValueError("the envs share one configuration: set_attr applies to all envs only")
-        setattr(self, attr_name, value)
-
-    @serialised
-    def env_method(
-        self,
-        method_name: str,
-        *method_args: Any,
-        indices: VecEnvIndices = None,
-        **method_kwargs: Any,
-    ) -> list[Any]:
-        method = getattr(self, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
-        return super()._get_indices(indices)
-
-    @serialised
     def env_params(self, index: int) -> dict[str, float]:
         """The parameters env ``index`` runs with now (per env under domain randomization)."""
         if isinstance(index, bool) or not isinstance(index, int | np.integer):
@@ -235,18 +254,13 @@ class RollerRacerVecEnv(VecEnv):
         return self._batch.core.env_params(int(index))
 
     @serialised
-    def get_state(self) -> bytes:
-        """The exact kernel state of all envs as bytes."""
-        return self._batch.core.get_state()
-
-    @serialised
     def set_state(self, state: bytes) -> None:
         """Restores a state from get_state(); a foreign or corrupted one raises ValueError."""
         self._batch.core.set_state(state)
         self._batch.core.observe(self._obs)
 
 
-class RollerRacerGoalVecEnv(VecEnv):
+class RollerRacerGoalVecEnv(_KernelVecEnv):
     """``num_envs`` goal-reaching Roller Racers (``RollerRacerGoal-v0``) as one SB3 VecEnv,
     stepped by the kernel: Dict observations (``observation``, ``achieved_goal``,
     ``desired_goal``) for SB3's ``MultiInputPolicy``, and ``compute_reward`` through
@@ -335,34 +349,14 @@ class RollerRacerGoalVecEnv(VecEnv):
         return out
 
     @serialised
-    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
-        """SB3's options for the next reset, checked now: this env takes no reset options."""
-        for o in options if isinstance(options, list) else [options]:
-            _check_options(o, (), "RollerRacerGoalVecEnv.reset")
-        super().set_options(options)
-
-    @serialised
     def reset(self) -> VecEnvObs:
-        for o in self._options:
-            _check_options(o, (), "RollerRacerGoalVecEnv.reset")
+        self._check_reset_options()
         self._batch.seed_each(self._seeds)
         self._reset_seeds()
         self._reset_options()
         self._batch.core.reset(self._obs, self._info)
         self._batch.renderer.reset(self._batch.positions(self._info))
         return self._dict_obs(self._obs, self._info)
-
-    @serialised
-    def step(self, actions: np.ndarray) -> VecEnvStepReturn:
-        self.step_async(actions)
-        return self.step_wait()
-
-    @serialised
-    def step_async(self, actions: np.ndarray) -> None:
-        a = np.asarray(actions)
-        if a.shape == (self.num_envs,):
-            a = a.reshape(self.num_envs, 1)
-        self._actions = _as_actions(a, (self.num_envs, 1), "actions")
 
     @serialised
     def step_wait(self) -> VecEnvStepReturn:
@@ -398,9 +392,6 @@ class RollerRacerGoalVecEnv(VecEnv):
             dt=self.dt,
         )
 
-    def close(self) -> None:
-        pass
-
     @serialised
     def __getstate__(self) -> dict[str, Any]:
         state = {k: v for k, v in self.__dict__.items() if k not in ("_batch", "_goal")}
@@ -418,44 +409,6 @@ class RollerRacerGoalVecEnv(VecEnv):
         )
         self.__dict__.update(state)
         self._batch.setstate(batch)
-
-    @serialised
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        if self.render_mode != "rgb_array":
-            return [None] * self.num_envs
-        return [self._batch.renderer.frame(self._batch.core, i) for i in range(self.num_envs)]
-
-    @serialised
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        value = getattr(self, attr_name)
-        return [value for _ in self._get_indices(indices)]
-
-    @serialised
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        if list(self._get_indices(indices)) != list(range(self.num_envs)):
-            raise ValueError("the envs share one configuration: set_attr applies to all envs only")
-        setattr(self, attr_name, value)
-
-    @serialised
-    def env_method(
-        self,
-        method_name: str,
-        *method_args: Any,
-        indices: VecEnvIndices = None,
-        **method_kwargs: Any,
-    ) -> list[Any]:
-        method = getattr(self, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    @serialised
-    def get_state(self) -> bytes:
-        """The exact kernel state of all envs, their goals included, as bytes."""
-        return self._batch.core.get_state()
 
     @serialised
     def set_state(self, state: bytes) -> None:
