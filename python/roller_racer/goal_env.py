@@ -148,7 +148,29 @@ def goal_reward(
     return -(d > radius).astype(np.float64)
 
 
-class RollerRacerGoalEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+class GoalRewards:
+    """``compute_reward`` of the goal envs (each face of the goal task: the single env, the
+    vector env and SB3's VecEnv), from their ``goal_reward``, ``goal_radius`` and ``dt``."""
+
+    goal_reward: str
+    goal_radius: float
+    dt: float
+
+    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> np.ndarray:
+        """The rewards of steps that ended at ``achieved_goal`` with ``desired_goal`` as
+        goal, (..., 2) arrays in the start frame, and ``info`` the steps' info (one dict, or
+        a sequence of them): the step's own reward where the goal is the episode's."""
+        return goal_reward(
+            achieved_goal,
+            desired_goal,
+            info,
+            reward=self.goal_reward,
+            radius=self.goal_radius,
+            dt=self.dt,
+        )
+
+
+class RollerRacerGoalEnv(GoalRewards, gym.Env[dict[str, np.ndarray], np.ndarray]):
     """
     ## Description
 
@@ -333,19 +355,6 @@ class RollerRacerGoalEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             self._info_dict(),
         )
 
-    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> np.ndarray:
-        """The rewards of steps that ended at ``achieved_goal`` with ``desired_goal`` as
-        goal, (..., 2) arrays in the start frame, and ``info`` the steps' info (one dict, or
-        a sequence of them): the step's own reward where the goal is the episode's."""
-        return goal_reward(
-            achieved_goal,
-            desired_goal,
-            info,
-            reward=self.goal_reward,
-            radius=self.goal_radius,
-            dt=self.dt,
-        )
-
     @serialised
     def render(self) -> np.ndarray | None:  # type: ignore[override]
         if self.render_mode is None:
@@ -390,7 +399,7 @@ class RollerRacerGoalEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
 
 class RollerRacerGoalVectorEnv(
-    _VectorFace, VectorEnv[dict[str, np.ndarray], np.ndarray, np.ndarray]
+    GoalRewards, _VectorFace, VectorEnv[dict[str, np.ndarray], np.ndarray, np.ndarray]
 ):
     """
     ## Description
@@ -575,20 +584,10 @@ class RollerRacerGoalVectorEnv(
         )
         return _observations(obs, info), rew, term, trunc, infos
 
-    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> np.ndarray:
-        """As ``RollerRacerGoalEnv.compute_reward``."""
-        return goal_reward(
-            achieved_goal,
-            desired_goal,
-            info,
-            reward=self.goal_reward,
-            radius=self.goal_radius,
-            dt=self.dt,
-        )
-
 
 __all__ = [
     "GOAL_ENV_DEFAULTS",
+    "GoalRewards",
     "RollerRacerGoalEnv",
     "RollerRacerGoalVectorEnv",
     "goal_reward",

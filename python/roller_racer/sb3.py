@@ -38,6 +38,7 @@ from roller_racer.env import (
     _fresh_seed,
     serialised,
 )
+from roller_racer.goal_env import GoalRewards
 from roller_racer.params import Limits, RacerParams, check_real
 from roller_racer.tasks import ENV_IDS, REGISTERED
 
@@ -260,7 +261,7 @@ class RollerRacerVecEnv(_KernelVecEnv):
         self._batch.core.observe(self._obs)
 
 
-class RollerRacerGoalVecEnv(_KernelVecEnv):
+class RollerRacerGoalVecEnv(GoalRewards, _KernelVecEnv):
     """``num_envs`` goal-reaching Roller Racers (``RollerRacerGoal-v0``) as one SB3 VecEnv,
     stepped by the kernel: Dict observations (``observation``, ``achieved_goal``,
     ``desired_goal``) for SB3's ``MultiInputPolicy``, and ``compute_reward`` through
@@ -380,17 +381,6 @@ class RollerRacerGoalVecEnv(_KernelVecEnv):
                 infos[i]["terminal_observation"] = {k: v[i] for k, v in final.items()}
                 infos[i]["TimeLimit.truncated"] = bool(self._trunc[i] and not self._term[i])
         return self._dict_obs(self._obs, self._info), self._rew.astype(np.float32), dones, infos
-
-    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> np.ndarray:
-        """As ``RollerRacerGoalEnv.compute_reward`` (HER calls it through ``env_method``)."""
-        return self._goal.goal_reward(
-            achieved_goal,
-            desired_goal,
-            info,
-            reward=self.goal_reward,
-            radius=self.goal_radius,
-            dt=self.dt,
-        )
 
     @serialised
     def __getstate__(self) -> dict[str, Any]:
