@@ -1,0 +1,143 @@
+"""A first probe of RL on the goal-reaching task (issue #29, item 3): SB3's PPO with gSDE,
+the dense reward, on the task's SB3 VecEnv, then the deterministic policy on the reference
+controller's 200 held-out goals (reset seeds 100000-100199, 60 s each).
+
+Not the item's agents: one config, no tuning, a few seeds; it says how far plain PPO gets
+within a budget, to set the next round's starting point. One JSON file per seed in
+``training/experiments/goal-ppo-probe/``.
+
+    python training/goal_ppo_probe.py --seed 0 --total-timesteps 2000000
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "training" / "experiments" / "goal-ppo-probe"
+FIRST_HELD_OUT = 100_000
+
+
+@dataclass
+class Args:
+    seed: int = 0
+    total_timesteps: int = 2_000_000
+    num_envs: int = 32
+    n_steps: int = 256
+    batch_size: int = 512
+    gamma: float = 0.995
+    gae_lambda: float = 0.95
+    learning_rate: float = 3e-4
+    log_std_init: float = -2.0
+    goals: int = 200
+    report_every: int = 200_000
+
+
+def held_out(model: Any, norm: Any, goals: int) -> dict[str, Any]:
+    """The deterministic policy on ``goals`` held-out goals: success, time score, seconds."""
+    from roller_racer import RollerRacerGoalVectorEnv
+    from roller_racer.tasks import GOAL_TASKS
+
+    steps = GOAL_TASKS["RollerRacerGoal-v0"].max_episode_steps
+    envs = RollerRacerGoalVectorEnv(num_envs=goals, max_episode_steps=steps)
+    seeds: list[int | None] = [FIRST_HELD_OUT + i for i in range(goals)]
+    obs, _ = envs.reset(seed=seeds)
+    goal = obs["desired_goal"].copy()
+    won, done, score = np.zeros(goals, bool), np.zeros(goals, bool), np.zeros(goals)
+    for _ in range(steps):
+        o = norm.normalize_obs({k: v.astype(np.float32) for k, v in obs.items()})
+        a, _ = model.predict(o, deterministic=True)
+        obs, _, term, trunc, info = envs.step(np.asarray(a, dtype=np.float32))
+        new = (term | trunc) & ~done
+        if new.any():  # (time_score is in the info only at a step where an episode ends)
+            won[new] = info["is_success"][new]
+            score[new] = info["time_score"][new]
+            done |= new
+        if done.all():
+            break
+    bearing = np.degrees(np.arctan2(goal[:, 1], goal[:, 0]))
+    return {
+        "success": float(won.mean()),
+        "median_time_score": float(np.median(score)),
+        "success_behind": float(won[np.abs(bearing) >= 135].mean()),
+        "time_score": score.tolist(),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    import argparse
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from roller_racer.lab.grid import machine, write_json
+    from roller_racer.sb3 import RollerRacerGoalVecEnv
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for name, default in asdict(Args()).items():
+        ap.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
+    args = Args(**vars(ap.parse_args(argv)))
+    torch.set_num_threads(1)
+    venv = VecMonitor(
+        RollerRacerGoalVecEnv(args.num_envs, seed=args.seed),
+        info_keywords=("is_success", "time_score"),
+    )
+    norm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=args.gamma)
+    model = PPO(
+        "MultiInputPolicy",
+        norm,
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        gamma=args.gamma,
+        gae_lambda=args.gae_lambda,
+        learning_rate=args.learning_rate,
+        use_sde=True,
+        sde_sample_freq=4,
+        policy_kwargs={"log_std_init": args.log_std_init},
+        seed=args.seed,
+    )
+    t0, done = time.perf_counter(), 0
+    history: list[dict[str, Any]] = []
+    while done < args.total_timesteps:
+        model.learn(args.report_every, reset_num_timesteps=False)
+        done += args.report_every
+        eps = list(model.ep_info_buffer or [])
+        row = {
+            "timesteps": done,
+            "seconds": time.perf_counter() - t0,
+            "success": float(np.mean([e["is_success"] for e in eps])) if eps else None,
+            "time_score": float(np.median([e.get("time_score", 0.0) for e in eps]))
+            if eps
+            else None,
+        }
+        history.append(row)
+        print(f"[goal-ppo] {row}", flush=True)
+    norm.training = False
+    result: dict[str, Any] = {
+        "env": "RollerRacerGoal-v0",
+        "backend": "sb3",
+        "algo": "ppo",
+        "args": asdict(args),
+        "history": history,
+        "train_seconds": time.perf_counter() - t0,
+        "held_out": held_out(model, norm, args.goals),
+        "machine": machine(),
+    }
+    write_json(RESULTS / f"seed_{args.seed}.json", result)
+    h: dict[str, Any] = result["held_out"]
+    print(
+        f"[goal-ppo] held out: success {h['success']:.3f} (behind {h['success_behind']:.3f}), "
+        f"median time score {h['median_time_score']:.3f}",
+        flush=True,
+    )
+    return result
+
+
+if __name__ == "__main__":
+    main()
