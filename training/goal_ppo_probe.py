@@ -3,8 +3,8 @@ the dense reward, on the task's SB3 VecEnv, then the deterministic policy on the
 controller's 200 held-out goals (reset seeds 100000-100199, 60 s each).
 
 Not the item's agents: one config, no tuning, a few seeds; it says how far plain PPO gets
-within a budget, to set the next round's starting point. One JSON file per seed in
-``training/experiments/goal-ppo-probe/``.
+within a budget, to set the next round's starting point. One JSON file per seed and budget
+in ``training/experiments/goal-ppo-probe/`` (``seed_<seed>_<budget in thousands>k.json``).
 
     python training/goal_ppo_probe.py --seed 0 --total-timesteps 2000000
 """
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "held_out": held_out(model, norm, args.goals),
         "machine": machine(),
     }
-    write_json(RESULTS / f"seed_{args.seed}.json", result)
+    write_json(RESULTS / f"seed_{args.seed}_{args.total_timesteps // 1000}k.json", result)
     h: dict[str, Any] = result["held_out"]
     print(
         f"[goal-ppo] held out: success {h['success']:.3f} (behind {h['success_behind']:.3f}), "
