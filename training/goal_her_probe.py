@@ -1,0 +1,113 @@
+"""A first probe of SAC with HER on the goal-reaching task (issue #29, item 3): the sparse
+reward, HER's "future" relabelling, on the task's SB3 VecEnv, then the deterministic policy
+on the reference controller's 200 held-out goals (reset seeds 100000-100199, 60 s each).
+
+Not the item's agents: one config, no tuning, one seed and budget per run. One JSON file per
+seed and budget in ``training/experiments/goal-her-probe/``
+(``seed_<seed>_<budget in thousands>k.json``).
+
+    python training/goal_her_probe.py --seed 0 --total-timesteps 300000
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "training" / "experiments" / "goal-her-probe"
+
+
+@dataclass
+class Args:
+    seed: int = 0
+    total_timesteps: int = 300_000
+    num_envs: int = 4
+    learning_starts: int = 15_000  # beyond the first episodes: 4 envs x 3000 steps
+    batch_size: int = 256
+    gamma: float = 0.99
+    n_sampled_goal: int = 4
+    gradient_steps: int = 1
+    goals: int = 200
+    report_every: int = 50_000
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    import argparse
+
+    import torch
+    from goal_ppo_probe import held_out
+    from stable_baselines3 import SAC, HerReplayBuffer
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from roller_racer.lab.grid import machine, write_json
+    from roller_racer.sb3 import RollerRacerGoalVecEnv
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for name, default in asdict(Args()).items():
+        ap.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
+    args = Args(**vars(ap.parse_args(argv)))
+    torch.set_num_threads(1)
+    venv = VecMonitor(
+        RollerRacerGoalVecEnv(args.num_envs, seed=args.seed, goal_reward="sparse"),
+        info_keywords=("is_success", "time_score"),
+    )
+    model = SAC(
+        "MultiInputPolicy",
+        venv,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={
+            "n_sampled_goal": args.n_sampled_goal,
+            "goal_selection_strategy": "future",
+        },
+        learning_starts=args.learning_starts,
+        batch_size=args.batch_size,
+        gamma=args.gamma,
+        gradient_steps=args.gradient_steps,
+        seed=args.seed,
+    )
+    t0, done = time.perf_counter(), 0
+    history: list[dict[str, Any]] = []
+    while done < args.total_timesteps:
+        model.learn(args.report_every, reset_num_timesteps=False)
+        done += args.report_every
+        eps = list(model.ep_info_buffer or [])
+        row = {
+            "timesteps": done,
+            "seconds": time.perf_counter() - t0,
+            "success": float(np.mean([e["is_success"] for e in eps])) if eps else None,
+        }
+        history.append(row)
+        print(f"[goal-her] {row}", flush=True)
+
+    class Identity:  # held_out normalises observations; SAC here has no VecNormalize
+        @staticmethod
+        def normalize_obs(obs: Any) -> Any:
+            return obs
+
+    result: dict[str, Any] = {
+        "env": "RollerRacerGoal-v0",
+        "backend": "sb3",
+        "algo": "sac+her",
+        "args": asdict(args),
+        "history": history,
+        "train_seconds": time.perf_counter() - t0,
+        "held_out": held_out(model, Identity(), args.goals),
+        "machine": machine(),
+    }
+    write_json(RESULTS / f"seed_{args.seed}_{args.total_timesteps // 1000}k.json", result)
+    h: dict[str, Any] = result["held_out"]
+    print(
+        f"[goal-her] held out: success {h['success']:.3f} (behind {h['success_behind']:.3f}), "
+        f"median time score {h['median_time_score']:.3f}",
+        flush=True,
+    )
+    return result
+
+
+if __name__ == "__main__":
+    main()
