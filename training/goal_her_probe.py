@@ -16,8 +16,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "training" / "experiments" / "goal-her-probe"
 
@@ -37,20 +35,15 @@ class Args:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    import argparse
-
     import torch
-    from goal_ppo_probe import held_out
+    from goal_ppo_probe import finish, held_out, learn_in_chunks, parse
     from stable_baselines3 import SAC, HerReplayBuffer
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from roller_racer.lab.grid import machine, write_json
+    from roller_racer.lab.grid import machine
     from roller_racer.sb3 import RollerRacerGoalVecEnv
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for name, default in asdict(Args()).items():
-        ap.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
-    args = Args(**vars(ap.parse_args(argv)))
+    args = parse(Args, argv, __doc__.splitlines()[0])
     torch.set_num_threads(1)
     venv = VecMonitor(
         RollerRacerGoalVecEnv(args.num_envs, seed=args.seed, goal_reward="sparse"),
@@ -70,19 +63,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         gradient_steps=args.gradient_steps,
         seed=args.seed,
     )
-    t0, done = time.perf_counter(), 0
-    history: list[dict[str, Any]] = []
-    while done < args.total_timesteps:
-        model.learn(args.report_every, reset_num_timesteps=False)
-        done += args.report_every
-        eps = list(model.ep_info_buffer or [])
-        row = {
-            "timesteps": done,
-            "seconds": time.perf_counter() - t0,
-            "success": float(np.mean([e["is_success"] for e in eps])) if eps else None,
-        }
-        history.append(row)
-        print(f"[goal-her] {row}", flush=True)
+    t0 = time.perf_counter()
+    history = learn_in_chunks(model, args.total_timesteps, args.report_every, "goal-her")
 
     class Identity:  # held_out normalises observations; SAC here has no VecNormalize
         @staticmethod
@@ -99,14 +81,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "held_out": held_out(model, Identity(), args.goals),
         "machine": machine(),
     }
-    write_json(RESULTS / f"seed_{args.seed}_{args.total_timesteps // 1000}k.json", result)
-    h: dict[str, Any] = result["held_out"]
-    print(
-        f"[goal-her] held out: success {h['success']:.3f} (behind {h['success_behind']:.3f}), "
-        f"median time score {h['median_time_score']:.3f}",
-        flush=True,
-    )
-    return result
+    name = f"seed_{args.seed}_{args.total_timesteps // 1000}k.json"
+    return finish(result, RESULTS / name, "goal-her")
 
 
 if __name__ == "__main__":

@@ -69,20 +69,62 @@ def held_out(model: Any, norm: Any, goals: int) -> dict[str, Any]:
     }
 
 
-def main(argv: list[str] | None = None) -> dict[str, Any]:
+def parse(defaults: Any, argv: list[str] | None, description: str) -> Any:
+    """A probe's ``Args`` dataclass from the command line (one flag per field)."""
     import argparse
 
+    ap = argparse.ArgumentParser(description=description)
+    for name, default in asdict(defaults()).items():
+        ap.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
+    return defaults(**vars(ap.parse_args(argv)))
+
+
+def learn_in_chunks(model: Any, total: int, every: int, tag: str) -> list[dict[str, Any]]:
+    """Trains ``model`` for ``total`` steps, ``every`` at a time, each chunk reporting the
+    share of the recent training episodes that reached their goal and their median time
+    score (SB3's episode buffer, from VecMonitor's info keywords)."""
+    t0, done = time.perf_counter(), 0
+    history: list[dict[str, Any]] = []
+    while done < total:
+        model.learn(every, reset_num_timesteps=False)
+        done += every
+        eps = list(model.ep_info_buffer or [])
+        row = {
+            "timesteps": done,
+            "seconds": time.perf_counter() - t0,
+            "success": float(np.mean([e["is_success"] for e in eps])) if eps else None,
+            "time_score": float(np.median([e.get("time_score", 0.0) for e in eps]))
+            if eps
+            else None,
+        }
+        history.append(row)
+        print(f"[{tag}] {row}", flush=True)
+    return history
+
+
+def finish(result: dict[str, Any], path: Path, tag: str) -> dict[str, Any]:
+    """Writes a probe's result file and prints its held-out figures."""
+    from roller_racer.lab.grid import write_json
+
+    write_json(path, result)
+    h: dict[str, Any] = result["held_out"]
+    print(
+        f"[{tag}] held out: success {h['success']:.3f} (behind {h['success_behind']:.3f}), "
+        f"median time score {h['median_time_score']:.3f}",
+        flush=True,
+    )
+    return result
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from roller_racer.lab.grid import machine, write_json
+    from roller_racer.lab.grid import machine
     from roller_racer.sb3 import RollerRacerGoalVecEnv
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for name, default in asdict(Args()).items():
-        ap.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
-    args = Args(**vars(ap.parse_args(argv)))
+    args = parse(Args, argv, __doc__.splitlines()[0])
     torch.set_num_threads(1)
     venv = VecMonitor(
         RollerRacerGoalVecEnv(args.num_envs, seed=args.seed),
@@ -102,22 +144,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         policy_kwargs={"log_std_init": args.log_std_init},
         seed=args.seed,
     )
-    t0, done = time.perf_counter(), 0
-    history: list[dict[str, Any]] = []
-    while done < args.total_timesteps:
-        model.learn(args.report_every, reset_num_timesteps=False)
-        done += args.report_every
-        eps = list(model.ep_info_buffer or [])
-        row = {
-            "timesteps": done,
-            "seconds": time.perf_counter() - t0,
-            "success": float(np.mean([e["is_success"] for e in eps])) if eps else None,
-            "time_score": float(np.median([e.get("time_score", 0.0) for e in eps]))
-            if eps
-            else None,
-        }
-        history.append(row)
-        print(f"[goal-ppo] {row}", flush=True)
+    t0 = time.perf_counter()
+    history = learn_in_chunks(model, args.total_timesteps, args.report_every, "goal-ppo")
     norm.training = False
     result: dict[str, Any] = {
         "env": "RollerRacerGoal-v0",
@@ -129,14 +157,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "held_out": held_out(model, norm, args.goals),
         "machine": machine(),
     }
-    write_json(RESULTS / f"seed_{args.seed}_{args.total_timesteps // 1000}k.json", result)
-    h: dict[str, Any] = result["held_out"]
-    print(
-        f"[goal-ppo] held out: success {h['success']:.3f} (behind {h['success_behind']:.3f}), "
-        f"median time score {h['median_time_score']:.3f}",
-        flush=True,
-    )
-    return result
+    name = f"seed_{args.seed}_{args.total_timesteps // 1000}k.json"
+    return finish(result, RESULTS / name, "goal-ppo")
 
 
 if __name__ == "__main__":
