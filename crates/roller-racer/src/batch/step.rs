@@ -713,9 +713,10 @@ fn step_at<T: Real, A: ActionScalar>(
         if ctx.score_from.is_none() {
             T::splat(f64::NAN).store(o.info[info::SCORE], i0);
         }
-        // with a goal: where P started the step, and the control costs, per lane
-        let goal = cfg.has_goal();
-        let (sx, sy, ctrls) = (start.x.to_array(), start.y.to_array(), ctrl.to_array());
+        // with a goal (only): where P started the step, and the control costs, per lane
+        let goal = cfg
+            .has_goal()
+            .then(|| (start.x.to_array(), start.y.to_array(), ctrl.to_array()));
         #[allow(clippy::needless_range_loop)]
         for j in 0..n {
             let i = i0 + j;
@@ -732,8 +733,9 @@ fn step_at<T: Real, A: ActionScalar>(
             }
             write_obs_row(ctx, row, l.steps[i], &mut o.obs[i * od..(i + 1) * od]);
             let truncated = cfg.max_episode_steps.is_some_and(|m| l.steps[i] >= m);
-            let reached =
-                goal && goal_step(ctx, l, o, i, [sx[j], sy[j]], ctrls[j], false, truncated);
+            let reached = goal.as_ref().is_some_and(|(sx, sy, ctrls)| {
+                goal_step(ctx, l, o, i, [sx[j], sy[j]], ctrls[j], false, truncated)
+            });
             o.terminated[i] = reached;
             o.truncated[i] = truncated;
             if reached || truncated {
@@ -844,8 +846,7 @@ fn finish_env(ctx: &Ctx, l: &mut EnvRange<'_>, o: &mut Outs<'_>, i: usize, e: &E
         o.truncated[i] = false;
         return;
     }
-    let v0 = l.values_at(i);
-    let before = [v0[row::X], v0[row::Y]];
+    let before = [l.rows[row::X][i], l.rows[row::Y][i]]; // (a goal's progress is from here)
     let finite = in_f32_range(
         e.values
             .iter()
