@@ -27,6 +27,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvWrapper,
 )
 
+from roller_racer import goal_env
 from roller_racer.env import (
     ENV_DEFAULTS,
     RollerRacerEnv,
@@ -40,7 +41,7 @@ from roller_racer.env import (
 )
 from roller_racer.goal_env import GoalRewards
 from roller_racer.params import Limits, RacerParams, check_real
-from roller_racer.tasks import ENV_IDS, REGISTERED
+from roller_racer.tasks import ENV_IDS, GOAL_TASKS, REGISTERED
 
 
 class _KernelVecEnv(VecEnv):
@@ -290,9 +291,6 @@ class RollerRacerGoalVecEnv(GoalRewards, _KernelVecEnv):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ) -> None:
-        from roller_racer import goal_env
-        from roller_racer.tasks import GOAL_TASKS
-
         n = _check_num_envs(num_envs)
         task = GOAL_TASKS["RollerRacerGoal-v0"]
         steps = task.max_episode_steps if max_episode_steps == REGISTERED else max_episode_steps
@@ -310,7 +308,6 @@ class RollerRacerGoalVecEnv(GoalRewards, _KernelVecEnv):
         self._batch = _Batch(
             self, cfg, n, first_seed, max_episode_steps=steps, autoreset_mode="same_step"
         )
-        self._goal = goal_env
         self.goal_reward, self.goal_radius = args["goal_reward"], float(args["goal_radius"])
         self.env_kwargs = {k: v for k, v in args.items() if k != "render_mode"}
         self.max_episode_steps = steps
@@ -327,10 +324,10 @@ class RollerRacerGoalVecEnv(GoalRewards, _KernelVecEnv):
         self._actions: np.ndarray | None = None
 
     def _dict_obs(self, obs: np.ndarray, info: np.ndarray) -> dict[str, np.ndarray]:
-        return {k: v.copy() for k, v in self._goal._observations(obs, info).items()}
+        return {k: v.copy() for k, v in goal_env._observations(obs, info).items()}
 
     def _infos(self, info: np.ndarray) -> list[dict[str, Any]]:
-        g = self._goal
+        g = goal_env
         rows = info.T
         out = []
         for r in rows:
@@ -384,7 +381,7 @@ class RollerRacerGoalVecEnv(GoalRewards, _KernelVecEnv):
 
     @serialised
     def __getstate__(self) -> dict[str, Any]:
-        state = {k: v for k, v in self.__dict__.items() if k not in ("_batch", "_goal")}
+        state = {k: v for k, v in self.__dict__.items() if k != "_batch"}
         state["_batch"] = self._batch.getstate()
         return state
 
