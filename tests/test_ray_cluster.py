@@ -1,6 +1,6 @@
 """The benchmark grid on a real two-node Ray cluster on this machine (issue #30, item 3): a
-head and a second node, one CPU each, each started by ``ray start --block`` in its own process
-group and stopped (or killed) by the test. Needs the ``rllib`` extra and the ``train`` one
+head and a second node, one CPU each, each started by ``ray start --block`` in a session of
+its own and stopped (or killed) by the test. Needs the ``rllib`` extra and the ``train`` one
 (``make test`` runs this file in .venv-rllib)."""
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class Cluster:
             [RAY, "start", "--num-cpus", "1", "--block", *args],
             stdout=log,
             stderr=subprocess.STDOUT,
-            start_new_session=True,  # its own group: the node's processes are killed with it
+            start_new_session=True,  # its own session: the node's processes are killed with it
             env=ENV,
         )
         deadline = time.monotonic() + 180
@@ -88,17 +88,28 @@ class Cluster:
         return head, self._start(["--address", self.address], {head})
 
     def kill(self, node: str) -> None:
-        """Kills the node: its ``ray start`` and every process of its group (raylet, workers)."""
-        proc = self.procs.pop(node)
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
+        """Kills the node: its ``ray start`` and every process of its session (the raylet,
+        and the workers, which the raylet starts each in a process group of its own: killing
+        only the group of ``ray start`` leaves the worker running a run alive until it
+        notices its raylet is gone, and a run can finish in that time)."""
+        _kill_session(self.procs.pop(node))
 
     def stop(self) -> None:
         for proc in self.procs.values():  # (nothing of a test's cluster is worth a wait)
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=30)
+            _kill_session(proc)
         self.procs.clear()
+
+
+def _kill_session(proc: subprocess.Popen[bytes]) -> None:
+    """SIGKILL to every process of the session that ``proc`` leads (``start_new_session``),
+    whatever its process group; then reaps ``proc``."""
+    for _ in range(3):  # (a process being started as the others die)
+        for d in Path("/proc").iterdir():
+            if d.name.isdigit():
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    if os.getsid(int(d.name)) == proc.pid:
+                        os.kill(int(d.name), signal.SIGKILL)
+    proc.wait(timeout=30)
 
 
 #: prints the ids of the cluster's live nodes (in a process of its own: a driver)
@@ -230,7 +241,7 @@ def test_tune_workers_on_both_nodes_share_one_postgresql_study(tmp_path, cluster
 
 def test_a_run_whose_node_is_killed_is_run_again_and_nothing_is_lost(tmp_path, cluster):
     """The same two runs; once the second node has its run in hand, it is killed (its whole
-    process group: ``ray start``, the raylet, the worker running the run). Ray runs that run
+    session: ``ray start``, the raylet, the worker running the run). Ray runs that run
     again on the head: both result files are there, written and committed once, and both
     name the head. (Last in this file: the cluster has one node after it.)"""
     c, head, worker = cluster
