@@ -37,6 +37,7 @@ LIBRARY = {
     "env",
     "gaits",
     "goal_env",
+    "goal_policies",
     "optimal",
     "params",
     "policies",
@@ -47,7 +48,7 @@ LIBRARY = {
     "tasks",
 }
 #: lab modules that were born in the lab (after the split), so they have no old name
-BORN_IN_LAB = {"benchmark_prototype", "rllib_env", "task_score"}
+BORN_IN_LAB = {"benchmark_goal", "benchmark_prototype", "rllib_env", "task_score"}
 
 
 def _modules() -> dict[str, Path]:

@@ -366,3 +366,45 @@ def test_the_prototype_tasks_shipped_files_are_its_benchmark_entry():
     shipped = yaml.safe_load(path.read_text())["RollerRacerPrototype-v0"]
     callback = shipped["callback"][0][agents.EVAL_CALLBACK]
     assert callback["task"] == {"id": "RollerRacerPrototype-v0", "episodes": 16}
+
+
+@pytest.mark.parametrize(
+    "algo, config",
+    [("ppo", "ppo_goal"), ("sac", "sac_her_goal")],
+)
+def test_the_zoo_trains_on_the_goal_task_with_its_shipped_files(tmp_path, algo, config):
+    """``training/hyperparams/ppo_goal.yml`` and ``sac_her_goal.yml`` are ``roller-racer
+    zoo-config`` of their configs, keyed by the goal task; the zoo trains on the task's
+    native VecEnv (Dict observations, the goal policy), SAC with HER's buffer relabelling
+    the dense reward; the run's model holds the goal policy and its episodes are in the
+    monitor file with their success."""
+    source = f"training/configs/{config}.yaml"
+    cfg = yaml.safe_load((ROOT / source).read_text())
+    path = HYPERPARAMS / f"{config}.yml"
+    assert path.read_text() == agents.zoo_file(cfg, source)
+    entry = yaml.safe_load(path.read_text())["RollerRacerGoal-v0"]
+    assert entry["policy"] == cfg["policy"]
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", "RollerRacerGoal-v0"]
+    cmd += ["--gym-packages", "roller_racer.lab.zoo", "--conf-file", str(path)]
+    cmd += ["-n", "800", "--eval-freq", "-1", "--save-freq", "-1", "-f", str(tmp_path)]
+    small = ["n_envs:2", "callback:[]"]
+    small += ["n_steps:128", "batch_size:64"] if algo == "ppo" else ["learning_starts:300"]
+    # (the zoo's --env-kwargs replace the file's: all of them, the episodes shortened)
+    env = [f"{k}:{v!r}" for k, v in cfg["env"].items()]
+    cmd += ["--hyperparams", *small, "--env-kwargs", "max_episode_steps:100", *env]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run = tmp_path / algo / "RollerRacerGoal-v0_1"
+    rows = list(csv.DictReader((run / "0.monitor.csv").read_text().splitlines()[1:]))
+    assert len(rows) >= 2 and all(int(r["l"]) <= 100 for r in rows)  # whole episodes
+    from stable_baselines3 import SAC
+
+    from roller_racer.goal_policies import GoalFrameExtractor
+    from roller_racer.sb3 import RollerRacerGoalVecEnv
+
+    cls = PPO if algo == "ppo" else SAC
+    env = RollerRacerGoalVecEnv(1, **cfg["env"])  # (HER's buffer is built with its env)
+    model = cls.load(run / "RollerRacerGoal-v0.zip", env=env, device="cpu")
+    assert type(model.policy).__name__ == cfg["policy"].rsplit(".", 1)[1]
+    actor = model.policy if algo == "ppo" else model.policy.actor
+    assert isinstance(actor.features_extractor, GoalFrameExtractor)

@@ -32,6 +32,13 @@ class Args:
     gradient_steps: int = 1
     goals: int = 200
     report_every: int = 50_000
+    #: "multi": SB3's MultiInputPolicy; "frame": the goal seen from the vehicle
+    #: (roller_racer.goal_policies.GoalSACPolicy)
+    policy: str = "multi"
+    #: the env's phase_clock (s; 0: none)
+    phase_clock: float = 0.0
+    #: the result file's name ("": from the seed, the budget and the options)
+    name: str = ""
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -40,17 +47,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from stable_baselines3 import SAC, HerReplayBuffer
     from stable_baselines3.common.vec_env import VecMonitor
 
+    from roller_racer.goal_policies import GoalSACPolicy
     from roller_racer.lab.grid import machine
     from roller_racer.sb3 import RollerRacerGoalVecEnv
 
     args = parse(Args, argv, __doc__.splitlines()[0])
     torch.set_num_threads(1)
+    env_kwargs = {"phase_clock": args.phase_clock} if args.phase_clock else {}
     venv = VecMonitor(
-        RollerRacerGoalVecEnv(args.num_envs, seed=args.seed, goal_reward="sparse"),
+        RollerRacerGoalVecEnv(args.num_envs, seed=args.seed, goal_reward="sparse", **env_kwargs),
         info_keywords=("is_success", "time_score"),
     )
     model = SAC(
-        "MultiInputPolicy",
+        GoalSACPolicy if args.policy == "frame" else "MultiInputPolicy",
         venv,
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs={
@@ -78,10 +87,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "args": asdict(args),
         "history": history,
         "train_seconds": time.perf_counter() - t0,
-        "held_out": held_out(model, Identity(), args.goals),
+        "held_out": held_out(model, Identity(), args.goals, **env_kwargs),
         "machine": machine(),
     }
-    name = f"seed_{args.seed}_{args.total_timesteps // 1000}k.json"
+    tag = "" if args.policy == "multi" else f"_{args.policy}"
+    tag += f"_clock{args.phase_clock:g}" if args.phase_clock else ""
+    name = args.name or f"seed_{args.seed}_{args.total_timesteps // 1000}k{tag}.json"
     return finish(result, RESULTS / name, "goal-her")
 
 

@@ -36,15 +36,28 @@ class Args:
     log_std_init: float = -2.0
     goals: int = 200
     report_every: int = 200_000
+    #: "multi": SB3's MultiInputPolicy on the normalised Dict; "frame": the goal seen from
+    #: the vehicle (roller_racer.goal_policies), on the raw Dict
+    policy: str = "multi"
+    use_sde: bool = True
+    net: int = 64
+    #: m/s taken from every step's reward in training (roller_racer.sb3.TimeCost)
+    time_cost: float = 0.0
+    #: where to save the model and its VecNormalize ("": not saved)
+    save: str = ""
+    #: the env's phase_clock (s; 0: none): sin and cos of 2 pi t / T in the observation
+    phase_clock: float = 0.0
+    #: the result file's name ("": from the seed, the budget and the options)
+    name: str = ""
 
 
-def held_out(model: Any, norm: Any, goals: int) -> dict[str, Any]:
+def held_out(model: Any, norm: Any, goals: int, **env_kwargs: Any) -> dict[str, Any]:
     """The deterministic policy on ``goals`` held-out goals: success, time score, seconds."""
     from roller_racer import RollerRacerGoalVectorEnv
     from roller_racer.tasks import GOAL_TASKS
 
     steps = GOAL_TASKS["RollerRacerGoal-v0"].max_episode_steps
-    envs = RollerRacerGoalVectorEnv(num_envs=goals, max_episode_steps=steps)
+    envs = RollerRacerGoalVectorEnv(num_envs=goals, max_episode_steps=steps, **env_kwargs)
     seeds: list[int | None] = [FIRST_HELD_OUT + i for i in range(goals)]
     obs, _ = envs.reset(seed=seeds)
     goal = obs["desired_goal"].copy()
@@ -75,7 +88,12 @@ def parse(defaults: Any, argv: list[str] | None, description: str) -> Any:
 
     ap = argparse.ArgumentParser(description=description)
     for name, default in asdict(defaults()).items():
-        ap.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
+        kind = (
+            (lambda v: v.lower() in ("1", "true", "yes"))
+            if isinstance(default, bool)
+            else type(default)
+        )
+        ap.add_argument(f"--{name.replace('_', '-')}", type=kind, default=default)
     return defaults(**vars(ap.parse_args(argv)))
 
 
@@ -116,6 +134,24 @@ def finish(result: dict[str, Any], path: Path, tag: str) -> dict[str, Any]:
     return result
 
 
+def time_cost(venv: Any, cost: float) -> Any:
+    """``venv`` with ``cost`` (m/s) taken from every step's reward. The dense reward's sum
+    over an episode is the distance gained however long it took, so only the discount
+    prefers an early arrival; a cost per step makes every second short of the goal cost.
+    (Tried once: it made things worse, docs/tasks.md.)"""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class TimeCost(VecEnvWrapper):
+        def reset(self) -> Any:
+            return self.venv.reset()
+
+        def step_wait(self) -> Any:
+            obs, reward, done, infos = self.venv.step_wait()
+            return obs, (reward - cost).astype(reward.dtype), done, infos
+
+    return TimeCost(venv)
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO
@@ -126,27 +162,37 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     args = parse(Args, argv, __doc__.splitlines()[0])
     torch.set_num_threads(1)
+    env_kwargs = {"phase_clock": args.phase_clock} if args.phase_clock else {}
     venv = VecMonitor(
-        RollerRacerGoalVecEnv(args.num_envs, seed=args.seed),
+        RollerRacerGoalVecEnv(args.num_envs, seed=args.seed, **env_kwargs),
         info_keywords=("is_success", "time_score"),
     )
-    norm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=args.gamma)
+    frame = args.policy == "frame"
+    if args.time_cost:
+        venv = time_cost(venv, args.time_cost)
+    norm = VecNormalize(venv, norm_obs=not frame, norm_reward=True, gamma=args.gamma)
+    from roller_racer.goal_policies import GoalActorCriticPolicy
+
     model = PPO(
-        "MultiInputPolicy",
+        GoalActorCriticPolicy if frame else "MultiInputPolicy",
         norm,
         n_steps=args.n_steps,
         batch_size=args.batch_size,
         gamma=args.gamma,
         gae_lambda=args.gae_lambda,
         learning_rate=args.learning_rate,
-        use_sde=True,
-        sde_sample_freq=4,
-        policy_kwargs={"log_std_init": args.log_std_init},
+        use_sde=args.use_sde,
+        sde_sample_freq=4 if args.use_sde else -1,
+        policy_kwargs={"log_std_init": args.log_std_init, "net_arch": [args.net, args.net]},
         seed=args.seed,
     )
     t0 = time.perf_counter()
     history = learn_in_chunks(model, args.total_timesteps, args.report_every, "goal-ppo")
     norm.training = False
+    if args.save:
+        Path(args.save).mkdir(parents=True, exist_ok=True)
+        model.save(Path(args.save) / "model.zip")
+        norm.save(str(Path(args.save) / "vecnormalize.pkl"))
     result: dict[str, Any] = {
         "env": "RollerRacerGoal-v0",
         "backend": "sb3",
@@ -154,10 +200,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "args": asdict(args),
         "history": history,
         "train_seconds": time.perf_counter() - t0,
-        "held_out": held_out(model, norm, args.goals),
+        "held_out": held_out(model, norm, args.goals, **env_kwargs),
         "machine": machine(),
     }
-    name = f"seed_{args.seed}_{args.total_timesteps // 1000}k.json"
+    tag = "" if args.policy == "multi" else f"_{args.policy}"
+    tag += f"_cost{args.time_cost:g}" if args.time_cost else ""
+    tag += f"_clock{args.phase_clock:g}" if args.phase_clock else ""
+    name = args.name or f"seed_{args.seed}_{args.total_timesteps // 1000}k{tag}.json"
     return finish(result, RESULTS / name, "goal-ppo")
 
 

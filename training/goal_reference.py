@@ -87,10 +87,14 @@ def measure(goals: int) -> dict[str, Any]:
     }
 
 
-def ring(ax: Any) -> None:
-    """The paths to 8 goals 10 m away, one per 45 degrees."""
+def ring(
+    ax: Any, ctl: Any = None, env_kwargs: dict[str, Any] | None = None, title: str | None = None
+) -> None:
+    """The paths of ``ctl`` (default: the reference controller; its env ``env_kwargs``) to
+    8 goals 10 m away, one per 45 degrees."""
     from roller_racer import GoalStroke, RollerRacerGoalEnv, RollerRacerGoalVectorEnv
 
+    ctl = GoalStroke.from_analysis() if ctl is None else ctl
     kw: dict[str, Any] = {"goal_min_distance": 10.0, "goal_max_distance": 10.0}
     probe = RollerRacerGoalEnv(**kw)
     seeds: list[int | None] = []
@@ -101,10 +105,12 @@ def ring(ax: Any) -> None:
             if min(abs(b - target), 360 - abs(b - target)) <= 3.0 and s not in seeds:
                 seeds.append(s)
                 break
-    envs = RollerRacerGoalVectorEnv(num_envs=len(seeds), max_episode_steps=3000, **kw)
+    envs = RollerRacerGoalVectorEnv(
+        num_envs=len(seeds), max_episode_steps=3000, **(env_kwargs or {}), **kw
+    )
     obs, _ = envs.reset(seed=seeds)
     goals = obs["desired_goal"].copy()
-    won, score, taken, paths = drive(envs, GoalStroke.from_analysis(), obs, 3000, trace=True)
+    won, score, taken, paths = drive(envs, ctl, obs, 3000, trace=True)
     for i, p in enumerate(paths or []):
         xy = np.array(p)
         (line,) = ax.plot(xy[:, 0], xy[:, 1], lw=1.0)
@@ -125,17 +131,12 @@ def ring(ax: Any) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x along the start heading (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title("reference controller to 8 goals 10 m away (time to reach)")
+    ax.set_title(title or "reference controller to 8 goals 10 m away (time to reach)")
 
 
-def report(r: dict[str, Any]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from roller_racer.sections import fill_page
-
+def tables(r: dict[str, Any]) -> tuple[str, str]:
+    """A result's table by distance and bearing (each cell: the share reached; the median
+    time score and the number of goals), and its five slowest goals."""
     d, b = np.array(r["distance"]), np.abs(np.array(r["bearing_deg"]))
     won, score, secs = np.array(r["success"]), np.array(r["time_score"]), np.array(r["seconds"])
     bands = " | ".join(f"bearing {lo}-{int(hi)} deg" for lo, hi in BEARINGS)
@@ -156,7 +157,20 @@ def report(r: dict[str, Any]) -> None:
     srows = ["| time (s) | distance (m) | bearing (deg) | time score |", "|---:|---:|---:|---:|"]
     for i in slow:
         srows.append(f"| {secs[i]:.1f} | {d[i]:.1f} | {r['bearing_deg'][i]:.0f} | {score[i]:.3f} |")
-    fill_page(PAGE, {"goal-reference": "\n".join(rows), "goal-reference-slowest": "\n".join(srows)})
+    return "\n".join(rows), "\n".join(srows)
+
+
+def report(r: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from roller_racer.sections import fill_page
+
+    d, score = np.array(r["distance"]), np.array(r["time_score"])
+    table, slowest = tables(r)
+    fill_page(PAGE, {"goal-reference": table, "goal-reference-slowest": slowest})
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(6, 6))
     ring(ax)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import time
 import warnings
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -413,9 +413,9 @@ _KNOWN = (Monitor, TimeLimit, OrderEnforcing, PassiveEnvChecker)
 def native_vec_env(env_fns: Sequence[Callable[[], gym.Env]], **vec_env_kwargs: Any) -> VecEnv:
     """A VecEnv of the envs ``env_fns`` make, for SB3's ``make_vec_env(...,
     vec_env_cls=native_vec_env)`` (and rl-zoo3's hook, ``roller_racer.lab.zoo``): one
-    ``RollerRacerVecEnv`` under a VecMonitor where they are RollerRacer envs (the first is
-    built to read its keywords, time limit and Monitor file, then closed), else the
-    DummyVecEnv ``make_vec_env`` would have built."""
+    ``RollerRacerVecEnv`` (``RollerRacerGoalVecEnv`` for goal envs) under a VecMonitor where
+    they are RollerRacer envs (the first is built to read its keywords, time limit and
+    Monitor file, then closed), else the DummyVecEnv ``make_vec_env`` would have built."""
     first = env_fns[0]()
     env: Any = first
     monitor: Monitor | None = None
@@ -426,7 +426,7 @@ def native_vec_env(env_fns: Sequence[Callable[[], gym.Env]], **vec_env_kwargs: A
         elif isinstance(env, TimeLimit):
             max_episode_steps = env._max_episode_steps
         elif not isinstance(env, _KNOWN):
-            if isinstance(env.unwrapped, RollerRacerEnv):
+            if isinstance(env.unwrapped, RollerRacerEnv | goal_env.RollerRacerGoalEnv):
                 raise ValueError(
                     f"native_vec_env: the native VecEnv cannot apply the per-env wrapper "
                     f"{type(env).__name__} (the zoo's env_wrapper); build a DummyVecEnv (in the "
@@ -434,7 +434,8 @@ def native_vec_env(env_fns: Sequence[Callable[[], gym.Env]], **vec_env_kwargs: A
                 )
             break
         env = env.env
-    if not isinstance(env, RollerRacerEnv):
+    goal = isinstance(env, goal_env.RollerRacerGoalEnv)
+    if not (goal or isinstance(env, RollerRacerEnv)):
         return DummyVecEnv([lambda: first, *env_fns[1:]], **vec_env_kwargs)
     if vec_env_kwargs:
         raise ValueError(f"native_vec_env: unexpected vec_env_kwargs {sorted(vec_env_kwargs)}")
@@ -446,6 +447,14 @@ def native_vec_env(env_fns: Sequence[Callable[[], gym.Env]], **vec_env_kwargs: A
         if writer is not None:
             filename = writer.file_handler.name
     first.close()  # closes its monitor file: the VecMonitor writes it anew
+    if goal:  # the goal task's SB3 VecEnv (Dict observations, compute_reward for HER)
+        goal_venv = RollerRacerGoalVecEnv(
+            len(env_fns),
+            max_episode_steps=max_episode_steps,
+            render_mode=kwargs.pop("render_mode"),
+            **kwargs,
+        )
+        return VecMonitor(goal_venv, filename=filename, info_keywords=info_keywords or ())
     venv = RollerRacerVecEnv(
         len(env_fns),
         max_episode_steps=max_episode_steps,
@@ -580,6 +589,13 @@ class NormalizedPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
+        if isinstance(observation, Mapping):  # a goal env's Dict: SB3's own path
+            d = {k: np.asarray(v, dtype=np.float32) for k, v in observation.items()}
+            if self.vecnormalize is not None:
+                d = self.vecnormalize.normalize_obs(d)
+            return self.model.predict(
+                d, state=state, episode_start=episode_start, deterministic=deterministic
+            )
         obs = np.asarray(observation, dtype=np.float32)
         if self.vecnormalize is not None:
             shape = self.vecnormalize.observation_space.shape
@@ -689,9 +705,11 @@ def load_policy(
     vecnormalize_path: str | None,
     algo: str,
     env_kwargs: dict[str, Any] | None = None,
+    goal: bool = False,
 ) -> NormalizedPolicy:
     """Loads a saved SB3 model (and its VecNormalize statistics, for an env built with
-    ``env_kwargs``) as a NormalizedPolicy; a file that is not one is a ValueError naming it.
+    ``env_kwargs``: a goal env with ``goal``) as a NormalizedPolicy; a file that is not one
+    is a ValueError naming it.
 
     Both files are unpickled: SB3's zip holds cloudpickled entries (schedules, spaces) and
     ``vecnormalize.pkl`` is a pickle. Loading an agent from a folder runs code its author
@@ -706,7 +724,9 @@ def load_policy(
             raise ValueError(f"{model_path}: not a loadable {algo} model ({_brief(e)})") from None
     vn = None
     if vecnormalize_path is not None:
-        env = RollerRacerVecEnv(1, **(env_kwargs or {}))
+        env: VecEnv = (RollerRacerGoalVecEnv if goal else RollerRacerVecEnv)(
+            1, **(env_kwargs or {})
+        )
         try:
             vn = VecNormalize.load(vecnormalize_path, env)
         except Exception as e:  # an unpickling error can be of any type
@@ -716,7 +736,7 @@ def load_policy(
         if not isinstance(vn, VecNormalize):
             raise ValueError(f"{vecnormalize_path}: holds a {type(vn).__name__}, not VecNormalize")
         shape = getattr(getattr(vn, "obs_rms", None), "mean", np.zeros(0)).shape
-        if vn.norm_obs and shape != env.observation_space.shape:
+        if vn.norm_obs and not goal and shape != env.observation_space.shape:
             raise ValueError(
                 f"{vecnormalize_path}: statistics of observations of shape {shape}, but the "
                 f"agent's env observes {env.observation_space.shape}: another env's file"

@@ -37,3 +37,4 @@ RollerRacerPrototype-v0:
       task:
         id: RollerRacerPrototype-v0
         episodes: 16
+      select: task.mean

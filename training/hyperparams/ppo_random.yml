@@ -37,3 +37,4 @@ RollerRacerRandom-v0:
       robustness:
         spread: 0.1
         vehicles: 32
+      select: robustness.p10

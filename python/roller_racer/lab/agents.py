@@ -37,7 +37,7 @@ import numpy as np
 import yaml
 
 from roller_racer.lab.cli import UserError, output_file, parse_dataclass
-from roller_racer.tasks import ENV_IDS, TASKS
+from roller_racer.tasks import ENV_IDS, GOAL_ENV_IDS, GOAL_TASKS, TASKS
 
 #: the task a config trains on when it names none
 ENV_ID = ENV_IDS[0]
@@ -52,15 +52,15 @@ def env_id_of(cfg: dict[str, Any]) -> str:
     """The registered task a training config trains on (its ``env_id``, default
     RollerRacer-v0); its ``env`` table overrides the task's keywords."""
     v = cfg.get("env_id", ENV_ID)
-    if v not in ENV_IDS:
-        raise UserError(f"env_id must be one of {', '.join(ENV_IDS)}, got {v!r}")
+    if v not in ENV_IDS + GOAL_ENV_IDS:
+        raise UserError(f"env_id must be one of {', '.join(ENV_IDS + GOAL_ENV_IDS)}, got {v!r}")
     return str(v)
 
 
 def episode_steps_of(cfg: dict[str, Any]) -> int:
     """The training episodes' length: the config's ``max_episode_steps``, else its task's."""
     v = cfg.get("max_episode_steps")
-    return int(v) if v is not None else TASKS[env_id_of(cfg)].max_episode_steps
+    return int(v) if v is not None else (TASKS | GOAL_TASKS)[env_id_of(cfg)].max_episode_steps
 
 
 def env_kwargs_of(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -108,6 +108,8 @@ def zoo_hyperparams(cfg: dict[str, Any]) -> dict[str, Any]:
         callback["robustness"] = dict(ev["robustness"])
     if ev.get("task") is not None:  # the zoo's callback is given the task's id itself
         callback["task"] = {"id": env_id_of(cfg)} | dict(ev["task"])
+    if ev.get("select") is not None:
+        callback["select"] = str(ev["select"])
     entry["callback"] = [{EVAL_CALLBACK: callback}]
     return entry
 
@@ -287,7 +289,7 @@ def zoo_env_id(folder: Path) -> str | None:
     UserError."""
     found = [
         i
-        for i in ENV_IDS
+        for i in ENV_IDS + GOAL_ENV_IDS
         if (folder / f"{i}.zip").is_file() or (folder / i / "config.yml").is_file()
     ]
     if len(found) > 1:
@@ -371,17 +373,18 @@ def load(folder: Path, which: str = "best") -> Loaded:
     VecNormalize statistics. Anything wrong with the folder is a UserError naming it."""
     if is_adaptive(folder):
         return _load_adaptive(folder)
-    from roller_racer import RollerRacerEnv
+    from roller_racer import RollerRacerEnv, RollerRacerGoalEnv
     from roller_racer.sb3 import load_policy
 
     agent = locate(folder, which)
     env_kwargs = measured_env_kwargs(agent.cfg)
-    try:
-        RollerRacerEnv(**env_kwargs)  # its keywords, checked before its files are unpickled
+    goal = env_id_of(agent.cfg) in GOAL_TASKS
+    try:  # its keywords, checked before its files are unpickled
+        (RollerRacerGoalEnv if goal else RollerRacerEnv)(**env_kwargs)
     except (TypeError, ValueError) as e:
         raise UserError(f"{folder}: the agent's env: {e}") from None
     vn = str(agent.vecnormalize) if agent.vecnormalize else None
-    policy = load_policy(str(agent.model), vn, agent.cfg["algo"], env_kwargs)
+    policy = load_policy(str(agent.model), vn, agent.cfg["algo"], env_kwargs, goal)
     return Loaded(policy, env_kwargs, agent.cfg, agent.model, agent.vecnormalize, agent)
 
 

@@ -4,6 +4,7 @@
     roller-racer benchmark --algos ppo,sac --seeds 0-4 --commit
     roller-racer benchmark --report-only                (docs/benchmark.md from the results)
     roller-racer benchmark --task RollerRacerRandom-v0  (roller_racer.lab.benchmark_random's grid)
+    roller-racer benchmark --task RollerRacerGoal-v0    (roller_racer.lab.benchmark_goal's grid)
 
 Each run trains one entry of ``GRID`` (an algorithm with its config of ``configs/``) with
 one seed at the config's budget, evaluating the deterministic policy's steady speed in the
@@ -617,9 +618,10 @@ def _seeds(text: str) -> list[int]:
 class Args:
     task: str = "RollerRacer-v0"
     """the task: RollerRacer-v0 (this module's grid), RollerRacerRandom-v0
-    (``roller_racer.lab.benchmark_random``'s: scored on held-out vehicles) or
+    (``roller_racer.lab.benchmark_random``'s: scored on held-out vehicles),
     RollerRacerPrototype-v0 (``roller_racer.lab.benchmark_prototype``'s: scored on held-out
-    episodes)"""
+    episodes) or RollerRacerGoal-v0 (``roller_racer.lab.benchmark_goal``'s: scored on
+    held-out goals)"""
     algos: str | None = None
     """comma-separated entries of the task's grid (default: all of them)"""
     seeds: str | None = None
@@ -637,7 +639,7 @@ class Args:
     """where the runs (models, logs) go (default: runs/benchmark, runs/benchmark/<task>)"""
     report: str | None = None
     """the report written at the end (default: docs/benchmark.md; docs/benchmark-random.md,
-    docs/benchmark-prototype.md)"""
+    docs/benchmark-prototype.md, docs/benchmark-goal.md)"""
     report_only: bool = False
     """only write the report from the result files"""
     commit: bool = False
@@ -654,7 +656,7 @@ class Args:
 
 
 #: the tasks the benchmark runs on
-TASKS = ("RollerRacer-v0", "RollerRacerRandom-v0", "RollerRacerPrototype-v0")
+TASKS = ("RollerRacer-v0", "RollerRacerRandom-v0", "RollerRacerPrototype-v0", "RollerRacerGoal-v0")
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -741,11 +743,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def _main_task(args: Args) -> dict[str, Any]:
-    """The benchmark on RollerRacerRandom-v0 (``roller_racer.lab.benchmark_random``) or on
-    RollerRacerPrototype-v0 (``roller_racer.lab.benchmark_prototype``)."""
-    from roller_racer.lab import benchmark_prototype, benchmark_random
+    """The benchmark on RollerRacerRandom-v0 (``roller_racer.lab.benchmark_random``), on
+    RollerRacerPrototype-v0 (``roller_racer.lab.benchmark_prototype``) or on
+    RollerRacerGoal-v0 (``roller_racer.lab.benchmark_goal``)."""
+    from roller_racer.lab import benchmark_goal, benchmark_prototype, benchmark_random
 
-    br: Any = benchmark_random if args.task == TASKS[1] else benchmark_prototype
+    br: Any = {
+        TASKS[1]: benchmark_random,
+        TASKS[2]: benchmark_prototype,
+        TASKS[3]: benchmark_goal,
+    }[args.task]
 
     if args.ray_address and not args.report_only:
         from roller_racer.lab.grid import check_ray_address

@@ -19,16 +19,21 @@ between the two windows' middles.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from roller_racer import RollerRacerVectorEnv, analysis
-from roller_racer.tasks import TASKS
+from roller_racer import RollerRacerGoalVectorEnv, RollerRacerVectorEnv, analysis
+from roller_racer.tasks import GOAL_TASKS, TASKS
 
 #: the first reset seed of the episodes a training run selects its model on: apart from the
 #: reported episodes (reset seeds 0, 1, ...)
 SELECT_SEED = 100_000
+#: A goal task's reported goals start at reset seed GOAL_HELD_OUT_SEED (the reference
+#: controller's 200 held-out goals, docs/tasks.md), and a training run selects its model on
+#: goals from GOAL_SELECT_SEED.
+GOAL_HELD_OUT_SEED = 100_000
+GOAL_SELECT_SEED = 200_000
 #: the windows (s) the heading is averaged over at each end of the scored part
 WINDOW = 10.0
 
@@ -36,6 +41,8 @@ WINDOW = 10.0
 def task_kwargs(task: str, env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
     """The env keywords a policy is scored with on ``task``: the policy's own (its
     observation and action settings) with every keyword of the task over them."""
+    if task in GOAL_TASKS:
+        return dict(env_kwargs or {}) | GOAL_TASKS[task].kwargs
     if task not in TASKS:
         raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
     if not TASKS[task].scored:
@@ -59,6 +66,8 @@ def task_scores(
     drift."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if task in GOAL_TASKS:
+        return goal_scores(policy, task, episodes, seed, env_kwargs)
     kw = task_kwargs(task, env_kwargs)
     steps = TASKS[task].max_episode_steps
     # no time limit: the episode's last step is the task's, and nothing resets after it
@@ -98,8 +107,67 @@ def task_scores(
     }
 
 
+class GoalPolicy(Protocol):
+    """SB3's ``predict`` signature for the goal env's Dict observations."""
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]: ...
+
+
+def goal_scores(
+    policy: GoalPolicy,
+    task: str,
+    episodes: int = 200,
+    seed: int = GOAL_HELD_OUT_SEED,
+    env_kwargs: dict[str, Any] | None = None,
+) -> dict[str, np.ndarray]:
+    """Runs ``policy`` (deterministic) on ``episodes`` goals of the goal ``task`` at once,
+    episode i from reset seed ``seed + i``, each until it reaches its goal or the task's
+    time limit; returns per episode ``score`` (its ``info["time_score"]``: 0 where the goal
+    was not reached), ``success``, ``distance`` (m, P to the goal at the reset),
+    ``bearing`` (degrees, of the goal from the heading the episode started with) and
+    ``seconds`` (to the goal; nan where it was not reached)."""
+    steps = GOAL_TASKS[task].max_episode_steps
+    env = RollerRacerGoalVectorEnv(
+        num_envs=episodes, max_episode_steps=steps, **task_kwargs(task, env_kwargs)
+    )
+    obs, _ = env.reset(seed=[seed + i for i in range(episodes)])
+    goal = obs["desired_goal"].copy()
+    won, done = np.zeros(episodes, dtype=bool), np.zeros(episodes, dtype=bool)
+    score, seconds = np.zeros(episodes), np.full(episodes, np.nan)
+    state, start = None, np.ones(episodes, dtype=bool)
+    for k in range(1, steps + 1):
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.zeros(episodes, dtype=bool)
+        obs, _, terminated, truncated, info = env.step(np.asarray(action, dtype=np.float32))
+        new = (terminated | truncated) & ~done
+        if new.any():  # (time_score is in the info only at the step an episode ends)
+            won[new] = info["is_success"][new]
+            score[new] = info["time_score"][new]
+            seconds[new & won] = k * env.dt
+            done |= new
+        if done.all():
+            break
+    env.close()
+    return {
+        "score": score,
+        "success": won.astype(float),
+        "distance": np.hypot(goal[:, 0], goal[:, 1]),
+        "bearing": np.degrees(np.arctan2(goal[:, 1], goal[:, 0])),
+        "seconds": seconds,
+    }
+
+
 def summary(res: dict[str, np.ndarray]) -> dict[str, float]:
-    """The scores' statistics (``robustness.summary``) and the median of |drift| (rad/min)."""
+    """The scores' statistics (``robustness.summary``) and the median of |drift| (rad/min),
+    or for a goal task the share of the goals reached (``success``)."""
     from roller_racer.lab.robustness import summary as stats
 
+    if "success" in res:
+        return stats(res["score"]) | {"success": float(np.mean(res["success"]))}
     return stats(res["score"]) | {"drift_median": float(np.median(np.abs(res["drift"])))}

@@ -41,18 +41,19 @@ from roller_racer.lab.agents import (
 from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
 from roller_racer.lab.robustness import STATS as ROBUSTNESS_STATS
 from roller_racer.lab.robustness import evaluate as robustness_evaluate
-from roller_racer.lab.task_score import SELECT_SEED, task_scores
+from roller_racer.lab.task_score import GOAL_SELECT_SEED, SELECT_SEED, task_scores
 from roller_racer.lab.task_score import summary as task_summary
 from roller_racer.params import check_real
 from roller_racer.sb3 import (
     ALGOS,
     BoundRewardScale,
     NormalizedPolicy,
+    RollerRacerGoalVecEnv,
     RollerRacerVecEnv,
     TimedVecEnv,
     algorithm_class,
 )
-from roller_racer.tasks import TASKS
+from roller_racer.tasks import GOAL_TASKS, TASKS
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"  # the package's, beside the library
 
@@ -235,6 +236,11 @@ class SteadySpeedEval(BaseCallback):
         self.stopped = False
         self.robustness = _check_robustness(robustness)
         self.task = _check_task_eval(task)
+        if self.task is not None and self.task["id"] in GOAL_TASKS and select == "steady_speed":
+            raise ValueError(
+                f"{self.task['id']}: a goal task's evaluation selects by task.<statistic> "
+                "(select), not by a steady speed"
+            )
         _check_select(select, self.robustness, self.task)
         self.select = select
         self.run_dir, self.env_kwargs = run_dir, env_kwargs
@@ -274,13 +280,18 @@ class SteadySpeedEval(BaseCallback):
         return True
 
     def evaluate(self) -> float:
+        """One evaluation; returns the steady speed, or on a goal task (whose policy drives
+        no nominal env) the statistic it selects by."""
         t_eval = time.perf_counter()
         vn = self.model.get_vec_normalize_env()
         policy = NormalizedPolicy(self.model, vn)
-        run = rollout(policy, self.seconds, self.env_kwargs or {}, self.seed)
-        speed = tail_speed(run, self.tail)
-        k = int(round(self.tail / (run["t"][1] - run["t"][0])))
-        reward_rate = float(np.mean(run["reward"][-k:]))
+        goal = self.task is not None and self.task["id"] in GOAL_TASKS
+        speed = reward_rate = float("nan")
+        if not goal:
+            run = rollout(policy, self.seconds, self.env_kwargs or {}, self.seed)
+            speed = tail_speed(run, self.tail)
+            k = int(round(self.tail / (run["t"][1] - run["t"][0])))
+            reward_rate = float(np.mean(run["reward"][-k:]))
         self.eval_seconds += time.perf_counter() - t_eval
         wall = time.perf_counter() - self._t0
         self.history.append(
@@ -324,6 +335,8 @@ class SteadySpeedEval(BaseCallback):
             entry["task"] = task_summary(res)
             for k, v in entry["task"].items():
                 self.logger.record(f"eval/task_{k}", v)
+        if goal:
+            del entry["steady_speed"], entry["reward_rate"]
         if self.select.startswith(("robustness.", "task.")):
             kind, _, stat = self.select.partition(".")
             score = entry[kind][stat]
@@ -339,6 +352,15 @@ class SteadySpeedEval(BaseCallback):
         if "robustness" in entry:
             r = entry["robustness"]
             rob_text = f"  robustness median {r['median']:.3f} p10 {r['p10']:.3f}"
+        if "task" in entry and goal:
+            r = entry["task"]
+            print(
+                f"[eval] {self.num_timesteps:>8d} steps  goals reached {r['success']:.3f}  "
+                f"time score median {r['median']:.3f} mean {r['mean']:.3f}  "
+                f"(best {self.select} {self.best:.3f})  {wall:.0f} s",
+                flush=True,
+            )
+            return float(score)
         if "task" in entry:
             r = entry["task"]
             rob_text += (
@@ -393,9 +415,10 @@ def _check_task_eval(task: Any) -> dict[str, Any] | None:
         "seed",
     }:
         raise UserError(f"eval.task must be a mapping of episodes and seed, got {task!r}")
-    env_id, n, seed = task["id"], task["episodes"], task.get("seed", SELECT_SEED)
-    if env_id not in TASKS or not TASKS[env_id].scored:
-        scored = [t for t, v in TASKS.items() if v.scored]
+    env_id, n = task["id"], task["episodes"]
+    seed = task.get("seed", GOAL_SELECT_SEED if env_id in GOAL_TASKS else SELECT_SEED)
+    if env_id not in GOAL_TASKS and (env_id not in TASKS or not TASKS[env_id].scored):
+        scored = [t for t, v in TASKS.items() if v.scored] + list(GOAL_TASKS)
         raise UserError(f"eval.task needs a scored task ({', '.join(scored)}), got {env_id!r}")
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise UserError(f"eval.task.episodes must be an integer >= 1, got {n!r}")
@@ -472,6 +495,21 @@ def mirrored_statistics(cfg: dict[str, Any], venv: VecNormalize) -> None:
     venv.obs_rms = stats  # type: ignore[assignment]  # VecNormalize's type covers dict obs too
 
 
+def task_vec_env(env_id: str, num_envs: int, **kwargs: Any) -> VecEnv:
+    """The SB3 VecEnv of a task: ``RollerRacerVecEnv``, or for a goal task (``GOAL_TASKS``)
+    ``RollerRacerGoalVecEnv``, whose observations are Dicts."""
+    if env_id in GOAL_TASKS:
+        return RollerRacerGoalVecEnv(num_envs, **kwargs)
+    return RollerRacerVecEnv(num_envs, env_id=env_id, **kwargs)
+
+
+def monitored(venv: VecEnv, env_id: str) -> VecMonitor:
+    """``venv`` under a VecMonitor; a goal task's episodes also log their success and time
+    score (SB3's ``rollout/success_rate`` and the monitor's columns)."""
+    keys = ("is_success", "time_score") if env_id in GOAL_TASKS else ()
+    return VecMonitor(venv, info_keywords=keys)
+
+
 def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> Any:
     cls = algorithm_class(cfg["algo"])
     hyper = dict(cfg.get("hyperparams", {}))
@@ -483,6 +521,14 @@ def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> A
 
         sigma = hyper.pop("action_noise_sigma")
         hyper["action_noise"] = NormalActionNoise(np.zeros(1), sigma * np.ones(1))
+    if "replay_buffer_class" in hyper:  # by name, as rl-zoo3 writes it: HER's, the one there is
+        if hyper["replay_buffer_class"] != "HerReplayBuffer":
+            raise ValueError(
+                f"replay_buffer_class must be HerReplayBuffer, got {hyper['replay_buffer_class']!r}"
+            )
+        from stable_baselines3 import HerReplayBuffer
+
+        hyper["replay_buffer_class"] = HerReplayBuffer
     return cls(
         policy_of(cfg),
         venv,
@@ -515,15 +561,21 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
         if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < float("inf"):
             raise UserError(f"eval.{key} must be a number > 0, got {v!r}")
     env_id = env_id_of(cfg)
+    if env_id in GOAL_TASKS and not str(ev.get("select", "")).startswith("task."):
+        raise UserError(
+            f"{env_id}: a goal task's config needs eval.task (episodes) and eval.select "
+            "task.<statistic> (its policy drives no nominal env to take a steady speed of)"
+        )
     try:
-        RollerRacerVecEnv(1, max_episode_steps=episode_steps_of(cfg), env_id=env_id, **env_kwargs)
+        task_vec_env(env_id, 1, max_episode_steps=episode_steps_of(cfg), **env_kwargs)
     except (TypeError, ValueError) as e:
         raise UserError(f"env: {e}") from None
     try:
         with tempfile.TemporaryDirectory() as tmp:
             # as many envs as the run: the algorithms check their batch sizes against them
             probe = VecNormalize(
-                VecMonitor(RollerRacerVecEnv(cfg["num_envs"], env_id=env_id, **env_kwargs))
+                VecMonitor(task_vec_env(env_id, cfg["num_envs"], **env_kwargs)),
+                **cfg.get("normalize", {}),
             )
             make_model(cfg, stacked(probe, cfg), Path(tmp), 0)
     except (TypeError, ValueError, AssertionError, KeyError) as e:
@@ -565,18 +617,18 @@ def train(
     # the env's own time (kernel and SB3 interface), for its share of the wall time
     env_id = env_id_of(cfg)
     timed = TimedVecEnv(
-        RollerRacerVecEnv(
+        task_vec_env(
+            env_id,
             cfg["num_envs"],
             seed=seed,
             max_episode_steps=episode_steps_of(cfg),
-            env_id=env_id,
             **env_kwargs,
         )
     )
     per_bound = _check_reward_per_bound(cfg.get("reward_per_bound"))
     inner: Any = timed if per_bound is None else BoundRewardScale(timed, **per_bound)
     venv = VecNormalize(
-        VecMonitor(inner),
+        monitored(inner, env_id),
         gamma=gamma,
         **cfg.get("normalize", {}),
     )
@@ -626,6 +678,7 @@ def train(
     model.save(run_dir / "model.zip")
     venv.save(str(run_dir / "vecnormalize.pkl"))
     final = evaluator.evaluate()
+    goal = env_id in GOAL_TASKS  # (final: the selected statistic; no steady speed)
     metrics = {
         "algo": algo,
         "env": env_id,
@@ -635,8 +688,8 @@ def train(
         "train_seconds": train_seconds,
         "timing": timing,
         "env_kwargs": env_kwargs,
-        "final_steady_speed": final,
-        "best_steady_speed": evaluator.best_speed,
+        "final_steady_speed": None if goal else final,
+        "best_steady_speed": None if goal else evaluator.best_speed,
         "select": evaluator.select,
         "best_score": evaluator.best,
         "evaluations": evaluator.history,
@@ -649,8 +702,9 @@ def train(
         "env-steps/s inside it)",
         flush=True,
     )
+    last = f"{evaluator.select} {final:.3f}" if goal else f"steady speed {final:.3f} m/s"
     print(
-        f"Done in {train_seconds:.0f} s: final steady speed {final:.3f} m/s, "
+        f"Done in {train_seconds:.0f} s: final {last}, "
         f"best {evaluator.select} {evaluator.best:.3f}; run in {run_dir}",
         flush=True,
     )

@@ -1,0 +1,140 @@
+"""roller-racer benchmark --task RollerRacerGoal-v0: a run selected on some goals and scored on
+others (against single envs driven goal by goal here), its report, the shipped config as the
+grid's entry, and the committed agent against its run's record. Needs the benchmark extra
+(rliable)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from extras import need  # noqa: E402, I001
+
+need("rliable")
+
+from roller_racer import RollerRacerGoalEnv, tasks  # noqa: E402
+from roller_racer.lab import agents  # noqa: E402
+from roller_racer.lab import benchmark_goal as bg  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+AGENTS = ROOT / "training" / "agents"
+RESULTS = ROOT / bg.RESULTS
+
+
+def drive(policy, kw: dict, seeds: list[int], noise: float = 0.0) -> list[tuple[bool, float]]:
+    """Each goal in a single env of its own, from its reset seed, until the env ends the
+    episode or the task's time limit: reached, and the time score (the distance at the reset
+    over the nominal bound, over the time taken; 0 where not reached), the observations
+    with relative noise ``noise``."""
+    from roller_racer import analysis
+
+    bound = analysis.optimal_stroke()["speed"]
+    steps = tasks.GOAL_TASKS[bg.TASK].max_episode_steps
+    rng = np.random.default_rng(0)
+    out = []
+    for seed in seeds:
+        env = RollerRacerGoalEnv(**kw)
+        obs, info = env.reset(seed=seed)
+        d0 = float(np.hypot(*obs["desired_goal"]))
+        state, result = None, (False, 0.0)
+        for k in range(1, steps + 1):
+            o = {
+                key: (v * (1 + noise * rng.standard_normal(v.shape)))[None]
+                for key, v in obs.items()
+            }
+            a, state = policy.predict(o, state=state, deterministic=True)
+            obs, _, term, _, info = env.step(np.asarray(a, np.float32).reshape(1))
+            if term:
+                # reached within the radius: the task's score, typed in from docs/tasks.md
+                assert info["distance"] <= 0.5
+                result = (True, d0 / bound / (k * env.dt))
+                break
+        out.append(result)
+    return out
+
+
+def test_a_run_is_selected_on_some_goals_and_scored_on_others(tmp_path, monkeypatch):
+    """A short PPO run of the grid: its evaluations score the selection goals (reset seeds
+    200000..), its result holds the kept model's scores on the reported goals (100000..),
+    which are those of single envs driven here; the reference row is the reference
+    controller's on the same goals; the report's tables carry both."""
+    monkeypatch.setitem(bg.HELD_OUT, "episodes", 3)
+    small = "total_timesteps=2048,num_envs=4,eval.every=1024,eval.task.episodes=2"
+    path = bg.run_one("ppo", 0, str(tmp_path / "results"), str(tmp_path / "runs"), small)
+    r = json.loads(path.read_text())
+    assert path == tmp_path / "results" / "ppo" / "seed_0.json"
+    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (bg.TASK, "sb3", "ppo", 2048)
+    assert r["selection"]["stat"] == "task.mean"
+    assert [e["task"]["n"] for e in r["evaluations"]] == [2, 2]
+    assert r["held_out"] == {"episodes": 3, "seed": 100_000} and len(r["scores"]) == 3
+    policy, kw = agents.load(tmp_path / "runs" / "ppo" / "seed_0", "best")[:2]
+    assert kw == {"action_mode": "velocity", "phase_clock": 0.4867}
+    want = drive(policy, kw, [100_000, 100_001, 100_002])
+    assert r["success"] == [w[0] for w in want]
+    np.testing.assert_allclose(r["scores"], [w[1] for w in want], rtol=1e-12)
+    (ref_path,) = bg.measure_references(tmp_path / "results")
+    ref = json.loads(ref_path.read_text())
+    from roller_racer import GoalStroke
+
+    want = drive(GoalStroke.from_analysis(), {}, [100_000, 100_001, 100_002])
+    np.testing.assert_allclose(ref["scores"], [w[1] for w in want], rtol=1e-12)
+    assert all(ref["success"])
+
+    report = tmp_path / "report.md"
+    summary = bg.write_report(tmp_path / "results", report)
+    assert summary["ppo"]["seeds"] == 1
+    assert summary["ppo"]["iqm"] == pytest.approx(np.mean(r["scores"]))  # 3 scores: none cut
+    text = report.read_text()
+    for mark in ("table", "references", "plots", "runs"):
+        assert f"<!-- benchmark-goal-{mark} -->" in text
+    assert "| ppo | 0 |" in text and (tmp_path / "report" / "scores.png").is_file()
+
+
+def test_the_shipped_goal_config_is_the_benchmarks_ppo_entry():
+    """``training/configs/ppo_goal.yaml`` trains what the grid's ppo entry trains (the
+    committed agent is the entry's seed 0)."""
+    cfg = yaml.safe_load((ROOT / "training" / "configs" / "ppo_goal.yaml").read_text())
+    entry = bg.entry_config("ppo", 0)
+    for key in ("algo", "env_id", "total_timesteps", "num_envs", "policy", "normalize"):
+        assert cfg[key] == entry[key], key
+    for key in ("policy_kwargs", "hyperparams"):
+        assert cfg[key] == entry[key], key
+    assert agents.env_kwargs_of(cfg) == agents.env_kwargs_of(entry)
+    assert agents.episode_steps_of(cfg) == agents.episode_steps_of(entry) == 3000
+    for key in ("every", "task", "select"):
+        assert cfg["eval"][key] == entry["eval"][key], key
+
+
+def test_the_committed_agent_scores_what_its_run_recorded():
+    """The committed agent of RollerRacerGoal-v0 is its benchmark run's kept model (its
+    config's seed names the result file): on the first six reported goals, each goal whose
+    outcome is stable is the recorded one: reached alike, its time score within 1%.
+    Stable: reached in all of three copies driven with rounding-level noise (1e-6) on the
+    observations, with time scores within 1e-3 of each other (one step is 1/500 of a
+    20 s drive); another CPU's last bits can move a goal that is not farther than three
+    copies show (see the random task's test of its committed agents)."""
+    agent = AGENTS / "ppo" / f"{bg.TASK}_1"
+    a = agents.locate(agent)
+    assert agents.env_id_of(a.cfg) == bg.TASK
+    recorded = json.loads((RESULTS / "ppo" / f"seed_{a.cfg['seed']}.json").read_text())
+    assert (recorded["env"], recorded["backend"]) == (bg.TASK, "sb3")
+    mine = json.loads((agent / "result.json").read_text())
+    assert mine["time_score"] == recorded["scores"]  # the same model, the same goals
+    policy, kw = agents.load(agent)[:2]
+    n = 6
+    seeds = list(range(100_000, 100_000 + n))
+    copies = [drive(policy, kw, seeds, noise=1e-6 * (c > 0)) for c in range(3)]
+    stable = 0
+    for i in range(n):
+        won = [c[i][0] for c in copies]
+        sc = np.array([c[i][1] for c in copies])
+        if not all(won) or sc.max() - sc.min() > 1e-3:
+            continue
+        assert recorded["success"][i]
+        assert abs(recorded["scores"][i] - sc[0]) <= 0.01 * sc[0], (i, recorded["scores"][i], sc)
+        stable += 1
+    assert stable >= 1
