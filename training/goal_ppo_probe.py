@@ -2,11 +2,17 @@
 the dense reward, on the task's SB3 VecEnv, then the deterministic policy on the reference
 controller's 200 held-out goals (reset seeds 100000-100199, 60 s each).
 
-Not the item's agents: one config, no tuning, a few seeds; it says how far plain PPO gets
-within a budget, to set the next round's starting point. One JSON file per seed and budget
-in ``training/experiments/goal-ppo-probe/`` (``seed_<seed>_<budget in thousands>k.json``).
+Not the item's agents (those are ``roller-racer benchmark --task RollerRacerGoal-v0``'s):
+a few configs, a few seeds, to find what PPO needs. ``--policy frame`` gives it the goal in
+platform 1's frame (``roller_racer.goal_policies``, on the raw Dict), ``--phase-clock T``
+the env's phase clock. One JSON file per run in ``training/experiments/goal-ppo-probe/``
+(``seed_<seed>_<budget in thousands>k[_<policy>][_clock<T>].json``; docs/tasks.md has the
+table).
 
+    python training/goal_ppo_probe.py --report              (the table of docs/tasks.md)
     python training/goal_ppo_probe.py --seed 0 --total-timesteps 2000000
+    python training/goal_ppo_probe.py --seed 0 --total-timesteps 1000000 --policy frame \
+        --gamma 0.999 --gae-lambda 0.98 --log-std-init 0 --phase-clock 0.4867
 """
 
 from __future__ import annotations
@@ -41,8 +47,6 @@ class Args:
     policy: str = "multi"
     use_sde: bool = True
     net: int = 64
-    #: m/s taken from every step's reward in training (roller_racer.sb3.TimeCost)
-    time_cost: float = 0.0
     #: where to save the model and its VecNormalize ("": not saved)
     save: str = ""
     #: the env's phase_clock (s; 0: none): sin and cos of 2 pi t / T in the observation
@@ -134,24 +138,6 @@ def finish(result: dict[str, Any], path: Path, tag: str) -> dict[str, Any]:
     return result
 
 
-def time_cost(venv: Any, cost: float) -> Any:
-    """``venv`` with ``cost`` (m/s) taken from every step's reward. The dense reward's sum
-    over an episode is the distance gained however long it took, so only the discount
-    prefers an early arrival; a cost per step makes every second short of the goal cost.
-    (Tried once: it made things worse, docs/tasks.md.)"""
-    from stable_baselines3.common.vec_env import VecEnvWrapper
-
-    class TimeCost(VecEnvWrapper):
-        def reset(self) -> Any:
-            return self.venv.reset()
-
-        def step_wait(self) -> Any:
-            obs, reward, done, infos = self.venv.step_wait()
-            return obs, (reward - cost).astype(reward.dtype), done, infos
-
-    return TimeCost(venv)
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO
@@ -168,8 +154,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         info_keywords=("is_success", "time_score"),
     )
     frame = args.policy == "frame"
-    if args.time_cost:
-        venv = time_cost(venv, args.time_cost)
     norm = VecNormalize(venv, norm_obs=not frame, norm_reward=True, gamma=args.gamma)
     from roller_racer.goal_policies import GoalActorCriticPolicy
 
@@ -204,11 +188,44 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "machine": machine(),
     }
     tag = "" if args.policy == "multi" else f"_{args.policy}"
-    tag += f"_cost{args.time_cost:g}" if args.time_cost else ""
     tag += f"_clock{args.phase_clock:g}" if args.phase_clock else ""
     name = args.name or f"seed_{args.seed}_{args.total_timesteps // 1000}k{tag}.json"
     return finish(result, RESULTS / name, "goal-ppo")
 
 
+def report() -> None:
+    """The probes' table (every result file of RESULTS) into docs/tasks.md's section
+    ``goal-probes``."""
+    import json
+
+    from roller_racer.sections import fill_page
+
+    rows = []
+    for path in sorted(RESULTS.glob("seed_*.json")):
+        r = json.loads(path.read_text())
+        a, h = r["args"], r["held_out"]
+        policy = a.get("policy", "multi")
+        what = "goal from the vehicle" if policy == "frame" else "MultiInputPolicy, normalised Dict"
+        if a.get("phase_clock"):
+            what += ", phase clock"
+        what += f", gamma {a['gamma']:g}, log-std {a['log_std_init']:g}"
+        key = (policy == "frame", bool(a.get("phase_clock")), a["total_timesteps"], a["seed"])
+        rows.append(
+            (
+                key,
+                f"| {what} | {a['total_timesteps']:,} | {a['seed']} | "
+                f"{h['success']:.3f} | {h['median_time_score']:.3f} |",
+            )
+        )
+    body = "\n".join(row for _, row in sorted(rows))
+    fill_page(ROOT / "docs" / "tasks.md", {"goal-probes": body})
+    print(f"wrote the goal-probes table of docs/tasks.md ({len(rows)} probes)")
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if sys.argv[1:] == ["--report"]:
+        report()
+    else:
+        main()
