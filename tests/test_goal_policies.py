@@ -82,16 +82,15 @@ def test_ppo_trains_and_predicts_with_the_goal_policy():
     assert a.shape == (4, 1) and np.all(np.abs(a) <= 1)
 
 
-def test_sac_with_her_and_tqc_take_the_goal_policies(tmp_path):
-    """SAC with HER relabelling on the sparse reward and ``GoalSACPolicy``; TQC's
-    ``GoalTQCPolicy`` (sb3-contrib) likewise; both save and load with the extractor."""
-    need("stable_baselines3")
-    from stable_baselines3 import SAC, HerReplayBuffer
+def _her(**kw):
+    """A goal VecEnv of short episodes and the keywords of an off-policy algorithm with
+    HER's relabelling of the sparse reward."""
+    from stable_baselines3 import HerReplayBuffer
 
     from roller_racer.sb3 import RollerRacerGoalVecEnv
 
     venv = RollerRacerGoalVecEnv(2, seed=0, max_episode_steps=40, goal_reward="sparse")
-    kw = dict(
+    return venv, dict(
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs={"n_sampled_goal": 2, "goal_selection_strategy": "future"},
         learning_starts=100,
@@ -99,6 +98,15 @@ def test_sac_with_her_and_tqc_take_the_goal_policies(tmp_path):
         seed=0,
         device="cpu",
     )
+
+
+def test_sac_with_her_takes_the_goal_policy(tmp_path):
+    """SAC with HER relabelling on the sparse reward and ``GoalSACPolicy``: it trains, and
+    saves and loads with the extractor, predicting as before."""
+    need("stable_baselines3")
+    from stable_baselines3 import SAC
+
+    venv, kw = _her()
     sac = SAC(GoalSACPolicy, venv, **kw)
     assert isinstance(sac.policy.actor.features_extractor, GoalFrameExtractor)
     sac.learn(300)
@@ -108,11 +116,17 @@ def test_sac_with_her_and_tqc_take_the_goal_policies(tmp_path):
     np.testing.assert_array_equal(
         sac.predict(obs, deterministic=True)[0], again.predict(obs, deterministic=True)[0]
     )
+
+
+def test_tqc_with_her_takes_the_goal_policy(tmp_path):
+    """TQC's ``GoalTQCPolicy`` (sb3-contrib, imported when asked for) with HER: it trains,
+    saves and loads as that class."""
     need("sb3_contrib")
     from sb3_contrib import TQC
 
     from roller_racer import goal_policies
 
+    venv, kw = _her()
     tqc = TQC(goal_policies.GoalTQCPolicy, venv, **kw)
     assert isinstance(tqc.policy.actor.features_extractor, GoalFrameExtractor)
     tqc.learn(200)
