@@ -68,19 +68,10 @@ REFERENCES: dict[str, str] = {"reference controller (GoalStroke)": "goal_stroke"
 
 def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:
     """The training config of an entry for one seed (``overrides`` as train's --set)."""
-    from roller_racer.lab import agents
-    from roller_racer.lab.train import Args as TrainArgs
-    from roller_racer.lab.train import load_config
+    from roller_racer.lab.grid import sb3_entry_config
 
     config, _, every, own = GRID[entry]
-    cfg_path = agents.CONFIGS / config
-    algo = agents.read_config("", str(cfg_path))["algo"]
-    sets = [GOAL_SET, f"eval.every={every}", own, overrides or ""]
-    cfg = load_config(
-        TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=",".join(s for s in sets if s))
-    )
-    cfg["config_file"] = f"roller_racer/configs/{config}"  # the package's, wherever it is
-    return cfg
+    return sb3_entry_config(config, seed, [GOAL_SET, f"eval.every={every}", own, overrides])
 
 
 def held_out(policy: Any, env_kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -346,16 +337,12 @@ def run_grid(
     ray_address: str | None = None,
 ) -> None:
     """Runs the runs of ``entries`` (each its own seeds, or ``seeds``) that have no result
-    file, seed by seed, ``jobs`` at a time or on the Ray cluster at ``ray_address``
-    (``grid.run_grid``); with ``commit`` commits each result file as it comes."""
+    file, ``jobs`` at a time or on the Ray cluster at ``ray_address``
+    (``grid.run_task_entries``); with ``commit`` commits each result file as it comes."""
     from roller_racer.lab import grid
 
-    todo: list[tuple[str, int]] = []
-    for e in entries:
-        mine = seeds if seeds is not None else list(range(GRID[e][1]))
-        done = [s for s in mine if (results / e / f"seed_{s}.json").is_file()]
-        todo += [(e, s) for s in mine if s not in done]
-        print(f"{e}: {len(done)} of {len(mine)} seeds done", flush=True)
-    todo.sort(key=lambda es: es[1])  # seed by seed: a grid cut off covers every entry
+    counts = {e: GRID[e][1] for e in GRID}
     rest = (runs_dir, overrides)
-    grid.run_task_grid(TASK, todo, run_one, rest, results, jobs, commit, ray_address)
+    grid.run_task_entries(
+        TASK, counts, entries, seeds, results, run_one, rest, commit, jobs, ray_address
+    )

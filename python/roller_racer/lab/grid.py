@@ -319,3 +319,44 @@ def run_task_grid(
     spawn = multiprocessing.get_context("spawn")
     run_grid(todo, run_one, rest, results, jobs, done, ray_address, can_start, spawn)
     print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
+
+
+def sb3_entry_config(config: str, seed: int, sets: Sequence[str | None]) -> dict[str, Any]:
+    """The training config of a task grid's SB3 entry for one seed: the package's
+    ``configs/<config>`` with ``sets`` (train's --set, in order; None and "" skipped)."""
+    from roller_racer.lab import agents
+    from roller_racer.lab.train import Args as TrainArgs
+    from roller_racer.lab.train import load_config
+
+    cfg_path = agents.CONFIGS / config
+    algo = agents.read_config("", str(cfg_path))["algo"]
+    cfg = load_config(
+        TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=",".join(s for s in sets if s))
+    )
+    cfg["config_file"] = f"roller_racer/configs/{config}"  # the package's, wherever it is
+    return cfg
+
+
+def run_task_entries(
+    task: str,
+    counts: dict[str, int],
+    entries: list[str],
+    seeds: list[int] | None,
+    results: Path,
+    run_one: Callable[..., Path],
+    rest: Sequence[Any],
+    commit_each: bool,
+    jobs: int,
+    ray_address: str | None = None,
+) -> None:
+    """Runs the runs of ``entries`` (each its own ``counts[entry]`` seeds from 0, or
+    ``seeds``) that have no result file, seed by seed (a grid cut off covers every entry),
+    with ``run_task_grid``."""
+    todo: list[Run] = []
+    for e in entries:
+        mine = seeds if seeds is not None else list(range(counts[e]))
+        done = [s for s in mine if (results / e / f"seed_{s}.json").is_file()]
+        todo += [(e, s) for s in mine if s not in done]
+        print(f"{e}: {len(done)} of {len(mine)} seeds done", flush=True)
+    todo.sort(key=lambda es: es[1])
+    run_task_grid(task, todo, run_one, rest, results, jobs, commit_each, ray_address)
