@@ -237,3 +237,49 @@ def test_bound_reward_scale_reads_the_vehicles_of_single_envs_as_of_its_own_vec_
     native.reset(), dummy.reset()
     assert len(set(native.bound)) == 2
     np.testing.assert_array_equal(native.bound, dummy.bound)
+
+
+def test_native_vec_env_builds_the_goal_vecenv_that_steps_as_the_dummy_one(tmp_path):
+    """``make_vec_env(..., vec_env_cls=native_vec_env)`` of goal envs (rl-zoo3's hook):
+    one ``RollerRacerGoalVecEnv`` under a VecMonitor, seeded as SB3 seeds a DummyVecEnv of
+    the single envs, which it steps as: the same Dict observations, rewards, ends and
+    terminal observations, across episodes (short goals, reached or timed out)."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from roller_racer.sb3 import RollerRacerGoalVecEnv, native_vec_env
+
+    spec = gym.spec("RollerRacerGoal-v0")
+    kw = {"max_episode_steps": 60, "goal_min_distance": 0.6, "goal_max_distance": 1.0}
+
+    def build(cls, d):
+        return make_vec_env(
+            lambda **k: spec.make(**k),
+            n_envs=3,
+            seed=7,
+            env_kwargs=kw,
+            monitor_dir=str(d),
+            vec_env_cls=cls,
+        )
+
+    native, dummy = build(native_vec_env, tmp_path / "a"), build(DummyVecEnv, tmp_path / "b")
+    assert isinstance(native, VecMonitor) and isinstance(native.venv, RollerRacerGoalVecEnv)
+    o1, o2 = native.reset(), dummy.reset()
+    for k in o2:
+        np.testing.assert_array_equal(o1[k], o2[k])
+    ends = 0
+    for t in range(200):
+        a = np.sin(0.3 * t + np.arange(3))[:, None].astype(np.float32)
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = native.step(a), dummy.step(a)
+        for k in o2:
+            np.testing.assert_array_equal(o1[k], o2[k])
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for x, y in zip(i1, i2, strict=True):
+            if "terminal_observation" in y:
+                for k in y["terminal_observation"]:
+                    np.testing.assert_array_equal(
+                        x["terminal_observation"][k], y["terminal_observation"][k]
+                    )
+                ends += 1
+    assert ends >= 6
