@@ -408,3 +408,8 @@ def test_the_zoo_trains_on_the_goal_task_with_its_shipped_files(tmp_path, algo, 
     assert type(model.policy).__name__ == cfg["policy"].rsplit(".", 1)[1]
     actor = model.policy if algo == "ppo" else model.policy.actor
     assert isinstance(actor.features_extractor, GoalFrameExtractor)
+    if algo == "sac":  # the zoo read the file's HerReplayBuffer by name
+        from stable_baselines3 import HerReplayBuffer
+
+        assert model.replay_buffer_class is HerReplayBuffer
+        assert model.replay_buffer_kwargs["copy_info_dict"] is True
