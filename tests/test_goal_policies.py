@@ -210,3 +210,109 @@ def test_roller_racer_train_trains_on_the_goal_task_and_its_run_loads(tmp_path):
         train.main(
             ["--config", config, "--set", "eval.select=steady_speed", "--runs-dir", str(tmp_path)]
         )
+
+
+def _filled_nstep_buffer(n_steps: int, gamma: float):
+    """SAC's NStepHerReplayBuffer after 200 steps of 2 envs that train nothing: short,
+    near goals (some reached, the rest timed out at 30 steps), the dense reward."""
+    need("stable_baselines3")
+    from stable_baselines3 import SAC
+
+    from roller_racer.her import NStepHerReplayBuffer
+    from roller_racer.sb3 import RollerRacerGoalVecEnv
+
+    venv = RollerRacerGoalVecEnv(
+        2, seed=3, max_episode_steps=60, goal_min_distance=0.52, goal_max_distance=0.56
+    )
+    kw = {"n_steps": n_steps, "gamma": gamma, "copy_info_dict": True, "n_sampled_goal": 4}
+    model = SAC(
+        GoalSACPolicy,
+        venv,
+        replay_buffer_class=NStepHerReplayBuffer,
+        replay_buffer_kwargs=kw,
+        learning_starts=10**6,
+        gamma=gamma,
+        seed=0,
+        device="cpu",
+    )
+    model.learn(600)
+    return model.replay_buffer, venv
+
+
+def test_the_nstep_her_buffer_sums_the_rewards_of_each_window_under_its_goal():
+    """Every transition of a finished episode, under its own goal and under a relabelled
+    one: the sample's reward is the discounted sum, walked here step by step, of the rewards
+    of the next n steps or up to the episode's end (the stored ones for its own goal; for
+    the other, the dense reward typed in from docs/tasks.md: the distance to the goal lost
+    over the step per second, plus the control cost); its next observation, done and
+    discount (gamma^m) are the window's last step's."""
+    n, gamma = 5, 0.9
+    buf, venv = _filled_nstep_buffer(n, gamma)
+    rows, cols = np.nonzero(buf.ep_length > 0)
+    assert len(rows) > 300
+    ends = buf.dones[rows, cols].sum()
+    assert ends >= 10 and (buf.timeouts[rows, cols] * buf.dones[rows, cols]).sum() < ends
+    rng = np.random.default_rng(0)
+    other = rng.uniform(-1, 1, (len(rows), 2))
+    for relabelled in (False, True):
+        goals = other if relabelled else buf.observations["desired_goal"][rows, cols]
+        out = buf.n_step_samples(rows, cols, goals, relabelled)
+        for i, (b, e) in enumerate(zip(rows, cols, strict=True)):
+            total, j, m = 0.0, int(b), 0
+            while True:  # j: the window's steps, m: how many
+                if relabelled:
+                    g = goals[i]
+                    before = buf.observations["achieved_goal"][j, e]
+                    after = buf.next_observations["achieved_goal"][j, e]
+                    r = (np.hypot(*(g - before)) - np.hypot(*(g - after))) / venv.dt
+                    r += buf.infos[j, e]["reward_ctrl"]
+                else:
+                    r = float(buf.rewards[j, e])
+                total += gamma**m * r
+                m += 1
+                if buf.dones[j, e] or m == n:
+                    break
+                j += 1
+            assert out.rewards[i, 0].item() == pytest.approx(total, rel=1e-5, abs=1e-5)
+            assert out.discounts[i, 0].item() == pytest.approx(gamma**m, rel=1e-6)
+            done = buf.dones[j, e] * (1 - buf.timeouts[j, e])
+            assert out.dones[i, 0].item() == done
+            np.testing.assert_array_equal(
+                out.next_observations["achieved_goal"][i].numpy(),
+                buf.next_observations["achieved_goal"][j, e],
+            )
+            np.testing.assert_array_equal(
+                out.next_observations["desired_goal"][i].numpy(), goals[i]
+            )
+
+
+def test_the_one_step_nstep_her_buffer_is_hers_and_sac_trains_with_n_steps():
+    """With n_steps 1 the buffer's samples of its own goals are SB3's HerReplayBuffer's to
+    the bit (discount gamma); its ``sample`` passes the n-step discounts on to SAC, which
+    trains with them; a gamma other than the algorithm's is refused by the config check."""
+    from stable_baselines3 import HerReplayBuffer
+
+    buf, venv = _filled_nstep_buffer(1, 0.99)
+    rows, cols = np.nonzero(buf.ep_length > 0)
+    mine = buf._get_real_samples(rows, cols)
+    hers = HerReplayBuffer._get_real_samples(buf, rows, cols)
+    for f in ("actions", "dones", "rewards"):
+        assert th.equal(getattr(mine, f), getattr(hers, f)), f
+    for k in hers.next_observations:
+        assert th.equal(mine.next_observations[k], hers.next_observations[k])
+    assert th.all(mine.discounts == np.float32(0.99))
+    buf, venv = _filled_nstep_buffer(4, 0.9)
+    s = buf.sample(64)
+    assert s.discounts.shape == (64, 1) and set(np.unique(s.discounts.numpy())) <= {
+        np.float32(0.9**m) for m in range(1, 5)
+    }
+    from roller_racer.lab.train import replay_buffer_class
+
+    with pytest.raises(ValueError, match="must be the algorithm's gamma"):
+        replay_buffer_class(
+            {
+                "replay_buffer_class": "NStepHerReplayBuffer",
+                "gamma": 0.999,
+                "replay_buffer_kwargs": {"gamma": 0.99},
+            }
+        )

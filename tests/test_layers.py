@@ -38,6 +38,7 @@ LIBRARY = {
     "gaits",
     "goal_env",
     "goal_policies",
+    "her",
     "optimal",
     "params",
     "policies",

@@ -510,6 +510,32 @@ def monitored(venv: VecEnv, env_id: str) -> VecMonitor:
     return VecMonitor(venv, info_keywords=keys)
 
 
+#: the replay buffers a config can name: HER's, and HER's with n-step returns
+REPLAY_BUFFERS = ("HerReplayBuffer", "NStepHerReplayBuffer")
+
+
+def replay_buffer_class(hyper: dict[str, Any]) -> type:
+    """The class of ``hyperparams.replay_buffer_class`` (a name of REPLAY_BUFFERS). The
+    n-step one sums the rewards itself, so its ``replay_buffer_kwargs.gamma`` must be the
+    algorithm's ``gamma``: a ValueError otherwise."""
+    name = hyper["replay_buffer_class"]
+    if name not in REPLAY_BUFFERS:
+        raise ValueError(f"replay_buffer_class must be one of {REPLAY_BUFFERS}, got {name!r}")
+    if name == "HerReplayBuffer":
+        from stable_baselines3 import HerReplayBuffer
+
+        return HerReplayBuffer
+    from roller_racer.her import NStepHerReplayBuffer
+
+    gamma = (hyper.get("replay_buffer_kwargs") or {}).get("gamma")
+    if gamma != hyper.get("gamma", 0.99):
+        raise ValueError(
+            f"replay_buffer_kwargs.gamma ({gamma!r}) must be the algorithm's gamma "
+            f"({hyper.get('gamma', 0.99)!r}): NStepHerReplayBuffer discounts the rewards itself"
+        )
+    return NStepHerReplayBuffer
+
+
 def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> Any:
     cls = algorithm_class(cfg["algo"])
     hyper = dict(cfg.get("hyperparams", {}))
@@ -521,14 +547,8 @@ def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> A
 
         sigma = hyper.pop("action_noise_sigma")
         hyper["action_noise"] = NormalActionNoise(np.zeros(1), sigma * np.ones(1))
-    if "replay_buffer_class" in hyper:  # by name, as rl-zoo3 writes it: HER's, the one there is
-        if hyper["replay_buffer_class"] != "HerReplayBuffer":
-            raise ValueError(
-                f"replay_buffer_class must be HerReplayBuffer, got {hyper['replay_buffer_class']!r}"
-            )
-        from stable_baselines3 import HerReplayBuffer
-
-        hyper["replay_buffer_class"] = HerReplayBuffer
+    if "replay_buffer_class" in hyper:  # by name, as rl-zoo3 writes it
+        hyper["replay_buffer_class"] = replay_buffer_class(hyper)
     return cls(
         policy_of(cfg),
         venv,

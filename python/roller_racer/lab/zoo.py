@@ -16,7 +16,9 @@ start from the same states as the single envs would. Any other env id gets the z
 DummyVecEnv unchanged.
 
 Without this module (``--gym-packages roller_racer``) the zoo trains on its DummyVecEnv of
-single envs: the same trajectories, stepped one env at a time.
+single envs: the same trajectories, stepped one env at a time. This module also names
+``roller_racer.her.NStepHerReplayBuffer`` where the zoo reads a file's
+``replay_buffer_class``, as SB3's ``HerReplayBuffer`` is named there.
 
 ``python -m roller_racer.lab.zoo record_video --algo ppo --env RollerRacer-v0 -f training/agents``
 runs a zoo script with the env registered (``record_video`` has no ``--gym-packages``).
@@ -28,12 +30,17 @@ import runpy
 import sys
 import warnings
 
+import rl_zoo3.exp_manager
 from rl_zoo3.exp_manager import ExperimentManager
 
+from roller_racer.her import NStepHerReplayBuffer
 from roller_racer.sb3 import NSTEP_LOAD_WARNING, native_vec_env
 
 # a staticmethod: the zoo reads the hook from instances too
 ExperimentManager.default_vec_env_cls = staticmethod(native_vec_env)  # type: ignore[assignment]
+# the zoo evaluates a file's replay_buffer_class in its own module: HER with n-step returns
+# by its name there, as HerReplayBuffer is
+rl_zoo3.exp_manager.NStepHerReplayBuffer = NStepHerReplayBuffer  # type: ignore[attr-defined]
 # the zoo's enjoy loads the committed SAC, TD3 and TQC agents (n-step returns) with SB3's own
 # load, which would warn of nothing the user did (roller_racer.sb3.NSTEP_LOAD_WARNING)
 warnings.filterwarnings("ignore", message=NSTEP_LOAD_WARNING)
