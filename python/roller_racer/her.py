@@ -21,7 +21,6 @@ own keywords).
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import numpy as np
@@ -112,8 +111,9 @@ class NStepHerReplayBuffer(HerReplayBuffer):
         envs = np.broadcast_to(env_indices[:, None], steps.shape)
         if relabelled:
             rows, cols = steps[inside], envs[inside]
-            if self.copy_info_dict:
-                infos = copy.deepcopy(self.infos[rows, cols])
+            if self.copy_info_dict:  # (the stored dicts themselves, n times HER's count:
+                # not deep copies, as HER makes; the goal env's compute_reward only reads them)
+                infos = list(self.infos[rows, cols])
             else:
                 infos = [{} for _ in range(len(rows))]
             assert self.env is not None, "the buffer computes relabelled rewards with its env"
