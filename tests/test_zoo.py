@@ -375,9 +375,10 @@ def test_the_prototype_tasks_shipped_files_are_its_benchmark_entry():
 def test_the_zoo_trains_on_the_goal_task_with_its_shipped_files(tmp_path, algo, config):
     """``training/hyperparams/ppo_goal.yml`` and ``sac_her_goal.yml`` are ``roller-racer
     zoo-config`` of their configs, keyed by the goal task; the zoo trains on the task's
-    native VecEnv (Dict observations, the goal policy), SAC with HER's buffer relabelling
-    the dense reward; the run's model holds the goal policy and its episodes are in the
-    monitor file with their success."""
+    native VecEnv (Dict observations, the goal policy), SAC with HER's buffer (with n-step
+    returns, ``roller_racer.her``, which ``roller_racer.lab.zoo`` names for the zoo)
+    relabelling the dense reward; the run's model holds the goal policy, and its episodes
+    are in the monitor file."""
     source = f"training/configs/{config}.yaml"
     cfg = yaml.safe_load((ROOT / source).read_text())
     path = HYPERPARAMS / f"{config}.yml"
@@ -408,8 +409,9 @@ def test_the_zoo_trains_on_the_goal_task_with_its_shipped_files(tmp_path, algo, 
     assert type(model.policy).__name__ == cfg["policy"].rsplit(".", 1)[1]
     actor = model.policy if algo == "ppo" else model.policy.actor
     assert isinstance(actor.features_extractor, GoalFrameExtractor)
-    if algo == "sac":  # the zoo read the file's HerReplayBuffer by name
-        from stable_baselines3 import HerReplayBuffer
+    if algo == "sac":  # the zoo read the file's NStepHerReplayBuffer by name
+        from roller_racer.her import NStepHerReplayBuffer
 
-        assert model.replay_buffer_class is HerReplayBuffer
+        assert model.replay_buffer_class is NStepHerReplayBuffer
+        assert model.replay_buffer_kwargs["n_steps"] == 16
         assert model.replay_buffer_kwargs["copy_info_dict"] is True

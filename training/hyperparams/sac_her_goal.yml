@@ -26,16 +26,19 @@ RollerRacerGoal-v0:
   tau: 0.01
   learning_rate: 0.0003
   train_freq: 64
-  gradient_steps: 32
+  gradient_steps: 64
   ent_coef: auto
-  replay_buffer_class: HerReplayBuffer
+  n_steps: 1
+  replay_buffer_class: NStepHerReplayBuffer
   replay_buffer_kwargs:
+    n_steps: 16
+    gamma: 0.999
     n_sampled_goal: 4
     goal_selection_strategy: future
     copy_info_dict: true
   callback:
   - roller_racer.lab.train.SteadySpeedEval:
-      every: 25000
+      every: 50000
       seconds: 200.0
       tail: 60.0
       task:
