@@ -77,6 +77,33 @@ def summary_row(name: str, r: dict[str, Any]) -> str:
     )
 
 
+def sac_her_probes() -> str:
+    """The table of the SAC with HER probes (``training/experiments/goal-sac-her/``, runs of
+    ``roller-racer train`` with the config's overrides): each run's best evaluation on its
+    selection goals (reset seeds 200000.., 50 goals) and its last."""
+    rows = [
+        "| run | replay buffer | gradient steps per 64 env steps | gamma | steps | "
+        "best: reached; median time score (at steps) | last: reached; median |",
+        "|---|---|---:|---:|---:|---|---|",
+    ]
+    for path in sorted((ROOT / "training" / "experiments" / "goal-sac-her").glob("*.json")):
+        r = json.loads(path.read_text())
+        h = r["config"]["hyperparams"]
+        kw = h.get("replay_buffer_kwargs") or {}
+        buffer = h["replay_buffer_class"]
+        if "n_steps" in kw:
+            buffer += f" ({kw['n_steps']} steps)"
+        best = max(r["evaluations"], key=lambda e: e["task"]["mean"])
+        last = r["evaluations"][-1]
+        rows.append(
+            f"| {r['algo']} {r['run']} | {buffer} | {h['gradient_steps']} | {h['gamma']:g} | "
+            f"{r['config']['total_timesteps']:,} | {best['task']['success']:.2f}; "
+            f"{best['task']['median']:.3f} ({best['timesteps']:,}) | "
+            f"{last['task']['success']:.2f}; {last['task']['median']:.3f} |"
+        )
+    return "\n".join(rows)
+
+
 def report() -> None:
     import matplotlib
 
@@ -100,6 +127,7 @@ def report() -> None:
         rows.append(summary_row(name, r))
         sections[f"goal-{folder.parent.name}"] = tables(r)[0]
     sections["goal-agents"] = "\n".join(rows)
+    sections["goal-sac-her"] = sac_her_probes()
     fill_page(PAGE, sections)
     fig, axes = plt.subplots(1, 1 + len(found), figsize=(6 * (1 + len(found)), 6))
     axes = np.atleast_1d(axes)
