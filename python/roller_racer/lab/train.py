@@ -211,7 +211,10 @@ class SteadySpeedEval(BaseCallback):
     default ``task_score.SELECT_SEED``) every evaluation also scores the policy on that many
     of the task's own episodes, as the task scores them (``task_score.task_scores``), and
     ``select="task.<stat>"`` keeps the best model by that statistic: for a task whose score
-    is not the robustness measure, as the prototype's (along the start heading).
+    is not the robustness measure, as the prototype's (along the start heading). A goal
+    task (``GOAL_TASKS``) is scored on its goals (``task_score.goal_scores``: the time
+    scores, 0 for a goal not reached, and the share reached); its policy drives no nominal
+    env, so there is no steady speed, and ``select`` must be ``task.<stat>``.
 
     Also a callback of rl-zoo3's hyper-parameter files (``callback:``), with only ``every``,
     ``seconds`` and ``tail``: the env keywords are then the training env's and, without a
