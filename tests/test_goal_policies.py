@@ -316,3 +316,30 @@ def test_the_one_step_nstep_her_buffer_is_hers_and_sac_trains_with_n_steps():
                 "replay_buffer_kwargs": {"gamma": 0.99},
             }
         )
+
+
+def test_a_sac_her_run_of_the_goal_task_loads_as_an_agent_without_its_buffer(tmp_path):
+    """``roller-racer train`` with ``sac_her_goal.yaml`` (shortened: no update yet): the run
+    loads as an agent (SB3 asks for an env to build a HER model's buffer; the agent's
+    policy only drives, and is loaded with a one-transition plain buffer), and it acts as
+    the model SB3 loads with the env and its n-step HER buffer."""
+    from stable_baselines3 import SAC
+
+    from roller_racer.her import NStepHerReplayBuffer
+    from roller_racer.lab import agents, train
+    from roller_racer.sb3 import RollerRacerGoalVecEnv
+
+    config = str(Path(__file__).resolve().parents[1] / "training" / "configs" / "sac_her_goal.yaml")
+    short = "total_timesteps=400,eval.every=200,eval.task.episodes=2,hyperparams.buffer_size=2000"
+    run = train.main(
+        ["--config", config, "--set", short, "--runs-dir", str(tmp_path), "--run-name", "s"]
+        + ["--no-progress-bar"]
+    )
+    loaded = agents.load(run)
+    venv = RollerRacerGoalVecEnv(2, seed=5, **loaded.env_kwargs)
+    model = SAC.load(run / "best_model.zip", env=venv, device="cpu")
+    assert model.replay_buffer_class is NStepHerReplayBuffer
+    obs = venv.reset()
+    np.testing.assert_array_equal(
+        loaded.policy.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0]
+    )

@@ -716,10 +716,15 @@ def load_policy(
     could have put there: load only agents from sources you trust."""
     from stable_baselines3.common.vec_env import VecNormalize
 
+    # a model trained with HER's buffer asks for an env at loading, to build that buffer:
+    # one that only drives gets a one-transition plain buffer instead
+    driving = {"buffer_size": 1, "replay_buffer_class": None, "replay_buffer_kwargs": {}}
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=NSTEP_LOAD_WARNING)
         try:
-            model = algorithm_class(algo).load(model_path, device="cpu")
+            model = algorithm_class(algo).load(
+                model_path, device="cpu", custom_objects=driving if goal else None
+            )
         except Exception as e:  # SB3 raises what its zip, pickle and torch readers raise
             raise ValueError(f"{model_path}: not a loadable {algo} model ({_brief(e)})") from None
     vn = None
