@@ -109,14 +109,9 @@ def test_the_shipped_goal_config_is_the_benchmarks_ppo_entry():
         assert cfg["eval"][key] == entry["eval"][key], key
 
 
-def test_the_committed_agent_scores_what_its_run_recorded():
-    """The committed agent of RollerRacerGoal-v0 is its benchmark run's kept model (its
-    config's seed names the result file): on the first six reported goals, each goal whose
-    outcome is stable is the recorded one: reached alike, its time score within 1%.
-    Stable: reached in all of three copies driven with rounding-level noise (1e-6) on the
-    observations, with time scores within 1e-3 of each other (one step is 1/500 of a
-    20 s drive); another CPU's last bits can move a goal that is not farther than three
-    copies show (see the random task's test of its committed agents)."""
+def test_the_committed_ppo_agent_is_its_benchmark_runs_kept_model():
+    """The committed PPO agent of RollerRacerGoal-v0 is its benchmark run's kept model (its
+    config's seed names the result file): its own record is the run's, goal by goal."""
     agent = AGENTS / "ppo" / f"{bg.TASK}_1"
     a = agents.locate(agent)
     assert agents.env_id_of(a.cfg) == bg.TASK
@@ -124,9 +119,31 @@ def test_the_committed_agent_scores_what_its_run_recorded():
     assert (recorded["env"], recorded["backend"]) == (bg.TASK, "sb3")
     mine = json.loads((agent / "result.json").read_text())
     assert mine["time_score"] == recorded["scores"]  # the same model, the same goals
+    assert mine["success"] == recorded["success"]
+
+
+def committed_goal_agents() -> list[Path]:
+    return sorted(p.parent for p in AGENTS.glob(f"*/{bg.TASK}_*/result.json"))
+
+
+def test_there_are_committed_goal_agents_of_ppo_and_sac():
+    assert [p.parent.name for p in committed_goal_agents()] == ["ppo", "sac"]
+
+
+@pytest.mark.parametrize("agent", committed_goal_agents(), ids=lambda p: p.parent.name)
+def test_a_committed_goal_agent_scores_what_its_result_records(agent):
+    """On the first six held-out goals, each goal whose outcome is stable is the recorded
+    one: reached alike, its time score within 1%. Stable: reached in all of three copies
+    driven with rounding-level noise (1e-6) on the observations, with time scores within
+    1e-3 of each other (one step is 1/500 of a 20 s drive); another CPU's last bits can
+    move a goal that is not farther than three copies show (see the random task's test of
+    its committed agents)."""
+    recorded = json.loads((agent / "result.json").read_text())
+    assert (recorded["env"], recorded["backend"]) == (bg.TASK, "sb3")
+    assert recorded["reset_seeds"][0] == bg.HELD_OUT["seed"]
     policy, kw = agents.load(agent)[:2]
     n = 6
-    seeds = list(range(100_000, 100_000 + n))
+    seeds = list(range(bg.HELD_OUT["seed"], bg.HELD_OUT["seed"] + n))
     copies = [drive(policy, kw, seeds, noise=1e-6 * (c > 0)) for c in range(3)]
     stable = 0
     for i in range(n):
@@ -135,6 +152,6 @@ def test_the_committed_agent_scores_what_its_run_recorded():
         if not all(won) or sc.max() - sc.min() > 1e-3:
             continue
         assert recorded["success"][i]
-        assert abs(recorded["scores"][i] - sc[0]) <= 0.01 * sc[0], (i, recorded["scores"][i], sc)
+        assert abs(recorded["time_score"][i] - sc[0]) <= 0.01 * sc[0], (i, sc)
         stable += 1
     assert stable >= 1

@@ -83,8 +83,9 @@ def sac_her_probes() -> str:
     selection goals (reset seeds 200000.., 50 goals) and its last."""
     rows = [
         "| run | replay buffer | gradient steps per 64 env steps | gamma | steps | "
-        "best: reached; median time score (at steps) | last: reached; median |",
-        "|---|---|---:|---:|---:|---|---|",
+        "best: reached; median time score (at steps) | last: reached; median | "
+        "the best model on the 200 held-out goals: reached; median |",
+        "|---|---|---:|---:|---:|---|---|---|",
     ]
     for path in sorted((ROOT / "training" / "experiments" / "goal-sac-her").glob("*.json")):
         r = json.loads(path.read_text())
@@ -99,7 +100,13 @@ def sac_her_probes() -> str:
             f"| {r['algo']} {r['run']} | {buffer} | {h['gradient_steps']} | {h['gamma']:g} | "
             f"{r['config']['total_timesteps']:,} | {best['task']['success']:.2f}; "
             f"{best['task']['median']:.3f} ({best['timesteps']:,}) | "
-            f"{last['task']['success']:.2f}; {last['task']['median']:.3f} |"
+            f"{last['task']['success']:.2f}; {last['task']['median']:.3f} | "
+            + (
+                f"{np.mean(r['held_out']['success']):.3f}; "
+                f"{np.median(r['held_out']['time_score']):.3f} |"
+                if "held_out" in r
+                else "- |"
+            )
         )
     return "\n".join(rows)
 

@@ -12,7 +12,7 @@
 # Run: roller-racer train --config training/configs/sac_her_goal.yaml
 algo: sac
 env_id: RollerRacerGoal-v0
-total_timesteps: 300000
+total_timesteps: 800000
 num_envs: 4
 env:
   action_mode: velocity
@@ -26,7 +26,7 @@ policy_kwargs:
   clip_mean: 2.0
 hyperparams:
   use_sde: false
-  buffer_size: 300000
+  buffer_size: 800000
   learning_starts: 12000
   batch_size: 256
   gamma: 0.999

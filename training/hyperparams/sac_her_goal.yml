@@ -3,7 +3,7 @@
 #   python -m rl_zoo3.train --algo sac --env RollerRacerGoal-v0 --gym-packages roller_racer.lab.zoo --conf-file <this file>
 # (--gym-packages roller_racer: the same with the zoo's DummyVecEnv of single envs)
 RollerRacerGoal-v0:
-  n_timesteps: 300000
+  n_timesteps: 800000
   n_envs: 4
   policy: roller_racer.goal_policies.GoalSACPolicy
   env_kwargs:
@@ -19,7 +19,7 @@ RollerRacerGoal-v0:
     - 128
     clip_mean: 2.0
   use_sde: false
-  buffer_size: 300000
+  buffer_size: 800000
   learning_starts: 12000
   batch_size: 256
   gamma: 0.999
