@@ -718,7 +718,11 @@ def load_policy(
 
     # a model trained with HER's buffer asks for an env at loading, to build that buffer:
     # one that only drives gets a one-transition plain buffer instead
-    driving: dict[str, Any] = {"buffer_size": 1, "replay_buffer_class": None, "replay_buffer_kwargs": {}}
+    driving: dict[str, Any] = {
+        "buffer_size": 1,
+        "replay_buffer_class": None,
+        "replay_buffer_kwargs": {},
+    }
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=NSTEP_LOAD_WARNING)
         try:
