@@ -94,11 +94,12 @@ def test_a_run_is_selected_on_some_goals_and_scored_on_others(tmp_path, monkeypa
     assert "| ppo | 0 |" in text and (tmp_path / "report" / "scores.png").is_file()
 
 
-def test_the_shipped_goal_config_is_the_benchmarks_ppo_entry():
-    """``training/configs/ppo_goal.yaml`` trains what the grid's ppo entry trains (the
-    committed agent is the entry's seed 0)."""
-    cfg = yaml.safe_load((ROOT / "training" / "configs" / "ppo_goal.yaml").read_text())
-    entry = bg.entry_config("ppo", 0)
+@pytest.mark.parametrize("entry, config", [("ppo", "ppo_goal"), ("sac-her", "sac_her_goal")])
+def test_the_shipped_goal_configs_are_the_benchmarks_entries(entry, config):
+    """``training/configs/ppo_goal.yaml`` and ``sac_her_goal.yaml`` train what the grid's
+    entries train (the committed agents are the entries' seed 0)."""
+    cfg = yaml.safe_load((ROOT / "training" / "configs" / f"{config}.yaml").read_text())
+    entry = bg.entry_config(entry, 0)
     for key in ("algo", "env_id", "total_timesteps", "num_envs", "policy", "normalize"):
         assert cfg[key] == entry[key], key
     for key in ("policy_kwargs", "hyperparams"):

@@ -10,8 +10,9 @@ config and the changes it makes for the task (``GOAL_SET`` and its own): the tas
 the goal seen from the vehicle (``roller_racer.goal_policies``, on the raw Dict: the
 observation is not normalised), a phase clock of the best stroke's period, and every
 evaluation on 50 goals (reset seeds 200000..), the model kept by their mean time score
-(which counts a goal not reached as 0). ``ppo`` learns from the dense reward; ``sac-her``
-from the sparse one, with HER's relabelling.
+(which counts a goal not reached as 0). Both learn from the dense reward: ``ppo`` as it
+is, ``sac-her`` relabelled by HER's buffer with 16-step returns
+(``roller_racer.her.NStepHerReplayBuffer``).
 
 **The score** of a run is the task's own on goals no run trains or is selected on: the 200
 goals of reset seeds 100000..100199 (``task_score.goal_scores``), the ones the reference
@@ -56,6 +57,19 @@ GRID: dict[str, tuple[str, int, int, str]] = {
         "policy=roller_racer.goal_policies.GoalActorCriticPolicy,policy_kwargs.log_std_init=0.0,"
         "hyperparams.batch_size=512,hyperparams.sde_sample_freq=4,"
         "hyperparams.learning_rate=lin_0.0003,total_timesteps=3000000",
+    ),
+    "sac-her": (
+        "sac.yaml",
+        5,
+        50_000,
+        "policy=roller_racer.goal_policies.GoalSACPolicy,total_timesteps=800000,"
+        "hyperparams.buffer_size=800000,hyperparams.learning_starts=12000,"
+        "hyperparams.gradient_steps=64,hyperparams.n_steps=1,"
+        "hyperparams.replay_buffer_class=NStepHerReplayBuffer,"
+        "hyperparams.replay_buffer_kwargs.n_steps=16,hyperparams.replay_buffer_kwargs.gamma=0.999,"
+        "hyperparams.replay_buffer_kwargs.n_sampled_goal=4,"
+        "hyperparams.replay_buffer_kwargs.goal_selection_strategy=future,"
+        "hyperparams.replay_buffer_kwargs.copy_info_dict=true",
     ),
 }
 #: the reported goals: reset seeds 100000..100199
