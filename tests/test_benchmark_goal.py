@@ -110,13 +110,16 @@ def test_the_shipped_goal_configs_are_the_benchmarks_entries(entry, config):
         assert cfg["eval"][key] == entry["eval"][key], key
 
 
-def test_the_committed_ppo_agent_is_its_benchmark_runs_kept_model():
-    """The committed PPO agent of RollerRacerGoal-v0 is its benchmark run's kept model (its
-    config's seed names the result file): its own record is the run's, goal by goal."""
-    agent = AGENTS / "ppo" / f"{bg.TASK}_1"
+@pytest.mark.parametrize("algo, entry", [("ppo", "ppo"), ("sac", "sac-her")])
+def test_a_committed_goal_agent_is_its_benchmark_runs_kept_model(algo, entry):
+    """The committed PPO and SAC agents of RollerRacerGoal-v0 are their benchmark entries'
+    kept models (the config's seed names the result file; SAC's agent was trained by
+    ``roller-racer train`` and the entry's seed 0 trained the same model again): each
+    agent's own record is the run's, goal by goal."""
+    agent = AGENTS / algo / f"{bg.TASK}_1"
     a = agents.locate(agent)
     assert agents.env_id_of(a.cfg) == bg.TASK
-    recorded = json.loads((RESULTS / "ppo" / f"seed_{a.cfg['seed']}.json").read_text())
+    recorded = json.loads((RESULTS / entry / f"seed_{a.cfg['seed']}.json").read_text())
     assert (recorded["env"], recorded["backend"]) == (bg.TASK, "sb3")
     mine = json.loads((agent / "result.json").read_text())
     assert mine["time_score"] == recorded["scores"]  # the same model, the same goals
