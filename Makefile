@@ -31,7 +31,7 @@ FLOOR_VENV := .venv-floor
 FLOORS := "gymnasium==1.1.0" "stable-baselines3==2.7.0" "numpy==2.0.0"
 # Ray RLlib pins gymnasium 1.2.2: its tests run in an environment of their own
 RLLIB_VENV := .venv-rllib
-EXTRAS := train,optimal,dev,zoo,tune,benchmark
+EXTRAS := train,optimal,dev,zoo,tune,benchmark,sbx
 FLOOR_EXTRAS := train,optimal,dev
 
 # The Python suite runs once per set of versions, against the installed wheel. Two lanes run
@@ -67,8 +67,8 @@ $(PY):
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet "uv>=0.9,<1"
 
-# First install: the dependencies of the package and of its train, optimal, dev, zoo, tune and
-# benchmark extras, as uv resolves them from pyproject.toml; this pulls PyTorch with SB3 (a
+# First install: the dependencies of the package and of its train, optimal, dev, zoo, tune,
+# benchmark and sbx extras, as uv resolves them from pyproject.toml; this pulls PyTorch with SB3 (a
 # minute or two, about 6 GB). The package itself comes with the first build.
 comma := ,
 $(DEPS): pyproject.toml | $(PY)

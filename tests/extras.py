@@ -27,6 +27,7 @@ EXTRA_OF: dict[str, tuple[str, str]] = {
     "psycopg": ("tune", "psycopg"),
     "sb3_contrib": ("benchmark", "sb3-contrib"),
     "rliable": ("benchmark", "rliable"),
+    "sbx": ("sbx", "sbx-rl"),
     "ray": ("rllib", "ray"),
     "ray.rllib": ("rllib", "ray"),
 }

@@ -641,6 +641,9 @@ class NormalizedPolicy:
         policy = self.model.policy
         if policy.training:
             policy.set_training_mode(False)
+        if is_jax_policy(policy):  # SBX's: its own predict, jit-compiled, takes numpy
+            actions, _ = policy.predict(obs, deterministic=deterministic)
+            return actions.squeeze(axis=0) if single else actions
         space = policy.action_space
         with th.no_grad():
             t = th.as_tensor(obs).to(policy.device)
@@ -653,8 +656,18 @@ class NormalizedPolicy:
         return actions.squeeze(axis=0) if single else actions
 
 
+def is_jax_policy(policy: Any) -> bool:
+    """Whether ``policy`` is an SBX (JAX) policy: it keeps its parameters in flax train
+    states (``actor_state``) and acts through jit-compiled functions, not torch modules."""
+    return hasattr(policy, "actor_state") and hasattr(policy, "select_action")
+
+
 #: The algorithms of ``roller-racer train``: SB3's, and sb3-contrib's (the ``benchmark`` extra).
 ALGOS = ("ppo", "a2c", "sac", "td3", "tqc", "crossq", "ppo_lstm")
+#: The learners a config can train with: ``sb3`` (PyTorch: SB3 and sb3-contrib) and ``sbx``
+#: (JAX: SBX, ``sbx-rl``, the ``sbx`` extra), which has these of ALGOS.
+BACKENDS = ("sb3", "sbx")
+SBX_ALGOS = ("ppo", "sac", "td3", "tqc", "crossq")
 _CLASSES = {
     "ppo": ("stable_baselines3", "PPO"),
     "a2c": ("stable_baselines3", "A2C"),
@@ -667,13 +680,34 @@ _CLASSES = {
 }
 
 
-def algorithm_class(algo: str) -> type[BaseAlgorithm]:
-    """The class of an algorithm name of ``ALGOS``; ValueError for any other name, and for
-    sb3-contrib's algorithms without sb3-contrib."""
+def check_backend(backend: Any) -> str:
+    """``backend`` if it is one of BACKENDS, else a ValueError naming them."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    return str(backend)
+
+
+def algorithm_class(algo: str, backend: str = "sb3") -> type[BaseAlgorithm]:
+    """The class of an algorithm name of ``ALGOS`` on a backend of ``BACKENDS``; ValueError
+    for any other name, for an algorithm SBX does not have (``SBX_ALGOS``), for sb3-contrib's
+    algorithms without sb3-contrib, and for the ``sbx`` backend without ``sbx-rl``."""
     import importlib
 
     if algo not in _CLASSES:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+    if check_backend(backend) == "sbx":
+        if algo not in SBX_ALGOS:
+            raise ValueError(
+                f"{algo} has no SBX counterpart: the sbx backend trains {', '.join(SBX_ALGOS)}"
+            )
+        try:
+            sbx = importlib.import_module("sbx")
+        except ImportError:
+            raise ValueError(
+                "the sbx backend needs sbx-rl: pip install 'roller-racer[sbx]'"
+            ) from None
+        jax_cls: type[BaseAlgorithm] = getattr(sbx, _CLASSES[algo][1])
+        return jax_cls
     module, name = _CLASSES[algo]
     try:
         cls: type[BaseAlgorithm] = getattr(importlib.import_module(module), name)
@@ -706,10 +740,11 @@ def load_policy(
     algo: str,
     env_kwargs: dict[str, Any] | None = None,
     goal: bool = False,
+    backend: str = "sb3",
 ) -> NormalizedPolicy:
-    """Loads a saved SB3 model (and its VecNormalize statistics, for an env built with
-    ``env_kwargs``: a goal env with ``goal``) as a NormalizedPolicy; a file that is not one
-    is a ValueError naming it.
+    """Loads a saved SB3 model, or an SBX one with ``backend="sbx"`` (and its VecNormalize
+    statistics, for an env built with ``env_kwargs``: a goal env with ``goal``) as a
+    NormalizedPolicy; a file that is not one is a ValueError naming it.
 
     Both files are unpickled: SB3's zip holds cloudpickled entries (schedules, spaces) and
     ``vecnormalize.pkl`` is a pickle. Loading an agent from a folder runs code its author
@@ -723,14 +758,14 @@ def load_policy(
         "replay_buffer_class": None,
         "replay_buffer_kwargs": {},
     }
+    cls = algorithm_class(algo, backend)  # (its own ValueError: no such algo, no sbx-rl)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=NSTEP_LOAD_WARNING)
         try:
-            model = algorithm_class(algo).load(
-                model_path, device="cpu", custom_objects=driving if goal else None
-            )
+            model = cls.load(model_path, device="cpu", custom_objects=driving if goal else None)
         except Exception as e:  # SB3 raises what its zip, pickle and torch readers raise
-            raise ValueError(f"{model_path}: not a loadable {algo} model ({_brief(e)})") from None
+            what = f"{algo} model" if backend == "sb3" else f"{backend} {algo} model"
+            raise ValueError(f"{model_path}: not a loadable {what} ({_brief(e)})") from None
     vn = None
     if vecnormalize_path is not None:
         env: VecEnv = (RollerRacerGoalVecEnv if goal else RollerRacerVecEnv)(

@@ -146,6 +146,10 @@ def zoo_file(cfg: dict[str, Any], source: str) -> str:
     a config the zoo would train otherwise than ``roller-racer train``: a mirror policy on
     normalised observations (the zoo's VecNormalize keeps its own, lopsided statistics,
     where ``train`` gives it ``MirrorRunningMeanStd``)."""
+    if backend_of(cfg) != "sb3":
+        raise UserError(
+            f"backend {backend_of(cfg)}: rl-zoo3's files here train with SB3 (the sb3 backend)"
+        )
     policy = str(cfg.get("policy", "MlpPolicy"))
     normalize = cfg.get("normalize") or {}
     if "." in policy and normalize and normalize.get("norm_obs", True):
@@ -262,12 +266,25 @@ def check_tables(cfg: dict[str, Any], where: Path | str) -> dict[str, Any]:
     for key in ("algo", "policy"):
         if cfg.get(key) is not None and not isinstance(cfg[key], str):
             raise UserError(f"{where}: {key} must be a string, got {cfg[key]!r}")
+    from roller_racer.sb3 import BACKENDS
+
+    if cfg.get("backend") is not None and cfg["backend"] not in BACKENDS:
+        raise UserError(
+            f"{where}: backend must be one of {', '.join(BACKENDS)}, got {cfg['backend']!r}"
+        )
     return cfg
 
 
-def check_model_file(path: Path) -> Path:
-    """A saved SB3 model: a zip archive with SB3's ``data`` and ``policy.pth`` entries
-    (checked without unpickling anything), or a UserError naming the file."""
+def backend_of(cfg: dict[str, Any]) -> str:
+    """The learner a config trains with (``roller_racer.sb3.BACKENDS``): its ``backend``,
+    else ``sb3``."""
+    return str(cfg.get("backend") or "sb3")
+
+
+def check_model_file(path: Path, backend: str = "sb3") -> Path:
+    """A saved SB3 model: a zip archive with SB3's ``data`` and ``policy.pth`` entries, or
+    with ``backend="sbx"`` an SBX one (``data`` only: SBX pickles its JAX parameters there),
+    checked without unpickling anything; else a UserError naming the file."""
     import zipfile
 
     try:
@@ -276,7 +293,9 @@ def check_model_file(path: Path) -> Path:
             bad = z.testzip()
     except (OSError, zipfile.BadZipFile) as e:
         raise UserError(f"{path}: not a saved model (not a readable zip archive: {e})") from None
-    if not {"data", "policy.pth"} <= names:
+    if backend == "sbx" and "data" not in names:
+        raise UserError(f"{path}: not a saved SBX model (no data in the archive)")
+    if backend != "sbx" and not {"data", "policy.pth"} <= names:
         raise UserError(f"{path}: not a saved SB3 model (no data and policy.pth in the archive)")
     if bad is not None:
         raise UserError(f"{path}: a saved model with a corrupt entry ({bad})")
@@ -323,7 +342,8 @@ def locate(folder: Path, which: str = "best") -> Agent:
         if not model.is_file():
             raise UserError(f"no {env_id}.zip or best_model.zip in {folder}")
         vn = stats / "vecnormalize.pkl"
-        return Agent(folder, cfg, check_model_file(model), vn if vn.is_file() else None, "zoo")
+        model = check_model_file(model, backend_of(cfg))
+        return Agent(folder, cfg, model, vn if vn.is_file() else None, "zoo")
     if not (folder / "config.yaml").is_file():
         raise UserError(
             f"{folder} is not a run folder (it has no config.yaml) nor an rl-zoo3 one "
@@ -335,9 +355,8 @@ def locate(folder: Path, which: str = "best") -> Agent:
     for m, v in names:
         if (folder / m).is_file():
             vn = folder / v
-            return Agent(
-                folder, cfg, check_model_file(folder / m), vn if vn.is_file() else None, "run"
-            )
+            model = check_model_file(folder / m, backend_of(cfg))
+            return Agent(folder, cfg, model, vn if vn.is_file() else None, "run")
     raise UserError(f"no model.zip or best_model.zip in {folder}")
 
 
@@ -384,7 +403,9 @@ def load(folder: Path, which: str = "best") -> Loaded:
     except (TypeError, ValueError) as e:
         raise UserError(f"{folder}: the agent's env: {e}") from None
     vn = str(agent.vecnormalize) if agent.vecnormalize else None
-    policy = load_policy(str(agent.model), vn, agent.cfg["algo"], env_kwargs, goal)
+    policy = load_policy(
+        str(agent.model), vn, agent.cfg["algo"], env_kwargs, goal, backend_of(agent.cfg)
+    )
     return Loaded(policy, env_kwargs, agent.cfg, agent.model, agent.vecnormalize, agent)
 
 

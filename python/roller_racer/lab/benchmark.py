@@ -36,7 +36,9 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -59,18 +61,15 @@ CROSSQ_V3 = "hyperparams.policy_delay=3,policy_kwargs.renorm_warmup_steps=100000
 A2C_V2 = "normalize.norm_obs=true"
 #: crossq.yaml before its mirror actor on raw observations
 CROSSQ_V4 = "policy=MlpPolicy,normalize.norm_obs=true"
+#: ppo.yaml before it was tuned for wall time: 16 envs, 512-step rollouts, Gaussian noise
+GRID_PPO_V1 = "num_envs=16,hyperparams.n_steps=512,hyperparams.use_sde=false,total_timesteps=600000"
 #: The benchmark's entries: name -> (config file of configs/, number of seeds, evaluation
 #: interval in env steps: the benchmark's own, the same for every seed of an entry[, config
 #: overrides as train's --set]).
 GRID: dict[str, tuple[Any, ...]] = {
     "ppo": ("ppo.yaml", 10, 25_000),
     # ppo.yaml before it was tuned for wall time (issue #16): the reference it is timed against
-    "ppo-v1": (
-        "ppo.yaml",
-        5,
-        25_000,
-        "num_envs=16,hyperparams.n_steps=512,hyperparams.use_sde=false,total_timesteps=600000",
-    ),
+    "ppo-v1": ("ppo.yaml", 5, 25_000, GRID_PPO_V1),
     # Ray RLlib's PPO (issue #30): roller_racer.lab.rllib's shipped config and budget (ppo-v1's
     # settings with rewards normalised, 1.5M env steps), evaluated every 6 iterations
     "rllib-ppo": ("rllib", 5, 6 * 8192),
@@ -164,6 +163,22 @@ GRID: dict[str, tuple[Any, ...]] = {
         10_000,
         CROSSQ_V4 + ",hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
     ),
+    # the same configs on the JAX backend (SBX, issue #31), each beside its SB3 entry: SBX has
+    # no gSDE, so PPO's pair is ppo-v1 (Gaussian noise), and no mirror policy, so CrossQ's
+    # is crossq-v4 (CrossQ's own actor on normalised observations)
+    "ppo-v1-sbx": ("ppo.yaml", 5, 25_000, GRID_PPO_V1 + ",backend=sbx"),
+    "sac-sbx": ("sac.yaml", 5, 10_000, "backend=sbx"),
+    "td3-sbx": ("td3.yaml", 5, 10_000, "backend=sbx"),
+    "tqc-sbx": ("tqc.yaml", 5, 10_000, "backend=sbx"),
+    "crossq-v4-sbx": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx"),
+}
+#: each SBX entry's SB3 counterpart: the same config and overrides on the other backend
+SBX_PAIRS = {
+    "ppo-v1-sbx": "ppo-v1",
+    "sac-sbx": "sac",
+    "td3-sbx": "td3",
+    "tqc-sbx": "tqc",
+    "crossq-v4-sbx": "crossq-v4",
 }
 #: The config column of an RLlib entry (``run_one_rllib``): RLlib's PPO as
 #: ``roller_racer.lab.rllib`` ships it.
@@ -338,13 +353,12 @@ def run_one(
     """Trains one (entry, seed) of the grid and writes its result file; returns the path."""
     if GRID[entry][0] == RLLIB:
         return run_one_rllib(entry, seed, results, runs_dir)
-    import torch
+    from roller_racer.lab.agents import backend_of
+    from roller_racer.lab.train import _check_config, learner_threads, train
 
-    from roller_racer.lab.train import _check_config, train
-
-    torch.set_num_threads(1)
     config = GRID[entry][0]
     cfg = entry_config(entry, seed, overrides)
+    learner_threads(1, backend_of(cfg))  # (before JAX is imported, for the sbx backend)
     algo = cfg["algo"]
     env_kwargs = _check_config(cfg)
     kx = bound_of(env_kwargs)
@@ -356,7 +370,7 @@ def run_one(
     ]
     result = {
         "env": "RollerRacer-v0",
-        "backend": "sb3",
+        "backend": m["backend"],
         "entry": entry,
         "algo": algo,
         "config": config,
@@ -367,6 +381,9 @@ def run_one(
         "budget": int(cfg["total_timesteps"]),
         **_measured(m, kx, history),
         "eval_seconds": m["timing"]["eval_seconds"],
+        # where the training seconds went: the env, the learner (its gradient steps), the
+        # evaluations; the rest is the policy's actions in collection and SB3's own work
+        "timing": m["timing"],
         "run_dir": str(run_dir),
         "hyperparams": cfg.get("hyperparams"),
         "robustness": robustness_of(run_dir, robustness_vehicles),
@@ -584,17 +601,70 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
             )
     if not report.is_file():
         report.write_text(PAGE)
-    fill_page(
-        report,
-        {
-            "benchmark-setup": "\n".join(setup),
-            "benchmark-table": "\n".join(table),
-            "benchmark-plots": "\n".join(plots),
-            "benchmark-runs": "\n".join(runs_table),
-        },
-    )
+    bodies = {
+        "benchmark-setup": "\n".join(setup),
+        "benchmark-table": "\n".join(table),
+        "benchmark-plots": "\n".join(plots),
+        "benchmark-runs": "\n".join(runs_table),
+    }
+    if "<!-- benchmark-backends -->" in report.read_text():  # (a page that asks for it)
+        bodies["benchmark-backends"] = "\n".join(backends_table(data, summary))
+    fill_page(report, bodies)
     print(f"wrote {report} and {figs}/*.png")
     return summary
+
+
+def backends_table(
+    data: dict[str, list[dict[str, Any]]], summary: dict[str, dict[str, Any]]
+) -> list[str]:
+    """Each SBX entry beside its SB3 counterpart (``SBX_PAIRS``), where both have runs: the
+    IQM, the median training seconds to 0.95 and 0.99 of the bound, and where the training
+    seconds went (medians over the seeds): the env, the learner and its gradient steps per
+    second, the evaluations, and the rest (the policy's actions while collecting, the
+    buffers, SB3's loop and logging)."""
+
+    def med(runs: list[dict[str, Any]], f: Callable[[dict[str, Any]], float]) -> float:
+        return float(np.median([f(r) for r in runs]))
+
+    def fmt(v: float | None) -> str:
+        return "not reached" if v is None else f"{v:.0f}"
+
+    rows = [
+        "| entry | backend | seeds | IQM score [95% CI] | median s to 0.95 | median s to 0.99 |"
+        " training s | env s | learner s | gradient steps/s | evaluations s | rest s |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for sbx, sb3 in SBX_PAIRS.items():
+        if sbx not in data or sb3 not in data:
+            continue
+        for e in (sb3, sbx):
+            runs = [r for r in data[e] if "timing" in r]
+            if not runs:
+                rows.append(f"| {e} | | | (no timing in its result files) |||||||||")
+                continue
+            s = summary[e]
+            t = [r["timing"] for r in runs]
+            train = med(runs, lambda r: r["train_seconds"])
+            env = float(np.median([x["env_seconds"] for x in t]))
+            learner = float(np.median([x["learner_seconds"] for x in t]))
+            rate = float(np.median([x["gradient_steps_per_second"] for x in t]))
+            ev = float(np.median([x["eval_seconds"] for x in t]))
+            rest = med(
+                runs,
+                lambda r: (
+                    r["train_seconds"]
+                    - r["timing"]["env_seconds"]
+                    - r["timing"]["learner_seconds"]
+                    - r["timing"]["eval_seconds"]
+                ),
+            )
+            rows.append(
+                f"| {e} | {runs[0].get('backend', 'sb3')} | {len(runs)} | {s['iqm']:.3f} "
+                f"[{s['ci'][0]:.3f}, {s['ci'][1]:.3f}] | {fmt(s['median_seconds_to']['0.95'])} "
+                f"| {fmt(s['median_seconds_to']['0.99'])} | {train:.0f} | {env:.1f} | "
+                f"{learner:.0f} | {rate:.0f} | {ev:.0f} | {rest:.0f} |"
+            )
+    return rows
 
 
 def _seeds(text: str) -> list[int]:
@@ -679,6 +749,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             skipped = [e for e in entries if GRID[e][0] == RLLIB]
             print(f"{', '.join(skipped)}: skipped (the rllib extra is not here)", flush=True)
             entries = [e for e in entries if e not in skipped]
+        if importlib.util.find_spec("sbx") is None:
+            skipped = [e for e in entries if e in SBX_PAIRS]
+            print(f"{', '.join(skipped)}: skipped (the sbx extra is not here)", flush=True)
+            entries = [e for e in entries if e not in skipped]
     chosen = _seeds(args.seeds) if args.seeds else None
     results = Path(args.results)
     if not args.report_only:  # the runs write their results, models and the report
@@ -735,9 +809,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             if args.commit:
                 _commit(path, f"benchmark: {e} seed {s}")
 
-        # (forked: nothing has run in this process yet, and a run sees what a test patched)
+        # (forked: nothing has run in this process yet, and a run sees what a test patched;
+        # but JAX, which the check of an SBX entry started here, does not survive a fork:
+        # those grids start their runs afresh)
         rest = (args.runs_dir, args.set, args.robustness_vehicles)
-        run_grid(todo, run_one, rest, results, args.jobs, finished, args.ray_address)
+        context = None
+        if "jax" in sys.modules:
+            import multiprocessing
+
+            context = multiprocessing.get_context("spawn")
+        run_grid(todo, run_one, rest, results, args.jobs, finished, args.ray_address, None, context)
         print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
     return write_report(results, Path(args.report))
 

@@ -16,6 +16,8 @@ history, the wall time and the env's share of it).
 from __future__ import annotations
 
 import json
+import os
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -32,6 +34,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, 
 from roller_racer.analysis import rollout, tail_speed
 from roller_racer.lab.agents import ON_POLICY as ON_POLICY  # (in agents, imported from here too)
 from roller_racer.lab.agents import (
+    backend_of,
     check_tables,
     env_id_of,
     episode_steps_of,
@@ -46,6 +49,8 @@ from roller_racer.lab.task_score import summary as task_summary
 from roller_racer.params import check_real
 from roller_racer.sb3 import (
     ALGOS,
+    BACKENDS,
+    SBX_ALGOS,
     BoundRewardScale,
     NormalizedPolicy,
     RollerRacerGoalVecEnv,
@@ -89,7 +94,10 @@ class Args:
     progress_bar: bool = True
     """show SB3's progress bar"""
     torch_threads: int = 1
-    """torch threads (small MLPs run fastest on one)"""
+    """the learner's threads, torch's or XLA's (small MLPs run fastest on one)"""
+    backend: str | None = None
+    """sb3 (PyTorch) or sbx (JAX: SBX, the sbx extra; ppo, sac, td3, tqc and crossq);
+    default: the config's backend, else sb3"""
 
 
 class LinearSchedule:
@@ -141,6 +149,8 @@ def load_config(args: Args) -> dict[str, Any]:
     before any work starts."""
     if args.algo is not None and args.algo not in ALGOS:
         raise UserError(f"--algo must be one of {', '.join(ALGOS)}, got {args.algo!r}")
+    if args.backend is not None and args.backend not in BACKENDS:
+        raise UserError(f"--backend must be one of {', '.join(BACKENDS)}, got {args.backend!r}")
     path = Path(args.config) if args.config else CONFIGS / f"{args.algo or 'ppo'}.yaml"
     if not path.is_file():
         if args.config:
@@ -159,6 +169,8 @@ def load_config(args: Args) -> dict[str, Any]:
         cfg["num_envs"] = args.num_envs
     if args.phase_clock is not None:
         cfg.setdefault("env", {})["phase_clock"] = args.phase_clock
+    if args.backend is not None:
+        cfg["backend"] = args.backend
     for item in (args.set or "").split(","):
         if not item.strip():
             continue
@@ -189,6 +201,7 @@ def load_config(args: Args) -> dict[str, Any]:
         if cfg.get(key) is None:
             flag = "--" + key.replace("_", "-")
             raise UserError(f"{path}: a training config needs {key} (or pass {flag})")
+    cfg["backend"] = backend_of(cfg)
     cfg["seed"] = args.seed
     cfg["config_file"] = args.config or f"roller_racer/configs/{cfg['algo']}.yaml"
     return cfg
@@ -539,8 +552,81 @@ def replay_buffer_class(hyper: dict[str, Any]) -> type:
     return NStepHerReplayBuffer
 
 
+#: SB3's policies by name: the sbx backend takes these, as SBX's own classes
+NAMED_POLICIES = ("MlpPolicy", "MultiInputPolicy")
+
+
+def check_sbx(cfg: dict[str, Any]) -> None:
+    """A config on the sbx backend: a one-line UserError for what SBX lacks. Its algorithms
+    are ``SBX_ALGOS``; it has no gSDE (SBX's PPO ignores ``use_sde``, its SAC keeps the
+    flag only for SB3's API), and its policies are its own MLPs, so a PyTorch policy class
+    (the mirror policies, the goal task's) cannot train there. n-step returns and
+    ``replay_buffer_class`` are SB3's buffers, which SBX's off-policy algorithms share
+    (their targets read the buffer's discounts), so they are kept."""
+    if backend_of(cfg) != "sbx":
+        return
+    algo = cfg["algo"]
+    if algo not in SBX_ALGOS:
+        raise UserError(
+            f"{algo} has no SBX counterpart: the sbx backend trains {', '.join(SBX_ALGOS)}"
+        )
+    if (cfg.get("hyperparams") or {}).get("use_sde"):
+        raise UserError(
+            f"hyperparams.use_sde: SBX's {algo} has no gSDE (state-dependent exploration); "
+            "set it false for the sbx backend"
+        )
+    policy = cfg.get("policy", "MlpPolicy")
+    if policy not in NAMED_POLICIES:
+        raise UserError(
+            f"policy {policy}: a PyTorch policy class, which SBX cannot train; the sbx "
+            f"backend takes {' or '.join(NAMED_POLICIES)}"
+        )
+
+
+def learner_threads(n: int, backend: str) -> None:
+    """The learner's threads: torch's, or for the sbx backend XLA's (one: XLA's CPU client
+    runs single-threaded, set before JAX is first imported; more: its own default)."""
+    torch.set_num_threads(n)
+    if backend == "sbx" and n == 1 and "jax" not in sys.modules:
+        flags = os.environ.get("XLA_FLAGS", "")
+        one = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        os.environ["XLA_FLAGS"] = f"{flags} {one}".strip()
+
+
+class LearnerTimer(BaseCallback):
+    """Times the learner: the update phase, which SB3's and SBX's ``learn`` run between one
+    collection's end (``on_rollout_end``) and the next one's start (or training's end), and
+    counts its gradient steps from the model's ``_n_updates``: an off-policy algorithm's
+    gradient steps, PPO's epochs (times its minibatches of a rollout), A2C's rollouts."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seconds = 0.0
+        self.steps = 0
+        self._ended: float | None = None
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self._ended = time.perf_counter()
+
+    def _on_rollout_start(self) -> None:
+        if self._ended is not None:
+            self.seconds += time.perf_counter() - self._ended
+            self._ended = None
+
+    def _on_training_end(self) -> None:
+        self._on_rollout_start()
+        per_update = 1
+        if hasattr(self.model, "n_epochs"):  # PPO counts epochs over the rollout's minibatches
+            size = self.model.n_steps * self.model.n_envs
+            per_update = -(-size // self.model.batch_size)
+        self.steps = int(self.model._n_updates) * per_update
+
+
 def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> Any:
-    cls = algorithm_class(cfg["algo"])
+    cls = algorithm_class(cfg["algo"], backend_of(cfg))
     hyper = dict(cfg.get("hyperparams", {}))
     for key in SCHEDULED:
         if key in hyper:
@@ -569,6 +655,7 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
     """Builds what the run will build (the env, the algorithm on a one-env copy) so that a
     bad value is a UserError now rather than a traceback mid-run; returns the env kwargs."""
     env_kwargs = {k: v for k, v in (cfg.get("env") or {}).items() if v is not None}
+    check_sbx(cfg)
     for key in ("total_timesteps", "num_envs"):
         v = cfg.get(key)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -610,8 +697,8 @@ def main(argv: list[str] | None = None) -> Path:
     args = parse_dataclass(Args, argv, __doc__)
     cfg = load_config(args)
     output_dir(args.runs_dir, "--runs-dir")
+    learner_threads(args.torch_threads, backend_of(cfg))
     env_kwargs = _check_config(cfg)
-    torch.set_num_threads(args.torch_threads)
     run_name = args.run_name or (
         f"{env_id_of(cfg)}__{args.exp_name}__{cfg['algo']}__{args.seed}__{int(time.time())}"
     )
@@ -678,14 +765,16 @@ def train(
         every, str(run_dir / "checkpoints"), name_prefix=algo, save_vecnormalize=True
     )
     print(
-        f"Training {algo.upper()} on {env_id} for {cfg['total_timesteps']} steps "
+        f"Training {algo.upper()}{' (SBX)' if backend_of(cfg) == 'sbx' else ''} on {env_id} "
+        f"for {cfg['total_timesteps']} steps "
         f"({cfg['num_envs']} envs, env {env_kwargs or 'defaults'}) -> {run_dir}",
         flush=True,
     )
+    learner = LearnerTimer()
     t0 = time.perf_counter()
     model.learn(
         cfg["total_timesteps"],
-        callback=CallbackList([evaluator, checkpoints]),
+        callback=CallbackList([evaluator, checkpoints, learner]),
         progress_bar=progress_bar,
         tb_log_name=algo,
     )
@@ -695,6 +784,10 @@ def train(
         "env_seconds": timed.seconds,
         "env_steps": timed.steps,
         "eval_seconds": evaluator.eval_seconds,
+        # the update phase: its seconds, gradient steps, and those per second
+        "learner_seconds": learner.seconds,
+        "gradient_steps": learner.steps,
+        "gradient_steps_per_second": learner.steps / learner.seconds if learner.seconds else 0.0,
         "env_share_of_training": timed.seconds / learn_seconds,
         "env_steps_per_second_in_training": timed.steps / timed.seconds,
     }
@@ -704,6 +797,7 @@ def train(
     goal = env_id in GOAL_TASKS  # (final: the selected statistic; no steady speed)
     metrics = {
         "algo": algo,
+        "backend": backend_of(cfg),
         "env": env_id,
         "seed": seed,
         "total_timesteps": int(model.num_timesteps),

@@ -1,0 +1,253 @@
+"""The JAX backend (``roller-racer train --backend sbx``: SBX's algorithms on the native VecEnv)."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from extras import need
+
+need("stable_baselines3")
+sbx = need("sbx")
+
+from roller_racer.lab import agents, benchmark  # noqa: E402
+from roller_racer.lab.cli import UserError  # noqa: E402
+from roller_racer.lab.train import Args, _check_config, load_config  # noqa: E402
+from roller_racer.sb3 import RollerRacerVecEnv, algorithm_class  # noqa: E402
+
+# what each algorithm's config needs to train on SBX (no gSDE, no PyTorch policy class), and
+# a budget in which the off-policy ones train: 2 envs, updates from 512 steps on
+SBX_SETS = {
+    "ppo": "hyperparams.use_sde=false",
+    "sac": "hyperparams.learning_starts=512",
+    "td3": "hyperparams.learning_starts=512",
+    "tqc": "hyperparams.learning_starts=512",
+    "crossq": "hyperparams.learning_starts=512,policy=MlpPolicy,normalize.norm_obs=true",
+}
+STEPS, ENVS = 2048, 2
+
+
+def train(tmp_path: Path, algo: str, backend: str, name: str = "short") -> Path:
+    argv = ["--algo", algo, "--backend", backend, "--total-timesteps", str(STEPS)]
+    argv += ["--num-envs", str(ENVS), "--set", SBX_SETS[algo], "--runs-dir", str(tmp_path)]
+    argv += ["--run-name", name, "--no-progress-bar"]
+    return importlib.import_module("roller_racer.lab.train").main(argv)
+
+
+def gradient_steps(cfg: dict) -> int:
+    """The gradient steps of a run of ``cfg``, counted from the loop SB3 and SBX share: an
+    off-policy algorithm collects ``train_freq`` steps of every env, then (once past
+    ``learning_starts`` env steps) takes ``gradient_steps``; PPO collects ``n_steps`` of
+    every env, then takes ``n_epochs`` passes over the rollout in minibatches."""
+    h = cfg["hyperparams"]
+    n = cfg["num_envs"]
+    if cfg["algo"] == "ppo":
+        rollout = h["n_steps"] * n
+        return math.ceil(STEPS / rollout) * h["n_epochs"] * math.ceil(rollout / h["batch_size"])
+    per_round = h["train_freq"] * n
+    rounds = math.ceil(STEPS / per_round)
+    trained = sum(1 for k in range(1, rounds + 1) if k * per_round > h["learning_starts"])
+    return trained * h["gradient_steps"]
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc", "crossq"])
+def test_each_sbx_algorithm_trains_a_run_that_loads_and_drives(tmp_path, algo):
+    if algo in ("tqc", "crossq"):
+        need("sb3_contrib")  # (the SB3 side of the benchmark's pairs; SBX has its own)
+    run = train(tmp_path, algo, "sbx")
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert cfg["backend"] == metrics["backend"] == "sbx"
+    assert metrics["timing"]["gradient_steps"] == gradient_steps(cfg) > 0
+    model = algorithm_class(algo, "sbx").load(run / "model.zip")
+    assert type(model).__module__.startswith("sbx.")
+    assert model.num_timesteps == metrics["total_timesteps"] >= STEPS
+    if algo != "ppo":  # n-step returns: SB3's buffer, whose discounts SBX's targets read
+        assert model.n_steps == 16 and type(model.replay_buffer).__name__ == "NStepReplayBuffer"
+    # the run's agent, as compare and robustness load it, acts as the model does on
+    # observations normalised by the formula of VecNormalize, typed in here
+    loaded = agents.load(run, "final")
+    with open(run / "vecnormalize.pkl", "rb") as f:
+        vn = pickle.load(f)
+    venv = RollerRacerVecEnv(3, seed=5)
+    obs = [venv.reset()]
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        obs.append(venv.step(rng.uniform(-1, 1, (3, 1)).astype(np.float32))[0])
+    batch = np.concatenate(obs)
+    if cfg["normalize"]["norm_obs"]:
+        mean, var = vn.obs_rms.mean, vn.obs_rms.var
+        normed = np.clip((batch - mean) / np.sqrt(var + 1e-8), -10.0, 10.0).astype(np.float32)
+    else:
+        normed = batch
+    expected = model.predict(normed, deterministic=True)[0]
+    np.testing.assert_allclose(loaded.policy.predict(batch)[0], expected, rtol=1e-6, atol=1e-6)
+    # one observation at a time, as the evaluations drive it
+    one = loaded.policy.predict(batch[0])[0]
+    assert one.shape == (1,) and np.allclose(one, expected[0], rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_learner_timer_counts_the_gradient_steps_of_sb3_too(tmp_path, algo):
+    run = train(tmp_path, algo, "sb3")
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    timing = json.loads((run / "metrics.json").read_text())["timing"]
+    assert cfg["backend"] == "sb3" and timing["gradient_steps"] == gradient_steps(cfg)
+    assert (
+        0
+        < timing["learner_seconds"]
+        < json.loads((run / "metrics.json").read_text())["train_seconds"]
+    )
+
+
+def config(algo: str, backend: str, sets: str | None = None) -> dict:
+    return load_config(Args(algo=algo, backend=backend, set=sets))
+
+
+@pytest.mark.parametrize(
+    ("algo", "sets", "message"),
+    [
+        ("ppo", None, "hyperparams.use_sde: SBX's ppo has no gSDE"),
+        ("sac", "hyperparams.use_sde=true", "hyperparams.use_sde: SBX's sac has no gSDE"),
+        ("crossq", None, "policy roller_racer.policies.MirrorCrossQPolicy: a PyTorch policy"),
+        ("a2c", None, "a2c has no SBX counterpart: the sbx backend trains ppo, sac, td3"),
+        ("ppo_lstm", None, "ppo_lstm has no SBX counterpart"),
+    ],
+)
+def test_what_sbx_lacks_is_a_one_line_error_of_the_config_check(algo, sets, message):
+    cfg = config(algo, "sbx", sets)
+    with pytest.raises(UserError) as e:
+        _check_config(cfg)
+    assert message in str(e.value) and "\n" not in str(e.value)
+    if algo in ("crossq", "ppo_lstm"):
+        need("sb3_contrib")
+    _check_config(config(algo, "sb3", sets))  # on SB3 the same config is sound
+
+
+def test_a_backend_that_is_not_one_is_refused_where_it_is_given(tmp_path):
+    with pytest.raises(UserError, match="--backend must be one of sb3, sbx, got 'jax'"):
+        load_config(Args(algo="sac", backend="jax"))
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump({"algo": "sac", "backend": "torch"}))
+    with pytest.raises(UserError, match="backend must be one of sb3, sbx, got 'torch'"):
+        load_config(Args(config=str(path)))
+    with pytest.raises(ValueError, match="backend must be one of sb3, sbx, got 'tf'"):
+        algorithm_class("sac", "tf")
+    # the config's backend, unless the flag names another; sb3 where neither does
+    path.write_text(
+        yaml.safe_dump({"algo": "sac", "backend": "sbx", "total_timesteps": 8, "num_envs": 1})
+    )
+    assert load_config(Args(config=str(path)))["backend"] == "sbx"
+    assert load_config(Args(config=str(path), backend="sb3"))["backend"] == "sb3"
+    assert load_config(Args(algo="sac"))["backend"] == "sb3"
+    # rl-zoo3's files train SB3's classes: an sbx config has none
+    with pytest.raises(UserError, match="backend sbx: rl-zoo3's files here train with SB3"):
+        agents.zoo_file(config("sac", "sbx"), "sac.yaml")
+
+
+def test_a_model_file_is_checked_as_its_backend_saves_it(tmp_path):
+    """SB3 keeps a policy's weights in policy.pth; SBX pickles its JAX parameters into data
+    and writes no policy.pth. Each is checked for its own entries."""
+    import zipfile
+
+    sbx_zip, sb3_zip = tmp_path / "sbx.zip", tmp_path / "sb3.zip"
+    with zipfile.ZipFile(sbx_zip, "w") as z:
+        z.writestr("data", "{}")
+    with zipfile.ZipFile(sb3_zip, "w") as z:
+        z.writestr("data", "{}")
+        z.writestr("policy.pth", b"")
+    assert agents.check_model_file(sbx_zip, "sbx") == sbx_zip
+    assert agents.check_model_file(sb3_zip, "sb3") == sb3_zip
+    with pytest.raises(UserError, match="not a saved SB3 model"):
+        agents.check_model_file(sbx_zip, "sb3")
+    with zipfile.ZipFile(tmp_path / "empty.zip", "w") as z:
+        z.writestr("other", "")
+    with pytest.raises(UserError, match="not a saved SBX model"):
+        agents.check_model_file(tmp_path / "empty.zip", "sbx")
+
+
+def test_each_sbx_entry_is_its_sb3_entry_on_the_other_backend():
+    for sbx_entry, sb3_entry in benchmark.SBX_PAIRS.items():
+        a = benchmark.entry_config(sbx_entry, 3)
+        b = benchmark.entry_config(sb3_entry, 3)
+        assert (a.pop("backend"), b.pop("backend")) == ("sbx", "sb3")
+        assert a == b, sbx_entry
+        assert benchmark.GRID[sbx_entry][1:3] == benchmark.GRID[sb3_entry][1:3]
+        _check_config(benchmark.entry_config(sbx_entry, 0))  # every one passes the check
+
+
+def test_a_grid_of_an_sbx_entry_runs_its_runs_afresh_and_records_the_backend(tmp_path):
+    """JAX does not survive a fork, and the grid's check of an SBX entry starts it in the
+    driver: the runs are then spawned processes. Their result files name the backend and
+    carry the run's timing."""
+    results, report = tmp_path / "results", tmp_path / "bench.md"
+    small = f"total_timesteps={STEPS},num_envs={ENVS},eval.every=1024,"
+    small += "hyperparams.learning_starts=512"
+    argv = ["--algos", "sac-sbx", "--seeds", "0", "--set", small, "--results", str(results)]
+    argv += ["--runs-dir", str(tmp_path / "runs"), "--report", str(report)]
+    argv += ["--robustness-vehicles", "2"]
+    benchmark.main(argv)
+    r = json.loads((results / "sac-sbx" / "seed_0.json").read_text())
+    assert (r["env"], r["backend"], r["entry"], r["budget"]) == (
+        "RollerRacer-v0",
+        "sbx",
+        "sac-sbx",
+        STEPS,
+    )
+    cfg = benchmark.entry_config("sac-sbx", 0, small)
+    assert r["timing"]["gradient_steps"] == gradient_steps(cfg)
+    assert [e["timesteps"] for e in r["evaluations"]] == [1024, 2048]
+    assert r["robustness"]["vehicles"] == 2  # the robustness drive loads the SBX agent
+
+
+def test_the_backends_table_sets_each_sbx_entry_beside_its_sb3_one():
+    def run(
+        seed: int,
+        backend: str,
+        train: float,
+        env: float,
+        learner: float,
+        ev: float,
+        rate: float,
+        score: float,
+    ) -> dict:
+        t95 = {"steps": 10_000, "seconds": train / 2}
+        return {
+            "seed": seed,
+            "backend": backend,
+            "best_score": score,
+            "train_seconds": train,
+            "time_to": {"0.95": t95 if score >= 0.95 else None, "0.99": None},
+            "timing": {
+                "env_seconds": env,
+                "learner_seconds": learner,
+                "eval_seconds": ev,
+                "gradient_steps_per_second": rate,
+            },
+        }
+
+    data = {
+        "sac": [run(s, "sb3", 100 + s, 1.0, 60 + s, 5, 300 + s, 0.97) for s in range(3)],
+        "sac-sbx": [
+            run(s, "sbx", 40 + 2 * s, 1.0, 20 + s, 3, 900 + 10 * s, 0.96) for s in range(3)
+        ],
+        "td3": [run(0, "sb3", 1, 1, 1, 1, 1, 1.0)],  # (no SBX runs: no rows)
+    }
+    summary = {  # (what summarise gives: the entries' IQMs and median times to 0.95)
+        e: {"iqm": 0.5, "ci": [0.4, 0.6], "median_seconds_to": {"0.95": t, "0.99": None}}
+        for e, t in (("sac", 50.0), ("sac-sbx", 21.0), ("td3", None))
+    }
+    rows = benchmark.backends_table(data, summary)
+    assert len(rows) == 4
+    # medians over the three seeds: training 101 s, env 1.0, learner 61, 301 steps/s, eval 5,
+    # rest 101 - 1 - 61 - 5 = 34; the SBX entry: 42, 1.0, 21, 910, 3 and 42 - 1 - 21 - 3 = 17
+    head = "| 3 | 0.500 [0.400, 0.600] |"
+    assert rows[2] == f"| sac | sb3 {head} 50 | not reached | 101 | 1.0 | 61 | 301 | 5 | 34 |"
+    assert rows[3] == f"| sac-sbx | sbx {head} 21 | not reached | 42 | 1.0 | 21 | 910 | 3 | 17 |"
