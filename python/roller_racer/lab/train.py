@@ -618,11 +618,11 @@ class LearnerTimer(BaseCallback):
 
     def _on_training_end(self) -> None:
         self._on_rollout_start()
+        model: Any = self.model
         per_update = 1
-        if hasattr(self.model, "n_epochs"):  # PPO counts epochs over the rollout's minibatches
-            size = self.model.n_steps * self.model.n_envs
-            per_update = -(-size // self.model.batch_size)
-        self.steps = int(self.model._n_updates) * per_update
+        if hasattr(model, "n_epochs"):  # PPO counts epochs over the rollout's minibatches
+            per_update = -(-(model.n_steps * model.n_envs) // model.batch_size)
+        self.steps = int(model._n_updates) * per_update
 
 
 def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> Any:
