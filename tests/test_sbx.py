@@ -181,6 +181,10 @@ def test_each_sbx_entry_is_its_sb3_entry_on_the_other_backend():
         assert a == b, sbx_entry
         assert benchmark.GRID[sbx_entry][1:3] == benchmark.GRID[sb3_entry][1:3]
         _check_config(benchmark.entry_config(sbx_entry, 0))  # every one passes the check
+    # a variant changes one SBX setting of its pair: ortho_init, SB3's PPO's default
+    a = benchmark.entry_config("ppo-v1-sbx-ortho", 3)
+    assert a["policy_kwargs"].pop("ortho_init") is True
+    assert a == benchmark.entry_config(benchmark.SBX_VARIANTS["ppo-v1-sbx-ortho"] + "-sbx", 3)
 
 
 def test_a_grid_of_an_sbx_entry_runs_its_runs_afresh_and_records_the_backend(tmp_path):

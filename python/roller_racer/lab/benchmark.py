@@ -167,6 +167,14 @@ GRID: dict[str, tuple[Any, ...]] = {
     # no gSDE, so PPO's pair is ppo-v1 (Gaussian noise), and no mirror policy, so CrossQ's
     # is crossq-v4 (CrossQ's own actor on normalised observations)
     "ppo-v1-sbx": ("ppo.yaml", 5, 25_000, GRID_PPO_V1 + ",backend=sbx"),
+    # SBX's PPO initialises its action layer orthogonally at scale 0.01 only with ortho_init,
+    # which SB3's PPO does by default (SBX's default: flax's own init everywhere)
+    "ppo-v1-sbx-ortho": (
+        "ppo.yaml",
+        5,
+        25_000,
+        GRID_PPO_V1 + ",backend=sbx,policy_kwargs.ortho_init=true",
+    ),
     "sac-sbx": ("sac.yaml", 5, 10_000, "backend=sbx"),
     "td3-sbx": ("td3.yaml", 5, 10_000, "backend=sbx"),
     "tqc-sbx": ("tqc.yaml", 5, 10_000, "backend=sbx"),
@@ -180,6 +188,8 @@ SBX_PAIRS = {
     "tqc-sbx": "tqc",
     "crossq-v4-sbx": "crossq-v4",
 }
+#: SBX entries that change an SBX setting of their pair, and the SB3 entry they stand beside
+SBX_VARIANTS = {"ppo-v1-sbx-ortho": "ppo-v1"}
 #: The config column of an RLlib entry (``run_one_rllib``): RLlib's PPO as
 #: ``roller_racer.lab.rllib`` ships it.
 RLLIB = "rllib"
@@ -617,7 +627,8 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
 def backends_table(
     data: dict[str, list[dict[str, Any]]], summary: dict[str, dict[str, Any]]
 ) -> list[str]:
-    """Each SBX entry beside its SB3 counterpart (``SBX_PAIRS``), where both have runs: the
+    """Each SBX entry beside its SB3 counterpart (``SBX_PAIRS``, ``SBX_VARIANTS``; the SB3
+    entry once), where both have runs: the
     IQM, the median training seconds to 0.95 and 0.99 of the bound, and where the training
     seconds went (medians over the seeds): the env, the learner and its gradient steps per
     second, the evaluations, and the rest (the policy's actions while collecting, the
@@ -634,10 +645,14 @@ def backends_table(
         " training s | env s | learner s | gradient steps/s | evaluations s | rest s |",
         "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for sbx, sb3 in SBX_PAIRS.items():
+    shown: set[str] = set()
+    for sbx, sb3 in (SBX_PAIRS | SBX_VARIANTS).items():
         if sbx not in data or sb3 not in data:
             continue
         for e in (sb3, sbx):
+            if e in shown:
+                continue
+            shown.add(e)
             runs = [r for r in data[e] if "timing" in r]
             if not runs:
                 rows.append(f"| {e} | | | (no timing in its result files) |||||||||")
@@ -750,7 +765,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             print(f"{', '.join(skipped)}: skipped (the rllib extra is not here)", flush=True)
             entries = [e for e in entries if e not in skipped]
         if importlib.util.find_spec("sbx") is None:
-            skipped = [e for e in entries if e in SBX_PAIRS]
+            skipped = [e for e in entries if e in SBX_PAIRS or e in SBX_VARIANTS]
             print(f"{', '.join(skipped)}: skipped (the sbx extra is not here)", flush=True)
             entries = [e for e in entries if e not in skipped]
     chosen = _seeds(args.seeds) if args.seeds else None
