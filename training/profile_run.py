@@ -35,6 +35,7 @@ class Timers:
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
         self.calls: dict[str, int] = {}
+        self.first: dict[str, float] = {}  # each part's first call (SBX's compiles its jit)
         self._undo: list[Callable[[], None]] = []
         self._inside = 0
 
@@ -48,8 +49,10 @@ class Timers:
             try:
                 return fn(*args, **kwargs)
             finally:
-                timers.seconds[part] = timers.seconds.get(part, 0.0) + time.perf_counter() - t
+                dt = time.perf_counter() - t
+                timers.seconds[part] = timers.seconds.get(part, 0.0) + dt
                 timers.calls[part] = timers.calls.get(part, 0) + 1
+                timers.first.setdefault(part, dt)
 
         setattr(cls, name, timed)
         self._undo.append(lambda: setattr(cls, name, inner))
@@ -76,7 +79,7 @@ def run(backend: str, seed: int, config: str | None, total: int | None) -> dict[
         argv += ["--total-timesteps", str(total)]
     args = train_mod.parse_dataclass(train_mod.Args, argv, train_mod.__doc__)
     cfg = train_mod.load_config(args)
-    train_mod.learner_threads(args.torch_threads, backend_of(cfg))
+    train_mod.learner_threads(args.torch_threads)
     env_kwargs = train_mod._check_config(cfg)
     cls = algorithm_class(cfg["algo"], backend_of(cfg))
     timers = Timers()
@@ -111,6 +114,7 @@ def run(backend: str, seed: int, config: str | None, total: int | None) -> dict[
         "train_seconds": m["train_seconds"],
         "parts": parts,
         "calls": timers.calls,
+        "first_update_seconds": timers.first.get("gradient steps"),
         "rest": rest,
         "gradient_steps": m["timing"]["gradient_steps"],
         "gradient_steps_per_second": m["timing"]["gradient_steps_per_second"],
@@ -144,8 +148,9 @@ def report() -> None:
     runs = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*.json"))]
     head = " | ".join(f"{k} (s, %)" for k in ORDER)
     rows = [
-        f"| run | env steps | training s | {head} | the rest (s, %) | gradient steps/s | machine |",
-        "|---|---:|---:|" + "---:|" * (len(ORDER) + 2) + "---|",
+        f"| run | env steps | learn() s | {head} | the rest (s, %) | first update s |"
+        " gradient steps/s | machine |",
+        "|---|---:|---:|" + "---:|" * (len(ORDER) + 3) + "---|",
     ]
     for r in runs:
         total = r["train_seconds"]
@@ -154,10 +159,11 @@ def report() -> None:
             v = r["parts"].get(k)
             cells.append("-" if v is None else f"{v:.1f} ({100 * v / total:.0f}%)")
         m = r["machine"]
+        first = "-" if r.get("first_update_seconds") is None else f"{r['first_update_seconds']:.2f}"
         rows.append(
             f"| {r['algo']}, {r['backend']}, seed {r['seed']} | {r['total_timesteps']:,} | "
             f"{total:.0f} | {' | '.join(cells)} | {r['rest']:.1f} ({100 * r['rest'] / total:.0f}%) "
-            f"| {r['gradient_steps_per_second']:.0f} | {m['cpu']}, {m['cores']} cores |"
+            f"| {first} | {r['gradient_steps_per_second']:.0f} | {m['cpu']}, {m['cores']} cores |"
         )
     fill_page(PAGE, {"learner-profile": "\n".join(rows)})
     print(f"wrote {PAGE}")

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -363,12 +362,11 @@ def run_one(
     """Trains one (entry, seed) of the grid and writes its result file; returns the path."""
     if GRID[entry][0] == RLLIB:
         return run_one_rllib(entry, seed, results, runs_dir)
-    from roller_racer.lab.agents import backend_of
     from roller_racer.lab.train import _check_config, learner_threads, train
 
+    learner_threads(1)
     config = GRID[entry][0]
     cfg = entry_config(entry, seed, overrides)
-    learner_threads(1, backend_of(cfg))  # (before JAX is imported, for the sbx backend)
     algo = cfg["algo"]
     env_kwargs = _check_config(cfg)
     kx = bound_of(env_kwargs)
@@ -826,10 +824,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
         # (forked: nothing has run in this process yet, and a run sees what a test patched;
         # but JAX, which the check of an SBX entry started here, does not survive a fork:
-        # those grids start their runs afresh)
+        # a grid with SBX runs starts its runs afresh)
         rest = (args.runs_dir, args.set, args.robustness_vehicles)
         context = None
-        if "jax" in sys.modules:
+        if any(
+            e not in rllib_entries and entry_config(e, 0, args.set).get("backend") == "sbx"
+            for e in {e for e, _ in todo}
+        ):
             import multiprocessing
 
             context = multiprocessing.get_context("spawn")

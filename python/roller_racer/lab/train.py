@@ -16,8 +16,6 @@ history, the wall time and the env's share of it).
 from __future__ import annotations
 
 import json
-import os
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -94,7 +92,7 @@ class Args:
     progress_bar: bool = True
     """show SB3's progress bar"""
     torch_threads: int = 1
-    """the learner's threads, torch's or XLA's (small MLPs run fastest on one)"""
+    """torch's threads (small MLPs run fastest on one)"""
     backend: str | None = None
     """sb3 (PyTorch) or sbx (JAX: SBX, the sbx extra; ppo, sac, td3, tqc and crossq);
     default: the config's backend, else sb3"""
@@ -583,14 +581,12 @@ def check_sbx(cfg: dict[str, Any]) -> None:
         )
 
 
-def learner_threads(n: int, backend: str) -> None:
-    """The learner's threads: torch's, or for the sbx backend XLA's (one: XLA's CPU client
-    runs single-threaded, set before JAX is first imported; more: its own default)."""
+def learner_threads(n: int) -> None:
+    """The learner's threads: torch's. JAX's (the sbx backend) keep XLA's default: one
+    thread of XLA's CPU runtime (``--xla_cpu_multi_thread_eigen=false``) ran SAC's updates
+    no faster, alone (1,102 against 1,097 gradient steps/s) or two runs at once (756-769
+    against 798-814; docs/performance.md)."""
     torch.set_num_threads(n)
-    if backend == "sbx" and n == 1 and "jax" not in sys.modules:
-        flags = os.environ.get("XLA_FLAGS", "")
-        one = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-        os.environ["XLA_FLAGS"] = f"{flags} {one}".strip()
 
 
 class LearnerTimer(BaseCallback):
@@ -697,7 +693,7 @@ def main(argv: list[str] | None = None) -> Path:
     args = parse_dataclass(Args, argv, __doc__)
     cfg = load_config(args)
     output_dir(args.runs_dir, "--runs-dir")
-    learner_threads(args.torch_threads, backend_of(cfg))
+    learner_threads(args.torch_threads)
     env_kwargs = _check_config(cfg)
     run_name = args.run_name or (
         f"{env_id_of(cfg)}__{args.exp_name}__{cfg['algo']}__{args.seed}__{int(time.time())}"
