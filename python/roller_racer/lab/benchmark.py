@@ -617,9 +617,52 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     }
     if "<!-- benchmark-backends -->" in report.read_text():  # (a page that asks for it)
         bodies["benchmark-backends"] = "\n".join(backends_table(data, summary))
+        if backends_figure(data, figs / "pairs.png"):
+            bodies["benchmark-backends-plot"] = (
+                f"![each SBX entry beside its SB3 pair, over training seconds]({name}/pairs.png)"
+            )
     fill_page(report, bodies)
     print(f"wrote {report} and {figs}/*.png")
     return summary
+
+
+def backends_figure(data: dict[str, list[dict[str, Any]]], path: Path) -> bool:
+    """One panel per pair of ``SBX_PAIRS`` and ``SBX_VARIANTS`` with runs on both sides: each
+    entry's IQM score over training seconds (evaluations excluded), with its 95% interval,
+    as the report's other curves. False where there is no pair to draw."""
+    import matplotlib.pyplot as plt
+    from rliable import library as rly
+
+    pairs = [(b, a) for a, b in (SBX_PAIRS | SBX_VARIANTS).items() if a in data and b in data]
+    if not pairs:
+        return False
+    cols = min(3, len(pairs))
+    rows = -(-len(pairs) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3 * rows), squeeze=False)
+    for ax in axes.flat[len(pairs) :]:
+        ax.set_visible(False)
+    for ax, (sb3, sbx) in zip(axes.flat, pairs, strict=False):
+        for e in (sb3, sbx):
+            runs = data[e]
+            first = max(r["evaluations"][0]["train_seconds"] for r in runs)
+            top = min(r["evaluations"][-1]["train_seconds"] for r in runs)
+            grid = np.linspace(first, max(first, top), 40)
+            with _bootstrap_seed():
+                est, ci = rly.get_interval_estimates(
+                    {e: _curves(runs, "train_seconds", grid)}, iqm_columns, reps=300
+                )
+            ax.plot(grid, est[e], label=f"{e} ({runs[0].get('backend', 'sb3')})")
+            ax.fill_between(grid, ci[e][0], ci[e][1], alpha=0.2)
+        ax.axhline(0.95, color="gray", lw=0.8, ls="--")
+        ax.set_ylim(-0.02, 1.05)
+        ax.set_xlabel("training seconds")
+        ax.legend(fontsize=7, loc="lower right")
+    for row in axes:
+        row[0].set_ylabel("IQM score")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
 
 
 def backends_table(
