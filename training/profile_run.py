@@ -63,6 +63,7 @@ class Timers:
 
 
 def run(backend: str, seed: int, config: str | None, total: int | None) -> dict[str, Any]:
+    import torch
     from stable_baselines3.common.buffers import ReplayBuffer
     from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.logger import Logger
@@ -79,8 +80,8 @@ def run(backend: str, seed: int, config: str | None, total: int | None) -> dict[
         argv += ["--total-timesteps", str(total)]
     args = train_mod.parse_dataclass(train_mod.Args, argv, train_mod.__doc__)
     cfg = train_mod.load_config(args)
-    train_mod.learner_threads(args.torch_threads)
     env_kwargs = train_mod._check_config(cfg)
+    torch.set_num_threads(args.torch_threads)
     cls = algorithm_class(cfg["algo"], backend_of(cfg))
     timers = Timers()
     timers.wrap(cls, "train", "gradient steps")

@@ -37,7 +37,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -362,9 +361,11 @@ def run_one(
     """Trains one (entry, seed) of the grid and writes its result file; returns the path."""
     if GRID[entry][0] == RLLIB:
         return run_one_rllib(entry, seed, results, runs_dir)
-    from roller_racer.lab.train import _check_config, learner_threads, train
+    import torch
 
-    learner_threads(1)
+    from roller_racer.lab.train import _check_config, train
+
+    torch.set_num_threads(1)
     config = GRID[entry][0]
     cfg = entry_config(entry, seed, overrides)
     algo = cfg["algo"]
@@ -523,18 +524,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     ):
         fig, ax = plt.subplots(figsize=(6, 4))
         for e, runs in data.items():
-            first = max(r["evaluations"][0][key] for r in runs)
-            top = min(r["evaluations"][-1][key] for r in runs)
-            grid = np.linspace(first, max(first, top), 40)
-            curves = _curves(runs, key, grid)
-            with _bootstrap_seed():
-                est, ci = rly.get_interval_estimates(
-                    {e: curves},
-                    iqm_columns,
-                    reps=300,
-                )
-            ax.plot(grid, est[e], label=e)
-            ax.fill_between(grid, ci[e][0], ci[e][1], alpha=0.2)
+            _iqm_curve(ax, runs, key, e)
         ax.axhline(0.95, color="gray", lw=0.8, ls="--")
         ax.axhline(0.99, color="gray", lw=0.8, ls=":")
         ax.set_xlabel(label)
@@ -626,12 +616,28 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     return summary
 
 
+def _iqm_curve(ax: Any, runs: list[dict[str, Any]], key: str, label: str) -> None:
+    """One entry's IQM score over ``key`` (timesteps or train_seconds) on ``ax``, with its
+    95% interval, from where every run has its first evaluation to where all have their
+    last."""
+    from rliable import library as rly
+
+    first = max(r["evaluations"][0][key] for r in runs)
+    top = min(r["evaluations"][-1][key] for r in runs)
+    grid = np.linspace(first, max(first, top), 40)
+    with _bootstrap_seed():
+        est, ci = rly.get_interval_estimates(
+            {label: _curves(runs, key, grid)}, iqm_columns, reps=300
+        )
+    ax.plot(grid, est[label], label=label)
+    ax.fill_between(grid, ci[label][0], ci[label][1], alpha=0.2)
+
+
 def backends_figure(data: dict[str, list[dict[str, Any]]], path: Path) -> bool:
     """One panel per pair of ``SBX_PAIRS`` and ``SBX_VARIANTS`` with runs on both sides: each
     entry's IQM score over training seconds (evaluations excluded), with its 95% interval,
     as the report's other curves. False where there is no pair to draw."""
     import matplotlib.pyplot as plt
-    from rliable import library as rly
 
     pairs = [(b, a) for a, b in (SBX_PAIRS | SBX_VARIANTS).items() if a in data and b in data]
     if not pairs:
@@ -643,16 +649,8 @@ def backends_figure(data: dict[str, list[dict[str, Any]]], path: Path) -> bool:
         ax.set_visible(False)
     for ax, (sb3, sbx) in zip(axes.flat, pairs, strict=False):
         for e in (sb3, sbx):
-            runs = data[e]
-            first = max(r["evaluations"][0]["train_seconds"] for r in runs)
-            top = min(r["evaluations"][-1]["train_seconds"] for r in runs)
-            grid = np.linspace(first, max(first, top), 40)
-            with _bootstrap_seed():
-                est, ci = rly.get_interval_estimates(
-                    {e: _curves(runs, "train_seconds", grid)}, iqm_columns, reps=300
-                )
-            ax.plot(grid, est[e], label=f"{e} ({runs[0].get('backend', 'sb3')})")
-            ax.fill_between(grid, ci[e][0], ci[e][1], alpha=0.2)
+            label = f"{e} ({data[e][0].get('backend', 'sb3')})"
+            _iqm_curve(ax, data[e], "train_seconds", label)
         ax.axhline(0.95, color="gray", lw=0.8, ls="--")
         ax.set_ylim(-0.02, 1.05)
         ax.set_xlabel("training seconds")
@@ -669,14 +667,13 @@ def backends_table(
     data: dict[str, list[dict[str, Any]]], summary: dict[str, dict[str, Any]]
 ) -> list[str]:
     """Each SBX entry beside its SB3 counterpart (``SBX_PAIRS``, ``SBX_VARIANTS``; the SB3
-    entry once), where both have runs: the
-    IQM, the median training seconds to 0.95 and 0.99 of the bound, and where the training
-    seconds went (medians over the seeds): the env, the learner and its gradient steps per
-    second, the evaluations, and the rest (the policy's actions while collecting, the
-    buffers, SB3's loop and logging)."""
+    entry once), where both have runs: the IQM, the median training seconds to 0.95 and
+    0.99 of the bound, and where the training seconds went (medians over the seeds): the
+    env, the learner and its gradient steps per second, the evaluations, and the rest (the
+    policy's actions while collecting, the buffers, SB3's loop and logging)."""
 
-    def med(runs: list[dict[str, Any]], f: Callable[[dict[str, Any]], float]) -> float:
-        return float(np.median([f(r) for r in runs]))
+    def med(values: list[float]) -> float:
+        return float(np.median(values))
 
     def fmt(v: float | None) -> str:
         return "not reached" if v is None else f"{v:.0f}"
@@ -700,19 +697,14 @@ def backends_table(
                 continue
             s = summary[e]
             t = [r["timing"] for r in runs]
-            train = med(runs, lambda r: r["train_seconds"])
-            env = float(np.median([x["env_seconds"] for x in t]))
-            learner = float(np.median([x["learner_seconds"] for x in t]))
-            rate = float(np.median([x["gradient_steps_per_second"] for x in t]))
-            ev = float(np.median([x["eval_seconds"] for x in t]))
+            train = med([r["train_seconds"] for r in runs])
+            keys = ("env_seconds", "learner_seconds", "gradient_steps_per_second", "eval_seconds")
+            env, learner, rate, ev = (med([x[k] for x in t]) for k in keys)
             rest = med(
-                runs,
-                lambda r: (
-                    r["train_seconds"]
-                    - r["timing"]["env_seconds"]
-                    - r["timing"]["learner_seconds"]
-                    - r["timing"]["eval_seconds"]
-                ),
+                [
+                    r["train_seconds"] - x["env_seconds"] - x["learner_seconds"] - x["eval_seconds"]
+                    for r, x in zip(runs, t, strict=True)
+                ]
             )
             rows.append(
                 f"| {e} | {runs[0].get('backend', 'sb3')} | {len(runs)} | {s['iqm']:.3f} "
@@ -827,11 +819,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             f"{', '.join(rllib_entries)}: an RLlib run starts a Ray of its own, not a task "
             "on --ray-address; run it without the flag"
         )
+    backends = {}  # each SB3 entry's backend
     for e in entries:  # every config loads, before any run starts
         if e in rllib_entries:
             rllib_entry_config(e, args.set)
         else:
-            _check_config(entry_config(e, 0, args.set))
+            cfg = entry_config(e, 0, args.set)
+            _check_config(cfg)
+            backends[e] = cfg["backend"]
     if args.robustness_only:
         for e in entries:
             for done_file in sorted((results / e).glob("seed_*.json")):
@@ -870,10 +865,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         # a grid with SBX runs starts its runs afresh)
         rest = (args.runs_dir, args.set, args.robustness_vehicles)
         context = None
-        if any(
-            e not in rllib_entries and entry_config(e, 0, args.set).get("backend") == "sbx"
-            for e in {e for e, _ in todo}
-        ):
+        if any(backends.get(e) == "sbx" for e, _ in todo):
             import multiprocessing
 
             context = multiprocessing.get_context("spawn")

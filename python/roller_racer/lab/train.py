@@ -48,7 +48,6 @@ from roller_racer.params import check_real
 from roller_racer.sb3 import (
     ALGOS,
     BACKENDS,
-    SBX_ALGOS,
     BoundRewardScale,
     NormalizedPolicy,
     RollerRacerGoalVecEnv,
@@ -92,7 +91,8 @@ class Args:
     progress_bar: bool = True
     """show SB3's progress bar"""
     torch_threads: int = 1
-    """torch's threads (small MLPs run fastest on one)"""
+    """torch threads (small MLPs run fastest on one; JAX, the sbx backend, keeps XLA's own:
+    one thread ran no faster, docs/performance.md)"""
     backend: str | None = None
     """sb3 (PyTorch) or sbx (JAX: SBX, the sbx extra; ppo, sac, td3, tqc and crossq);
     default: the config's backend, else sb3"""
@@ -556,18 +556,18 @@ NAMED_POLICIES = ("MlpPolicy", "MultiInputPolicy")
 
 def check_sbx(cfg: dict[str, Any]) -> None:
     """A config on the sbx backend: a one-line UserError for what SBX lacks. Its algorithms
-    are ``SBX_ALGOS``; it has no gSDE (SBX's PPO ignores ``use_sde``, its SAC keeps the
-    flag only for SB3's API), and its policies are its own MLPs, so a PyTorch policy class
-    (the mirror policies, the goal task's) cannot train there. n-step returns and
-    ``replay_buffer_class`` are SB3's buffers, which SBX's off-policy algorithms share
+    are ``roller_racer.sb3.SBX_ALGOS``; it has no gSDE (SBX's PPO ignores ``use_sde``, its
+    SAC keeps the flag only for SB3's API), and its policies are its own MLPs, so a PyTorch
+    policy class (the mirror policies, the goal task's) cannot train there. n-step returns
+    and ``replay_buffer_class`` are SB3's buffers, which SBX's off-policy algorithms share
     (their targets read the buffer's discounts), so they are kept."""
     if backend_of(cfg) != "sbx":
         return
     algo = cfg["algo"]
-    if algo not in SBX_ALGOS:
-        raise UserError(
-            f"{algo} has no SBX counterpart: the sbx backend trains {', '.join(SBX_ALGOS)}"
-        )
+    try:  # (its own errors: an algorithm SBX has not, no sbx-rl)
+        algorithm_class(algo, "sbx")
+    except ValueError as e:
+        raise UserError(str(e)) from None
     if (cfg.get("hyperparams") or {}).get("use_sde"):
         raise UserError(
             f"hyperparams.use_sde: SBX's {algo} has no gSDE (state-dependent exploration); "
@@ -579,14 +579,6 @@ def check_sbx(cfg: dict[str, Any]) -> None:
             f"policy {policy}: a PyTorch policy class, which SBX cannot train; the sbx "
             f"backend takes {' or '.join(NAMED_POLICIES)}"
         )
-
-
-def learner_threads(n: int) -> None:
-    """The learner's threads: torch's. JAX's (the sbx backend) keep XLA's default: one
-    thread of XLA's CPU runtime (``--xla_cpu_multi_thread_eigen=false``) ran SAC's updates
-    no faster, alone (1,102 against 1,097 gradient steps/s) or two runs at once (756-769
-    against 798-814; docs/performance.md)."""
-    torch.set_num_threads(n)
 
 
 class LearnerTimer(BaseCallback):
@@ -693,8 +685,8 @@ def main(argv: list[str] | None = None) -> Path:
     args = parse_dataclass(Args, argv, __doc__)
     cfg = load_config(args)
     output_dir(args.runs_dir, "--runs-dir")
-    learner_threads(args.torch_threads)
     env_kwargs = _check_config(cfg)
+    torch.set_num_threads(args.torch_threads)
     run_name = args.run_name or (
         f"{env_id_of(cfg)}__{args.exp_name}__{cfg['algo']}__{args.seed}__{int(time.time())}"
     )
