@@ -152,6 +152,102 @@ def test_a_backend_that_is_not_one_is_refused_where_it_is_given(tmp_path):
         agents.zoo_file(config("sac", "sbx"), "sac.yaml")
 
 
+def dense_layers(params) -> dict:
+    """A flax parameter tree's dense layers: {path: (kernel, bias)}."""
+    out = {}
+
+    def walk(node, path):
+        if "kernel" in node:
+            out[path] = (np.asarray(node["kernel"]), np.asarray(node["bias"]))
+            return
+        for k, v in node.items():
+            if hasattr(v, "items"):
+                walk(v, (*path, k))
+
+    walk(params, ())
+    return out
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac", "crossq"])
+def test_init_torch_draws_each_dense_layer_as_torchs_linear_does(tmp_path, algo):
+    """``init: torch``: every dense layer of the actor and the critics uniform within
+    +-1/sqrt(fan_in), which is how torch's own nn.Linear draws (measured here from torch),
+    and the targets a copy; the fan-ins from the spaces and net_arch, not from the model."""
+    import torch as th
+    from flax.training.train_state import TrainState
+
+    from roller_racer.lab.train import make_model
+
+    sets = SBX_SETS[algo] + ",init=torch"
+    cfg = load_config(Args(algo=algo, backend="sbx", num_envs=ENVS, set=sets))
+    cfg["policy_kwargs"]["net_arch"] = [64, 64]
+    _check_config(cfg)
+    venv = RollerRacerVecEnv(ENVS, action_mode="velocity")
+    model = make_model(cfg, venv, tmp_path, seed=3)
+    n_obs, n_act = venv.observation_space.shape[0], venv.action_space.shape[0]
+    torch_bound = {}
+    for fan_in in (n_obs, n_obs + n_act, 64):  # torch's own draw of a layer of each fan-in
+        th.manual_seed(0)
+        w = th.nn.Linear(fan_in, 4096).weight.detach().numpy()
+        torch_bound[fan_in] = (np.abs(w).max(), w.std())
+    states = {k: v for k, v in vars(model.policy).items() if isinstance(v, TrainState)}
+    assert {"actor_state", "qf_state"} <= set(states)
+    seen = set()
+    for name, state in states.items():
+        layers = dense_layers(state.params)
+        assert layers, name
+        for path, (kernel, bias) in layers.items():
+            fan_in = kernel.shape[-2]
+            assert fan_in in torch_bound, (name, path, kernel.shape)
+            seen.add(fan_in)
+            top, std = torch_bound[fan_in]
+            b = 1 / math.sqrt(fan_in)
+            assert top <= b and top > 0.99 * b  # torch's bound is 1/sqrt(fan_in)
+            assert np.abs(kernel).max() <= b and np.abs(bias).max() <= b, (name, path)
+            if kernel.size >= 4096:  # a uniform's spread, as torch's: b / sqrt(3)
+                assert abs(kernel.std() - std) < 0.03 * std, (name, path)
+                assert abs(kernel.std() - b / math.sqrt(3)) < 0.03 * b, (name, path)
+            assert np.abs(bias).max() > 0.5 * b  # drawn, not flax's zeros
+        if hasattr(state, "target_params"):
+            flat = zip(
+                dense_layers(state.params).values(),
+                dense_layers(state.target_params).values(),
+                strict=True,
+            )
+            for (k, b_), (tk, tb) in flat:
+                np.testing.assert_array_equal(k, tk)
+                np.testing.assert_array_equal(b_, tb)
+    assert seen == {n_obs, n_obs + n_act, 64}  # the actor's input, the critics', the hidden
+    if algo == "crossq":  # BatchRenorm's scales start at one, as flax drew them
+        flat = str(jax_paths(states["qf_state"].params))
+        assert "BatchRenorm" in flat
+    before = dense_layers(model.policy.actor_state.params)
+    model.learn(1024)  # the optimiser states still fit: it trains
+    after = dense_layers(model.policy.actor_state.params)
+    assert model._n_updates > 0
+    assert any(not np.array_equal(before[p][0], after[p][0]) for p in before)
+
+
+def jax_paths(tree) -> list:
+    import jax
+
+    return [p for p, _ in jax.tree_util.tree_flatten_with_path(tree)[0]]
+
+
+@pytest.mark.parametrize(
+    ("algo", "backend", "sets", "message"),
+    [
+        ("sac", "sb3", "init=torch", "init torch: an option of the sbx backend"),
+        ("ppo", "sbx", "hyperparams.use_sde=false,init=torch", "policy_kwargs.ortho_init: true"),
+    ],
+)
+def test_init_is_refused_where_it_means_nothing(algo, backend, sets, message):
+    with pytest.raises(UserError, match=message):
+        _check_config(config(algo, backend, sets))
+    with pytest.raises(UserError, match="init must be one of flax, torch, got 'kaiming'"):
+        config("sac", "sbx", "init=kaiming")
+
+
 def test_a_model_file_is_checked_as_its_backend_saves_it(tmp_path):
     """SB3 keeps a policy's weights in policy.pth; SBX pickles its JAX parameters into data
     and writes no policy.pth. Each is checked for its own entries."""
@@ -185,6 +281,14 @@ def test_each_sbx_entry_is_its_sb3_entry_on_the_other_backend():
     a = benchmark.entry_config("ppo-v1-sbx-ortho", 3)
     assert a["policy_kwargs"].pop("ortho_init") is True
     assert a == benchmark.entry_config(benchmark.SBX_VARIANTS["ppo-v1-sbx-ortho"] + "-sbx", 3)
+    # or starts the networks as SB3's do
+    for entry, sb3_entry in benchmark.SBX_VARIANTS.items():
+        if entry.endswith("-torchinit"):
+            a = benchmark.entry_config(entry, 3)
+            assert a.pop("init") == "torch"
+            assert a == benchmark.entry_config(entry.removesuffix("-torchinit"), 3)
+            assert benchmark.SBX_PAIRS[entry.removesuffix("-torchinit")] == sb3_entry
+            _check_config(benchmark.entry_config(entry, 0))
 
 
 def test_a_grid_of_an_sbx_entry_runs_its_runs_afresh_and_records_the_backend(tmp_path):

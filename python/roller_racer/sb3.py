@@ -662,6 +662,62 @@ def is_jax_policy(policy: Any) -> bool:
     return hasattr(policy, "actor_state") and hasattr(policy, "select_action")
 
 
+#: How an SBX model's networks start (a config's ``init``, the sbx backend's off-policy
+#: algorithms): ``flax``, SBX's own (flax's Dense: LeCun-normal kernels, zero biases), or
+#: ``torch``, PyTorch's ``nn.Linear`` default (kernel and bias uniform within
+#: +-1/sqrt(fan_in)), which is how SB3's SAC, TD3, TQC and CrossQ networks start.
+INITS = ("flax", "torch")
+
+
+def _torch_drawn(params: Any, rng: np.random.Generator) -> Any:
+    """``params`` (a flax parameter tree) with each dense layer's kernel and bias drawn
+    uniform within +-1/sqrt(fan_in), fan_in the kernel's next-to-last axis (a vmapped
+    critic's kernels have the critics first); the other leaves as they are."""
+    import jax
+    import jax.numpy as jnp
+
+    def layer(path: tuple[Any, ...]) -> tuple[Any, ...]:
+        return tuple(getattr(k, "key", k) for k in path[:-1])
+
+    flat = jax.tree_util.tree_flatten_with_path(params)[0]
+    fan_in = {layer(p): int(x.shape[-2]) for p, x in flat if getattr(p[-1], "key", 0) == "kernel"}
+
+    def redraw(path: tuple[Any, ...], leaf: Any) -> Any:
+        n = fan_in.get(layer(path))
+        if getattr(path[-1], "key", None) not in ("kernel", "bias") or n is None:
+            return leaf
+        b = 1.0 / np.sqrt(n)
+        return jnp.asarray(rng.uniform(-b, b, leaf.shape), dtype=leaf.dtype)
+
+    return jax.tree_util.tree_map_with_path(redraw, params)
+
+
+def torch_init(policy: Any, seed: int) -> None:
+    """Redraws every dense layer of an SBX policy as PyTorch's ``nn.Linear`` draws it: the
+    kernel and the bias uniform within +-1/sqrt(fan_in), from a NumPy stream of ``seed``.
+    Each of the policy's flax train states (the actor's, the critics') gets the new
+    parameters, and its target parameters, where it has them, a copy of them, as SB3's
+    targets start. Anything else in the parameters (CrossQ's BatchRenorm scales and
+    offsets) is left as flax drew it. The containers keep their types, so the optimiser
+    states built for them still fit."""
+    import jax
+    import jax.numpy as jnp
+    from flax.training.train_state import TrainState
+
+    rng = np.random.default_rng(seed)
+    for name in sorted(vars(policy)):
+        state = getattr(policy, name)
+        if not isinstance(state, TrainState):
+            continue
+        params = _torch_drawn(state.params, rng)
+        if hasattr(state, "target_params"):
+            targets = jax.tree_util.tree_map(jnp.copy, params)
+            state = state.replace(params=params, target_params=targets)
+        else:
+            state = state.replace(params=params)
+        setattr(policy, name, state)
+
+
 #: The algorithms of ``roller-racer train``: SB3's, and sb3-contrib's (the ``benchmark`` extra).
 ALGOS = ("ppo", "a2c", "sac", "td3", "tqc", "crossq", "ppo_lstm")
 #: The learners a config can train with: ``sb3`` (PyTorch: SB3 and sb3-contrib) and ``sbx``

@@ -266,12 +266,14 @@ def check_tables(cfg: dict[str, Any], where: Path | str) -> dict[str, Any]:
     for key in ("algo", "policy"):
         if cfg.get(key) is not None and not isinstance(cfg[key], str):
             raise UserError(f"{where}: {key} must be a string, got {cfg[key]!r}")
-    from roller_racer.sb3 import BACKENDS
+    from roller_racer.sb3 import BACKENDS, INITS
 
     if cfg.get("backend") is not None and cfg["backend"] not in BACKENDS:
         raise UserError(
             f"{where}: backend must be one of {', '.join(BACKENDS)}, got {cfg['backend']!r}"
         )
+    if cfg.get("init") is not None and cfg["init"] not in INITS:
+        raise UserError(f"{where}: init must be one of {', '.join(INITS)}, got {cfg['init']!r}")
     return cfg
 
 

@@ -177,6 +177,12 @@ GRID: dict[str, tuple[Any, ...]] = {
     "td3-sbx": ("td3.yaml", 5, 10_000, "backend=sbx"),
     "tqc-sbx": ("tqc.yaml", 5, 10_000, "backend=sbx"),
     "crossq-v4-sbx": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx"),
+    # the same with SB3's initialisation (init: torch, PyTorch's nn.Linear default) in place
+    # of flax's, whose first actions are 3.5 times as large
+    "sac-sbx-torchinit": ("sac.yaml", 5, 10_000, "backend=sbx,init=torch"),
+    "td3-sbx-torchinit": ("td3.yaml", 5, 10_000, "backend=sbx,init=torch"),
+    "tqc-sbx-torchinit": ("tqc.yaml", 5, 10_000, "backend=sbx,init=torch"),
+    "crossq-v4-sbx-torchinit": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx,init=torch"),
 }
 #: each SBX entry's SB3 counterpart: the same config and overrides on the other backend
 SBX_PAIRS = {
@@ -187,7 +193,13 @@ SBX_PAIRS = {
     "crossq-v4-sbx": "crossq-v4",
 }
 #: SBX entries that change an SBX setting of their pair, and the SB3 entry they stand beside
-SBX_VARIANTS = {"ppo-v1-sbx-ortho": "ppo-v1"}
+SBX_VARIANTS = {
+    "ppo-v1-sbx-ortho": "ppo-v1",
+    "sac-sbx-torchinit": "sac",
+    "td3-sbx-torchinit": "td3",
+    "tqc-sbx-torchinit": "tqc",
+    "crossq-v4-sbx-torchinit": "crossq-v4",
+}
 #: The config column of an RLlib entry (``run_one_rllib``): RLlib's PPO as
 #: ``roller_racer.lab.rllib`` ships it.
 RLLIB = "rllib"

@@ -54,6 +54,7 @@ from roller_racer.sb3 import (
     RollerRacerVecEnv,
     TimedVecEnv,
     algorithm_class,
+    torch_init,
 )
 from roller_racer.tasks import GOAL_TASKS, TASKS
 
@@ -561,9 +562,20 @@ def check_sbx(cfg: dict[str, Any]) -> None:
     policy class (the mirror policies, the goal task's) cannot train there. n-step returns
     and ``replay_buffer_class`` are SB3's buffers, which SBX's off-policy algorithms share
     (their targets read the buffer's discounts), so they are kept."""
+    algo = cfg["algo"]
+    if cfg.get("init") is not None:
+        if backend_of(cfg) != "sbx":
+            raise UserError(
+                f"init {cfg['init']}: an option of the sbx backend (the sb3 backend's "
+                "networks start as PyTorch draws them)"
+            )
+        if algo == "ppo":
+            raise UserError(
+                "init: SB3's PPO starts from orthogonal weights, which SBX's PPO draws with "
+                "policy_kwargs.ortho_init: true (init is for the off-policy algorithms)"
+            )
     if backend_of(cfg) != "sbx":
         return
-    algo = cfg["algo"]
     try:  # (its own errors: an algorithm SBX has not, no sbx-rl)
         algorithm_class(algo, "sbx")
     except ValueError as e:
@@ -626,7 +638,7 @@ def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> A
         hyper["action_noise"] = NormalActionNoise(np.zeros(1), sigma * np.ones(1))
     if "replay_buffer_class" in hyper:  # by name, as rl-zoo3 writes it
         hyper["replay_buffer_class"] = replay_buffer_class(hyper)
-    return cls(
+    model = cls(
         policy_of(cfg),
         venv,
         seed=seed,
@@ -637,6 +649,9 @@ def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> A
         policy_kwargs=dict(cfg.get("policy_kwargs") or {}),
         **hyper,
     )
+    if cfg.get("init") == "torch":  # (sbx only: check_sbx)
+        torch_init(model.policy, seed)
+    return model
 
 
 def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
