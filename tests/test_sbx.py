@@ -26,6 +26,7 @@ from roller_racer.sb3 import RollerRacerVecEnv, algorithm_class  # noqa: E402
 # a budget in which the off-policy ones train: 2 envs, updates from 512 steps on
 SBX_SETS = {
     "ppo": "hyperparams.use_sde=false",
+    "ppo-gsde": "",  # the default config: gSDE, which the sbx backend ports to SBX's PPO
     "sac": "hyperparams.learning_starts=512",
     "td3": "hyperparams.learning_starts=512",
     "tqc": "hyperparams.learning_starts=512",
@@ -34,9 +35,10 @@ SBX_SETS = {
 STEPS, ENVS = 2048, 2
 
 
-def train(tmp_path: Path, algo: str, backend: str, name: str = "short") -> Path:
+def train(tmp_path: Path, case: str, backend: str, name: str = "short") -> Path:
+    algo = case.split("-")[0]
     argv = ["--algo", algo, "--backend", backend, "--total-timesteps", str(STEPS)]
-    argv += ["--num-envs", str(ENVS), "--set", SBX_SETS[algo], "--runs-dir", str(tmp_path)]
+    argv += ["--num-envs", str(ENVS), "--set", SBX_SETS[case], "--runs-dir", str(tmp_path)]
     argv += ["--run-name", name, "--no-progress-bar"]
     return importlib.import_module("roller_racer.lab.train").main(argv)
 
@@ -57,17 +59,20 @@ def gradient_steps(cfg: dict) -> int:
     return trained * h["gradient_steps"]
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc", "crossq"])
-def test_each_sbx_algorithm_trains_a_run_that_loads_and_drives(tmp_path, algo):
+@pytest.mark.parametrize("case", ["ppo", "ppo-gsde", "sac", "td3", "tqc", "crossq"])
+def test_each_sbx_algorithm_trains_a_run_that_loads_and_drives(tmp_path, case):
+    algo = case.split("-")[0]
     if algo in ("tqc", "crossq"):
         need("sb3_contrib")  # (the SB3 side of the benchmark's pairs; SBX has its own)
-    run = train(tmp_path, algo, "sbx")
+    run = train(tmp_path, case, "sbx")
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     metrics = json.loads((run / "metrics.json").read_text())
     assert cfg["backend"] == metrics["backend"] == "sbx"
     assert metrics["timing"]["gradient_steps"] == gradient_steps(cfg) > 0
     model = algorithm_class(algo, "sbx").load(run / "model.zip")
     assert type(model).__module__.startswith("sbx.")
+    gsde = type(model.policy).__name__ == "GsdePPOPolicy"
+    assert gsde == bool(cfg["hyperparams"].get("use_sde")) == (case == "ppo-gsde")
     assert model.num_timesteps == metrics["total_timesteps"] >= STEPS
     if algo != "ppo":  # n-step returns: SB3's buffer, whose discounts SBX's targets read
         assert model.n_steps == 16 and type(model.replay_buffer).__name__ == "NStepReplayBuffer"
@@ -114,7 +119,7 @@ def config(algo: str, backend: str, sets: str | None = None) -> dict:
 @pytest.mark.parametrize(
     ("algo", "sets", "message"),
     [
-        ("ppo", None, "hyperparams.use_sde: SBX's ppo has no gSDE"),
+        ("tqc", "hyperparams.use_sde=true", "hyperparams.use_sde: SBX's tqc has no gSDE"),
         ("sac", "hyperparams.use_sde=true", "hyperparams.use_sde: SBX's sac has no gSDE"),
         ("crossq", None, "policy roller_racer.policies.MirrorCrossQPolicy: a PyTorch policy"),
         ("a2c", None, "a2c has no SBX counterpart: the sbx backend trains ppo, sac, td3"),
@@ -126,7 +131,7 @@ def test_what_sbx_lacks_is_a_one_line_error_of_the_config_check(algo, sets, mess
     with pytest.raises(UserError) as e:
         _check_config(cfg)
     assert message in str(e.value) and "\n" not in str(e.value)
-    if algo in ("crossq", "ppo_lstm"):
+    if algo in ("tqc", "crossq", "ppo_lstm"):
         need("sb3_contrib")
     _check_config(config(algo, "sb3", sets))  # on SB3 the same config is sound
 

@@ -161,9 +161,11 @@ GRID: dict[str, tuple[Any, ...]] = {
         10_000,
         CROSSQ_V4 + ",hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
     ),
-    # the same configs on the JAX backend (SBX, issue #31), each beside its SB3 entry: SBX has
-    # no gSDE, so PPO's pair is ppo-v1 (Gaussian noise), and no mirror policy, so CrossQ's
-    # is crossq-v4 (CrossQ's own actor on normalised observations)
+    # the same configs on the JAX backend (SBX, issue #31), each beside its SB3 entry. SBX has
+    # no mirror policy, so CrossQ's pair is crossq-v4 (CrossQ's own actor on normalised
+    # observations). The default PPO config (gSDE, which the sbx backend ports to SBX's PPO:
+    # roller_racer.jax_policies) and ppo-v1 (Gaussian noise, SBX's own PPO policy) both run
+    "ppo-sbx": ("ppo.yaml", 10, 25_000, "backend=sbx"),
     "ppo-v1-sbx": ("ppo.yaml", 5, 25_000, GRID_PPO_V1 + ",backend=sbx"),
     # SBX's PPO initialises its action layer orthogonally at scale 0.01 only with ortho_init,
     # which SB3's PPO does by default (SBX's default: flax's own init everywhere)
@@ -186,6 +188,7 @@ GRID: dict[str, tuple[Any, ...]] = {
 }
 #: each SBX entry's SB3 counterpart: the same config and overrides on the other backend
 SBX_PAIRS = {
+    "ppo-sbx": "ppo",
     "ppo-v1-sbx": "ppo-v1",
     "sac-sbx": "sac",
     "td3-sbx": "td3",

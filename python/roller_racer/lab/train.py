@@ -557,11 +557,14 @@ NAMED_POLICIES = ("MlpPolicy", "MultiInputPolicy")
 
 def check_sbx(cfg: dict[str, Any]) -> None:
     """A config on the sbx backend: a one-line UserError for what SBX lacks. Its algorithms
-    are ``roller_racer.sb3.SBX_ALGOS``; it has no gSDE (SBX's PPO ignores ``use_sde``, its
-    SAC keeps the flag only for SB3's API), and its policies are its own MLPs, so a PyTorch
-    policy class (the mirror policies, the goal task's) cannot train there. n-step returns
-    and ``replay_buffer_class`` are SB3's buffers, which SBX's off-policy algorithms share
-    (their targets read the buffer's discounts), so they are kept."""
+    are ``roller_racer.sb3.SBX_ALGOS``; its off-policy algorithms have no gSDE (SBX's SAC
+    keeps the flag only for SB3's API; PPO's is ported here, ``roller_racer.jax_policies``,
+    and ``make_model`` gives a PPO config with ``use_sde`` that policy), and its policies
+    are its own MLPs, so a PyTorch policy class (the mirror policies, the goal task's)
+    cannot train there. n-step returns and ``replay_buffer_class`` are SB3's buffers, which
+    SBX's off-policy algorithms share (their targets read the buffer's discounts), so they
+    are kept. ``init`` (``roller_racer.sb3.INITS``) is the sbx backend's, for the off-policy
+    algorithms."""
     algo = cfg["algo"]
     if cfg.get("init") is not None:
         if backend_of(cfg) != "sbx":
@@ -580,7 +583,7 @@ def check_sbx(cfg: dict[str, Any]) -> None:
         algorithm_class(algo, "sbx")
     except ValueError as e:
         raise UserError(str(e)) from None
-    if (cfg.get("hyperparams") or {}).get("use_sde"):
+    if (cfg.get("hyperparams") or {}).get("use_sde") and algo != "ppo":
         raise UserError(
             f"hyperparams.use_sde: SBX's {algo} has no gSDE (state-dependent exploration); "
             "set it false for the sbx backend"
@@ -638,8 +641,13 @@ def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> A
         hyper["action_noise"] = NormalActionNoise(np.zeros(1), sigma * np.ones(1))
     if "replay_buffer_class" in hyper:  # by name, as rl-zoo3 writes it
         hyper["replay_buffer_class"] = replay_buffer_class(hyper)
+    policy = policy_of(cfg)
+    if backend_of(cfg) == "sbx" and cfg["algo"] == "ppo" and hyper.get("use_sde"):
+        from roller_racer.jax_policies import GsdePPOPolicy  # SB3's gSDE, ported to SBX
+
+        policy = GsdePPOPolicy
     model = cls(
-        policy_of(cfg),
+        policy,
         venv,
         seed=seed,
         device="cpu",

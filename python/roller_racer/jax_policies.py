@@ -1,0 +1,193 @@
+"""A policy the sbx backend adds to SBX: PPO with gSDE, as SB3's PPO has it (JAX: the ``sbx``
+extra; imported only by that backend).
+
+SBX's PPO takes ``use_sde`` but keeps its plain Gaussian: with the flag it holds one noise
+draw per env for the rollout, a constant offset, not a noise that is a function of the
+state. ``GsdePPOPolicy`` is SB3's generalised state-dependent exploration
+(``stable_baselines3.common.distributions.StateDependentNoiseDistribution`` with SB3's
+defaults: ``full_std``, no ``expln``, features not learned through the noise):
+
+- the actor's last hidden layer ``z`` (after its activation) is the noise's input, and a
+  learned ``log_std`` matrix (hidden width x actions, from ``log_std_init``) its scale;
+- each env draws an exploration matrix ``E`` with entries ``N(0, exp(log_std)**2)`` at each
+  rollout's start (and every ``sde_sample_freq`` steps, where set), and acts ``mu(s) + z(s) E``:
+  within a rollout the noise is a fixed function of the state;
+- the probability of an action is the Gaussian with mean ``mu(s)`` and variance
+  ``(z(s)**2) @ exp(log_std)**2`` (+ 1e-6), ``z`` held constant for the gradient, so PPO's
+  ratio and entropy are SB3's.
+
+The draw of ``E`` rides on SBX's own noise key, which its rollout loop keeps fixed between
+``reset_noise`` calls when ``use_sde`` is set: the matrices are drawn from it inside the
+jitted step, so each step of a rollout finds the same ones.
+
+``ortho_init`` (true by default, as in SB3's PPO) starts the layers as SB3's do: hidden
+layers orthogonal with gain sqrt(2), the action layer 0.01, the value layer 1, biases zero
+(SBX's own ``ortho_init`` sets only the action layer).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import tensorflow_probability.substrates.jax as tfp
+from sbx.common.policies import Flatten
+from sbx.ppo.policies import PPOPolicy
+
+tfd = tfp.distributions
+
+#: SB3's StateDependentNoiseDistribution adds this to the variance
+EPSILON = 1e-6
+
+
+def _init(ortho: bool, gain: float) -> dict[str, Any]:
+    if not ortho:
+        return {}
+    return {"kernel_init": nn.initializers.orthogonal(gain), "bias_init": nn.initializers.zeros}
+
+
+class GsdeActor(nn.Module):
+    """The actor: an MLP to the action mean, and the gSDE scale over its last hidden layer.
+    Called, it returns the actions' distribution (what SBX's PPO update asks of an actor);
+    ``parts`` returns the mean, the last hidden layer and ``log_std``."""
+
+    action_dim: int
+    net_arch: Sequence[int]
+    log_std_init: float = 0.0
+    activation_fn: Callable[[jnp.ndarray], jnp.ndarray] = nn.tanh
+    ortho_init: bool = True
+    # what SBX's PPOPolicy.build passes every actor class
+    features_extractor: Any = None
+    features_dim: int = 512
+
+    def setup(self) -> None:
+        if not self.net_arch:
+            raise ValueError("gSDE's noise reads the actor's last hidden layer: net_arch is empty")
+        if self.features_extractor is not None:
+            raise ValueError("the gSDE policy takes vector observations (no features extractor)")
+        self.flatten = Flatten()
+        self.hidden = [nn.Dense(n, **_init(self.ortho_init, math.sqrt(2))) for n in self.net_arch]
+        self.action_net = nn.Dense(self.action_dim, **_init(self.ortho_init, 0.01))
+        self.log_std = self.param(
+            "log_std",
+            nn.initializers.constant(self.log_std_init),
+            (self.net_arch[-1], self.action_dim),
+        )
+
+    def get_std(self) -> jnp.ndarray:
+        return jnp.exp(self.log_std)
+
+    def parts(self, x: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+        x = self.flatten(x)
+        for layer in self.hidden:
+            x = self.activation_fn(layer(x))
+        return self.action_net(x), x, self.log_std
+
+    def __call__(self, x: jnp.ndarray) -> tfd.Distribution:  # type: ignore[name-defined]
+        mean, latent, log_std = self.parts(x)
+        return distribution(mean, latent, log_std)
+
+
+def distribution(mean: jnp.ndarray, latent: jnp.ndarray, log_std: jnp.ndarray) -> Any:
+    """The Gaussian of the actions: mean ``mean``, variance ``latent**2 @ exp(log_std)**2``
+    plus EPSILON, the latent held constant for the gradient (SB3's ``learn_features=False``)."""
+    latent = jax.lax.stop_gradient(latent)
+    variance = (latent**2) @ (jnp.exp(log_std) ** 2)
+    return tfd.MultivariateNormalDiag(loc=mean, scale_diag=jnp.sqrt(variance + EPSILON))
+
+
+def exploration_noise(latent: jnp.ndarray, log_std: jnp.ndarray, key: jax.Array) -> jnp.ndarray:
+    """Each row's noise ``z E``, ``E`` the row's exploration matrix drawn from ``key``: entries
+    ``N(0, exp(log_std)**2)``, one matrix per row (env), the same for the same key."""
+    n = latent.shape[0]
+    matrices = jax.random.normal(key, (n, *log_std.shape)) * jnp.exp(log_std)
+    return jnp.einsum("bi,bij->bj", latent, matrices)
+
+
+class OrthoCritic(nn.Module):
+    """The value MLP, started as SB3's PPO starts it where ``ortho_init`` is set."""
+
+    net_arch: Sequence[int]
+    activation_fn: Callable[[jnp.ndarray], jnp.ndarray] = nn.tanh
+    ortho_init: bool = True
+    features_extractor: Any = None
+    features_dim: int = 512
+
+    @nn.compact
+    def __call__(self, x: jnp.ndarray) -> jnp.ndarray:
+        x = Flatten()(x)
+        for n in self.net_arch:
+            x = self.activation_fn(nn.Dense(n, **_init(self.ortho_init, math.sqrt(2)))(x))
+        return nn.Dense(1, **_init(self.ortho_init, 1.0))(x)
+
+
+class GsdePPOPolicy(PPOPolicy):
+    """SBX's PPO policy with SB3's gSDE (the module's docstring). The sbx backend trains a PPO
+    config with ``use_sde: true`` with it."""
+
+    def __init__(
+        self,
+        observation_space: Any,
+        action_space: Any,
+        lr_schedule: Any,
+        net_arch: Any = None,
+        ortho_init: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        kwargs.setdefault("actor_class", GsdeActor)
+        kwargs.setdefault("critic_class", _critic_class(ortho_init))
+        super().__init__(
+            observation_space, action_space, lr_schedule, net_arch, ortho_init, **kwargs
+        )
+        self.use_sde = True
+
+    def build(self, key: jax.Array, lr_schedule: Any, max_grad_norm: float) -> jax.Array:
+        key = super().build(key, lr_schedule, max_grad_norm)
+        actor, vf = self.actor, self.vf
+        # the modules' own apply (build put jitted ones on the instances), inside one jit
+        actor_apply: Any = type(actor).apply
+        vf_apply: Any = type(vf).apply
+
+        def predict_all(actor_params: Any, vf_params: Any, obs: jnp.ndarray, key: jax.Array) -> Any:
+            mean, latent, log_std = actor_apply(actor, actor_params, obs, method="parts")
+            actions = mean + exploration_noise(latent, log_std, key)
+            log_probs = distribution(mean, latent, log_std).log_prob(actions)
+            values = vf_apply(vf, vf_params, obs).flatten()
+            return actions, log_probs, values
+
+        def sample(actor_params: Any, obs: jnp.ndarray, key: jax.Array) -> jnp.ndarray:
+            mean, latent, log_std = actor_apply(actor, actor_params, obs, method="parts")
+            return mean + exploration_noise(latent, log_std, key)
+
+        self._gsde_predict_all = jax.jit(predict_all)
+        self._gsde_sample = jax.jit(sample)
+        return key
+
+    def predict_all(self, observation: np.ndarray, key: jax.Array) -> Any:
+        return self._gsde_predict_all(
+            self.actor_state.params, self.vf_state.params, observation, key
+        )
+
+    def _predict(self, observation: np.ndarray, deterministic: bool = False) -> Any:  # type: ignore[override]
+        if deterministic:
+            return PPOPolicy.select_action(self.actor_state, observation)
+        return self._gsde_sample(self.actor_state.params, observation, self.noise_key)
+
+    def __getstate__(self) -> dict[str, Any]:  # the jitted closures are rebuilt by build
+        state = self.__dict__.copy()
+        state.pop("_gsde_predict_all", None)
+        state.pop("_gsde_sample", None)
+        return state
+
+
+def _critic_class(ortho_init: bool) -> type[nn.Module]:
+    return OrthoCritic if ortho_init else _PlainCritic
+
+
+class _PlainCritic(OrthoCritic):
+    ortho_init: bool = False

@@ -1,0 +1,166 @@
+"""gSDE ported to SBX's PPO (``roller_racer.jax_policies``), against SB3's own
+StateDependentNoiseDistribution (PyTorch) as the oracle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from extras import need
+
+need("stable_baselines3")
+need("sbx")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import torch as th  # noqa: E402
+from stable_baselines3.common.distributions import StateDependentNoiseDistribution  # noqa: E402
+
+from roller_racer.jax_policies import (  # noqa: E402
+    GsdePPOPolicy,
+    distribution,
+    exploration_noise,
+)
+from roller_racer.sb3 import RollerRacerVecEnv  # noqa: E402
+
+LATENT, ACTIONS, ROWS = 5, 2, 7
+
+
+def sb3_gsde(mean, latent, log_std) -> StateDependentNoiseDistribution:
+    """SB3's distribution as its ActorCriticPolicy builds it with use_sde (full_std, no
+    expln, no squashing, features not learned)."""
+    d = StateDependentNoiseDistribution(ACTIONS, full_std=True, use_expln=False)
+    d.latent_sde_dim = LATENT
+    return d.proba_distribution(th.tensor(mean), th.tensor(log_std), th.tensor(latent))
+
+
+@pytest.fixture
+def parts():
+    rng = np.random.default_rng(4)
+    mean = rng.normal(size=(ROWS, ACTIONS)).astype(np.float32)
+    latent = np.tanh(rng.normal(size=(ROWS, LATENT))).astype(np.float32)
+    log_std = rng.normal(-0.5, 0.4, size=(LATENT, ACTIONS)).astype(np.float32)
+    return mean, latent, log_std
+
+
+def test_the_action_density_and_entropy_are_sb3s(parts):
+    mean, latent, log_std = parts
+    actions = np.random.default_rng(5).normal(size=(ROWS, ACTIONS)).astype(np.float32)
+    ours = distribution(jnp.asarray(mean), jnp.asarray(latent), jnp.asarray(log_std))
+    theirs = sb3_gsde(mean, latent, log_std)
+    np.testing.assert_allclose(
+        np.asarray(ours.log_prob(actions)), theirs.log_prob(th.tensor(actions)).numpy(), rtol=1e-5
+    )
+    np.testing.assert_allclose(
+        np.asarray(ours.entropy()), theirs.entropy().numpy(), rtol=1e-5, atol=1e-6
+    )
+    np.testing.assert_allclose(np.asarray(ours.mode()), mean)
+
+
+def test_the_gradient_does_not_reach_the_features_through_the_scale(parts):
+    """SB3's learn_features=False: the log-density's gradient in the latent is zero (the
+    latent shapes only the variance here; the mean comes from its own arguments)."""
+    mean, latent, log_std = parts
+    actions = jnp.ones((ROWS, ACTIONS))
+
+    def logp(z, s):
+        return distribution(jnp.asarray(mean), z, s).log_prob(actions).sum()
+
+    g_latent, g_std = jax.grad(logp, argnums=(0, 1))(jnp.asarray(latent), jnp.asarray(log_std))
+    assert np.all(np.asarray(g_latent) == 0.0)
+    assert np.abs(np.asarray(g_std)).max() > 1e-3  # the scale itself learns
+
+
+def test_the_noise_is_sb3s_bmm_with_each_rows_matrix_fixed_by_the_key(parts):
+    mean, latent, log_std = parts
+    key = jax.random.PRNGKey(9)
+    s = jnp.asarray(log_std)
+    # the matrices the key draws, read back row by row through unit latents
+    matrices = np.stack(
+        [
+            np.asarray(exploration_noise(jnp.tile(jnp.eye(LATENT)[i], (ROWS, 1)), s, key))
+            for i in range(LATENT)
+        ],
+        axis=1,
+    )  # (rows, latent, actions)
+    theirs = sb3_gsde(mean, latent, log_std)
+    theirs.exploration_matrices = th.tensor(matrices)
+    expected = theirs.get_noise(th.tensor(latent)).numpy()
+    np.testing.assert_allclose(
+        np.asarray(exploration_noise(jnp.asarray(latent), s, key)), expected, rtol=1e-5, atol=1e-6
+    )
+    assert not np.allclose(matrices[0], matrices[1])  # a matrix per row (env)
+    other = exploration_noise(jnp.asarray(latent), s, jax.random.PRNGKey(10))
+    assert not np.allclose(np.asarray(other), expected)  # a new key, new matrices
+
+
+def test_the_noise_has_the_variance_of_the_density(parts):
+    """Over many keys, each row's noise has the variance the density gives it:
+    latent**2 @ exp(log_std)**2 (a chi-square bound on the sample variance, 6 sigma)."""
+    _, latent, log_std = parts
+    n = 4000
+    keys = jax.random.split(jax.random.PRNGKey(0), n)
+    draws = jax.vmap(lambda k: exploration_noise(jnp.asarray(latent), jnp.asarray(log_std), k))(
+        keys
+    )
+    var = np.asarray(draws).var(axis=0)
+    expected = (latent**2) @ np.exp(log_std) ** 2
+    assert np.all(np.abs(var / expected - 1) < 6 * np.sqrt(2 / n))
+
+
+def test_within_a_rollout_each_envs_noise_is_one_linear_map_of_its_features():
+    """SBX's rollout loop with use_sde keeps its noise key: every action it stores is the mean
+    plus the env's features times one matrix for the whole rollout; the next rollout draws
+    new ones."""
+    from sbx import PPO
+
+    n_envs, n_steps, width = 2, 64, 8
+    venv = RollerRacerVecEnv(n_envs, seed=3, action_mode="velocity")
+    model = PPO(
+        GsdePPOPolicy,
+        venv,
+        n_steps=n_steps,
+        batch_size=64,
+        n_epochs=1,
+        use_sde=True,
+        seed=0,
+        policy_kwargs={"net_arch": [width, width]},
+    )
+    fitted = []
+    for _ in range(2):
+        params = model.policy.actor_state.params  # the rollout's policy (learn updates it after)
+        model.learn(n_steps * n_envs, reset_num_timesteps=False)
+        buf = model.rollout_buffer
+        assert buf.generator_ready  # the update flattened it env by env: (env, step) order
+        obs = buf.observations.reshape(n_envs, n_steps, -1)
+        acts = buf.actions.reshape(n_envs, n_steps, -1)
+        mats = []
+        for e in range(n_envs):
+            mean, latent, _ = model.policy.actor.__class__.apply(
+                model.policy.actor, params, jnp.asarray(obs[e]), method="parts"
+            )
+            noise = acts[e] - np.asarray(mean)
+            m, *_ = np.linalg.lstsq(np.asarray(latent, dtype=np.float64), noise, rcond=None)
+            np.testing.assert_allclose(np.asarray(latent) @ m, noise, atol=1e-4)
+            assert np.abs(noise).max() > 1e-2  # it explores
+            mats.append(m)
+        assert not np.allclose(mats[0], mats[1], atol=1e-3)  # each env its own matrix
+        fitted.append(mats[0])
+    assert not np.allclose(fitted[0], fitted[1], atol=1e-3)  # each rollout new ones
+
+
+def test_ortho_init_starts_the_layers_as_sb3s_ppo():
+    from sbx import PPO
+
+    venv = RollerRacerVecEnv(2, action_mode="velocity")
+    model = PPO(GsdePPOPolicy, venv, n_steps=16, batch_size=32, use_sde=True, seed=1)
+    p = model.policy.actor_state.params["params"]
+    for name, gain in (("hidden_0", np.sqrt(2)), ("hidden_1", np.sqrt(2)), ("action_net", 0.01)):
+        w = np.asarray(p[name]["kernel"])  # (in, out): orthogonal columns or rows, times gain
+        small = w.T @ w if w.shape[0] >= w.shape[1] else w @ w.T
+        np.testing.assert_allclose(small, gain**2 * np.eye(len(small)), atol=1e-5)
+        assert np.all(np.asarray(p[name]["bias"]) == 0.0)
+    assert np.all(np.asarray(p["log_std"]) == 0.0)  # log_std_init, SB3's PPO default
+    v = model.policy.vf_state.params["params"]
+    out = np.asarray(v[sorted(v)[-1]]["kernel"])  # the value layer: gain 1
+    np.testing.assert_allclose(out.T @ out, np.eye(1), atol=1e-5)
