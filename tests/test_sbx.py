@@ -253,6 +253,44 @@ def test_init_is_refused_where_it_means_nothing(algo, backend, sets, message):
         config("sac", "sbx", "init=kaiming")
 
 
+def test_a_warm_jax_cache_trains_the_same_model_as_a_cold_one(tmp_path):
+    """``jax_cache``: the first run fills the cache (none at its start), the second starts
+    with entries in it; both train the same weights (the cache holds the compiled
+    programs, not results). Each run is its own process, as JAX's cache is set once per
+    process; XDG_CACHE_HOME points it into the test's folder."""
+    import os
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).parent / "roller-racer"
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    runs = []
+    for name in ("cold", "warm"):
+        argv = [str(exe), "train", "--algo", "sac", "--backend", "sbx", "--total-timesteps"]
+        argv += [str(STEPS), "--num-envs", str(ENVS), "--set", SBX_SETS["sac"] + ",jax_cache=true"]
+        argv += ["--runs-dir", str(tmp_path), "--run-name", name, "--no-progress-bar"]
+        r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+        runs.append(json.loads((tmp_path / name / "metrics.json").read_text())["timing"])
+    folder = tmp_path / "cache" / "roller-racer" / "jax"
+    assert runs[0]["jax_cache_entries_at_start"] == 0
+    assert 0 < runs[1]["jax_cache_entries_at_start"] <= len(list(folder.iterdir()))
+    obs = np.random.default_rng(2).normal(size=(64, 6)).astype(np.float32)
+    cold, warm = (
+        algorithm_class("sac", "sbx").load(tmp_path / name / "model.zip")
+        for name in ("cold", "warm")
+    )
+    np.testing.assert_array_equal(
+        cold.policy.predict(obs, deterministic=True)[0],
+        warm.policy.predict(obs, deterministic=True)[0],
+    )
+    with pytest.raises(UserError, match="jax_cache: an option of the sbx backend"):
+        _check_config(config("sac", "sb3", "jax_cache=true"))
+    with pytest.raises(UserError, match="jax_cache must be true or false, got 'yes please'"):
+        config("sac", "sbx", "jax_cache=yes please")
+
+
 def test_a_model_file_is_checked_as_its_backend_saves_it(tmp_path):
     """SB3 keeps a policy's weights in policy.pth; SBX pickles its JAX parameters into data
     and writes no policy.pth. Each is checked for its own entries."""
@@ -286,6 +324,8 @@ def test_each_sbx_entry_is_its_sb3_entry_on_the_other_backend():
     a = benchmark.entry_config("ppo-v1-sbx-ortho", 3)
     assert a["policy_kwargs"].pop("ortho_init") is True
     assert a == benchmark.entry_config(benchmark.SBX_VARIANTS["ppo-v1-sbx-ortho"] + "-sbx", 3)
+    a = benchmark.entry_config("ppo-sbx-cache", 3)  # or keeps JAX's compiled programs
+    assert a.pop("jax_cache") is True and a == benchmark.entry_config("ppo-sbx", 3)
     # or starts the networks as SB3's do
     for entry, sb3_entry in benchmark.SBX_VARIANTS.items():
         if entry.endswith("-torchinit"):

@@ -669,6 +669,29 @@ def is_jax_policy(policy: Any) -> bool:
 INITS = ("flax", "torch")
 
 
+def jax_compilation_cache(path: str | None = None) -> tuple[str, int]:
+    """Turns on JAX's persistent compilation cache (a config's ``jax_cache``): XLA keeps each
+    program it compiles in ``path`` (default: ``$JAX_COMPILATION_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/roller-racer/jax``, else ``~/.cache/roller-racer/jax``), however
+    short its compile, and a later run of the same shapes on this machine loads it instead
+    of compiling. Returns the folder and how many entries it held before."""
+    import os
+
+    import jax
+
+    if path is None:
+        path = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    if not path:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        path = os.path.join(base, "roller-racer", "jax")
+    os.makedirs(path, exist_ok=True)
+    entries = len(os.listdir(path))
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    return path, entries
+
+
 def _torch_drawn(params: Any, rng: np.random.Generator) -> Any:
     """``params`` (a flax parameter tree) with each dense layer's kernel and bias drawn
     uniform within +-1/sqrt(fan_in), fan_in the kernel's next-to-last axis (a vmapped

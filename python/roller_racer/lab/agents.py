@@ -272,6 +272,8 @@ def check_tables(cfg: dict[str, Any], where: Path | str) -> dict[str, Any]:
         raise UserError(
             f"{where}: backend must be one of {', '.join(BACKENDS)}, got {cfg['backend']!r}"
         )
+    if cfg.get("jax_cache") is not None and not isinstance(cfg["jax_cache"], bool):
+        raise UserError(f"{where}: jax_cache must be true or false, got {cfg['jax_cache']!r}")
     if cfg.get("init") is not None and cfg["init"] not in INITS:
         raise UserError(f"{where}: init must be one of {', '.join(INITS)}, got {cfg['init']!r}")
     return cfg

@@ -54,6 +54,7 @@ from roller_racer.sb3 import (
     RollerRacerVecEnv,
     TimedVecEnv,
     algorithm_class,
+    jax_compilation_cache,
     torch_init,
 )
 from roller_racer.tasks import GOAL_TASKS, TASKS
@@ -566,6 +567,8 @@ def check_sbx(cfg: dict[str, Any]) -> None:
     are kept. ``init`` (``roller_racer.sb3.INITS``) is the sbx backend's, for the off-policy
     algorithms."""
     algo = cfg["algo"]
+    if cfg.get("jax_cache") and backend_of(cfg) != "sbx":
+        raise UserError("jax_cache: an option of the sbx backend (JAX's compilation cache)")
     if cfg.get("init") is not None:
         if backend_of(cfg) != "sbx":
             raise UserError(
@@ -754,6 +757,7 @@ def train(
         **cfg.get("normalize", {}),
     )
     mirrored_statistics(cfg, venv)
+    cache = jax_compilation_cache() if cfg.get("jax_cache") else None
     model = make_model(cfg, stacked(venv, cfg), run_dir, seed)
     ev = cfg.get("eval", {})
     # evaluations drive the nominal vehicle: a randomised training env is evaluated without
@@ -802,6 +806,8 @@ def train(
         "env_share_of_training": timed.seconds / learn_seconds,
         "env_steps_per_second_in_training": timed.steps / timed.seconds,
     }
+    if cache is not None:  # JAX's compilation cache: warm when it held entries at the start
+        timing["jax_cache_entries_at_start"] = cache[1]
     model.save(run_dir / "model.zip")
     venv.save(str(run_dir / "vecnormalize.pkl"))
     final = evaluator.evaluate()
