@@ -1,5 +1,6 @@
-"""A policy the sbx backend adds to SBX: PPO with gSDE, as SB3's PPO has it (JAX: the ``sbx``
-extra; imported only by that backend).
+"""What the sbx backend adds to SBX's PPO to make it SB3's (JAX: the ``sbx`` extra; imported
+only by that backend): gSDE (``GsdePPOPolicy``) and SB3's gradient clipping
+(``JointClipPPO``).
 
 SBX's PPO takes ``use_sde`` but keeps its plain Gaussian: with the flag it holds one noise
 draw per env for the rollout, a constant offset, not a noise that is a function of the
@@ -23,21 +24,31 @@ jitted step, so each step of a rollout finds the same ones.
 ``ortho_init`` (true by default, as in SB3's PPO) starts the layers as SB3's do: hidden
 layers orthogonal with gain sqrt(2), the action layer 0.01, the value layer 1, biases zero
 (SBX's own ``ortho_init`` sets only the action layer).
+
+SB3's PPO clips the gradient of its one loss (policy, entropy and ``vf_coef`` times the value
+loss) to ``max_grad_norm`` as a whole: where the value's gradient is large, the policy's step
+shrinks with it. SBX's PPO keeps two optimisers and clips each network's gradient on its own.
+``JointClipPPO`` (a config's ``grad_clip: joint``) scales both gradients by SB3's factor,
+``min(1, max_grad_norm / (norm + 1e-6))`` of the norm over both, before each optimiser's own
+clip (which then has nothing left to clip).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import tensorflow_probability.substrates.jax as tfp
+from sbx import PPO
 from sbx.common.policies import Flatten
-from sbx.ppo.policies import PPOPolicy
+from sbx.ppo.policies import CnnPolicy, PPOPolicy
 
 tfd = tfp.distributions
 
@@ -191,3 +202,72 @@ def _critic_class(ortho_init: bool) -> type[nn.Module]:
 
 class _PlainCritic(OrthoCritic):
     ortho_init: bool = False
+
+
+#: torch.nn.utils.clip_grad_norm_ adds this to the norm
+CLIP_EPSILON = 1e-6
+
+
+class JointClipPPO(PPO):
+    """SBX's PPO with SB3's gradient clipping: one norm over the actor's and the critic's
+    gradients (the module's docstring). Everything else is SBX's update: the same losses,
+    the same per-minibatch advantage normalisation. Only training differs, so a saved model
+    loads as SBX's PPO."""
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if isinstance(self.policy, CnnPolicy):
+            raise ValueError("JointClipPPO trains MLP policies (no CNN features extractor)")
+        # (an instance attribute in place of SBX's static update, which train calls)
+        self._one_update = partial(  # type: ignore[assignment]
+            _joint_update, max_grad_norm=float(self.max_grad_norm)
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_one_update"]
+
+
+@partial(jax.jit, static_argnames=["normalize_advantage", "share_features_extractor"])
+def _joint_update(
+    actor_state: Any,
+    vf_state: Any,
+    observations: np.ndarray,
+    actions: np.ndarray,
+    advantages: np.ndarray,
+    returns: np.ndarray,
+    old_log_prob: np.ndarray,
+    clip_range: float,
+    ent_coef: float,
+    vf_coef: float,
+    max_grad_norm: float,
+    normalize_advantage: bool = True,
+    share_features_extractor: bool = False,
+) -> Any:
+    """SBX's ``PPO._one_update`` (the same arguments and results) with the gradients of both
+    networks scaled by SB3's clipping factor of their joint norm."""
+    if normalize_advantage and len(advantages) > 1:
+        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+
+    def actor_loss(params: Any) -> Any:
+        dist = actor_state.apply_fn(params, observations)
+        ratio = jnp.exp(dist.log_prob(actions) - old_log_prob)
+        clipped = jnp.clip(ratio, 1 - clip_range, 1 + clip_range)
+        policy_loss = -jnp.minimum(advantages * ratio, advantages * clipped).mean()
+        entropy_loss = -jnp.mean(dist.entropy())
+        return policy_loss + ent_coef * entropy_loss, (ratio, policy_loss, entropy_loss)
+
+    def critic_loss(params: Any) -> Any:
+        values = vf_state.apply_fn(params, observations).flatten()
+        return vf_coef * ((returns - values) ** 2).mean()
+
+    (pg_loss, (ratio, policy_loss, entropy_loss)), actor_grads = jax.value_and_grad(
+        actor_loss, has_aux=True
+    )(actor_state.params)
+    vf_loss, vf_grads = jax.value_and_grad(critic_loss)(vf_state.params)
+    norm = optax.global_norm((actor_grads, vf_grads))
+    scale = jnp.minimum(1.0, max_grad_norm / (norm + CLIP_EPSILON))
+    actor_state = actor_state.apply_gradients(
+        grads=jax.tree_util.tree_map(lambda g: g * scale, actor_grads)
+    )
+    vf_state = vf_state.apply_gradients(grads=jax.tree_util.tree_map(lambda g: g * scale, vf_grads))
+    return (actor_state, vf_state), (pg_loss, policy_loss, entropy_loss, vf_loss, ratio)

@@ -667,6 +667,10 @@ def is_jax_policy(policy: Any) -> bool:
 #: ``torch``, PyTorch's ``nn.Linear`` default (kernel and bias uniform within
 #: +-1/sqrt(fan_in)), which is how SB3's SAC, TD3, TQC and CrossQ networks start.
 INITS = ("flax", "torch")
+#: How the sbx backend's PPO clips its gradients (a config's ``grad_clip``): ``separate``,
+#: SBX's (each network's gradient to ``max_grad_norm`` on its own), or ``joint``, SB3's (one
+#: norm over the actor's and the critic's: ``roller_racer.jax_policies.JointClipPPO``).
+GRAD_CLIPS = ("separate", "joint")
 
 
 def jax_compilation_cache(path: str | None = None) -> tuple[str, int]:

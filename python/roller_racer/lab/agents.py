@@ -266,7 +266,7 @@ def check_tables(cfg: dict[str, Any], where: Path | str) -> dict[str, Any]:
     for key in ("algo", "policy"):
         if cfg.get(key) is not None and not isinstance(cfg[key], str):
             raise UserError(f"{where}: {key} must be a string, got {cfg[key]!r}")
-    from roller_racer.sb3 import BACKENDS, INITS
+    from roller_racer.sb3 import BACKENDS, GRAD_CLIPS, INITS
 
     if cfg.get("backend") is not None and cfg["backend"] not in BACKENDS:
         raise UserError(
@@ -274,6 +274,10 @@ def check_tables(cfg: dict[str, Any], where: Path | str) -> dict[str, Any]:
         )
     if cfg.get("jax_cache") is not None and not isinstance(cfg["jax_cache"], bool):
         raise UserError(f"{where}: jax_cache must be true or false, got {cfg['jax_cache']!r}")
+    if cfg.get("grad_clip") is not None and cfg["grad_clip"] not in GRAD_CLIPS:
+        raise UserError(
+            f"{where}: grad_clip must be one of {', '.join(GRAD_CLIPS)}, got {cfg['grad_clip']!r}"
+        )
     if cfg.get("init") is not None and cfg["init"] not in INITS:
         raise UserError(f"{where}: init must be one of {', '.join(INITS)}, got {cfg['init']!r}")
     return cfg

@@ -168,6 +168,8 @@ GRID: dict[str, tuple[Any, ...]] = {
     "ppo-sbx": ("ppo.yaml", 10, 25_000, "backend=sbx"),
     # the same with JAX's compilation cache (the first runs fill it, the later ones load it)
     "ppo-sbx-cache": ("ppo.yaml", 10, 25_000, "backend=sbx,jax_cache=true"),
+    # and with SB3's gradient clipping (one norm over both networks' gradients)
+    "ppo-sbx-joint": ("ppo.yaml", 10, 25_000, "backend=sbx,jax_cache=true,grad_clip=joint"),
     "ppo-v1-sbx": ("ppo.yaml", 5, 25_000, GRID_PPO_V1 + ",backend=sbx"),
     # SBX's PPO initialises its action layer orthogonally at scale 0.01 only with ortho_init,
     # which SB3's PPO does by default (SBX's default: flax's own init everywhere)
@@ -200,6 +202,7 @@ SBX_PAIRS = {
 #: SBX entries that change an SBX setting of their pair, and the SB3 entry they stand beside
 SBX_VARIANTS = {
     "ppo-sbx-cache": "ppo",
+    "ppo-sbx-joint": "ppo",
     "ppo-v1-sbx-ortho": "ppo-v1",
     "sac-sbx-torchinit": "sac",
     "td3-sbx-torchinit": "td3",

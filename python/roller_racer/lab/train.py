@@ -569,6 +569,11 @@ def check_sbx(cfg: dict[str, Any]) -> None:
     algo = cfg["algo"]
     if cfg.get("jax_cache") and backend_of(cfg) != "sbx":
         raise UserError("jax_cache: an option of the sbx backend (JAX's compilation cache)")
+    if cfg.get("grad_clip") is not None and (backend_of(cfg) != "sbx" or algo != "ppo"):
+        raise UserError(
+            f"grad_clip {cfg['grad_clip']}: an option of the sbx backend's PPO (SB3's "
+            "algorithms clip as they do)"
+        )
     if cfg.get("init") is not None:
         if backend_of(cfg) != "sbx":
             raise UserError(
@@ -633,6 +638,10 @@ class LearnerTimer(BaseCallback):
 
 def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> Any:
     cls = algorithm_class(cfg["algo"], backend_of(cfg))
+    if cfg.get("grad_clip") == "joint":  # (sbx's PPO only: check_sbx)
+        from roller_racer.jax_policies import JointClipPPO
+
+        cls = JointClipPPO
     hyper = dict(cfg.get("hyperparams", {}))
     for key in SCHEDULED:
         if key in hyper:
