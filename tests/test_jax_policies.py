@@ -164,3 +164,68 @@ def test_ortho_init_starts_the_layers_as_sb3s_ppo():
     v = model.policy.vf_state.params["params"]
     out = np.asarray(v[sorted(v)[-1]]["kernel"])  # the value layer: gain 1
     np.testing.assert_allclose(out.T @ out, np.eye(1), atol=1e-5)
+
+
+def test_joint_clipping_scales_both_gradients_as_torchs_clip_grad_norm():
+    """JointClipPPO's update against SBX's own: with plain SGD the step is -lr times the
+    gradient, so SBX's unclipped update (max_grad_norm out of reach) gives the gradients of
+    both networks, and the joint update must step by those gradients as torch's
+    clip_grad_norm_ leaves them, clipped as one set; with the norm in reach, unchanged."""
+    import optax
+    from sbx import PPO
+
+    from roller_racer.jax_policies import _joint_update
+
+    lr, n = 0.1, 128
+    venv = RollerRacerVecEnv(2, action_mode="velocity")
+    model = PPO(
+        GsdePPOPolicy,
+        venv,
+        n_steps=64,
+        batch_size=n,
+        use_sde=True,
+        seed=2,
+        learning_rate=lr,
+        max_grad_norm=1e9,
+        policy_kwargs={"optimizer_class": optax.sgd, "net_arch": [16, 16]},
+    )
+    rng = np.random.default_rng(8)
+    a, v = model.policy.actor_state, model.policy.vf_state
+    batch = {
+        "observations": rng.normal(size=(n, 6)).astype(np.float32),
+        "actions": rng.normal(size=(n, 1)).astype(np.float32),
+        "advantages": rng.normal(size=n).astype(np.float32),
+        "returns": rng.normal(size=n).astype(np.float32),
+        "old_log_prob": rng.normal(-1.0, 0.3, size=n).astype(np.float32),
+        "clip_range": 0.2,
+        "ent_coef": 0.01,
+        "vf_coef": 0.5,
+    }
+
+    def flat(tree):
+        return np.concatenate([np.ravel(x) for x in jax.tree_util.tree_leaves(tree)])
+
+    def grads(states):
+        new_a, new_v = states
+        return [
+            (flat(a.params) - flat(new_a.params)) / lr,
+            (flat(v.params) - flat(new_v.params)) / lr,
+        ]
+
+    (sbx_states, _) = PPO._one_update(actor_state=a, vf_state=v, **batch)
+    g = grads(sbx_states)
+    total = np.sqrt(sum((x.astype(np.float64) ** 2).sum() for x in g))
+    assert total > 0.1
+    for max_norm in (0.25 * total, 4.0 * total):
+        tensors = [th.tensor(x, dtype=th.float64, requires_grad=True) for x in g]
+        for t, x in zip(tensors, g, strict=True):
+            t.grad = th.tensor(x, dtype=th.float64)
+        th.nn.utils.clip_grad_norm_(tensors, max_norm)
+        (joint, _) = _joint_update(a, v, max_grad_norm=float(max_norm), **batch)
+        # (the gradients come back from float32 parameters as differences over lr: to
+        # about 1e-7 of the parameters' size over the step, 1e-3 of the smallest steps)
+        for ours, t in zip(grads(joint), tensors, strict=True):
+            np.testing.assert_allclose(ours, t.grad.numpy(), rtol=2e-3, atol=1e-6)
+        scale = min(1.0, max_norm / (total + 1e-6))
+        if scale < 1:  # both networks by one factor, not each to its own norm
+            np.testing.assert_allclose(grads(joint)[1], scale * g[1], rtol=2e-3, atol=1e-6)

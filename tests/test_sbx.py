@@ -27,6 +27,7 @@ from roller_racer.sb3 import RollerRacerVecEnv, algorithm_class  # noqa: E402
 SBX_SETS = {
     "ppo": "hyperparams.use_sde=false",
     "ppo-gsde": "",  # the default config: gSDE, which the sbx backend ports to SBX's PPO
+    "ppo-gsde-joint": "grad_clip=joint",  # and SB3's gradient clipping
     "sac": "hyperparams.learning_starts=512",
     "td3": "hyperparams.learning_starts=512",
     "tqc": "hyperparams.learning_starts=512",
@@ -59,7 +60,7 @@ def gradient_steps(cfg: dict) -> int:
     return trained * h["gradient_steps"]
 
 
-@pytest.mark.parametrize("case", ["ppo", "ppo-gsde", "sac", "td3", "tqc", "crossq"])
+@pytest.mark.parametrize("case", list(SBX_SETS))
 def test_each_sbx_algorithm_trains_a_run_that_loads_and_drives(tmp_path, case):
     algo = case.split("-")[0]
     if algo in ("tqc", "crossq"):
@@ -72,7 +73,7 @@ def test_each_sbx_algorithm_trains_a_run_that_loads_and_drives(tmp_path, case):
     model = algorithm_class(algo, "sbx").load(run / "model.zip")
     assert type(model).__module__.startswith("sbx.")
     gsde = type(model.policy).__name__ == "GsdePPOPolicy"
-    assert gsde == bool(cfg["hyperparams"].get("use_sde")) == (case == "ppo-gsde")
+    assert gsde == bool(cfg["hyperparams"].get("use_sde")) == case.startswith("ppo-gsde")
     assert model.num_timesteps == metrics["total_timesteps"] >= STEPS
     if algo != "ppo":  # n-step returns: SB3's buffer, whose discounts SBX's targets read
         assert model.n_steps == 16 and type(model.replay_buffer).__name__ == "NStepReplayBuffer"
@@ -244,13 +245,17 @@ def jax_paths(tree) -> list:
     [
         ("sac", "sb3", "init=torch", "init torch: an option of the sbx backend"),
         ("ppo", "sbx", "hyperparams.use_sde=false,init=torch", "policy_kwargs.ortho_init: true"),
+        ("sac", "sbx", "grad_clip=joint", "grad_clip joint: an option of the sbx backend's PPO"),
+        ("ppo", "sb3", "grad_clip=joint", "grad_clip joint: an option of the sbx backend's PPO"),
     ],
 )
-def test_init_is_refused_where_it_means_nothing(algo, backend, sets, message):
+def test_the_sbx_settings_are_refused_where_they_mean_nothing(algo, backend, sets, message):
     with pytest.raises(UserError, match=message):
         _check_config(config(algo, backend, sets))
     with pytest.raises(UserError, match="init must be one of flax, torch, got 'kaiming'"):
         config("sac", "sbx", "init=kaiming")
+    with pytest.raises(UserError, match="grad_clip must be one of separate, joint, got 'both'"):
+        config("ppo", "sbx", "grad_clip=both")
 
 
 def test_a_warm_jax_cache_trains_the_same_model_as_a_cold_one(tmp_path):
