@@ -121,6 +121,7 @@ def config(algo: str, backend: str, sets: str | None = None) -> dict:
     ("algo", "sets", "message"),
     [
         ("tqc", "hyperparams.use_sde=true", "hyperparams.use_sde: SBX's tqc has no gSDE"),
+        ("ppo", "policy_kwargs.use_expln=true", "use_expln: the gSDE port has SB3's default"),
         ("sac", "hyperparams.use_sde=true", "hyperparams.use_sde: SBX's sac has no gSDE"),
         ("crossq", None, "policy roller_racer.policies.MirrorCrossQPolicy: a PyTorch policy"),
         ("a2c", None, "a2c has no SBX counterpart: the sbx backend trains ppo, sac, td3"),

@@ -150,6 +150,8 @@ class GsdePPOPolicy(PPOPolicy):
         ortho_init: bool = True,
         **kwargs: Any,
     ) -> None:
+        if kwargs.get("use_expln"):
+            raise ValueError("use_expln: the gSDE port has SB3's default exp(log_std) only")
         kwargs.setdefault("actor_class", GsdeActor)
         kwargs.setdefault("critic_class", _critic_class(ortho_init))
         super().__init__(
