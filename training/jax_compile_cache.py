@@ -1,15 +1,17 @@
 """What JAX's compilation cache saves a PPO run on the sbx backend: the default config's
 model (gSDE, 32 envs, 256-step rollouts) is built and trained for four rollouts of 8192
 steps, in a fresh process with a fresh cache folder (cold), then in another process with
-the folder the first one filled (warm). Prints the seconds of each phase.
+the folder the first one filled (warm). Prints the seconds of each phase as a table, and
+with ``--report`` writes it into docs/performance.md's ``jax-cache`` section.
 
-    python training/jax_compile_cache.py
+    python training/jax_compile_cache.py [--report]
 
-docs/performance.md quotes it. Needs the ``sbx`` extra.
+Needs the ``sbx`` extra.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -17,8 +19,10 @@ import sys
 import tempfile
 import time
 import warnings
+from pathlib import Path
 
 ROLLOUTS = 4
+PAGE = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
 
 
 def one_process() -> dict[str, object]:
@@ -57,11 +61,17 @@ def main() -> None:
     if os.environ.get("CACHE"):
         print(json.dumps(one_process()))
         return
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
+    p.add_argument("--report", action="store_true", help=f"fill {PAGE.name}'s jax-cache section")
+    args = p.parse_args()
+    cols = ["cache", "entries at start", "model built (s)", "first rollout and update (s)"]
+    rows = ["| " + " | ".join([*cols, "later ones, each (s)", "machine"]) + " |"]
+    rows.append("|---|---:|---:|---:|---:|---|")
+    from roller_racer.lab.grid import machine
+
+    m = machine()
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, CACHE=cache)
-        cols = ["cache", "entries at start", "model built (s)", "first rollout and update (s)"]
-        print("| " + " | ".join([*cols, "later ones (s)"]) + " |")
-        print("|---|---:|---:|---:|---:|")
         for name in ("cold", "warm"):
             out = subprocess.run(
                 [sys.executable, __file__], env=env, capture_output=True, text=True, check=True
@@ -69,7 +79,16 @@ def main() -> None:
             r = json.loads(out.stdout.strip().splitlines()[-1])
             later = sum(r["rounds"][1:]) / (ROLLOUTS - 1)
             first = r["rounds"][0]
-            print(f"| {name} | {r['entries']} | {r['build']:.2f} | {first:.2f} | {later:.2f} |")
+            rows.append(
+                f"| {name} | {r['entries']} | {r['build']:.2f} | {first:.2f} | {later:.2f} "
+                f"| {m['cpu']}, {m['cores']} cores |"
+            )
+    print("\n".join(rows))
+    if args.report:
+        from roller_racer.sections import fill_page
+
+        fill_page(PAGE, {"jax-cache": "\n".join(rows)})
+        print(f"wrote {PAGE}")
 
 
 if __name__ == "__main__":
