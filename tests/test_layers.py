@@ -39,6 +39,7 @@ LIBRARY = {
     "goal_env",
     "goal_policies",
     "her",
+    "jax_policies",
     "optimal",
     "params",
     "policies",
@@ -48,6 +49,20 @@ LIBRARY = {
     "steering",
     "tasks",
 }
+#: library modules that import only with an extra beyond train's: module -> the module it needs
+#: (the import tests take them where that imports; tests/test_jax_policies.py needs it itself)
+NEEDS = {"jax_policies": "sbx"}
+
+
+def importable_library() -> list[str]:
+    """The library's modules that import here (those of NEEDS where their module is found)."""
+    return sorted(
+        m
+        for m in LIBRARY - {"__init__"}
+        if m not in NEEDS or importlib.util.find_spec(NEEDS[m]) is not None
+    )
+
+
 #: lab modules that were born in the lab (after the split), so they have no old name
 BORN_IN_LAB = {"benchmark_goal", "benchmark_prototype", "rllib_env", "task_score"}
 
@@ -135,7 +150,7 @@ def test_importing_the_library_loads_no_lab_module():
     need("casadi")  # roller_racer.optimal's solver, loaded when it solves
     code = (
         "import sys\n"
-        + "".join(f"import roller_racer.{m}\n" for m in sorted(LIBRARY - {"__init__"}))
+        + "".join(f"import roller_racer.{m}\n" for m in importable_library())
         + "print(' '.join(sorted(m for m in sys.modules if m.startswith('roller_racer.'))))"
     )
     out = subprocess.run(
@@ -143,7 +158,7 @@ def test_importing_the_library_loads_no_lab_module():
     ).stdout.split()
     loaded = {m.split(".")[1] for m in out}
     assert loaded - {"_core"} <= LIBRARY, sorted(loaded - LIBRARY - {"_core"})
-    assert loaded >= LIBRARY - {"__init__"}
+    assert loaded >= set(importable_library())
 
 
 def test_the_library_works_with_the_lab_taken_away(tmp_path):
@@ -156,7 +171,7 @@ def test_the_library_works_with_the_lab_taken_away(tmp_path):
     )
     code = (
         "import gymnasium as gym\n"
-        + "".join(f"import roller_racer.{m}\n" for m in sorted(LIBRARY - {"__init__"}))
+        + "".join(f"import roller_racer.{m}\n" for m in importable_library())
         + "import roller_racer\n"
         "assert roller_racer.__file__.startswith(%r), roller_racer.__file__\n"
         "for task in roller_racer.ENV_IDS:\n"
