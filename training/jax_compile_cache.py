@@ -30,8 +30,8 @@ def one_process() -> dict[str, object]:
     from sbx import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from roller_racer.jax_policies import GsdePPOPolicy
-    from roller_racer.sb3 import RollerRacerVecEnv, jax_compilation_cache
+    from roller_racer.jax_policies import GsdePPOPolicy, jax_compilation_cache
+    from roller_racer.sb3 import RollerRacerVecEnv
 
     _, entries = jax_compilation_cache(os.environ["CACHE"])
     t0 = time.perf_counter()

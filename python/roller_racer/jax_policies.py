@@ -1,6 +1,7 @@
-"""What the sbx backend adds to SBX's PPO to make it SB3's (JAX: the ``sbx`` extra; imported
-only by that backend): gSDE (``GsdePPOPolicy``) and SB3's gradient clipping
-(``JointClipPPO``).
+"""What the sbx backend adds to SBX to make it SB3's (JAX: the ``sbx`` extra; imported only
+by that backend): for PPO, gSDE (``GsdePPOPolicy``) and SB3's gradient clipping
+(``JointClipPPO``); for every algorithm, SB3's initialisation (``torch_init``) and JAX's
+compilation cache (``jax_compilation_cache``).
 
 SBX's PPO takes ``use_sde`` but keeps its plain Gaussian: with the flag it holds one noise
 draw per env for the rollout, a constant offset, not a noise that is a function of the
@@ -36,6 +37,7 @@ clip (which then has nothing left to clip).
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
@@ -46,6 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import tensorflow_probability.substrates.jax as tfp
+from flax.training.train_state import TrainState
 from sbx import PPO
 from sbx.common.policies import Flatten
 from sbx.ppo.policies import CnnPolicy, PPOPolicy
@@ -153,7 +156,7 @@ class GsdePPOPolicy(PPOPolicy):
         if kwargs.get("use_expln"):
             raise ValueError("use_expln: the gSDE port has SB3's default exp(log_std) only")
         kwargs.setdefault("actor_class", GsdeActor)
-        kwargs.setdefault("critic_class", _critic_class(ortho_init))
+        kwargs.setdefault("critic_class", partial(OrthoCritic, ortho_init=ortho_init))
         super().__init__(
             observation_space, action_space, lr_schedule, net_arch, ortho_init, **kwargs
         )
@@ -166,16 +169,14 @@ class GsdePPOPolicy(PPOPolicy):
         actor_apply: Any = type(actor).apply
         vf_apply: Any = type(vf).apply
 
-        def predict_all(actor_params: Any, vf_params: Any, obs: jnp.ndarray, key: jax.Array) -> Any:
+        def sample(actor_params: Any, obs: jnp.ndarray, key: jax.Array) -> Any:
             mean, latent, log_std = actor_apply(actor, actor_params, obs, method="parts")
             actions = mean + exploration_noise(latent, log_std, key)
-            log_probs = distribution(mean, latent, log_std).log_prob(actions)
-            values = vf_apply(vf, vf_params, obs).flatten()
-            return actions, log_probs, values
+            return actions, distribution(mean, latent, log_std).log_prob(actions)
 
-        def sample(actor_params: Any, obs: jnp.ndarray, key: jax.Array) -> jnp.ndarray:
-            mean, latent, log_std = actor_apply(actor, actor_params, obs, method="parts")
-            return mean + exploration_noise(latent, log_std, key)
+        def predict_all(actor_params: Any, vf_params: Any, obs: jnp.ndarray, key: jax.Array) -> Any:
+            actions, log_probs = sample(actor_params, obs, key)
+            return actions, log_probs, vf_apply(vf, vf_params, obs).flatten()
 
         self._gsde_predict_all = jax.jit(predict_all)
         self._gsde_sample = jax.jit(sample)
@@ -189,21 +190,13 @@ class GsdePPOPolicy(PPOPolicy):
     def _predict(self, observation: np.ndarray, deterministic: bool = False) -> Any:  # type: ignore[override]
         if deterministic:
             return PPOPolicy.select_action(self.actor_state, observation)
-        return self._gsde_sample(self.actor_state.params, observation, self.noise_key)
+        return self._gsde_sample(self.actor_state.params, observation, self.noise_key)[0]
 
     def __getstate__(self) -> dict[str, Any]:  # the jitted closures are rebuilt by build
         state = self.__dict__.copy()
         state.pop("_gsde_predict_all", None)
         state.pop("_gsde_sample", None)
         return state
-
-
-def _critic_class(ortho_init: bool) -> type[nn.Module]:
-    return OrthoCritic if ortho_init else _PlainCritic
-
-
-class _PlainCritic(OrthoCritic):
-    ortho_init: bool = False
 
 
 #: torch.nn.utils.clip_grad_norm_ adds this to the norm
@@ -273,3 +266,64 @@ def _joint_update(
     )
     vf_state = vf_state.apply_gradients(grads=jax.tree_util.tree_map(lambda g: g * scale, vf_grads))
     return (actor_state, vf_state), (pg_loss, policy_loss, entropy_loss, vf_loss, ratio)
+
+
+def jax_compilation_cache(path: str | None = None) -> tuple[str, int]:
+    """Turns on JAX's persistent compilation cache (a config's ``jax_cache``): XLA keeps each
+    program it compiles in ``path`` (default: ``$JAX_COMPILATION_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/roller-racer/jax``, else ``~/.cache/roller-racer/jax``), however
+    short its compile, and a later run of the same shapes on this machine loads it instead
+    of compiling. Returns the folder and how many entries it held before."""
+    if path is None:
+        path = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    if not path:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        path = os.path.join(base, "roller-racer", "jax")
+    os.makedirs(path, exist_ok=True)
+    entries = len(os.listdir(path))
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    return path, entries
+
+
+def _torch_drawn(params: Any, rng: np.random.Generator) -> Any:
+    """``params`` (a flax parameter tree) with each dense layer's kernel and bias drawn
+    uniform within +-1/sqrt(fan_in), fan_in the kernel's next-to-last axis (a vmapped
+    critic's kernels have the critics first); the other leaves as they are."""
+
+    def layer(path: tuple[Any, ...]) -> tuple[Any, ...]:
+        return tuple(getattr(k, "key", k) for k in path[:-1])
+
+    flat = jax.tree_util.tree_flatten_with_path(params)[0]
+    fan_in = {layer(p): int(x.shape[-2]) for p, x in flat if getattr(p[-1], "key", 0) == "kernel"}
+
+    def redraw(path: tuple[Any, ...], leaf: Any) -> Any:
+        n = fan_in.get(layer(path))
+        if getattr(path[-1], "key", None) not in ("kernel", "bias") or n is None:
+            return leaf
+        b = 1.0 / np.sqrt(n)
+        return jnp.asarray(rng.uniform(-b, b, leaf.shape), dtype=leaf.dtype)
+
+    return jax.tree_util.tree_map_with_path(redraw, params)
+
+
+def torch_init(policy: Any, seed: int) -> None:
+    """Redraws every dense layer of an SBX policy as PyTorch's ``nn.Linear`` draws it: the
+    kernel and the bias uniform within +-1/sqrt(fan_in), from a NumPy stream of ``seed``.
+    Each of the policy's flax train states (the actor's, the critics') gets the new
+    parameters, and its target parameters, where it has them, the same, as SB3's
+    targets start. Anything else in the parameters (CrossQ's BatchRenorm scales and
+    offsets) is left as flax drew it. The containers keep their types, so the optimiser
+    states built for them still fit."""
+    rng = np.random.default_rng(seed)
+    for name in sorted(vars(policy)):
+        state = getattr(policy, name)
+        if not isinstance(state, TrainState):
+            continue
+        params = _torch_drawn(state.params, rng)
+        if hasattr(state, "target_params"):  # (JAX arrays are immutable: shared, not copied)
+            state = state.replace(params=params, target_params=params)
+        else:
+            state = state.replace(params=params)
+        setattr(policy, name, state)

@@ -671,78 +671,8 @@ INITS = ("flax", "torch")
 #: SBX's (each network's gradient to ``max_grad_norm`` on its own), or ``joint``, SB3's (one
 #: norm over the actor's and the critic's: ``roller_racer.jax_policies.JointClipPPO``).
 GRAD_CLIPS = ("separate", "joint")
-
-
-def jax_compilation_cache(path: str | None = None) -> tuple[str, int]:
-    """Turns on JAX's persistent compilation cache (a config's ``jax_cache``): XLA keeps each
-    program it compiles in ``path`` (default: ``$JAX_COMPILATION_CACHE_DIR``, else
-    ``$XDG_CACHE_HOME/roller-racer/jax``, else ``~/.cache/roller-racer/jax``), however
-    short its compile, and a later run of the same shapes on this machine loads it instead
-    of compiling. Returns the folder and how many entries it held before."""
-    import os
-
-    import jax
-
-    if path is None:
-        path = os.environ.get("JAX_COMPILATION_CACHE_DIR")
-    if not path:
-        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-        path = os.path.join(base, "roller-racer", "jax")
-    os.makedirs(path, exist_ok=True)
-    entries = len(os.listdir(path))
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
-    return path, entries
-
-
-def _torch_drawn(params: Any, rng: np.random.Generator) -> Any:
-    """``params`` (a flax parameter tree) with each dense layer's kernel and bias drawn
-    uniform within +-1/sqrt(fan_in), fan_in the kernel's next-to-last axis (a vmapped
-    critic's kernels have the critics first); the other leaves as they are."""
-    import jax
-    import jax.numpy as jnp
-
-    def layer(path: tuple[Any, ...]) -> tuple[Any, ...]:
-        return tuple(getattr(k, "key", k) for k in path[:-1])
-
-    flat = jax.tree_util.tree_flatten_with_path(params)[0]
-    fan_in = {layer(p): int(x.shape[-2]) for p, x in flat if getattr(p[-1], "key", 0) == "kernel"}
-
-    def redraw(path: tuple[Any, ...], leaf: Any) -> Any:
-        n = fan_in.get(layer(path))
-        if getattr(path[-1], "key", None) not in ("kernel", "bias") or n is None:
-            return leaf
-        b = 1.0 / np.sqrt(n)
-        return jnp.asarray(rng.uniform(-b, b, leaf.shape), dtype=leaf.dtype)
-
-    return jax.tree_util.tree_map_with_path(redraw, params)
-
-
-def torch_init(policy: Any, seed: int) -> None:
-    """Redraws every dense layer of an SBX policy as PyTorch's ``nn.Linear`` draws it: the
-    kernel and the bias uniform within +-1/sqrt(fan_in), from a NumPy stream of ``seed``.
-    Each of the policy's flax train states (the actor's, the critics') gets the new
-    parameters, and its target parameters, where it has them, a copy of them, as SB3's
-    targets start. Anything else in the parameters (CrossQ's BatchRenorm scales and
-    offsets) is left as flax drew it. The containers keep their types, so the optimiser
-    states built for them still fit."""
-    import jax
-    import jax.numpy as jnp
-    from flax.training.train_state import TrainState
-
-    rng = np.random.default_rng(seed)
-    for name in sorted(vars(policy)):
-        state = getattr(policy, name)
-        if not isinstance(state, TrainState):
-            continue
-        params = _torch_drawn(state.params, rng)
-        if hasattr(state, "target_params"):
-            targets = jax.tree_util.tree_map(jnp.copy, params)
-            state = state.replace(params=params, target_params=targets)
-        else:
-            state = state.replace(params=params)
-        setattr(policy, name, state)
+#: (``torch_init`` and ``jax_compilation_cache``, which these settings call, are in
+#: ``roller_racer.jax_policies``: they need the sbx extra.)
 
 
 #: The algorithms of ``roller-racer train``: SB3's, and sb3-contrib's (the ``benchmark`` extra).

@@ -54,8 +54,6 @@ from roller_racer.sb3 import (
     RollerRacerVecEnv,
     TimedVecEnv,
     algorithm_class,
-    jax_compilation_cache,
-    torch_init,
 )
 from roller_racer.tasks import GOAL_TASKS, TASKS
 
@@ -567,15 +565,16 @@ def check_sbx(cfg: dict[str, Any]) -> None:
     are kept. ``init`` (``roller_racer.sb3.INITS``) is the sbx backend's, for the off-policy
     algorithms."""
     algo = cfg["algo"]
-    if cfg.get("jax_cache") and backend_of(cfg) != "sbx":
+    sbx = backend_of(cfg) == "sbx"
+    if cfg.get("jax_cache") and not sbx:
         raise UserError("jax_cache: an option of the sbx backend (JAX's compilation cache)")
-    if cfg.get("grad_clip") is not None and (backend_of(cfg) != "sbx" or algo != "ppo"):
+    if cfg.get("grad_clip") is not None and (not sbx or algo != "ppo"):
         raise UserError(
             f"grad_clip {cfg['grad_clip']}: an option of the sbx backend's PPO (SB3's "
             "algorithms clip as they do)"
         )
     if cfg.get("init") is not None:
-        if backend_of(cfg) != "sbx":
+        if not sbx:
             raise UserError(
                 f"init {cfg['init']}: an option of the sbx backend (the sb3 backend's "
                 "networks start as PyTorch draws them)"
@@ -585,7 +584,7 @@ def check_sbx(cfg: dict[str, Any]) -> None:
                 "init: SB3's PPO starts from orthogonal weights, which SBX's PPO draws with "
                 "policy_kwargs.ortho_init: true (init is for the off-policy algorithms)"
             )
-    if backend_of(cfg) != "sbx":
+    if not sbx:
         return
     try:  # (its own errors: an algorithm SBX has not, no sbx-rl)
         algorithm_class(algo, "sbx")
@@ -670,6 +669,8 @@ def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> A
         **hyper,
     )
     if cfg.get("init") == "torch":  # (sbx only: check_sbx)
+        from roller_racer.jax_policies import torch_init
+
         torch_init(model.policy, seed)
     return model
 
@@ -766,7 +767,11 @@ def train(
         **cfg.get("normalize", {}),
     )
     mirrored_statistics(cfg, venv)
-    cache = jax_compilation_cache() if cfg.get("jax_cache") else None
+    cache = None
+    if cfg.get("jax_cache"):  # (sbx only: check_sbx)
+        from roller_racer.jax_policies import jax_compilation_cache
+
+        cache = jax_compilation_cache()
     model = make_model(cfg, stacked(venv, cfg), run_dir, seed)
     ev = cfg.get("eval", {})
     # evaluations drive the nominal vehicle: a randomised training env is evaluated without
