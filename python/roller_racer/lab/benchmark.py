@@ -59,6 +59,11 @@ CROSSQ_V3 = "hyperparams.policy_delay=3,policy_kwargs.renorm_warmup_steps=100000
 A2C_V2 = "normalize.norm_obs=true"
 #: crossq.yaml before its mirror actor on raw observations
 CROSSQ_V4 = "policy=MlpPolicy,normalize.norm_obs=true"
+#: tqc.yaml with SAC's tau (0.01, where tqc.yaml keeps SB3's 0.005) and 10 quantiles a critic,
+#: the top one of each dropped (tqc.yaml: 25 and 2, sb3-contrib's defaults)
+TQC_Q10 = (
+    "hyperparams.tau=0.01,policy_kwargs.n_quantiles=10,hyperparams.top_quantiles_to_drop_per_net=1"
+)
 #: ppo.yaml before it was tuned for wall time: 16 envs, 512-step rollouts, Gaussian noise
 GRID_PPO_V1 = "num_envs=16,hyperparams.n_steps=512,hyperparams.use_sde=false,total_timesteps=600000"
 #: The benchmark's entries: name -> (config file of configs/, number of seeds, evaluation
@@ -139,6 +144,7 @@ GRID: dict[str, tuple[Any, ...]] = {
         10_000,
         "hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
     ),
+    "tqc-q10": ("tqc.yaml", 5, 10_000, TQC_Q10),
     "crossq": ("crossq.yaml", 5, 10_000),
     # crossq.yaml with CrossQ's own actor on raw observations, and on VecNormalize's (its
     # former setting)
@@ -182,12 +188,14 @@ GRID: dict[str, tuple[Any, ...]] = {
     "sac-sbx": ("sac.yaml", 5, 10_000, "backend=sbx"),
     "td3-sbx": ("td3.yaml", 5, 10_000, "backend=sbx"),
     "tqc-sbx": ("tqc.yaml", 5, 10_000, "backend=sbx"),
+    "tqc-q10-sbx": ("tqc.yaml", 5, 10_000, TQC_Q10 + ",backend=sbx"),
     "crossq-v4-sbx": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx"),
     # the same with SB3's initialisation (init: torch, PyTorch's nn.Linear default) in place
     # of flax's, whose first actions are 3.5 times as large
     "sac-sbx-torchinit": ("sac.yaml", 5, 10_000, "backend=sbx,init=torch"),
     "td3-sbx-torchinit": ("td3.yaml", 5, 10_000, "backend=sbx,init=torch"),
     "tqc-sbx-torchinit": ("tqc.yaml", 5, 10_000, "backend=sbx,init=torch"),
+    "tqc-q10-sbx-torchinit": ("tqc.yaml", 5, 10_000, TQC_Q10 + ",backend=sbx,init=torch"),
     "crossq-v4-sbx-torchinit": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx,init=torch"),
 }
 #: each SBX entry's SB3 counterpart: the same config and overrides on the other backend
@@ -197,6 +205,7 @@ SBX_PAIRS = {
     "sac-sbx": "sac",
     "td3-sbx": "td3",
     "tqc-sbx": "tqc",
+    "tqc-q10-sbx": "tqc-q10",
     "crossq-v4-sbx": "crossq-v4",
 }
 #: SBX entries that change an SBX setting of their pair, and the SB3 entry they stand beside
@@ -207,6 +216,7 @@ SBX_VARIANTS = {
     "sac-sbx-torchinit": "sac",
     "td3-sbx-torchinit": "td3",
     "tqc-sbx-torchinit": "tqc",
+    "tqc-q10-sbx-torchinit": "tqc-q10",
     "crossq-v4-sbx-torchinit": "crossq-v4",
 }
 #: The config column of an RLlib entry (``run_one_rllib``): RLlib's PPO as
