@@ -64,8 +64,8 @@ CROSSQ_V4 = "policy=MlpPolicy,normalize.norm_obs=true"
 TQC_Q10 = (
     "hyperparams.tau=0.01,policy_kwargs.n_quantiles=10,hyperparams.top_quantiles_to_drop_per_net=1"
 )
-#: td3.yaml with a third of its exploration noise (std 0.1, where td3.yaml has 0.3)
-TD3_S01 = "hyperparams.action_noise_sigma=0.1"
+#: td3.yaml with the observations as they are (td3.yaml normalises them with VecNormalize)
+TD3_RAWOBS = "normalize.norm_obs=false"
 #: ppo.yaml before it was tuned for wall time: 16 envs, 512-step rollouts, Gaussian noise
 GRID_PPO_V1 = "num_envs=16,hyperparams.n_steps=512,hyperparams.use_sde=false,total_timesteps=600000"
 #: The benchmark's entries: name -> (config file of configs/, number of seeds, evaluation
@@ -138,7 +138,7 @@ GRID: dict[str, tuple[Any, ...]] = {
         "normalize.norm_reward=true,hyperparams.gamma=0.995,hyperparams.train_freq=4,"
         "hyperparams.gradient_steps=2,total_timesteps=200000,hyperparams.n_steps=1",
     ),
-    "td3-s01": ("td3.yaml", 5, 10_000, TD3_S01),
+    "td3-rawobs": ("td3.yaml", 5, 10_000, TD3_RAWOBS),
     "tqc": ("tqc.yaml", 5, 10_000),
     # tqc.yaml before n-step returns: gSDE, 1-step targets, 300k steps
     "tqc-v2": (
@@ -190,7 +190,7 @@ GRID: dict[str, tuple[Any, ...]] = {
     ),
     "sac-sbx": ("sac.yaml", 5, 10_000, "backend=sbx"),
     "td3-sbx": ("td3.yaml", 5, 10_000, "backend=sbx"),
-    "td3-s01-sbx": ("td3.yaml", 5, 10_000, TD3_S01 + ",backend=sbx"),
+    "td3-rawobs-sbx": ("td3.yaml", 5, 10_000, TD3_RAWOBS + ",backend=sbx"),
     "tqc-sbx": ("tqc.yaml", 5, 10_000, "backend=sbx"),
     "tqc-q10-sbx": ("tqc.yaml", 5, 10_000, TQC_Q10 + ",backend=sbx"),
     "crossq-v4-sbx": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx"),
@@ -198,7 +198,7 @@ GRID: dict[str, tuple[Any, ...]] = {
     # of flax's, whose first actions are 3.5 times as large
     "sac-sbx-torchinit": ("sac.yaml", 5, 10_000, "backend=sbx,init=torch"),
     "td3-sbx-torchinit": ("td3.yaml", 5, 10_000, "backend=sbx,init=torch"),
-    "td3-s01-sbx-torchinit": ("td3.yaml", 5, 10_000, TD3_S01 + ",backend=sbx,init=torch"),
+    "td3-rawobs-sbx-torchinit": ("td3.yaml", 5, 10_000, TD3_RAWOBS + ",backend=sbx,init=torch"),
     "tqc-sbx-torchinit": ("tqc.yaml", 5, 10_000, "backend=sbx,init=torch"),
     "tqc-q10-sbx-torchinit": ("tqc.yaml", 5, 10_000, TQC_Q10 + ",backend=sbx,init=torch"),
     "crossq-v4-sbx-torchinit": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx,init=torch"),
@@ -209,7 +209,7 @@ SBX_PAIRS = {
     "ppo-v1-sbx": "ppo-v1",
     "sac-sbx": "sac",
     "td3-sbx": "td3",
-    "td3-s01-sbx": "td3-s01",
+    "td3-rawobs-sbx": "td3-rawobs",
     "tqc-sbx": "tqc",
     "tqc-q10-sbx": "tqc-q10",
     "crossq-v4-sbx": "crossq-v4",
@@ -221,7 +221,7 @@ SBX_VARIANTS = {
     "ppo-v1-sbx-ortho": "ppo-v1",
     "sac-sbx-torchinit": "sac",
     "td3-sbx-torchinit": "td3",
-    "td3-s01-sbx-torchinit": "td3-s01",
+    "td3-rawobs-sbx-torchinit": "td3-rawobs",
     "tqc-sbx-torchinit": "tqc",
     "tqc-q10-sbx-torchinit": "tqc-q10",
     "crossq-v4-sbx-torchinit": "crossq-v4",
