@@ -11,7 +11,6 @@ actions on two sets of states: the vehicle's own from rest, and a moving vehicle
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,29 +29,35 @@ class Args:
     steps: int = 50_000
 
 
-def load(args: Args, seed: int) -> tuple[Any, Any]:
-    from sbx import TD3
+def load(args: Args, seed: int) -> tuple[Any, dict[str, Any]]:
+    """A run's checkpoint as the measurements load an agent (``roller_racer.sb3.load_policy``:
+    its VecNormalize statistics frozen), and the env keywords it is measured in."""
+    from roller_racer.lab import agents
+    from roller_racer.sb3 import load_policy
 
-    d = args.runs / f"seed_{seed}" / "checkpoints"
-    model = TD3.load(d / f"td3_{args.steps}_steps.zip", device="cpu")
-    with open(d / f"td3_vecnormalize_{args.steps}_steps.pkl", "rb") as f:
-        return model, pickle.load(f)
+    run = args.runs / f"seed_{seed}"
+    cfg = agents.read_agent_config(run / "config.yaml")
+    env_kwargs = agents.measured_env_kwargs(cfg)
+    d = run / "checkpoints"
+    policy = load_policy(
+        str(d / f"td3_{args.steps}_steps.zip"),
+        str(d / f"td3_vecnormalize_{args.steps}_steps.pkl"),
+        cfg["algo"],
+        env_kwargs,
+        backend=agents.backend_of(cfg),
+    )
+    return policy, env_kwargs
 
 
-def normalise(vn: Any, obs: np.ndarray) -> np.ndarray:
-    x = (obs - vn.obs_rms.mean) / np.sqrt(vn.obs_rms.var + vn.epsilon)
-    return np.clip(x, -vn.clip_obs, vn.clip_obs).astype(np.float32)
-
-
-def states(model: Any, vn: Any, steps: int = 1000) -> np.ndarray:
-    """The observations of ``steps`` steps from rest under the model's deterministic actions."""
-    env = gym.make("RollerRacer-v0", action_mode="velocity", phase_clock=None)
+def states(policy: Any, env_kwargs: dict[str, Any], steps: int = 1000) -> np.ndarray:
+    """The observations of ``steps`` steps from rest under the policy's deterministic actions."""
+    env = gym.make("RollerRacer-v0", **env_kwargs)
     obs, _ = env.reset(seed=1)
     out = []
     for _ in range(steps):
         out.append(obs)
-        action, _ = model.predict(normalise(vn, obs)[None], deterministic=True)
-        obs, *_ = env.step(action[0])
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, *_ = env.step(action)
     return np.array(out)
 
 
@@ -60,14 +65,15 @@ def main(args: Args) -> None:
     moving = states(*load(args, args.good_seed))[500:]
     print(f"seed {args.good_seed}'s gait: v1 {moving[:, 2].min():.2f}-{moving[:, 2].max():.2f} m/s")
     for seed in args.stuck_seeds:
-        model, vn = load(args, seed)
-        own = states(model, vn, 500)
+        policy, env_kwargs = load(args, seed)
+        own = states(policy, env_kwargs, 500)
+        vn = policy.vecnormalize
         for name, s in (("its own states", own), ("a moving vehicle's", moving)):
-            x = normalise(vn, s)
-            a, _ = model.predict(x, deterministic=True)
+            a, _ = policy.predict(s, deterministic=True)
+            clipped = np.mean(np.abs(vn.normalize_obs(s)) >= vn.clip_obs)
             print(
                 f"seed {seed} at {args.steps} steps, {name}: actions {a.min():+.3f} to "
-                f"{a.max():+.3f}, inputs clipped {np.mean(np.abs(x) >= vn.clip_obs):.0%}, "
+                f"{a.max():+.3f}, inputs clipped {clipped:.0%}, "
                 f"spread of v1 {np.sqrt(vn.obs_rms.var[2]):.3f} m/s, last phi {own[-1, 0]:+.3f}"
             )
 
