@@ -3,6 +3,8 @@ StateDependentNoiseDistribution (PyTorch) as the oracle."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -229,3 +231,91 @@ def test_joint_clipping_scales_both_gradients_as_torchs_clip_grad_norm():
         scale = min(1.0, max_norm / (total + 1e-6))
         if scale < 1:  # both networks by one factor, not each to its own norm
             np.testing.assert_allclose(grads(joint)[1], scale * g[1], rtol=2e-3, atol=1e-6)
+
+
+def crossq_actor(policy: Any, seed: int = 3) -> tuple[Any, Any]:
+    """An SBX CrossQ model's actor and its variables, the BatchRenorm statistics moved off
+    their start (mean 0, variance 1) by one training-mode pass over a batch of states."""
+    from sbx import CrossQ
+
+    venv = RollerRacerVecEnv(2, action_mode="velocity")
+    model = CrossQ(policy, venv, seed=seed, policy_kwargs={"net_arch": [16, 16]})
+    state = model.policy.actor_state
+    variables = {"params": state.params, "batch_stats": state.batch_stats}
+    x = jnp.asarray(np.random.default_rng(seed).normal(1.0, 2.0, size=(64, 6)), jnp.float32)
+    actor = model.policy.actor
+    _, moved = apply(actor, variables, x, train=True, mutable=["batch_stats"])
+    return actor, {"params": state.params, "batch_stats": moved["batch_stats"]}
+
+
+def apply(module: Any, *args: Any, **kwargs: Any) -> Any:
+    """flax's own ``apply`` of a module (SBX's policies jit theirs, without ``mutable``)."""
+    import flax.linen as nn
+
+    return nn.Module.apply(module, *args, **kwargs)
+
+
+def gaussian(dist: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The pre-squash mean and log-std of SBX's TanhTransformedDistribution."""
+    base = dist.distribution
+    return np.asarray(base.loc), np.log(np.asarray(base.stddev()))
+
+
+def test_the_jax_crossq_mirror_actor_is_sbxs_actor_on_both_halves_combined():
+    """The mirror actor's layers are SBX's own Actor's, in its order: SBX's Actor with the
+    same variables, run on the batch and its mirror image in one batch, gives the two
+    halves, whose odd part (of the mean) and even part (of the log-std) the mirror actor's
+    distribution must be, in both BatchRenorm modes."""
+    from sbx.crossq.policies import Actor
+
+    from roller_racer.jax_policies import MirrorCrossQPolicy
+    from roller_racer.policies import MIRROR_SIGN
+
+    actor, variables = crossq_actor(MirrorCrossQPolicy)
+    sbx_actor = Actor(net_arch=[16, 16], action_dim=1)
+    x = np.random.default_rng(6).normal(size=(9, 6)).astype(np.float32)
+    both = np.concatenate([x, x * np.asarray(MIRROR_SIGN, np.float32)])
+    for train in (False, True):
+        kw = {"mutable": ["batch_stats"]} if train else {}
+        ours = apply(actor, variables, jnp.asarray(x), train=train, **kw)
+        theirs = apply(sbx_actor, variables, jnp.asarray(both), train=train, **kw)
+        if train:
+            ours, theirs = ours[0], theirs[0]
+        mean, log_std = gaussian(ours)
+        m, s = gaussian(theirs)
+        np.testing.assert_allclose(mean, 0.5 * (m[:9] - m[9:]), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(log_std, 0.5 * (s[:9] + s[9:]), rtol=1e-5, atol=1e-6)
+        assert np.abs(m[:9] + m[9:]).max() > 1e-3  # SBX's own actor is not equivariant
+
+
+def test_the_jax_crossq_mirror_policy_acts_with_the_mirror_and_saves_its_class(tmp_path):
+    """pi(M s) = -pi(s) for the policy's deterministic action (the env's mirror, not the
+    actor's internals), and a saved model loads as the same policy class and actions."""
+    from sbx import CrossQ
+
+    from roller_racer.jax_policies import MirrorCrossQPolicy
+    from roller_racer.policies import MIRROR_SIGN
+
+    actor, variables = crossq_actor(MirrorCrossQPolicy, seed=4)
+    x = np.random.default_rng(7).normal(size=(9, 6)).astype(np.float32)
+    mirrored = x * np.asarray(MIRROR_SIGN, np.float32)
+    for train in (False, True):
+        kw = {"mutable": ["batch_stats"]} if train else {}
+        a = apply(actor, variables, jnp.asarray(x), train=train, **kw)
+        b = apply(actor, variables, jnp.asarray(mirrored), train=train, **kw)
+        if train:
+            a, b = a[0], b[0]
+        scale = np.abs(np.asarray(a.mode())).max()
+        assert scale > 1e-2
+        np.testing.assert_allclose(np.asarray(b.mode()), -np.asarray(a.mode()), atol=1e-6)
+    model = CrossQ(MirrorCrossQPolicy, RollerRacerVecEnv(2), seed=4)
+    model.save(tmp_path / "m.zip")
+    loaded = CrossQ.load(tmp_path / "m.zip")
+    assert type(loaded.policy) is MirrorCrossQPolicy
+    np.testing.assert_array_equal(
+        loaded.predict(x, deterministic=True)[0], model.predict(x, deterministic=True)[0]
+    )
+    with pytest.raises(ValueError, match="no actor_class"):
+        CrossQ(MirrorCrossQPolicy, RollerRacerVecEnv(2), policy_kwargs={"actor_class": object})
+    with pytest.raises(ValueError, match="obs_sign must be 6 values"):
+        CrossQ(MirrorCrossQPolicy, RollerRacerVecEnv(2), policy_kwargs={"obs_sign": [1.0]})

@@ -31,7 +31,8 @@ SBX_SETS = {
     "sac": "hyperparams.learning_starts=512",
     "td3": "hyperparams.learning_starts=512",
     "tqc": "hyperparams.learning_starts=512",
-    "crossq": "hyperparams.learning_starts=512,policy=MlpPolicy,normalize.norm_obs=true",
+    # crossq.yaml's own: its mirror actor (ported to SBX: roller_racer.jax_policies), raw obs
+    "crossq": "hyperparams.learning_starts=512",
 }
 STEPS, ENVS = 2048, 2
 
@@ -73,6 +74,10 @@ def test_each_sbx_algorithm_trains_a_run_that_loads_and_drives(tmp_path, case):
     model = algorithm_class(algo, "sbx").load(run / "model.zip")
     assert type(model).__module__.startswith("sbx.")
     gsde = type(model.policy).__name__ == "GsdePPOPolicy"
+    mirror = type(model.policy).__name__ == "MirrorCrossQPolicy"  # crossq.yaml's, on JAX
+    assert mirror == (algo == "crossq") and type(model.policy).__module__.startswith(
+        "roller_racer.jax_policies" if mirror or gsde else "sbx."
+    )
     assert gsde == bool(cfg["hyperparams"].get("use_sde")) == case.startswith("ppo-gsde")
     assert model.num_timesteps == metrics["total_timesteps"] >= STEPS
     if algo != "ppo":  # n-step returns: SB3's buffer, whose discounts SBX's targets read
@@ -123,7 +128,11 @@ def config(algo: str, backend: str, sets: str | None = None) -> dict:
         ("tqc", "hyperparams.use_sde=true", "hyperparams.use_sde: SBX's tqc has no gSDE"),
         ("ppo", "policy_kwargs.use_expln=true", "use_expln: the gSDE port has SB3's default"),
         ("sac", "hyperparams.use_sde=true", "hyperparams.use_sde: SBX's sac has no gSDE"),
-        ("crossq", None, "policy roller_racer.policies.MirrorCrossQPolicy: a PyTorch policy"),
+        (
+            "ppo",
+            "policy=roller_racer.policies.MirrorActorCriticPolicy",
+            "policy roller_racer.policies.MirrorActorCriticPolicy: a PyTorch policy class",
+        ),
         ("a2c", None, "a2c has no SBX counterpart: the sbx backend trains ppo, sac, td3"),
         ("ppo_lstm", None, "ppo_lstm has no SBX counterpart"),
     ],
@@ -248,6 +257,12 @@ def jax_paths(tree) -> list:
         ("ppo", "sbx", "hyperparams.use_sde=false,init=torch", "policy_kwargs.ortho_init: true"),
         ("sac", "sbx", "grad_clip=joint", "grad_clip joint: an option of the sbx backend's PPO"),
         ("ppo", "sb3", "grad_clip=joint", "grad_clip joint: an option of the sbx backend's PPO"),
+        (
+            "sac",
+            "sbx",
+            "policy=roller_racer.policies.MirrorCrossQPolicy",
+            "policy roller_racer.policies.MirrorCrossQPolicy: a policy for crossq, not sac",
+        ),
     ],
 )
 def test_the_sbx_settings_are_refused_where_they_mean_nothing(algo, backend, sets, message):

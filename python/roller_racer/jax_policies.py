@@ -1,7 +1,8 @@
 """What the sbx backend adds to SBX to make it SB3's (JAX: the ``sbx`` extra; imported only
 by that backend): for PPO, gSDE (``GsdePPOPolicy``) and SB3's gradient clipping
-(``JointClipPPO``); for every algorithm, SB3's initialisation (``torch_init``) and JAX's
-compilation cache (``jax_compilation_cache``).
+(``JointClipPPO``); for CrossQ, the mirror actor of crossq.yaml (``MirrorCrossQPolicy``);
+for every algorithm, SB3's initialisation (``torch_init``) and JAX's compilation cache
+(``jax_compilation_cache``).
 
 SBX's PPO takes ``use_sde`` but keeps its plain Gaussian: with the flag it holds one noise
 draw per env for the rollout, a constant offset, not a noise that is a function of the
@@ -49,9 +50,16 @@ import numpy as np
 import optax
 import tensorflow_probability.substrates.jax as tfp
 from flax.training.train_state import TrainState
+from gymnasium import spaces
 from sbx import PPO
+from sbx.common.distributions import TanhTransformedDistribution
+from sbx.common.jax_layers import BatchRenorm
 from sbx.common.policies import Flatten
+from sbx.crossq.policies import Actor as CrossQActor
+from sbx.crossq.policies import CrossQPolicy
 from sbx.ppo.policies import CnnPolicy, PPOPolicy
+
+from roller_racer.policies import checked_sign
 
 tfd = tfp.distributions
 
@@ -327,3 +335,76 @@ def torch_init(policy: Any, seed: int) -> None:
         else:
             state = state.replace(params=params)
         setattr(policy, name, state)
+
+
+class MirrorCrossQActor(CrossQActor):
+    """SBX's CrossQ actor (``sbx.crossq.policies.Actor``: BatchRenorm on its input and after
+    each hidden layer, then a squashed Gaussian) made equivariant under the mirror, as
+    ``roller_racer.policies.MirrorCrossQPolicy``'s torch actor is: the network runs on the
+    batch and its mirror image together, and the pre-squash mean is the odd part of its
+    mean head, (m(x) - m(Mx)) / 2, the log-std the even part of its log-std head,
+    (l(x) + l(Mx)) / 2, each head's output clipped as SBX clips it first. One batch of both
+    keeps BatchRenorm's statistics the same for the two halves, so the symmetry is exact in
+    training mode too.
+
+    The layers are SBX's, in SBX's order; only the batch and the two heads' combination
+    differ (SBX's ``Actor.__call__`` builds its distribution inside, so it is not called)."""
+
+    sign: Sequence[float] = ()
+
+    @nn.compact
+    def __call__(self, x: jnp.ndarray, train: bool = False) -> Any:
+        x = Flatten()(x)
+        n = x.shape[0]
+        x = jnp.concatenate([x, x * jnp.asarray(self.sign, dtype=x.dtype)], axis=0)
+
+        def renorm() -> BatchRenorm:
+            return BatchRenorm(
+                use_running_average=not train,
+                momentum=self.batch_norm_momentum,
+                warmup_steps=self.renorm_warmup_steps,
+            )
+
+        if self.use_batch_norm:
+            x = renorm()(x)
+        else:  # SBX's dummy statistics, so that the parameter tree has batch_stats
+            BatchRenorm(use_running_average=not train)(x)
+        for n_units in self.net_arch:
+            x = self.activation_fn(nn.Dense(n_units)(x))
+            if self.use_batch_norm:
+                x = renorm()(x)
+        mean = nn.Dense(self.action_dim)(x)
+        log_std = jnp.clip(nn.Dense(self.action_dim)(x), self.log_std_min, self.log_std_max)
+        mean = 0.5 * (mean[:n] - mean[n:])
+        log_std = 0.5 * (log_std[:n] + log_std[n:])
+        return TanhTransformedDistribution(
+            tfd.MultivariateNormalDiag(loc=mean, scale_diag=jnp.exp(log_std))
+        )
+
+
+class MirrorCrossQPolicy(CrossQPolicy):
+    """SBX's ``CrossQPolicy`` with its actor equivariant under the Roller Racer's mirror,
+    ``MirrorCrossQActor``: pi(M s) = -pi(s); the critics are CrossQ's own. It is the sbx
+    backend's counterpart of ``roller_racer.policies.MirrorCrossQPolicy``: a config that
+    names that policy trains with this one on the sbx backend. Its observations are the
+    torch policy's (raw, or normalised by ``MirrorRunningMeanStd``'s statistics).
+
+    :param obs_sign: the sign of each observation under the mirror (default as
+        ``roller_racer.policies.MirrorActorCriticPolicy``'s)
+    """
+
+    mirrors_observations = True
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        *args: Any,
+        obs_sign: Sequence[float] | None = None,
+        **kwargs: Any,
+    ):
+        if "actor_class" in kwargs:
+            raise ValueError("MirrorCrossQPolicy: its actor is MirrorCrossQActor (no actor_class)")
+        self.obs_sign = checked_sign("MirrorCrossQPolicy", observation_space, obs_sign)
+        kwargs["actor_class"] = partial(MirrorCrossQActor, sign=self.obs_sign)
+        super().__init__(observation_space, action_space, *args, **kwargs)

@@ -170,9 +170,10 @@ GRID: dict[str, tuple[Any, ...]] = {
         10_000,
         CROSSQ_V4 + ",hyperparams.use_sde=true,hyperparams.n_steps=1,total_timesteps=300000",
     ),
-    # the same configs on the JAX backend (SBX, issue #31), each beside its SB3 entry. SBX has
-    # no mirror policy, so CrossQ's pair is crossq-v4 (CrossQ's own actor on normalised
-    # observations). The default PPO config (gSDE, which the sbx backend ports to SBX's PPO:
+    # the same configs on the JAX backend (SBX, issue #31), each beside its SB3 entry. CrossQ's
+    # mirror actor came to SBX later (roller_racer.jax_policies): until then CrossQ's pair was
+    # crossq-v4 (CrossQ's own actor on normalised observations); crossq-sbx is crossq.yaml's
+    # own. The default PPO config (gSDE, which the sbx backend ports to SBX's PPO:
     # roller_racer.jax_policies) and ppo-v1 (Gaussian noise, SBX's own PPO policy) both run
     "ppo-sbx": ("ppo.yaml", 10, 25_000, "backend=sbx"),
     # the same with JAX's compilation cache (the first runs fill it, the later ones load it)
@@ -194,6 +195,7 @@ GRID: dict[str, tuple[Any, ...]] = {
     "tqc-sbx": ("tqc.yaml", 5, 10_000, "backend=sbx"),
     "tqc-q10-sbx": ("tqc.yaml", 5, 10_000, TQC_Q10 + ",backend=sbx"),
     "crossq-v4-sbx": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx"),
+    "crossq-sbx": ("crossq.yaml", 5, 10_000, "backend=sbx"),
     # the same with SB3's initialisation (init: torch, PyTorch's nn.Linear default) in place
     # of flax's, whose first actions are 3.5 times as large
     "sac-sbx-torchinit": ("sac.yaml", 5, 10_000, "backend=sbx,init=torch"),
@@ -202,6 +204,7 @@ GRID: dict[str, tuple[Any, ...]] = {
     "tqc-sbx-torchinit": ("tqc.yaml", 5, 10_000, "backend=sbx,init=torch"),
     "tqc-q10-sbx-torchinit": ("tqc.yaml", 5, 10_000, TQC_Q10 + ",backend=sbx,init=torch"),
     "crossq-v4-sbx-torchinit": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx,init=torch"),
+    "crossq-sbx-torchinit": ("crossq.yaml", 5, 10_000, "backend=sbx,init=torch"),
 }
 #: each SBX entry's SB3 counterpart: the same config and overrides on the other backend
 SBX_PAIRS = {
@@ -213,6 +216,7 @@ SBX_PAIRS = {
     "tqc-sbx": "tqc",
     "tqc-q10-sbx": "tqc-q10",
     "crossq-v4-sbx": "crossq-v4",
+    "crossq-sbx": "crossq",
 }
 #: SBX entries that change an SBX setting of their pair, and the SB3 entry they stand beside
 SBX_VARIANTS = {
@@ -225,6 +229,7 @@ SBX_VARIANTS = {
     "tqc-sbx-torchinit": "tqc",
     "tqc-q10-sbx-torchinit": "tqc-q10",
     "crossq-v4-sbx-torchinit": "crossq-v4",
+    "crossq-sbx-torchinit": "crossq",
 }
 #: The config column of an RLlib entry (``run_one_rllib``): RLlib's PPO as
 #: ``roller_racer.lab.rllib`` ships it.

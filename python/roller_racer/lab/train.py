@@ -552,6 +552,10 @@ def replay_buffer_class(hyper: dict[str, Any]) -> type:
 
 #: SB3's policies by name: the sbx backend takes these, as SBX's own classes
 NAMED_POLICIES = ("MlpPolicy", "MultiInputPolicy")
+#: The project's PyTorch policies that the sbx backend trains as their JAX ports (of
+#: ``roller_racer.jax_policies``), with the algorithm each is for: a config names the
+#: torch class, and trains on either backend.
+SBX_POLICIES = {"roller_racer.policies.MirrorCrossQPolicy": ("crossq", "MirrorCrossQPolicy")}
 
 
 def check_sbx(cfg: dict[str, Any]) -> None:
@@ -559,8 +563,9 @@ def check_sbx(cfg: dict[str, Any]) -> None:
     are ``roller_racer.sb3.SBX_ALGOS``; its off-policy algorithms have no gSDE (SBX's SAC
     keeps the flag only for SB3's API; PPO's is ported here, ``roller_racer.jax_policies``,
     and ``make_model`` gives a PPO config with ``use_sde`` that policy), and its policies
-    are its own MLPs, so a PyTorch policy class (the mirror policies, the goal task's)
-    cannot train there. n-step returns and ``replay_buffer_class`` are SB3's buffers, which
+    are its own MLPs, so a PyTorch policy class (the on-policy mirror policy, the goal
+    task's) cannot train there, except those ported to JAX (``SBX_POLICIES``: CrossQ's
+    mirror policy). n-step returns and ``replay_buffer_class`` are SB3's buffers, which
     SBX's off-policy algorithms share (their targets read the buffer's discounts), so they
     are kept. ``init`` (``roller_racer.sb3.INITS``) is the sbx backend's, for the off-policy
     algorithms."""
@@ -596,10 +601,14 @@ def check_sbx(cfg: dict[str, Any]) -> None:
             "set it false for the sbx backend"
         )
     policy = cfg.get("policy", "MlpPolicy")
-    if policy not in NAMED_POLICIES:
+    if policy in SBX_POLICIES:
+        if SBX_POLICIES[policy][0] != algo:
+            raise UserError(f"policy {policy}: a policy for {SBX_POLICIES[policy][0]}, not {algo}")
+    elif policy not in NAMED_POLICIES:
+        ported = ", ".join(f"{p} (for {a})" for p, (a, _) in SBX_POLICIES.items())
         raise UserError(
             f"policy {policy}: a PyTorch policy class, which SBX cannot train; the sbx "
-            f"backend takes {' or '.join(NAMED_POLICIES)}"
+            f"backend takes {' or '.join(NAMED_POLICIES)}, or {ported}"
         )
 
 
@@ -653,6 +662,10 @@ def make_model(cfg: dict[str, Any], venv: VecEnv, run_dir: Path, seed: int) -> A
     if "replay_buffer_class" in hyper:  # by name, as rl-zoo3 writes it
         hyper["replay_buffer_class"] = replay_buffer_class(hyper)
     policy = policy_of(cfg)
+    if backend_of(cfg) == "sbx" and cfg.get("policy") in SBX_POLICIES:  # (check_sbx)
+        from roller_racer import jax_policies
+
+        policy = getattr(jax_policies, SBX_POLICIES[cfg["policy"]][1])
     if backend_of(cfg) == "sbx" and cfg["algo"] == "ppo" and hyper.get("use_sde"):
         from roller_racer.jax_policies import GsdePPOPolicy  # SB3's gSDE, ported to SBX
 
