@@ -233,9 +233,10 @@ def test_joint_clipping_scales_both_gradients_as_torchs_clip_grad_norm():
             np.testing.assert_allclose(grads(joint)[1], scale * g[1], rtol=2e-3, atol=1e-6)
 
 
-def crossq_actor(policy: Any, seed: int = 3) -> tuple[Any, Any]:
+def crossq_actor(policy: Any, seed: int = 3) -> tuple[Any, Any, Any]:
     """An SBX CrossQ model's actor and its variables, the BatchRenorm statistics moved off
-    their start (mean 0, variance 1) by one training-mode pass over a batch of states."""
+    their start (mean 0, variance 1) by one training-mode pass over a batch of states, and
+    the model."""
     from sbx import CrossQ
 
     venv = RollerRacerVecEnv(2, action_mode="velocity")
@@ -245,7 +246,7 @@ def crossq_actor(policy: Any, seed: int = 3) -> tuple[Any, Any]:
     x = jnp.asarray(np.random.default_rng(seed).normal(1.0, 2.0, size=(64, 6)), jnp.float32)
     actor = model.policy.actor
     _, moved = apply(actor, variables, x, train=True, mutable=["batch_stats"])
-    return actor, {"params": state.params, "batch_stats": moved["batch_stats"]}
+    return actor, {"params": state.params, "batch_stats": moved["batch_stats"]}, model
 
 
 def apply(module: Any, *args: Any, **kwargs: Any) -> Any:
@@ -271,7 +272,7 @@ def test_the_jax_crossq_mirror_actor_is_sbxs_actor_on_both_halves_combined():
     from roller_racer.jax_policies import MirrorCrossQPolicy
     from roller_racer.policies import MIRROR_SIGN
 
-    actor, variables = crossq_actor(MirrorCrossQPolicy)
+    actor, variables, _ = crossq_actor(MirrorCrossQPolicy)
     sbx_actor = Actor(net_arch=[16, 16], action_dim=1)
     x = np.random.default_rng(6).normal(size=(9, 6)).astype(np.float32)
     both = np.concatenate([x, x * np.asarray(MIRROR_SIGN, np.float32)])
@@ -296,7 +297,7 @@ def test_the_jax_crossq_mirror_policy_acts_with_the_mirror_and_saves_its_class(t
     from roller_racer.jax_policies import MirrorCrossQPolicy
     from roller_racer.policies import MIRROR_SIGN
 
-    actor, variables = crossq_actor(MirrorCrossQPolicy, seed=4)
+    actor, variables, model = crossq_actor(MirrorCrossQPolicy, seed=4)
     x = np.random.default_rng(7).normal(size=(9, 6)).astype(np.float32)
     mirrored = x * np.asarray(MIRROR_SIGN, np.float32)
     for train in (False, True):
@@ -308,7 +309,6 @@ def test_the_jax_crossq_mirror_policy_acts_with_the_mirror_and_saves_its_class(t
         scale = np.abs(np.asarray(a.mode())).max()
         assert scale > 1e-2
         np.testing.assert_allclose(np.asarray(b.mode()), -np.asarray(a.mode()), atol=1e-6)
-    model = CrossQ(MirrorCrossQPolicy, RollerRacerVecEnv(2), seed=4)
     model.save(tmp_path / "m.zip")
     loaded = CrossQ.load(tmp_path / "m.zip")
     assert type(loaded.policy) is MirrorCrossQPolicy
