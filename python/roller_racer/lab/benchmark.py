@@ -69,6 +69,9 @@ TD3_RAWOBS = "normalize.norm_obs=false"
 #: crossq.yaml's gradient compute a collection round in more, smaller steps: 128 gradient
 #: steps on batches of 64 (crossq.yaml: 32 on batches of 256)
 CROSSQ_GS128_B64 = "hyperparams.gradient_steps=128,hyperparams.batch_size=64"
+#: the same with 8 envs of 32 steps a round (crossq.yaml: 4 of 64; 256 env steps a round
+#: either way): half the policy's calls while collecting
+CROSSQ_GS128_B64_E8 = CROSSQ_GS128_B64 + ",num_envs=8,hyperparams.train_freq=32"
 #: ppo.yaml before it was tuned for wall time: 16 envs, 512-step rollouts, Gaussian noise
 GRID_PPO_V1 = "num_envs=16,hyperparams.n_steps=512,hyperparams.use_sde=false,total_timesteps=600000"
 #: The benchmark's entries: name -> (config file of configs/, number of seeds, evaluation
@@ -157,6 +160,7 @@ GRID: dict[str, tuple[Any, ...]] = {
     "crossq-rawobs": ("crossq.yaml", 5, 10_000, "policy=MlpPolicy"),
     "crossq-v4": ("crossq.yaml", 5, 10_000, CROSSQ_V4),
     "crossq-gs128-b64": ("crossq.yaml", 5, 10_000, CROSSQ_GS128_B64),
+    "crossq-gs128-b64-e8": ("crossq.yaml", 5, 10_000, CROSSQ_GS128_B64_E8),
     # CrossQ's circling under crossq-v4: the reward's axis averaged over 10 s of heading
     "crossq-v4-tau10": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",env.heading_tau=10.0"),
     # crossq.yaml before its actor and BatchRenorm settings: CrossQ's defaults of both
@@ -201,6 +205,7 @@ GRID: dict[str, tuple[Any, ...]] = {
     "crossq-v4-sbx": ("crossq.yaml", 5, 10_000, CROSSQ_V4 + ",backend=sbx"),
     "crossq-sbx": ("crossq.yaml", 5, 10_000, "backend=sbx"),
     "crossq-gs128-b64-sbx": ("crossq.yaml", 5, 10_000, CROSSQ_GS128_B64 + ",backend=sbx"),
+    "crossq-gs128-b64-e8-sbx": ("crossq.yaml", 5, 10_000, CROSSQ_GS128_B64_E8 + ",backend=sbx"),
     # the same with SB3's initialisation (init: torch, PyTorch's nn.Linear default) in place
     # of flax's, whose first actions are 3.5 times as large
     "sac-sbx-torchinit": ("sac.yaml", 5, 10_000, "backend=sbx,init=torch"),
@@ -223,6 +228,7 @@ SBX_PAIRS = {
     "crossq-v4-sbx": "crossq-v4",
     "crossq-sbx": "crossq",
     "crossq-gs128-b64-sbx": "crossq-gs128-b64",
+    "crossq-gs128-b64-e8-sbx": "crossq-gs128-b64-e8",
 }
 #: SBX entries that change an SBX setting of their pair, and the SB3 entry they stand beside
 SBX_VARIANTS = {
