@@ -256,6 +256,14 @@ def apply(module: Any, *args: Any, **kwargs: Any) -> Any:
     return nn.Module.apply(module, *args, **kwargs)
 
 
+def action_distribution(actor: Any, variables: Any, x: np.ndarray, train: bool) -> Any:
+    """An actor's distribution for the batch ``x``: in training mode (BatchRenorm by the
+    batch's statistics, which it then updates) or not (by its running ones)."""
+    if not train:
+        return apply(actor, variables, jnp.asarray(x), train=False)
+    return apply(actor, variables, jnp.asarray(x), train=True, mutable=["batch_stats"])[0]
+
+
 def gaussian(dist: Any) -> tuple[np.ndarray, np.ndarray]:
     """The pre-squash mean and log-std of SBX's TanhTransformedDistribution."""
     base = dist.distribution
@@ -277,13 +285,8 @@ def test_the_jax_crossq_mirror_actor_is_sbxs_actor_on_both_halves_combined():
     x = np.random.default_rng(6).normal(size=(9, 6)).astype(np.float32)
     both = np.concatenate([x, x * np.asarray(MIRROR_SIGN, np.float32)])
     for train in (False, True):
-        kw = {"mutable": ["batch_stats"]} if train else {}
-        ours = apply(actor, variables, jnp.asarray(x), train=train, **kw)
-        theirs = apply(sbx_actor, variables, jnp.asarray(both), train=train, **kw)
-        if train:
-            ours, theirs = ours[0], theirs[0]
-        mean, log_std = gaussian(ours)
-        m, s = gaussian(theirs)
+        mean, log_std = gaussian(action_distribution(actor, variables, x, train))
+        m, s = gaussian(action_distribution(sbx_actor, variables, both, train))
         np.testing.assert_allclose(mean, 0.5 * (m[:9] - m[9:]), rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(log_std, 0.5 * (s[:9] + s[9:]), rtol=1e-5, atol=1e-6)
         assert np.abs(m[:9] + m[9:]).max() > 1e-3  # SBX's own actor is not equivariant
@@ -301,11 +304,8 @@ def test_the_jax_crossq_mirror_policy_acts_with_the_mirror_and_saves_its_class(t
     x = np.random.default_rng(7).normal(size=(9, 6)).astype(np.float32)
     mirrored = x * np.asarray(MIRROR_SIGN, np.float32)
     for train in (False, True):
-        kw = {"mutable": ["batch_stats"]} if train else {}
-        a = apply(actor, variables, jnp.asarray(x), train=train, **kw)
-        b = apply(actor, variables, jnp.asarray(mirrored), train=train, **kw)
-        if train:
-            a, b = a[0], b[0]
+        a = action_distribution(actor, variables, x, train)
+        b = action_distribution(actor, variables, mirrored, train)
         scale = np.abs(np.asarray(a.mode())).max()
         assert scale > 1e-2
         np.testing.assert_allclose(np.asarray(b.mode()), -np.asarray(a.mode()), atol=1e-6)
