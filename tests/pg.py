@@ -31,9 +31,22 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+#: the data directory of each running server, by its URL
+_DATA: dict[str, Path] = {}
+
+
+def pids(url: str) -> list[int]:
+    """The processes of the running server at ``url``: the postmaster (its postmaster.pid's
+    first line) and its children."""
+    main = int((_DATA[url] / "postmaster.pid").read_text().split()[0])
+    kids = Path(f"/proc/{main}/task/{main}/children").read_text().split()
+    return [main, *map(int, kids)]
+
+
 @contextlib.contextmanager
-def server() -> Iterator[str]:
-    """Starts a PostgreSQL server on 127.0.0.1 (trust authentication) and yields its URL.
+def server(netns: list[str] | None = None) -> Iterator[str]:
+    """Starts a PostgreSQL server on 127.0.0.1 (trust authentication) and yields its URL;
+    ``netns``: the prefix of a network namespace (``loopback.namespace``) to start it in.
     Without the server binaries the test is skipped, unless ROLLER_RACER_REQUIRE_POSTGRES
     is set (as ``make test`` does), when it fails."""
     bins = bindir()
@@ -43,14 +56,14 @@ def server() -> Iterator[str]:
             pytest.fail(msg)
         pytest.skip(msg)
     # the server refuses to run as root: then it runs as Debian's postgres user
-    prefix: list[str] = []
+    prefix: list[str] = list(netns or [])
     root = Path(tempfile.mkdtemp(prefix="roller-racer-pg-"))
     if os.geteuid() == 0:
         import pwd
 
         pw = pwd.getpwnam("postgres")
         os.chown(root, pw.pw_uid, pw.pw_gid)
-        prefix = ["runuser", "-u", "postgres", "--"]
+        prefix += ["runuser", "-u", "postgres", "--"]
     data, port = root / "data", _free_port()
 
     def run(*cmd: str) -> None:
@@ -73,9 +86,12 @@ def server() -> Iterator[str]:
             "-w",
             "start",
         )
+        url = f"postgresql://postgres@127.0.0.1:{port}/postgres"
+        _DATA[url] = data
         try:
-            yield f"postgresql://postgres@127.0.0.1:{port}/postgres"
+            yield url
         finally:
+            del _DATA[url]
             run(str(bins / "pg_ctl"), "-D", str(data), "-m", "fast", "-w", "stop")
     finally:
         shutil.rmtree(root, ignore_errors=True)

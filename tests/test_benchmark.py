@@ -15,6 +15,7 @@ need("rliable")
 need("sb3_contrib")
 
 from roller_racer.lab import benchmark  # noqa: E402
+from roller_racer.lab.grid import write_json  # noqa: E402
 
 from numpy_oracle import periodic_kx, stroke  # noqa: E402
 
@@ -210,3 +211,76 @@ def test_bad_grid_arguments_are_user_errors(capsys):
     assert "unknown dqn" in capsys.readouterr().err
     assert cli.main(["benchmark", "--seeds", "a-b"]) == 2
     assert "--seeds" in capsys.readouterr().err
+
+
+def test_a_grid_of_runs_shorter_than_an_evaluation_interval_reports(tmp_path):
+    """A budget below eval.every (issue #59: ``--set total_timesteps=8192`` crashed the
+    report on ``max()`` of no evaluations): the run has no evaluation during training, its
+    result file keeps the last model's evaluation, and the report scores the run by it."""
+    results, report = tmp_path / "results", tmp_path / "benchmark.md"
+    sets = "total_timesteps=512,num_envs=2,eval.seconds=20,eval.tail=10"  # eval.every: 50k
+    # the grid's run and report, in this process (the grid's scheduling is tested above)
+    path = benchmark.run_one("ppo", 0, str(results), str(tmp_path / "runs"), sets, 0)
+    summary = benchmark.write_report(results, report)
+    r = json.loads(path.read_text())
+    final = r["final_evaluation"]
+    assert r["evaluations"] == [] and final["timesteps"] == r["budget"] == 512
+    assert final["score"] == pytest.approx(final["steady_speed"] / r["bound"])
+    assert r["best_score"] == pytest.approx(r["final_score"]) == pytest.approx(final["score"])
+    assert r["time_to"] == {"0.95": None, "0.99": None}
+    s = summary["ppo"]
+    assert s["median"] == pytest.approx(final["score"])
+    assert s["reward_median"] == pytest.approx(final["reward_rate"] / r["bound"])
+    assert f"| ppo | 1 | 512 | {final['score']:.3f} " in report.read_text()
+    assert (tmp_path / "benchmark" / "steps.png").stat().st_size > 1000
+
+
+def _failed_run(entry: str, seed: int, bound: float = 2.0) -> dict:
+    """A run that never moved forward: every evaluation's steady speed negative."""
+    evals = [
+        {"timesteps": t, "train_seconds": t / 100, "steady_speed": -0.1, "reward_rate": -0.05}
+        for t in (100, 200)
+    ]
+    return {
+        "env": "RollerRacer-v0",
+        "backend": "sb3",
+        "entry": entry,
+        "seed": seed,
+        "budget": 200,
+        "bound": bound,
+        "best_score": -0.05,
+        "final_score": -0.05,
+        "train_seconds": 2.0,
+        "time_to": {"0.95": None, "0.99": None},
+        "evaluations": [{**e, "score": e["steady_speed"] / bound} for e in evals],
+        "machine": {"cpu": "A CPU", "cores": 2},
+        "robustness": None,
+    }
+
+
+def test_the_report_of_entries_that_never_learned_or_have_no_runs(tmp_path, capsys):
+    """The report's aggregates on an entry every seed of which failed to move (no threshold
+    reached, no robustness figures) and on entries asked for with no result file: every
+    figure of the failed entry is rendered (``not reached``, ``not measured``), and the
+    entries without runs are left out; a result file with no evaluation at all is refused
+    by name."""
+    from roller_racer.lab import cli
+
+    results, report = tmp_path / "results", tmp_path / "benchmark.md"
+    for seed in (0, 1, 2):
+        write_json(results / "ppo" / f"seed_{seed}.json", _failed_run("ppo", seed))
+    (results / "a2c").mkdir()  # an entry whose runs all failed before writing a file
+    summary = benchmark.write_report(results, report)
+    assert set(summary) == {"ppo"}
+    s = summary["ppo"]
+    assert s["median"] == pytest.approx(-0.05) and s["above_0.95"] == 0.0
+    assert s["median_seconds_to"] == {"0.95": None, "0.99": None}
+    assert s["robustness"] is None and s["reward_median"] == pytest.approx(-0.05 / 2.0)
+    row = next(r for r in report.read_text().splitlines() if r.startswith("| ppo | 3 |"))
+    assert row.count("not reached") == 4 and "not measured" in row
+    broken = {**_failed_run("ppo", 3), "evaluations": []}
+    write_json(results / "ppo" / "seed_3.json", broken)
+    argv = ["benchmark", "--report-only", "--algos", "ppo", "--results", str(results)]
+    argv += ["--report", str(report)]
+    assert cli.main(argv) == 2
+    assert "ppo seed 3: its result file has no evaluation" in capsys.readouterr().err

@@ -50,9 +50,34 @@ def test_the_steady_speed_callback_measures_the_tail_displacement():
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    from roller_racer.lab.grid import init_ray
+
+    init_ray(num_cpus=2)
     yield
     ray.shutdown()
+
+
+def test_a_local_ray_is_on_loopback_alone(local_ray):
+    """The lab's own Ray (``grid.init_ray``: the benchmark's RLlib entry, ``roller-racer
+    rllib`` without --address, the tests): its node, a worker and this driver report
+    loopback addresses, and none of the processes it started listens on another address
+    (issue #59). Ray's switch is put back after it started."""
+    import os
+
+    import loopback
+    from ray._private import ray_constants
+
+    from roller_racer.lab.grid import RAY_CLUSTER_SWITCH
+
+    addresses = [n["NodeManagerAddress"] for n in ray.nodes() if n["Alive"]]
+    worker = ray.get(ray.remote(lambda: ray.util.get_node_ip_address()).remote())
+    assert addresses and not loopback.not_loopback([*addresses, worker])
+    assert not loopback.not_loopback([ray.util.get_node_ip_address()])
+    ports = loopback.listening(loopback.descendants(os.getpid()))
+    names = {Path(f"/proc/{p}/comm").read_text().strip() for p, _, _ in ports}
+    assert {"gcs_server", "raylet"} <= names, names
+    assert not loopback.not_loopback(a for _, a, _ in ports), ports
+    assert ray_constants.ENABLE_RAY_CLUSTER and RAY_CLUSTER_SWITCH not in os.environ
 
 
 def test_ppo_trains_with_the_native_vector_env_in_an_env_runner(local_ray):

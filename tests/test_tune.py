@@ -18,6 +18,8 @@ from extras import need  # noqa: E402, I001
 optuna = need("optuna")
 need("psycopg")
 
+import loopback  # noqa: E402
+
 from roller_racer.lab import tune  # noqa: E402
 from roller_racer.lab.train import Args as TrainArgs  # noqa: E402
 from roller_racer.lab.train import load_config  # noqa: E402
@@ -111,6 +113,9 @@ def test_bad_storage_and_algorithm_are_user_errors(tmp_path, capsys):
 
 def test_workers_share_a_study_on_postgresql_and_a_killed_workers_trial_fails(tmp_path):
     with pg.server() as url:
+        # the server listens on loopback alone (listen_addresses), and on something there
+        ports = loopback.listening(pg.pids(url))
+        assert ports and not loopback.not_loopback(a for _, a, _ in ports), ports
         runs = tmp_path / "runs"
         # two workers at once, two trials each
         procs = [

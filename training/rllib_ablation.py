@@ -79,6 +79,7 @@ def remeasure(path: Path) -> dict[str, Any] | None:
     import ray
 
     from roller_racer.lab import rllib
+    from roller_racer.lab.grid import init_ray
 
     r = json.loads(path.read_text())
     ck = Path(r.get("checkpoint") or "/nonexistent")
@@ -89,7 +90,7 @@ def remeasure(path: Path) -> dict[str, Any] | None:
         if not found:
             return None
         ck = found[0]
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    init_ray(num_cpus=2)  # a Ray of its own, on loopback
     try:
         algo = rllib.ppo_config(seed=r["seed"], changes=tuple(r["changes"])).build_algo()
         algo.restore_from_path(str(ck.resolve()))

@@ -31,7 +31,7 @@ def measure(seed: int, evaluations: int) -> dict:
 
     from roller_racer.analysis import bound_of
     from roller_racer.lab import rllib
-    from roller_racer.lab.grid import machine
+    from roller_racer.lab.grid import init_ray, machine
 
     kx = bound_of({})
     out: dict = {
@@ -42,7 +42,7 @@ def measure(seed: int, evaluations: int) -> dict:
         "evaluations": evaluations,
         "machine": machine(),
     }
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    init_ray(num_cpus=2)  # a Ray of its own, on loopback
     try:
         for which in ("best", "final"):
             algo = rllib.ppo_config(seed=seed).build_algo()

@@ -19,6 +19,7 @@ import ray
 from ray import tune
 
 from roller_racer.lab.cli import parse_dataclass
+from roller_racer.lab.grid import init_ray
 from roller_racer.lab.rllib import ppo_config
 
 
@@ -44,7 +45,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
     args = parse_dataclass(Args, argv, __doc__, command="rllib-seeds")
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     # default: a Ray of its own; ray.init() would join any cluster running on the machine
-    ray.init(address=args.address or "local", log_to_driver=False)
+    init_ray(args.address or None)  # (none: on loopback)
     try:
         config = ppo_config(
             args.num_env_runners, args.num_envs_per_env_runner, eval_seconds=args.eval_seconds

@@ -343,12 +343,13 @@ def run_one_rllib(entry: str, seed: int, results: str, runs_dir: str) -> Path:
     import ray
 
     from roller_racer.lab import rllib
+    from roller_racer.lab.grid import init_ray
 
     cfg = rllib_entry_config(entry)
     kx = bound_of({})  # the default env's bound, which the evaluation drives
     run_dir = Path(runs_dir) / entry / f"seed_{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    init_ray(num_cpus=2)  # on loopback only
     try:
         config = rllib.ppo_config(seed=seed, eval_seconds=cfg["eval"]["seconds"])
         algo = config.build_algo()
@@ -428,10 +429,8 @@ def run_one(
     kx = bound_of(env_kwargs)
     run_dir = Path(runs_dir) / entry / f"seed_{seed}"
     m = train(cfg, env_kwargs, run_dir, seed, eval_seed=EVAL_SEED_OFFSET + seed)
-    history = [
-        {**e, "score": e["steady_speed"] / kx}
-        for e in m["evaluations"][:-1]  # the last is the final evaluation of the last model
-    ]
+    scored = [{**e, "score": e["steady_speed"] / kx} for e in m["evaluations"]]
+    history = scored[:-1]  # the last is the final evaluation of the last model
     result = {
         "env": "RollerRacer-v0",
         "backend": m["backend"],
@@ -444,6 +443,8 @@ def run_one(
         "eval_seed": EVAL_SEED_OFFSET + seed,
         "budget": int(cfg["total_timesteps"]),
         **_measured(m, kx, history),
+        # the last model's evaluation: a run shorter than eval.every has no other
+        "final_evaluation": scored[-1],
         "eval_seconds": m["timing"]["eval_seconds"],
         # where the training seconds went: the env, the learner (its gradient steps), the
         # evaluations; the rest is the policy's actions in collection and SB3's own work
@@ -505,7 +506,21 @@ def reward_score(run: dict[str, Any]) -> float:
     its reward from one whose reward does not ask for straight lines: the default reward
     axis, a 1 s moving average of the heading, pays a slowly circling full stroke as much
     as the straight one, while the steady speed (the chord) counts what the circle gains."""
-    return max(e["reward_rate"] for e in run["evaluations"]) / run["bound"]
+    return max(e["reward_rate"] for e in evaluations_of(run)) / run["bound"]
+
+
+def evaluations_of(run: dict[str, Any]) -> list[dict[str, Any]]:
+    """A run's evaluations during training; for a run that had none (a budget below
+    eval.every), its last model's evaluation (``final_evaluation``). A file that has
+    neither is refused by name."""
+    if run["evaluations"]:
+        return list(run["evaluations"])
+    if run.get("final_evaluation"):
+        return [run["final_evaluation"]]
+    raise UserError(
+        f"{run.get('entry', '?')} seed {run.get('seed', '?')}: its result file has no "
+        "evaluation (neither evaluations nor final_evaluation)"
+    )
 
 
 def _robustness_summary(runs: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -529,8 +544,9 @@ def _curves(runs: list[dict[str, Any]], key: str, grid: np.ndarray) -> np.ndarra
     before each point (the best-so-far is not used)."""
     out = np.empty((len(runs), len(grid)))
     for i, r in enumerate(runs):
-        xs = np.array([e[key] for e in r["evaluations"]])
-        ys = np.array([e["score"] for e in r["evaluations"]])
+        evals = evaluations_of(r)
+        xs = np.array([e[key] for e in evals])
+        ys = np.array([e["score"] for e in evals])
         idx = np.searchsorted(xs, grid, side="right") - 1
         if (idx < 0).any():
             raise ValueError(f"the grid starts before run {r['seed']}'s first evaluation")
@@ -677,8 +693,8 @@ def _iqm_curve(ax: Any, runs: list[dict[str, Any]], key: str, label: str) -> Non
     last."""
     from rliable import library as rly
 
-    first = max(r["evaluations"][0][key] for r in runs)
-    top = min(r["evaluations"][-1][key] for r in runs)
+    first = max(evaluations_of(r)[0][key] for r in runs)
+    top = min(evaluations_of(r)[-1][key] for r in runs)
     grid = np.linspace(first, max(first, top), 40)
     with _bootstrap_seed():
         est, ci = rly.get_interval_estimates(

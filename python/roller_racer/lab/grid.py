@@ -189,6 +189,46 @@ def check_ray_address(address: str, flag: str = "--ray-address") -> None:
         ) from None
 
 
+#: Ray's switch for clusters of more than one node (``ray_constants.ENABLE_RAY_CLUSTER``). Off,
+#: a node takes the loopback address as its own; on, as it is on Linux by default, it takes
+#: the address of the interface its traffic leaves by, and its GCS and raylet listen on every
+#: interface. ``--node-ip-address 127.0.0.1`` and ``ray.init(_node_ip_address="127.0.0.1")``
+#: do not keep a node on loopback: Ray replaces a loopback address given there by that
+#: interface's address (``services.resolve_ip_for_localhost``).
+RAY_CLUSTER_SWITCH = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
+def init_ray(address: str | None = None, **kwargs: Any) -> None:
+    """``ray.init``: joins the cluster at ``address``; or, with None or ``"local"``, starts a
+    Ray of its own on this machine (never joining a cluster that runs here) on loopback
+    only. Its node, its workers and this driver take 127.0.0.1 as their address, and its
+    servers listen on it alone: the switch ``RAY_CLUSTER_SWITCH`` is off while Ray starts,
+    in this process and in the processes Ray starts (which inherit it), and is put back
+    after, so that a later ``ray.init`` of a real cluster in this process finds its
+    machine's address as before. ``kwargs`` go to ``ray.init`` (``log_to_driver`` is off
+    unless given)."""
+    import ray
+
+    kwargs.setdefault("log_to_driver", False)
+    if address not in (None, "local"):
+        ray.init(address=address, **kwargs)
+        return
+    from ray._private import ray_constants
+
+    kwargs.setdefault("include_dashboard", False)
+    before_env, before = os.environ.get(RAY_CLUSTER_SWITCH), ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[RAY_CLUSTER_SWITCH] = "0"
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        ray.init(address="local", **kwargs)
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = before
+        if before_env is None:
+            del os.environ[RAY_CLUSTER_SWITCH]
+        else:
+            os.environ[RAY_CLUSTER_SWITCH] = before_env
+
+
 def _ray_run(run_one: Callable[..., Path], entry: str, seed: int, rest: Sequence[Any]) -> dict:
     """One run of a grid as a Ray task: ``run_one(entry, seed, <a scratch dir>, *rest)``
     trains it on this node, and its result comes back to the driver, which writes it (the
@@ -256,7 +296,7 @@ def run_grid(
     else:
         import ray
 
-        ray.init(address=ray_address, log_to_driver=False)
+        init_ray(ray_address)
         # the run directories by their full path: a Ray worker's working directory is not ours
         rest = (str(Path(rest[0]).resolve()), *rest[1:])
         task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)(_ray_run)

@@ -40,6 +40,7 @@ from ray.rllib.connectors.env_to_module import MeanStdFilter
 
 from roller_racer.analysis import tail_speed
 from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
+from roller_racer.lab.grid import init_ray
 
 #: The env id for RLlib: with its module, so that every env runner imports the package.
 ENV = "roller_racer:RollerRacer-v0"
@@ -278,13 +279,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             f"--changes: unknown {', '.join(unknown)} (the changes: {', '.join(CHANGES)})"
         )
     output_dir(Path(args.out) / str(args.seed), "--out")
-    if args.address:
-        ray.init(address=args.address, log_to_driver=False)
-    else:
-        # a Ray of its own, even where a cluster runs on this machine (ray.init() would join it)
-        ray.init(
-            address="local", num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False
-        )
+    # without --address a Ray of its own on loopback, even where a cluster runs on this
+    # machine (ray.init() would join it)
+    init_ray(args.address or None, **({} if args.address else {"num_cpus": args.num_cpus}))
     try:
         config = ppo_config(
             args.num_env_runners,

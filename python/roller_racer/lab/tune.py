@@ -327,10 +327,11 @@ def on_ray(args: Args) -> list[dict[str, Any]]:
         # by its full path: a Ray worker's working directory is not this one's
         runs_dir=str(Path(args.runs_dir).resolve()),
     )
-    ray.init(address=args.ray_address, log_to_driver=False)
-    try:
-        from roller_racer.lab.grid import RAY_RETRIES  # (the grid's: the same failures)
+    # (the grid's retries: the same failures)
+    from roller_racer.lab.grid import RAY_RETRIES, init_ray
 
+    init_ray(args.ray_address)
+    try:
         task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES, retry_exceptions=False)
         done = ray.get([task(_ray_worker).remote(worker) for _ in range(args.workers)])
     finally:
