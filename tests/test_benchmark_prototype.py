@@ -57,7 +57,7 @@ def test_a_run_is_selected_on_some_episodes_and_scored_on_others(tmp_path, monke
     its evaluations score the selection episodes (reset seeds 100000..), its result holds
     the scores of the kept model on the reported episodes (0..2), which are the tally's;
     the report's tables carry the run."""
-    short = tasks.Task(dict(tasks.TASKS[bp.TASK].kwargs, score_from=2.0), 400)
+    short = tasks.Task(bp.TASK, dict(tasks.TASKS[bp.TASK].kwargs, score_from=2.0), 400)
     monkeypatch.setitem(tasks.TASKS, bp.TASK, short)
     monkeypatch.setattr(task_score, "WINDOW", 1.0)
     monkeypatch.setitem(bp.HELD_OUT, "episodes", 3)

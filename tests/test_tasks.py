@@ -3,6 +3,8 @@ and the score, each against an independent tally of the measure it claims to be.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -323,7 +325,7 @@ def test_task_scores_are_the_tasks_own_scores_of_the_same_episodes(monkeypatch):
 
     n, k0, steps, seed = 3, 100, 400, 7
     short = tasks.Task(
-        dict(tasks.TASKS["RollerRacerPrototype-v0"].kwargs, score_from=k0 * 0.02), steps
+        "Short-v0", dict(tasks.TASKS["RollerRacerPrototype-v0"].kwargs, score_from=k0 * 0.02), steps
     )
     monkeypatch.setitem(tasks.TASKS, "Short-v0", short)
     stroke = analysis.optimal_stroke()
@@ -359,3 +361,87 @@ def test_task_scores_are_the_tasks_own_scores_of_the_same_episodes(monkeypatch):
         task_scores(gait, "Short-v0", episodes=0)
     with pytest.raises(ValueError, match="window"):
         task_scores(gait, "Short-v0", episodes=1, window=3.5)  # longer than half of 6 s
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_registry_is_what_gymnasium_registered():
+    """One record per registered id (issue #52): every task of ``tasks.all()`` is in
+    Gymnasium's registry with the record's entry points, keywords and episode length, and
+    every roller_racer id there has a record; ``tasks.get`` finds each, with or without the
+    module prefix, and refuses an unknown id by listing the registered ones."""
+    from gymnasium.envs.registration import registry
+
+    records = tasks.all()
+    ids = [t.id for t in records]
+    assert len(set(ids)) == len(ids)
+    ours = sorted(i for i, s in registry.items() if str(s.entry_point).startswith("roller_racer"))
+    assert ours == sorted(ids)
+    for t in records:
+        spec = gym.spec(t.id)
+        assert (spec.entry_point, spec.vector_entry_point) == (t.entry_point, t.vector_entry_point)
+        assert spec.kwargs == t.kwargs and spec.max_episode_steps == t.max_episode_steps
+        assert tasks.get(t.id) is t is tasks.get(f"roller_racer:{t.id}")
+        assert f"{t.name}-v{t.version}" == t.id
+    assert tasks.TASKS | tasks.GOAL_TASKS == {t.id: t for t in records}
+    with pytest.raises(ValueError, match=r"'RollerRacer-v9' is not a registered task.*-v0"):
+        tasks.get("RollerRacer-v9")
+    with pytest.raises(ValueError, match="has no score"):
+        tasks.get("RollerRacer-v0").scoring()
+
+
+def test_a_scored_tasks_selection_instances_are_apart_from_its_held_out_ones():
+    """A training run selects its model on instances it is not scored on: for every scored
+    record the selection reset seeds and the held-out ones are disjoint, and its targets
+    are statistics it reports (or the Table II figure)."""
+    scored = [t for t in tasks.all() if t.score is not None]
+    assert {t.id for t in scored} == {
+        "RollerRacerRandom-v0",
+        "RollerRacerPrototype-v0",
+        "RollerRacerGoal-v0",
+    }
+    for t in scored:
+        s = t.scoring()
+        assert s.held_out.count > 0 and s.selection.count > 0
+        assert not set(s.held_out) & set(s.selection), t.id
+        assert set(s.targets) <= {*s.statistics, "table_ii"}, t.id
+
+
+def test_every_reference_of_a_record_is_a_committed_agent_or_a_named_gait():
+    """A record's references are gaits of ``tasks.REFERENCE_GAITS`` or agents committed in
+    rl-zoo3's layout under training/agents (``<algo>/<env id>_<n>``, or one folder)."""
+    for t in tasks.all():
+        for name, ref in t.references.items():
+            if ref in tasks.REFERENCE_GAITS:
+                continue
+            folder = ROOT / "training" / "agents" / ref
+            assert folder.is_dir() and any(folder.iterdir()), (t.id, name, ref)
+            if "/" in ref:
+                algo, _, run = ref.partition("/")
+                env_id, _, n = run.rpartition("_")
+                assert n.isdigit() and tasks.get(env_id).id == env_id, ref
+
+
+def test_the_docs_task_tables_are_the_registrys():
+    """README.md and docs/tasks.md show the table the registry makes (``roller-racer tasks
+    --write README.md docs/tasks.md`` writes it); the command prints the same table, with a
+    row for every registered id."""
+    import subprocess
+    import sys
+
+    from roller_racer.sections import fill
+
+    text = tasks.table()
+    for page in ("README.md", "docs/tasks.md"):
+        committed = (ROOT / page).read_text()
+        assert fill(committed, "tasks-table", text) == committed, f"{page}: run roller-racer tasks"
+    out = subprocess.run(
+        [sys.executable, "-m", "roller_racer.lab.cli", "tasks"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert out.strip() == text
+    rows = text.splitlines()[2:]
+    assert [r.split(" | ")[0].strip("| `") for r in rows] == [t.id for t in tasks.all()]

@@ -1,4 +1,10 @@
-"""The registered tasks: their ids, keywords and episode lengths.
+"""The task registry: one record (``Task``) per registered id, the one table that
+Gymnasium's registration, the docs' task table (``table``) and the lab's benchmarks read:
+the id, the env's entry points and the keywords it fixes, the episode length, the score (its
+``info`` key, statistics, targets, held-out and selection reset seeds), what
+``info["bound"]`` is, the reference policies and what a training config changes to train on
+it. ``tasks.get(id)`` is a task's record, ``tasks.all()`` all of them (the names of MuJoCo
+Playground's ``registry`` and EnvPool's table).
 
 ``import roller_racer`` registers each of them with Gymnasium (``gym.make``, ``gym.make_vec``
 with ``vectorization_mode="vector_entry_point"``, SB3's ``make_vec_env``, rl-zoo3).
@@ -30,6 +36,7 @@ step 10001 on: the score so far.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -54,31 +61,143 @@ PROTOTYPE: dict[str, Any] = {
 }
 #: the env step of every task (s): the env's default
 _DT = 0.02
+#: the reference policies that are gaits, not committed agents: each vehicle's best stroke,
+#: Table II's best stroke (open loop), the goal task's reference controller
+REFERENCE_GAITS = ("own_stroke", "nominal_stroke", "goal_stroke")
+#: the SB3 algorithms whose committed agents of RollerRacer-v0 are references elsewhere
+ALGOS = ("ppo", "a2c", "sac", "td3", "tqc", "crossq")
+
+
+@dataclass(frozen=True)
+class Seeds:
+    """A run of reset seeds: ``count`` instances (vehicles, episodes or goals) from
+    ``first``, each the instance ``env.reset(seed=first + k)`` draws."""
+
+    first: int
+    count: int
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(range(self.first, self.first + self.count))
+
+
+@dataclass(frozen=True)
+class Score:
+    """How a task scores a policy: ``info[key]`` at each episode's end, over the held-out
+    instances ``held_out`` (every one of them scored: a redrawn vehicle is scored as it was
+    redrawn), summarised by ``statistics``, against ``targets`` (statistic -> the value a
+    policy is asked to reach); training runs select their model on ``selection``, apart
+    from the held-out ones."""
+
+    held_out: Seeds
+    selection: Seeds
+    key: str = "score"
+    statistics: tuple[str, ...] = ("median", "p10", "worst", "cvar10", "mean")
+    targets: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class Task:
-    """A registered task: the env keywords it fixes and its episode length."""
+    """One registered task: what ``gym.register`` is given (``id``, the entry points, the
+    env keywords ``kwargs`` it fixes and ``max_episode_steps``), what its table in the docs
+    says (``vehicle``, ``summary``: what its ``info["score"]`` measures), how it scores a
+    policy (``score``, None for the unscored tasks) against what (``bound``: what
+    ``info["bound"]`` is at reset), its reference policies (``references``: row name ->
+    an agent of the zoo's layout, ``<algo>/<env id>_<n>``, or a named gait), and what every
+    training config changes to train on it (``train_set``, as ``roller-racer train
+    --set``)."""
 
+    id: str
     kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int = 1000
+    entry_point: str = "roller_racer.env:RollerRacerEnv"
+    vector_entry_point: str = "roller_racer.env:RollerRacerVectorEnv"
+    vehicle: str = "Table II"
+    summary: str = "none"
+    score: Score | None = None
+    bound: str | None = None
+    references: dict[str, str] = field(default_factory=dict)
+    train_set: str = ""
+
+    def scoring(self) -> Score:
+        """How the task scores a policy (``score``); a ValueError for a task that has no
+        score."""
+        if self.score is None:
+            raise ValueError(f"{self.id} has no score: it is not a scored task")
+        return self.score
 
     @property
     def scored(self) -> bool:
+        """Whether the drive env scores its episodes (``score_from``)."""
         return self.kwargs.get("score_from") is not None
+
+    @property
+    def name(self) -> str:
+        """The id without its version: ``RollerRacerRandom`` of ``RollerRacerRandom-v0``."""
+        return self.id.rpartition("-v")[0]
+
+    @property
+    def version(self) -> int:
+        """The id's version: 0 of ``RollerRacerRandom-v0``."""
+        return int(self.id.rpartition("-v")[2])
+
+    @property
+    def goal(self) -> bool:
+        """Whether it is a goal-reaching task (``roller_racer.goal_env``)."""
+        return self.entry_point.startswith("roller_racer.goal_env:")
+
+    @property
+    def seconds(self) -> float:
+        """The episode's length in seconds."""
+        return self.max_episode_steps * _DT
 
 
 _SCORED = {"score_from": SCORE_FROM}
 _STEPS = int(round(EPISODE_SECONDS / _DT))
+#: the goal-reaching episode's length (s): see RollerRacerGoal-v0
+GOAL_EPISODE_SECONDS = 60.0
+#: the committed agents of RollerRacer-v0 that stand as references on the other tasks
+_NOMINAL_AGENTS = {f"{a} of RollerRacer-v0": f"{a}/RollerRacer-v0_1" for a in ("ppo",)}
 
-#: every registered task, by id
-TASKS: dict[str, Task] = {
-    "RollerRacer-v0": Task(),
-    "RollerRacer-v1": Task(dict(_SCORED), _STEPS),
-    "RollerRacerRandom-v0": Task(
-        {"domain_randomization": 0.1, **_SCORED, "min_bound": MIN_BOUND}, _STEPS
+#: The task registry: one record per registered id, in the order of the docs' table.
+REGISTRY: tuple[Task, ...] = (
+    Task(
+        "RollerRacer-v0",
+        summary="none",
+        bound="the best stroke gait's speed (m/s)",
     ),
-    "RollerRacerPrototype-v0": Task(
+    Task(
+        "RollerRacer-v1",
+        dict(_SCORED),
+        _STEPS,
+        summary="forward progress over the last 100 s / the bound",
+        bound="the best stroke gait's speed (m/s)",
+    ),
+    Task(
+        "RollerRacerRandom-v0",
+        {"domain_randomization": 0.1, **_SCORED, "min_bound": MIN_BOUND},
+        _STEPS,
+        vehicle="every Table II parameter within +-10%, drawn at each reset",
+        summary='forward progress over the last 100 s / that vehicle\'s bound (`info["bound"]`)',
+        score=Score(
+            held_out=Seeds(0, 64),
+            selection=Seeds(100_000, 32),
+            targets={"median": 0.98, "p10": 0.95, "table_ii": 0.99},
+        ),
+        bound="the best stroke gait's speed of the episode's vehicle (m/s)",
+        references={
+            "adaptive stroke (robust10_adaptive)": "robust10_adaptive",
+            **{f"{a} of RollerRacer-v0": f"{a}/RollerRacer-v0_1" for a in ALGOS},
+            "each vehicle's best stroke": "own_stroke",
+            "Table II's best stroke": "nominal_stroke",
+        },
+        train_set=(
+            "env_id=RollerRacerRandom-v0,env.heading_tau=20.0,reward_per_bound.floor=0.3,"
+            "eval.robustness.spread=0.1,eval.robustness.vehicles=32,"
+            "eval.select=robustness.p10"
+        ),
+    ),
+    Task(
+        "RollerRacerPrototype-v0",
         {
             "domain_randomization": 0.05,
             **PROTOTYPE,
@@ -88,19 +207,96 @@ TASKS: dict[str, Task] = {
             "min_bound": MIN_BOUND,
         },
         _STEPS,
+        vehicle=(
+            "Table II within +-5%, with the paper's prototype's imperfections: a hinge offset "
+            "within +-0.02 rad per episode, play, sensor noise, 20 ms latency"
+        ),
+        summary="progress along the start heading over the last 100 s / the nominal bound",
+        score=Score(held_out=Seeds(0, 64), selection=Seeds(100_000, 16), targets={"median": 0.95}),
+        bound="the nominal (Table II) vehicle's best stroke gait's speed (m/s)",
+        references={
+            **_NOMINAL_AGENTS,
+            "ppo of RollerRacerRandom-v0": "ppo/RollerRacerRandom-v0_1",
+            "teacher-student of RollerRacerRandom-v0": "ppo_teacher_student/RollerRacerRandom-v0_1",
+            "adaptive stroke (robust10_adaptive)": "robust10_adaptive",
+            "Table II's best stroke": "nominal_stroke",
+        },
+        train_set=(
+            "env_id=RollerRacerPrototype-v0,env.reward_axis=start_heading,"
+            "reward_per_bound.floor=0.3,eval.task.episodes=16,eval.select=task.mean"
+        ),
     ),
-}
-#: the registered ids, the nominal one first
-ENV_IDS: tuple[str, ...] = tuple(TASKS)
+    Task(
+        "RollerRacerGoal-v0",
+        {},
+        int(round(GOAL_EPISODE_SECONDS / _DT)),
+        entry_point="roller_racer.goal_env:RollerRacerGoalEnv",
+        vector_entry_point="roller_racer.goal_env:RollerRacerGoalVectorEnv",
+        vehicle="Table II, sent to a goal 5 to 20 m away in any direction (within 0.5 m)",
+        summary='`info["time_score"]`: (distance / the straight-line bound) / time',
+        score=Score(
+            held_out=Seeds(100_000, 200),
+            selection=Seeds(200_000, 50),
+            key="time_score",
+            statistics=("success", "median", "p10", "mean"),
+            targets={"success": 0.95},
+        ),
+        bound="the best stroke gait's speed (m/s), the straight line's",
+        references={"reference controller (GoalStroke)": "goal_stroke"},
+        train_set=(
+            "env_id=RollerRacerGoal-v0,max_episode_steps=3000,env.phase_clock=0.4867,"
+            "normalize.norm_obs=false,eval.task.episodes=50,eval.select=task.mean"
+        ),
+    ),
+)
 
-#: the goal-reaching episode's length (s): see GOAL_TASKS
-GOAL_EPISODE_SECONDS = 60.0
+
+def all() -> tuple[Task, ...]:  # noqa: A001 (MuJoCo Playground's and EnvPool's name)
+    """Every registered task's record, in the docs' order."""
+    return REGISTRY
+
+
+def get(env_id: str) -> Task:
+    """The record of the registered task ``env_id`` (with or without the ``roller_racer:``
+    module prefix that ``gym.make`` takes); an id that is not registered is a ValueError
+    that lists those that are."""
+    if not isinstance(env_id, str):
+        raise ValueError(f"a task id is a string, got {env_id!r}")
+    key = env_id.removeprefix("roller_racer:")
+    for task in REGISTRY:
+        if task.id == key:
+            return task
+    raise ValueError(
+        f"{env_id!r} is not a registered task; the tasks: {', '.join(t.id for t in REGISTRY)}"
+    )
+
+
+def table() -> str:
+    """The docs' table of the tasks, from the registry (README.md and docs/tasks.md hold it
+    in their section ``tasks-table``)."""
+    rows = [
+        '| Id | Vehicle | Episode | `info["score"]` at the end | held-out instances |',
+        "|---|---|---|---|---|",
+    ]
+    for t in REGISTRY:
+        held = "" if t.score is None else f"reset seeds {t.score.held_out.first}"
+        if t.score is not None:
+            held += f"-{t.score.held_out.first + t.score.held_out.count - 1}"
+        rows.append(
+            f"| `{t.id}` | {t.vehicle} | {t.max_episode_steps} steps ({t.seconds:g} s) | "
+            f"{t.summary} | {held} |"
+        )
+    return "\n".join(rows)
+
+
+#: every registered drive task (``roller_racer.env``), by id
+TASKS: dict[str, Task] = {t.id: t for t in REGISTRY if not t.goal}
+#: the registered drive tasks' ids, the nominal one first
+ENV_IDS: tuple[str, ...] = tuple(TASKS)
 #: the goal-reaching tasks (``roller_racer.goal_env``: a Dict observation, a goal per
 #: episode), by id. ``RollerRacerGoal-v0``: the nominal vehicle, goals 5 to 20 m away in any
 #: direction, reached within 0.5 m, the dense reward; GOAL_EPISODE_SECONDS episodes.
-GOAL_TASKS: dict[str, Task] = {
-    "RollerRacerGoal-v0": Task({}, int(round(GOAL_EPISODE_SECONDS / _DT))),
-}
+GOAL_TASKS: dict[str, Task] = {t.id: t for t in REGISTRY if t.goal}
 #: the goal-reaching tasks' ids
 GOAL_ENV_IDS: tuple[str, ...] = tuple(GOAL_TASKS)
 
@@ -109,21 +305,12 @@ def register_all() -> None:
     """Registers every task with Gymnasium (once)."""
     from gymnasium.envs.registration import register, registry
 
-    for env_id, task in TASKS.items():
-        if env_id not in registry:
+    for task in REGISTRY:
+        if task.id not in registry:
             register(
-                id=env_id,
-                entry_point="roller_racer.env:RollerRacerEnv",
-                vector_entry_point="roller_racer.env:RollerRacerVectorEnv",
-                max_episode_steps=task.max_episode_steps,
-                kwargs=dict(task.kwargs),
-            )
-    for env_id, task in GOAL_TASKS.items():
-        if env_id not in registry:
-            register(
-                id=env_id,
-                entry_point="roller_racer.goal_env:RollerRacerGoalEnv",
-                vector_entry_point="roller_racer.goal_env:RollerRacerGoalVectorEnv",
+                id=task.id,
+                entry_point=task.entry_point,
+                vector_entry_point=task.vector_entry_point,
                 max_episode_steps=task.max_episode_steps,
                 kwargs=dict(task.kwargs),
             )

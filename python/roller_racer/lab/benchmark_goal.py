@@ -35,18 +35,19 @@ from typing import Any
 
 import numpy as np
 
+from roller_racer import tasks
 from roller_racer.lab.cli import UserError
+from roller_racer.lab.grid import references
 from roller_racer.sections import fill
 
 #: the task of this grid
 TASK = "RollerRacerGoal-v0"
 RESULTS = Path("training/benchmark") / TASK
 REPORT = Path("docs/benchmark-goal.md")
-#: what every entry's config changes for the task (train's --set)
-GOAL_SET = (
-    f"env_id={TASK},max_episode_steps=3000,env.phase_clock=0.4867,normalize.norm_obs=false,"
-    "eval.task.episodes=50,eval.select=task.mean"
-)
+#: the task's record in the registry
+RECORD = tasks.get(TASK)
+#: what every entry's config changes for the task (train's --set): the record's
+GOAL_SET = RECORD.train_set
 #: The entries: name -> (config of configs/, number of seeds, evaluation interval in env
 #: steps, config overrides as train's --set).
 GRID: dict[str, tuple[str, int, int, str]] = {
@@ -72,12 +73,15 @@ GRID: dict[str, tuple[str, int, int, str]] = {
         "hyperparams.replay_buffer_kwargs.copy_info_dict=true",
     ),
 }
-#: the reported goals: reset seeds 100000..100199
-HELD_OUT: dict[str, int] = {"episodes": 200, "seed": 100_000}
-#: issue #29's target: the share of the reported goals reached
-TARGET = 0.95
-#: Reference rows: name -> ``goal_stroke`` (the reference controller)
-REFERENCES: dict[str, str] = {"reference controller (GoalStroke)": "goal_stroke"}
+#: the reported goals (the record's held-out ones): reset seeds 100000..100199
+HELD_OUT: dict[str, int] = {
+    "episodes": RECORD.scoring().held_out.count,
+    "seed": RECORD.scoring().held_out.first,
+}
+#: the record's target (issue #29's): the share of the reported goals reached
+TARGET = RECORD.scoring().targets["success"]
+#: Reference rows (the record's): name -> ``goal_stroke`` (the reference controller)
+REFERENCES: dict[str, str] = references(TASK)
 
 
 def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:

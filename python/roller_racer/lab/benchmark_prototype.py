@@ -36,18 +36,19 @@ from typing import Any
 
 import numpy as np
 
+from roller_racer import tasks
 from roller_racer.lab.cli import UserError
+from roller_racer.lab.grid import references
 from roller_racer.sections import fill
 
 #: the task of this grid
 TASK = "RollerRacerPrototype-v0"
 RESULTS = Path("training/benchmark") / TASK
 REPORT = Path("docs/benchmark-prototype.md")
-#: what every entry's config changes for the task (train's --set)
-TASK_SET = (
-    f"env_id={TASK},env.reward_axis=start_heading,reward_per_bound.floor=0.3,"
-    "eval.task.episodes=16,eval.select=task.mean"
-)
+#: the task's record in the registry
+RECORD = tasks.get(TASK)
+#: what every entry's config changes for the task (train's --set): the record's
+TASK_SET = RECORD.train_set
 #: The entries: name -> (config of configs/, number of seeds, evaluation interval in env
 #: steps, config overrides as train's --set).
 GRID: dict[str, tuple[str, int, int, str]] = {
@@ -58,21 +59,16 @@ GRID: dict[str, tuple[str, int, int, str]] = {
         "num_envs=16,hyperparams.n_steps=512,max_episode_steps=15000,total_timesteps=3000000",
     ),
 }
-#: the reported episodes: reset seeds 0..63
-HELD_OUT: dict[str, int] = {"episodes": 64, "seed": 0}
-#: issue #28's target: the median score over the reported episodes
-TARGET = 0.95
-#: Reference rows: name -> the agent's folder (repo-relative), or ``nominal_stroke``
-#: (Table II's best stroke, open loop); measured once, on the reported episodes.
-REFERENCES: dict[str, str] = {
-    "ppo of RollerRacer-v0": "training/agents/ppo/RollerRacer-v0_1",
-    "ppo of RollerRacerRandom-v0": "training/agents/ppo/RollerRacerRandom-v0_1",
-    "teacher-student of RollerRacerRandom-v0": (
-        "training/agents/ppo_teacher_student/RollerRacerRandom-v0_1"
-    ),
-    "adaptive stroke (robust10_adaptive)": "training/agents/robust10_adaptive",
-    "Table II's best stroke": "nominal_stroke",
+#: the reported episodes (the record's held-out ones): reset seeds 0..63
+HELD_OUT: dict[str, int] = {
+    "episodes": RECORD.scoring().held_out.count,
+    "seed": RECORD.scoring().held_out.first,
 }
+#: the record's target (issue #28's): the median score over the reported episodes
+TARGET = RECORD.scoring().targets["median"]
+#: Reference rows (the record's): name -> the agent's folder, or ``nominal_stroke``
+#: (Table II's best stroke, open loop); measured once, on the reported episodes.
+REFERENCES: dict[str, str] = references(TASK)
 
 
 def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:

@@ -47,7 +47,9 @@ from typing import Any
 
 import numpy as np
 
+from roller_racer import tasks
 from roller_racer.lab.cli import UserError
+from roller_racer.lab.grid import references
 from roller_racer.sections import fill
 from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS
 
@@ -56,11 +58,10 @@ TASK = "RollerRacerRandom-v0"
 #: where its result files go (``<RESULTS>/<entry>/seed_<s>.json``)
 RESULTS = Path("training/benchmark") / TASK
 REPORT = Path("docs/benchmark-random.md")
-#: what every sb3 entry's config changes for the task (train's --set)
-TASK_SET = (
-    f"env_id={TASK},env.heading_tau=20.0,reward_per_bound.floor=0.3,"
-    "eval.robustness.spread=0.1,eval.robustness.vehicles=32,eval.select=robustness.p10"
-)
+#: the task's record in the registry
+RECORD = tasks.get(TASK)
+#: what every sb3 entry's config changes for the task (train's --set): the record's
+TASK_SET = RECORD.train_set
 #: The entries: name -> (kind, config of configs/ or the teacher entry an ablation varies,
 #: number of seeds, evaluation interval in env steps (sb3), config overrides as train's --set).
 GRID: dict[str, tuple[str, str, int, int, str]] = {
@@ -89,14 +90,14 @@ GRID: dict[str, tuple[str, str, int, int, str]] = {
     # the student fitted to the clipped strokes instead of the teacher's unclipped actions
     "student_clipped_targets": ("ablation", "ppo_teacher_student", 5, 0, ""),
 }
-#: the held-out vehicles: as ``roller-racer robustness`` reports them
+#: the held-out vehicles (the record's), as ``roller-racer robustness`` reports them
 HELD_OUT: dict[str, Any] = {
-    "spread": 0.1,
-    "vehicles": 64,
-    "seed": 0,
+    "spread": RECORD.kwargs["domain_randomization"],
+    "vehicles": RECORD.scoring().held_out.count,
+    "seed": RECORD.scoring().held_out.first,
     "seconds": EPISODE_SECONDS,
     "tail": TAIL_SECONDS,
-    "min_bound": 0.1,
+    "min_bound": RECORD.kwargs["min_bound"],
 }
 
 
@@ -105,21 +106,11 @@ def table_ii_only() -> dict[str, Any]:
     return {**HELD_OUT, "spread": 0.0, "vehicles": 1}
 
 
-#: issue #27's targets for a run: median, 10th percentile, Table II
-TARGETS = {"median": 0.98, "p10": 0.95, "table_ii": 0.99}
-#: Reference rows: name -> the agent's folder (repo-relative), or a hand-made gait of
+#: the record's targets for a run (issue #27's): median, 10th percentile, Table II
+TARGETS = dict(RECORD.scoring().targets)
+#: Reference rows (the record's): name -> the agent's folder, or a hand-made gait of
 #: ``robustness.GAITS``; measured once, on the held-out vehicles.
-REFERENCES: dict[str, str] = {
-    "adaptive stroke (robust10_adaptive)": "training/agents/robust10_adaptive",
-    "ppo of RollerRacer-v0": "training/agents/ppo/RollerRacer-v0_1",
-    "a2c of RollerRacer-v0": "training/agents/a2c/RollerRacer-v0_1",
-    "sac of RollerRacer-v0": "training/agents/sac/RollerRacer-v0_1",
-    "td3 of RollerRacer-v0": "training/agents/td3/RollerRacer-v0_1",
-    "tqc of RollerRacer-v0": "training/agents/tqc/RollerRacer-v0_1",
-    "crossq of RollerRacer-v0": "training/agents/crossq/RollerRacer-v0_1",
-    "each vehicle's best stroke": "own_stroke",
-    "Table II's best stroke": "nominal_stroke",
-}
+REFERENCES: dict[str, str] = references(TASK)
 
 
 def entry_config(entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:

@@ -319,6 +319,21 @@ def _soak(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tasks(args: argparse.Namespace) -> int:
+    """The task registry's table (``roller_racer.tasks.table``), printed, or written into the
+    section ``tasks-table`` of each page of ``--write``."""
+    from roller_racer import tasks
+    from roller_racer.sections import fill_page
+
+    text = tasks.table()
+    if not args.write:
+        print(text)
+    for page in args.write:
+        fill_page(Path(page), {"tasks-table": text})
+        print(f"wrote the tasks' table into {page}")
+    return 0
+
+
 # the commands that run a module's main, with the module and the extra it needs
 _SCRIPTS = {
     "train": ("train", "train", "train a policy with stable-baselines3 (roller_racer.lab.train)"),
@@ -425,6 +440,11 @@ def main(argv: list[str] | None = None) -> int:
     soak.add_argument("--num-envs", type=count, default=4096)
     soak.add_argument("--seed", type=natural, default=0)
     soak.set_defaults(func=_soak)
+    tasks = sub.add_parser("tasks", help="the registered tasks: the registry's table")
+    tasks.add_argument(
+        "--write", nargs="+", default=[], metavar="PAGE", help="fill the pages' tasks-table"
+    )
+    tasks.set_defaults(func=_tasks)
     for name, (_, _, text) in _SCRIPTS.items():
         sub.add_parser(name, help=text, add_help=False)
     if argv and argv[0] in _SCRIPTS:

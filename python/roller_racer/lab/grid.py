@@ -22,6 +22,19 @@ from roller_racer.lab.cli import UserError
 
 #: the fractions of the bound whose first crossing a run records
 THRESHOLDS = (0.95, 0.99)
+#: where the committed agents are, in rl-zoo3's layout (``<algo>/<env id>_<n>``)
+AGENTS = Path("training/agents")
+
+
+def references(task: str) -> dict[str, str]:
+    """The reference rows of the task's record (``roller_racer.tasks``): row name -> a gait
+    of ``tasks.REFERENCE_GAITS``, or the folder of a committed agent under ``AGENTS``."""
+    from roller_racer import tasks
+
+    return {
+        name: ref if ref in tasks.REFERENCE_GAITS else str(AGENTS / ref)
+        for name, ref in tasks.get(task).references.items()
+    }
 
 
 def machine() -> dict[str, Any]:

@@ -23,17 +23,18 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from roller_racer import RollerRacerGoalVectorEnv, RollerRacerVectorEnv, analysis
+from roller_racer import RollerRacerGoalVectorEnv, RollerRacerVectorEnv, analysis, tasks
 from roller_racer.tasks import GOAL_TASKS, TASKS
 
-#: the first reset seed of the episodes a training run selects its model on: apart from the
-#: reported episodes (reset seeds 0, 1, ...)
-SELECT_SEED = 100_000
+#: the first reset seed of the episodes a training run selects its model on (the prototype
+#: task's record): apart from the reported episodes (reset seeds 0, 1, ...)
+SELECT_SEED = tasks.get("RollerRacerPrototype-v0").scoring().selection.first
 #: A goal task's reported goals start at reset seed GOAL_HELD_OUT_SEED (the reference
 #: controller's 200 held-out goals, docs/tasks.md), and a training run selects its model on
-#: goals from GOAL_SELECT_SEED.
-GOAL_HELD_OUT_SEED = 100_000
-GOAL_SELECT_SEED = 200_000
+#: goals from GOAL_SELECT_SEED: the goal task's record's.
+_GOAL = tasks.get("RollerRacerGoal-v0").scoring()
+GOAL_HELD_OUT_SEED = _GOAL.held_out.first
+GOAL_SELECT_SEED = _GOAL.selection.first
 #: the windows (s) the heading is averaged over at each end of the scored part
 WINDOW = 10.0
 

@@ -390,9 +390,9 @@ class SteadySpeedEval(BaseCallback):
         return speed
 
 
-#: the first reset seed of the vehicles the evaluations select a model on: apart from the
-#: vehicles ``roller-racer robustness`` reports (reset seeds 0, 1, ...)
-ROBUSTNESS_SEED = 100_000
+#: the first reset seed of the vehicles the evaluations select a model on (the randomised
+#: task's record): apart from the vehicles ``roller-racer robustness`` reports (0, 1, ...)
+ROBUSTNESS_SEED = TASKS["RollerRacerRandom-v0"].scoring().selection.first
 
 
 def _check_robustness(rob: Any) -> dict[str, Any] | None:
