@@ -423,3 +423,43 @@ def test_her_trains_on_the_sb3_goal_vecenv():
     assert set(np.unique(r)) == {-1.0, 0.0}
     assert len(model.ep_info_buffer) > 0
     assert {"is_success", "time_score"} <= set(model.ep_info_buffer[0])
+
+
+@pytest.mark.parametrize("face", ["single", "vector", "sb3"])
+def test_compute_reward_refuses_goals_that_are_not_finite_pairs_and_names_them(face):
+    """A goal that enters after construction through ``compute_reward`` (HER's relabelling,
+    issue #58, item 4): NaN, infinity, a shape that is not (..., 2) or goals that do not
+    broadcast are ValueErrors naming the goal, in every face; finite goals still give the
+    rewards (the sparse one: -1 away from the goal, 0 on it)."""
+    if face == "single":
+        env = gym.make("RollerRacerGoal-v0", goal_reward="sparse").unwrapped
+    elif face == "vector":
+        env = RollerRacerGoalVectorEnv(2, goal_reward="sparse")
+    else:
+        need("stable_baselines3")
+        from roller_racer.sb3 import RollerRacerGoalVecEnv
+
+        env = RollerRacerGoalVecEnv(2, goal_reward="sparse")
+    here = np.zeros((2, 2))
+    far = np.array([[10.0, 0.0], [0.0, 10.0]])
+    np.testing.assert_array_equal(env.compute_reward(here, far, [{}, {}]), [-1.0, -1.0])
+    np.testing.assert_array_equal(env.compute_reward(far, far, [{}, {}]), [0.0, 0.0])
+    for bad, match in (
+        (
+            np.array([[np.nan, 0.0], [1.0, 1.0]]),
+            r"desired_goal must be finite, got nan at index \(0, 0\)",
+        ),
+        (
+            np.array([[1.0, 1.0], [1.0, np.inf]]),
+            r"desired_goal must be finite, got inf at index \(1, 1\)",
+        ),
+        (np.zeros((2, 3)), r"desired_goal must be an array of \(x, y\) pairs"),
+        (np.float64(1.0), r"desired_goal must be an array of \(x, y\) pairs"),
+        ("north", r"desired_goal must be an array of \(x, y\) pairs"),
+        (np.zeros((3, 2)), "shapes that do not broadcast"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            env.compute_reward(here, bad, [{}, {}])
+    with pytest.raises(ValueError, match=r"achieved_goal must be finite, got -inf"):
+        env.compute_reward(np.array([[-np.inf, 0.0], [0.0, 0.0]]), far, [{}, {}])
+    env.close()

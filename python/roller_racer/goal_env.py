@@ -119,6 +119,23 @@ def _info_field(info: Any, key: str) -> np.ndarray:
         raise ValueError(_NEEDS_INFO.format(key=key)) from None
 
 
+def _goal_array(goal: Any, name: str) -> np.ndarray:
+    """``goal`` as a float64 array of shape (..., 2) of finite numbers, or a ValueError
+    naming ``name`` and what is wrong."""
+    try:
+        a = np.asarray(goal, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of (x, y) pairs, got {goal!r}") from None
+    if a.ndim == 0 or a.shape[-1] != 2:
+        raise ValueError(f"{name} must be an array of (x, y) pairs, shape (..., 2), got {a.shape}")
+    if not np.isfinite(a).all():
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(
+            f"{name} must be finite, got {a[tuple(bad)]} at index {tuple(int(i) for i in bad)}"
+        )
+    return a
+
+
 def goal_reward(
     achieved_goal: Any,
     desired_goal: Any,
@@ -133,9 +150,16 @@ def goal_reward(
     bit: dense, the decrease of the distance to the goal since the step's start
     (``info["achieved_goal_before"]``) per second plus ``info["reward_ctrl"]``; sparse, -1
     farther than ``radius`` and 0 within it (a function of the goals alone: ``info`` is not
-    read)."""
-    a = np.asarray(achieved_goal, dtype=np.float64)
-    g = np.asarray(desired_goal, dtype=np.float64)
+    read). A goal that is not an array of (x, y) pairs of finite numbers, or goals of
+    shapes that do not broadcast, is a ValueError naming it."""
+    a = _goal_array(achieved_goal, "achieved_goal")
+    g = _goal_array(desired_goal, "desired_goal")
+    try:
+        np.broadcast_shapes(a.shape, g.shape)
+    except ValueError:
+        raise ValueError(
+            f"achieved_goal {a.shape} and desired_goal {g.shape}: shapes that do not broadcast"
+        ) from None
 
     def dist(p: np.ndarray) -> np.ndarray:  # the kernel's operations, in its order
         dx, dy = g[..., 0] - p[..., 0], g[..., 1] - p[..., 1]
