@@ -35,6 +35,7 @@ LIBRARY = {
     "analysis",
     "dynamics",
     "env",
+    "files",
     "gaits",
     "goal_env",
     "goal_policies",

@@ -11,6 +11,8 @@ import re
 from collections.abc import Mapping
 from pathlib import Path
 
+from roller_racer.files import write_text
+
 
 def _pattern(name: str) -> re.Pattern[str]:
     return re.compile(rf"<!-- {re.escape(name)} -->\n.*?<!-- /{re.escape(name)} -->", re.S)
@@ -43,4 +45,4 @@ def fill_page(path: Path, bodies: Mapping[str, str], *, append: bool = False) ->
     text = path.read_text() if path.is_file() else ""
     for name, body in bodies.items():
         text = fill(text, name, body, append=append)
-    path.write_text(text)
+    write_text(path, text)

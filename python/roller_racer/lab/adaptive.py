@@ -29,7 +29,6 @@ on 100000..100031.
 
 from __future__ import annotations
 
-import json
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -37,9 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from roller_racer import RollerRacerVectorEnv, analysis
+from roller_racer import RollerRacerVectorEnv, analysis, files
 from roller_racer.gaits import StrokeGait, WaistedStrokeGait
 from roller_racer.params import Limits, coerce_limits
 
@@ -548,7 +546,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "seconds": time.perf_counter() - t0,
     }
     out.mkdir(parents=True, exist_ok=True)
-    ident.save(out / "identifier.npz")
+    files.save(out / "identifier.npz", lambda p: ident.save(p))
     cfg = {
         "algo": ALGO,
         "env": env_kwargs,
@@ -565,8 +563,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "hidden": [w.shape[1] for w, _ in ident.weights[:-1]],
         },
     }
-    (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-    (out / "training.json").write_text(json.dumps(report, indent=2))
+    files.write_yaml(out / "config.yaml", cfg)
+    files.write_json(out / "training.json", report, indent=2)
     print(
         f"Held-out vehicles ({len(test_rows)}): amplitude error median "
         f"{report['amplitude_error_median']:.4f} rad (90th percentile "

@@ -27,7 +27,6 @@ the same steady-speed evaluation. Nothing here imports rl_zoo3.
 from __future__ import annotations
 
 import importlib
-import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +35,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
+from roller_racer import files
 from roller_racer.lab.cli import UserError, output_file, parse_dataclass
 from roller_racer.tasks import ENV_IDS, GOAL_ENV_IDS, GOAL_TASKS, TASKS
 
@@ -471,9 +471,9 @@ def export(dest: Path, agent: Agent, result: dict[str, Any]) -> None:
     shutil.copy(agent.model, dest / f"{env_id}.zip")
     if agent.vecnormalize is not None:
         shutil.copy(agent.vecnormalize, stats / "vecnormalize.pkl")
-    (dest / "config.yaml").write_text(yaml.safe_dump(agent.cfg, sort_keys=False))
+    files.write_yaml(dest / "config.yaml", agent.cfg)
     write_zoo_stats(stats, agent.cfg)
-    (dest / "result.json").write_text(json.dumps(result, indent=2))
+    files.write_json(dest / "result.json", result, indent=2)
     print(f"exported the agent to {dest}")
 
 
@@ -484,7 +484,7 @@ def write_zoo_stats(stats: Path, cfg: dict[str, Any]) -> None:
     # and record_video reads the env keywords from args.yml only: both get them here
     env_kwargs = dict(entry.get("env_kwargs", {})) | {"render_mode": None}
     entry["env_kwargs"] = env_kwargs
-    (stats / "config.yml").write_text(yaml.safe_dump(entry, sort_keys=False))
+    files.write_yaml(stats / "config.yml", entry)
     args = {
         "algo": cfg["algo"],
         "env": env_id_of(cfg),
@@ -492,7 +492,7 @@ def write_zoo_stats(stats: Path, cfg: dict[str, Any]) -> None:
         "gym_packages": ["roller_racer"],
         "seed": cfg.get("seed", 0),
     }
-    (stats / "args.yml").write_text(yaml.safe_dump(args, sort_keys=False))
+    files.write_yaml(stats / "args.yml", args)
 
 
 @dataclass
@@ -511,8 +511,7 @@ def main(argv: list[str] | None = None) -> str:
     cfg = read_config(args.algo, args.config)
     text = zoo_file(cfg, args.config or f"roller_racer/configs/{args.algo}.yaml")
     if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
+        files.write_text(out, text)
         print(f"wrote {args.out}")
     else:
         print(text, end="")

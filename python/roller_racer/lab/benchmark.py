@@ -34,6 +34,7 @@ Needs the ``train`` and ``benchmark`` extras.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import time
@@ -43,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from roller_racer import files
 from roller_racer.analysis import bound_of
 from roller_racer.lab.cli import UserError, output_dir, output_file, parse_dataclass
 from roller_racer.lab.grid import THRESHOLDS as THRESHOLDS  # (in grid, imported from here too)
@@ -585,7 +587,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     ax.set_ylabel("fraction of runs with score > tau")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(figs / "profiles.png", dpi=110)
+    files.save(figs / "profiles.png", lambda p: fig.savefig(p, dpi=110))
     plt.close(fig)
 
     # IQM sample-efficiency curves, over env steps and over training seconds
@@ -602,7 +604,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         ax.set_ylabel("IQM score")
         ax.legend()
         fig.tight_layout()
-        fig.savefig(figs / name, dpi=110)
+        files.save(figs / name, functools.partial(fig.savefig, dpi=110))
         plt.close(fig)
 
     # entries grouped by the machine their runs were measured on (wall times compare within one)
@@ -669,7 +671,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
                 f"{fmt(t['0.99'] and t['0.99']['steps'], ',.0f')} |"
             )
     if not report.is_file():
-        report.write_text(PAGE)
+        files.write_text(report, PAGE)
     bodies = {
         "benchmark-setup": "\n".join(setup),
         "benchmark-table": "\n".join(table),
@@ -729,7 +731,7 @@ def backends_figure(data: dict[str, list[dict[str, Any]]], path: Path) -> bool:
     for row in axes:
         row[0].set_ylabel("IQM score")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    files.save(path, lambda p: fig.savefig(p, dpi=110))
     plt.close(fig)
     return True
 
@@ -852,8 +854,26 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__, command="benchmark")
     if args.task not in TASKS:
         raise UserError(f"--task must be one of {', '.join(TASKS)}, got {args.task!r}")
-    if args.task != TASKS[0]:
-        return _main_task(args)
+    run = _main_nominal if args.task == TASKS[0] else _main_task
+    if args.report_only:  # (reads the results, writes the report only)
+        return run(args)
+    default = RESULTS if args.task == TASKS[0] else _task_module(args.task).RESULTS
+    # one benchmark at a time writes a results folder (its result files, its commits)
+    with files.FolderLock(Path(args.results or default), "the benchmark's results folder"):
+        return run(args)
+
+
+def _task_module(task: str) -> Any:
+    """The module of a task's benchmark other than RollerRacer-v0's."""
+    from roller_racer.lab import benchmark_goal, benchmark_prototype, benchmark_random
+
+    return {TASKS[1]: benchmark_random, TASKS[2]: benchmark_prototype, TASKS[3]: benchmark_goal}[
+        task
+    ]
+
+
+def _main_nominal(args: Args) -> dict[str, Any]:
+    """The benchmark on RollerRacer-v0 (this module's grid)."""
     args.results = args.results or str(RESULTS)
     args.runs_dir = args.runs_dir or "runs/benchmark"
     args.report = args.report or "docs/benchmark.md"
@@ -949,13 +969,7 @@ def _main_task(args: Args) -> dict[str, Any]:
     """The benchmark on RollerRacerRandom-v0 (``roller_racer.lab.benchmark_random``), on
     RollerRacerPrototype-v0 (``roller_racer.lab.benchmark_prototype``) or on
     RollerRacerGoal-v0 (``roller_racer.lab.benchmark_goal``)."""
-    from roller_racer.lab import benchmark_goal, benchmark_prototype, benchmark_random
-
-    br: Any = {
-        TASKS[1]: benchmark_random,
-        TASKS[2]: benchmark_prototype,
-        TASKS[3]: benchmark_goal,
-    }[args.task]
+    br = _task_module(args.task)
 
     if args.ray_address and not args.report_only:
         from roller_racer.lab.grid import check_ray_address

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from roller_racer import tasks
+from roller_racer import files, tasks
 from roller_racer.lab.cli import UserError
 from roller_racer.lab.grid import references
 from roller_racer.sections import fill
@@ -270,7 +270,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     ax.set_ylabel("score (progress along the start heading / nominal bound)")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(figs / "scores.png", dpi=110)
+    files.save(figs / "scores.png", lambda p: fig.savefig(p, dpi=110))
     plt.close(fig)
 
     machines = sorted(
@@ -330,7 +330,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         ("benchmark-prototype-runs", runs_table),
     ):
         text = fill(text, mark, "\n".join(body), append=True)
-    report.write_text(text)
+    files.write_text(report, text)
     print(f"wrote {report} and {figs}/scores.png")
     return summary
 

@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from roller_racer import tasks
+from roller_racer import files, tasks
 from roller_racer.lab.cli import UserError
 from roller_racer.lab.grid import references
 from roller_racer.sections import fill
@@ -425,7 +425,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     ax.set_ylim(0, 1.02)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(figs / "profiles.png", dpi=110)
+    files.save(figs / "profiles.png", lambda p: fig.savefig(p, dpi=110))
     plt.close(fig)
 
     # each run's 10th percentile and median, by entry
@@ -443,7 +443,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
     ax.set_ylabel("each run's score on the held-out vehicles\n(below -0.1: at -0.1)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(figs / "runs.png", dpi=110)
+    files.save(figs / "runs.png", lambda p: fig.savefig(p, dpi=110))
     plt.close(fig)
 
     machines = sorted(
@@ -509,7 +509,7 @@ def write_report(results: Path, report: Path) -> dict[str, Any]:
         ("benchmark-random-runs", runs_table),
     ):
         text = fill(text, mark, "\n".join(body), append=True)
-    report.write_text(text)
+    files.write_text(report, text)
     print(f"wrote {report} and {figs}/*.png")
     return summary
 

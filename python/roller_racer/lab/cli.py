@@ -384,9 +384,11 @@ def _run_module(name: str, argv: list[str]) -> int:
         hint = f'install the {extra} extra: pip install "roller-racer[{extra}]"'
         print(f"roller-racer {name}: {e}; {hint}", file=sys.stderr)
         return 2
+    from roller_racer.files import FolderLocked
+
     try:
         module.main(argv)
-    except (UserError, ValueError) as e:
+    except (UserError, ValueError, FolderLocked) as e:
         return _refused(name, e)
     return 0
 

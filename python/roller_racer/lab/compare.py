@@ -31,7 +31,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, analysis
+from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, analysis, files
 from roller_racer.gaits import TabulatedGait  # noqa: E402
 from roller_racer.lab import agents, robustness
 from roller_racer.lab.cli import UserError, output_dir, parse_dataclass  # noqa: E402
@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             k: rob[k] for k in ("spread", "vehicles", "seed", "min_bound", "summary", "no_forward")
         }
         robustness.plot(out / "robustness.png", rob)
-        (out / "robustness.json").write_text(json.dumps(rob, indent=1))
+        files.write_json(out / "robustness.json", rob, indent=1)
     task = agents.env_id_of(cfg)
     if args.task_episodes > 0 and TASKS[task].scored:
         print(f"  {task}: {args.task_episodes} episodes ...", flush=True)
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     plot_trajectories(out / "trajectories.png", runs)
     plot_speed(out / "speed.png", runs)
     write_gif(out / "learned.gif", learned, env_kwargs, args)
-    (out / "results.json").write_text(json.dumps(results, indent=2))
+    files.write_json(out / "results.json", results, indent=2)
     np.savez_compressed(out / "learned.npz", **cast(dict[str, Any], learned_run))
     write_report(out / "report.md", results)
     if args.export and loaded.agent is not None:
@@ -402,7 +402,7 @@ def plot_gaits(path: Path, runs, baselines, dt, period, args) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2, frameon=False)
     fig.tight_layout()
-    fig.savefig(path)
+    files.save(path, lambda p: fig.savefig(p))
     plt.close(fig)
 
 
@@ -430,7 +430,7 @@ def plot_trajectories(path: Path, runs) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    files.save(path, lambda p: fig.savefig(p))
     plt.close(fig)
 
 
@@ -446,7 +446,7 @@ def plot_speed(path: Path, runs) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    files.save(path, lambda p: fig.savefig(p))
     plt.close(fig)
 
 
@@ -469,13 +469,16 @@ def write_gif(path: Path, policy, env_kwargs, args, warmup: float = 60.0) -> Non
                 .resize((320, 320), Image.Resampling.LANCZOS)
                 .convert("P", palette=Image.Palette.ADAPTIVE, colors=32)
             )
-    frames[0].save(
+    files.save(
         path,
-        save_all=True,
-        append_images=frames[1:],
-        duration=int(round(2 * env.dt * 1000)),
-        loop=0,
-        optimize=True,
+        lambda p: frames[0].save(
+            p,
+            save_all=True,
+            append_images=frames[1:],
+            duration=int(round(2 * env.dt * 1000)),
+            loop=0,
+            optimize=True,
+        ),
     )
 
 
@@ -580,7 +583,7 @@ def write_report(path: Path, res: dict[str, Any]) -> None:
         "![the learned gait](learned.gif)",
         "",
     ]
-    path.write_text("\n".join(lines))
+    files.write_text(path, "\n".join(lines))
 
 
 if __name__ == "__main__":

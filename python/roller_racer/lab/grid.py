@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from roller_racer import files
 from roller_racer.lab.cli import UserError
 
 #: the fractions of the bound whose first crossing a run records
@@ -85,10 +86,7 @@ def time_to(
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
     """Writes ``data`` to ``path`` as JSON, whole or not at all."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    tmp.replace(path)  # a file is there only once it is whole
+    files.write_json(path, data)  # a file is there only once it is whole
 
 
 def load_results(results: Path, grid: Iterable[str]) -> dict[str, list[dict[str, Any]]]:

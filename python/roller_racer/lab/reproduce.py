@@ -15,7 +15,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from roller_racer import analysis  # noqa: E402
+from roller_racer import (
+    analysis,  # noqa: E402
+    files,
+)
 from roller_racer.lab.cli import output_dir, parse_dataclass  # noqa: E402
 
 #: The paper's Section IV: (N, alpha, measured speed in m/s), T = 1.
@@ -70,7 +73,7 @@ def main(argv: list[str] | None = None) -> dict:
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "fig3.png")
+    files.save(out / "fig3.png", lambda p: fig.savefig(p))
     plt.close(fig)
 
     rows = []
@@ -84,7 +87,7 @@ def main(argv: list[str] | None = None) -> dict:
     ]
     table += [f"| {N} | {a:g} | {m:.3f} | {d:.3f} | {p:.3f} |" for N, a, m, d, p in rows]
     text = "\n".join(table) + "\n"
-    (out / "experiments.md").write_text(text)
+    files.write_text(out / "experiments.md", text)
     print(text)
     best = {N: (float(alphas[int(np.argmax(k))]), float(np.max(k))) for N, k in curves.items()}
     for N, (a_best, k_best) in best.items():

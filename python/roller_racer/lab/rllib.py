@@ -27,7 +27,6 @@ Needs the ``rllib`` extra (``ray[rllib]``, which pins gymnasium 1.2.2).
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +37,7 @@ from ray.rllib.algorithms.ppo import PPOConfig
 from ray.rllib.callbacks.callbacks import RLlibCallback
 from ray.rllib.connectors.env_to_module import MeanStdFilter
 
+from roller_racer import files
 from roller_racer.analysis import tail_speed
 from roller_racer.lab.cli import UserError, output_dir, parse_dataclass
 from roller_racer.lab.grid import init_ray
@@ -328,7 +328,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "steady_speed": speed,
             "history": history,
         }
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        files.write_json(out / "metrics.json", metrics, indent=2)
         print(
             f"{metrics['env_steps']} env steps in {train_seconds:.0f} s "
             f"({metrics['env_steps_per_second']:.0f}/s); steady speed {speed:.3f} m/s -> {out}",

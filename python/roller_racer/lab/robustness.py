@@ -47,7 +47,6 @@ distributions, and speed against bound vehicle by vehicle).
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -56,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from roller_racer import BangBangFeedback, RollerRacerVectorEnv, analysis
+from roller_racer import BangBangFeedback, RollerRacerVectorEnv, analysis, files
 from roller_racer.gaits import StrokeGait
 from roller_racer.params import check_real
 from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS
@@ -457,7 +456,7 @@ def plot(path: Path, res: dict[str, Any]) -> None:
     ax1.legend(fontsize=8)
     ax2.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    files.save(path, lambda p: fig.savefig(p, dpi=110))
     plt.close(fig)
 
 
@@ -519,7 +518,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise UserError(str(e)) from None
     res["agent"] = str(folder)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "robustness.json").write_text(json.dumps(res, indent=1))
+    files.write_json(out / "robustness.json", res, indent=1)
     plot(out / "robustness.png", res)
     print(format_summary(res))
     print(f"({res['seconds_taken']:.1f} s) -> {out / 'robustness.json'}, robustness.png")

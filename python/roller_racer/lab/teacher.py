@@ -37,7 +37,6 @@ same full stroke.
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,7 +46,7 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
-from roller_racer import RollerRacerVectorEnv
+from roller_racer import RollerRacerVectorEnv, files
 from roller_racer.analysis import bound_of
 from roller_racer.gaits import StrokeGait
 
@@ -449,8 +448,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "seconds": round(time.perf_counter() - t0, 1),
     }
     out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "teacher.zip")
-    ident.save(out / "identifier.npz")
+    files.save(out / "teacher.zip", lambda p: model.save(p))
+    files.save(out / "identifier.npz", lambda p: ident.save(p))
     cfg = {
         "algo": ALGO,
         "env_id": ENV_ID,
@@ -491,8 +490,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "hidden": [w.shape[1] for w, _ in ident.weights[:-1]],
         },
     }
-    (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-    (out / "training.json").write_text(json.dumps(report, indent=2))
+    files.write_yaml(out / "config.yaml", cfg)
+    files.write_json(out / "training.json", report, indent=2)
     print(
         f"Held-out vehicles ({len(test_rows)}): the student's stroke is the teacher's within "
         f"{report['amplitude_error_median']:.4f} rad (median; 90th percentile "

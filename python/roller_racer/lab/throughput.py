@@ -10,13 +10,13 @@ against it.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from roller_racer import files
 from roller_racer.env import RollerRacerVectorEnv
 from roller_racer.params import Limits, RacerParams
 
@@ -289,6 +289,5 @@ def main(json_out: str | None = None, min_seconds: float = 1.0) -> list[dict[str
             print(f"| {r['batch']} | {r['dummy']:.3g} | {r['native']:.3g} | {r['speedup']:.0f}x |")
     if json_out:
         Path(json_out).parent.mkdir(parents=True, exist_ok=True)
-        with open(json_out, "w") as f:
-            json.dump({"native_vector_env": rows, "sb3_make_vec_env": sb3}, f, indent=2)
+        files.write_json(json_out, {"native_vector_env": rows, "sb3_make_vec_env": sb3})
     return rows

@@ -15,7 +15,6 @@ history, the wall time and the env's share of it).
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from collections.abc import Callable
@@ -29,6 +28,7 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor, VecNormalize
 
+from roller_racer import files
 from roller_racer.analysis import rollout, tail_speed
 from roller_racer.lab.agents import ON_POLICY as ON_POLICY  # (in agents, imported from here too)
 from roller_racer.lab.agents import (
@@ -359,9 +359,9 @@ class SteadySpeedEval(BaseCallback):
         if score > self.best:
             self.best, self.best_speed = score, speed
             if self.run_dir is not None:
-                self.model.save(self.run_dir / "best_model.zip")
+                files.save(self.run_dir / "best_model.zip", lambda p: self.model.save(p))
                 if vn is not None:
-                    vn.save(str(self.run_dir / "best_vecnormalize.pkl"))
+                    files.save(self.run_dir / "best_vecnormalize.pkl", lambda p: vn.save(str(p)))
         rob_text = ""
         if "robustness" in entry:
             r = entry["robustness"]
@@ -756,9 +756,25 @@ def train(
     """One training run of a checked config (``_check_config``) into ``run_dir``; returns
     its metrics (also written to metrics.json). The evaluations reset their env with
     ``eval_seed`` (default: ``seed``). ``on_evaluation`` is called after every evaluation
-    but the final one; when it returns False, training stops there."""
+    but the final one; when it returns False, training stops there. The run folder is held
+    (``files.FolderLock``) while it trains: a second run into it is refused, naming this
+    one's process."""
+    with files.FolderLock(run_dir, "the run folder"):
+        return _train(cfg, env_kwargs, run_dir, seed, progress_bar, on_evaluation, eval_seed)
+
+
+def _train(
+    cfg: dict[str, Any],
+    env_kwargs: dict[str, Any],
+    run_dir: Path,
+    seed: int,
+    progress_bar: bool,
+    on_evaluation: Callable[[SteadySpeedEval], bool] | None,
+    eval_seed: int | None,
+) -> dict[str, Any]:
+    """``train``'s run, in the folder it holds."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    files.write_yaml(run_dir / "config.yaml", cfg)
     algo = cfg["algo"]
     gamma = cfg.get("hyperparams", {}).get("gamma", 0.99)
     # the env's own time (kernel and SB3 interface), for its share of the wall time
@@ -835,8 +851,8 @@ def train(
     }
     if cache is not None:  # JAX's compilation cache: warm when it held entries at the start
         timing["jax_cache_entries_at_start"] = cache[1]
-    model.save(run_dir / "model.zip")
-    venv.save(str(run_dir / "vecnormalize.pkl"))
+    files.save(run_dir / "model.zip", lambda p: model.save(p))
+    files.save(run_dir / "vecnormalize.pkl", lambda p: venv.save(str(p)))
     final = evaluator.evaluate()
     goal = env_id in GOAL_TASKS  # (final: the selected statistic; no steady speed)
     metrics = {
@@ -855,7 +871,7 @@ def train(
         "best_score": evaluator.best,
         "evaluations": evaluator.history,
     }
-    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    files.write_json(run_dir / "metrics.json", metrics, indent=2)
     print(
         f"The env took {timing['env_seconds']:.1f} s = "
         f"{100 * timing['env_share_of_training']:.1f}% of the {learn_seconds:.0f} s of "

@@ -47,6 +47,7 @@ from typing import Any
 import optuna
 import yaml
 
+from roller_racer import files
 from roller_racer.lab import agents
 from roller_racer.lab.cli import UserError, output_dir, output_file, parse_dataclass
 from roller_racer.lab.train import Args as TrainArgs
@@ -266,17 +267,16 @@ def export(study: optuna.Study, args: Args) -> dict[str, Any] | None:
         flush=True,
     )
     if args.export_config:
-        Path(args.export_config).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.export_config).write_text(
+        files.write_text(
+            args.export_config,
             f"# the best trial (#{best.number}, {best.value:.4f} m/s) of the study "
             f"{study.study_name}, exported by roller-racer tune\n"
-            + yaml.safe_dump(cfg, sort_keys=False)
+            + yaml.safe_dump(cfg, sort_keys=False),
         )
         print(f"wrote {args.export_config}")
     if args.export_zoo:
         src = f"trial {best.number} of the study {study.study_name}"
-        Path(args.export_zoo).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.export_zoo).write_text(agents.zoo_file(cfg, src))
+        files.write_text(args.export_zoo, agents.zoo_file(cfg, src))
         print(f"wrote {args.export_zoo}")
     return cfg
 
