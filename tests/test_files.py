@@ -109,7 +109,8 @@ def test_a_held_folder_is_refused_naming_its_holder_and_a_dead_holders_lock_is_t
 
 
 def test_a_benchmark_into_a_results_folder_in_use_is_a_one_line_error(tmp_path, capsys):
-    """``roller-racer benchmark`` takes its results folder before it runs anything: a
+    """``roller-racer benchmark`` takes its results folder before it runs anything (after
+    its checks of the arguments): a
     folder another benchmark holds is exit status 2 and one line that names the holder."""
     from roller_racer.lab import cli
 
@@ -132,7 +133,7 @@ def test_a_benchmark_into_a_results_folder_in_use_is_a_one_line_error(tmp_path, 
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1
         assert f"in use by process {sleeper.pid}" in err and "(another)" in err
-        assert not (tmp_path / "runs").exists()  # nothing ran
+        assert not (tmp_path / "runs" / "ppo").exists()  # nothing ran
     finally:
         sleeper.kill()
         sleeper.wait(timeout=30)

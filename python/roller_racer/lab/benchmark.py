@@ -34,6 +34,7 @@ Needs the ``train`` and ``benchmark`` extras.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -854,13 +855,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__, command="benchmark")
     if args.task not in TASKS:
         raise UserError(f"--task must be one of {', '.join(TASKS)}, got {args.task!r}")
-    run = _main_nominal if args.task == TASKS[0] else _main_task
-    if args.report_only:  # (reads the results, writes the report only)
-        return run(args)
-    default = RESULTS if args.task == TASKS[0] else _task_module(args.task).RESULTS
-    # one benchmark at a time writes a results folder (its result files, its commits)
-    with files.FolderLock(Path(args.results or default), "the benchmark's results folder"):
-        return run(args)
+    return _main_nominal(args) if args.task == TASKS[0] else _main_task(args)
+
+
+def _held(results: Path) -> files.FolderLock:
+    """The results folder held while a grid runs (after every check of the arguments): one
+    benchmark at a time writes a results folder (its result files, its commits)."""
+    return files.FolderLock(results, "the benchmark's results folder")
 
 
 def _task_module(task: str) -> Any:
@@ -960,7 +961,10 @@ def _main_nominal(args: Args) -> dict[str, Any]:
             import multiprocessing
 
             context = multiprocessing.get_context("spawn")
-        run_grid(todo, run_one, rest, results, args.jobs, finished, args.ray_address, None, context)
+        with _held(results):
+            run_grid(
+                todo, run_one, rest, results, args.jobs, finished, args.ray_address, None, context
+            )
         print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
     return write_report(results, Path(args.report))
 
@@ -996,6 +1000,16 @@ def _main_task(args: Args) -> dict[str, Any]:
     output_file(report, "--report")
     if not args.report_only:
         br.check_entries(entries, args.set)
+    with contextlib.nullcontext() if args.report_only else _held(results):
+        _run_task(args, br, entries, chosen, results, runs_dir)
+    return br.write_report(results, report)
+
+
+def _run_task(
+    args: Args, br: Any, entries: list[str], chosen: list[int] | None, results: Path, runs_dir: str
+) -> None:
+    """The references and runs of a task's grid (``_main_task``), unless --report-only."""
+    if not args.report_only:
         if args.references:
             for path in br.measure_references(results):
                 if args.commit:
@@ -1003,4 +1017,3 @@ def _main_task(args: Args) -> dict[str, Any]:
         br.run_grid(
             entries, chosen, results, runs_dir, args.set, args.commit, args.jobs, args.ray_address
         )
-    return br.write_report(results, report)
