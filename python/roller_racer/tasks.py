@@ -155,8 +155,6 @@ _SCORED = {"score_from": SCORE_FROM}
 _STEPS = int(round(EPISODE_SECONDS / _DT))
 #: the goal-reaching episode's length (s): see RollerRacerGoal-v0
 GOAL_EPISODE_SECONDS = 60.0
-#: the committed agents of RollerRacer-v0 that stand as references on the other tasks
-_NOMINAL_AGENTS = {f"{a} of RollerRacer-v0": f"{a}/RollerRacer-v0_1" for a in ("ppo",)}
 
 #: The task registry: one record per registered id, in the order of the docs' table.
 REGISTRY: tuple[Task, ...] = (
@@ -215,7 +213,7 @@ REGISTRY: tuple[Task, ...] = (
         score=Score(held_out=Seeds(0, 64), selection=Seeds(100_000, 16), targets={"median": 0.95}),
         bound="the nominal (Table II) vehicle's best stroke gait's speed (m/s)",
         references={
-            **_NOMINAL_AGENTS,
+            "ppo of RollerRacer-v0": "ppo/RollerRacer-v0_1",
             "ppo of RollerRacerRandom-v0": "ppo/RollerRacerRandom-v0_1",
             "teacher-student of RollerRacerRandom-v0": "ppo_teacher_student/RollerRacerRandom-v0_1",
             "adaptive stroke (robust10_adaptive)": "robust10_adaptive",

@@ -546,7 +546,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "seconds": time.perf_counter() - t0,
     }
     out.mkdir(parents=True, exist_ok=True)
-    files.save(out / "identifier.npz", lambda p: ident.save(p))
+    files.save(out / "identifier.npz", ident.save)
     cfg = {
         "algo": ALGO,
         "env": env_kwargs,

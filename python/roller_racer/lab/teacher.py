@@ -448,8 +448,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "seconds": round(time.perf_counter() - t0, 1),
     }
     out.mkdir(parents=True, exist_ok=True)
-    files.save(out / "teacher.zip", lambda p: model.save(p))
-    files.save(out / "identifier.npz", lambda p: ident.save(p))
+    files.save(out / "teacher.zip", model.save)
+    files.save(out / "identifier.npz", ident.save)
     cfg = {
         "algo": ALGO,
         "env_id": ENV_ID,

@@ -359,7 +359,7 @@ class SteadySpeedEval(BaseCallback):
         if score > self.best:
             self.best, self.best_speed = score, speed
             if self.run_dir is not None:
-                files.save(self.run_dir / "best_model.zip", lambda p: self.model.save(p))
+                files.save(self.run_dir / "best_model.zip", self.model.save)
                 if vn is not None:
                     files.save(self.run_dir / "best_vecnormalize.pkl", lambda p: vn.save(str(p)))
         rob_text = ""
@@ -851,7 +851,7 @@ def _train(
     }
     if cache is not None:  # JAX's compilation cache: warm when it held entries at the start
         timing["jax_cache_entries_at_start"] = cache[1]
-    files.save(run_dir / "model.zip", lambda p: model.save(p))
+    files.save(run_dir / "model.zip", model.save)
     files.save(run_dir / "vecnormalize.pkl", lambda p: venv.save(str(p)))
     final = evaluator.evaluate()
     goal = env_id in GOAL_TASKS  # (final: the selected statistic; no steady speed)
