@@ -116,9 +116,9 @@ def test_a_committed_goal_agent_is_its_benchmark_runs_kept_model(algo, entry):
     kept models (the config's seed names the result file; SAC's agent was trained by
     ``roller-racer train`` and the entry's seed 0 trained the same model again): each
     agent's own record is the run's, goal by goal."""
-    agent = AGENTS / algo / f"{bg.TASK}_1"
+    agent = AGENTS / algo / f"{bg.AGENT_TASK}_1"
     a = agents.locate(agent)
-    assert agents.env_id_of(a.cfg) == bg.TASK
+    assert agents.env_id_of(a.cfg) == bg.AGENT_TASK
     recorded = json.loads((RESULTS / entry / f"seed_{a.cfg['seed']}.json").read_text())
     assert (recorded["env"], recorded["backend"]) == (bg.TASK, "sb3")
     mine = json.loads((agent / "result.json").read_text())
@@ -127,7 +127,7 @@ def test_a_committed_goal_agent_is_its_benchmark_runs_kept_model(algo, entry):
 
 
 def committed_goal_agents() -> list[Path]:
-    return sorted(p.parent for p in AGENTS.glob(f"*/{bg.TASK}_*/result.json"))
+    return sorted(p.parent for p in AGENTS.glob(f"*/{bg.AGENT_TASK}_*/result.json"))
 
 
 def test_there_are_committed_goal_agents_of_ppo_and_sac():
@@ -143,7 +143,7 @@ def test_a_committed_goal_agent_scores_what_its_result_records(agent):
     move a goal that is not farther than three copies show (see the random task's test of
     its committed agents)."""
     recorded = json.loads((agent / "result.json").read_text())
-    assert (recorded["env"], recorded["backend"]) == (bg.TASK, "sb3")
+    assert (recorded["env"], recorded["backend"]) == (bg.AGENT_TASK, "sb3")
     assert recorded["reset_seeds"][0] == bg.HELD_OUT["seed"]
     policy, kw = agents.load(agent)[:2]
     n = 6

@@ -95,9 +95,9 @@ def test_the_committed_agent_scores_what_its_run_recorded():
     1e-6) agree within 1e-4. An episode whose path wanders under that noise is not
     compared: another CPU's last bits move it farther than three copies show (see the
     random task's test of its committed agents)."""
-    agent = AGENTS / "ppo" / f"{bp.TASK}_1"
+    agent = AGENTS / "ppo" / f"{bp.AGENT_TASK}_1"
     a = agents.locate(agent)
-    assert agents.env_id_of(a.cfg) == bp.TASK
+    assert agents.env_id_of(a.cfg) == bp.AGENT_TASK
     recorded = json.loads((RESULTS / "ppo" / f"seed_{a.cfg['seed']}.json").read_text())
     assert (recorded["env"], recorded["backend"]) == (bp.TASK, "sb3")
     policy, kw = agents.load(agent)[:2]

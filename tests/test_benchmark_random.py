@@ -184,11 +184,12 @@ RESULTS = Path(__file__).resolve().parents[1] / br.RESULTS
 
 
 def random_task_agents() -> list[Path]:
-    return sorted(p.parent for p in AGENTS.glob(f"*/{br.TASK}_1/{br.TASK}.zip"))
+    return sorted(p.parent for p in AGENTS.glob(f"*/{br.AGENT_TASK}_1/{br.AGENT_TASK}.zip"))
 
 
 def test_the_random_task_has_committed_agents():
-    assert random_task_agents(), f"no agent committed under training/agents/<algo>/{br.TASK}_1"
+    where = f"training/agents/<algo>/{br.AGENT_TASK}_1"
+    assert random_task_agents(), f"no agent committed under {where}"
 
 
 def drive_copies(policy, kw: dict, n: int, copies: int, noise: float = 1e-6) -> np.ndarray:
@@ -237,7 +238,7 @@ def test_a_committed_agent_of_the_random_task_scores_what_its_run_recorded(agent
     from roller_racer.lab import agents
 
     a = agents.locate(agent)
-    assert agents.env_id_of(a.cfg) == br.TASK
+    assert agents.env_id_of(a.cfg) == br.AGENT_TASK
     recorded = json.loads((RESULTS / a.cfg["algo"] / f"seed_{a.cfg['seed']}.json").read_text())
     assert (recorded["env"], recorded["backend"]) == (br.TASK, "sb3")
     policy, kw = agents.load(agent)[:2]

@@ -277,7 +277,7 @@ def test_the_command_on_the_committed_agent(tmp_path):
     assert res["summary"]["agent"]["n"] == sum(r["forward"] for r in saved["table"])
 
 
-ROBUST = ROOT / "training" / "agents" / "robust10_bound" / "ppo" / "RollerRacer-v0_1"
+ROBUST = ROOT / "training/agents/robust10_bound/ppo/RollerRacerRandomSteadyAxis-v0_1"
 
 
 def test_replicas_repeat_the_run_without_noise_and_range_its_statistics_with_it():
@@ -342,13 +342,13 @@ def test_the_command_measures_on_a_task_and_refuses_an_agent_of_another(tmp_path
     need("stable_baselines3")
     from roller_racer.lab import cli
 
-    random_agent = ROOT / "training" / "agents" / "ppo" / "RollerRacerRandom-v0_1"
+    random_agent = ROOT / "training" / "agents" / "ppo" / "RollerRacerRandomSteadyAxis-v0_1"
     short = ["--vehicles", "2", "--seconds", "20", "--tail", "10"]
     res = rb.main(
         [
             str(random_agent),
             "--task",
-            "RollerRacerRandom-v0",
+            "RollerRacerRandomSteadyAxis-v0",
             *short,
             "--spread",
             "0.3",
@@ -366,7 +366,8 @@ def test_the_command_measures_on_a_task_and_refuses_an_agent_of_another(tmp_path
     capsys.readouterr()
     nominal = ["robustness", str(random_agent), "--task", "RollerRacer-v1", *short]
     assert cli.main(nominal) == 2
-    assert "trained on RollerRacerRandom-v0, not RollerRacer-v1" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "trained on RollerRacerRandomSteadyAxis-v0, not RollerRacer-v1" in err
     assert cli.main(["robustness", str(AGENT), "--any-task"]) == 2
     assert "--any-task goes with --task" in capsys.readouterr().err
     assert cli.main(["robustness", str(AGENT), "--task", "RollerRacer-v9"]) == 2

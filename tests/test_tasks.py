@@ -3,6 +3,7 @@ and the score, each against an independent tally of the measure it claims to be.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -15,6 +16,8 @@ from roller_racer import RollerRacerEnv, RollerRacerVectorEnv, analysis, tasks
 from roller_racer.gaits import StrokeGait
 
 from extras import need
+
+ROOT = Path(__file__).resolve().parents[1]
 
 STEPS = tasks.TASKS["RollerRacerRandom-v0"].max_episode_steps  # 15000: 300 s
 K0 = int(round(tasks.SCORE_FROM / 0.02))  # 10000: the scored part starts after this step
@@ -50,9 +53,12 @@ def test_the_tasks_are_registered_with_their_episode_and_keywords():
         "RollerRacer-v0",
         "RollerRacer-v1",
         "RollerRacerRandom-v0",
+        "RollerRacerRandom-v1",
+        "RollerRacerRandomSteadyAxis-v0",
         "RollerRacerPrototype-v0",
+        "RollerRacerPrototype-v1",
     )
-    v0, v1, rnd, proto = (gym.spec(i) for i in roller_racer.ENV_IDS)
+    v0, v1, rnd, rnd1, steady, proto, proto1 = (gym.spec(i) for i in roller_racer.ENV_IDS)
     assert v0.max_episode_steps == 1000 and v0.kwargs == {}  # unchanged
     assert v1.max_episode_steps == rnd.max_episode_steps == 15000  # 300 s of 0.02 s
     assert proto.max_episode_steps == 15000
@@ -72,6 +78,18 @@ def test_the_tasks_are_registered_with_their_episode_and_keywords():
         "score_bound": "nominal",
         "min_bound": 0.1,
     }
+    # issue #52: version 1 over each vehicle's best waisted stroke; the per-step learners'
+    # heading_tau; the prototype rewarded along its score's axis, over its own vehicle
+    assert rnd1.kwargs == rnd.kwargs | {"bound_gait": "waisted"}
+    assert steady.kwargs == rnd1.kwargs | {"heading_tau": 20.0}
+    assert proto1.kwargs == {k: v for k, v in proto.kwargs.items() if k != "score_bound"} | {
+        "reward_axis": "start_heading",
+        "bound_gait": "waisted",
+    }
+    assert rnd1.max_episode_steps == steady.max_episode_steps == proto1.max_episode_steps == 15000
+    goal1 = gym.spec("RollerRacerGoal-v1")
+    assert goal1.kwargs == {"phase_clock": 0.4867}
+    assert goal1.max_episode_steps == gym.spec("RollerRacerGoal-v0").max_episode_steps
     for env_id in roller_racer.ENV_IDS:
         env = gym.make(env_id)
         assert isinstance(env.unwrapped, RollerRacerEnv)
@@ -89,6 +107,39 @@ def test_gymnasium_and_sb3_checkers_pass_on_the_scored_tasks(env_id):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     sb3_check_env(gym.make(env_id), warn=True)
+
+
+def test_version_1s_bound_is_the_vehicles_best_waisted_stroke_near_collocation():
+    """``RollerRacerRandom-v1`` draws version 0's vehicles (``min_bound`` is on the best
+    stroke) and reports each one's best waisted stroke: the speed of its gait as the Python
+    ``WaistedStrokeGait`` draws it (an independent profile, sampled), never below the best
+    stroke, and on the slow vehicles 20, 31 and 6 within 0.2% below the committed
+    collocation optimum over every periodic gait (CasADi, docs/robustness.md) and not above
+    it beyond the mesh's 1e-4."""
+    from roller_racer import WaistedStrokeGait
+
+    seeds = [20, 31, 6, 1]
+    coll = json.loads(
+        (ROOT / "training/experiments/RollerRacerRandom-v0/collocation_bounds.json").read_text()
+    )["vehicles"]
+    v0 = gym.make_vec("RollerRacerRandom-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    v1 = gym.make_vec("RollerRacerRandom-v1", num_envs=4, vectorization_mode="vector_entry_point")
+    _, i0 = v0.reset(seed=seeds)
+    _, i1 = v1.reset(seed=seeds)
+    for k, seed in enumerate(seeds):
+        p = v1.unwrapped.env_params(k)
+        assert p == v0.unwrapped.env_params(k)
+        o = analysis.optimal_waisted_stroke(p)
+        assert i1["bound"][k] == o["speed"] and i0["bound"][k] == o["stroke_speed"]
+        assert o["speed"] >= o["stroke_speed"]
+        g = WaistedStrokeGait(o["amplitude"], o["rate"], o["waist"], 120.0)
+        t = np.linspace(0.0, float(g.T), 4000, endpoint=False)
+        kx = analysis.gait_regime(t, g.phi(t), g.phid(t), float(g.T), p)["kx"]
+        assert kx == pytest.approx(o["speed"], rel=1e-4)
+        c = coll[str(seed)]["collocation"]
+        assert 0.998 * c <= o["speed"] <= c * (1 + 1e-4), (seed, o["speed"], c)
+    slow = [analysis.optimal_waisted_stroke(v1.unwrapped.env_params(k)) for k in range(3)]
+    assert all(o["speed"] > 1.15 * o["stroke_speed"] for o in slow)  # the waist matters there
 
 
 def test_the_bound_is_the_vehicles_best_stroke_and_slow_vehicles_are_drawn_again():
@@ -363,9 +414,6 @@ def test_task_scores_are_the_tasks_own_scores_of_the_same_episodes(monkeypatch):
         task_scores(gait, "Short-v0", episodes=1, window=3.5)  # longer than half of 6 s
 
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
 def test_the_registry_is_what_gymnasium_registered():
     """One record per registered id (issue #52): every task of ``tasks.all()`` is in
     Gymnasium's registry with the record's entry points, keywords and episode length, and
@@ -398,8 +446,12 @@ def test_a_scored_tasks_selection_instances_are_apart_from_its_held_out_ones():
     scored = [t for t in tasks.all() if t.score is not None]
     assert {t.id for t in scored} == {
         "RollerRacerRandom-v0",
+        "RollerRacerRandom-v1",
+        "RollerRacerRandomSteadyAxis-v0",
         "RollerRacerPrototype-v0",
+        "RollerRacerPrototype-v1",
         "RollerRacerGoal-v0",
+        "RollerRacerGoal-v1",
     }
     for t in scored:
         s = t.scoring()

@@ -5,14 +5,15 @@ items 3 and 4).
 RollerRacerGoal-v0 on the 200 held-out goals (reset seeds 100000-100199, the ones
 ``goal_reference.py`` drives the reference controller to; runs select their model on goals
 from 200000) and commits it in rl-zoo3's layout at DEST
-(``training/agents/<algo>/RollerRacerGoal-v0_<n>``) with the figures in its result.json.
+(``training/agents/<algo>/RollerRacerGoal-v1_<n>``: the task with its phase clock) with the
+figures in its result.json.
 ``--report`` (also after an export) writes the committed goal agents' table beside the
 reference controller's into docs/tasks.md (sections ``goal-agents`` and, per agent,
 ``goal-<algo>``, by distance and bearing) and the paths of each agent and the reference to
 a ring of goals, docs/goal/ring.png.
 
     python training/goal_agents.py --run runs/goal_ppo_0 \
-        --export training/agents/ppo/RollerRacerGoal-v0_1
+        --export training/agents/ppo/RollerRacerGoal-v1_1
     python training/goal_agents.py --report
 """
 
@@ -29,6 +30,8 @@ from goal_reference import FIGURES, FIRST_SEED, PAGE, RESULT, ring, tables
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "training" / "agents"
 ENV_ID = "RollerRacerGoal-v0"
+#: the id the goal agents run on as registered (RollerRacerGoal-v0 with their phase clock)
+AGENT_ID = "RollerRacerGoal-v1"
 GOALS = 200
 
 
@@ -45,7 +48,7 @@ def measure(folder: Path) -> dict[str, Any]:
     metrics = folder / "metrics.json"
     train = json.loads(metrics.read_text()) if metrics.is_file() else {}
     return {
-        "env": ENV_ID,
+        "env": AGENT_ID,
         "backend": "sb3",
         "algo": loaded.cfg["algo"],
         "seed": loaded.cfg.get("seed"),
@@ -64,7 +67,7 @@ def measure(folder: Path) -> dict[str, Any]:
 
 
 def committed() -> list[Path]:
-    return sorted(p.parent for p in AGENTS.glob(f"*/{ENV_ID}_*/result.json"))
+    return sorted(p.parent for p in AGENTS.glob(f"*/{AGENT_ID}_*/result.json"))
 
 
 def summary_row(name: str, r: dict[str, Any]) -> str:

@@ -44,7 +44,7 @@ class Args:
     """vehicles per spread"""
     agents: str = (
         "nominal=training/agents/ppo/RollerRacer-v0_1,"
-        "robust10=training/agents/robust10/ppo/RollerRacer-v0_1"
+        "robust10=training/agents/robust10/ppo/RollerRacerRandomSteadyAxis-v0_1"
     )
     """the agents, comma-separated name=folder"""
     collocation: int = 64

@@ -22,6 +22,7 @@ __all__ = [
     "env_keywords",
     "kx_curve",
     "optimal_stroke",
+    "optimal_waisted_stroke",
     "optimize_family",
     "periodic_regime",
     "periodic_regime_samples",
@@ -95,6 +96,11 @@ def optimal_stroke(
     ctrl_cost_weight: float = 0.0,
     dynamics: str = "derived",
 ) -> dict[str, Any]: ...
+def optimal_waisted_stroke(
+    params: dict[str, float] | None = None,
+    limits: dict[str, float] | None = None,
+    dynamics: str = "derived",
+) -> dict[str, Any]: ...
 def stroke_gait(
     amplitude: float, rate: float, accel: float, intervals: int
 ) -> tuple[list[float], list[float], list[float], list[float]]: ...
@@ -122,6 +128,7 @@ class BatchCore:
         min_bound: float | None = None,
         score_axis: str | None = None,
         score_bound: str | None = None,
+        bound_gait: str | None = None,
         phi_offset: float | None = None,
         phi_offset_spread: float | None = None,
         backlash: float | None = None,

@@ -139,6 +139,21 @@ def optimal_stroke(
     )
 
 
+def optimal_waisted_stroke(
+    params: ParamsLike = None,
+    limits: Limits | dict[str, float] | None = None,
+    dynamics: str = "derived",
+) -> dict[str, Any]:
+    """The best waisted stroke (``gaits.WaistedStrokeGait``: the stroke with a slow waist,
+    the shape collocation finds on slow vehicles) by the kernel, at the best stroke's
+    amplitude: the bound of the tasks with ``bound_gait="waisted"`` (docs/tasks.md). Never
+    slower than ``optimal_stroke`` (the stroke is its widest waist). Returns dict(speed,
+    amplitude, rate, waist, peak, T, stroke_speed)."""
+    return _core.optimal_waisted_stroke(
+        coerce_params(params).as_dict(), coerce_limits(limits).as_dict(), dynamics
+    )
+
+
 def stroke_speed(
     amplitude: float,
     rate: float,

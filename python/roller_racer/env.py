@@ -443,6 +443,9 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     started with, a fixed direction, so that a vehicle drifting onto a circle scores only
     what it covers along it; with `score_bound="nominal"` it is divided by the bound of the
     configured `params` (the vehicle randomized ones are drawn around) instead of `bound`.
+    With `bound_gait="waisted"` `bound` is the speed of the vehicle's best waisted stroke
+    (the stroke with a slow waist, never slower than the best stroke): the bound of the
+    tasks' version 1, which no gait tried beats (docs/tasks.md).
 
     ## Tasks
 
@@ -451,6 +454,9 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `RollerRacer-v0` | Table II | 1000 steps (20 s) | none |
     | `RollerRacer-v1` | Table II | 15000 steps (300 s) | the last 100 s over the bound |
     | `RollerRacerRandom-v0` | Table II +-10% per reset | 15000 steps (300 s) | the same |
+    | `RollerRacerRandom-v1` | the same | 15000 steps (300 s) | over the waisted bound |
+
+    The prototype's and the other versions: `roller_racer.tasks` (one record per id).
 
     ## Starting State
 
@@ -511,6 +517,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `min_bound` | `None` | vehicles with a slower best stroke (m/s) are drawn again |
     | `score_axis` | `"mean_heading"` | the score's direction: mean heading, or `"start_heading"` |
     | `score_bound` | `"vehicle"` | the score's yardstick: the vehicle's bound, or `"nominal"` |
+    | `bound_gait` | `"stroke"` | the bound's gaits: the best stroke, or `"waisted"` strokes |
     | `phi_offset` | `0.0` | the hinge's true angle less the drive's (rad, within +-0.1) |
     | `phi_offset_spread` | `0.0` | half-width (rad) of each episode's offset, drawn at reset |
     | `backlash` | `0.0` | play (rad, 0-0.1) the drive crosses before it moves the hinge |
@@ -530,6 +537,10 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
     * v1: the same env with 300 s episodes and `info["score"]` over their last 100 s
       (Gymnasium's `make` now suggests it to users of v0, which stays as it was).
       `RollerRacerRandom-v0`: the same on a vehicle drawn within +-10% at each reset.
+    * `RollerRacerRandom-v1`, `RollerRacerPrototype-v1`: over each vehicle's best waisted
+      stroke (`bound_gait="waisted"`), a bound no gait tried beats; the prototype's also
+      rewarded along the start heading and over its own vehicle's bound.
+      `RollerRacerRandomSteadyAxis-v0`: `RollerRacerRandom-v1` with `heading_tau=20`.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -558,6 +569,7 @@ class RollerRacerEnv(gym.Env[np.ndarray, np.ndarray]):
         min_bound: float | None = None,
         score_axis: str = _DEFAULTS["score_axis"],
         score_bound: str = _DEFAULTS["score_bound"],
+        bound_gait: str = _DEFAULTS["bound_gait"],
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
         backlash: float = _DEFAULTS["backlash"],
@@ -815,6 +827,7 @@ class RollerRacerVectorEnv(_VectorFace, VectorEnv[np.ndarray, np.ndarray, np.nda
         min_bound: float | None = None,
         score_axis: str = _DEFAULTS["score_axis"],
         score_bound: str = _DEFAULTS["score_bound"],
+        bound_gait: str = _DEFAULTS["bound_gait"],
         phi_offset: float = _DEFAULTS["phi_offset"],
         phi_offset_spread: float = _DEFAULTS["phi_offset_spread"],
         backlash: float = _DEFAULTS["backlash"],

@@ -46,6 +46,7 @@ FIXED: dict[str, Any] = {
     "score_from": None,
     "score_axis": _DEFAULTS["score_axis"],
     "score_bound": _DEFAULTS["score_bound"],
+    "bound_gait": _DEFAULTS["bound_gait"],
 }
 #: The goal envs' keywords: the nominal env's but those of FIXED, then the goal's.
 GOAL_ENV_DEFAULTS: dict[str, Any] = {
@@ -263,9 +264,9 @@ class RollerRacerGoalEnv(GoalRewards, gym.Env[dict[str, np.ndarray], np.ndarray]
 
     ## Arguments
 
-    Those of `RollerRacerEnv` but `reward_axis`, `heading_tau`, `score_from`, `score_axis`
-    and `score_bound` (the axis is the start heading, and the task has no forward score),
-    and:
+    Those of `RollerRacerEnv` but `reward_axis`, `heading_tau`, `score_from`, `score_axis`,
+    `score_bound` and `bound_gait` (the axis is the start heading, and the task has no
+    forward score), and:
 
     | Argument | Default | Meaning |
     |---|---|---|
@@ -281,6 +282,8 @@ class RollerRacerGoalEnv(GoalRewards, gym.Env[dict[str, np.ndarray], np.ndarray]
     ## Version History
 
     * v0: initial version.
+    * v1: the phase clock on (`phase_clock=0.4867`, observations 6-7), as the committed
+      agents were trained.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}

@@ -22,6 +22,28 @@ with ``vectorization_mode="vector_entry_point"``, SB3's ``make_vec_env``, rl-zoo
   ``score_bound="nominal"``): a vehicle the offset turns onto a circle scores only what it
   covers along a straight line.
 
+Version 1 of the randomised and the prototype tasks divides by a bound no gait tried beats
+(``bound_gait="waisted"``: each vehicle's best *waisted* stroke, within 0.19% of collocation
+over every periodic gait where collocation was run; docs/tasks.md); version 0 keeps the
+best stroke, which gaits of another shape beat on slow vehicles (up to 2.3 times), and
+Gymnasium warns that a newer version exists.
+
+- ``RollerRacerRandom-v1``: ``RollerRacerRandom-v0`` over each vehicle's best waisted stroke.
+- ``RollerRacerRandomSteadyAxis-v0``: ``RollerRacerRandom-v1`` with the reward's axis (and
+  observations 4-5) on a 20 s average of the heading (``heading_tau=20``), as the per-step
+  learners' committed agents were trained.
+- ``RollerRacerPrototype-v1``: ``RollerRacerPrototype-v0`` rewarded along the start heading
+  (``reward_axis="start_heading"``, as its committed agent was trained) and scored over the
+  drawn vehicle's own best waisted stroke (``score_bound="vehicle"``): version 0 divides by
+  Table II's, which faster drawn vehicles beat (up to 1.26).
+- ``RollerRacerGoal-v0``: goals 5 to 20 m away in any direction, reached within 0.5 m.
+- ``RollerRacerGoal-v1``: ``RollerRacerGoal-v0`` with the phase clock (observations of the
+  nominal best stroke's period, ``phase_clock=0.4867``), as its committed agents were trained.
+
+A committed agent lives under the id it runs on as registered (rl-zoo3's layout,
+``<algo>/<id>_<n>``); ``check_agent(id, keywords)`` refuses a policy whose keywords the id
+lacks, naming the id it runs on.
+
 **The score** of a scored task's episode is its ``info["score"]`` at the episode's end: the
 forward progress over the episode's last 100 s (from ``score_from`` = 200 s to 300 s) — the
 displacement of the hinge P projected on the mean heading psi over that part, per second —
@@ -155,6 +177,26 @@ _SCORED = {"score_from": SCORE_FROM}
 _STEPS = int(round(EPISODE_SECONDS / _DT))
 #: the goal-reaching episode's length (s): see RollerRacerGoal-v0
 GOAL_EPISODE_SECONDS = 60.0
+#: the goal task's phase clock (s): the nominal best stroke's period (RollerRacerGoal-v1)
+GOAL_PHASE_CLOCK = 0.4867
+#: the randomised task's keywords and score (RollerRacerRandom-v0, -v1 and the steady axis)
+_RANDOM: dict[str, Any] = {"domain_randomization": 0.1, **_SCORED, "min_bound": MIN_BOUND}
+_RANDOM_SCORE = Score(
+    held_out=Seeds(0, 64),
+    selection=Seeds(100_000, 32),
+    targets={"median": 0.98, "p10": 0.95, "table_ii": 0.99},
+)
+#: the heading's time constant (s) of RollerRacerRandomSteadyAxis-v0: the per-step learners'
+STEADY_HEADING_TAU = 20.0
+#: the algorithms whose committed agents are RollerRacerRandomSteadyAxis-v0's
+STEADY_AXIS_ALGOS = ("ppo", "a2c", "sac", "td3", "ppo_lstm")
+_GOAL_SCORE = Score(
+    held_out=Seeds(100_000, 200),
+    selection=Seeds(200_000, 50),
+    key="time_score",
+    statistics=("success", "median", "p10", "mean"),
+    targets={"success": 0.95},
+)
 
 #: The task registry: one record per registered id, in the order of the docs' table.
 REGISTRY: tuple[Task, ...] = (
@@ -172,15 +214,13 @@ REGISTRY: tuple[Task, ...] = (
     ),
     Task(
         "RollerRacerRandom-v0",
-        {"domain_randomization": 0.1, **_SCORED, "min_bound": MIN_BOUND},
+        dict(_RANDOM),
         _STEPS,
         vehicle="every Table II parameter within +-10%, drawn at each reset",
-        summary='forward progress over the last 100 s / that vehicle\'s bound (`info["bound"]`)',
-        score=Score(
-            held_out=Seeds(0, 64),
-            selection=Seeds(100_000, 32),
-            targets={"median": 0.98, "p10": 0.95, "table_ii": 0.99},
+        summary=(
+            'forward progress over the last 100 s / that vehicle\'s best stroke (`info["bound"]`)'
         ),
+        score=_RANDOM_SCORE,
         bound="the best stroke gait's speed of the episode's vehicle (m/s)",
         references={
             "adaptive stroke (robust10_adaptive)": "robust10_adaptive",
@@ -190,6 +230,48 @@ REGISTRY: tuple[Task, ...] = (
         },
         train_set=(
             "env_id=RollerRacerRandom-v0,env.heading_tau=20.0,reward_per_bound.floor=0.3,"
+            "eval.robustness.spread=0.1,eval.robustness.vehicles=32,"
+            "eval.select=robustness.p10"
+        ),
+    ),
+    Task(
+        "RollerRacerRandom-v1",
+        {**_RANDOM, "bound_gait": "waisted"},
+        _STEPS,
+        vehicle="as v0",
+        summary="as v0, over that vehicle's best *waisted* stroke (no gait tried beats it)",
+        score=_RANDOM_SCORE,
+        bound="the best waisted stroke's speed of the episode's vehicle (m/s)",
+        references={
+            "waisted teacher-student": "ppo_teacher_waist/RollerRacerRandom-v0_1",
+            "teacher-student": "ppo_teacher_student/RollerRacerRandom-v0_1",
+            **{
+                f"{a} (RollerRacerRandomSteadyAxis-v0)": f"{a}/RollerRacerRandomSteadyAxis-v0_1"
+                for a in STEADY_AXIS_ALGOS
+            },
+            "each vehicle's best stroke": "own_stroke",
+            "Table II's best stroke": "nominal_stroke",
+        },
+        train_set=(
+            "env_id=RollerRacerRandom-v1,reward_per_bound.floor=0.3,"
+            "eval.robustness.spread=0.1,eval.robustness.vehicles=32,"
+            "eval.select=robustness.p10"
+        ),
+    ),
+    Task(
+        "RollerRacerRandomSteadyAxis-v0",
+        {**_RANDOM, "bound_gait": "waisted", "heading_tau": STEADY_HEADING_TAU},
+        _STEPS,
+        vehicle="as `RollerRacerRandom-v1`; the reward's axis a 20 s mean heading",
+        summary="as `RollerRacerRandom-v1`",
+        score=_RANDOM_SCORE,
+        bound="the best waisted stroke's speed of the episode's vehicle (m/s)",
+        references={
+            **{f"{a}": f"{a}/RollerRacerRandomSteadyAxis-v0_1" for a in STEADY_AXIS_ALGOS},
+            "each vehicle's best stroke": "own_stroke",
+        },
+        train_set=(
+            "env_id=RollerRacerRandomSteadyAxis-v0,reward_per_bound.floor=0.3,"
             "eval.robustness.spread=0.1,eval.robustness.vehicles=32,"
             "eval.select=robustness.p10"
         ),
@@ -214,7 +296,7 @@ REGISTRY: tuple[Task, ...] = (
         bound="the nominal (Table II) vehicle's best stroke gait's speed (m/s)",
         references={
             "ppo of RollerRacer-v0": "ppo/RollerRacer-v0_1",
-            "ppo of RollerRacerRandom-v0": "ppo/RollerRacerRandom-v0_1",
+            "ppo of RollerRacerRandom-v0": "ppo/RollerRacerRandomSteadyAxis-v0_1",
             "teacher-student of RollerRacerRandom-v0": "ppo_teacher_student/RollerRacerRandom-v0_1",
             "adaptive stroke (robust10_adaptive)": "robust10_adaptive",
             "Table II's best stroke": "nominal_stroke",
@@ -225,6 +307,34 @@ REGISTRY: tuple[Task, ...] = (
         ),
     ),
     Task(
+        "RollerRacerPrototype-v1",
+        {
+            "domain_randomization": 0.05,
+            **PROTOTYPE,
+            **_SCORED,
+            "score_axis": "start_heading",
+            "reward_axis": "start_heading",
+            "bound_gait": "waisted",
+            "min_bound": MIN_BOUND,
+        },
+        _STEPS,
+        vehicle="as v0; rewarded along the start heading",
+        summary="as v0, over that vehicle's best waisted stroke",
+        score=Score(held_out=Seeds(0, 64), selection=Seeds(100_000, 16), targets={"median": 0.95}),
+        bound="the best waisted stroke's speed of the episode's vehicle (m/s)",
+        references={
+            "waisted teacher-student of RollerRacerRandom-v0": (
+                "ppo_teacher_waist/RollerRacerRandom-v0_1"
+            ),
+            "each vehicle's best stroke": "own_stroke",
+            "Table II's best stroke": "nominal_stroke",
+        },
+        train_set=(
+            "env_id=RollerRacerPrototype-v1,reward_per_bound.floor=0.3,"
+            "eval.task.episodes=16,eval.select=task.mean"
+        ),
+    ),
+    Task(
         "RollerRacerGoal-v0",
         {},
         int(round(GOAL_EPISODE_SECONDS / _DT)),
@@ -232,18 +342,32 @@ REGISTRY: tuple[Task, ...] = (
         vector_entry_point="roller_racer.goal_env:RollerRacerGoalVectorEnv",
         vehicle="Table II, sent to a goal 5 to 20 m away in any direction (within 0.5 m)",
         summary='`info["time_score"]`: (distance / the straight-line bound) / time',
-        score=Score(
-            held_out=Seeds(100_000, 200),
-            selection=Seeds(200_000, 50),
-            key="time_score",
-            statistics=("success", "median", "p10", "mean"),
-            targets={"success": 0.95},
-        ),
+        score=_GOAL_SCORE,
         bound="the best stroke gait's speed (m/s), the straight line's",
         references={"reference controller (GoalStroke)": "goal_stroke"},
         train_set=(
             "env_id=RollerRacerGoal-v0,max_episode_steps=3000,env.phase_clock=0.4867,"
             "normalize.norm_obs=false,eval.task.episodes=50,eval.select=task.mean"
+        ),
+    ),
+    Task(
+        "RollerRacerGoal-v1",
+        {"phase_clock": GOAL_PHASE_CLOCK},
+        int(round(GOAL_EPISODE_SECONDS / _DT)),
+        entry_point="roller_racer.goal_env:RollerRacerGoalEnv",
+        vector_entry_point="roller_racer.goal_env:RollerRacerGoalVectorEnv",
+        vehicle="as v0, with a phase clock (observations 6-7)",
+        summary="as v0",
+        score=_GOAL_SCORE,
+        bound="the best stroke gait's speed (m/s), the straight line's",
+        references={
+            "ppo": "ppo/RollerRacerGoal-v1_1",
+            "sac-her": "sac/RollerRacerGoal-v1_1",
+            "reference controller (GoalStroke)": "goal_stroke",
+        },
+        train_set=(
+            "env_id=RollerRacerGoal-v1,normalize.norm_obs=false,eval.task.episodes=50,"
+            "eval.select=task.mean"
         ),
     ),
 )
@@ -267,6 +391,49 @@ def get(env_id: str) -> Task:
     raise ValueError(
         f"{env_id!r} is not a registered task; the tasks: {', '.join(t.id for t in REGISTRY)}"
     )
+
+
+#: keywords that change only the reward, not what a policy observes, how its action acts or
+#: how the task scores it: an agent trained with its own value runs on the task as registered
+REWARD_ONLY = frozenset({"ctrl_cost_weight"})
+
+
+def registered_kwargs(env_id: str) -> dict[str, Any]:
+    """Every env keyword of ``gym.make(env_id)``: the task's own over the env's defaults."""
+    from roller_racer.env import ENV_DEFAULTS
+    from roller_racer.goal_env import GOAL_ENV_DEFAULTS
+
+    task = get(env_id)
+    return (GOAL_ENV_DEFAULTS if task.goal else ENV_DEFAULTS) | task.kwargs
+
+
+def runs_on(env_kwargs: dict[str, Any]) -> list[str]:
+    """The registered ids on which a policy of these env keywords runs as registered
+    (``check_agent``)."""
+    return [t.id for t in REGISTRY if not _differences(t.id, env_kwargs)]
+
+
+def _differences(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
+    reg = registered_kwargs(env_id)
+    return {
+        k: (v, reg.get(k))
+        for k, v in env_kwargs.items()
+        if k not in REWARD_ONLY and k != "domain_randomization" and reg.get(k) != v
+    }
+
+
+def check_agent(env_id: str, env_kwargs: dict[str, Any], what: str = "the agent") -> None:
+    """A ValueError unless a policy trained with ``env_kwargs`` runs on ``gym.make(env_id)``
+    exactly as registered: every keyword it sets is the task's (keywords of the reward
+    alone, ``REWARD_ONLY``, and ``domain_randomization``, which a randomised task sets, are
+    not compared). The error names each keyword that differs and the ids it runs on."""
+    diff = _differences(env_id, env_kwargs)
+    if not diff:
+        return
+    said = ", ".join(f"{k}={v!r} (the task's: {r!r})" for k, (v, r) in diff.items())
+    fits = runs_on(env_kwargs)
+    where = f"it runs on {', '.join(fits)}" if fits else "no registered task has them"
+    raise ValueError(f"{what} was trained with {said}, which {env_id} does not set: {where}")
 
 
 def table() -> str:

@@ -211,6 +211,30 @@ pub(crate) fn optimal_stroke<'py>(
     Ok(d)
 }
 
+/// The best waisted stroke under the limits (`rr::stroke::optimal_waisted_stroke`): a dict
+/// (speed, amplitude, rate, waist, peak, T, stroke_speed).
+#[pyfunction]
+#[pyo3(signature = (params=None, limits=None, dynamics="derived"))]
+pub(crate) fn optimal_waisted_stroke<'py>(
+    py: Python<'py>,
+    params: Option<HashMap<String, f64>>,
+    limits: Option<HashMap<String, f64>>,
+    dynamics: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = model_of(params, dynamics)?;
+    let l = limits_from_dict(limits)?;
+    let o = detached(py, || rr::stroke::optimal_waisted_stroke(&model, &l))?;
+    let d = PyDict::new(py);
+    d.set_item("speed", o.speed)?;
+    d.set_item("amplitude", o.amplitude)?;
+    d.set_item("rate", o.rate)?;
+    d.set_item("waist", o.waist)?;
+    d.set_item("peak", o.peak)?;
+    d.set_item("T", o.period)?;
+    d.set_item("stroke_speed", o.stroke.speed)?;
+    Ok(d)
+}
+
 /// One period of the stroke gait (amplitude, rate, accel) on a uniform mesh of `intervals`
 /// intervals: (t, phi, phid, phidd) at the intervals + 1 nodes (t[0] = 0, t[-1] = T).
 #[pyfunction]

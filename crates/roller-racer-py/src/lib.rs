@@ -30,8 +30,8 @@ mod _core {
     #[pymodule_export]
     use super::{
         _panic, alpha_max, beta, default_env_config, default_limits, default_params, env_keywords,
-        kx_curve, optimal_stroke, optimize_family, periodic_regime, periodic_regime_samples,
-        stroke_gait, v1_dot, validate, BatchCore,
+        kx_curve, optimal_stroke, optimal_waisted_stroke, optimize_family, periodic_regime,
+        periodic_regime_samples, stroke_gait, v1_dot, validate, BatchCore,
     };
 
     #[pymodule_init]

@@ -32,8 +32,8 @@ pub mod stroke;
 
 pub use actuator::{braking_rate, command_rate_lanes, drive_rate, ActionMode};
 pub use batch::{
-    info, keyword, ActionScalar, AutoReset, Batch, EnvConfig, EnvState, GoalReward, Kernel,
-    Keyword, Kind, RewardAxis, ScoreAxis, ScoreBound, StepOutput, Value, KEYWORDS,
+    info, keyword, ActionScalar, AutoReset, Batch, BoundGait, EnvConfig, EnvState, GoalReward,
+    Kernel, Keyword, Kind, RewardAxis, ScoreAxis, ScoreBound, StepOutput, Value, KEYWORDS,
     MAX_ACTION_DELAY, MAX_BACKLASH, MAX_GOAL_DISTANCE, MAX_OBS_NOISE, MAX_PHI_OFFSET, MAX_SUBSTEPS,
     OBS_BASE, OBS_NAMES,
 };

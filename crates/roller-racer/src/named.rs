@@ -2,7 +2,7 @@
 //! its parser, its names and the error message that lists them.
 
 use crate::actuator::ActionMode;
-use crate::batch::{AutoReset, GoalReward, Kernel, RewardAxis, ScoreAxis, ScoreBound};
+use crate::batch::{AutoReset, BoundGait, GoalReward, Kernel, RewardAxis, ScoreAxis, ScoreBound};
 use crate::error::{Error, Result};
 use crate::params::Dynamics;
 
@@ -104,6 +104,14 @@ named!(
     ]
 );
 named!(
+    BoundGait,
+    "bound_gait",
+    [
+        ("stroke", BoundGait::Stroke),
+        ("waisted", BoundGait::Waisted)
+    ]
+);
+named!(
     GoalReward,
     "goal_reward",
     [
@@ -157,6 +165,7 @@ mod tests {
         round_trips::<RewardAxis>();
         round_trips::<ScoreAxis>();
         round_trips::<ScoreBound>();
+        round_trips::<BoundGait>();
         round_trips::<GoalReward>();
         round_trips::<AutoReset>();
         round_trips::<Kernel>();

@@ -246,6 +246,309 @@ pub fn optimal_stroke(
     })
 }
 
+/// The stroke with a slow waist (the Python package's `WaistedStrokeGait`, the shape
+/// collocation finds on slow vehicles): each stroke over [-A, A] leaves rest at `accel` up to
+/// a peak (the highest the outer part allows, sqrt(accel (A - waist) + rate^2 / 2), capped at
+/// `top_max`, cruising there if capped), brakes at `accel` to `rate` at phi = -`waist`,
+/// crosses |phi| < `waist` at `rate`, and mirrors that to rest at the far end. t = 0 is at
+/// phi = -A, at rest, as for [`StrokeGait`]; where the waist is the widest, A - rate^2 /
+/// (2 accel), or the peak is no faster than `rate`, it is the stroke of cruise rate `rate`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WaistedStrokeGait {
+    amplitude: f64,
+    accel: f64,
+    rate: f64,
+    waist: f64,
+    top: f64,
+    /// the ends of the ramp, the cruise and the brake, from the stroke's start (s)
+    t1: f64,
+    t2: f64,
+    t3: f64,
+    t_stroke: f64,
+    /// the distance from -A where the cruise, the brake and the waist begin
+    d1: f64,
+    d2: f64,
+    d3: f64,
+    /// the plain stroke where the gait is one
+    stroke: Option<StrokeGait>,
+    breaks: Vec<f64>,
+}
+
+impl WaistedStrokeGait {
+    /// The waisted stroke over [-amplitude, amplitude]: `rate` across the waist (reachable
+    /// from rest within the stroke: rate^2 <= 2 amplitude accel), `waist` in [0, amplitude -
+    /// rate^2 / (2 accel)] (a little wider is taken as the widest), the peak at most
+    /// `top_max` (the drive's phid_max, >= rate).
+    pub fn new(amplitude: f64, rate: f64, waist: f64, accel: f64, top_max: f64) -> Result<Self> {
+        for (name, v) in [
+            ("amplitude", amplitude),
+            ("rate", rate),
+            ("accel", accel),
+            ("top_max", top_max),
+        ] {
+            check(v.is_finite() && v > 0.0, name, v, "must be finite and > 0")?;
+        }
+        check(
+            rate * rate <= 2.0 * accel * amplitude * (1.0 + 1e-12),
+            "rate",
+            rate,
+            "must be reachable from rest within the stroke (rate^2 <= 2 accel amplitude)",
+        )?;
+        check(top_max >= rate, "top_max", top_max, "must be >= rate")?;
+        let widest = (amplitude - rate * rate / (2.0 * accel)).max(0.0);
+        check(
+            waist.is_finite() && waist >= 0.0 && waist <= widest * (1.0 + 1e-12) + 1e-15,
+            "waist",
+            waist,
+            "must be in [0, amplitude - rate^2 / (2 accel)]",
+        )?;
+        let (a, w, r) = (accel, waist.min(widest), rate);
+        let top = (a * (amplitude - w) + 0.5 * r * r).sqrt().min(top_max);
+        if w >= widest || top <= r {
+            let g = StrokeGait::new(amplitude, r, a)?;
+            let t_stroke = 0.5 * g.period();
+            let breaks = g.breaks.clone();
+            return Ok(Self {
+                amplitude,
+                accel,
+                rate: r,
+                waist: w,
+                top: g.peak_rate(),
+                t1: 0.0,
+                t2: 0.0,
+                t3: 0.0,
+                t_stroke,
+                d1: 0.0,
+                d2: 0.0,
+                d3: 0.0,
+                stroke: Some(g),
+                breaks,
+            });
+        }
+        let t1 = top / a;
+        let d1 = top * top / (2.0 * a);
+        let outer = amplitude - w - d1 - (top * top - r * r) / (2.0 * a);
+        let tc = outer.max(0.0) / top;
+        let t2 = t1 + tc;
+        let t3 = t2 + (top - r) / a;
+        let d2 = d1 + top * tc;
+        let d3 = d2 + (top * top - r * r) / (2.0 * a);
+        let t_stroke = 2.0 * (t3 + w / r);
+        let mut breaks: Vec<f64> = [t1, t2, t3, t_stroke - t3, t_stroke - t2, t_stroke - t1]
+            .iter()
+            .flat_map(|&b| [b, b + t_stroke])
+            .chain([t_stroke])
+            .filter(|&b| b > 0.0 && b < 2.0 * t_stroke)
+            .collect();
+        breaks.sort_by(f64::total_cmp);
+        breaks.dedup_by(|x, y| (*x - *y).abs() <= 1e-15 * t_stroke);
+        Ok(Self {
+            amplitude,
+            accel,
+            rate: r,
+            waist: w,
+            top,
+            t1,
+            t2,
+            t3,
+            t_stroke,
+            d1,
+            d2,
+            d3,
+            stroke: None,
+            breaks,
+        })
+    }
+
+    /// The widest waist of a stroke of `amplitude` and `rate` at `accel` (its plain stroke).
+    pub fn widest(amplitude: f64, rate: f64, accel: f64) -> f64 {
+        (amplitude - rate * rate / (2.0 * accel)).max(0.0)
+    }
+
+    /// The rate across the waist (rad/s).
+    pub fn rate(&self) -> f64 {
+        self.rate
+    }
+
+    /// The waist's half-width (rad).
+    pub fn waist(&self) -> f64 {
+        self.waist
+    }
+
+    /// The peak rate of the outer parts (rad/s).
+    pub fn peak_rate(&self) -> f64 {
+        self.top
+    }
+
+    /// Whether the gait is a plain stroke (the widest waist, or a peak no faster than the
+    /// waist's rate).
+    pub fn is_stroke(&self) -> bool {
+        self.stroke.is_some()
+    }
+
+    /// Distance from -A and rate in the first half of a stroke, `s` seconds from its start.
+    fn half(&self, s: f64) -> (f64, f64) {
+        let (a, top, r) = (self.accel, self.top, self.rate);
+        if s <= self.t1 {
+            (0.5 * a * s * s, a * s)
+        } else if s <= self.t2 {
+            (self.d1 + top * (s - self.t1), top)
+        } else if s <= self.t3 {
+            let u = s - self.t2;
+            (self.d2 + top * u - 0.5 * a * u * u, top - a * u)
+        } else {
+            (self.d3 + r * (s - self.t3), r)
+        }
+    }
+
+    /// Distance from rest and rate, `tau` seconds into a stroke.
+    fn stroke_at(&self, tau: f64) -> (f64, f64) {
+        if tau <= 0.5 * self.t_stroke {
+            self.half(tau)
+        } else {
+            let (d, u) = self.half((self.t_stroke - tau).max(0.0));
+            (2.0 * self.amplitude - d, u)
+        }
+    }
+
+    /// The mean of phid^2 over the period ((rad/s)^2), in closed form.
+    pub fn mean_rate_squared(&self) -> f64 {
+        if let Some(g) = &self.stroke {
+            return g.mean_rate_squared();
+        }
+        let (a, top, r) = (self.accel, self.top, self.rate);
+        let ramp = a * a * self.t1.powi(3) / 3.0;
+        let cruise = top * top * (self.t2 - self.t1);
+        let tb = self.t3 - self.t2; // the brake: top - a u, u in [0, tb]
+        let brake = (top.powi(3) - (top - a * tb).powi(3)) / (3.0 * a);
+        let waist = r * r * (0.5 * self.t_stroke - self.t3);
+        (ramp + cruise + brake + waist) / (0.5 * self.t_stroke)
+    }
+}
+
+impl Gait for WaistedStrokeGait {
+    fn period(&self) -> f64 {
+        2.0 * self.t_stroke
+    }
+
+    fn phi_phid(&self, t: f64) -> (f64, f64) {
+        if let Some(g) = &self.stroke {
+            return g.phi_phid(t);
+        }
+        let tt = t.rem_euclid(self.period());
+        if tt < self.t_stroke {
+            let (s, u) = self.stroke_at(tt);
+            (-self.amplitude + s, u)
+        } else {
+            let (s, u) = self.stroke_at(tt - self.t_stroke);
+            (self.amplitude - s, -u)
+        }
+    }
+
+    fn breakpoints(&self) -> &[f64] {
+        &self.breaks
+    }
+
+    fn max_abs_phi(&self) -> f64 {
+        self.amplitude
+    }
+}
+
+/// The best waisted stroke under the limits (see [`optimal_waisted_stroke`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WaistedOptimum {
+    /// Its drift speed k_x (m/s): at least the best stroke's.
+    pub speed: f64,
+    /// The amplitude A (rad): the best stroke's.
+    pub amplitude: f64,
+    /// The rate across the waist (rad/s).
+    pub rate: f64,
+    /// The waist's half-width (rad); the widest (the plain stroke) where no waist is faster.
+    pub waist: f64,
+    /// The peak rate of the outer parts (rad/s).
+    pub peak: f64,
+    /// The period (s).
+    pub period: f64,
+    /// The best plain stroke, searched first.
+    pub stroke: StrokeOptimum,
+}
+
+/// The scans of the waist's rate and width before their golden-section searches (nested:
+/// the best width at each rate), and the searches' tolerances (of the rate's range, of the
+/// widest waist): the optimum is flat, so its speed is within ~1e-9 of the search's.
+const WAIST_RATE_SCAN: usize = 8;
+const WAIST_SHARE_SCAN: usize = 5;
+const WAIST_XTOL: f64 = 1e-5;
+
+/// The fastest waisted stroke (no control cost): the best stroke ([`optimal_stroke`]) first;
+/// where its amplitude is the joint limit, at that amplitude the rate across the waist (in
+/// [LOW top, top], top = min(phid_max, sqrt(2 A phidd_max))) and the waist's width as a share
+/// of the widest (1: the stroke), with the outer parts at the acceleration limit, capped at
+/// phid_max: the best width at each rate, each by a scan and a golden-section search. Its
+/// speed is never below the best stroke's (the stroke is a member). On every forward vehicle
+/// of `RollerRacerRandom-v0`'s held-out draw it is within 0.2% of collocation over every
+/// periodic gait (docs/tasks.md).
+pub fn optimal_waisted_stroke(model: &Model, limits: &Limits) -> Result<WaistedOptimum> {
+    let stroke = optimal_stroke(model, limits, 0.0)?;
+    let (a, acc, umax) = (stroke.amplitude, limits.phidd_max, limits.phid_max);
+    let top = umax.min((2.0 * a * acc).sqrt());
+    if a < limits.phi_max * (1.0 - 1e-6) {
+        // A stroke short of the joint limit: a waist only takes from the amplitude that the
+        // best stroke did not want (collocation agrees with the stroke on every such vehicle
+        // it was run on, docs/tasks.md)
+        return Ok(WaistedOptimum {
+            speed: stroke.speed,
+            amplitude: a,
+            rate: stroke.rate,
+            waist: WaistedStrokeGait::widest(a, stroke.rate, acc),
+            peak: stroke.rate,
+            period: stroke.period,
+            stroke,
+        });
+    }
+    let speed = |r: f64, share: f64| -> Result<f64> {
+        let w = share * WaistedStrokeGait::widest(a, r, acc);
+        let g = WaistedStrokeGait::new(a, r, w, acc, umax)?;
+        Ok(periodic_regime(model, &g, Tolerance::default())?.kx)
+    };
+    let best_share = |r: f64| maximise(|s| speed(r, s), 0.0, 1.0, WAIST_SHARE_SCAN, WAIST_XTOL);
+    let (r, _) = maximise(
+        |r| best_share(r).map(|b| b.1),
+        LOW * top,
+        top,
+        WAIST_RATE_SCAN,
+        WAIST_XTOL * (1.0 - LOW) * top,
+    )?;
+    let (share, v) = best_share(r)?;
+    if v <= stroke.speed {
+        return Ok(WaistedOptimum {
+            speed: stroke.speed,
+            amplitude: a,
+            rate: stroke.rate,
+            waist: WaistedStrokeGait::widest(a, stroke.rate, acc),
+            peak: stroke.rate,
+            period: stroke.period,
+            stroke,
+        });
+    }
+    let g = WaistedStrokeGait::new(
+        a,
+        r,
+        share * WaistedStrokeGait::widest(a, r, acc),
+        acc,
+        umax,
+    )?;
+    Ok(WaistedOptimum {
+        speed: v,
+        amplitude: a,
+        rate: r,
+        waist: g.waist(),
+        peak: g.peak_rate(),
+        period: g.period(),
+        stroke,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -306,5 +609,99 @@ mod tests {
         // not below the best family (5) gait under the same limits
         let f = crate::analysis::optimize_family(&m, &Limits::default(), None, 8).unwrap();
         assert!(o.speed > f.speed, "{} vs {}", o.speed, f.speed);
+    }
+
+    #[test]
+    fn waisted_stroke_is_continuous_within_its_limits_and_returns() {
+        // (A, rate, waist share of the widest, accel, top_max): a capped and an uncapped peak
+        for (a, r, share, acc, top) in [
+            (0.8, 2.7, 0.3, 120.0, 10.0),
+            (0.8, 4.0, 0.0, 120.0, 10.0),
+            (0.5, 3.0, 0.7, 120.0, 6.0),
+        ] {
+            let w = share * WaistedStrokeGait::widest(a, r, acc);
+            let g = WaistedStrokeGait::new(a, r, w, acc, top).unwrap();
+            assert!(!g.is_stroke());
+            let (t, k) = (g.period(), 200_000);
+            let dt = t / k as f64;
+            let mut prev = g.phi_phid(0.0);
+            assert!((prev.0 + a).abs() < 1e-15 && prev.1 == 0.0);
+            let mut crossed = f64::NAN; // the rate where phi crosses 0, rising
+            for i in 1..=k {
+                let (p, u) = g.phi_phid(t * i as f64 / k as f64);
+                assert!(p.abs() <= a * (1.0 + 1e-12) && u.abs() <= top * (1.0 + 1e-12));
+                assert!((u - prev.1).abs() <= acc * dt * (1.0 + 1e-9) + 1e-12);
+                assert!((p - prev.0 - 0.5 * (u + prev.1) * dt).abs() <= acc * dt * dt);
+                if prev.0 < 0.0 && p >= 0.0 {
+                    crossed = u;
+                }
+                // inside the waist the rate is the waist's
+                if p.abs() < w * (1.0 - 1e-9) {
+                    assert!((u.abs() - r).abs() < 1e-9, "{p} {u}");
+                }
+                prev = (p, u);
+            }
+            assert!((crossed - r).abs() < 1e-9);
+            let (p_end, u_end) = g.phi_phid(t * (1.0 - 1e-12));
+            assert!((p_end + a).abs() < 1e-9 && u_end.abs() < 1e-9);
+            // the peak: the highest the outer part allows, capped at top_max
+            let free = (acc * (a - w) + 0.5 * r * r).sqrt();
+            assert!((g.peak_rate() - free.min(top)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_widest_waist_is_the_stroke_to_the_bit() {
+        for (a, r) in [(0.8, 10.0), (0.8, 6.0), (0.3, 5.0)] {
+            let acc = 120.0;
+            let w = WaistedStrokeGait::widest(a, r, acc);
+            let g = WaistedStrokeGait::new(a, r, w, acc, 10.0).unwrap();
+            let s = StrokeGait::new(a, r, acc).unwrap();
+            assert!(g.is_stroke());
+            assert_eq!(g.period().to_bits(), s.period().to_bits());
+            for i in 0..1000 {
+                let t = g.period() * i as f64 / 1000.0;
+                let (x, y) = (g.phi_phid(t), s.phi_phid(t));
+                assert_eq!(
+                    (x.0.to_bits(), x.1.to_bits()),
+                    (y.0.to_bits(), y.1.to_bits())
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn waisted_mean_rate_squared_is_the_integral() {
+        let g = WaistedStrokeGait::new(0.8, 3.0, 0.2, 120.0, 10.0).unwrap();
+        let (k, t) = (400_000, g.period());
+        let s: f64 = (0..k)
+            .map(|i| g.phi_phid(t * (i as f64 + 0.5) / k as f64).1.powi(2))
+            .sum::<f64>()
+            / k as f64;
+        assert!((s - g.mean_rate_squared()).abs() < 1e-7 * s, "{s}");
+    }
+
+    #[test]
+    fn a_waist_wider_than_the_stroke_or_an_unreachable_rate_is_refused() {
+        let acc = 120.0;
+        let widest = WaistedStrokeGait::widest(0.8, 3.0, acc);
+        assert!(WaistedStrokeGait::new(0.8, 3.0, widest * 1.01, acc, 10.0).is_err());
+        assert!(WaistedStrokeGait::new(0.8, 3.0, -0.1, acc, 10.0).is_err());
+        assert!(WaistedStrokeGait::new(0.1, 10.0, 0.0, acc, 10.0).is_err()); // 100 > 24
+        assert!(WaistedStrokeGait::new(0.8, 11.0, 0.0, acc, 10.0).is_err()); // above top_max
+    }
+
+    #[test]
+    fn the_best_waisted_stroke_is_the_stroke_at_the_default_limits() {
+        let m = Model::new(&Params::default(), Dynamics::Derived).unwrap();
+        let o = optimal_waisted_stroke(&m, &Limits::default()).unwrap();
+        // the stroke is a member, so never slower; at Table II nothing beats it by 1e-6
+        assert!(o.speed >= o.stroke.speed);
+        assert!(
+            o.speed <= o.stroke.speed * (1.0 + 1e-6),
+            "{} {}",
+            o.speed,
+            o.stroke.speed
+        );
     }
 }

@@ -42,6 +42,9 @@ from roller_racer.sections import fill
 
 #: the task of this grid
 TASK = "RollerRacerGoal-v0"
+#: the id its committed agents run on as registered (the task with their
+#: ``env.phase_clock=0.4867``; ``training/agents/<algo>/<AGENT_TASK>_1``)
+AGENT_TASK = "RollerRacerGoal-v1"
 RESULTS = Path("training/benchmark") / TASK
 REPORT = Path("docs/benchmark-goal.md")
 #: the task's record in the registry

@@ -43,6 +43,9 @@ from roller_racer.sections import fill
 
 #: the task of this grid
 TASK = "RollerRacerPrototype-v0"
+#: the id its committed agent runs on as registered (the task with its
+#: ``env.reward_axis=start_heading``; ``training/agents/ppo/<AGENT_TASK>_1``)
+AGENT_TASK = "RollerRacerPrototype-v1"
 RESULTS = Path("training/benchmark") / TASK
 REPORT = Path("docs/benchmark-prototype.md")
 #: the task's record in the registry

@@ -55,6 +55,9 @@ from roller_racer.tasks import EPISODE_SECONDS, TAIL_SECONDS
 
 #: the task of this grid
 TASK = "RollerRacerRandom-v0"
+#: the id its per-step entries' committed agents run on as registered (the task with their
+#: ``env.heading_tau=20``; ``training/agents/<algo>/<AGENT_TASK>_1``)
+AGENT_TASK = "RollerRacerRandomSteadyAxis-v0"
 #: where its result files go (``<RESULTS>/<entry>/seed_<s>.json``)
 RESULTS = Path("training/benchmark") / TASK
 REPORT = Path("docs/benchmark-random.md")

@@ -45,6 +45,17 @@ pub enum ScoreBound {
     Nominal,
 }
 
+/// The gait family whose best member is the vehicle's bound (`info["bound"]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BoundGait {
+    /// The best stroke ([`crate::stroke::optimal_stroke`]).
+    #[default]
+    Stroke,
+    /// The best waisted stroke ([`crate::stroke::optimal_waisted_stroke`]): the stroke's
+    /// family widened by a slow waist, the shape of the fastest gaits of slow vehicles.
+    Waisted,
+}
+
 /// The goal-reaching task's reward, or no goal (the nominal tasks).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum GoalReward {
@@ -149,6 +160,8 @@ pub struct EnvConfig {
     pub score_axis: ScoreAxis,
     /// The speed the score divides the progress by.
     pub score_bound: ScoreBound,
+    /// The gait family whose best member is each vehicle's bound.
+    pub bound_gait: BoundGait,
     /// The hinge's offset (rad): its true angle minus the drive's angle. The drive's limits,
     /// its position mode and the observation use the drive's angle; the dynamics the true one.
     pub phi_offset: f64,
@@ -198,6 +211,7 @@ impl Default for EnvConfig {
             min_bound: None,
             score_axis: ScoreAxis::MeanHeading,
             score_bound: ScoreBound::Vehicle,
+            bound_gait: BoundGait::Stroke,
             phi_offset: 0.0,
             phi_offset_spread: 0.0,
             backlash: 0.0,
@@ -607,6 +621,10 @@ impl EnvConfig {
         h.f64(self.goal_min_distance);
         h.f64(self.goal_max_distance);
         h.f64(self.goal_radius);
+        if self.bound_gait != BoundGait::Stroke {
+            // (hashed only where set: the default keeps the hashes of before the option)
+            h.u64(self.bound_gait as u64);
+        }
         h.finish()
     }
 }

@@ -14,8 +14,8 @@ use crate::named::Named;
 use crate::params::{Dynamics, Limits, Params};
 
 use super::config::{
-    AutoReset, EnvConfig, GoalReward, RewardAxis, ScoreAxis, ScoreBound, MAX_ACTION_DELAY,
-    MAX_SUBSTEPS,
+    AutoReset, BoundGait, EnvConfig, GoalReward, RewardAxis, ScoreAxis, ScoreBound,
+    MAX_ACTION_DELAY, MAX_SUBSTEPS,
 };
 
 /// What a keyword's value is.
@@ -275,6 +275,7 @@ pub static KEYWORDS: &[Keyword] = &[
     kw!("min_bound", min_bound, OptionalFloat, false),
     kw!("score_axis", score_axis, named ScoreAxis, false),
     kw!("score_bound", score_bound, named ScoreBound, false),
+    kw!("bound_gait", bound_gait, named BoundGait, false),
     kw!("phi_offset", phi_offset, Float, false),
     kw!("phi_offset_spread", phi_offset_spread, Float, false),
     kw!("backlash", backlash, Float, false),

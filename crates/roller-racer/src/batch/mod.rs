@@ -30,7 +30,7 @@ use crate::integrator::Trig;
 
 use columns::{info_rows, row, write_info, Columns, Outs};
 pub use config::{
-    info, AutoReset, EnvConfig, GoalReward, Kernel, RewardAxis, ScoreAxis, ScoreBound,
+    info, AutoReset, BoundGait, EnvConfig, GoalReward, Kernel, RewardAxis, ScoreAxis, ScoreBound,
     MAX_ACTION_DELAY, MAX_BACKLASH, MAX_GOAL_DISTANCE, MAX_OBS_NOISE, MAX_PHI_OFFSET, MAX_SUBSTEPS,
     OBS_BASE, OBS_NAMES,
 };
@@ -198,7 +198,12 @@ impl Batch {
                     ),
                 )?;
             }
-            o.speed
+            match cfg.bound_gait {
+                BoundGait::Stroke => o.speed,
+                BoundGait::Waisted => {
+                    crate::stroke::optimal_waisted_stroke(&model, &cfg.limits)?.speed
+                }
+            }
         } else {
             0.0
         };

@@ -9,10 +9,10 @@ use crate::dynamics::{Consts, Model, PhiTerms};
 use crate::integrator::{largest_stable_step, rk4_substep_trig, KinState, Trig};
 use crate::params::Params;
 use crate::simd::{Real, V};
-use crate::stroke::optimal_stroke;
+use crate::stroke::{optimal_stroke, optimal_waisted_stroke};
 
 use super::columns::{row, write_info, EnvRange, Outs};
-use super::config::{info, AutoReset, GoalReward, RewardAxis, ScoreAxis, ScoreBound};
+use super::config::{info, AutoReset, BoundGait, GoalReward, RewardAxis, ScoreAxis, ScoreBound};
 use super::{ActionScalar, Ctx, Kernel, OBS_BASE};
 
 /// Steps one piece of a batch with the kernel asked for.
@@ -116,13 +116,23 @@ fn noisy(ctx: &Ctx, vals: [f64; OBS_BASE], noise: [f64; OBS_BASE]) -> [f64; OBS_
     }
 }
 
-/// The bound of a vehicle: its best stroke's speed (the closed form), or None where it has
-/// none (the search failed).
-pub(super) fn bound_of(model: &Model, limits: &crate::params::Limits) -> Option<f64> {
-    optimal_stroke(model, limits, 0.0)
-        .ok()
-        .map(|o| o.speed)
-        .filter(|v| v.is_finite())
+/// The bound of a vehicle and its best stroke's speed (the closed form): (stroke, bound),
+/// the bound the best stroke's or, with `BoundGait::Waisted`, the best waisted stroke's; None
+/// where the search failed.
+pub(super) fn bound_of(
+    model: &Model,
+    limits: &crate::params::Limits,
+    gait: BoundGait,
+) -> Option<(f64, f64)> {
+    let b = match gait {
+        BoundGait::Stroke => optimal_stroke(model, limits, 0.0)
+            .ok()
+            .map(|o| (o.speed, o.speed)),
+        BoundGait::Waisted => optimal_waisted_stroke(model, limits)
+            .ok()
+            .map(|o| (o.stroke.speed, o.speed)),
+    };
+    b.filter(|(s, v)| s.is_finite() && v.is_finite())
 }
 
 pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
@@ -154,8 +164,9 @@ pub(super) fn reset_env(ctx: &Ctx, l: &mut EnvRange<'_>, i: usize) {
                 continue;
             }
             let b = if cfg.measures_bound() {
-                match bound_of(&model, &cfg.limits) {
-                    Some(b) if cfg.min_bound.is_none_or(|m| b >= m) => b,
+                // `min_bound` is on the best stroke: the same vehicles whatever the bound
+                match bound_of(&model, &cfg.limits, cfg.bound_gait) {
+                    Some((s, b)) if cfg.min_bound.is_none_or(|m| s >= m) => b,
                     _ => continue,
                 }
             } else {

@@ -1,0 +1,38 @@
+algo: ppo
+total_timesteps: 3000000
+num_envs: 16
+max_episode_steps: 15000
+env:
+  action_mode: velocity
+  phase_clock: null
+  reward_axis: start_heading
+normalize:
+  norm_obs: true
+  norm_reward: true
+policy_kwargs:
+  net_arch:
+  - 64
+  - 64
+hyperparams:
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.98
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  use_sde: true
+eval:
+  every: 250000
+  seconds: 200
+  tail: 60
+  task:
+    episodes: 16
+  select: task.mean
+checkpoint_every: 100000
+env_id: RollerRacerPrototype-v1
+reward_per_bound:
+  floor: 0.3
+seed: 0
+config_file: roller_racer/configs/ppo.yaml

@@ -1,0 +1,41 @@
+algo: ppo_lstm
+total_timesteps: 600000
+num_envs: 16
+max_episode_steps: 5000
+env:
+  action_mode: velocity
+  phase_clock: null
+  heading_tau: 20.0
+policy: MlpLstmPolicy
+normalize:
+  norm_obs: true
+  norm_reward: true
+policy_kwargs:
+  net_arch:
+  - 64
+  - 64
+  lstm_hidden_size: 64
+hyperparams:
+  n_steps: 128
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.98
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  use_sde: true
+eval:
+  every: 25000
+  seconds: 200
+  tail: 60
+  robustness:
+    spread: 0.1
+    vehicles: 32
+  select: robustness.p10
+checkpoint_every: 100000
+env_id: RollerRacerRandomSteadyAxis-v0
+reward_per_bound:
+  floor: 0.3
+seed: 0
+config_file: roller_racer/configs/ppo_lstm.yaml
