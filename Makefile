@@ -103,8 +103,8 @@ rust-lint: $(DEPS)
 	cargo clippy --workspace --all-targets --release -- -D warnings
 
 py-lint: $(DEPS)
-	$(VENV)/bin/ruff check python tests training
-	$(VENV)/bin/ruff format --check python tests training
+	$(VENV)/bin/ruff check python tests training experiments
+	$(VENV)/bin/ruff format --check python tests training experiments
 	$(PY) -m mypy
 
 # The sdist, and one abi3 wheel (CPython >= 3.10) built from it, linked by zig against glibc

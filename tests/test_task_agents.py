@@ -25,6 +25,8 @@ from extras import need
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "training" / "agents"
 STEPS = 100
+#: the algorithms of sb3-contrib (the benchmark extra), which the floors' lane does not install
+CONTRIB = {"tqc", "crossq", "ppo_lstm"}
 
 
 def committed() -> list[Path]:
@@ -88,6 +90,8 @@ def test_a_committed_agent_runs_on_its_id_exactly_as_registered(folder):
     need("stable_baselines3")
     from roller_racer.lab import agents
 
+    if agents.read_yaml(folder / "config.yaml").get("algo") in CONTRIB:
+        need("sb3_contrib")
     env_id = folder.name.rpartition("_")[0]
     loaded = agents.load(folder)
     cfg = loaded.cfg

@@ -63,12 +63,14 @@ def main() -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     c = np.array([r["collocation"] for r in rows])
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     ax.semilogx(c, s, "o", mfc="none", label="best stroke (version 0)")
     ax.semilogx(c, w, ".", label="best waisted stroke (version 1)")
     ax.axhline(1.0, color="k", lw=0.6)
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlabel("collocation optimum (m/s)")
     ax.set_ylabel("bound / collocation")
     ax.set_title("58 vehicles of RollerRacerRandom's held-out draw")

@@ -6,6 +6,7 @@ stroke), and is that its version-0 score times the ratio of the two bounds (the 
 vehicles, the same trajectories)?
 
     .venv/bin/python experiments/task-versions/rescore.py      # writes rescore.json here
+    .venv/bin/python experiments/task-versions/rescore.py --page   # its table into docs/tasks.md
 
 Each agent drives the task's 64 held-out episodes (reset seeds 0-63) through
 ``task_score.task_scores`` after ``tasks.check_agent`` has found its keywords to be the id's
@@ -66,8 +67,32 @@ def version_0_bounds(env_id: str, n: int, first: int) -> np.ndarray:
     return np.asarray(info["bound"], dtype=float)
 
 
+def table(done: dict) -> str:
+    """The agents' table of docs/tasks.md (section ``task-versions-agents``)."""
+    rows = [
+        "| agent | runs on | median | 10th pct | worst | max | version 0: median (of its bound) |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for name, r in done.items():
+        s = r["summary"]
+        old = r.get("v0", {}).get("summary", {}).get("median")
+        was = "" if old is None else f"{old:.3f} ({r['v0']['file'].split('/')[0]})"
+        rows.append(
+            f"| `{name}` | `{r['env']}` | {s['median']:.3f} | {s['p10']:.3f} | "
+            f"{s['worst']:.3f} | {max(r['scores']):.4f} | {was} |"
+        )
+    return "\n".join(rows)
+
+
 def main() -> None:
     out = HERE / "rescore.json"
+    if sys.argv[1:] == ["--page"]:
+        from roller_racer.sections import fill_page
+
+        fill_page(
+            ROOT / "docs/tasks.md", {"task-versions-agents": table(json.loads(out.read_text()))}
+        )
+        return
     done = json.loads(out.read_text()) if out.is_file() else {}
     for name, (task, v0) in AGENTS.items():
         if name in done:
