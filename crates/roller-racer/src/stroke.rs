@@ -473,6 +473,21 @@ pub struct WaistedOptimum {
     pub stroke: StrokeOptimum,
 }
 
+impl WaistedOptimum {
+    /// The best stroke itself, as the optimum (no waist is faster): its widest waist.
+    fn plain(stroke: StrokeOptimum, accel: f64) -> Self {
+        Self {
+            speed: stroke.speed,
+            amplitude: stroke.amplitude,
+            rate: stroke.rate,
+            waist: WaistedStrokeGait::widest(stroke.amplitude, stroke.rate, accel),
+            peak: stroke.rate,
+            period: stroke.period,
+            stroke,
+        }
+    }
+}
+
 /// The scans of the waist's rate and width before their golden-section searches (nested:
 /// the best width at each rate), and the searches' tolerances (of the rate's range, of the
 /// widest waist): the optimum is flat, so its speed is within ~1e-9 of the search's.
@@ -496,15 +511,7 @@ pub fn optimal_waisted_stroke(model: &Model, limits: &Limits) -> Result<WaistedO
         // A stroke short of the joint limit: a waist only takes from the amplitude that the
         // best stroke did not want (collocation agrees with the stroke on every such vehicle
         // it was run on, docs/tasks.md)
-        return Ok(WaistedOptimum {
-            speed: stroke.speed,
-            amplitude: a,
-            rate: stroke.rate,
-            waist: WaistedStrokeGait::widest(a, stroke.rate, acc),
-            peak: stroke.rate,
-            period: stroke.period,
-            stroke,
-        });
+        return Ok(WaistedOptimum::plain(stroke, acc));
     }
     let speed = |r: f64, share: f64| -> Result<f64> {
         let w = share * WaistedStrokeGait::widest(a, r, acc);
@@ -521,15 +528,7 @@ pub fn optimal_waisted_stroke(model: &Model, limits: &Limits) -> Result<WaistedO
     )?;
     let (share, v) = best_share(r)?;
     if v <= stroke.speed {
-        return Ok(WaistedOptimum {
-            speed: stroke.speed,
-            amplitude: a,
-            rate: stroke.rate,
-            waist: WaistedStrokeGait::widest(a, stroke.rate, acc),
-            peak: stroke.rate,
-            period: stroke.period,
-            stroke,
-        });
+        return Ok(WaistedOptimum::plain(stroke, acc));
     }
     let g = WaistedStrokeGait::new(
         a,
