@@ -185,25 +185,30 @@ impl Batch {
         let model = Model::new(&cfg.params, cfg.dynamics)?;
         let h = cfg.dt / cfg.substeps as f64;
         let bound = if cfg.measures_bound() || cfg.has_goal() {
-            let o = crate::stroke::optimal_stroke(&model, &cfg.limits, 0.0)?;
+            // (the stroke, and the bound: the waisted search starts from the stroke's optimum)
+            let (stroke, bound) = match cfg.bound_gait {
+                BoundGait::Stroke => {
+                    let s = crate::stroke::optimal_stroke(&model, &cfg.limits, 0.0)?.speed;
+                    (s, s)
+                }
+                BoundGait::Waisted => {
+                    let o = crate::stroke::optimal_waisted_stroke(&model, &cfg.limits)?;
+                    (o.stroke.speed, o.speed)
+                }
+            };
             if let Some(m) = cfg.min_bound {
                 check(
-                    o.speed >= m,
+                    stroke >= m,
                     "min_bound",
                     m,
                     &format!(
                         "must not exceed the bound of the configured parameters, {} m/s \
                          (their best stroke): no vehicle could be kept",
-                        Shown(o.speed)
+                        Shown(stroke)
                     ),
                 )?;
             }
-            match cfg.bound_gait {
-                BoundGait::Stroke => o.speed,
-                BoundGait::Waisted => {
-                    crate::stroke::optimal_waisted_stroke(&model, &cfg.limits)?.speed
-                }
-            }
+            bound
         } else {
             0.0
         };
