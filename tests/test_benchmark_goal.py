@@ -6,6 +6,7 @@ grid's entry, and the committed agent against its run's record. Needs the benchm
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,11 +19,15 @@ need("rliable")
 
 from roller_racer import RollerRacerGoalEnv, tasks  # noqa: E402
 from roller_racer.lab import agents  # noqa: E402
-from roller_racer.lab import benchmark_goal as bg  # noqa: E402
+from roller_racer.lab import benchmark_task as bt  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "training" / "agents"
-RESULTS = ROOT / bg.RESULTS
+TASK = "RollerRacerGoal-v0"
+#: the id its committed agents run on as registered (the task with their phase clock)
+AGENT_TASK = "RollerRacerGoal-v1"
+RESULTS = ROOT / bt.results_dir(TASK)
+HELD_OUT = bt.held_out_of(TASK)
 
 
 def drive(policy, kw: dict, seeds: list[int], noise: float = 0.0) -> list[tuple[bool, float]]:
@@ -33,7 +38,7 @@ def drive(policy, kw: dict, seeds: list[int], noise: float = 0.0) -> list[tuple[
     from roller_racer import analysis
 
     bound = analysis.optimal_stroke()["speed"]
-    steps = tasks.GOAL_TASKS[bg.TASK].max_episode_steps
+    steps = tasks.GOAL_TASKS[TASK].max_episode_steps
     rng = np.random.default_rng(0)
     out = []
     for seed in seeds:
@@ -62,12 +67,14 @@ def test_a_run_is_selected_on_some_goals_and_scored_on_others(tmp_path, monkeypa
     200000..), its result holds the kept model's scores on the reported goals (100000..),
     which are those of single envs driven here; the reference row is the reference
     controller's on the same goals; the report's tables carry both."""
-    monkeypatch.setitem(bg.HELD_OUT, "episodes", 3)
+    rec = tasks.get(TASK)
+    three = replace(rec.scoring(), held_out=tasks.Seeds(100_000, 3))
+    monkeypatch.setitem(tasks.GOAL_TASKS, TASK, replace(rec, score=three))
     small = "total_timesteps=2048,num_envs=4,eval.every=1024,eval.task.episodes=2"
-    path = bg.run_one("ppo", 0, str(tmp_path / "results"), str(tmp_path / "runs"), small)
+    path = bt.run_one("ppo", 0, str(tmp_path / "results"), str(tmp_path / "runs"), small, TASK)
     r = json.loads(path.read_text())
     assert path == tmp_path / "results" / "ppo" / "seed_0.json"
-    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (bg.TASK, "sb3", "ppo", 2048)
+    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (TASK, "sb3", "ppo", 2048)
     assert r["selection"]["stat"] == "task.mean"
     assert [e["task"]["n"] for e in r["evaluations"]] == [2, 2]
     assert r["held_out"] == {"episodes": 3, "seed": 100_000} and len(r["scores"]) == 3
@@ -76,7 +83,7 @@ def test_a_run_is_selected_on_some_goals_and_scored_on_others(tmp_path, monkeypa
     want = drive(policy, kw, [100_000, 100_001, 100_002])
     assert r["success"] == [w[0] for w in want]
     np.testing.assert_allclose(r["scores"], [w[1] for w in want], rtol=1e-12)
-    (ref_path,) = bg.measure_references(tmp_path / "results")
+    (ref_path,) = bt.measure_references(TASK, tmp_path / "results")
     ref = json.loads(ref_path.read_text())
     from roller_racer import GoalStroke
 
@@ -85,7 +92,7 @@ def test_a_run_is_selected_on_some_goals_and_scored_on_others(tmp_path, monkeypa
     assert all(ref["success"])
 
     report = tmp_path / "report.md"
-    summary = bg.write_report(tmp_path / "results", report)
+    summary = bt.write_report(TASK, tmp_path / "results", report)
     assert summary["ppo"]["seeds"] == 1
     assert summary["ppo"]["iqm"] == pytest.approx(np.mean(r["scores"]))  # 3 scores: none cut
     text = report.read_text()
@@ -99,7 +106,7 @@ def test_the_shipped_goal_configs_are_the_benchmarks_entries(entry, config):
     """``training/configs/ppo_goal.yaml`` and ``sac_her_goal.yaml`` train what the grid's
     entries train (the committed agents are the entries' seed 0)."""
     cfg = yaml.safe_load((ROOT / "training" / "configs" / f"{config}.yaml").read_text())
-    entry = bg.entry_config(entry, 0)
+    entry = bt.entry_config(TASK, entry, 0)
     for key in ("algo", "env_id", "total_timesteps", "num_envs", "policy", "normalize"):
         assert cfg[key] == entry[key], key
     for key in ("policy_kwargs", "hyperparams"):
@@ -116,18 +123,18 @@ def test_a_committed_goal_agent_is_its_benchmark_runs_kept_model(algo, entry):
     kept models (the config's seed names the result file; SAC's agent was trained by
     ``roller-racer train`` and the entry's seed 0 trained the same model again): each
     agent's own record is the run's, goal by goal."""
-    agent = AGENTS / algo / f"{bg.AGENT_TASK}_1"
+    agent = AGENTS / algo / f"{AGENT_TASK}_1"
     a = agents.locate(agent)
-    assert agents.env_id_of(a.cfg) == bg.AGENT_TASK
+    assert agents.env_id_of(a.cfg) == AGENT_TASK
     recorded = json.loads((RESULTS / entry / f"seed_{a.cfg['seed']}.json").read_text())
-    assert (recorded["env"], recorded["backend"]) == (bg.TASK, "sb3")
+    assert (recorded["env"], recorded["backend"]) == (TASK, "sb3")
     mine = json.loads((agent / "result.json").read_text())
     assert mine["time_score"] == recorded["scores"]  # the same model, the same goals
     assert mine["success"] == recorded["success"]
 
 
 def committed_goal_agents() -> list[Path]:
-    return sorted(p.parent for p in AGENTS.glob(f"*/{bg.AGENT_TASK}_*/result.json"))
+    return sorted(p.parent for p in AGENTS.glob(f"*/{AGENT_TASK}_*/result.json"))
 
 
 def test_there_are_committed_goal_agents_of_ppo_and_sac():
@@ -143,11 +150,11 @@ def test_a_committed_goal_agent_scores_what_its_result_records(agent):
     move a goal that is not farther than three copies show (see the random task's test of
     its committed agents)."""
     recorded = json.loads((agent / "result.json").read_text())
-    assert (recorded["env"], recorded["backend"]) == (bg.AGENT_TASK, "sb3")
-    assert recorded["reset_seeds"][0] == bg.HELD_OUT["seed"]
+    assert (recorded["env"], recorded["backend"]) == (AGENT_TASK, "sb3")
+    assert recorded["reset_seeds"][0] == HELD_OUT["seed"]
     policy, kw = agents.load(agent)[:2]
     n = 6
-    seeds = list(range(bg.HELD_OUT["seed"], bg.HELD_OUT["seed"] + n))
+    seeds = list(range(HELD_OUT["seed"], HELD_OUT["seed"] + n))
     copies = [drive(policy, kw, seeds, noise=1e-6 * (c > 0)) for c in range(3)]
     stable = 0
     for i in range(n):

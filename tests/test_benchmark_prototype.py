@@ -5,6 +5,7 @@ committed agent against its run's record. Needs the benchmark extra (rliable).""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,10 +17,13 @@ need("rliable")
 
 from roller_racer import RollerRacerVectorEnv, analysis, tasks  # noqa: E402
 from roller_racer.lab import agents, task_score  # noqa: E402
-from roller_racer.lab import benchmark_prototype as bp  # noqa: E402
+from roller_racer.lab import benchmark_task as bt  # noqa: E402
 
 AGENTS = Path(__file__).resolve().parents[1] / "training" / "agents"
-RESULTS = Path(__file__).resolve().parents[1] / bp.RESULTS
+TASK = "RollerRacerPrototype-v0"
+#: the id its committed agent runs on as registered (rewarded along the start heading)
+AGENT_TASK = "RollerRacerPrototype-v1"
+RESULTS = Path(__file__).resolve().parents[1] / bt.results_dir(TASK)
 NOMINAL = analysis.optimal_stroke()["speed"]  # the task divides by Table II's bound
 
 
@@ -57,28 +61,31 @@ def test_a_run_is_selected_on_some_episodes_and_scored_on_others(tmp_path, monke
     its evaluations score the selection episodes (reset seeds 100000..), its result holds
     the scores of the kept model on the reported episodes (0..2), which are the tally's;
     the report's tables carry the run."""
-    short = tasks.Task(bp.TASK, dict(tasks.TASKS[bp.TASK].kwargs, score_from=2.0), 400)
-    monkeypatch.setitem(tasks.TASKS, bp.TASK, short)
+    rec = tasks.get(TASK)
+    three = replace(rec.scoring(), held_out=tasks.Seeds(0, 3))
+    kw = dict(rec.kwargs, score_from=2.0)
+    monkeypatch.setitem(
+        tasks.TASKS, TASK, replace(rec, kwargs=kw, max_episode_steps=400, score=three)
+    )
     monkeypatch.setattr(task_score, "WINDOW", 1.0)
-    monkeypatch.setitem(bp.HELD_OUT, "episodes", 3)
     small = "total_timesteps=1024,num_envs=2,eval.every=512,eval.seconds=4,eval.tail=2,"
     small += "eval.task.episodes=2,"
     small += "hyperparams.n_steps=256,hyperparams.batch_size=64,max_episode_steps=400"
-    path = bp.run_one("ppo", 0, str(tmp_path / "results"), str(tmp_path / "runs"), small)
+    path = bt.run_one("ppo", 0, str(tmp_path / "results"), str(tmp_path / "runs"), small, TASK)
     r = json.loads(path.read_text())
     assert path == tmp_path / "results" / "ppo" / "seed_0.json"
-    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (bp.TASK, "sb3", "ppo", 1024)
+    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (TASK, "sb3", "ppo", 1024)
     assert r["selection"]["stat"] == "task.mean"
     assert [e["task"]["n"] for e in r["evaluations"]] == [2, 2]
     assert r["held_out"] == {"episodes": 3, "seed": 0} and len(r["scores"]) == 3
     policy, kw = agents.load(tmp_path / "runs" / "ppo" / "seed_0", "best")[:2]
     assert kw["reward_axis"] == "start_heading"
-    want = tally(policy, task_score.task_kwargs(bp.TASK, kw), [0, 1, 2], 400, 100, clean=3)
+    want = tally(policy, task_score.task_kwargs(TASK, kw), [0, 1, 2], 400, 100, clean=3)
     np.testing.assert_allclose(r["scores"], want, rtol=1e-9)
     assert r["summary"]["median"] == pytest.approx(np.median(r["scores"]))
 
     report = tmp_path / "report.md"
-    summary = bp.write_report(tmp_path / "results", report)
+    summary = bt.write_report(TASK, tmp_path / "results", report)
     assert summary["ppo"]["seeds"] == 1
     assert summary["ppo"]["iqm"] == pytest.approx(np.mean(r["scores"]))  # 3 scores: none cut
     text = report.read_text()
@@ -95,16 +102,16 @@ def test_the_committed_agent_scores_what_its_run_recorded():
     1e-6) agree within 1e-4. An episode whose path wanders under that noise is not
     compared: another CPU's last bits move it farther than three copies show (see the
     random task's test of its committed agents)."""
-    agent = AGENTS / "ppo" / f"{bp.AGENT_TASK}_1"
+    agent = AGENTS / "ppo" / f"{AGENT_TASK}_1"
     a = agents.locate(agent)
-    assert agents.env_id_of(a.cfg) == bp.AGENT_TASK
+    assert agents.env_id_of(a.cfg) == AGENT_TASK
     recorded = json.loads((RESULTS / "ppo" / f"seed_{a.cfg['seed']}.json").read_text())
-    assert (recorded["env"], recorded["backend"]) == (bp.TASK, "sb3")
+    assert (recorded["env"], recorded["backend"]) == (TASK, "sb3")
     policy, kw = agents.load(agent)[:2]
     n, copies = 6, 3
-    steps = tasks.TASKS[bp.TASK].max_episode_steps
+    steps = tasks.TASKS[TASK].max_episode_steps
     k0 = int(round(tasks.SCORE_FROM / 0.02))
-    kwargs = task_score.task_kwargs(bp.TASK, kw)
+    kwargs = task_score.task_kwargs(TASK, kw)
     scores = tally(policy, kwargs, list(range(n)) * copies, steps, k0, 1e-6, clean=n)
     scores = scores.reshape(copies, n)
     stable = 0

@@ -22,11 +22,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from roller_racer import RollerRacerVectorEnv, tasks  # noqa: E402
-from roller_racer.lab import agents, benchmark_prototype, task_score  # noqa: E402
+from roller_racer.lab import agents, benchmark_task, task_score  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-TASK = benchmark_prototype.TASK
-AGENT = ROOT / "training" / "agents" / "ppo" / f"{TASK}_1"
+TASK = "RollerRacerPrototype-v0"
+AGENT = ROOT / "training" / "agents" / "ppo" / "RollerRacerPrototype-v1_1"
 EPISODES = 8
 
 
@@ -54,7 +54,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", default=str(ROOT / "docs" / "prototype" / "policies.png"))
     args = ap.parse_args(argv)
     learned, kw = agents.load(AGENT)[:2]
-    stroke, stroke_kw = benchmark_prototype.nominal_stroke()
+    made = benchmark_task.reference_policy("nominal_stroke", ROOT)
+    assert made is not None  # a gait: always built
+    stroke, stroke_kw = made[:2]
     runs = {
         "Table II's best stroke, open loop": paths(stroke, stroke_kw, EPISODES),
         f"PPO ({AGENT.relative_to(ROOT)})": paths(learned, kw, EPISODES),

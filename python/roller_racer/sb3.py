@@ -41,7 +41,7 @@ from roller_racer.env import (
 )
 from roller_racer.goal_env import GoalRewards
 from roller_racer.params import Limits, RacerParams, check_real
-from roller_racer.tasks import ENV_IDS, GOAL_TASKS, REGISTERED
+from roller_racer.tasks import ENV_IDS, GOAL_TASKS, REGISTERED, TASKS
 
 
 class _KernelVecEnv(VecEnv):
@@ -154,8 +154,8 @@ class RollerRacerVecEnv(_KernelVecEnv):
         **env_kwargs: Any,
     ) -> None:
         n = _check_num_envs(num_envs)
-        if env_id not in ENV_IDS:
-            raise ValueError(f"env_id must be one of {', '.join(ENV_IDS)}, got {env_id!r}")
+        if env_id not in TASKS:  # the built-in drive tasks and those tasks.register added
+            raise ValueError(f"env_id must be one of {', '.join(TASKS)}, got {env_id!r}")
         spec = gym.spec(env_id)
         steps = spec.max_episode_steps if max_episode_steps == REGISTERED else max_episode_steps
         if isinstance(steps, str):
@@ -458,7 +458,7 @@ def native_vec_env(env_fns: Sequence[Callable[[], gym.Env]], **vec_env_kwargs: A
     venv = RollerRacerVecEnv(
         len(env_fns),
         max_episode_steps=max_episode_steps,
-        env_id=first.spec.id if first.spec is not None and first.spec.id in ENV_IDS else ENV_IDS[0],
+        env_id=first.spec.id if first.spec is not None and first.spec.id in TASKS else ENV_IDS[0],
         render_mode=kwargs.pop("render_mode"),
         **kwargs,
     )

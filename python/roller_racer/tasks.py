@@ -107,14 +107,29 @@ class Score:
     """How a task scores a policy: ``info[key]`` at each episode's end, over the held-out
     instances ``held_out`` (every one of them scored: a redrawn vehicle is scored as it was
     redrawn), summarised by ``statistics``, against ``targets`` (statistic -> the value a
-    policy is asked to reach); training runs select their model on ``selection``, apart
-    from the held-out ones."""
+    policy is asked to reach) and, where ``beat`` names one of the task's reference rows,
+    with a median above that row's; training runs select their model on ``selection``,
+    apart from the held-out ones."""
 
     held_out: Seeds
     selection: Seeds
     key: str = "score"
     statistics: tuple[str, ...] = ("median", "p10", "worst", "cvar10", "mean")
     targets: dict[str, float] = field(default_factory=dict)
+    beat: str | None = None
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One entry of a task's benchmark grid: a training config of the package
+    (``roller_racer/configs/<config>``), trained on ``seeds`` seeds (0, 1, ...), evaluated
+    every ``every`` env steps on the selection instances, with ``overrides`` (train's
+    ``--set``) after the task's ``train_set``."""
+
+    config: str
+    seeds: int
+    every: int
+    overrides: str = ""
 
 
 @dataclass(frozen=True)
@@ -126,7 +141,8 @@ class Task:
     ``info["bound"]`` is at reset), its reference policies (``references``: row name ->
     an agent of the zoo's layout, ``<algo>/<env id>_<n>``, or a named gait), and what every
     training config changes to train on it (``train_set``, as ``roller-racer train
-    --set``)."""
+    --set``), and its benchmark grid (``grid``: entry name -> ``Entry``; ``roller-racer
+    benchmark --task ID`` runs a task whose record has one)."""
 
     id: str
     kwargs: dict[str, Any] = field(default_factory=dict)
@@ -139,6 +155,7 @@ class Task:
     bound: str | None = None
     references: dict[str, str] = field(default_factory=dict)
     train_set: str = ""
+    grid: dict[str, Entry] = field(default_factory=dict)
 
     def scoring(self) -> Score:
         """How the task scores a policy (``score``); a ValueError for a task that has no
@@ -196,7 +213,43 @@ _GOAL_SCORE = Score(
     key="time_score",
     statistics=("success", "median", "p10", "mean"),
     targets={"success": 0.95},
+    beat="reference controller (GoalStroke)",
 )
+
+#: the prototype tasks' benchmark grid (RollerRacerPrototype-v0's five PPO runs)
+_PROTOTYPE_GRID = {
+    "ppo": Entry(
+        "ppo.yaml",
+        5,
+        250_000,
+        "num_envs=16,hyperparams.n_steps=512,max_episode_steps=15000,total_timesteps=3000000",
+    ),
+}
+#: the goal tasks' benchmark grid: PPO with the goal policy, and SAC relabelled by HER's
+#: buffer with 16-step returns (``roller_racer.her.NStepHerReplayBuffer``)
+_GOAL_GRID = {
+    "ppo": Entry(
+        "ppo.yaml",
+        5,
+        250_000,
+        "policy=roller_racer.goal_policies.GoalActorCriticPolicy,policy_kwargs.log_std_init=0.0,"
+        "hyperparams.batch_size=512,hyperparams.sde_sample_freq=4,"
+        "hyperparams.learning_rate=lin_0.0003,total_timesteps=3000000",
+    ),
+    "sac-her": Entry(
+        "sac.yaml",
+        5,
+        50_000,
+        "policy=roller_racer.goal_policies.GoalSACPolicy,total_timesteps=800000,"
+        "hyperparams.buffer_size=800000,hyperparams.learning_starts=12000,"
+        "hyperparams.gradient_steps=64,hyperparams.n_steps=1,"
+        "hyperparams.replay_buffer_class=NStepHerReplayBuffer,"
+        "hyperparams.replay_buffer_kwargs.n_steps=16,hyperparams.replay_buffer_kwargs.gamma=0.999,"
+        "hyperparams.replay_buffer_kwargs.n_sampled_goal=4,"
+        "hyperparams.replay_buffer_kwargs.goal_selection_strategy=future,"
+        "hyperparams.replay_buffer_kwargs.copy_info_dict=true",
+    ),
+}
 
 #: The task registry: one record per registered id, in the order of the docs' table.
 REGISTRY: tuple[Task, ...] = (
@@ -293,7 +346,10 @@ REGISTRY: tuple[Task, ...] = (
         ),
         summary="progress along the start heading over the last 100 s / the nominal bound",
         score=Score(held_out=Seeds(0, 64), selection=Seeds(100_000, 16), targets={"median": 0.95}),
-        bound="the nominal (Table II) vehicle's best stroke gait's speed (m/s)",
+        bound=(
+            "the drawn vehicle's best stroke gait's speed (m/s); the score divides by the "
+            "nominal (Table II) vehicle's"
+        ),
         references={
             "ppo of RollerRacer-v0": "ppo/RollerRacer-v0_1",
             "ppo of RollerRacerRandom-v0": "ppo/RollerRacerRandomSteadyAxis-v0_1",
@@ -305,6 +361,7 @@ REGISTRY: tuple[Task, ...] = (
             "env_id=RollerRacerPrototype-v0,env.reward_axis=start_heading,"
             "reward_per_bound.floor=0.3,eval.task.episodes=16,eval.select=task.mean"
         ),
+        grid=_PROTOTYPE_GRID,
     ),
     Task(
         "RollerRacerPrototype-v1",
@@ -333,6 +390,7 @@ REGISTRY: tuple[Task, ...] = (
             "env_id=RollerRacerPrototype-v1,reward_per_bound.floor=0.3,"
             "eval.task.episodes=16,eval.select=task.mean"
         ),
+        grid=_PROTOTYPE_GRID,
     ),
     Task(
         "RollerRacerGoal-v0",
@@ -349,6 +407,7 @@ REGISTRY: tuple[Task, ...] = (
             "env_id=RollerRacerGoal-v0,max_episode_steps=3000,env.phase_clock=0.4867,"
             "normalize.norm_obs=false,eval.task.episodes=50,eval.select=task.mean"
         ),
+        grid=_GOAL_GRID,
     ),
     Task(
         "RollerRacerGoal-v1",
@@ -369,13 +428,14 @@ REGISTRY: tuple[Task, ...] = (
             "env_id=RollerRacerGoal-v1,normalize.norm_obs=false,eval.task.episodes=50,"
             "eval.select=task.mean"
         ),
+        grid=_GOAL_GRID,
     ),
 )
 
 
 def all() -> tuple[Task, ...]:  # noqa: A001 (MuJoCo Playground's and EnvPool's name)
-    """Every registered task's record, in the docs' order."""
-    return REGISTRY
+    """Every registered task's record, in the docs' order (then those ``register`` added)."""
+    return tuple((TASKS | GOAL_TASKS)[i] for i in _ORDER)
 
 
 def get(env_id: str) -> Task:
@@ -385,12 +445,41 @@ def get(env_id: str) -> Task:
     if not isinstance(env_id, str):
         raise ValueError(f"a task id is a string, got {env_id!r}")
     key = env_id.removeprefix("roller_racer:")
-    for task in REGISTRY:
-        if task.id == key:
-            return task
-    raise ValueError(
-        f"{env_id!r} is not a registered task; the tasks: {', '.join(t.id for t in REGISTRY)}"
-    )
+    task = TASKS.get(key) or GOAL_TASKS.get(key)
+    if task is None:
+        raise ValueError(f"{env_id!r} is not a registered task; the tasks: {', '.join(_ORDER)}")
+    return task
+
+
+def register(task: Task) -> None:
+    """Adds a task: its record to the registry (``get``, ``all``, the benchmark and
+    ``robustness --task`` read it) and its id to Gymnasium's registry. A task is its
+    record: one on the existing env keywords needs no other code. An id that is taken, or
+    a record that is not a ``Task``, is a ValueError."""
+    if not isinstance(task, Task):
+        raise ValueError(f"a task is a roller_racer.tasks.Task, got {type(task).__name__}")
+    name, _, version = task.id.rpartition("-v")
+    if not name or not version.isdigit():
+        raise ValueError(f"a task id is Name-v<version>, as Gymnasium's, got {task.id!r}")
+    if task.id in _ORDER:
+        raise ValueError(f"{task.id} is registered already")
+    (GOAL_TASKS if task.goal else TASKS)[task.id] = task
+    _ORDER.append(task.id)
+    _gym_register(task)
+
+
+def unregister(env_id: str) -> None:
+    """Removes a task that ``register`` added (from this registry and Gymnasium's); the
+    built-in tasks stay."""
+    from gymnasium.envs.registration import registry
+
+    if env_id in (t.id for t in REGISTRY):
+        raise ValueError(f"{env_id} is a built-in task: it stays registered")
+    get(env_id)
+    TASKS.pop(env_id, None)
+    GOAL_TASKS.pop(env_id, None)
+    _ORDER.remove(env_id)
+    registry.pop(env_id, None)
 
 
 #: keywords that change only the reward, not what a policy observes, how its action acts or
@@ -443,7 +532,7 @@ def table() -> str:
         '| Id | Vehicle | Episode | `info["score"]` at the end | held-out instances |',
         "|---|---|---|---|---|",
     ]
-    for t in REGISTRY:
+    for t in all():
         held = "" if t.score is None else f"reset seeds {t.score.held_out.first}"
         if t.score is not None:
             held += f"-{t.score.held_out.first + t.score.held_out.count - 1}"
@@ -464,18 +553,24 @@ ENV_IDS: tuple[str, ...] = tuple(TASKS)
 GOAL_TASKS: dict[str, Task] = {t.id: t for t in REGISTRY if t.goal}
 #: the goal-reaching tasks' ids
 GOAL_ENV_IDS: tuple[str, ...] = tuple(GOAL_TASKS)
+#: every task's id in the docs' order, then those ``register`` added
+_ORDER: list[str] = [t.id for t in REGISTRY]
+
+
+def _gym_register(task: Task) -> None:
+    from gymnasium.envs.registration import register, registry
+
+    if task.id not in registry:
+        register(
+            id=task.id,
+            entry_point=task.entry_point,
+            vector_entry_point=task.vector_entry_point,
+            max_episode_steps=task.max_episode_steps,
+            kwargs=dict(task.kwargs),
+        )
 
 
 def register_all() -> None:
     """Registers every task with Gymnasium (once)."""
-    from gymnasium.envs.registration import register, registry
-
-    for task in REGISTRY:
-        if task.id not in registry:
-            register(
-                id=task.id,
-                entry_point=task.entry_point,
-                vector_entry_point=task.vector_entry_point,
-                max_episode_steps=task.max_episode_steps,
-                kwargs=dict(task.kwargs),
-            )
+    for task in all():
+        _gym_register(task)

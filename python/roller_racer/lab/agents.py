@@ -37,7 +37,7 @@ import yaml
 
 from roller_racer import files
 from roller_racer.lab.cli import UserError, output_file, parse_dataclass
-from roller_racer.tasks import ENV_IDS, GOAL_ENV_IDS, GOAL_TASKS, TASKS
+from roller_racer.tasks import ENV_IDS, GOAL_TASKS, TASKS
 
 #: the task a config trains on when it names none
 ENV_ID = ENV_IDS[0]
@@ -52,8 +52,8 @@ def env_id_of(cfg: dict[str, Any]) -> str:
     """The registered task a training config trains on (its ``env_id``, default
     RollerRacer-v0); its ``env`` table overrides the task's keywords."""
     v = cfg.get("env_id", ENV_ID)
-    if v not in ENV_IDS + GOAL_ENV_IDS:
-        raise UserError(f"env_id must be one of {', '.join(ENV_IDS + GOAL_ENV_IDS)}, got {v!r}")
+    if v not in TASKS and v not in GOAL_TASKS:  # (with those tasks.register added)
+        raise UserError(f"env_id must be one of {', '.join(TASKS | GOAL_TASKS)}, got {v!r}")
     return str(v)
 
 
@@ -316,7 +316,7 @@ def zoo_env_id(folder: Path) -> str | None:
     UserError."""
     found = [
         i
-        for i in ENV_IDS + GOAL_ENV_IDS
+        for i in TASKS | GOAL_TASKS
         if (folder / f"{i}.zip").is_file() or (folder / i / "config.yml").is_file()
     ]
     if len(found) > 1:

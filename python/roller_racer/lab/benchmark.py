@@ -4,7 +4,8 @@
     roller-racer benchmark --algos ppo,sac --seeds 0-4 --commit
     roller-racer benchmark --report-only                (docs/benchmark.md from the results)
     roller-racer benchmark --task RollerRacerRandom-v0  (roller_racer.lab.benchmark_random's grid)
-    roller-racer benchmark --task RollerRacerGoal-v0    (roller_racer.lab.benchmark_goal's grid)
+    roller-racer benchmark --task RollerRacerGoal-v1    (the grid of the task's record:
+                                                         roller_racer.lab.benchmark_task)
 
 Each run trains one entry of ``GRID`` (an algorithm with its config of ``configs/``) with
 one seed at the config's budget, evaluating the deterministic policy's steady speed in the
@@ -810,10 +811,9 @@ def _seeds(text: str) -> list[int]:
 class Args:
     task: str = "RollerRacer-v0"
     """the task: RollerRacer-v0 (this module's grid), RollerRacerRandom-v0
-    (``roller_racer.lab.benchmark_random``'s: scored on held-out vehicles),
-    RollerRacerPrototype-v0 (``roller_racer.lab.benchmark_prototype``'s: scored on held-out
-    episodes) or RollerRacerGoal-v0 (``roller_racer.lab.benchmark_goal``'s: scored on
-    held-out goals)"""
+    (``roller_racer.lab.benchmark_random``'s: scored on held-out vehicles), or a task whose
+    record has a grid (``roller_racer.lab.benchmark_task``: the prototype and goal tasks,
+    scored on their held-out episodes and goals)"""
     algos: str | None = None
     """comma-separated entries of the task's grid (default: all of them)"""
     seeds: str | None = None
@@ -830,8 +830,8 @@ class Args:
     runs_dir: str | None = None
     """where the runs (models, logs) go (default: runs/benchmark, runs/benchmark/<task>)"""
     report: str | None = None
-    """the report written at the end (default: docs/benchmark.md; docs/benchmark-random.md,
-    docs/benchmark-prototype.md, docs/benchmark-goal.md)"""
+    """the report written at the end (default: docs/benchmark.md; docs/benchmark-random.md;
+    docs/benchmark-<name>[-v<version>].md for a record's grid: docs/benchmark-goal.md)"""
     report_only: bool = False
     """only write the report from the result files"""
     commit: bool = False
@@ -847,14 +847,22 @@ class Args:
     """measure the reference rows that have no result file (the other two tasks)"""
 
 
-#: the tasks the benchmark runs on
-TASKS = ("RollerRacer-v0", "RollerRacerRandom-v0", "RollerRacerPrototype-v0", "RollerRacerGoal-v0")
+#: the tasks whose benchmarks have modules of their own; every other task whose record has a
+#: ``grid`` runs through ``roller_racer.lab.benchmark_task``
+TASKS = ("RollerRacer-v0", "RollerRacerRandom-v0")
+
+
+def benchmarked() -> list[str]:
+    """Every task ``--task`` takes: TASKS, then each record with a grid."""
+    from roller_racer import tasks
+
+    return [*TASKS, *(t.id for t in tasks.all() if t.grid and t.id not in TASKS)]
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__, command="benchmark")
-    if args.task not in TASKS:
-        raise UserError(f"--task must be one of {', '.join(TASKS)}, got {args.task!r}")
+    if args.task not in benchmarked():
+        raise UserError(f"--task must be one of {', '.join(benchmarked())}, got {args.task!r}")
     return _main_nominal(args) if args.task == TASKS[0] else _main_task(args)
 
 
@@ -864,13 +872,36 @@ def _held(results: Path) -> files.FolderLock:
     return files.FolderLock(results, "the benchmark's results folder")
 
 
-def _task_module(task: str) -> Any:
-    """The module of a task's benchmark other than RollerRacer-v0's."""
-    from roller_racer.lab import benchmark_goal, benchmark_prototype, benchmark_random
+class _OnRecord:
+    """``benchmark_task``'s functions bound to one task, under the names of
+    ``benchmark_random``'s (what ``_main_task`` calls)."""
 
-    return {TASKS[1]: benchmark_random, TASKS[2]: benchmark_prototype, TASKS[3]: benchmark_goal}[
-        task
-    ]
+    def __init__(self, task: str) -> None:
+        from roller_racer.lab import benchmark_task as bt
+
+        self.task, self.bt = task, bt
+        self.GRID = bt.record(task).grid
+        self.RESULTS, self.REPORT = bt.results_dir(task), bt.report_path(task)
+
+    def check_entries(self, entries: list[str], overrides: str | None) -> None:
+        self.bt.check_entries(self.task, entries, overrides)
+
+    def measure_references(self, results: Path) -> list[Path]:
+        return self.bt.measure_references(self.task, results)
+
+    def run_grid(self, *args: Any) -> None:
+        self.bt.run_grid(self.task, *args)
+
+    def write_report(self, results: Path, report: Path) -> dict[str, Any]:
+        return self.bt.write_report(self.task, results, report)
+
+
+def _task_module(task: str) -> Any:
+    """The benchmark of a task other than RollerRacer-v0: RollerRacerRandom-v0's module, or
+    ``benchmark_task`` on the task's record."""
+    from roller_racer.lab import benchmark_random
+
+    return benchmark_random if task == TASKS[1] else _OnRecord(task)
 
 
 def _main_nominal(args: Args) -> dict[str, Any]:
@@ -970,9 +1001,8 @@ def _main_nominal(args: Args) -> dict[str, Any]:
 
 
 def _main_task(args: Args) -> dict[str, Any]:
-    """The benchmark on RollerRacerRandom-v0 (``roller_racer.lab.benchmark_random``), on
-    RollerRacerPrototype-v0 (``roller_racer.lab.benchmark_prototype``) or on
-    RollerRacerGoal-v0 (``roller_racer.lab.benchmark_goal``)."""
+    """The benchmark on RollerRacerRandom-v0 (``roller_racer.lab.benchmark_random``) or on
+    a task whose record has a grid (``roller_racer.lab.benchmark_task``)."""
     br = _task_module(args.task)
 
     if args.ray_address and not args.report_only:

@@ -63,8 +63,8 @@ def task_scores(
     of the scored ``task`` at once, from reset seeds ``seed``, ``seed + 1``, ...; returns per
     episode ``score`` (its ``info["score"]`` at the end), ``drift`` (the mean heading's turn
     over the scored part, rad per minute; the module's docs) and ``bound`` (the vehicle's
-    own, m/s). ``window`` (s, default ``WINDOW``): the length of the two averages of the
-    drift."""
+    own, m/s). ``window`` (s, default ``WINDOW``, or half the scored part where that is
+    shorter): the length of the two averages of the drift."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     if task in GOAL_TASKS:
@@ -74,7 +74,8 @@ def task_scores(
     # no time limit: the episode's last step is the task's, and nothing resets after it
     env = RollerRacerVectorEnv(episodes, max_episode_steps=None, **kw)
     begin = int(round(float(kw["score_from"]) / env.dt))
-    window = WINDOW if window is None else window
+    # by default WINDOW, or half the scored part where that is shorter (a short task's)
+    window = min(WINDOW, (steps - begin) // 2 * env.dt) if window is None else window
     width = int(round(window / env.dt))
     if not 0 < 2 * width <= steps - begin:
         raise ValueError(

@@ -1,0 +1,519 @@
+"""The benchmark of a task from its record alone: every task whose record in
+``roller_racer.tasks`` has a ``grid`` (the prototype and goal tasks, and any task
+``tasks.register`` adds) runs through this one module.
+
+    roller-racer benchmark --task RollerRacerPrototype-v1                 (the grid, resuming)
+    roller-racer benchmark --task RollerRacerGoal-v1 --algos ppo --seeds 0-4 --commit
+    roller-racer benchmark --task RollerRacerPrototype-v0 --report-only
+
+**The entries** are the record's ``grid``: each an SB3 config of the package trained with
+the record's ``train_set`` (the task's env id, and what every entry changes for it) and its
+own overrides, evaluated on the record's selection instances, the model kept by the
+selection statistic of the config (``eval.select``).
+
+**The score** of a run is the task's own ``info`` score on instances no run trains or is
+selected on: the record's held-out reset seeds, every one of them scored
+(``task_score.task_scores`` for a drive task, with the heading's drift over the scored
+part; ``task_score.goal_scores`` for a goal task, with each goal's distance, bearing and
+time). Each result file names its ``env`` and ``backend``; ``time_to`` holds, for each
+target of the record (``<statistic> >= <value>``), the first evaluation on the selection
+instances that reached it (env steps and training seconds), or None.
+
+The report (``docs/benchmark-<task>.md``, a plot beside it) aggregates with rliable, the
+instances as its tasks: the IQM of the (runs x instances) scores with a 95%
+stratified-bootstrap interval, beside the median over the seeds of each statistic of the
+record, and the seeds that meet every target. The reference rows (the record's
+``references``: committed agents, or the gaits ``nominal_stroke`` and ``goal_stroke``) are
+measured once on the same instances, into ``<results>/references/``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from roller_racer import files, tasks
+from roller_racer.lab.cli import UserError
+from roller_racer.sections import fill
+
+#: where the benchmarks' result files go (``<RESULTS>/<task id>/<entry>/seed_<s>.json``)
+RESULTS = Path("training/benchmark")
+#: the statistics' names in the report's tables
+LABELS = {
+    "median": "median",
+    "p10": "10th percentile",
+    "worst": "worst",
+    "cvar10": "CVaR 10%",
+    "mean": "mean",
+    "success": "share reached",
+}
+
+
+def record(task: str) -> tasks.Task:
+    """The record of a task that has a benchmark grid (a UserError otherwise)."""
+    try:
+        rec = tasks.get(task)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    if not rec.grid or rec.score is None:
+        raise UserError(f"{task} has no benchmark grid in its record (roller_racer.tasks)")
+    return rec
+
+
+def results_dir(task: str) -> Path:
+    """The default folder of the task's result files."""
+    return RESULTS / task
+
+
+def report_path(task: str) -> Path:
+    """The default report: ``docs/benchmark-<name>.md``, the name the id's without
+    ``RollerRacer``, lower case, and its version where it is not 0
+    (``docs/benchmark-prototype-v1.md``)."""
+    rec = tasks.get(task)
+    slug = rec.name.removeprefix("RollerRacer").lower() or "nominal"
+    return Path("docs") / f"benchmark-{slug}{'' if rec.version == 0 else f'-v{rec.version}'}.md"
+
+
+def held_out_of(task: str) -> dict[str, int]:
+    """The reported instances (the record's held-out ones), as result files keep them."""
+    seeds = record(task).scoring().held_out
+    return {"episodes": seeds.count, "seed": seeds.first}
+
+
+def target_keys(task: str) -> list[str]:
+    """The record's targets as ``time_to``'s keys: ``<statistic> >= <value>``."""
+    return [f"{k} >= {v:g}" for k, v in record(task).scoring().targets.items()]
+
+
+def time_to(task: str, history: list[dict[str, Any]]) -> dict[str, dict[str, float] | None]:
+    """For each target of the record, the first evaluation (of ``history``, on the selection
+    instances) whose statistic reached it: its env steps and training seconds; None where
+    none did."""
+    out: dict[str, dict[str, float] | None] = {}
+    for key, (stat, value) in zip(
+        target_keys(task), record(task).scoring().targets.items(), strict=True
+    ):
+        hit = next((e for e in history if e["task"][stat] >= value), None)
+        out[key] = (
+            None
+            if hit is None
+            else {"steps": int(hit["timesteps"]), "seconds": float(hit["train_seconds"])}
+        )
+    return out
+
+
+def entry_config(task: str, entry: str, seed: int, overrides: str | None = None) -> dict[str, Any]:
+    """The training config of an entry for one seed (``overrides`` as train's --set)."""
+    from roller_racer.lab.grid import sb3_entry_config
+
+    rec = record(task)
+    e = rec.grid[entry]
+    return sb3_entry_config(
+        e.config, seed, [rec.train_set, f"eval.every={e.every}", e.overrides, overrides]
+    )
+
+
+def held_out(task: str, policy: Any, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """A policy on the reported instances: per instance its score and what the task's kind
+    adds (a drive task: the heading's drift, rad/min; a goal task: reached, the distance,
+    the bearing (deg) and the seconds taken), and their summary (``task_score.summary``)."""
+    from roller_racer.lab.task_score import summary, task_scores
+
+    where = held_out_of(task)
+    res = task_scores(policy, task, env_kwargs=env_kwargs, **where)
+    out: dict[str, Any] = {"held_out": where, "scores": res["score"].tolist()}
+    if record(task).goal:
+        out |= {
+            "success": res["success"].astype(bool).tolist(),
+            "distance": res["distance"].tolist(),
+            "bearing_deg": res["bearing"].tolist(),
+            "seconds": [None if np.isnan(s) else float(s) for s in res["seconds"]],
+        }
+    else:
+        out["drifts"] = res["drift"].tolist()
+    return out | {"summary": summary(res)}
+
+
+def run_one(
+    entry: str,
+    seed: int,
+    results: str,
+    runs_dir: str,
+    overrides: str | None,
+    task: str | tasks.Task,
+) -> Path:
+    """Trains one (entry, seed) of the task's grid, scores it on the reported instances and
+    writes its result file; returns the path. ``task``: the id, or the record itself, which
+    a process that does not have it (a pool's, a Ray worker's: the task was registered in
+    the driver) registers first."""
+    import torch
+
+    if isinstance(task, tasks.Task):
+        if task.id not in (t.id for t in tasks.all()):
+            tasks.register(task)
+        task = task.id
+
+    from roller_racer.lab import agents
+    from roller_racer.lab.grid import machine
+    from roller_racer.lab.train import _check_config, train
+
+    torch.set_num_threads(1)
+    e = record(task).grid[entry]
+    run_dir = Path(runs_dir) / entry / f"seed_{seed}"
+    cfg = entry_config(task, entry, seed, overrides)
+    env_kwargs = _check_config(cfg)
+    m = train(cfg, env_kwargs, run_dir, seed)
+    history = m["evaluations"][:-1]  # the last is the final evaluation of the last model
+    policy, measured = agents.load(run_dir, "best")[:2]
+    t0 = time.perf_counter()
+    scores = held_out(task, policy, measured)
+    result = {
+        "env": task,
+        "backend": "sb3",
+        "entry": entry,
+        "seed": seed,
+        "algo": cfg["algo"],
+        "config": e.config,
+        "entry_overrides": e.overrides or None,
+        "overrides": overrides,
+        "budget": int(cfg["total_timesteps"]),
+        "machine": machine(),
+        "jobs": int(os.environ.get("ROLLER_RACER_BENCHMARK_JOBS", "1")),
+        "run_dir": str(run_dir),
+        "train_seconds": m["train_seconds"],
+        "eval_seconds": m["timing"]["eval_seconds"],
+        "selection": {"stat": cfg["eval"]["select"], "best": m["best_score"]},
+        "time_to": time_to(task, history),
+        "evaluations": history,
+        "hyperparams": cfg.get("hyperparams"),
+        **scores,
+        "score_seconds": time.perf_counter() - t0,
+    }
+    path = Path(results) / entry / f"seed_{seed}.json"
+    files.write_json(path, result)  # a file is there only once the run has finished
+    return path
+
+
+def reference_policy(
+    source: str, root: Path, task: str | None = None
+) -> tuple[Any, dict[str, Any], str] | None:
+    """A reference row's policy, the env keywords it is driven with and its backend: a gait
+    (``nominal_stroke``: Table II's best stroke, open loop; ``own_stroke``: each reported
+    episode's vehicle's own best stroke, open loop, for a drive ``task``; ``goal_stroke``:
+    the goal task's reference controller) or a committed agent's folder; None where the
+    folder is not there."""
+    from roller_racer import analysis
+    from roller_racer.gaits import StrokeGait
+
+    velocity = {"action_mode": "velocity"}
+    if source == "nominal_stroke":
+        s = analysis.optimal_stroke()
+        return StrokeGait(s["amplitude"], s["rate"], s["accel"]), velocity, "reference"
+    if source == "own_stroke":
+        if task is None or record(task).goal:
+            raise ValueError("own_stroke is a reference of a drive task's episodes")
+        return _own_strokes(task), velocity, "reference"
+    if source == "goal_stroke":
+        from roller_racer import GoalStroke
+
+        return GoalStroke.from_analysis(), {}, "reference"
+    if not (root / source).is_dir():
+        return None
+    from roller_racer.lab import agents
+
+    policy, env_kwargs = agents.load(root / source)[:2]
+    return policy, env_kwargs, "sb3"
+
+
+def _own_strokes(task: str) -> Any:
+    """The best stroke of each reported episode's vehicle (the one the task's reset of that
+    seed draws, redrawn ones as redrawn), as one batched open-loop gait."""
+    from roller_racer import RollerRacerVectorEnv, analysis
+    from roller_racer.gaits import StrokeGait
+    from roller_racer.lab.task_score import task_kwargs
+
+    where = held_out_of(task)
+    kw = task_kwargs(task, {"action_mode": "velocity"})
+    env = RollerRacerVectorEnv(where["episodes"], max_episode_steps=None, **kw)
+    env.reset(seed=where["seed"])
+    best = analysis.best_strokes([env.env_params(i) for i in range(env.num_envs)], kw)
+    return StrokeGait(
+        np.array([b["amplitude"] for b in best]),
+        np.array([b["rate"] for b in best]),
+        best[0]["accel"],
+        env.dt,
+        env.limits,
+        "velocity",
+    )
+
+
+def measure_references(task: str, results: Path, root: Path = Path(".")) -> list[Path]:
+    """Measures the reference rows that have no result file yet (an agent's folder that is
+    not there is left out, with a line); returns the files written."""
+    import torch
+
+    from roller_racer.lab.grid import machine, reference_path, references
+
+    torch.set_num_threads(1)
+    written = []
+    for name, source in references(task).items():
+        path = reference_path(results, name)
+        if path.is_file():
+            continue
+        made = reference_policy(source, root, task)
+        if made is None:
+            print(f"reference {name}: no {root / source}, left out", flush=True)
+            continue
+        policy, env_kwargs, backend = made
+        t0 = time.perf_counter()
+        data = {
+            "env": task,
+            "backend": backend,
+            "reference": name,
+            "source": source,
+            "controller": repr(policy) if backend == "reference" else None,
+            "env_kwargs": env_kwargs,
+            **held_out(task, policy, env_kwargs),
+            "machine": machine(),
+            "score_seconds": time.perf_counter() - t0,
+        }
+        files.write_json(path, data)
+        s = data["summary"]
+        print(f"reference {name}: " + ", ".join(f"{k} {s[k]:.3f}" for k in _stats(task)))
+        written.append(path)
+    return written
+
+
+def _stats(task: str) -> tuple[str, ...]:
+    return record(task).scoring().statistics
+
+
+def load_results(task: str, results: Path) -> dict[str, list[dict[str, Any]]]:
+    """The finished runs, by entry (in the grid's order), each list by seed."""
+    from roller_racer.lab import grid
+
+    return grid.load_results(results, record(task).grid)
+
+
+def load_references(task: str, results: Path) -> list[dict[str, Any]]:
+    """The measured reference rows, in the record's order."""
+    from roller_racer.lab import grid
+
+    return grid.load_references(results, record(task).references)
+
+
+def meets(task: str, run: dict[str, Any], reference_median: float | None = None) -> bool:
+    """Whether a run meets every target of the record and, where the record names a
+    reference to beat (``Score.beat``), has a median above ``reference_median``, that
+    reference row's (a run compared with no measured row does not meet it)."""
+    score = record(task).scoring()
+    if score.beat is not None and (reference_median is None or run["summary"]["median"]
+                                   <= reference_median):  # fmt: skip
+        return False
+    return all(run["summary"][k] >= v for k, v in score.targets.items())
+
+
+def summarise(
+    task: str,
+    runs: list[dict[str, Any]],
+    reps: int = 2000,
+    reference_median: float | None = None,
+) -> dict[str, Any]:
+    """The aggregate figures of one entry's runs: the IQM of the (runs x instances) scores
+    and its interval, the median over the seeds of each statistic (``median_<stat>``), the
+    seeds that meet the targets, and the training seconds to the first target."""
+    from rliable import library as rly
+
+    from roller_racer.lab.grid import bootstrap_seed, iqm
+
+    x = np.array([r["scores"] for r in runs], dtype=float)
+    with bootstrap_seed():
+        est, ci = rly.get_interval_estimates({"x": x}, lambda s: np.array([iqm(s)]), reps=reps)
+    first = target_keys(task)[0]
+    t = [r["time_to"][first]["seconds"] for r in runs if r["time_to"].get(first)]
+    out: dict[str, Any] = {
+        "seeds": len(runs),
+        "budget": runs[0].get("budget"),
+        "iqm": float(est["x"][0]),
+        "ci": [float(ci["x"][0][0]), float(ci["x"][1][0])],
+    }
+    for k in (*_stats(task), *_extra(task)):
+        out[f"median_{k}"] = float(np.median([r["summary"][k] for r in runs]))
+    return out | {
+        "worst_seed_median": float(np.min([r["summary"]["median"] for r in runs])),
+        "meet_targets": sum(meets(task, r, reference_median) for r in runs),
+        "median_train_seconds": float(np.median([r["train_seconds"] for r in runs])),
+        "median_seconds_to_target": float(np.median(t)) if len(t) > len(runs) / 2 else None,
+        "reached_target": len(t),
+    }
+
+
+def _extra(task: str) -> tuple[str, ...]:
+    """The summary's figures a drive task adds to the record's statistics."""
+    return () if record(task).goal else ("drift_median",)
+
+
+@dataclass(frozen=True)
+class _Plot:
+    """The report's plot: every instance's score against a per-instance figure."""
+
+    key: str
+    label: str
+    symlog: bool
+
+
+def _plot_of(task: str) -> _Plot:
+    if record(task).goal:
+        return _Plot("bearing_deg", "goal bearing from the start heading (deg)", False)
+    return _Plot("drifts", "|heading drift| over the scored part (rad/min)", True)
+
+
+def _fmt(v: float | None, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def write_report(task: str, results: Path, report: Path) -> dict[str, Any]:
+    """The tables and the plot of the task's report from the result files, into its marked
+    sections ``benchmark-<name>-table``, ``-references``, ``-plots`` and ``-runs`` (the
+    default report's name, ``report_path``; the prose around them is written by hand and
+    kept)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = load_results(task, results)
+    refs = load_references(task, results)
+    if not data and not refs:
+        raise UserError(f"no results under {results}")
+    figs = report.with_suffix("")
+    figs.mkdir(parents=True, exist_ok=True)
+    score = record(task).scoring()
+    beat = next((r["summary"]["median"] for r in refs if r["reference"] == score.beat), None)
+    summary = {e: summarise(task, runs, reference_median=beat) for e, runs in data.items()}
+    stats, extra, plot = _stats(task), _extra(task), _plot_of(task)
+    targets = score.targets
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    for i, (e, runs) in enumerate(data.items()):
+        xs = np.concatenate([np.asarray(r[plot.key], dtype=float) for r in runs])
+        sc = np.concatenate([r["scores"] for r in runs])
+        xs = np.abs(xs) if plot.symlog else xs
+        ax.scatter(xs, sc, s=6, color=f"C{i}", alpha=0.6, label=f"{e} ({len(runs)} seeds)")
+    for j, ref in enumerate(refs):
+        xs = np.asarray(ref[plot.key], dtype=float)
+        xs = np.abs(xs) if plot.symlog else xs
+        ax.scatter(xs, ref["scores"], s=8, marker="x", color=f"C{j + len(data)}",
+                   label=ref["reference"])  # fmt: skip
+    if "median" in targets:
+        ax.axhline(targets["median"], color="k", lw=0.8, ls=":")
+    if plot.symlog:
+        ax.set_xscale("symlog", linthresh=0.1)
+        ax.set_xlim(left=0.0)
+    ax.set_xlabel(plot.label)
+    ax.set_ylabel(f"score (info[{record(task).scoring().key!r}] at the end)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    files.save(figs / "scores.png", lambda p: fig.savefig(p, dpi=110))
+    plt.close(fig)
+
+    machines = sorted(
+        {
+            r["machine"]["cpu"]
+            + (f" ({r['machine']['cpu_id']})" if r["machine"].get("cpu_id") else "")
+            + f", {r['machine']['cores']} cores"
+            for rs in data.values()
+            for r in rs
+        }
+    )
+    names = [LABELS.get(k, k) for k in stats] + (["drift, rad/min"] if extra else [])
+    aim = "; ".join(f"{LABELS.get(k, k)} >= {v:g}" for k, v in targets.items())
+    aim += f"; a median above {score.beat}'s" if score.beat else ""
+    table = [
+        "| entry | seeds | budget | IQM [95% CI] | "
+        + " | ".join(f"{n} (median of the seeds')" for n in names)
+        + f" | worst seed's median | seeds meeting the targets ({aim}) | training s (median) |"
+        " training s to the first target on the selection instances (median) |",
+        "|---|---:|---:|---|" + "---:|" * (len(names) + 4),
+    ]
+    for e, s in summary.items():
+        cells = [f"{s[f'median_{k}']:.3f}" for k in (*stats, *extra)]
+        table.append(
+            f"| {e} | {s['seeds']} | {_fmt(s['budget'], ',')} | {s['iqm']:.3f} "
+            f"[{s['ci'][0]:.3f}, {s['ci'][1]:.3f}] | {' | '.join(cells)} | "
+            f"{s['worst_seed_median']:.3f} | {s['meet_targets']} of {s['seeds']} | "
+            f"{s['median_train_seconds']:.0f} | "
+            f"{_fmt(s['median_seconds_to_target'], '.0f')} ({s['reached_target']} reached) |"
+        )
+    table += ["", f"Machine: {'; '.join(machines) or '-'}."]
+    references = [
+        "| reference | " + " | ".join(names) + " |",
+        "|---|" + "---:|" * len(names),
+    ]
+    for ref in refs:
+        cells = [f"{ref['summary'][k]:.3f}" for k in (*stats, *extra)]
+        references.append(f"| {ref['reference']} | {' | '.join(cells)} |")
+    goal = record(task).goal
+    behind = [" behind (>= 135 deg): reached; median |"] if goal else []
+    runs_table = [
+        "| entry | seed | " + " | ".join(names) + " |" + "".join(behind) + " training s |",
+        "|---|---:|" + "---:|" * (len(names) + len(behind) + 1),
+    ]
+    for e, runs in data.items():
+        for r in runs:
+            cells = [f"{r['summary'][k]:.3f}" for k in (*stats, *extra)]
+            if goal:  # the goals behind the start heading, the hardest to reach
+                back = np.abs(np.array(r["bearing_deg"])) >= 135
+                won, sc = np.array(r["success"], dtype=bool), np.array(r["scores"])
+                cells.append(f"{won[back].mean():.3f}; {np.median(sc[back]):.3f}")
+            runs_table.append(
+                f"| {e} | {r['seed']} | {' | '.join(cells)} | {r['train_seconds']:.0f} |"
+            )
+    plots = [f"![every score against {plot.label}]({figs.name}/scores.png)"]
+    text = report.read_text() if report.is_file() else f"# Benchmark on {task}\n"
+    for mark, body in (
+        ("table", table),
+        ("references", references),
+        ("plots", plots),
+        ("runs", runs_table),
+    ):
+        text = fill(text, f"{report_path(task).stem}-{mark}", "\n".join(body), append=True)
+    files.write_text(report, text)
+    print(f"wrote {report} and {figs}/scores.png")
+    return summary
+
+
+def check_entries(task: str, entries: list[str], overrides: str | None) -> None:
+    """Every entry's config loads and builds (a UserError otherwise), before any run."""
+    from roller_racer.lab.train import _check_config
+
+    for e in entries:
+        _check_config(entry_config(task, e, 0, overrides))
+
+
+def run_grid(
+    task: str,
+    entries: list[str],
+    seeds: list[int] | None,
+    results: Path,
+    runs_dir: str,
+    overrides: str | None,
+    commit: bool,
+    jobs: int,
+    ray_address: str | None = None,
+) -> None:
+    """Runs the runs of ``entries`` (each its own seeds, or ``seeds``) that have no result
+    file, ``jobs`` at a time or on the Ray cluster at ``ray_address``
+    (``grid.run_task_entries``); with ``commit`` commits each result file as it comes."""
+    from roller_racer.lab import grid
+
+    counts = {e: entry.seeds for e, entry in record(task).grid.items()}
+    rest = (runs_dir, overrides, record(task))  # the record: for a task registered here
+    grid.run_task_entries(
+        task, counts, entries, seeds, results, run_one, rest, commit, jobs, ray_address
+    )
