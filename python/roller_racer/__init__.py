@@ -66,7 +66,6 @@ MOVED_TO_LAB = frozenset(
         "adaptive",
         "agents",
         "benchmark",
-        "benchmark_random",
         "cli",
         "compare",
         "grid",

@@ -121,15 +121,17 @@ class Score:
 
 @dataclass(frozen=True)
 class Entry:
-    """One entry of a task's benchmark grid: a training config of the package
-    (``roller_racer/configs/<config>``), trained on ``seeds`` seeds (0, 1, ...), evaluated
-    every ``every`` env steps on the selection instances, with ``overrides`` (train's
-    ``--set``) after the task's ``train_set``."""
+    """One entry of a task's benchmark grid, trained on ``seeds`` seeds (0, 1, ...). An
+    ``sb3`` entry is a training config of the package (``roller_racer/configs/<config>``)
+    evaluated every ``every`` env steps on the selection instances, with ``overrides``
+    (train's ``--set``) after the task's ``train_set``. A ``teacher`` entry is ``roller-racer
+    teacher`` with ``overrides`` as its flags (it keeps its last model: no selection)."""
 
     config: str
     seeds: int
     every: int
     overrides: str = ""
+    kind: str = "sb3"
 
 
 @dataclass(frozen=True)
@@ -216,6 +218,27 @@ _GOAL_SCORE = Score(
     beat="reference controller (GoalStroke)",
 )
 
+#: the per-step learners' benchmark grid, on the id their agents run on
+#: (RollerRacerRandomSteadyAxis-v0): RollerRacerRandom-v0's entries of the kind
+_STEADY_AXIS_GRID = {
+    "ppo": Entry(
+        "ppo.yaml", 5, 25_000, "num_envs=16,hyperparams.n_steps=512,total_timesteps=600000"
+    ),
+    "a2c": Entry("a2c.yaml", 5, 25_000),
+    "sac": Entry("sac.yaml", 5, 20_000, "total_timesteps=300000"),
+    "td3": Entry("td3.yaml", 5, 20_000),
+    "tqc": Entry("tqc.yaml", 5, 20_000, "total_timesteps=300000"),
+    "crossq": Entry("crossq.yaml", 5, 20_000, "total_timesteps=300000"),
+    "ppo_lstm": Entry("ppo_lstm.yaml", 5, 25_000, "total_timesteps=600000"),
+}
+#: the teacher-student entries of RollerRacerRandom-v1 (their students run on it as
+#: registered): the teacher's advantages over its critic's expected reward (``--relative``),
+#: and the waisted stroke as its action (``--waist``)
+_TEACHER_GRID = {
+    "ppo_teacher_student": Entry("", 5, 0, kind="teacher"),
+    "teacher_relative": Entry("", 3, 0, "--relative", kind="teacher"),
+    "teacher_waist": Entry("", 5, 0, "--waist", kind="teacher"),
+}
 #: the prototype tasks' benchmark grid (RollerRacerPrototype-v0's five PPO runs)
 _PROTOTYPE_GRID = {
     "ppo": Entry(
@@ -310,6 +333,7 @@ REGISTRY: tuple[Task, ...] = (
             "eval.robustness.spread=0.1,eval.robustness.vehicles=32,"
             "eval.select=robustness.p10"
         ),
+        grid=_TEACHER_GRID,
     ),
     Task(
         "RollerRacerRandomSteadyAxis-v0",
@@ -328,6 +352,7 @@ REGISTRY: tuple[Task, ...] = (
             "eval.robustness.spread=0.1,eval.robustness.vehicles=32,"
             "eval.select=robustness.p10"
         ),
+        grid=_STEADY_AXIS_GRID,
     ),
     Task(
         "RollerRacerPrototype-v0",

@@ -3,7 +3,6 @@
     roller-racer benchmark                              (the whole grid, resuming)
     roller-racer benchmark --algos ppo,sac --seeds 0-4 --commit
     roller-racer benchmark --report-only                (docs/benchmark.md from the results)
-    roller-racer benchmark --task RollerRacerRandom-v0  (roller_racer.lab.benchmark_random's grid)
     roller-racer benchmark --task RollerRacerGoal-v1    (the grid of the task's record:
                                                          roller_racer.lab.benchmark_task)
 
@@ -810,10 +809,9 @@ def _seeds(text: str) -> list[int]:
 @dataclass
 class Args:
     task: str = "RollerRacer-v0"
-    """the task: RollerRacer-v0 (this module's grid), RollerRacerRandom-v0
-    (``roller_racer.lab.benchmark_random``'s: scored on held-out vehicles), or a task whose
-    record has a grid (``roller_racer.lab.benchmark_task``: the prototype and goal tasks,
-    scored on their held-out episodes and goals)"""
+    """the task: RollerRacer-v0 (this module's grid), or a task whose record has a grid
+    (``roller_racer.lab.benchmark_task``: the randomised, prototype and goal tasks, scored on
+    their held-out vehicles, episodes and goals)"""
     algos: str | None = None
     """comma-separated entries of the task's grid (default: all of them)"""
     seeds: str | None = None
@@ -830,7 +828,7 @@ class Args:
     runs_dir: str | None = None
     """where the runs (models, logs) go (default: runs/benchmark, runs/benchmark/<task>)"""
     report: str | None = None
-    """the report written at the end (default: docs/benchmark.md; docs/benchmark-random.md;
+    """the report written at the end (default: docs/benchmark.md;
     docs/benchmark-<name>[-v<version>].md for a record's grid: docs/benchmark-goal.md)"""
     report_only: bool = False
     """only write the report from the result files"""
@@ -847,9 +845,17 @@ class Args:
     """measure the reference rows that have no result file (the other two tasks)"""
 
 
-#: the tasks whose benchmarks have modules of their own; every other task whose record has a
-#: ``grid`` runs through ``roller_racer.lab.benchmark_task``
-TASKS = ("RollerRacer-v0", "RollerRacerRandom-v0")
+#: the task whose benchmark is this module's; every task whose record has a ``grid`` runs
+#: through ``roller_racer.lab.benchmark_task``
+TASKS = ("RollerRacer-v0",)
+#: the tasks whose benchmarks are history (their results and reports are kept as they
+#: were) -> where a user goes instead
+ARCHIVED = {
+    "RollerRacerRandom-v0": (
+        "docs/benchmark-random.md; its per-step entries run on "
+        "RollerRacerRandomSteadyAxis-v0 and its teacher entries on RollerRacerRandom-v1"
+    ),
+}
 
 
 def benchmarked() -> list[str]:
@@ -861,6 +867,10 @@ def benchmarked() -> list[str]:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_dataclass(Args, argv, __doc__, command="benchmark")
+    if args.task in ARCHIVED:
+        raise UserError(
+            f"{args.task}'s benchmark is history, kept as it was: {ARCHIVED[args.task]}"
+        )
     if args.task not in benchmarked():
         raise UserError(f"--task must be one of {', '.join(benchmarked())}, got {args.task!r}")
     return _main_nominal(args) if args.task == TASKS[0] else _main_task(args)
@@ -873,8 +883,7 @@ def _held(results: Path) -> files.FolderLock:
 
 
 class _OnRecord:
-    """``benchmark_task``'s functions bound to one task, under the names of
-    ``benchmark_random``'s (what ``_main_task`` calls)."""
+    """``benchmark_task``'s functions bound to one task (what ``_main_task`` calls)."""
 
     def __init__(self, task: str) -> None:
         from roller_racer.lab import benchmark_task as bt
@@ -897,11 +906,8 @@ class _OnRecord:
 
 
 def _task_module(task: str) -> Any:
-    """The benchmark of a task other than RollerRacer-v0: RollerRacerRandom-v0's module, or
-    ``benchmark_task`` on the task's record."""
-    from roller_racer.lab import benchmark_random
-
-    return benchmark_random if task == TASKS[1] else _OnRecord(task)
+    """The benchmark of a task other than RollerRacer-v0: ``benchmark_task`` on its record."""
+    return _OnRecord(task)
 
 
 def _main_nominal(args: Args) -> dict[str, Any]:
@@ -1001,8 +1007,7 @@ def _main_nominal(args: Args) -> dict[str, Any]:
 
 
 def _main_task(args: Args) -> dict[str, Any]:
-    """The benchmark on RollerRacerRandom-v0 (``roller_racer.lab.benchmark_random``) or on
-    a task whose record has a grid (``roller_racer.lab.benchmark_task``)."""
+    """The benchmark on a task whose record has a grid (``roller_racer.lab.benchmark_task``)."""
     br = _task_module(args.task)
 
     if args.ray_address and not args.report_only:

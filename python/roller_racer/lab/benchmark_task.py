@@ -6,16 +6,20 @@
     roller-racer benchmark --task RollerRacerGoal-v1 --algos ppo --seeds 0-4 --commit
     roller-racer benchmark --task RollerRacerPrototype-v0 --report-only
 
-**The entries** are the record's ``grid``: each an SB3 config of the package trained with
-the record's ``train_set`` (the task's env id, and what every entry changes for it) and its
-own overrides, evaluated on the record's selection instances, the model kept by the
-selection statistic of the config (``eval.select``).
+**The entries** are the record's ``grid``: an ``sb3`` entry is an SB3 config of the package
+trained with the record's ``train_set`` (the task's env id, and what every entry changes
+for it) and its own overrides, evaluated on the record's selection instances, the model
+kept by the selection statistic of the config (``eval.select``); a ``teacher`` entry is
+``roller-racer teacher`` with its flags (a PPO teacher on the vehicle's parameters, its
+student on the observations), which keeps its last model.
 
 **The score** of a run is the task's own ``info`` score on instances no run trains or is
 selected on: the record's held-out reset seeds, every one of them scored
 (``task_score.task_scores`` for a drive task, with the heading's drift over the scored
 part; ``task_score.goal_scores`` for a goal task, with each goal's distance, bearing and
-time). Each result file names its ``env`` and ``backend``; ``time_to`` holds, for each
+time), and where the record has a ``table_ii`` target, on Table II's vehicle (the task
+with ``domain_randomization=0``, one episode). Each result file names its ``env`` and
+``backend``; ``time_to`` holds, for each
 target of the record (``<statistic> >= <value>``), the first evaluation on the selection
 instances that reached it (env steps and training seconds), or None.
 
@@ -51,6 +55,8 @@ LABELS = {
     "cvar10": "CVaR 10%",
     "mean": "mean",
     "success": "share reached",
+    "drift_median": "drift, rad/min",
+    "table_ii": "Table II",
 }
 
 
@@ -90,15 +96,18 @@ def target_keys(task: str) -> list[str]:
     return [f"{k} >= {v:g}" for k, v in record(task).scoring().targets.items()]
 
 
-def time_to(task: str, history: list[dict[str, Any]]) -> dict[str, dict[str, float] | None]:
+def time_to(
+    task: str, history: list[dict[str, Any]], block: str = "task"
+) -> dict[str, dict[str, float] | None]:
     """For each target of the record, the first evaluation (of ``history``, on the selection
-    instances) whose statistic reached it: its env steps and training seconds; None where
-    none did."""
+    instances: each evaluation's ``block``, ``task`` or ``robustness``, as the run's
+    ``eval.select`` names it) whose statistic reached it: its env steps and training
+    seconds; None where none did, or the evaluations do not measure the statistic."""
     out: dict[str, dict[str, float] | None] = {}
     for key, (stat, value) in zip(
         target_keys(task), record(task).scoring().targets.items(), strict=True
     ):
-        hit = next((e for e in history if e["task"][stat] >= value), None)
+        hit = next((e for e in history if e[block].get(stat, -np.inf) >= value), None)
         out[key] = (
             None
             if hit is None
@@ -113,6 +122,8 @@ def entry_config(task: str, entry: str, seed: int, overrides: str | None = None)
 
     rec = record(task)
     e = rec.grid[entry]
+    if e.kind != "sb3":
+        raise ValueError(f"{entry} is a {e.kind} entry: it has no training config")
     return sb3_entry_config(
         e.config, seed, [rec.train_set, f"eval.every={e.every}", e.overrides, overrides]
     )
@@ -125,8 +136,12 @@ def held_out(task: str, policy: Any, env_kwargs: dict[str, Any]) -> dict[str, An
     from roller_racer.lab.task_score import summary, task_scores
 
     where = held_out_of(task)
-    res = task_scores(policy, task, env_kwargs=env_kwargs, **where)
+    res = task_scores(policy, task, where["episodes"], where["seed"], env_kwargs)
     out: dict[str, Any] = {"held_out": where, "scores": res["score"].tolist()}
+    nominal = {}
+    if "table_ii" in record(task).scoring().targets:  # the vehicle the others are drawn around
+        one = task_scores(policy, task, 1, 0, env_kwargs, overrides={"domain_randomization": 0.0})
+        nominal = {"table_ii": float(one["score"][0])}
     if record(task).goal:
         out |= {
             "success": res["success"].astype(bool).tolist(),
@@ -136,7 +151,7 @@ def held_out(task: str, policy: Any, env_kwargs: dict[str, Any]) -> dict[str, An
         }
     else:
         out["drifts"] = res["drift"].tolist()
-    return out | {"summary": summary(res)}
+    return out | {"summary": summary(res) | nominal}
 
 
 def run_one(
@@ -165,35 +180,52 @@ def run_one(
     torch.set_num_threads(1)
     e = record(task).grid[entry]
     run_dir = Path(runs_dir) / entry / f"seed_{seed}"
-    cfg = entry_config(task, entry, seed, overrides)
-    env_kwargs = _check_config(cfg)
-    m = train(cfg, env_kwargs, run_dir, seed)
-    history = m["evaluations"][:-1]  # the last is the final evaluation of the last model
-    policy, measured = agents.load(run_dir, "best")[:2]
-    t0 = time.perf_counter()
-    scores = held_out(task, policy, measured)
-    result = {
+    result: dict[str, Any] = {
         "env": task,
         "backend": "sb3",
         "entry": entry,
+        "kind": e.kind,
         "seed": seed,
-        "algo": cfg["algo"],
-        "config": e.config,
         "entry_overrides": e.overrides or None,
-        "overrides": overrides,
-        "budget": int(cfg["total_timesteps"]),
         "machine": machine(),
         "jobs": int(os.environ.get("ROLLER_RACER_BENCHMARK_JOBS", "1")),
         "run_dir": str(run_dir),
-        "train_seconds": m["train_seconds"],
-        "eval_seconds": m["timing"]["eval_seconds"],
-        "selection": {"stat": cfg["eval"]["select"], "best": m["best_score"]},
-        "time_to": time_to(task, history),
-        "evaluations": history,
-        "hyperparams": cfg.get("hyperparams"),
-        **scores,
-        "score_seconds": time.perf_counter() - t0,
     }
+    if e.kind == "teacher":
+        import json
+
+        from roller_racer.lab import teacher
+
+        if not (run_dir / "training.json").is_file():  # a finished agent is scored as it is
+            teacher.main([str(run_dir), "--seed", str(seed), *e.overrides.split()])
+        report = json.loads((run_dir / "training.json").read_text())
+        result |= {
+            "algo": teacher.ALGO,
+            "budget": int(report["teacher_curve"][-1]["episodes"]),
+            "train_seconds": report["seconds"],
+            "time_to": {k: None for k in target_keys(task)},  # no evaluations
+        }
+        policy, measured = agents.load(run_dir)[:2]
+    else:
+        cfg = entry_config(task, entry, seed, overrides)
+        env_kwargs = _check_config(cfg)
+        m = train(cfg, env_kwargs, run_dir, seed)
+        history = m["evaluations"][:-1]  # the last is the final evaluation of the last model
+        result |= {
+            "algo": cfg["algo"],
+            "config": e.config,
+            "overrides": overrides,
+            "budget": int(cfg["total_timesteps"]),
+            "train_seconds": m["train_seconds"],
+            "eval_seconds": m["timing"]["eval_seconds"],
+            "selection": {"stat": cfg["eval"]["select"], "best": m["best_score"]},
+            "time_to": time_to(task, history, cfg["eval"]["select"].partition(".")[0]),
+            "evaluations": history,
+            "hyperparams": cfg.get("hyperparams"),
+        }
+        policy, measured = agents.load(run_dir, "best")[:2]
+    t0 = time.perf_counter()
+    result |= held_out(task, policy, measured) | {"score_seconds": time.perf_counter() - t0}
     path = Path(results) / entry / f"seed_{seed}.json"
     files.write_json(path, result)  # a file is there only once the run has finished
     return path
@@ -335,7 +367,7 @@ def summarise(
     with bootstrap_seed():
         est, ci = rly.get_interval_estimates({"x": x}, lambda s: np.array([iqm(s)]), reps=reps)
     first = target_keys(task)[0]
-    t = [r["time_to"][first]["seconds"] for r in runs if r["time_to"].get(first)]
+    t = [r["time_to"][first]["seconds"] for r in runs if (r.get("time_to") or {}).get(first)]
     out: dict[str, Any] = {
         "seeds": len(runs),
         "budget": runs[0].get("budget"),
@@ -354,8 +386,14 @@ def summarise(
 
 
 def _extra(task: str) -> tuple[str, ...]:
-    """The summary's figures a drive task adds to the record's statistics."""
-    return () if record(task).goal else ("drift_median",)
+    """The summary's figures a drive task adds to the record's statistics: the median
+    drift, and the score on Table II where the record has a target for it."""
+    if record(task).goal:
+        return ()
+    return (
+        "drift_median",
+        *(("table_ii",) if "table_ii" in record(task).scoring().targets else ()),
+    )
 
 
 @dataclass(frozen=True)
@@ -431,7 +469,7 @@ def write_report(task: str, results: Path, report: Path) -> dict[str, Any]:
             for r in rs
         }
     )
-    names = [LABELS.get(k, k) for k in stats] + (["drift, rad/min"] if extra else [])
+    names = [LABELS.get(k, k) for k in (*stats, *extra)]
     aim = "; ".join(f"{LABELS.get(k, k)} >= {v:g}" for k, v in targets.items())
     aim += f"; a median above {score.beat}'s" if score.beat else ""
     table = [
@@ -492,8 +530,12 @@ def check_entries(task: str, entries: list[str], overrides: str | None) -> None:
     """Every entry's config loads and builds (a UserError otherwise), before any run."""
     from roller_racer.lab.train import _check_config
 
+    grid = record(task).grid
     for e in entries:
-        _check_config(entry_config(task, e, 0, overrides))
+        if grid[e].kind == "sb3":
+            _check_config(entry_config(task, e, 0, overrides))
+        elif overrides:
+            raise UserError(f"--set applies to the sb3 entries only, and {e} is {grid[e].kind}")
 
 
 def run_grid(

@@ -1,5 +1,5 @@
 """What the benchmark grids share (``roller_racer.lab.benchmark`` on the nominal task,
-``benchmark_random`` on RollerRacerRandom-v0, ``benchmark_task`` on every record's grid): the
+``benchmark_task`` on every record's grid): the
 machine a run was measured on, the time to a threshold, result files written whole and
 committed one by one, the runs' scheduling (local processes or Ray tasks, ``run_grid``), and
 rliable's IQM with a seeded bootstrap."""

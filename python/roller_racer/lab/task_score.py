@@ -58,18 +58,21 @@ def task_scores(
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
     window: float | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> dict[str, np.ndarray]:
     """Runs ``policy`` (batched, SB3's ``predict``, deterministic) on ``episodes`` episodes
     of the scored ``task`` at once, from reset seeds ``seed``, ``seed + 1``, ...; returns per
     episode ``score`` (its ``info["score"]`` at the end), ``drift`` (the mean heading's turn
     over the scored part, rad per minute; the module's docs) and ``bound`` (the vehicle's
     own, m/s). ``window`` (s, default ``WINDOW``, or half the scored part where that is
-    shorter): the length of the two averages of the drift."""
+    shorter): the length of the two averages of the drift. ``overrides``: keywords over the
+    task's (``{"domain_randomization": 0.0}``: the Table II vehicle a randomised task draws
+    around)."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     if task in GOAL_TASKS:
         return goal_scores(policy, task, episodes, seed, env_kwargs)
-    kw = task_kwargs(task, env_kwargs)
+    kw = task_kwargs(task, env_kwargs) | (overrides or {})
     steps = TASKS[task].max_episode_steps
     # no time limit: the episode's last step is the task's, and nothing resets after it
     env = RollerRacerVectorEnv(episodes, max_episode_steps=None, **kw)
