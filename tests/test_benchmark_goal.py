@@ -63,28 +63,35 @@ def drive(policy, kw: dict, seeds: list[int], noise: float = 0.0) -> list[tuple[
 
 
 def test_a_run_is_selected_on_some_goals_and_scored_on_others(tmp_path, monkeypatch):
-    """A short PPO run of the grid: its evaluations score the selection goals (reset seeds
-    200000..), its result holds the kept model's scores on the reported goals (100000..),
-    which are those of single envs driven here; the reference row is the reference
-    controller's on the same goals; the report's tables carry both."""
-    rec = tasks.get(TASK)
+    """A short PPO run of RollerRacerGoal-v1's grid: its evaluations score the selection
+    goals (reset seeds 200000..), its result holds the kept model's scores on the reported
+    goals (100000..), which are those of single envs driven here; the reference row is the
+    reference controller's on the same goals; the report's tables carry both. The grid of
+    version 0 (history) trained with the phase clock v0 lacks: it is refused, naming v1."""
+    with pytest.raises(bt.UserError, match=f"runs on {AGENT_TASK}"):
+        bt.check_entries(TASK, ["ppo"], None)
+    rec = tasks.get(AGENT_TASK)
     three = replace(rec.scoring(), held_out=tasks.Seeds(100_000, 3))
-    monkeypatch.setitem(tasks.GOAL_TASKS, TASK, replace(rec, score=three))
+    monkeypatch.setitem(tasks.GOAL_TASKS, AGENT_TASK, replace(rec, score=three))
     small = "total_timesteps=2048,num_envs=4,eval.every=1024,eval.task.episodes=2"
-    path = bt.run_one("ppo", 0, str(tmp_path / "results"), str(tmp_path / "runs"), small, TASK)
+    runs = str(tmp_path / "runs")
+    path = bt.run_one("ppo", 0, str(tmp_path / "results"), runs, small, AGENT_TASK)
     r = json.loads(path.read_text())
     assert path == tmp_path / "results" / "ppo" / "seed_0.json"
-    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (TASK, "sb3", "ppo", 2048)
+    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (AGENT_TASK, "sb3", "ppo", 2048)
     assert r["selection"]["stat"] == "task.mean"
     assert [e["task"]["n"] for e in r["evaluations"]] == [2, 2]
     assert r["held_out"] == {"episodes": 3, "seed": 100_000} and len(r["scores"]) == 3
     policy, kw = agents.load(tmp_path / "runs" / "ppo" / "seed_0", "best")[:2]
-    assert kw == {"action_mode": "velocity", "phase_clock": 0.4867}
-    want = drive(policy, kw, [100_000, 100_001, 100_002])
+    assert kw == {"action_mode": "velocity"}  # the phase clock is the task's
+    want = drive(policy, kw | {"phase_clock": 0.4867}, [100_000, 100_001, 100_002])
     assert r["success"] == [w[0] for w in want]
     np.testing.assert_allclose(r["scores"], [w[1] for w in want], rtol=1e-12)
-    (ref_path,) = bt.measure_references(TASK, tmp_path / "results")
-    ref = json.loads(ref_path.read_text())
+    written = bt.measure_references(AGENT_TASK, tmp_path / "results", ROOT)
+    assert len(written) == len(rec.references)  # the committed agents and the controller
+    ref = json.loads(
+        (tmp_path / "results" / "references" / "reference_controller__goalstroke.json").read_text()
+    )
     from roller_racer import GoalStroke
 
     want = drive(GoalStroke.from_analysis(), {}, [100_000, 100_001, 100_002])
@@ -92,12 +99,12 @@ def test_a_run_is_selected_on_some_goals_and_scored_on_others(tmp_path, monkeypa
     assert all(ref["success"])
 
     report = tmp_path / "report.md"
-    summary = bt.write_report(TASK, tmp_path / "results", report)
+    summary = bt.write_report(AGENT_TASK, tmp_path / "results", report)
     assert summary["ppo"]["seeds"] == 1
     assert summary["ppo"]["iqm"] == pytest.approx(np.mean(r["scores"]))  # 3 scores: none cut
     text = report.read_text()
     for mark in ("table", "references", "plots", "runs"):
-        assert f"<!-- benchmark-goal-{mark} -->" in text
+        assert f"<!-- benchmark-goal-v1-{mark} -->" in text
     assert "| ppo | 0 |" in text and (tmp_path / "report" / "scores.png").is_file()
 
 

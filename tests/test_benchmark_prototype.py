@@ -28,12 +28,21 @@ NOMINAL = analysis.optimal_stroke()["speed"]  # the task divides by Table II's b
 
 
 def tally(
-    policy, kw: dict, seeds: list[int], steps: int, k0: int, noise: float = 0.0, clean: int = 0
+    policy,
+    kw: dict,
+    seeds: list[int],
+    steps: int,
+    k0: int,
+    noise: float = 0.0,
+    clean: int = 0,
+    per_vehicle: bool = False,
 ):
     """The task's score typed in from docs/prototype.md: the displacement of P from step k0
-    to the end, projected on the heading psi of the reset, per second, over Table II's bound;
-    episodes of reset seeds ``seeds`` in one vector env, the observations of all but the
-    first ``clean`` with relative noise ``noise``."""
+    to the end, projected on the heading psi of the reset, per second, over Table II's bound
+    (version 0) or, ``per_vehicle``, over the episode's vehicle's best waisted stroke
+    (version 1, ``analysis.optimal_waisted_stroke`` here); episodes of reset seeds ``seeds``
+    in one vector env, the observations of all but the first ``clean`` with relative noise
+    ``noise``."""
     n = len(seeds)
     env = RollerRacerVectorEnv(n, max_episode_steps=None, **kw)
     obs, _ = env.reset(seed=seeds)
@@ -53,44 +62,51 @@ def tally(
         if k == k0:
             x0, y0 = info["x"].copy(), info["y"].copy()
     d = (info["x"] - x0) * np.cos(psi0) + (info["y"] - y0) * np.sin(psi0)
-    return d / ((steps - k0) * env.dt) / NOMINAL
+    if not per_vehicle:
+        return d / ((steps - k0) * env.dt) / NOMINAL
+    bound = [analysis.optimal_waisted_stroke(env.env_params(i))["speed"] for i in range(n)]
+    return d / ((steps - k0) * env.dt) / np.array(bound)
 
 
 def test_a_run_is_selected_on_some_episodes_and_scored_on_others(tmp_path, monkeypatch):
-    """A short PPO run of the grid, on the task's keywords with 8 s episodes scored from 2 s:
+    """A short PPO run of RollerRacerPrototype-v1's grid, with 8 s episodes scored from 2 s:
     its evaluations score the selection episodes (reset seeds 100000..), its result holds
-    the scores of the kept model on the reported episodes (0..2), which are the tally's;
-    the report's tables carry the run."""
-    rec = tasks.get(TASK)
+    the scores of the kept model on the reported episodes (0..2), which are the tally's
+    over each vehicle's own bound; the report's tables carry the run. The grid of version 0
+    (history) trained with a keyword v0 lacks: it is refused, naming v1."""
+    with pytest.raises(bt.UserError, match=f"runs on {AGENT_TASK}"):
+        bt.check_entries(TASK, ["ppo"], None)
+    rec = tasks.get(AGENT_TASK)
     three = replace(rec.scoring(), held_out=tasks.Seeds(0, 3))
-    kw = dict(rec.kwargs, score_from=2.0)
-    monkeypatch.setitem(
-        tasks.TASKS, TASK, replace(rec, kwargs=kw, max_episode_steps=400, score=three)
-    )
+    short = replace(rec, kwargs=dict(rec.kwargs, score_from=2.0), max_episode_steps=400)
+    monkeypatch.setitem(tasks.TASKS, AGENT_TASK, replace(short, score=three))
     monkeypatch.setattr(task_score, "WINDOW", 1.0)
     small = "total_timesteps=1024,num_envs=2,eval.every=512,eval.seconds=4,eval.tail=2,"
     small += "eval.task.episodes=2,"
     small += "hyperparams.n_steps=256,hyperparams.batch_size=64,max_episode_steps=400"
-    path = bt.run_one("ppo", 0, str(tmp_path / "results"), str(tmp_path / "runs"), small, TASK)
+    path = bt.run_one(
+        "ppo", 0, str(tmp_path / "results"), str(tmp_path / "runs"), small, AGENT_TASK
+    )
     r = json.loads(path.read_text())
     assert path == tmp_path / "results" / "ppo" / "seed_0.json"
-    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (TASK, "sb3", "ppo", 1024)
+    assert (r["env"], r["backend"], r["algo"], r["budget"]) == (AGENT_TASK, "sb3", "ppo", 1024)
     assert r["selection"]["stat"] == "task.mean"
     assert [e["task"]["n"] for e in r["evaluations"]] == [2, 2]
     assert r["held_out"] == {"episodes": 3, "seed": 0} and len(r["scores"]) == 3
     policy, kw = agents.load(tmp_path / "runs" / "ppo" / "seed_0", "best")[:2]
-    assert kw["reward_axis"] == "start_heading"
-    want = tally(policy, task_score.task_kwargs(TASK, kw), [0, 1, 2], 400, 100, clean=3)
+    assert "reward_axis" not in kw  # the task's own (v1: start_heading)
+    kwargs = task_score.task_kwargs(AGENT_TASK, kw)
+    want = tally(policy, kwargs, [0, 1, 2], 400, 100, clean=3, per_vehicle=True)
     np.testing.assert_allclose(r["scores"], want, rtol=1e-9)
     assert r["summary"]["median"] == pytest.approx(np.median(r["scores"]))
 
     report = tmp_path / "report.md"
-    summary = bt.write_report(TASK, tmp_path / "results", report)
+    summary = bt.write_report(AGENT_TASK, tmp_path / "results", report)
     assert summary["ppo"]["seeds"] == 1
     assert summary["ppo"]["iqm"] == pytest.approx(np.mean(r["scores"]))  # 3 scores: none cut
     text = report.read_text()
     for mark in ("table", "references", "plots", "runs"):
-        assert f"<!-- benchmark-prototype-{mark} -->" in text
+        assert f"<!-- benchmark-prototype-v1-{mark} -->" in text
     assert "| ppo | 0 |" in text and (tmp_path / "report" / "scores.png").is_file()
 
 

@@ -463,3 +463,26 @@ def test_compute_reward_refuses_goals_that_are_not_finite_pairs_and_names_them(f
     with pytest.raises(ValueError, match=r"achieved_goal must be finite, got -inf"):
         env.compute_reward(np.array([[-np.inf, 0.0], [0.0, 0.0]]), far, [{}, {}])
     env.close()
+
+
+def test_the_sb3_goal_vecenv_builds_the_registered_task_it_is_named():
+    """``RollerRacerGoalVecEnv(env_id="RollerRacerGoal-v1")`` is that task as registered
+    (its phase clock: observations 6-7), the same observations as Gymnasium's vector env of
+    the id from the same seeds; training on the id once built v0's env and trained a policy
+    that could not run on v1. An id that is not a goal task is a ValueError naming them."""
+    import gymnasium as gym
+
+    from roller_racer.sb3 import RollerRacerGoalVecEnv
+
+    for env_id, size in (("RollerRacerGoal-v0", 6), ("RollerRacerGoal-v1", 8)):
+        venv = RollerRacerGoalVecEnv(3, seed=7, env_id=env_id)
+        ours = venv.reset()
+        theirs = gym.make_vec(env_id, 3, vectorization_mode="vector_entry_point")
+        want, _ = theirs.reset(seed=7)
+        assert ours["observation"].shape == (3, size)
+        for key in ours:
+            np.testing.assert_array_equal(ours[key], want[key])
+        venv.close()
+        theirs.close()
+    with pytest.raises(ValueError, match="RollerRacerGoal-v0, RollerRacerGoal-v1"):
+        RollerRacerGoalVecEnv(1, env_id="RollerRacer-v1")

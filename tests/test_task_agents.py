@@ -144,3 +144,29 @@ def test_an_agent_is_refused_on_an_id_that_lacks_its_keywords_naming_the_one_it_
     tasks.check_agent("RollerRacerRandom-v1", {"domain_randomization": 0.1})
     with pytest.raises(ValueError, match="no registered task has them"):
         tasks.check_agent("RollerRacer-v0", {"heading_tau": 3.0})
+
+
+def test_compare_will_not_export_an_agent_under_an_id_it_does_not_run_on(tmp_path, capsys):
+    """``compare --export`` files an agent under its config's id (the zoo's layout): one
+    whose keywords the id lacks (here the committed prototype agent with ``heading_tau``
+    added, which RollerRacerPrototype-v1 does not set) is a one-line error naming the
+    keyword, before anything is measured or written."""
+    import shutil
+
+    import yaml
+
+    from roller_racer.lab import cli
+
+    src = AGENTS / "ppo" / "RollerRacerPrototype-v1_1"
+    agent = tmp_path / "agent"
+    shutil.copytree(src, agent)
+    cfg = yaml.safe_load((agent / "config.yaml").read_text())
+    cfg["env"]["heading_tau"] = 20.0
+    (agent / "config.yaml").write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "exported"
+    argv = ["compare", str(agent), "--export", str(out), "--out", str(tmp_path / "report")]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--export" in err and "heading_tau=20.0" in err and "RollerRacerPrototype-v1" in err
+    assert not out.exists() or not any(out.iterdir())  # nothing exported
+    assert not (tmp_path / "report" / "report.md").exists()

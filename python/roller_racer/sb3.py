@@ -268,12 +268,14 @@ class RollerRacerGoalVecEnv(GoalRewards, _KernelVecEnv):
     ``desired_goal``) for SB3's ``MultiInputPolicy``, and ``compute_reward`` through
     ``env_method`` for its ``HerReplayBuffer``.
 
-    Takes the keywords of ``RollerRacerGoalEnv``, ``max_episode_steps`` (default: the
-    task's, 3000) and ``seed`` (env i gets seed + i). Each info dict is the single goal
-    env's (``goal``, ``distance``, ``is_success``, ``achieved_goal_before``, ...); at an
-    episode's end it also has ``time_score`` (0 for an episode truncated short of its goal),
-    ``terminal_observation`` (a Dict) and ``TimeLimit.truncated``. ``VecMonitor(venv,
-    info_keywords=("is_success", "time_score"))`` logs both per episode.
+    Takes the keywords of ``RollerRacerGoalEnv`` over those of the registered goal task
+    ``env_id`` (default ``RollerRacerGoal-v0``; ``RollerRacerGoal-v1`` adds its phase clock),
+    ``max_episode_steps`` (default: the task's, 3000) and ``seed`` (env i gets seed + i).
+    Each info dict is the single goal env's (``goal``, ``distance``, ``is_success``,
+    ``achieved_goal_before``, ...); at an episode's end it also has ``time_score`` (0 for an
+    episode truncated short of its goal), ``terminal_observation`` (a Dict) and
+    ``TimeLimit.truncated``. ``VecMonitor(venv, info_keywords=("is_success", "time_score"))``
+    logs both per episode.
     """
 
     metadata: dict[str, Any]
@@ -289,10 +291,13 @@ class RollerRacerGoalVecEnv(GoalRewards, _KernelVecEnv):
         seed: int | None = None,
         max_episode_steps: int | None | str = REGISTERED,
         render_mode: str | None = None,
+        env_id: str = "RollerRacerGoal-v0",
         **env_kwargs: Any,
     ) -> None:
         n = _check_num_envs(num_envs)
-        task = GOAL_TASKS["RollerRacerGoal-v0"]
+        if env_id not in GOAL_TASKS:  # (with those tasks.register added)
+            raise ValueError(f"env_id must be one of {', '.join(GOAL_TASKS)}, got {env_id!r}")
+        task = GOAL_TASKS[env_id]
         steps = task.max_episode_steps if max_episode_steps == REGISTERED else max_episode_steps
         if isinstance(steps, str):
             raise ValueError(
@@ -448,10 +453,12 @@ def native_vec_env(env_fns: Sequence[Callable[[], gym.Env]], **vec_env_kwargs: A
             filename = writer.file_handler.name
     first.close()  # closes its monitor file: the VecMonitor writes it anew
     if goal:  # the goal task's SB3 VecEnv (Dict observations, compute_reward for HER)
+        spec_id = first.spec.id if first.spec is not None else None
         goal_venv = RollerRacerGoalVecEnv(
             len(env_fns),
             max_episode_steps=max_episode_steps,
             render_mode=kwargs.pop("render_mode"),
+            env_id=spec_id if spec_id in GOAL_TASKS else "RollerRacerGoal-v0",
             **kwargs,
         )
         return VecMonitor(goal_venv, filename=filename, info_keywords=info_keywords or ())
@@ -754,9 +761,11 @@ def load_policy(
     env_kwargs: dict[str, Any] | None = None,
     goal: bool = False,
     backend: str = "sb3",
+    env_id: str | None = None,
 ) -> NormalizedPolicy:
     """Loads a saved SB3 model, or an SBX one with ``backend="sbx"`` (and its VecNormalize
-    statistics, for an env built with ``env_kwargs``: a goal env with ``goal``) as a
+    statistics, for an env built with ``env_kwargs``: a goal env with ``goal``, of the goal
+    task ``env_id``, whose keywords can change the observation's size) as a
     NormalizedPolicy; a file that is not one is a ValueError naming it.
 
     Both files are unpickled: SB3's zip holds cloudpickled entries (schedules, spaces) and
@@ -781,8 +790,10 @@ def load_policy(
             raise ValueError(f"{model_path}: not a loadable {what} ({_brief(e)})") from None
     vn = None
     if vecnormalize_path is not None:
-        env: VecEnv = (RollerRacerGoalVecEnv if goal else RollerRacerVecEnv)(
-            1, **(env_kwargs or {})
+        env: VecEnv = (
+            RollerRacerGoalVecEnv(1, env_id=env_id or "RollerRacerGoal-v0", **(env_kwargs or {}))
+            if goal
+            else RollerRacerVecEnv(1, **(env_kwargs or {}))
         )
         try:
             vn = VecNormalize.load(vecnormalize_path, env)

@@ -412,7 +412,13 @@ def load(folder: Path, which: str = "best") -> Loaded:
         raise UserError(f"{folder}: the agent's env: {e}") from None
     vn = str(agent.vecnormalize) if agent.vecnormalize else None
     policy = load_policy(
-        str(agent.model), vn, agent.cfg["algo"], env_kwargs, goal, backend_of(agent.cfg)
+        str(agent.model),
+        vn,
+        agent.cfg["algo"],
+        env_kwargs,
+        goal,
+        backend_of(agent.cfg),
+        env_id_of(agent.cfg),
     )
     return Loaded(policy, env_kwargs, agent.cfg, agent.model, agent.vecnormalize, agent)
 

@@ -209,6 +209,7 @@ def run_one(
     else:
         cfg = entry_config(task, entry, seed, overrides)
         env_kwargs = _check_config(cfg)
+        check_entry(task, entry, cfg)
         m = train(cfg, env_kwargs, run_dir, seed)
         history = m["evaluations"][:-1]  # the last is the final evaluation of the last model
         result |= {
@@ -526,14 +527,31 @@ def write_report(task: str, results: Path, report: Path) -> dict[str, Any]:
     return summary
 
 
+def check_entry(task: str, entry: str, cfg: dict[str, Any]) -> None:
+    """A UserError unless an sb3 entry's config trains on the task and its agent runs on it
+    exactly as registered (``tasks.check_agent``): a run never adds keywords to the task it
+    is scored on."""
+    from roller_racer.lab import agents
+
+    if agents.env_id_of(cfg) != task:
+        raise UserError(f"entry {entry} trains on {agents.env_id_of(cfg)}, not on {task}")
+    try:
+        tasks.check_agent(task, agents.env_kwargs_of(cfg), f"entry {entry}")
+    except ValueError as e:
+        raise UserError(str(e)) from None
+
+
 def check_entries(task: str, entries: list[str], overrides: str | None) -> None:
-    """Every entry's config loads and builds (a UserError otherwise), before any run."""
+    """Every entry's config loads and builds, and trains on the task as registered (a
+    UserError otherwise), before any run."""
     from roller_racer.lab.train import _check_config
 
     grid = record(task).grid
     for e in entries:
         if grid[e].kind == "sb3":
-            _check_config(entry_config(task, e, 0, overrides))
+            cfg = entry_config(task, e, 0, overrides)
+            _check_config(cfg)
+            check_entry(task, e, cfg)
         elif overrides:
             raise UserError(f"--set applies to the sb3 entries only, and {e} is {grid[e].kind}")
 

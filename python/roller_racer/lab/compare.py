@@ -31,7 +31,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, analysis, files
+from roller_racer import BangBangFeedback, NSharpGait, RollerRacerEnv, analysis, files, tasks
 from roller_racer.gaits import TabulatedGait  # noqa: E402
 from roller_racer.lab import agents, robustness
 from roller_racer.lab.cli import UserError, output_dir, parse_dataclass  # noqa: E402
@@ -114,6 +114,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise UserError(f"--robustness-spread must be in [0, 1), got {args.robustness_spread}")
     loaded = agents.load(run_dir, args.which)
     learned, env_kwargs, cfg, model_path = loaded[:4]
+    if args.export:  # the zoo's layout files an agent under the id it runs on as registered
+        try:
+            tasks.check_agent(agents.env_id_of(cfg), agents.env_kwargs_of(cfg), str(run_dir))
+        except ValueError as e:
+            raise UserError(f"--export: {e}") from None
     env = RollerRacerEnv(**env_kwargs)  # agents.load has checked its keywords
     out.mkdir(parents=True, exist_ok=True)
     dt = env.dt

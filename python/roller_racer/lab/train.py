@@ -513,7 +513,7 @@ def task_vec_env(env_id: str, num_envs: int, **kwargs: Any) -> VecEnv:
     """The SB3 VecEnv of a task: ``RollerRacerVecEnv``, or for a goal task (``GOAL_TASKS``)
     ``RollerRacerGoalVecEnv``, whose observations are Dicts."""
     if env_id in GOAL_TASKS:
-        return RollerRacerGoalVecEnv(num_envs, **kwargs)
+        return RollerRacerGoalVecEnv(num_envs, env_id=env_id, **kwargs)
     return RollerRacerVecEnv(num_envs, env_id=env_id, **kwargs)
 
 
