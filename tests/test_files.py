@@ -159,3 +159,38 @@ def test_a_training_run_into_a_folder_in_use_is_refused_before_it_trains(tmp_pat
     finally:
         sleeper.kill()
         sleeper.wait(timeout=30)
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["teacher", "--teacher-episodes", "64", "--num-envs", "32", "--student-vehicles", "30"],
+        ["adaptive", "--vehicles", "30"],
+    ],
+    ids=lambda c: c[0],
+)
+def test_the_teacher_and_the_adaptive_stroke_hold_their_agents_folder(tmp_path, capsys, command):
+    """``roller-racer teacher OUT`` and ``adaptive OUT`` write an agent's folder as ``train``
+    writes its run folder: one held by another live process is exit status 2 and one line
+    naming the holder, before anything is trained or written."""
+    from roller_racer.lab import cli
+
+    out = tmp_path / "agent"
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        out.mkdir()
+        holder = {
+            "pid": sleeper.pid,
+            "host": __import__("socket").gethostname(),
+            "command": f"roller-racer {command[0]} (another)",
+            "since": time.strftime("%Y-%m-%d %H:%M:%S"),
+        }
+        (out / files.LOCK_NAME).write_text(json.dumps(holder))
+        assert cli.main([command[0], str(out), *command[1:]]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1
+        assert f"in use by process {sleeper.pid}" in err and "(another)" in err
+        assert sorted(p.name for p in out.iterdir()) == [files.LOCK_NAME]  # nothing written
+    finally:
+        sleeper.kill()
+        sleeper.wait(timeout=30)

@@ -505,6 +505,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise UserError(f"--vehicles must be >= 10, got {args.vehicles}")
     torch.set_num_threads(args.torch_threads)
     out = output_dir(args.out, "out")
+    with files.FolderLock(out, "the agent's folder"):  # one writer of the folder at a time
+        return _train(args, out)
+
+
+def _train(args: Args, out: Path) -> dict[str, Any]:
+    """``main``'s training, into the agent's folder ``out`` (held by ``main``)."""
     env_kwargs: dict[str, Any] = {"action_mode": "velocity"}
     t0 = time.perf_counter()
     print(
