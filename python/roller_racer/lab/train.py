@@ -96,6 +96,10 @@ class Args:
     backend: str | None = None
     """sb3 (PyTorch) or sbx (JAX: SBX, the sbx extra; ppo, sac, td3, tqc and crossq);
     default: the config's backend, else sb3"""
+    resume: str | None = None
+    """continue the run in this folder from its last resume point (every checkpoint_every
+    env steps; roller_racer.lab.resume), with its own config: the options that choose a
+    config go unset"""
 
 
 class LinearSchedule:
@@ -732,6 +736,8 @@ def _check_config(cfg: dict[str, Any]) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> Path:
     args = parse_dataclass(Args, argv, __doc__)
+    if args.resume is not None:
+        return _resume(args)
     cfg = load_config(args)
     output_dir(args.runs_dir, "--runs-dir")
     env_kwargs = _check_config(cfg)
@@ -744,6 +750,48 @@ def main(argv: list[str] | None = None) -> Path:
     return run_dir
 
 
+#: the options of ``train`` that choose a config, which ``--resume`` takes from the run
+_CONFIG_OPTIONS = (
+    "algo",
+    "config",
+    "total_timesteps",
+    "num_envs",
+    "phase_clock",
+    "set",
+    "run_name",
+    "backend",
+)
+
+
+def _resume(args: Args) -> Path:
+    """``train --resume RUN_DIR``: the run's own config, trained on from its resume point."""
+    from roller_racer.lab import resume
+
+    given = [f"--{o.replace('_', '-')}" for o in _CONFIG_OPTIONS if getattr(args, o) is not None]
+    if given or args.seed != 0:
+        given += ["--seed"] if args.seed != 0 else []
+        raise UserError(f"--resume continues the run with its own config: drop {', '.join(given)}")
+    run_dir = Path(str(args.resume))
+    if not (run_dir / "config.yaml").is_file():
+        raise UserError(f"--resume: {run_dir} is not a run folder (no config.yaml)")
+    if (run_dir / "metrics.json").is_file():
+        raise UserError(f"--resume: {run_dir} is complete (its metrics.json is written)")
+    from roller_racer.lab.agents import read_config
+
+    cfg = read_config("", str(run_dir / "config.yaml"))
+    if backend_of(cfg) != "sb3":
+        raise UserError("--resume: a run of the sbx backend cannot be resumed (JAX's keys)")
+    try:
+        state = resume.read(run_dir)
+    except ValueError as e:
+        raise UserError(f"--resume: {e}") from None
+    env_kwargs = _check_config(cfg)
+    torch.set_num_threads(args.torch_threads)
+    print(f"Resuming {run_dir} at step {state['num_timesteps']}", flush=True)
+    train(cfg, env_kwargs, run_dir, int(cfg["seed"]), args.progress_bar, resume_from=state)
+    return run_dir
+
+
 def train(
     cfg: dict[str, Any],
     env_kwargs: dict[str, Any],
@@ -752,15 +800,20 @@ def train(
     progress_bar: bool = False,
     on_evaluation: Callable[[SteadySpeedEval], bool] | None = None,
     eval_seed: int | None = None,
+    resume_from: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One training run of a checked config (``_check_config``) into ``run_dir``; returns
     its metrics (also written to metrics.json). The evaluations reset their env with
     ``eval_seed`` (default: ``seed``). ``on_evaluation`` is called after every evaluation
     but the final one; when it returns False, training stops there. The run folder is held
     (``files.FolderLock``) while it trains: a second run into it is refused, naming this
-    one's process."""
+    one's process. Every ``checkpoint_every`` env steps it writes a resume point
+    (``roller_racer.lab.resume``), removed when the run completes; ``resume_from`` (a resume
+    point, ``resume.read``) continues the run from it."""
     with files.FolderLock(run_dir, "the run folder"):
-        return _train(cfg, env_kwargs, run_dir, seed, progress_bar, on_evaluation, eval_seed)
+        return _train(
+            cfg, env_kwargs, run_dir, seed, progress_bar, on_evaluation, eval_seed, resume_from
+        )
 
 
 def _train(
@@ -771,10 +824,14 @@ def _train(
     progress_bar: bool,
     on_evaluation: Callable[[SteadySpeedEval], bool] | None,
     eval_seed: int | None,
+    resume_from: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """``train``'s run, in the folder it holds."""
+    from roller_racer.lab import resume
+
     run_dir.mkdir(parents=True, exist_ok=True)
-    files.write_yaml(run_dir / "config.yaml", cfg)
+    if resume_from is None:
+        files.write_yaml(run_dir / "config.yaml", cfg)
     algo = cfg["algo"]
     gamma = cfg.get("hyperparams", {}).get("gamma", 0.99)
     # the env's own time (kernel and SB3 interface), for its share of the wall time
@@ -801,7 +858,11 @@ def _train(
         from roller_racer.jax_policies import jax_compilation_cache
 
         cache = jax_compilation_cache()
-    model = make_model(cfg, stacked(venv, cfg), run_dir, seed)
+    if resume_from is None:
+        model = make_model(cfg, stacked(venv, cfg), run_dir, seed)
+    else:
+        cls = algorithm_class(cfg["algo"], backend_of(cfg))
+        model = resume.restore_model(cls, resume_from, stacked(venv, cfg))
     ev = cfg.get("eval", {})
     # evaluations drive the nominal vehicle: a randomised training env is evaluated without
     # its randomisation (`roller-racer robustness` measures the spread)
@@ -829,12 +890,17 @@ def _train(
         flush=True,
     )
     learner = LearnerTimer()
+    points = resume.ResumePoints(run_dir, int(cfg.get("checkpoint_every", 100_000)), evaluator)
+    steps = [evaluator, checkpoints, learner, points]
+    if resume_from is not None:
+        steps.append(resume.Resumed(resume_from, evaluator))
     t0 = time.perf_counter()
     model.learn(
-        cfg["total_timesteps"],
-        callback=CallbackList([evaluator, checkpoints, learner]),
+        cfg["total_timesteps"] - model.num_timesteps,
+        callback=CallbackList(steps),
         progress_bar=progress_bar,
         tb_log_name=algo,
+        reset_num_timesteps=resume_from is None,
     )
     train_seconds = time.perf_counter() - t0
     learn_seconds = train_seconds - evaluator.eval_seconds
@@ -872,6 +938,7 @@ def _train(
         "evaluations": evaluator.history,
     }
     files.write_json(run_dir / "metrics.json", metrics, indent=2)
+    (run_dir / resume.RESUME_FILE).unlink(missing_ok=True)  # complete: nothing to resume
     print(
         f"The env took {timing['env_seconds']:.1f} s = "
         f"{100 * timing['env_share_of_training']:.1f}% of the {learn_seconds:.0f} s of "
