@@ -54,7 +54,7 @@ TINY = tasks.Task(
             1,
             512,
             "total_timesteps=1024,num_envs=2,hyperparams.n_steps=256,hyperparams.batch_size=64,"
-            "eval.seconds=4,eval.tail=2",
+            "eval.seconds=4,eval.tail=2,checkpoint_every=512",
         )
     },
 )
@@ -138,3 +138,40 @@ def test_a_record_runs_through_the_benchmark_and_robustness(tiny, tmp_path):
     assert res["spread"] == tiny.kwargs["domain_randomization"] and res["vehicles"] == 3
     with pytest.raises(UserError, match="--task must be one of"):  # one it does not know
         benchmark.main(["--task", "RollerRacerTiny-v9", "--report-only"])
+
+
+def test_a_benchmark_run_cut_off_resumes_from_its_last_point(tiny, tmp_path, capsys):
+    """A run of the grid cut off after its resume point (here by an error at its second
+    evaluation) is resumed by the benchmark's next attempt, not trained again: it ends with
+    the parameters of a run never cut off, to the bit, and scores alike (issue #58)."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from roller_racer.lab import benchmark_task as bt
+    from roller_racer.lab import resume
+    from roller_racer.lab.train import _check_config, train
+
+    whole = bt.run_one("ppo", 0, str(tmp_path / "a"), str(tmp_path / "runs_a"), None, ID)
+    cfg = bt.entry_config(ID, "ppo", 0)
+    run_dir = tmp_path / "runs_b" / "ppo" / "seed_0"
+
+    def cut(evaluator) -> bool:
+        if evaluator.num_timesteps >= 1024:
+            raise RuntimeError("cut off")
+        return True
+
+    with pytest.raises(RuntimeError, match="cut off"):
+        train(cfg, _check_config(cfg), run_dir, 0, on_evaluation=cut)
+    assert (run_dir / resume.RESUME_FILE).is_file() and not (run_dir / "metrics.json").exists()
+    capsys.readouterr()
+    again = bt.run_one("ppo", 0, str(tmp_path / "b"), str(tmp_path / "runs_b"), None, ID)
+    assert "cut off at step 512: resumed" in capsys.readouterr().out
+    a = PPO.load(tmp_path / "runs_a" / "ppo" / "seed_0" / "model.zip", device="cpu")
+    b = PPO.load(run_dir / "model.zip", device="cpu")
+    for k, v in a.policy.state_dict().items():
+        assert torch.equal(v, b.policy.state_dict()[k]), k
+    ra, rb = json.loads(whole.read_text()), json.loads(again.read_text())
+    assert ra["scores"] == rb["scores"]
+    assert [e["timesteps"] for e in ra["evaluations"]] == [
+        e["timesteps"] for e in rb["evaluations"]
+    ]

@@ -431,7 +431,10 @@ def run_one(
     env_kwargs = _check_config(cfg)
     kx = bound_of(env_kwargs)
     run_dir = Path(runs_dir) / entry / f"seed_{seed}"
-    m = train(cfg, env_kwargs, run_dir, seed, eval_seed=EVAL_SEED_OFFSET + seed)
+    from roller_racer.lab import resume
+
+    point = resume.cut_off(run_dir, cfg)  # a run a kill cut off resumes from its last point
+    m = train(cfg, env_kwargs, run_dir, seed, eval_seed=EVAL_SEED_OFFSET + seed, resume_from=point)
     scored = [{**e, "score": e["steady_speed"] / kx} for e in m["evaluations"]]
     history = scored[:-1]  # the last is the final evaluation of the last model
     result = {

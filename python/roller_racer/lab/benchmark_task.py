@@ -207,10 +207,13 @@ def run_one(
         }
         policy, measured = agents.load(run_dir)[:2]
     else:
+        from roller_racer.lab import resume
+
         cfg = entry_config(task, entry, seed, overrides)
         env_kwargs = _check_config(cfg)
         check_entry(task, entry, cfg)
-        m = train(cfg, env_kwargs, run_dir, seed)
+        # a run of this entry that a kill cut off resumes from its last resume point
+        m = train(cfg, env_kwargs, run_dir, seed, resume_from=resume.cut_off(run_dir, cfg))
         history = m["evaluations"][:-1]  # the last is the final evaluation of the last model
         result |= {
             "algo": cfg["algo"],

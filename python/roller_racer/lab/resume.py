@@ -192,6 +192,30 @@ def read(run_dir: Path) -> dict[str, Any]:
         return dict(pickle.load(f))
 
 
+def cut_off(run_dir: Path, cfg: dict[str, Any]) -> dict[str, Any] | None:
+    """The resume point of a run in ``run_dir`` that was cut off (a point, no metrics.json)
+    and trained the config ``cfg`` on the sb3 backend; None where there is none, or the
+    folder's run trained another config (said on stdout: that run starts afresh). The
+    benchmarks train a run with this: a grid killed in the middle of a run resumes it."""
+    import yaml
+
+    run_dir = Path(run_dir)
+    if not (run_dir / RESUME_FILE).is_file() or (run_dir / "metrics.json").is_file():
+        return None
+    if (cfg.get("backend") or "sb3") != "sb3":  # (the sbx backend is not resumed)
+        return None
+    try:
+        theirs = yaml.safe_load((run_dir / "config.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        theirs = None
+    if theirs != yaml.safe_load(yaml.safe_dump(cfg)):
+        print(f"{run_dir}: cut off, but with another config: trained afresh", flush=True)
+        return None
+    state = read(run_dir)
+    print(f"{run_dir}: cut off at step {state['num_timesteps']}: resumed", flush=True)
+    return state
+
+
 def restore_model(cls: Any, state: dict[str, Any], venv: VecEnv) -> Any:
     """The model of a resume point, on ``venv`` (the training env built again), with its
     replay buffer and ``venv``'s layers as they were."""
