@@ -77,6 +77,7 @@ def tally(policy, kw: dict, seeds: list[int], steps: int, tail: int, noise: floa
     n = len(seeds)
     env = RollerRacerVectorEnv(n, max_episode_steps=None, **kw)
     obs, info = env.reset(seed=seeds)
+    assert env.dt == 0.02  # (steps counted at the tasks' dt)
     vehicles = [env.env_params(i) for i in range(n)]
     rng = np.random.default_rng(0)
     clean = len(set(seeds))
@@ -195,35 +196,12 @@ def test_the_random_task_has_committed_agents():
 
 
 def drive_copies(policy, kw: dict, n: int, copies: int, noise: float = 1e-6) -> np.ndarray:
-    """The score's speed (typed in from docs/tasks.md: the displacement of P over the last
-    100 s of 300 s from rest, projected on the plain mean of psi over those steps, per
-    second) of ``copies`` runs of vehicles 0..n-1 in one vector env: the first copy as it
-    is, the others with relative noise on their observations."""
-    from roller_racer import RollerRacerVectorEnv
-
-    env = RollerRacerVectorEnv(n * copies, domain_randomization=0.1, max_episode_steps=None, **kw)
-    obs, info = env.reset(seed=list(range(n)) * copies)
-    rng = np.random.default_rng(0)
-    steps, tail = 15000, 5000
-    assert env.dt == 0.02
-    state, start = None, np.ones(n * copies, dtype=bool)
-    psi = np.zeros(n * copies)
-    for k in range(1, steps + 1):
-        scale = 1 + noise * rng.standard_normal(obs.shape)
-        scale[:n] = 1.0
-        act, state = policy.predict(
-            (obs * scale).astype(np.float32), state=state, episode_start=start, deterministic=True
-        )
-        start[:] = False
-        obs, _, terminated, _, info = env.step(np.asarray(act, dtype=np.float32))
-        assert not terminated.any()
-        if k == steps - tail:
-            x0, y0 = info["x"].copy(), info["y"].copy()
-        elif k > steps - tail:
-            psi += [env.state_dict(i)["psi"] for i in range(n * copies)]
-    heading = psi / tail
-    d = (info["x"] - x0) * np.cos(heading) + (info["y"] - y0) * np.sin(heading)
-    return (d / (tail * env.dt)).reshape(copies, n)
+    """The score's speed (``tally``: the last 100 s of 300 s from rest) of ``copies`` runs of
+    vehicles 0..n-1 within +-10% in one vector env: the first copy as it is, the others with
+    relative noise on their observations."""
+    seeds = list(range(n)) * copies
+    speed, _ = tally(policy, kw | {"domain_randomization": 0.1}, seeds, 15000, 5000, noise)
+    return speed.reshape(copies, n)
 
 
 @pytest.mark.parametrize("agent", random_task_agents(), ids=lambda p: p.parent.name)

@@ -34,7 +34,6 @@ Needs the ``train`` and ``benchmark`` extras.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import json
 import os
@@ -885,34 +884,6 @@ def _held(results: Path) -> files.FolderLock:
     return files.FolderLock(results, "the benchmark's results folder")
 
 
-class _OnRecord:
-    """``benchmark_task``'s functions bound to one task (what ``_main_task`` calls)."""
-
-    def __init__(self, task: str) -> None:
-        from roller_racer.lab import benchmark_task as bt
-
-        self.task, self.bt = task, bt
-        self.GRID = bt.record(task).grid
-        self.RESULTS, self.REPORT = bt.results_dir(task), bt.report_path(task)
-
-    def check_entries(self, entries: list[str], overrides: str | None) -> None:
-        self.bt.check_entries(self.task, entries, overrides)
-
-    def measure_references(self, results: Path) -> list[Path]:
-        return self.bt.measure_references(self.task, results)
-
-    def run_grid(self, *args: Any) -> None:
-        self.bt.run_grid(self.task, *args)
-
-    def write_report(self, results: Path, report: Path) -> dict[str, Any]:
-        return self.bt.write_report(self.task, results, report)
-
-
-def _task_module(task: str) -> Any:
-    """The benchmark of a task other than RollerRacer-v0: ``benchmark_task`` on its record."""
-    return _OnRecord(task)
-
-
 def _main_nominal(args: Args) -> dict[str, Any]:
     """The benchmark on RollerRacer-v0 (this module's grid)."""
     args.results = args.results or str(RESULTS)
@@ -1011,7 +982,10 @@ def _main_nominal(args: Args) -> dict[str, Any]:
 
 def _main_task(args: Args) -> dict[str, Any]:
     """The benchmark on a task whose record has a grid (``roller_racer.lab.benchmark_task``)."""
-    br = _task_module(args.task)
+    from roller_racer.lab import benchmark_task as bt
+
+    task = args.task
+    grid = bt.record(task).grid
 
     if args.ray_address and not args.report_only:
         from roller_racer.lab.grid import check_ray_address
@@ -1022,36 +996,30 @@ def _main_task(args: Args) -> dict[str, Any]:
             f"--robustness-only and --robustness-vehicles are RollerRacer-v0's: {args.task} "
             "scores every run on its held-out vehicles"
         )
-    entries = [a.strip() for a in (args.algos or ",".join(br.GRID)).split(",") if a.strip()]
-    unknown = [e for e in entries if e not in br.GRID]
+    entries = [a.strip() for a in (args.algos or ",".join(grid)).split(",") if a.strip()]
+    unknown = [e for e in entries if e not in grid]
     if unknown:
         raise UserError(
-            f"--algos: unknown {', '.join(unknown)} (the grid of {args.task}: {', '.join(br.GRID)})"
+            f"--algos: unknown {', '.join(unknown)} (the grid of {task}: {', '.join(grid)})"
         )
     chosen = _seeds(args.seeds) if args.seeds else None
-    results = Path(args.results or br.RESULTS)
-    runs_dir = args.runs_dir or f"runs/benchmark/{args.task}"
-    report = Path(args.report or br.REPORT)
+    results = Path(args.results or bt.results_dir(task))
+    runs_dir = args.runs_dir or f"runs/benchmark/{task}"
+    report = Path(args.report or bt.report_path(task))
     if not args.report_only:
         output_dir(results, "--results")
         output_dir(runs_dir, "--runs-dir")
     output_file(report, "--report")
-    if not args.report_only:
-        br.check_entries(entries, args.set)
-    with contextlib.nullcontext() if args.report_only else _held(results):
-        _run_task(args, br, entries, chosen, results, runs_dir)
-    return br.write_report(results, report)
-
-
-def _run_task(
-    args: Args, br: Any, entries: list[str], chosen: list[int] | None, results: Path, runs_dir: str
-) -> None:
-    """The references and runs of a task's grid (``_main_task``), unless --report-only."""
-    if not args.report_only:
+    if args.report_only:
+        return bt.write_report(task, results, report)
+    bt.check_entries(task, entries, args.set)
+    with _held(results):
         if args.references:
-            for path in br.measure_references(results):
+            for path in bt.measure_references(task, results):
                 if args.commit:
-                    _commit(path, f"benchmark {args.task}: reference {path.stem}")
-        br.run_grid(
-            entries, chosen, results, runs_dir, args.set, args.commit, args.jobs, args.ray_address
-        )
+                    _commit(path, f"benchmark {task}: reference {path.stem}")
+        bt.run_grid(
+            task, entries, chosen, results, runs_dir, args.set, args.commit, args.jobs,
+            args.ray_address,
+        )  # fmt: skip
+    return bt.write_report(task, results, report)

@@ -174,7 +174,6 @@ class ResumePoints(BaseCallback):
             "rng": _rng(),
             "noise": _noise(model),
             "evaluator": _evaluator_state(self.evaluator),
-            "next_point": self._next,
         }
         with open(path, "wb") as f:
             pickle.dump(state, f, protocol=pickle.HIGHEST_PROTOCOL)

@@ -768,8 +768,8 @@ def _resume(args: Args) -> Path:
     from roller_racer.lab import resume
 
     given = [f"--{o.replace('_', '-')}" for o in _CONFIG_OPTIONS if getattr(args, o) is not None]
-    if given or args.seed != 0:
-        given += ["--seed"] if args.seed != 0 else []
+    given += ["--seed"] if args.seed != 0 else []
+    if given:
         raise UserError(f"--resume continues the run with its own config: drop {', '.join(given)}")
     run_dir = Path(str(args.resume))
     if not (run_dir / "config.yaml").is_file():
