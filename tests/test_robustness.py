@@ -213,6 +213,27 @@ def test_drive_measures_what_a_single_env_rollout_measures():
     assert batch["heading_drift"][3] == pytest.approx(run["psi"][-1] - run["psi"][-1 - k])
 
 
+def test_the_kernels_score_measures_a_tail_as_long_as_the_run_on_a_vehicle_with_no_bound():
+    """``drive`` reads the kernel's score; with the tail the whole run (its measurement
+    starts at the reset) and on a vehicle whose every stroke goes backwards (its bound is
+    negative, where the kernel's score over the vehicle's own bound is NaN) it is still the
+    forward progress of the positions, as the oracle computes it from a single env's
+    rollout; the bound of each drawn vehicle is its best stroke's closed form."""
+    policy = StrokeGait(0.8, 10.0, 120.0)
+    bounds, nominal = rb.vehicle_bounds(0.1, 3, seed=0)
+    params = rb.draw(0.1, 3, seed=0)
+    want = [analysis.optimal_stroke(p)["speed"] for p in params]
+    np.testing.assert_allclose(bounds, want, rtol=1e-12)
+    assert nominal == pytest.approx(analysis.optimal_stroke(None)["speed"], rel=1e-12)
+    assert bounds[2] < 0  # reset seed 2 draws a vehicle with no forward stroke
+    batch = rb.drive(policy, 0.1, 3, seed=0, seconds=4.0, tail=4.0)
+    for i in range(3):
+        run = analysis.rollout(policy, 4.0, {"domain_randomization": 0.1}, seed=i)
+        psi = run["psi"][1:].mean()
+        dx, dy = run["x"][-1] - run["x"][0], run["y"][-1] - run["y"][0]
+        assert batch["speed"][i] == pytest.approx((dx * np.cos(psi) + dy * np.sin(psi)) / 4.0)
+
+
 def test_each_vehicles_own_stroke_reaches_its_bound():
     """Each vehicle's best stroke, driven by StrokeGait's tracking in the env, against the
     closed-form bound of the exact stroke. Nothing here is learned: the scores are the

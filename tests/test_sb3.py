@@ -175,16 +175,17 @@ def test_normalized_policy_predicts_what_sb3s_predict_does(algo, kwargs):
 def test_bound_reward_scale_divides_each_envs_reward_by_its_own_vehicles_bound():
     """Two identical randomised VecEnvs, one wrapped: each step's reward is the raw one over
     the bound of the vehicle that step ran on (asked of the raw env before the step, so an
-    episode's last step keeps the old vehicle and the next one has the new)."""
+    episode's last step keeps the old vehicle and the next one has the new): the speed of
+    its best stroke, solved here from the vehicle's parameters."""
     from roller_racer.analysis import optimal_stroke
     from roller_racer.sb3 import BoundRewardScale
 
-    kw = dict(num_envs=3, seed=5, domain_randomization=0.2, max_episode_steps=40)
+    kw = dict(num_envs=3, seed=5, domain_randomization=0.2, max_episode_steps=40, score_from=0.2)
     raw, scaled = RollerRacerVecEnv(**kw), BoundRewardScale(RollerRacerVecEnv(**kw), floor=0.3)
     raw.reset(), scaled.reset()
 
     def bound(p):
-        return max(optimal_stroke(p, None, 1e-4)["reward_rate"], 0.3)
+        return max(optimal_stroke(p, None, 0.0)["speed"], 0.3)
 
     vehicles = [raw.env_params(i) for i in range(3)]
     bounds = [bound(p) for p in vehicles]
@@ -207,14 +208,17 @@ def test_bound_reward_scale_divides_each_envs_reward_by_its_own_vehicles_bound()
 def test_bound_reward_scale_floors_the_bound_and_refuses_bad_input():
     from roller_racer.sb3 import BoundRewardScale
 
-    raw, big = RollerRacerVecEnv(2, seed=1), BoundRewardScale(RollerRacerVecEnv(2, seed=1), 100)
+    kw = dict(seed=1, min_bound=0.1)
+    raw, big = RollerRacerVecEnv(2, **kw), BoundRewardScale(RollerRacerVecEnv(2, **kw), 100)
     raw.reset(), big.reset()
     for k in range(30):
         r, s = raw.step(actions(k, 2))[1], big.step(actions(k, 2))[1]
         np.testing.assert_array_equal(s, (r.astype(np.float64) / 100.0).astype(np.float32))
     for floor in (0, -1.0, float("nan"), True, "x"):
         with pytest.raises(ValueError, match=r"floor \(m/s\) must be (finite and > 0|a real)"):
-            BoundRewardScale(RollerRacerVecEnv(1), floor)  # type: ignore[arg-type]
+            BoundRewardScale(RollerRacerVecEnv(1, min_bound=0.1), floor)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="divides by the bound the env measures: set score_from"):
+        BoundRewardScale(RollerRacerVecEnv(1, domain_randomization=0.1))
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     with pytest.raises(TypeError, match="RollerRacerEnvs, not DummyVecEnv"):
@@ -230,7 +234,7 @@ def test_bound_reward_scale_reads_the_vehicles_of_single_envs_as_of_its_own_vec_
 
     from roller_racer.sb3 import BoundRewardScale
 
-    dr = dict(domain_randomization=0.1)
+    dr = dict(domain_randomization=0.1, min_bound=0.1)
     native = BoundRewardScale(RollerRacerVecEnv(2, seed=3, **dr))
     dummy = BoundRewardScale(DummyVecEnv([lambda: RollerRacerEnv(**dr) for _ in range(2)]))
     dummy.seed(3)

@@ -104,7 +104,8 @@ def test_robustness_selection_keeps_the_model_with_the_best_score_on_vehicles(tm
             "--set",
             "hyperparams.n_steps=512,hyperparams.batch_size=256,env.domain_randomization=0.1,"
             "eval.every=1024,eval.seconds=20,eval.tail=10,eval.robustness.spread=0.1,"
-            "eval.robustness.vehicles=3,eval.select=robustness.mean,reward_per_bound.floor=0.3",
+            "eval.robustness.vehicles=3,eval.select=robustness.mean,reward_per_bound.floor=0.3,"
+            "env.min_bound=0.1",
         ],
     )
     metrics = json.loads((run / "metrics.json").read_text())
@@ -114,7 +115,7 @@ def test_robustness_selection_keeps_the_model_with_the_best_score_on_vehicles(tm
     assert all(h["robustness"]["n"] <= 3 for h in history)
     assert metrics["best_score"] == max(m for m in means if m == m)
     best = load_policy(str(run / "best_model.zip"), str(run / "best_vecnormalize.pkl"), "ppo")
-    env_kwargs = {"domain_randomization": None}
+    env_kwargs = {"domain_randomization": None, "min_bound": 0.1}  # the run's env's, as it saw it
     rob = robustness.evaluate(
         {"best": best},
         0.1,

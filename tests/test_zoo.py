@@ -304,7 +304,7 @@ def test_a_per_bound_config_becomes_the_zoos_vec_env_wrapper():
     cfg = yaml.safe_load((ROOT / "training" / "configs" / "ppo_robust.yaml").read_text())
     entry = agents.zoo_hyperparams(cfg)
     wrap = get_wrapper_class(entry, "vec_env_wrapper")
-    spec = gym.spec("RollerRacer-v0")
+    spec = gym.spec(cfg["env_id"])
     venv = wrap(make_vec_env(lambda **k: spec.make(**k), n_envs=2, vec_env_cls=native_vec_env))
     assert isinstance(venv, BoundRewardScale) and venv.floor == cfg["reward_per_bound"]["floor"]
     assert isinstance(venv.unwrapped, RollerRacerVecEnv)

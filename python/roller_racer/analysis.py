@@ -291,10 +291,13 @@ def best_strokes(
 
 
 def bound_of(env_kwargs: dict[str, Any]) -> float:
-    """The optimal-control bound's k_x of an env configuration: the kernel's closed form
-    (the best stroke gait; the collocation over every gait agrees with it, docs/optimal.md)."""
+    """The optimal-control bound's k_x (m/s) of an env configuration's own vehicle (its
+    ``params``, not the vehicles a randomisation draws around them): the kernel's
+    ``info["bound"]``, the speed of the best stroke gait (or of the best waisted stroke, with
+    ``bound_gait="waisted"``; the collocation over every gait agrees with it,
+    docs/optimal.md)."""
     from roller_racer.env import RollerRacerEnv
 
-    env = RollerRacerEnv(**env_kwargs)
-    s = optimal_stroke(env.params, env.limits, 0.0, env_kwargs.get("dynamics", "derived"))
-    return float(s["speed"])
+    drop = ("domain_randomization", "min_bound", "render_mode", "score_from")
+    kw = {k: v for k, v in env_kwargs.items() if k not in drop}
+    return float(RollerRacerEnv(**kw, score_from=0.0).reset(seed=0)[1]["bound"])

@@ -502,57 +502,57 @@ class TimedVecEnv(VecEnvWrapper):
 
 
 class BoundRewardScale(VecEnvWrapper):
-    """Divides each env's reward by its vehicle's own bound: the best stroke's reward rate
-    (``analysis.optimal_stroke`` with the env's limits, dynamics and control cost), floored
-    at ``floor`` m/s. Under domain randomisation the vehicles' bounds range over an order of
-    magnitude (0.2-6.4 m/s at +-10%); in these units every vehicle's return says how close
-    to its own best the policy drives it, so the slow vehicles weigh as much as the fast
-    ones. The training objective is then the mean score that ``roller-racer robustness``
-    reports. The bound is solved at every reset, for the vehicle the reset drew (about
-    0.1 s); with the same-step autoreset, the step that ends an episode is still divided by
-    the old vehicle's bound. A training device: the policy does not see the bound."""
+    """Divides each env's reward by its vehicle's own bound: the kernel's ``info["bound"]``,
+    what the env's score divides by (the speed of the vehicle's best stroke, or of its best
+    waisted stroke with ``bound_gait="waisted"``), floored at ``floor`` m/s. Under domain
+    randomisation the vehicles' bounds range over an order of magnitude (0.2-6.4 m/s at
+    +-10%); in these units every vehicle's return says how close to its own best the policy
+    drives it, so the slow vehicles weigh as much as the fast ones, and the reward rate is
+    the score's (less the control cost). The env must measure its bound (``score_from`` or
+    ``min_bound`` set, as on every scored task). The kernel measures it at each reset, for
+    the vehicle the reset drew; with the same-step autoreset, the step that ends an episode
+    is still divided by the old vehicle's bound. A training device: the policy does not see
+    the bound."""
 
     def __init__(self, venv: VecEnv, floor: float = 0.3) -> None:
         super().__init__(venv)
         self.floor = check_real(floor, "floor (m/s)", 0.0, low_open=True)
         base = venv.unwrapped
         if isinstance(base, RollerRacerVecEnv):
-            self._vehicle: Callable[[int], dict[str, float]] = base.env_params
-            cfg, limits = base.env_kwargs, base.limits
+            batches = [base._batch]
         elif isinstance(base, DummyVecEnv) and all(
             isinstance(e.unwrapped, RollerRacerEnv) for e in base.envs
         ):  # make_vec_env's default, as rl-zoo3's enjoy builds it
-            singles: list[Any] = [e.unwrapped for e in base.envs]
-            self._vehicle = lambda i: singles[i]._batch.core.env_params(0)
-            cfg, limits = singles[0]._init_kwargs, singles[0].limits
+            batches = [e.unwrapped._batch for e in base.envs]  # type: ignore[attr-defined]
         else:
             raise TypeError(
                 "BoundRewardScale wraps a RollerRacerVecEnv or a DummyVecEnv of "
                 f"RollerRacerEnvs, not {type(base).__name__}"
             )
-        self.limits = limits
-        self.dynamics, self.ctrl_cost_weight = cfg["dynamics"], cfg["ctrl_cost_weight"]
+        if not all(b.measures_bound for b in batches):
+            raise ValueError(
+                "BoundRewardScale divides by the bound the env measures: set score_from or "
+                "min_bound (as the scored tasks, RollerRacerRandom-v1 among them, do)"
+            )
+        self._batches = batches
         self.bound = np.ones(self.num_envs)
 
-    def _refresh(self, index: int) -> None:
-        from roller_racer.analysis import optimal_stroke
-
-        best = optimal_stroke(
-            self._vehicle(index), self.limits, self.ctrl_cost_weight, self.dynamics
-        )
-        self.bound[index] = max(best["reward_rate"], self.floor)
+    def _bounds(self) -> np.ndarray:
+        """Each env's bound now (the kernel's, as its info reports it)."""
+        if len(self._batches) == 1:
+            return np.asarray(self._batches[0].core.bounds())
+        return np.array([b.core.bounds()[0] for b in self._batches])
 
     def reset(self) -> VecEnvObs:
         obs = self.venv.reset()
-        for i in range(self.num_envs):
-            self._refresh(i)
+        self.bound = np.maximum(self._bounds(), self.floor)
         return obs
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, reward, done, infos = self.venv.step_wait()
         reward = (reward / self.bound).astype(reward.dtype)  # the env's float32 rewards
-        for i in np.flatnonzero(done):
-            self._refresh(int(i))
+        if done.any():  # the new vehicles' bounds
+            self.bound[done] = np.maximum(self._bounds()[done], self.floor)
         return obs, reward, done, infos
 
 

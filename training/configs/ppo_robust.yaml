@@ -2,6 +2,9 @@
 # 20 s reward axis) with each env's reward over its own vehicle's bound, and the model kept
 # by the 10th percentile of its scores on 32 vehicles (reset seeds 100000..; the reported
 # vehicles are 0..63). Run: roller-racer train --config training/configs/ppo_robust.yaml
+# The task is the id its agent runs on (training/agents/robust10_bound/ppo/...): its env
+# measures each vehicle's bound, which the reward is divided by.
+env_id: RollerRacerRandomSteadyAxis-v0
 algo: ppo
 total_timesteps: 600000
 num_envs: 16

@@ -41,7 +41,7 @@ def collocation_bounds(env_kwargs: dict[str, Any]) -> dict[str, Any]:
     data.setdefault("reported", {"spread": SPREAD, "vehicles": VEHICLES, "seed": SEED})
     rows: dict[str, Any] = data.setdefault("vehicles", {})
     params = robustness.draw(SPREAD, VEHICLES, SEED, env_kwargs)
-    strokes = robustness.bounds(params, env_kwargs)
+    strokes = analysis.best_strokes(params, env_kwargs)
     limits, dynamics = env_kwargs.get("limits"), env_kwargs.get("dynamics", "derived")
     for i, (p, s) in enumerate(zip(params, strokes, strict=True)):
         key = str(SEED + i)
