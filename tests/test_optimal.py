@@ -135,19 +135,16 @@ def test_bad_arguments_are_refused() -> None:
         analysis.optimal_stroke(ctrl_cost_weight=-1.0)
 
 
-def test_compare_falls_back_to_the_closed_form_without_casadi(monkeypatch) -> None:
+def test_compares_bound_is_the_kernels_and_its_gait_reaches_it() -> None:
+    """compare's optimal-control bound is the kernel's ``info["bound"]``: the closed form of
+    the best stroke (for the nominal vehicle and for narrower limits), which the collocation
+    over every gait confirms (``test_collocation_agrees_with_the_closed_form...``), and the
+    stroke it tracks reaches it in the env."""
     from roller_racer.lab import compare
-    from roller_racer.params import Limits
 
-    def no_casadi(*args, **kwargs):
-        raise ImportError("no casadi")
-
-    monkeypatch.setattr(analysis, "optimal_gait", no_casadi)
-    # compare solves collocation once per configuration in a process: an earlier test's
-    # compare run may have cached the default vehicle's optimum
-    compare._optimal_gait.cache_clear()
-    b = compare.optimal_bound(RacerParams(), Limits(), "derived")
-    assert b["method"].startswith("closed form")
-    assert b["kx_analytic"] == analysis.optimal_stroke()["speed"]
-    speed = analysis.steady_speed(b["policy"](0.02, "velocity"))
-    assert speed == pytest.approx(b["kx_analytic"], rel=2e-3)
+    for kw, limits in (({}, None), ({"limits": {"phid_max": 5.0}}, {"phid_max": 5.0})):
+        b = compare.optimal_bound(kw)
+        assert b["method"] == "the kernel's bound (best stroke gait)"
+        assert b["kx_analytic"] == analysis.optimal_stroke(None, limits)["speed"]
+        speed = analysis.steady_speed(b["policy"](0.02, "velocity"), env_kwargs=kw)
+        assert speed == pytest.approx(b["kx_analytic"], rel=2e-3)

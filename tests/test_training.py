@@ -135,8 +135,9 @@ def committed_agents() -> list[Path]:
 
 def perturbed_speeds(agent: Path, copies: int = 16, noise: float = 1e-6) -> np.ndarray:
     """The agent's steady speed (chord of P over the last 100 s of 300 s from rest) in
-    ``copies`` runs whose observations carry relative noise of ``noise`` (16 float32 ulps):
-    the spread rounding alone can make. One vector env, one batched forward pass a step."""
+    ``copies`` runs, the first as it is and the others with relative noise of ``noise`` on
+    their observations (16 float32 ulps): the spread rounding alone can make. One vector
+    env, one batched forward pass a step."""
     a = agents.locate(agent)
     env_kwargs = agents.measured_env_kwargs(a.cfg)
     policy = load_policy(str(a.model), str(a.vecnormalize), a.cfg["algo"], env_kwargs)
@@ -146,8 +147,10 @@ def perturbed_speeds(agent: Path, copies: int = 16, noise: float = 1e-6) -> np.n
     steps, tail = 300 * 50, 100 * 50
     assert venv.dt == 0.02
     xy = np.zeros((steps + 1, copies, 2))
+    scale = np.full((copies, 1), noise)
+    scale[0] = 0.0  # the first copy is the agent as it is
     for k in range(1, steps + 1):
-        noisy = obs * (1 + noise * rng.standard_normal(obs.shape)).astype(np.float32)
+        noisy = obs * (1 + scale * rng.standard_normal(obs.shape)).astype(np.float32)
         obs, _, _, infos = venv.step(policy.predict(noisy, deterministic=True)[0])
         xy[k] = [(i["x"], i["y"]) for i in infos]
     return np.linalg.norm(xy[-1] - xy[-1 - tail], axis=1) / (tail * venv.dt)
@@ -170,33 +173,30 @@ def test_a_committed_agents_recorded_steady_speed_is_what_it_does(agent):
         need("sb3_contrib")
     m = recorded["measurement"]
     assert (m["seconds"], m["tail"], m["seed"]) == (300, 100, 0)
-    a = agents.locate(agent)
-    env_kwargs = agents.measured_env_kwargs(a.cfg)
-    policy = load_policy(str(a.model), str(a.vecnormalize), a.cfg["algo"], env_kwargs)
-    steady = analysis.tail_speed(analysis.rollout(policy, 300.0, env_kwargs, 0), 100.0)
-    speeds = np.append(perturbed_speeds(agent), steady)
+    speeds = perturbed_speeds(agent, copies=17)
     lo, hi = speeds.min(), speeds.max()
     assert 0.99 * lo <= recorded["steady_speed"] <= 1.01 * hi, (recorded["steady_speed"], lo, hi)
 
 
 def test_compare_measures_the_chord_of_its_run_and_writes_its_report(tmp_path):
-    """compare on a committed agent: its steady speed is the chord of P over the last 100 s
-    of the rollout it saves, the same figure as ``analysis.rollout`` and ``tail_speed`` give
-    (what the test above checks of every agent), with the report, the GIF and the robustness
-    figures on the vehicles it was asked for."""
+    """compare on a committed agent: its steady speed is the chord of P over the tail of the
+    rollout it saves, the same figure as ``analysis.rollout`` and ``tail_speed`` give (what
+    the test above checks of every agent over 300 s, the last 100 s: here 60 s, the last
+    20 s), with the report, the GIF and the robustness figures on the vehicles it was asked
+    for."""
     agent = AGENTS / "ppo" / "RollerRacer-v0_1"
     argv = [str(agent), "--out", str(tmp_path), "--gif-seconds", "1", "--robustness-vehicles", "3"]
-    res = run_script("compare", argv)
+    res = run_script("compare", [*argv, "--seconds", "60", "--tail", "20"])
     run = np.load(tmp_path / "learned.npz")
     t, x, y = run["t"], run["x"], run["y"]
     k = int(round(res["tail"] / (t[1] - t[0])))
-    assert t[-1] == pytest.approx(res["seconds"]) and (res["seconds"], res["tail"]) == (300, 100)
+    assert t[-1] == pytest.approx(res["seconds"]) and (res["seconds"], res["tail"]) == (60, 20)
     chord = np.hypot(x[-1] - x[-1 - k], y[-1] - y[-1 - k]) / (t[-1] - t[-1 - k])
     assert res["learned"]["steady_speed"] == pytest.approx(chord, rel=1e-12)
     a = agents.locate(agent)
     env_kwargs = agents.measured_env_kwargs(a.cfg)
     policy = load_policy(str(a.model), str(a.vecnormalize), a.cfg["algo"], env_kwargs)
-    steady = analysis.tail_speed(analysis.rollout(policy, 300.0, env_kwargs, 0), 100.0)
+    steady = analysis.tail_speed(analysis.rollout(policy, 60.0, env_kwargs, 0), 20.0)
     assert res["learned"]["steady_speed"] == steady
     assert (tmp_path / "report.md").exists() and (tmp_path / "learned.gif").exists()
     rob = json.loads((tmp_path / "robustness.json").read_text())

@@ -281,7 +281,7 @@ def _measure_baselines(
         "scan": {f"{k:.3f}": v for k, v in scan.items()},
     }
     print(f"  bang-bang feedback: threshold {best_thr:.3f} rad: {bb_speed:.3f} m/s", flush=True)
-    bound = optimal_bound(params, limits, env_kwargs.get("dynamics", "derived"))
+    bound = optimal_bound(env_kwargs)
     oc_speed, runs["optimal_control"] = measure(bound["policy"](dt, mode))
     baselines["optimal_control"] = {k: v for k, v in bound.items() if k != "policy"} | {
         "steady_speed": oc_speed
@@ -294,34 +294,25 @@ def _measure_baselines(
     return baselines, runs
 
 
-@functools.lru_cache(maxsize=8)
-def _optimal_gait(params: Any, limits: Any, dynamics: str) -> Any:
-    """The collocation optimum, solved once per configuration in a process (about 12 s):
-    comparing several agents of one vehicle, in a notebook or the tests, shares it. The
-    parameters and limits are frozen dataclasses, so they key the cache."""
-    return analysis.optimal_gait(params, limits, dynamics)
-
-
-def optimal_bound(params: Any, limits: Any, dynamics: str) -> dict[str, Any]:
-    """The optimal-control bound of the env's configuration: the collocation optimum when
-    CasADi is installed, else the kernel's closed form (the best stroke gait)."""
-    try:
-        g = _optimal_gait(params, limits, dynamics)
-    except ImportError:
-        s = analysis.optimal_stroke(params, limits, 0.0, dynamics)
-        return {
-            "method": "closed form (best stroke gait; CasADi not installed)",
-            "kx_analytic": s["speed"],
-            "T": s["T"],
-            "binding": s["binding"],
-            "policy": lambda dt, mode: stroke_policy(s, limits, dt, mode),
-        }
+def optimal_bound(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The optimal-control bound of the env's configuration: the kernel's ``info["bound"]``
+    (``analysis.bound_of``: the best stroke gait, or the best waisted stroke with
+    ``bound_gait="waisted"``), what the tasks' scores divide by, with the best stroke as the
+    gait that is tracked. The collocation over every periodic gait (``roller-racer optimum``,
+    docs/optimal.md) agrees with it on the nominal vehicle."""
+    env = RollerRacerEnv(**env_kwargs)
+    limits, dynamics = env.limits, env_kwargs.get("dynamics", "derived")
+    s = analysis.optimal_stroke(env.params, limits, 0.0, dynamics)
     return {
-        "method": f"collocation, {g.mesh} intervals",
-        "kx_analytic": g.speed,
-        "T": g.period,
-        "binding": list(g.binding),
-        "policy": lambda dt, mode: g.policy(dt, mode),
+        "method": (
+            "the kernel's bound (best waisted stroke; the best stroke tracked)"
+            if env_kwargs.get("bound_gait") == "waisted"
+            else "the kernel's bound (best stroke gait)"
+        ),
+        "kx_analytic": analysis.bound_of(env_kwargs),
+        "T": s["T"],
+        "binding": s["binding"],
+        "policy": lambda dt, mode: stroke_policy(s, limits, dt, mode),
     }
 
 
@@ -535,7 +526,8 @@ def write_report(path: Path, res: dict[str, Any]) -> None:
         f"{res['tail']:g} s divided by {res['tail']:g} s.",
         "",
         f"The optimal-control bound (the fastest periodic gait any drive within the limits "
-        f"can make, `analysis.optimal_gait`) is k_x = {bound:.4f} m/s; the family (5) "
+        f'can make: the kernel\'s `info["bound"]`, which the collocation over every gait, '
+        f"`roller-racer optimum`, confirms) is k_x = {bound:.4f} m/s; the family (5) "
         "optimum's ratio is taken to its steady speed in the env.",
         "",
         "| policy | gait | steady speed (m/s) | ratio to the bound | ratio to the family (5) "
