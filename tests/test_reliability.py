@@ -245,6 +245,56 @@ def test_stepping_does_not_grow_resident_memory():
     assert _rss_kib() - start < 2048, "resident memory grew by more than 2 MiB"
 
 
+def test_resets_renders_and_set_state_leak_neither_memory_nor_file_descriptors():
+    """A benchmark's loop (issue #58, item 5): steps with, every tenth call, a reset with a
+    new seed, a render of every env or a get_state/set_state round trip; after a warm-up the
+    resident memory grows by less than 2 MiB and no file descriptor is left open."""
+    venv = RollerRacerVectorEnv(num_envs=64, max_episode_steps=200, render_mode="rgb_array")
+    venv.reset(seed=0)
+    a = np.zeros((64, 1), np.float32)
+
+    def run(calls: int, first: int) -> None:
+        for k in range(first, first + calls):
+            a[:] = 1.0 if (k // 25) % 2 == 0 else -1.0
+            venv.step(a)
+            if k % 10 == 9:
+                what = (k // 10) % 3
+                if what == 0:
+                    venv.reset(seed=k)
+                elif what == 1:
+                    assert len(venv.render()) == 64
+                else:
+                    venv.set_state(venv.get_state())
+
+    run(300, 0)  # warm-up: allocator pools, numpy caches, the renderer's buffers
+    start, fds = _rss_kib(), len(os.listdir("/proc/self/fd"))
+    run(3000, 300)
+    assert _rss_kib() - start < 2048, "resident memory grew by more than 2 MiB"
+    assert len(os.listdir("/proc/self/fd")) == fds
+
+
+def test_the_soak_command_samples_memory_and_descriptors_and_writes_its_figures(tmp_path):
+    import json
+
+    from roller_racer.lab import cli
+
+    out = tmp_path / "soak.json"
+    assert (
+        cli.main(["soak", "--steps", "20000", "--num-envs", "32", "--mix", "--json", str(out)]) == 0
+    )
+    res = json.loads(out.read_text())
+    calls = 20000 // 32
+    assert res["mix"] and res["env_steps"] == calls * 32 and res["num_envs"] == 32
+    steps = [x["steps"] for x in res["samples"]]
+    assert steps == [32 * k for k in range(calls // 100, calls + 1, calls // 100)]
+    assert all(x["fds"] >= 3 and x["rss_mib"] > 0 for x in res["samples"])
+    # the extrapolations are the last sample plus the fitted slope over what is left
+    fit = [x for x in res["samples"] if x["steps"] > 0.1 * calls * 32]
+    slope = np.polyfit([x["steps"] for x in fit], [x["fds"] for x in fit], 1)[0]
+    assert res["fds"]["end"] == fit[-1]["fds"]
+    assert res["fds"]["at_1e8_steps"] == pytest.approx(fit[-1]["fds"] + slope * (1e8 - calls * 32))
+
+
 # --- concurrency ---------------------------------------------------------------------------
 
 

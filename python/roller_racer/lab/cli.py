@@ -283,39 +283,102 @@ def _rss_mib() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+def _open_fds() -> int:
+    import os
+
+    return len(os.listdir("/proc/self/fd"))
+
+
 def _soak(args: argparse.Namespace) -> int:
-    """Steps a vector env for a fixed number of env steps, printing resident memory and
-    checking the invariants (|phi| <= phi_max, finite observations) as it goes."""
+    """Steps a vector env (auto-resetting at its 1000-step episodes) for a fixed number of
+    env steps, checking the invariants (|phi| <= phi_max, finite observations) at every call
+    and sampling resident memory and open file descriptors 100 times. With ``--mix`` every
+    tenth call also resets the batch with a new seed, renders it, or takes and restores its
+    state (a benchmark's loop). After a warm-up of a tenth of the run, the least-squares
+    slope of each over the env steps is extrapolated to 10^8 steps and to 24 hours at the
+    run's own speed."""
     import time
 
     from roller_racer.env import RollerRacerVectorEnv
 
+    if args.json is not None:
+        output_file(args.json, "--json")
     n = args.num_envs
-    env = RollerRacerVectorEnv(num_envs=n)
+    env = RollerRacerVectorEnv(num_envs=n, render_mode="rgb_array" if args.mix else None)
     obs, _ = env.reset(seed=args.seed)
     calls = max(1, int(args.steps) // n)
     rng = np.random.default_rng(args.seed)
     actions = rng.uniform(-1, 1, size=(64, n, 1)).astype(np.float32)
     phi_max = np.float32(env.limits.phi_max)
+    every = max(1, calls // 100)
+    # (env steps, seconds, RSS MiB, fds), allocated before the run so as not to grow in it
+    samples = np.zeros((calls // every, 4))
+    taken = 0
+    mode = "with resets, renders and set_state" if args.mix else "stepping only"
+    print(f"soak: {calls * n:.3g} env steps, {n} envs, {calls} step calls, {mode}")
     t0 = time.perf_counter()
-    rss0 = None
-    report = max(1, calls // 10)
-    print(f"soak: {calls * n:.3g} env steps, {n} envs, {calls} step calls")
     for k in range(calls):
         obs, r, *_ = env.step(actions[(k // 25) % 64])
         if not (np.all(np.abs(obs[:, 0]) <= phi_max) and np.all(np.isfinite(obs))):
             print(f"invariant broken at call {k}", file=sys.stderr)
             return 1
-        if k == 100:
-            rss0 = _rss_mib()
-        if (k + 1) % report == 0:
-            el = time.perf_counter() - t0
-            print(
-                f"  {(k + 1) * n:>12.4g} steps  {el:6.1f} s  "
-                f"{(k + 1) * n / el / 1e6:5.2f} M steps/s  RSS {_rss_mib():7.1f} MiB"
-            )
-    growth = _rss_mib() - (rss0 if rss0 is not None else _rss_mib())
-    print(f"resident memory growth after warm-up: {growth:+.2f} MiB")
+        if args.mix and k % 10 == 9:
+            what = (k // 10) % 3
+            if what == 0:
+                env.reset(seed=args.seed + k)
+            elif what == 1:
+                env.render()
+            else:
+                env.set_state(env.get_state())
+        if (k + 1) % every == 0:
+            samples[taken] = ((k + 1) * n, time.perf_counter() - t0, _rss_mib(), _open_fds())
+            taken += 1
+            if taken % 10 == 0:
+                st, el, rss, fds = samples[taken - 1]
+                print(
+                    f"  {st:>12.4g} steps  {el:6.1f} s  {st / el / 1e6:6.2f} M steps/s  "
+                    f"RSS {rss:7.1f} MiB  {fds:.0f} open fds"
+                )
+    seconds = time.perf_counter() - t0
+    warm = samples[samples[:, 0] > 0.1 * calls * n]
+    if len(warm) == 0:
+        warm = samples
+    steps = warm[:, 0]
+    out: dict[str, Any] = {
+        "env": "RollerRacerVectorEnv",
+        "num_envs": n,
+        "env_steps": calls * n,
+        "mix": bool(args.mix),
+        "seconds": seconds,
+        "steps_per_second": calls * n / seconds,
+        "samples": [
+            {"steps": int(x[0]), "seconds": x[1], "rss_mib": x[2], "fds": int(x[3])}
+            for x in samples.tolist()
+        ],
+    }
+    rate = out["steps_per_second"]
+    for key, i in (("rss_mib", 2), ("fds", 3)):
+        y = warm[:, i]
+        slope = float(np.polyfit(steps, y, 1)[0]) if len(warm) > 1 else 0.0  # per env step
+        out[key] = {
+            "after_warm_up": float(y[0]),
+            "end": float(y[-1]),
+            "slope_per_1e7_steps": slope * 1e7,
+            "at_1e8_steps": float(y[-1] + slope * max(0.0, 1e8 - calls * n)),
+            "at_24_hours": float(y[-1] + slope * rate * max(0.0, 86400 - seconds)),
+        }
+    r, f = out["rss_mib"], out["fds"]
+    print(
+        f"after warm-up: RSS {r['after_warm_up']:.1f} -> {r['end']:.1f} MiB "
+        f"(slope {r['slope_per_1e7_steps']:+.3f} MiB per 10^7 steps; at 10^8 steps "
+        f"{r['at_1e8_steps']:.1f} MiB, after 24 h {r['at_24_hours']:.1f} MiB); open fds "
+        f"{f['after_warm_up']:.0f} -> {f['end']:.0f} (slope {f['slope_per_1e7_steps']:+.3f} "
+        "per 10^7 steps)"
+    )
+    if args.json is not None:
+        from roller_racer import files
+
+        files.write_json(args.json, out, indent=1)
     return 0
 
 
@@ -441,6 +504,10 @@ def main(argv: list[str] | None = None) -> int:
     soak.add_argument("--steps", type=positive, default=1e8)
     soak.add_argument("--num-envs", type=count, default=4096)
     soak.add_argument("--seed", type=natural, default=0)
+    soak.add_argument(
+        "--mix", action="store_true", help="also reset, render and set_state every tenth call"
+    )
+    soak.add_argument("--json", default=None, help="also write the figures to this file")
     soak.set_defaults(func=_soak)
     tasks = sub.add_parser("tasks", help="the registered tasks: the registry's table")
     tasks.add_argument(
