@@ -22,7 +22,8 @@ export VIRTUAL_ENV := $(abspath $(VENV))
 unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: test demo build rust-test py-test stubtest lint rust-lint py-lint bench clean-venv dist \
-	wheel-test floor-test rllib-test newest-lane older-lane rust-checks linted-dist postgres
+	wheel-test floor-test rllib-test newest-lane older-lane newest-env rust-checks linted-dist \
+	postgres
 
 # The wheel is tested in environments of its own (reused by later runs; the wheel itself is
 # reinstalled every time): the newest versions uv resolves, and the floors of pyproject.toml.
@@ -39,10 +40,10 @@ FLOOR_EXTRAS := train,optimal,dev
 # free ports). The first: the Python linters, the wheel (built from the sdist), then the
 # newest versions' suite, which checks the wheel's stubs first. The second: cargo fmt, clippy
 # and cargo test, which need no wheel and so run beside the first lane's set-up, then the
-# floors' suite and RLlib's. Each lane's output comes whole when it ends (-O). The development
-# environment holds the same newest versions as .venv-wheel, so its own pytest run (make
-# py-test, for working on the source tree) is not part of make test, and make test builds no
-# extension in place.
+# floors' suite and RLlib's, then one file of the newest versions' suite (NEWEST_SHARD).
+# Each lane's output comes whole when it ends (-O). The development environment holds the
+# same newest versions as .venv-wheel, so its own pytest run (make py-test, for working on
+# the source tree) is not part of make test, and make test builds no extension in place.
 test: $(DEPS)
 	$(MAKE) --no-print-directory -j2 -O newest-lane older-lane
 
@@ -128,9 +129,9 @@ dist: $(DEPS)
 # Each suite's PyTorch runs one thread (OMP_NUM_THREADS): two suites side by side with two
 # threads each on two cores spin against each other (the four equivariance tests of
 # test_policies, run twice at once: 58 s with torch's default threads, 12 s with one).
-# $(1): the environment, $(2): its extras, $(3): pinned versions, $(4): the tests, $(5): if not
-# empty, check the installed wheel's stubs first
-define wheel_suite
+# $(1): the environment, $(2): its extras, $(3): pinned versions, $(4): if not empty, check
+# the installed wheel's stubs too
+define wheel_env
 	test -x $(1)/bin/python || $(UV) venv --quiet --python python3 $(1)
 	$(UV) pip install --quiet --python $(1)/bin/python "$$(ls dist/*.whl)[$(2)]" pytest $(3)
 	$(UV) pip install --quiet --python $(1)/bin/python --reinstall --no-deps dist/*.whl
@@ -138,9 +139,16 @@ define wheel_suite
 		assert 'site-packages' in roller_racer.__file__, roller_racer.__file__; \
 		print('testing', roller_racer.__file__, 'gymnasium', gymnasium.__version__, \
 		'numpy', numpy.__version__)"
-	$(if $(5),cd tests && ../$(1)/bin/python -m mypy.stubtest roller_racer._core)
+	$(if $(4),cd tests && ../$(1)/bin/python -m mypy.stubtest roller_racer._core)
+endef
+# $(1): the environment (set up by wheel_env), $(2): its extras, $(3): the tests
+define run_suite
 	ROLLER_RACER_REQUIRE_POSTGRES=1 ROLLER_RACER_REQUIRE_EXTRAS=$(2) OMP_NUM_THREADS=1 \
-		$(1)/bin/python -m pytest -q -p no:cacheprovider --durations=15 $(4)
+		$(1)/bin/python -m pytest -q -p no:cacheprovider --durations=15 $(3)
+endef
+define wheel_suite
+	$(call wheel_env,$(1),$(2),$(3),$(5))
+	$(call run_suite,$(1),$(2),$(4))
 endef
 
 # the newest versions, every extra but rllib
@@ -160,14 +168,21 @@ rllib-test: dist postgres
 
 # make test's two lanes, on the wheel make test has built (each suite's own target would
 # build it again). The wheel waits for the linters (a lint error stops make test before the
-# long part); the Rust checks need no wheel and run beside the linters and its build.
+# long part); the Rust checks need no wheel and run beside the linters and its build. The
+# newest versions' suite is the longest, so one file of it (NEWEST_SHARD) runs in the
+# second lane, after the floors' and RLlib's suites, in the same environment: every test
+# runs once against the newest versions, and the two lanes end at about the same time.
+NEWEST_SHARD := tests/test_sbx.py
 linted-dist: py-lint
 	$(MAKE) --no-print-directory dist
-newest-lane: linted-dist postgres
-	$(call wheel_suite,$(WHEEL_VENV),$(EXTRAS),,tests,stubs)
-older-lane: rust-checks linted-dist postgres
+newest-env: linted-dist
+	$(call wheel_env,$(WHEEL_VENV),$(EXTRAS),,stubs)
+newest-lane: newest-env postgres
+	$(call run_suite,$(WHEEL_VENV),$(EXTRAS),tests --ignore=$(NEWEST_SHARD))
+older-lane: rust-checks linted-dist postgres newest-env
 	$(call wheel_suite,$(FLOOR_VENV),$(FLOOR_EXTRAS),$(FLOORS),tests)
 	$(call wheel_suite,$(RLLIB_VENV),$(RAY_EXTRAS),,$(RLLIB_TESTS))
+	$(call run_suite,$(WHEEL_VENV),$(EXTRAS),$(NEWEST_SHARD))
 # (cargo is not given the jobserver of make -j2: it would warn that it cannot open it; it runs
 # at a lower priority than the wheel's build, which the first lane waits for)
 rust-checks: $(DEPS)
