@@ -500,7 +500,7 @@ def main(argv: list[str] | None = None) -> int:
     speed.add_argument("--json", default=None, help="also write the figures to this file")
     speed.add_argument("--seconds", type=positive, default=1.0, help="time per measurement")
     speed.set_defaults(func=_throughput)
-    soak = sub.add_parser("soak", help="a long bounded run measuring resident memory")
+    soak = sub.add_parser("soak", help="a long bounded run: resident memory, open files")
     soak.add_argument("--steps", type=positive, default=1e8)
     soak.add_argument("--num-envs", type=count, default=4096)
     soak.add_argument("--seed", type=natural, default=0)
