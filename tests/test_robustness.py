@@ -213,20 +213,30 @@ def test_drive_measures_what_a_single_env_rollout_measures():
     assert batch["heading_drift"][3] == pytest.approx(run["psi"][-1] - run["psi"][-1 - k])
 
 
-def test_the_kernels_score_measures_a_tail_as_long_as_the_run_on_a_vehicle_with_no_bound():
-    """``drive`` reads the kernel's score; with the tail the whole run (its measurement
-    starts at the reset) and on a vehicle whose every stroke goes backwards (its bound is
-    negative, where the kernel's score over the vehicle's own bound is NaN) it is still the
-    forward progress of the positions, as the oracle computes it from a single env's
-    rollout; the bound of each drawn vehicle is its best stroke's closed form."""
+def test_drive_measures_the_kernels_score_and_the_kernels_bound_is_the_closed_forms():
+    """``drive``'s speed is the kernel's score over the tail times the bound it divides by
+    (``score_bound="nominal"``, so that it is defined on every vehicle), and the forward
+    progress of the positions as the oracle computes it from a single env's rollout: with
+    the tail the whole run, and on a vehicle whose every stroke goes backwards (its bound is
+    negative). The bound the kernel reports of each drawn vehicle (``info["bound"]``) is the
+    best stroke's closed form that ``robustness.bounds`` divides by."""
+    from roller_racer import RollerRacerVectorEnv
+
     policy = StrokeGait(0.8, 10.0, 120.0)
-    bounds, nominal = rb.vehicle_bounds(0.1, 3, seed=0)
-    params = rb.draw(0.1, 3, seed=0)
-    want = [analysis.optimal_stroke(p)["speed"] for p in params]
-    np.testing.assert_allclose(bounds, want, rtol=1e-12)
+    kw = dict(max_episode_steps=None, score_from=0.0, score_bound="nominal")
+    kernel = RollerRacerVectorEnv(3, domain_randomization=0.1, **kw)
+    obs, info = kernel.reset(seed=0)
+    want = [b["speed"] for b in rb.bounds(rb.draw(0.1, 3, seed=0))]
+    np.testing.assert_allclose(info["bound"], want, rtol=1e-12)
+    assert info["bound"][2] < 0  # reset seed 2 draws a vehicle with no forward stroke
+    nominal = RollerRacerVectorEnv(1, **kw).reset()[1]["bound"][0]
     assert nominal == pytest.approx(analysis.optimal_stroke(None)["speed"], rel=1e-12)
-    assert bounds[2] < 0  # reset seed 2 draws a vehicle with no forward stroke
+    state = None
+    for _ in range(200):
+        action, state = policy.predict(obs, state=state)
+        obs, _, _, _, info = kernel.step(action)
     batch = rb.drive(policy, 0.1, 3, seed=0, seconds=4.0, tail=4.0)
+    np.testing.assert_allclose(batch["speed"], info["score"] * nominal, rtol=1e-9)
     for i in range(3):
         run = analysis.rollout(policy, 4.0, {"domain_randomization": 0.1}, seed=i)
         psi = run["psi"][1:].mean()

@@ -6,8 +6,8 @@ Draws ``vehicles`` vehicles with every Table II parameter within +-``spread`` (t
 ``domain_randomization``: vehicle i is the one ``RollerRacerEnv(domain_randomization=
 spread).reset(seed=seed + i)`` draws), drives the policy on all of them at once in one
 ``RollerRacerVectorEnv`` (no time limit, so no redraw), and scores each vehicle's speed
-against that vehicle's own bound: the kernel's ``info["bound"]``, the speed of its best
-stroke gait (the closed form, a fraction of a second per vehicle). That is the optimum over
+against that vehicle's own bound: its best stroke gait, the kernel's closed form
+(``analysis.optimal_stroke``, a fraction of a second per vehicle). That is the optimum over
 every gait on the fast vehicles; on slow ones (below about 1 m/s, 7 of 58 at +-10%)
 collocation finds other shapes, up to 2.3x faster (docs/robustness.md), and
 ``--collocation`` solves each vehicle's bound that way too (10-40 s per vehicle) and divides
@@ -22,17 +22,19 @@ by the larger. The hand-made gaits run on the same vehicles beside it:
 **The measure.** The speed is the forward progress over the last ``tail`` seconds: the net
 displacement of P projected on the mean heading of platform 1 over the tail (the mean of
 psi, the centre of its swing), over ``tail``: the kernel's score (``info["score"]`` with
-``score_from`` at the tail's start), in m/s. It is signed: on some vehicles every stroke
-drives the vehicle backwards (k_x < 0), and backwards is what the env's reward (the speed
-along the mean heading) counts as negative. A gait whose heading drifts gains nothing by
-going round: the displacement is a chord, and an arc turning by an angle theta over the tail
-scores sinc(theta / 2) of its path speed (the drift over the tail is reported per vehicle).
-This is the quantity the bound maximises (k_x, the displacement along the mean of psi over
-a period whose heading returns). It differs from the env's reward axis on a few vehicles: the
-reward's axis is a moving average of the heading *vector*, and where platform 1 swings by
-more than about +-140 degrees each stroke (on one vehicle in 64 at +-10%: +-210 degrees)
-that vector average points against the centre of the swing, so that the reward pays as
-forward what the bound counts as backward.
+``score_from`` at the tail's start) in m/s, which a test checks it is (measured here, not
+read from the kernel, because the kernel solves each vehicle's bound at every reset of an
+env that scores: a tenth of a second a vehicle, for every policy driven). It is signed: on
+some vehicles every stroke drives the vehicle backwards (k_x < 0), and backwards is what
+the env's reward (the speed along the mean heading) counts as negative. A gait whose
+heading drifts gains nothing by going round: the displacement is a chord, and an arc
+turning by an angle theta over the tail scores sinc(theta / 2) of its path speed (the drift
+over the tail is reported per vehicle). This is the quantity the bound maximises (k_x, the
+displacement along the mean of psi over a period whose heading returns). It differs from
+the env's reward axis on a few vehicles: the reward's axis is a moving average of the
+heading *vector*, and where platform 1 swings by more than about +-140 degrees each stroke
+(on one vehicle in 64 at +-10%: +-210 degrees) that vector average points against the
+centre of the swing, so that the reward pays as forward what the bound counts as backward.
 
 **Vehicles with no forward gait.** Where the best forward stroke is slower than
 ``min_bound`` (m/s), the vehicle cannot be driven forward at any useful speed by a stroke
@@ -134,33 +136,16 @@ def draw(
     return [env.env_params(i) for i in range(vehicles)]
 
 
-#: what the env is told to measure here: the study's score (forward progress along the mean
-#: heading over the tail), over the configured vehicle's bound so that it is a speed on every
-#: vehicle (the kernel's score is NaN where the divisor is not positive)
-_MEASURE = ("score_from", "score_axis", "score_bound")
-
-
-def _envs(
-    spread: float,
-    vehicles: int,
-    env_kwargs: dict[str, Any] | None,
-    score_from: float | None = None,
-) -> RollerRacerVectorEnv:
-    drop = ("domain_randomization", *_MEASURE)
-    kw = {k: v for k, v in (env_kwargs or {}).items() if k not in drop}
-    if score_from is not None:
-        kw |= {"score_from": score_from, "score_axis": "mean_heading", "score_bound": "nominal"}
+def _envs(spread: float, vehicles: int, env_kwargs: dict[str, Any] | None) -> RollerRacerVectorEnv:
+    kw = {k: v for k, v in (env_kwargs or {}).items() if k != "domain_randomization"}
     return RollerRacerVectorEnv(vehicles, domain_randomization=spread, max_episode_steps=None, **kw)
 
 
-def vehicle_bounds(
-    spread: float, vehicles: int, seed: int = 0, env_kwargs: dict[str, Any] | None = None
-) -> tuple[np.ndarray, float]:
-    """The kernel's bound (``info["bound"]`` at reset, m/s) of each of the ``vehicles``
-    vehicles ``draw`` draws, and of the configured vehicle they are drawn around."""
-    env = _envs(spread, vehicles, env_kwargs, score_from=EPISODE_SECONDS)
-    nominal = _envs(0.0, 1, env_kwargs, score_from=EPISODE_SECONDS)
-    return np.array(env.reset(seed=seed)[1]["bound"]), float(nominal.reset()[1]["bound"][0])
+def bounds(
+    params: list[dict[str, float]], env_kwargs: dict[str, Any] | None = None
+) -> list[dict[str, Any]]:
+    """Each vehicle's best stroke (``analysis.best_strokes``)."""
+    return analysis.best_strokes(params, env_kwargs)
 
 
 def collocation_bounds(
@@ -191,27 +176,28 @@ def drive(
 ) -> dict[str, np.ndarray]:
     """Runs ``policy`` (batched, SB3's ``predict``) from rest on every vehicle for
     ``seconds``; returns per vehicle the forward progress speed over the last ``tail``
-    seconds (``speed``: the kernel's score, see the module docs, times the bound it divides
-    by), the net displacement speed (``chord``), and the heading's drift over the tail
-    (``heading_drift``, rad)."""
-    probe = _envs(spread, 1, env_kwargs)
-    steps, k_tail = int(round(seconds / probe.dt)), int(round(tail / probe.dt))
+    seconds (``speed``, see the module docs), the net displacement speed (``chord``), and
+    the heading's drift over the tail (``heading_drift``, rad)."""
+    env = _envs(spread, vehicles, env_kwargs)
+    steps, k_tail = int(round(seconds / env.dt)), int(round(tail / env.dt))
     if not 0 < k_tail <= steps:
         raise ValueError(f"tail must be in (0, seconds], got tail={tail}, seconds={seconds}")
-    begin = steps - k_tail
-    env = _envs(spread, vehicles, env_kwargs, score_from=begin * probe.dt)
-    _, nominal = vehicle_bounds(0.0, 1, 0, env_kwargs)
-    if not nominal > 0:
-        raise ValueError(
-            f"the configured vehicle has no forward stroke (its bound is {nominal:g} m/s): "
-            "the speed is measured in units of it"
-        )
     obs, info = env.reset(seed=seed)
+    begin = steps - k_tail
+    psi_sum, samples = np.zeros(vehicles), 0
+    xy0, psi0 = np.zeros((vehicles, 2)), np.zeros(vehicles)
 
     def psi() -> np.ndarray:
         return np.array([env.state_dict(i)["psi"] for i in range(vehicles)])
 
-    xy0, psi0 = np.stack([info["x"], info["y"]], axis=1), psi()
+    def mark(k: int) -> None:
+        nonlocal xy0, psi0, psi_sum, samples
+        if k == begin:
+            xy0, psi0 = np.stack([info["x"], info["y"]], axis=1), psi()
+        elif k > begin:  # psi is continuous (not wrapped): its plain mean over the tail
+            psi_sum, samples = psi_sum + psi(), samples + 1
+
+    mark(0)
     state, start = None, np.ones(vehicles, dtype=bool)
     for k in range(1, steps + 1):
         action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
@@ -221,13 +207,14 @@ def drive(
             raise RuntimeError(
                 f"numerical failure on vehicle(s) {np.flatnonzero(terminated).tolist()}"
             )
-        if k == begin:
-            xy0, psi0 = np.stack([info["x"], info["y"]], axis=1), psi()
+        mark(k)
+    psi1 = psi()
     d = np.stack([info["x"], info["y"]], axis=1) - xy0
+    heading = psi_sum / samples
     return {
-        "speed": np.asarray(info["score"], dtype=float) * nominal,
+        "speed": (d[:, 0] * np.cos(heading) + d[:, 1] * np.sin(heading)) / tail,
         "chord": np.hypot(d[:, 0], d[:, 1]) / tail,
-        "heading_drift": psi() - psi0,
+        "heading_drift": psi1 - psi0,
     }
 
 
@@ -312,8 +299,8 @@ def evaluate(
     kw = dict(env_kwargs or {})
     t0 = time.perf_counter()
     params = draw(spread, vehicles, seed, kw)
-    best = analysis.best_strokes(params, kw)  # the own_stroke gait's amplitudes and rates
-    stroke, _ = vehicle_bounds(spread, vehicles, seed, kw)
+    best = bounds(params, kw)
+    stroke = np.array([b["speed"] for b in best])
     colloc = collocation_bounds(params, best, kw, min_bound) if collocation else None
     bound = stroke.copy()
     if colloc is not None:
