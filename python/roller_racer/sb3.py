@@ -539,9 +539,7 @@ class BoundRewardScale(VecEnvWrapper):
 
     def _bounds(self) -> np.ndarray:
         """Each env's bound now (the kernel's, as its info reports it)."""
-        if len(self._batches) == 1:
-            return np.asarray(self._batches[0].core.bounds())
-        return np.array([b.core.bounds()[0] for b in self._batches])
+        return np.concatenate([b.core.bounds() for b in self._batches])
 
     def reset(self) -> VecEnvObs:
         obs = self.venv.reset()

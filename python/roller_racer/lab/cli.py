@@ -284,8 +284,6 @@ def _rss_mib() -> float:
 
 
 def _open_fds() -> int:
-    import os
-
     return len(os.listdir("/proc/self/fd"))
 
 
