@@ -942,7 +942,6 @@ CLUSTER_REFUSALS = [
     (["benchmark", "--algos", "ppo", "--seeds", "0", "--ray-address", "h:x"], "HOST:PORT"),
     # nothing listens on port 1: "no Ray head answers" (or, without Ray, "needs Ray")
     (["benchmark", "--algos", "ppo", "--seeds", "0", "--ray-address", "127.0.0.1:1"], "Ray"),
-    (["benchmark", "--algos", "rllib-ppo", "--set", "total_timesteps=64"], "rllib-ppo"),
     (["tune", "--n-trials", "1", "--ray-address", "127.0.0.1:1"], "--storage postgresql"),
     (
         ["tune", "--ray-address", "127.0.0.1:1", "--workers", "0"]

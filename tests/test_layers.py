@@ -65,7 +65,7 @@ def importable_library() -> list[str]:
 
 
 #: lab modules that were born in the lab (after the split), so they have no old name
-BORN_IN_LAB = {"benchmark_task", "resume", "rllib_env", "task_score"}
+BORN_IN_LAB = {"resume", "rllib_env", "task_score"}
 
 
 def _modules() -> dict[str, Path]:

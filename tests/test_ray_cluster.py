@@ -49,6 +49,22 @@ ENV = dict(
 )
 #: PPO runs of a few seconds: 2048 steps, evaluations of 20 s
 SMALL = "total_timesteps=2048,num_envs=2,eval.every=1024,eval.seconds=20,eval.tail=10"
+#: the grid's task: RollerRacer-v1's record with 20 s episodes scored from 10 s, two held-out
+#: episodes and one to select on, which the driver registers (and each run, in its worker)
+SMALL_TASK = "RollerRacerClusterSmall-v0"
+#: the driver: registers SMALL_TASK, then runs the command line on its arguments
+DRIVER = f"""
+import sys
+from dataclasses import replace
+from roller_racer import tasks
+from roller_racer.lab import cli
+rec = tasks.get("RollerRacer-v1")
+tasks.register(replace(rec, id="{SMALL_TASK}", kwargs={{"score_from": 10.0}},
+    max_episode_steps=1000, references={{}},
+    score=replace(rec.scoring(), held_out=tasks.Seeds(0, 2), selection=tasks.Seeds(7, 1)),
+    train_set="env_id={SMALL_TASK},eval.task.episodes=1,eval.select=task.median"))
+sys.exit(cli.main(sys.argv[1:]))
+"""
 
 
 def _free_port() -> int:
@@ -191,12 +207,12 @@ def _git(repo: Path, *args: str) -> str:
 
 def _grid(c: Cluster, tmp_path: Path, seeds: str) -> tuple[list[str], subprocess.Popen[str]]:
     """Starts ``roller-racer benchmark --ray-address`` (the driver) on small PPO runs of
-    ``seeds``, committing into a git repository at ``tmp_path``."""
+    ``seeds`` of ``SMALL_TASK``'s grid, committing into a git repository at ``tmp_path``."""
     _git(tmp_path, "init", "-q")
     for k, v in (("user.email", "t@t"), ("user.name", "t")):
         _git(tmp_path, "config", k, v)
-    cmd = [sys.executable, "-m", "roller_racer.lab.cli", "benchmark", "--algos", "ppo"]
-    cmd += ["--seeds", seeds, "--set", SMALL, "--robustness-vehicles", "0", "--commit"]
+    cmd = [sys.executable, "-c", DRIVER, "benchmark", "--task", SMALL_TASK, "--algos", "ppo"]
+    cmd += ["--seeds", seeds, "--set", SMALL, "--commit"]
     cmd += ["--results", "results", "--runs-dir", "runs", "--report", "benchmark.md"]
     cmd += ["--ray-address", c.address]
     driver = subprocess.Popen(
@@ -218,7 +234,7 @@ def _check_results(tmp_path: Path, out: str, seeds: list[int]) -> dict[int, str]
     nodes = {}
     for f in files:
         log = _git(tmp_path, "log", "--format=%s", "--", str(f.relative_to(tmp_path)))
-        assert log.splitlines() == [f"benchmark: ppo {f.stem.replace('_', ' ')}"]
+        assert log.splitlines() == [f"benchmark {SMALL_TASK}: ppo {f.stem.replace('_', ' ')}"]
         assert out.count(f"ppo {f.stem.replace('_', ' ')} done") == 1
         r = json.loads(f.read_text())
         assert r["seed"] == int(f.stem[5:]) and len(r["evaluations"]) == 2

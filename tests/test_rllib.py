@@ -195,44 +195,6 @@ def test_the_normalised_reward_env_steps_the_same_vehicles_and_scales_every_rewa
     assert abs(ratio[0] - 1.0) > 0.1  # it did normalise
 
 
-def test_the_benchmarks_rllib_entry_writes_a_result_the_report_reads(tmp_path, monkeypatch):
-    """``benchmark.run_one_rllib`` on two iterations, evaluated after each: the result file
-    has the SB3 entries' fields, its scores are the steady speeds over the default env's
-    bound (the family (5) optimum's closed form, ``analysis.optimal_stroke``, independent of
-    the benchmark's ``bound_of``), and the report has the entry's row."""
-    need("rliable")
-    from roller_racer import analysis
-    from roller_racer.lab import benchmark
-
-    if ray.is_initialized():
-        ray.shutdown()
-    monkeypatch.setattr(rllib.Args, "iterations", 2)
-    monkeypatch.setitem(benchmark.GRID, "rllib-ppo", (benchmark.RLLIB, 5, 8192))
-    results = tmp_path / "results"
-    path = benchmark.run_one_rllib("rllib-ppo", 0, str(results), str(tmp_path / "runs"))
-    r = json.loads(path.read_text())
-    assert (r["env"], r["backend"], r["budget"], r["changes"]) == (
-        "RollerRacer-v0",
-        "rllib",
-        2 * 8192,
-        ["normalize_reward"],
-    )
-    evs = r["evaluations"]
-    assert [e["timesteps"] for e in evs] == [8192, 16384]
-    bound = analysis.optimal_stroke()["speed"]
-    for e in evs:
-        assert e["score"] == pytest.approx(e["steady_speed"] / bound, rel=1e-9)
-        assert 0 < e["train_seconds"] < e["wall_seconds"] and np.isfinite(e["reward_rate"])
-    assert r["best_steady_speed"] == max(e["steady_speed"] for e in evs)
-    assert r["final_steady_speed"] == evs[-1]["steady_speed"]
-    assert evs[0]["train_seconds"] < evs[1]["train_seconds"] == r["train_seconds"]
-    for name in ("best", "final"):
-        assert (tmp_path / "runs" / "rllib-ppo" / "seed_0" / name).is_dir()
-    summary = benchmark.write_report(results, tmp_path / "benchmark.md")
-    assert summary["rllib-ppo"]["seeds"] == 1
-    assert "| rllib-ppo | 1 | 16,384 |" in (tmp_path / "benchmark.md").read_text()
-
-
 def test_each_evaluation_reports_its_own_episode_not_an_average_over_the_run():
     """Through RLlib's own MetricsLogger, reduced after each evaluation as RLlib reduces it:
     the second evaluation reports its own episode's speed (RLlib's default for a logged

@@ -17,6 +17,7 @@ from extras import need
 need("stable_baselines3")
 sbx = need("sbx")
 
+from roller_racer import tasks  # noqa: E402
 from roller_racer.lab import agents, benchmark  # noqa: E402
 from roller_racer.lab.cli import UserError  # noqa: E402
 from roller_racer.lab.train import Args, _check_config, load_config  # noqa: E402
@@ -333,95 +334,47 @@ def test_a_model_file_is_checked_as_its_backend_saves_it(tmp_path):
         agents.check_model_file(tmp_path / "empty.zip", "sbx")
 
 
-def test_each_sbx_entry_is_its_sb3_entry_on_the_other_backend():
-    for sbx_entry, sb3_entry in benchmark.SBX_PAIRS.items():
-        a = benchmark.entry_config(sbx_entry, 3)
-        b = benchmark.entry_config(sb3_entry, 3)
-        assert (a.pop("backend"), b.pop("backend")) == ("sbx", "sb3")
-        assert a == b, sbx_entry
-        assert benchmark.GRID[sbx_entry][1:3] == benchmark.GRID[sb3_entry][1:3]
-        _check_config(benchmark.entry_config(sbx_entry, 0))  # every one passes the check
-    # a variant changes one SBX setting of its pair: ortho_init, SB3's PPO's default
-    a = benchmark.entry_config("ppo-v1-sbx-ortho", 3)
-    assert a["policy_kwargs"].pop("ortho_init") is True
-    assert a == benchmark.entry_config(benchmark.SBX_VARIANTS["ppo-v1-sbx-ortho"] + "-sbx", 3)
-    a = benchmark.entry_config("ppo-sbx-cache", 3)  # or keeps JAX's compiled programs
-    assert a.pop("jax_cache") is True and a == benchmark.entry_config("ppo-sbx", 3)
-    # or starts the networks as SB3's do
-    for entry, sb3_entry in benchmark.SBX_VARIANTS.items():
-        if entry.endswith("-torchinit"):
-            a = benchmark.entry_config(entry, 3)
-            assert a.pop("init") == "torch"
-            assert a == benchmark.entry_config(entry.removesuffix("-torchinit"), 3)
-            assert benchmark.SBX_PAIRS[entry.removesuffix("-torchinit")] == sb3_entry
-            _check_config(benchmark.entry_config(entry, 0))
+def test_each_sbx_entry_of_the_nominal_grid_passes_the_check():
+    """Every ``backend=sbx`` entry of RollerRacer-v1's grid loads, builds and trains on the
+    task as registered (the pairing with its SB3 entry: test_benchmark)."""
+    grid = tasks.get("RollerRacer-v1").grid
+    sbx = [e for e, entry in grid.items() if "backend=sbx" in entry.overrides]
+    assert sorted(sbx) == sorted(f"{a}-sbx" for a in ("ppo", "sac", "td3", "tqc", "crossq"))
+    assert {benchmark.entry_config("RollerRacer-v1", e, 0)["backend"] for e in sbx} == {"sbx"}
+    benchmark.check_entries("RollerRacer-v1", sbx, None)
 
 
 def test_a_grid_of_an_sbx_entry_runs_its_runs_afresh_and_records_the_backend(tmp_path):
     """JAX does not survive a fork, and the grid's check of an SBX entry starts it in the
-    driver: the runs are then spawned processes. Their result files name the backend and
-    carry the run's timing."""
-    results, report = tmp_path / "results", tmp_path / "bench.md"
-    small = f"total_timesteps={STEPS},num_envs={ENVS},eval.every=1024,"
-    small += "hyperparams.learning_starts=512"
-    argv = ["--algos", "sac-sbx", "--seeds", "0", "--set", small, "--results", str(results)]
-    argv += ["--runs-dir", str(tmp_path / "runs"), "--report", str(report)]
-    argv += ["--robustness-vehicles", "2"]
-    benchmark.main(argv)
-    r = json.loads((results / "sac-sbx" / "seed_0.json").read_text())
-    assert (r["env"], r["backend"], r["entry"], r["budget"]) == (
-        "RollerRacer-v0",
-        "sbx",
-        "sac-sbx",
-        STEPS,
+    driver: the runs are spawned processes (which register the record they are given).
+    Their result files name the backend and carry the run's timing."""
+    from dataclasses import replace
+
+    rec = tasks.get("RollerRacer-v1")
+    small_id = "RollerRacerSbxSmall-v0"
+    sets = f"total_timesteps={STEPS},num_envs={ENVS},eval.seconds=4,eval.tail=2,"
+    sets += "hyperparams.learning_starts=512"
+    small = replace(
+        rec,
+        id=small_id,
+        kwargs={"score_from": 10.0},
+        max_episode_steps=1000,
+        score=replace(rec.scoring(), held_out=tasks.Seeds(0, 2), selection=tasks.Seeds(7, 1)),
+        references={},
+        train_set=f"env_id={small_id},eval.task.episodes=1,eval.select=task.median",
+        grid={"sac-sbx": replace(rec.grid["sac-sbx"], every=1024, overrides="backend=sbx," + sets)},
     )
-    cfg = benchmark.entry_config("sac-sbx", 0, small)
-    assert r["timing"]["gradient_steps"] == gradient_steps(cfg)
-    assert [e["timesteps"] for e in r["evaluations"]] == [1024, 2048]
-    assert r["robustness"]["vehicles"] == 2  # the robustness drive loads the SBX agent
-
-
-def test_the_backends_table_sets_each_sbx_entry_beside_its_sb3_one():
-    def run(
-        seed: int,
-        backend: str,
-        train: float,
-        env: float,
-        learner: float,
-        ev: float,
-        rate: float,
-        score: float,
-    ) -> dict:
-        t95 = {"steps": 10_000, "seconds": train / 2}
-        return {
-            "seed": seed,
-            "backend": backend,
-            "best_score": score,
-            "train_seconds": train,
-            "time_to": {"0.95": t95 if score >= 0.95 else None, "0.99": None},
-            "timing": {
-                "env_seconds": env,
-                "learner_seconds": learner,
-                "eval_seconds": ev,
-                "gradient_steps_per_second": rate,
-            },
-        }
-
-    data = {
-        "sac": [run(s, "sb3", 100 + s, 1.0, 60 + s, 5, 300 + s, 0.97) for s in range(3)],
-        "sac-sbx": [
-            run(s, "sbx", 40 + 2 * s, 1.0, 20 + s, 3, 900 + 10 * s, 0.96) for s in range(3)
-        ],
-        "td3": [run(0, "sb3", 1, 1, 1, 1, 1, 1.0)],  # (no SBX runs: no rows)
-    }
-    summary = {  # (what summarise gives: the entries' IQMs and median times to 0.95)
-        e: {"iqm": 0.5, "ci": [0.4, 0.6], "median_seconds_to": {"0.95": t, "0.99": None}}
-        for e, t in (("sac", 50.0), ("sac-sbx", 21.0), ("td3", None))
-    }
-    rows = benchmark.backends_table(data, summary)
-    assert len(rows) == 4
-    # medians over the three seeds: training 101 s, env 1.0, learner 61, 301 steps/s, eval 5,
-    # rest 101 - 1 - 61 - 5 = 34; the SBX entry: 42, 1.0, 21, 910, 3 and 42 - 1 - 21 - 3 = 17
-    head = "| 3 | 0.500 [0.400, 0.600] |"
-    assert rows[2] == f"| sac | sb3 {head} 50 | not reached | 101 | 1.0 | 61 | 301 | 5 | 34 |"
-    assert rows[3] == f"| sac-sbx | sbx {head} 21 | not reached | 42 | 1.0 | 21 | 910 | 3 | 17 |"
+    tasks.register(small)
+    try:
+        results = tmp_path / "results"
+        argv = ["--task", small_id, "--results", str(results), "--runs-dir", str(tmp_path / "runs")]
+        benchmark.main([*argv, "--report", str(tmp_path / "bench.md")])
+        r = json.loads((results / "sac-sbx" / "seed_0.json").read_text())
+        want = (small_id, "sbx", "sac-sbx", STEPS)
+        assert (r["env"], r["backend"], r["entry"], r["budget"]) == want
+        assert [e["timesteps"] for e in r["evaluations"]] == [1024, 2048]
+        cfg = benchmark.entry_config(small_id, "sac-sbx", 0)
+        assert r["timing"]["gradient_steps"] == gradient_steps(cfg)
+        assert len(r["scores"]) == 2  # the held-out episodes, driven by the SBX agent
+    finally:
+        tasks.unregister(small_id)

@@ -17,7 +17,7 @@ from extras import need  # noqa: E402, I001
 
 need("rliable")
 
-from test_benchmark_prototype import tally  # noqa: E402
+from test_benchmark import NOMINAL, tally  # noqa: E402
 
 from roller_racer import analysis, tasks  # noqa: E402
 from roller_racer.gaits import StrokeGait  # noqa: E402
@@ -58,6 +58,12 @@ TINY = tasks.Task(
         )
     },
 )
+
+
+def score(policy, kw: dict) -> np.ndarray:
+    """The tally's scores of the three held-out episodes: along the start heading from 2 s,
+    over Table II's bound."""
+    return tally(policy, kw, [0, 1, 2], 400, 100, "start")[0] / NOMINAL
 
 
 @pytest.fixture
@@ -110,21 +116,21 @@ def test_a_record_runs_through_the_benchmark_and_robustness(tiny, tmp_path):
     from roller_racer.lab import agents
 
     policy, kw = agents.load(runs / "ppo" / "seed_0", "best")[:2]
-    want = tally(policy, task_score.task_kwargs(ID, kw), [0, 1, 2], 400, 100, clean=3)
+    want = tally(policy, task_score.task_kwargs(ID, kw), [0, 1, 2], 400, 100, "start")[0] / NOMINAL
     np.testing.assert_allclose(r["scores"], want, rtol=1e-9)
 
     velocity = task_score.task_kwargs(ID, {"action_mode": "velocity"})
     ref = json.loads((results / "references" / "table_ii_s_best_stroke.json").read_text())
     s = analysis.optimal_stroke()
     gait = StrokeGait(s["amplitude"], s["rate"], s["accel"])
-    np.testing.assert_allclose(ref["scores"], tally(gait, velocity, [0, 1, 2], 400, 100), rtol=1e-9)
+    np.testing.assert_allclose(ref["scores"], score(gait, velocity), rtol=1e-9)
     assert (ref["env"], ref["backend"]) == (ID, "reference")
     # each episode's vehicle (drawn here as robustness draws them) with its own best stroke
     own = [analysis.optimal_stroke(p) for p in robustness.draw(0.05, 3, 0, TINY.kwargs)]
     amps, rates = np.array([o["amplitude"] for o in own]), np.array([o["rate"] for o in own])
     gait = StrokeGait(amps, rates, own[0]["accel"])
     ref = json.loads((results / "references" / "each_vehicle_s_best_stroke.json").read_text())
-    np.testing.assert_allclose(ref["scores"], tally(gait, velocity, [0, 1, 2], 400, 100), rtol=1e-9)
+    np.testing.assert_allclose(ref["scores"], score(gait, velocity), rtol=1e-9)
     assert not np.allclose(amps, s["amplitude"]) or not np.allclose(rates, s["rate"])
 
     assert summary["ppo"]["seeds"] == 1
@@ -147,12 +153,11 @@ def test_a_benchmark_run_cut_off_resumes_from_its_last_point(tiny, tmp_path, cap
     import torch
     from stable_baselines3 import PPO
 
-    from roller_racer.lab import benchmark_task as bt
     from roller_racer.lab import resume
     from roller_racer.lab.train import _check_config, train
 
-    whole = bt.run_one("ppo", 0, str(tmp_path / "a"), str(tmp_path / "runs_a"), None, ID)
-    cfg = bt.entry_config(ID, "ppo", 0)
+    whole = benchmark.run_one("ppo", 0, str(tmp_path / "a"), str(tmp_path / "runs_a"), None, ID)
+    cfg = benchmark.entry_config(ID, "ppo", 0)
     run_dir = tmp_path / "runs_b" / "ppo" / "seed_0"
 
     def cut(evaluator) -> bool:
@@ -164,7 +169,7 @@ def test_a_benchmark_run_cut_off_resumes_from_its_last_point(tiny, tmp_path, cap
         train(cfg, _check_config(cfg), run_dir, 0, on_evaluation=cut)
     assert (run_dir / resume.RESUME_FILE).is_file() and not (run_dir / "metrics.json").exists()
     capsys.readouterr()
-    again = bt.run_one("ppo", 0, str(tmp_path / "b"), str(tmp_path / "runs_b"), None, ID)
+    again = benchmark.run_one("ppo", 0, str(tmp_path / "b"), str(tmp_path / "runs_b"), None, ID)
     assert "cut off at step 512: resumed" in capsys.readouterr().out
     a = PPO.load(tmp_path / "runs_a" / "ppo" / "seed_0" / "model.zip", device="cpu")
     b = PPO.load(run_dir / "model.zip", device="cpu")

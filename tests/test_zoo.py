@@ -349,13 +349,13 @@ def test_the_prototype_tasks_shipped_files_are_its_benchmark_entry():
     ppo entry (the committed agent is its seed 0), and ``training/hyperparams/
     ppo_prototype.yml`` is ``roller-racer zoo-config`` of it, whose evaluation callback
     scores the task's own episodes."""
-    from roller_racer.lab import benchmark_task
+    from roller_racer.lab import benchmark
 
     config = ROOT / "training" / "configs" / "ppo_prototype.yaml"
     cfg = yaml.safe_load(config.read_text())
     path = HYPERPARAMS / "ppo_prototype.yml"
     assert path.read_text() == agents.zoo_file(cfg, "training/configs/ppo_prototype.yaml")
-    entry = benchmark_task.entry_config("RollerRacerPrototype-v0", "ppo", 0)
+    entry = benchmark.entry_config("RollerRacerPrototype-v0", "ppo", 0)
     for key in ("algo", "env_id", "total_timesteps", "num_envs", "max_episode_steps"):
         assert cfg[key] == entry[key], key
     for key in ("reward_per_bound", "normalize", "policy_kwargs", "hyperparams"):

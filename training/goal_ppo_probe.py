@@ -126,7 +126,7 @@ def learn_in_chunks(model: Any, total: int, every: int, tag: str) -> list[dict[s
 
 def finish(result: dict[str, Any], path: Path, tag: str) -> dict[str, Any]:
     """Writes a probe's result file and prints its held-out figures."""
-    from roller_racer.lab.grid import write_json
+    from roller_racer.files import write_json
 
     write_json(path, result)
     h: dict[str, Any] = result["held_out"]

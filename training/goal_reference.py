@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.report_only:
         r = json.loads(RESULT.read_text())
     else:
-        from roller_racer.lab.grid import write_json
+        from roller_racer.files import write_json
 
         r = measure(args.goals)
         write_json(RESULT, r)

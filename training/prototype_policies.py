@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from roller_racer import RollerRacerVectorEnv, tasks  # noqa: E402
-from roller_racer.lab import agents, benchmark_task, task_score  # noqa: E402
+from roller_racer.lab import agents, benchmark, task_score  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = "RollerRacerPrototype-v0"
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", default=str(ROOT / "docs" / "prototype" / "policies.png"))
     args = ap.parse_args(argv)
     learned, kw = agents.load(AGENT)[:2]
-    made = benchmark_task.reference_policy("nominal_stroke", ROOT)
+    made = benchmark.reference_policy("nominal_stroke", ROOT)
     assert made is not None  # a gait: always built
     stroke, stroke_kw = made[:2]
     runs = {

@@ -147,7 +147,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = ap.parse_args(argv)
     if args.remeasure:
-        from roller_racer.lab.grid import commit, write_json
+        from roller_racer.files import write_json
+        from roller_racer.lab.grid import commit
 
         for path in sorted(RESULTS.glob("*/seed_*.json")):
             if "evaluation" in json.loads(path.read_text()):
@@ -162,7 +163,8 @@ def main(argv: list[str] | None = None) -> None:
             if args.commit:
                 commit(path, f"rllib ablation: {r['variant']} seed {r['seed']} measured again")
     elif not args.report_only:
-        from roller_racer.lab.grid import commit, write_json
+        from roller_racer.files import write_json
+        from roller_racer.lab.grid import commit
 
         chosen = variants()
         if args.variants:

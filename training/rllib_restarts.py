@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--report-only", action="store_true")
     args = ap.parse_args(argv)
     if not args.report_only:
-        from roller_racer.lab.grid import write_json
+        from roller_racer.files import write_json
 
         for seed in _seeds(args.seeds):
             path = RESULTS / f"seed_{seed}.json"

@@ -218,6 +218,16 @@ _GOAL_SCORE = Score(
     beat="reference controller (GoalStroke)",
 )
 
+#: the nominal task's benchmark grid (RollerRacer-v1): each algorithm's config of the
+#: package as it is, on SB3 and on SBX (``backend=sbx``: run where the sbx extra is installed)
+_NOMINAL_GRID = {
+    **{a: Entry(f"{a}.yaml", 10 if a == "ppo" else 5, 25_000) for a in ("ppo", "a2c")},
+    **{a: Entry(f"{a}.yaml", 5, 10_000) for a in ("sac", "td3", "tqc", "crossq")},
+    **{
+        f"{a}-sbx": Entry(f"{a}.yaml", 5, 25_000 if a == "ppo" else 10_000, "backend=sbx")
+        for a in ("ppo", "sac", "td3", "tqc", "crossq")
+    },
+}
 #: the per-step learners' benchmark grid, on the id their agents run on
 #: (RollerRacerRandomSteadyAxis-v0): RollerRacerRandom-v0's entries of the kind
 _STEADY_AXIS_GRID = {
@@ -286,7 +296,18 @@ REGISTRY: tuple[Task, ...] = (
         dict(_SCORED),
         _STEPS,
         summary="forward progress over the last 100 s / the bound",
+        score=Score(
+            held_out=Seeds(0, 16),
+            selection=Seeds(100_000, 4),
+            targets={"median": 0.99, "worst": 0.95},
+        ),
         bound="the best stroke gait's speed (m/s)",
+        references={
+            **{f"{a} of RollerRacer-v0": f"{a}/RollerRacer-v0_1" for a in ALGOS},
+            "Table II's best stroke": "nominal_stroke",
+        },
+        train_set="env_id=RollerRacer-v1,eval.task.episodes=4,eval.select=task.median",
+        grid=_NOMINAL_GRID,
     ),
     Task(
         "RollerRacerRandom-v0",

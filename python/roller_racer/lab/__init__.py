@@ -5,8 +5,8 @@ analysis and the bound, the renderer, the policies and the tasks) imports nothin
 The lab is the command line (``cli``) and what its commands run: training (``train``) and
 the agents it writes (``agents``, the one agent loader), the comparison with the bound
 (``compare``, ``reproduce``), the vehicles around Table II (``robustness``), the adaptive
-stroke (``adaptive``) and the teacher and its student (``teacher``), the RL benchmarks
-(``benchmark``, ``benchmark_task`` and what they share, ``grid``), the env's throughput
+stroke (``adaptive``) and the teacher and its student (``teacher``), the RL benchmark of
+every task's record (``benchmark``, with ``grid``), the env's throughput
 (``throughput``), tuning (``tune``), Ray RLlib (``rllib``) and rl-zoo3's hook (``zoo``).
 
 The configs the commands train from stay with the package's data, ``roller_racer/configs``.

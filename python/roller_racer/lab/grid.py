@@ -1,8 +1,6 @@
-"""What the benchmark grids share (``roller_racer.lab.benchmark`` on the nominal task,
-``benchmark_task`` on every record's grid): the
-machine a run was measured on, the time to a threshold, result files written whole and
-committed one by one, the runs' scheduling (local processes or Ray tasks, ``run_grid``), and
-rliable's IQM with a seeded bootstrap."""
+"""What the benchmark (``roller_racer.lab.benchmark``) needs beside a task's record: the
+machine a run was measured on, result files committed one by one, the runs' scheduling
+(local processes or Ray tasks, ``run_grid``), and rliable's IQM with a seeded bootstrap."""
 
 from __future__ import annotations
 
@@ -21,8 +19,6 @@ import numpy as np
 from roller_racer import files
 from roller_racer.lab.cli import UserError
 
-#: the fractions of the bound whose first crossing a run records
-THRESHOLDS = (0.95, 0.99)
 #: where the committed agents are, in rl-zoo3's layout (``<algo>/<env id>_<n>``)
 AGENTS = Path("training/agents")
 
@@ -64,38 +60,13 @@ def machine() -> dict[str, Any]:
     return out | {"python": platform.python_version()}
 
 
-def time_to(
-    history: list[dict[str, Any]],
-    bound: float,
-    key: Callable[[dict[str, Any]], float] | None = None,
-) -> dict[str, dict[str, float] | None]:
-    """The first evaluation at or above each threshold of the bound: its env steps and its
-    training seconds (wall time outside the evaluations); None where none reached it.
-    ``key`` reads an evaluation's figure (default: its steady speed)."""
-    value = key or (lambda e: e["steady_speed"])
-    out: dict[str, dict[str, float] | None] = {}
-    for thr in THRESHOLDS:
-        hit = next((e for e in history if value(e) >= thr * bound), None)
-        out[f"{thr:.2f}"] = (
-            None
-            if hit is None
-            else {"steps": int(hit["timesteps"]), "seconds": float(hit["train_seconds"])}
-        )
-    return out
-
-
-def write_json(path: Path, data: dict[str, Any]) -> None:
-    """Writes ``data`` to ``path`` as JSON, whole or not at all."""
-    files.write_json(path, data)  # a file is there only once it is whole
-
-
 def load_results(results: Path, grid: Iterable[str]) -> dict[str, list[dict[str, Any]]]:
     """The finished runs under ``results``, by entry (in the order of ``grid``), each list by
     seed."""
     out: dict[str, list[dict[str, Any]]] = {}
     for entry in grid:
-        files = sorted((results / entry).glob("seed_*.json"))
-        runs = [json.loads(f.read_text()) for f in files]
+        paths = sorted((results / entry).glob("seed_*.json"))
+        runs = [json.loads(f.read_text()) for f in paths]
         if runs:
             out[entry] = sorted(runs, key=lambda r: r["seed"])
     return out
@@ -122,16 +93,6 @@ def iqm(x: np.ndarray) -> float:
     from rliable import metrics
 
     return float(metrics.aggregate_iqm(x))
-
-
-def iqm_columns(x: np.ndarray) -> np.ndarray:
-    """The IQM of each column of scores (n_runs, n_points) in one pass: what ``iqm`` gives
-    of each column alone (rliable's ``aggregate_iqm``, scipy's ``trim_mean`` with 25% cut
-    from each end), without its overhead per call, which is most of the time of a bootstrap
-    of a curve (reps x points calls: 192k for the small grid of test_benchmark)."""
-    n = x.shape[0]
-    cut = int(0.25 * n)
-    return np.asarray(np.sort(x, axis=0)[cut : n - cut].mean(axis=0))
 
 
 @contextlib.contextmanager
@@ -257,7 +218,7 @@ def _ray_run(run_one: Callable[..., Path], entry: str, seed: int, rest: Sequence
     run_dir = Path(rest[0]) / entry / f"seed_{seed}"
     shutil.rmtree(run_dir, ignore_errors=True)
     here = {"node": node, "node_ip": ray.util.get_node_ip_address()}
-    write_json(run_dir / "node.json", here)  # where the run's models are
+    files.write_json(run_dir / "node.json", here)  # where the run's models are
     with tempfile.TemporaryDirectory() as scratch:
         data = json.loads(Path(run_one(entry, seed, scratch, *rest)).read_text())
     data["machine"] = {**data["machine"], **here}
@@ -272,27 +233,28 @@ def run_grid(
     jobs: int,
     done: Callable[[str, int, Path], None],
     ray_address: str | None = None,
-    can_start: Callable[[str, int, list[Run], list[Run]], bool] | None = None,
-    mp_context: Any = None,
 ) -> None:
     """Runs ``todo``, each as ``run_one(entry, seed, results, *rest)`` (which writes
     ``results/<entry>/seed_<seed>.json`` and returns its path), and calls ``done(entry,
-    seed, path)`` as each one finishes, in the order they finish. ``can_start(entry, seed,
-    pending, running)`` may hold a run back until others are through.
+    seed, path)`` as each one finishes, in the order they finish.
 
-    Without ``ray_address`` the runs are local processes, ``jobs`` at a time (``mp_context``:
-    the pool's). With it they are Ray tasks on that cluster (one CPU each, as many at once
-    as it has CPUs; a run whose node died is retried, ``RAY_RETRIES`` times): the driver
-    writes each result file as it comes back, so that a grid on a cluster resumes as a local
-    one does, and no file is written twice. The runs' directories (``rest[0]``) are on the
-    node that ran them, under the same path."""
+    Without ``ray_address`` the runs are local processes, ``jobs`` at a time, spawned, not
+    forked: the parent has measured the references by then, and a child forked from a
+    process whose torch and kernel threads ran hangs on their locks. With it they are Ray
+    tasks on that cluster (one CPU each, as many at once as it has CPUs; a run whose node
+    died is retried, ``RAY_RETRIES`` times): the driver writes each result file as it comes
+    back, so that a grid on a cluster resumes as a local one does, and no file is written
+    twice. The runs' directories (``rest[0]``) are on the node that ran them, under the
+    same path."""
+    import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
     from concurrent.futures import wait as wait_futures
 
     pending = list(todo)
     running: dict[Any, Run] = {}
     if ray_address is None:
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp_context)
+        spawn = multiprocessing.get_context("spawn")
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=spawn)
 
         def submit(e: str, s: int) -> Any:
             return pool.submit(run_one, e, s, str(results), *rest)
@@ -320,18 +282,15 @@ def run_grid(
 
         def path_of(handle: Any, e: str, s: int) -> Path:
             path = results / e / f"seed_{s}.json"
-            write_json(path, ray.get(handle))
+            files.write_json(path, ray.get(handle))
             return path
 
         slots = len(todo)
     try:
         while pending or running:
-            for e, s in list(pending):
-                if len(running) < slots and (
-                    can_start is None or can_start(e, s, pending, list(running.values()))
-                ):
-                    pending.remove((e, s))
-                    running[submit(e, s)] = (e, s)
+            while pending and len(running) < slots:
+                e, s = pending.pop(0)
+                running[submit(e, s)] = (e, s)
             for handle in finished():
                 e, s = running.pop(handle)
                 done(e, s, path_of(handle, e, s))
@@ -340,74 +299,3 @@ def run_grid(
             pool.shutdown(cancel_futures=True)
         else:
             ray.shutdown()
-
-
-def run_task_grid(
-    task: str,
-    todo: list[Run],
-    run_one: Callable[..., Path],
-    rest: Sequence[Any],
-    results: Path,
-    jobs: int,
-    commit_each: bool,
-    ray_address: str | None = None,
-    can_start: Callable[[str, int, list[Run], list[Run]], bool] | None = None,
-) -> None:
-    """``run_grid`` for the benchmark of a scored task: each run reported as it finishes
-    and, with ``commit_each``, its result file committed. Local runs are spawned, not
-    forked: the parent has measured the references by then, and a child forked from a
-    process whose torch and kernel threads ran hangs on their locks."""
-    import multiprocessing
-
-    os.environ["ROLLER_RACER_BENCHMARK_JOBS"] = str(jobs)
-    t0 = time.perf_counter()
-
-    def done(e: str, s: int, path: Path) -> None:
-        print(f"[benchmark] {task} {e} seed {s} done -> {path}", flush=True)
-        if commit_each:
-            commit(path, f"benchmark {task}: {e} seed {s}")
-
-    spawn = multiprocessing.get_context("spawn")
-    run_grid(todo, run_one, rest, results, jobs, done, ray_address, can_start, spawn)
-    print(f"{len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
-
-
-def sb3_entry_config(config: str, seed: int, sets: Sequence[str | None]) -> dict[str, Any]:
-    """The training config of a task grid's SB3 entry for one seed: the package's
-    ``configs/<config>`` with ``sets`` (train's --set, in order; None and "" skipped)."""
-    from roller_racer.lab import agents
-    from roller_racer.lab.train import Args as TrainArgs
-    from roller_racer.lab.train import load_config
-
-    cfg_path = agents.CONFIGS / config
-    algo = agents.read_config("", str(cfg_path))["algo"]
-    cfg = load_config(
-        TrainArgs(algo=algo, config=str(cfg_path), seed=seed, set=",".join(s for s in sets if s))
-    )
-    cfg["config_file"] = f"roller_racer/configs/{config}"  # the package's, wherever it is
-    return cfg
-
-
-def run_task_entries(
-    task: str,
-    counts: dict[str, int],
-    entries: list[str],
-    seeds: list[int] | None,
-    results: Path,
-    run_one: Callable[..., Path],
-    rest: Sequence[Any],
-    commit_each: bool,
-    jobs: int,
-    ray_address: str | None = None,
-) -> None:
-    """Runs the runs of ``entries`` (each its own ``counts[entry]`` seeds from 0, or
-    ``seeds``) that have no result file, seed by seed (a grid cut off covers every entry),
-    with ``run_task_grid``."""
-    todo: list[Run] = []
-    for e in entries:
-        mine = seeds if seeds is not None else list(range(counts[e]))
-        done = [s for s in mine if (results / e / f"seed_{s}.json").is_file()]
-        todo += [(e, s) for s in mine if s not in done]
-        print(f"{e}: {len(done)} of {len(mine)} seeds done", flush=True)
-    todo.sort(key=lambda es: es[1])
-    run_task_grid(task, todo, run_one, rest, results, jobs, commit_each, ray_address)

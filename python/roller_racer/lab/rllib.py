@@ -10,17 +10,17 @@ RLlib's env runners are actor processes: they build their envs with
 Gymnasium imports the package in each runner before it looks the id up; the plain id is
 registered only in a process that imported ``roller_racer`` (the driver), not in a runner.
 
-The config (``ppo_config``) follows the earlier ``configs/ppo.yaml`` (the benchmark's
-ppo-v1, without gSDE): 16 envs per runner, 100 s episodes, rollouts of 512 steps per env, 10
-epochs of minibatches of 256, gamma 0.999, GAE lambda 0.98, learning rate 3e-4, a [64, 64]
-network; observations are normalised by RLlib's MeanStdFilter connector, and rewards (which
-RLlib leaves as they are) by Gymnasium's vector NormalizeReward (``SHIPPED``; the ablation
-of docs/scale-out.md found that to be what RLlib lacked). 183 iterations: 1.5M env steps.
-``evaluate`` drives the deterministic policy in the evaluation runner (the driver's own, on
-the default env) for ``eval_seconds`` from rest and reports the steady speed, measured as
-``roller-racer train`` measures it (the net displacement of P over the last ``tail``
-seconds), through an RLlib callback (``SteadySpeed``); ``train_evaluated`` evaluates every
-few iterations, for the benchmark's ``rllib-ppo`` entry.
+The config (``ppo_config``) follows the earlier ``configs/ppo.yaml`` (the ppo-v1 entry of
+RollerRacer-v0's benchmark, docs/benchmark.md, without gSDE): 16 envs per runner, 100 s
+episodes, rollouts of 512 steps per env, 10 epochs of minibatches of 256, gamma 0.999, GAE
+lambda 0.98, learning rate 3e-4, a [64, 64] network; observations are normalised by RLlib's
+MeanStdFilter connector, and rewards (which RLlib leaves as they are) by Gymnasium's vector
+NormalizeReward (``SHIPPED``; the ablation of docs/scale-out.md found that to be what RLlib
+lacked). 183 iterations: 1.5M env steps. ``evaluate`` drives the deterministic policy in the
+evaluation runner (the driver's own, on the default env) for ``eval_seconds`` from rest and
+reports the steady speed, measured as ``roller-racer train`` measures it (the net
+displacement of P over the last ``tail`` seconds), through an RLlib callback
+(``SteadySpeed``).
 
 Needs the ``rllib`` extra (``ray[rllib]``, which pins gymnasium 1.2.2).
 """
@@ -192,53 +192,6 @@ def evaluation(algo: Any) -> dict[str, float]:
     if got != want:
         raise RuntimeError(f"the evaluation episode ran {got} steps, not the configured {want}")
     return {k: float(runners.get(k, float("nan"))) for k in ("steady_speed", "reward_rate")}
-
-
-def train_evaluated(
-    algo: Any, iterations: int, eval_every: int, best_dir: Path | None = None
-) -> dict[str, Any]:
-    """Trains ``algo`` for ``iterations``, evaluating the deterministic policy every
-    ``eval_every`` iterations and after the last (``evaluation``), as ``roller-racer train``
-    does: each evaluation's env steps, steady speed, reward rate, wall time and training
-    seconds (wall time outside the evaluations). With ``best_dir`` the algorithm is saved
-    there at each new best steady speed."""
-    evaluations: list[dict[str, Any]] = []
-    best = -np.inf
-    t0 = time.perf_counter()
-    eval_seconds = 0.0
-    steps = 0
-    for i in range(iterations):
-        r = algo.train()
-        steps = int(r["env_runners"]["num_env_steps_sampled_lifetime"])
-        if (i + 1) % eval_every and i + 1 < iterations:
-            continue
-        te = time.perf_counter()
-        ev = evaluation(algo)
-        wall = time.perf_counter()
-        row = {
-            "timesteps": steps,
-            **ev,
-            "wall_seconds": wall - t0,
-            "train_seconds": te - t0 - eval_seconds,
-        }
-        evaluations.append(row)
-        if best_dir is not None and ev["steady_speed"] > best:
-            algo.save(str(best_dir.resolve()))
-        best = max(best, ev["steady_speed"])
-        eval_seconds += time.perf_counter() - te
-        print(
-            f"[rllib] {i + 1:>4d} iterations, {steps:>9d} env steps: steady speed "
-            f"{ev['steady_speed']:.3f} m/s (train {row['train_seconds']:.0f} s)",
-            flush=True,
-        )
-    return {
-        "evaluations": evaluations,
-        "env_steps": steps,
-        "train_seconds": evaluations[-1]["train_seconds"],
-        "eval_seconds": eval_seconds,
-        "best_steady_speed": float(best),
-        "final_steady_speed": evaluations[-1]["steady_speed"],
-    }
 
 
 @dataclass
