@@ -445,6 +445,7 @@ def test_a_scored_tasks_selection_instances_are_apart_from_its_held_out_ones():
     are statistics it reports (or the Table II figure)."""
     scored = [t for t in tasks.all() if t.score is not None]
     assert {t.id for t in scored} == {
+        "RollerRacer-v1",
         "RollerRacerRandom-v0",
         "RollerRacerRandom-v1",
         "RollerRacerRandomSteadyAxis-v0",

@@ -13,6 +13,9 @@
 //! wherever the collocation optimum has this shape; the tests of the Python package check
 //! the two against each other, and the collocation is the reference where they differ.
 
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
+
 use crate::analysis::{maximise, periodic_regime, Gait, PeriodicRegime, Tolerance};
 use crate::dynamics::Model;
 use crate::error::{check, Result};
@@ -189,13 +192,83 @@ pub struct StrokeOptimum {
 /// smaller strokes move the vehicle by orders of magnitude less.
 const LOW: f64 = 0.02;
 
-/// The stroke gait (amplitude in [LOW phi_max, phi_max], cruise rate in [LOW top, top], top = min(phid_max, sqrt(2 A phidd_max)), acceleration
-/// phidd_max) with the largest `k_x - ctrl_cost_weight * mean((phid / phid_max)^2)`.
+/// What a search's optimum depends on, to the bit: the vehicle's parameters and the
+/// equation's variant (the model is derived from them), the limits and the control cost's
+/// weight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Key {
+    params: [u64; 12],
+    dynamics: u8,
+    limits: [u64; 3],
+    weight: u64,
+}
+
+impl Key {
+    fn new(model: &Model, limits: &Limits, weight: f64) -> Self {
+        Self {
+            params: model.params.to_array().map(f64::to_bits),
+            dynamics: model.dynamics as u8,
+            limits: limits.to_array().map(f64::to_bits),
+            weight: weight.to_bits(),
+        }
+    }
+}
+
+/// The most optima a [`Memo`] keeps (about 200 bytes each); a full one is emptied.
+const MEMO_CAP: usize = 1 << 14;
+
+/// The optima this process has searched, by [`Key`]: a vehicle's bound is searched once
+/// however many envs are built or reset on it (the scored envs search it at every
+/// construction and every reset of a randomised vehicle: 0.2-0.5 s each). The search is
+/// deterministic, so a kept optimum is the one the search gives, to the bit, on any thread.
+/// Errors are not kept.
+struct Memo<T>(OnceLock<Mutex<HashMap<Key, T>>>);
+
+impl<T: Clone> Memo<T> {
+    const fn new() -> Self {
+        Self(OnceLock::new())
+    }
+
+    fn get_or(&self, key: Key, search: impl FnOnce() -> Result<T>) -> Result<T> {
+        let map = self.0.get_or_init(|| Mutex::new(HashMap::new()));
+        // (a thread that panicked while holding the lock left the map whole: it only
+        // inserts or clears)
+        let kept = map
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&key)
+            .cloned();
+        if let Some(v) = kept {
+            return Ok(v);
+        }
+        let v = search()?; // outside the lock: other threads search other vehicles meanwhile
+        let mut m = map.lock().unwrap_or_else(|e| e.into_inner());
+        if m.len() >= MEMO_CAP {
+            m.clear();
+        }
+        m.insert(key, v.clone());
+        Ok(v)
+    }
+}
+
+static STROKES: Memo<StrokeOptimum> = Memo::new();
+static WAISTED: Memo<WaistedOptimum> = Memo::new();
+
+/// The stroke gait (amplitude in [LOW phi_max, phi_max], cruise rate in [LOW top, top], top =
+/// min(phid_max, sqrt(2 A phidd_max)), acceleration phidd_max) with the largest `k_x -
+/// ctrl_cost_weight * mean((phid / phid_max)^2)`; searched once per vehicle, limits and
+/// weight in a process ([`Memo`]).
 pub fn optimal_stroke(
     model: &Model,
     limits: &Limits,
     ctrl_cost_weight: f64,
 ) -> Result<StrokeOptimum> {
+    STROKES.get_or(Key::new(model, limits, ctrl_cost_weight), || {
+        search_stroke(model, limits, ctrl_cost_weight)
+    })
+}
+
+fn search_stroke(model: &Model, limits: &Limits, ctrl_cost_weight: f64) -> Result<StrokeOptimum> {
     limits.validate(&model.params)?;
     check(
         ctrl_cost_weight.is_finite() && ctrl_cost_weight >= 0.0,
@@ -502,8 +575,15 @@ const WAIST_XTOL: f64 = 1e-5;
 /// phid_max: the best width at each rate, each by a scan and a golden-section search. Its
 /// speed is never below the best stroke's (the stroke is a member). On every forward vehicle
 /// of `RollerRacerRandom-v0`'s held-out draw it is within 0.2% of collocation over every
-/// periodic gait (docs/tasks.md).
+/// periodic gait (docs/tasks.md). Searched once per vehicle and limits in a process
+/// ([`Memo`]).
 pub fn optimal_waisted_stroke(model: &Model, limits: &Limits) -> Result<WaistedOptimum> {
+    WAISTED.get_or(Key::new(model, limits, 0.0), || {
+        search_waisted(model, limits)
+    })
+}
+
+fn search_waisted(model: &Model, limits: &Limits) -> Result<WaistedOptimum> {
     let stroke = optimal_stroke(model, limits, 0.0)?;
     let (a, acc, umax) = (stroke.amplitude, limits.phidd_max, limits.phid_max);
     let top = umax.min((2.0 * a * acc).sqrt());
@@ -552,6 +632,56 @@ pub fn optimal_waisted_stroke(model: &Model, limits: &Limits) -> Result<WaistedO
 mod tests {
     use super::*;
     use crate::params::{Dynamics, Params};
+
+    #[test]
+    fn a_kept_optimum_is_the_searchs_to_the_bit_and_keyed_by_all_it_depends_on() {
+        let model = Model::new(&Params::default(), Dynamics::Derived).unwrap();
+        let limits = Limits::default();
+        let slow = Limits {
+            phid_max: 6.0,
+            ..Limits::default()
+        };
+        let printed = Model::new(&Params::default(), Dynamics::Printed).unwrap();
+        for _ in 0..2 {
+            // the second time from the memo
+            for (m, l, w) in [
+                (&model, &limits, 0.0),
+                (&model, &slow, 0.0),
+                (&model, &limits, 0.3),
+            ]
+            .into_iter()
+            .chain([(&printed, &limits, 0.0)])
+            {
+                let kept = optimal_stroke(m, l, w).unwrap();
+                let searched = search_stroke(m, l, w).unwrap();
+                assert_eq!(kept.speed.to_bits(), searched.speed.to_bits());
+                assert_eq!(kept.amplitude.to_bits(), searched.amplitude.to_bits());
+                assert_eq!(kept.rate.to_bits(), searched.rate.to_bits());
+                assert_eq!(kept, searched);
+            }
+            let kept = optimal_waisted_stroke(&model, &slow).unwrap();
+            assert_eq!(kept, search_waisted(&model, &slow).unwrap());
+        }
+        // each key its own optimum: other limits, another weight, the other equation
+        let speeds = [
+            optimal_stroke(&model, &limits, 0.0).unwrap().reward_rate,
+            optimal_stroke(&model, &slow, 0.0).unwrap().reward_rate,
+            optimal_stroke(&model, &limits, 0.3).unwrap().reward_rate,
+            optimal_stroke(&printed, &limits, 0.0).unwrap().reward_rate,
+        ];
+        for i in 0..4 {
+            for j in 0..i {
+                assert_ne!(speeds[i], speeds[j], "{i} {j}");
+            }
+        }
+        // an error is not kept: bad limits stay an error
+        let bad = Limits {
+            phi_max: -1.0,
+            ..Limits::default()
+        };
+        assert!(optimal_stroke(&model, &bad, 0.0).is_err());
+        assert!(optimal_stroke(&model, &bad, 0.0).is_err());
+    }
 
     #[test]
     fn stroke_is_continuous_and_within_its_limits() {
