@@ -22,9 +22,8 @@ by the larger. The hand-made gaits run on the same vehicles beside it:
 **The measure.** The speed is the forward progress over the last ``tail`` seconds: the net
 displacement of P projected on the mean heading of platform 1 over the tail (the mean of
 psi, the centre of its swing), over ``tail``: the kernel's score (``info["score"]`` with
-``score_from`` at the tail's start) in m/s, which a test checks it is (measured here, not
-read from the kernel, because the kernel solves each vehicle's bound at every reset of an
-env that scores: a tenth of a second a vehicle, for every policy driven). It is signed: on
+``score_from`` at the tail's start, over the configured vehicle's bound) in m/s. It is
+signed: on
 some vehicles every stroke drives the vehicle backwards (k_x < 0), and backwards is what
 the env's reward (the speed along the mean heading) counts as negative. A gait whose
 heading drifts gains nothing by going round: the displacement is a chord, and an arc
@@ -176,28 +175,28 @@ def drive(
 ) -> dict[str, np.ndarray]:
     """Runs ``policy`` (batched, SB3's ``predict``) from rest on every vehicle for
     ``seconds``; returns per vehicle the forward progress speed over the last ``tail``
-    seconds (``speed``, see the module docs), the net displacement speed (``chord``), and
-    the heading's drift over the tail (``heading_drift``, rad)."""
-    env = _envs(spread, vehicles, env_kwargs)
+    seconds (``speed``: the kernel's score from the tail's start, over the bound it divides
+    by, see the module docs), the net displacement speed (``chord``), and the heading's
+    drift over the tail (``heading_drift``, rad)."""
+    if not 0 < tail <= seconds:
+        raise ValueError(f"tail must be in (0, seconds], got tail={tail}, seconds={seconds}")
+    # the kernel's score over the tail, along the mean heading, over the configured vehicle's
+    # bound (score_bound="nominal": defined on every vehicle, the backward ones too)
+    score = {"score_from": seconds - tail, "score_axis": "mean_heading", "score_bound": "nominal"}
+    kw = {k: v for k, v in (env_kwargs or {}).items() if k not in ("min_bound", "bound_gait")}
+    env = _envs(spread, vehicles, kw | score)
     steps, k_tail = int(round(seconds / env.dt)), int(round(tail / env.dt))
     if not 0 < k_tail <= steps:
         raise ValueError(f"tail must be in (0, seconds], got tail={tail}, seconds={seconds}")
     obs, info = env.reset(seed=seed)
     begin = steps - k_tail
-    psi_sum, samples = np.zeros(vehicles), 0
     xy0, psi0 = np.zeros((vehicles, 2)), np.zeros(vehicles)
 
     def psi() -> np.ndarray:
         return np.array([env.state_dict(i)["psi"] for i in range(vehicles)])
 
-    def mark(k: int) -> None:
-        nonlocal xy0, psi0, psi_sum, samples
-        if k == begin:
-            xy0, psi0 = np.stack([info["x"], info["y"]], axis=1), psi()
-        elif k > begin:  # psi is continuous (not wrapped): its plain mean over the tail
-            psi_sum, samples = psi_sum + psi(), samples + 1
-
-    mark(0)
+    if begin == 0:
+        xy0, psi0 = np.stack([info["x"], info["y"]], axis=1), psi()
     state, start = None, np.ones(vehicles, dtype=bool)
     for k in range(1, steps + 1):
         action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
@@ -207,14 +206,13 @@ def drive(
             raise RuntimeError(
                 f"numerical failure on vehicle(s) {np.flatnonzero(terminated).tolist()}"
             )
-        mark(k)
-    psi1 = psi()
+        if k == begin:
+            xy0, psi0 = np.stack([info["x"], info["y"]], axis=1), psi()
     d = np.stack([info["x"], info["y"]], axis=1) - xy0
-    heading = psi_sum / samples
     return {
-        "speed": (d[:, 0] * np.cos(heading) + d[:, 1] * np.sin(heading)) / tail,
+        "speed": np.asarray(info["score"]) * analysis.bound_of(kw),
         "chord": np.hypot(d[:, 0], d[:, 1]) / tail,
-        "heading_drift": psi1 - psi0,
+        "heading_drift": psi() - psi0,
     }
 
 
