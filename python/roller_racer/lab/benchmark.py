@@ -475,7 +475,8 @@ def write_report(task: str, results: Path, report: Path) -> dict[str, Any]:
     table = [
         "| entry | seeds | budget | IQM [95% CI] | "
         + " | ".join(f"{n} (median of the seeds')" for n in names)
-        + f" | worst seed's median | seeds meeting the targets ({aim}) | training s (median) |"
+        + f" | worst seed's median | seeds meeting the targets ({aim}) |"
+        " training s, evaluations included (median) |"
         " training s to the first target on the selection instances (median) |",
         "|---|---:|---:|---|" + "---:|" * (len(names) + 4),
     ]
@@ -499,7 +500,11 @@ def write_report(task: str, results: Path, report: Path) -> dict[str, Any]:
     goal = record(task).goal
     behind = [" behind (>= 135 deg): reached; median |"] if goal else []
     runs_table = [
-        "| entry | seed | " + " | ".join(names) + " |" + "".join(behind) + " training s |",
+        "| entry | seed | "
+        + " | ".join(names)
+        + " |"
+        + "".join(behind)
+        + " training s (evaluations included) |",
         "|---|---:|" + "---:|" * (len(names) + len(behind) + 1),
     ]
     for e, runs in data.items():
