@@ -25,6 +25,8 @@ from extras import need  # noqa: E402, I001
 need("rliable")
 need("sb3_contrib")
 
+from small_tasks import small_nominal  # noqa: E402
+
 from roller_racer import RollerRacerGoalEnv, RollerRacerVectorEnv, analysis, tasks  # noqa: E402
 from roller_racer.lab import agents, benchmark, robustness, task_score  # noqa: E402
 
@@ -347,15 +349,9 @@ SMALL_ID = "RollerRacerSmall-v0"
 
 @pytest.fixture
 def small_task():
-    rec = tasks.get("RollerRacer-v1")
-    small = replace(
-        rec,
-        id=SMALL_ID,
-        kwargs={"score_from": 10.0},
-        max_episode_steps=1000,
-        score=replace(rec.scoring(), held_out=tasks.Seeds(0, 2), selection=tasks.Seeds(7, 1)),
+    small = small_nominal(
+        SMALL_ID,
         references={"Table II's best stroke": "nominal_stroke"},
-        train_set=f"env_id={SMALL_ID},eval.task.episodes=1,eval.select=task.median",
         grid={
             "ppo": tasks.Entry(
                 "ppo.yaml",

@@ -55,14 +55,11 @@ SMALL_TASK = "RollerRacerClusterSmall-v0"
 #: the driver: registers SMALL_TASK, then runs the command line on its arguments
 DRIVER = f"""
 import sys
-from dataclasses import replace
+sys.path.insert(0, {str(Path(__file__).resolve().parent)!r})
+from small_tasks import small_nominal
 from roller_racer import tasks
 from roller_racer.lab import cli
-rec = tasks.get("RollerRacer-v1")
-tasks.register(replace(rec, id="{SMALL_TASK}", kwargs={{"score_from": 10.0}},
-    max_episode_steps=1000, references={{}},
-    score=replace(rec.scoring(), held_out=tasks.Seeds(0, 2), selection=tasks.Seeds(7, 1)),
-    train_set="env_id={SMALL_TASK},eval.task.episodes=1,eval.select=task.median"))
+tasks.register(small_nominal("{SMALL_TASK}", dict(tasks.get("RollerRacer-v1").grid)))
 sys.exit(cli.main(sys.argv[1:]))
 """
 

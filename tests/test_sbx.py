@@ -350,20 +350,14 @@ def test_a_grid_of_an_sbx_entry_runs_its_runs_afresh_and_records_the_backend(tmp
     Their result files name the backend and carry the run's timing."""
     from dataclasses import replace
 
-    rec = tasks.get("RollerRacer-v1")
+    from small_tasks import small_nominal
+
+    entry = tasks.get("RollerRacer-v1").grid["sac-sbx"]
     small_id = "RollerRacerSbxSmall-v0"
     sets = f"total_timesteps={STEPS},num_envs={ENVS},eval.seconds=4,eval.tail=2,"
     sets += "hyperparams.learning_starts=512"
-    small = replace(
-        rec,
-        id=small_id,
-        kwargs={"score_from": 10.0},
-        max_episode_steps=1000,
-        score=replace(rec.scoring(), held_out=tasks.Seeds(0, 2), selection=tasks.Seeds(7, 1)),
-        references={},
-        train_set=f"env_id={small_id},eval.task.episodes=1,eval.select=task.median",
-        grid={"sac-sbx": replace(rec.grid["sac-sbx"], every=1024, overrides="backend=sbx," + sets)},
-    )
+    grid = {"sac-sbx": replace(entry, every=1024, overrides="backend=sbx," + sets)}
+    small = small_nominal(small_id, grid)
     tasks.register(small)
     try:
         results = tmp_path / "results"

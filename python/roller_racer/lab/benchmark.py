@@ -112,16 +112,11 @@ def time_to(
     instances: each evaluation's ``block``, ``task`` or ``robustness``, as the run's
     ``eval.select`` names it) whose statistic reached it: its env steps and training
     seconds; None where none did, or the evaluations do not measure the statistic."""
+    targets = record(task).scoring().targets.items()
     out: dict[str, dict[str, float] | None] = {}
-    for key, (stat, value) in zip(
-        target_keys(task), record(task).scoring().targets.items(), strict=True
-    ):
+    for key, (stat, value) in zip(target_keys(task), targets, strict=True):
         hit = next((e for e in history if e[block].get(stat, -np.inf) >= value), None)
-        out[key] = (
-            None
-            if hit is None
-            else {"steps": int(hit["timesteps"]), "seconds": float(hit["train_seconds"])}
-        )
+        out[key] = hit and {"steps": int(hit["timesteps"]), "seconds": hit["train_seconds"]}
     return out
 
 
@@ -228,7 +223,7 @@ def run_one(
 
         cfg = entry_config(task, entry, seed, overrides)
         env_kwargs = _check_config(cfg)
-        check_entries(task, [entry], overrides)
+        _check_runs_on(task, entry, cfg)
         # a run of this entry that a kill cut off resumes from its last resume point
         m = train(cfg, env_kwargs, run_dir, seed, resume_from=resume.cut_off(run_dir, cfg))
         history = m["evaluations"][:-1]  # the last is the final evaluation of the last model
@@ -531,11 +526,23 @@ def write_report(task: str, results: Path, report: Path) -> dict[str, Any]:
     return summary
 
 
-def check_entries(task: str, entries: list[str], overrides: str | None) -> None:
-    """A UserError unless every sb3 entry's config loads, builds, trains on the task and its
-    agent runs on it exactly as registered (``tasks.check_agent``: a run never adds keywords
-    to the task it is scored on), before any run."""
+def _check_runs_on(task: str, entry: str, cfg: dict[str, Any]) -> None:
+    """A UserError unless an entry's config trains on the task and its agent runs on it
+    exactly as registered (``tasks.check_agent``: a run never adds keywords to the task it
+    is scored on)."""
     from roller_racer.lab import agents
+
+    if agents.env_id_of(cfg) != task:
+        raise UserError(f"entry {entry} trains on {agents.env_id_of(cfg)}, not on {task}")
+    try:
+        tasks.check_agent(task, agents.env_kwargs_of(cfg), f"entry {entry}")
+    except ValueError as err:
+        raise UserError(str(err)) from None
+
+
+def check_entries(task: str, entries: list[str], overrides: str | None) -> None:
+    """A UserError unless every sb3 entry's config loads, builds and trains on the task as
+    registered (``_check_runs_on``), before any run."""
     from roller_racer.lab.train import _check_config
 
     grid = record(task).grid
@@ -543,12 +550,7 @@ def check_entries(task: str, entries: list[str], overrides: str | None) -> None:
         if grid[e].kind == "sb3":
             cfg = entry_config(task, e, 0, overrides)
             _check_config(cfg)
-            if agents.env_id_of(cfg) != task:
-                raise UserError(f"entry {e} trains on {agents.env_id_of(cfg)}, not on {task}")
-            try:
-                tasks.check_agent(task, agents.env_kwargs_of(cfg), f"entry {e}")
-            except ValueError as err:
-                raise UserError(str(err)) from None
+            _check_runs_on(task, e, cfg)
         elif overrides:
             raise UserError(f"--set applies to the sb3 entries only, and {e} is {grid[e].kind}")
 
@@ -667,8 +669,7 @@ def _runnable(task: str, entries: list[str]) -> list[str]:
 
     if importlib.util.find_spec("sbx") is not None:
         return entries
-    grid = record(task).grid
-    skipped = [e for e in entries if "backend=sbx" in grid[e].overrides]
+    skipped = [e for e in entries if "backend=sbx" in record(task).grid[e].overrides]
     if skipped:
         print(f"{', '.join(skipped)}: skipped (the sbx extra is not here)", flush=True)
     return [e for e in entries if e not in skipped]
